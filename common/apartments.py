@@ -1,0 +1,302 @@
+"""Apartment floor plans: the three built-in worlds and a seeded generator.
+
+A plan is a set of axis-aligned rooms (free rectangles, metres) separated by
+wall gaps, plus doors (free rectangles spanning a wall gap). Everything not
+carved is wall. The built-in layouts follow typical Dutch flats: living room
+and kitchen on one facade, bedrooms and bathroom on the other, a hallway in
+between; furniture-free, as in the paper.
+
+``python -m common.apartments`` (or ``curiosity-mapper worlds build``) rewrites
+the shipped map files under ``common/maps/``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from common.world import BUILTIN_DIR, FREE, OCCUPIED, World, save_world, validate_starts
+
+RESOLUTION = 0.05
+MARGIN = 0.5  # metres of solid map around the interior (exterior wall + outside)
+DOOR = 0.9  # door width, metres
+WALL = 0.1  # interior wall thickness, metres
+
+
+@dataclass
+class Plan:
+    """Rooms and doors in metres; interior starts at (0, 0)."""
+
+    name: str
+    rooms: dict[str, tuple[float, float, float, float]]
+    doors: list[tuple[float, float, float, float]] = field(default_factory=list)
+    starts: list[tuple[float, float, float]] = field(default_factory=list)
+
+    def room_centre(self, room: str) -> tuple[float, float]:
+        x0, y0, x1, y1 = self.rooms[room]
+        return (x0 + x1) / 2, (y0 + y1) / 2
+
+    def rasterize(self, resolution: float = RESOLUTION) -> World:
+        xs = [r[2] for r in self.rooms.values()]
+        ys = [r[3] for r in self.rooms.values()]
+        width, height = max(xs) + 2 * MARGIN, max(ys) + 2 * MARGIN
+        cols, rows = round(width / resolution), round(height / resolution)
+        cells = np.full((rows, cols), OCCUPIED, dtype=np.int8)
+
+        def carve(rect: tuple[float, float, float, float]) -> None:
+            x0, y0, x1, y1 = rect
+            c0, c1 = round((x0 + MARGIN) / resolution), round((x1 + MARGIN) / resolution)
+            r0, r1 = round((y0 + MARGIN) / resolution), round((y1 + MARGIN) / resolution)
+            cells[r0:r1, c0:c1] = FREE
+
+        for rect in self.rooms.values():
+            carve(rect)
+        for rect in self.doors:
+            carve(rect)
+        world = World(
+            name=self.name,
+            cells=cells,
+            resolution=resolution,
+            origin=(-MARGIN, -MARGIN),
+            starts=np.array(self.starts, dtype=np.float64),
+        )
+        validate_starts(world)
+        return world
+
+
+def hdoor(x: float, y_wall: float, width: float = DOOR) -> tuple[float, float, float, float]:
+    """Door through a horizontal wall whose lower face is at ``y_wall``, left edge at ``x``."""
+    return (x, y_wall - 0.02, x + width, y_wall + WALL + 0.02)
+
+
+def vdoor(x_wall: float, y: float, width: float = DOOR) -> tuple[float, float, float, float]:
+    """Door through a vertical wall whose left face is at ``x_wall``, bottom edge at ``y``."""
+    return (x_wall - 0.02, y, x_wall + WALL + 0.02, y + width)
+
+
+def env1_plan() -> Plan:
+    """65 m2: hallway across the flat, living room + kitchen + bathroom below it,
+    two bedrooms and a WC above. Start 0 is the middle of the bottom-left room."""
+    rooms = {
+        "living": (0.0, 0.0, 4.6, 3.8),
+        "kitchen": (4.7, 0.0, 7.2, 3.8),
+        "bathroom": (7.3, 0.0, 8.4, 3.8),
+        "hallway": (0.0, 3.9, 8.4, 5.0),
+        "bedroom1": (0.0, 5.1, 3.4, 8.1),
+        "wc": (3.5, 5.1, 4.6, 8.1),
+        "bedroom2": (4.7, 5.1, 8.4, 8.1),
+    }
+    doors = [
+        hdoor(1.6, 3.8),  # living - hallway
+        hdoor(5.6, 3.8),  # kitchen - hallway
+        hdoor(7.4, 3.8),  # bathroom - hallway
+        hdoor(1.2, 5.0),  # hallway - bedroom1
+        hdoor(3.6, 5.0),  # hallway - wc
+        hdoor(6.0, 5.0),  # hallway - bedroom2
+        vdoor(4.6, 0.8, 1.6),  # wide opening living - kitchen
+    ]
+    plan = Plan("env1", rooms, doors)
+    plan.starts = [
+        (*plan.room_centre("living"), 0.0),
+        (*plan.room_centre("bedroom2"), np.pi),
+        (*plan.room_centre("kitchen"), np.pi / 2),
+        (*plan.room_centre("bedroom1"), -np.pi / 2),
+    ]
+    return plan
+
+
+def env2_plan() -> Plan:
+    """68.5 m2: a hallway running front to back, living room and bedroom on the
+    left, kitchen, bathroom and a second bedroom on the right."""
+    rooms = {
+        "living": (0.0, 0.0, 4.2, 4.5),
+        "bedroom1": (0.0, 4.6, 4.2, 7.9),
+        "hallway": (4.3, 0.0, 5.4, 7.9),
+        "kitchen": (5.5, 0.0, 9.0, 2.8),
+        "bathroom": (5.5, 2.9, 9.0, 4.9),
+        "bedroom2": (5.5, 5.0, 9.0, 7.9),
+    }
+    doors = [
+        vdoor(4.2, 1.8),  # living - hallway
+        vdoor(4.2, 6.0),  # bedroom1 - hallway
+        vdoor(5.4, 0.9),  # hallway - kitchen
+        vdoor(5.4, 3.4),  # hallway - bathroom
+        vdoor(5.4, 6.2),  # hallway - bedroom2
+        hdoor(0.6, 4.5, 1.2),  # living - bedroom1
+    ]
+    plan = Plan("env2", rooms, doors)
+    plan.starts = [
+        (*plan.room_centre("living"), 0.0),
+        (*plan.room_centre("bedroom2"), np.pi),
+        (*plan.room_centre("kitchen"), np.pi / 2),
+        (*plan.room_centre("bedroom1"), -np.pi / 2),
+    ]
+    return plan
+
+
+def env3_plan() -> Plan:
+    """75 m2: two bedrooms and a bathroom along the bottom facade, a hallway,
+    and a large living room open to a kitchen, with a utility room, on top."""
+    rooms = {
+        "bedroom1": (0.0, 0.0, 3.6, 3.4),
+        "bathroom": (3.7, 0.0, 5.6, 3.4),
+        "bedroom2": (5.7, 0.0, 9.0, 3.4),
+        "hallway": (0.0, 3.5, 9.0, 4.6),
+        "living": (0.0, 4.7, 6.0, 8.7),
+        "utility": (6.1, 4.7, 9.0, 6.0),
+        "kitchen": (6.1, 6.1, 9.0, 8.7),
+    }
+    doors = [
+        hdoor(1.4, 3.4),  # bedroom1 - hallway
+        hdoor(4.2, 3.4),  # bathroom - hallway
+        hdoor(7.0, 3.4),  # bedroom2 - hallway
+        hdoor(2.5, 4.6, 1.2),  # hallway - living
+        hdoor(7.6, 4.6),  # hallway - utility
+        vdoor(6.0, 6.6, 1.6),  # wide opening living - kitchen
+    ]
+    plan = Plan("env3", rooms, doors)
+    plan.starts = [
+        (*plan.room_centre("living"), 0.0),
+        (*plan.room_centre("bedroom2"), np.pi / 2),
+        (*plan.room_centre("kitchen"), np.pi),
+        (*plan.room_centre("bedroom1"), np.pi / 2),
+    ]
+    return plan
+
+
+BUILTIN_PLANS = {"env1": env1_plan, "env2": env2_plan, "env3": env3_plan}
+FLOOR_AREA_M2 = {"env1": 65.0, "env2": 68.5, "env3": 75.0}
+
+
+def _q(v: float) -> float:
+    """Snap to the grid so room edges fall on cell boundaries."""
+    return round(v / RESOLUTION) * RESOLUTION
+
+
+def _split(rng: np.random.Generator, length: float, parts: int, minimum: float) -> list[float]:
+    """Cut ``length`` into ``parts`` pieces of at least ``minimum`` (plus walls)."""
+    spare = length - parts * minimum - (parts - 1) * WALL
+    weights = rng.dirichlet(np.full(parts, 2.0))
+    sizes = [minimum + spare * w for w in weights]
+    edges, x = [0.0], 0.0
+    for s in sizes[:-1]:
+        x += s
+        edges.append(_q(x))
+        x += WALL
+        edges.append(_q(x))
+    edges.append(_q(length))
+    return edges
+
+
+def generate_plan(
+    seed: int, area_range: tuple[float, float] = (50.0, 90.0), max_tries: int = 50
+) -> Plan:
+    """A seeded apartment: a hallway across the flat with rooms on both sides,
+    one door from each room to the hallway, sometimes a door between rooms.
+
+    The floor area (rooms + hallway + doors) lands within ``area_range``.
+    """
+    lo, hi = area_range
+    if not (10.0 <= lo <= hi):
+        raise ValueError(f"area range must satisfy 10 <= min <= max, got {area_range}")
+    rng = np.random.default_rng(seed)
+    target = rng.uniform(lo, hi)
+    for _ in range(max_tries):
+        corridor = _q(rng.uniform(1.0, 1.4))
+        aspect = rng.uniform(1.0, 1.6)
+        n_low, n_high = int(rng.integers(2, 4)), int(rng.integers(2, 5))
+        # Interior area ~ floor area plus the wall strips between rooms.
+        width = _q(np.sqrt(target * 1.04 * aspect))
+        height = _q(target * 1.04 / width)
+        depth_low = _q((height - corridor - 2 * WALL) * rng.uniform(0.4, 0.6))
+        depth_high = _q(height - corridor - 2 * WALL - depth_low)
+        minimum = 1.6
+        if min(depth_low, depth_high) < 2.0 or width < max(n_low, n_high) * (minimum + WALL):
+            continue
+        y_c0 = depth_low + WALL
+        y_c1 = _q(y_c0 + corridor)
+        y_h0 = y_c1 + WALL
+        rooms: dict[str, tuple[float, float, float, float]] = {
+            "hallway": (0.0, y_c0, width, y_c1)
+        }
+        doors: list[tuple[float, float, float, float]] = []
+        for row, n, (ry0, ry1) in (
+            ("low", n_low, (0.0, depth_low)),
+            ("high", n_high, (y_h0, _q(y_h0 + depth_high))),
+        ):
+            edges = _split(rng, width, n, minimum)
+            for i in range(n):
+                x0, x1 = edges[2 * i], edges[2 * i + 1]
+                name = f"{row}{i}"
+                rooms[name] = (x0, ry0, x1, ry1)
+                dx = _q(rng.uniform(x0 + 0.15, x1 - DOOR - 0.15))
+                doors.append(hdoor(dx, ry1) if row == "low" else hdoor(dx, y_c1))
+                if i > 0 and rng.random() < 0.3:
+                    dy = _q(rng.uniform(ry0 + 0.15, ry1 - DOOR - 0.15))
+                    doors.append(vdoor(edges[2 * i - 1], dy))
+        plan = Plan(f"procedural:{seed}", rooms, doors)
+        if rng.random() < 0.5:  # hallway running the other way
+            plan = _transpose(plan)
+        world = _with_any_start(plan).rasterize()
+        free_cells = int((world.cells == FREE).sum())
+        area = world.floor_area(0)
+        # Every room must be reachable: all free cells in one component.
+        if lo <= area <= hi and int(world.reachable(0).sum()) == free_cells:
+            biggest = sorted(
+                (r for r in plan.rooms if r != "hallway"),
+                key=lambda r: -_rect_area(plan.rooms[r]),
+            )[:4]
+            plan.starts = [
+                (*plan.room_centre(r), float(rng.uniform(-np.pi, np.pi))) for r in biggest
+            ]
+            return plan
+    raise ValueError(f"could not generate an apartment in {area_range} m2 for seed {seed}")
+
+
+def _rect_area(r: tuple[float, float, float, float]) -> float:
+    return (r[2] - r[0]) * (r[3] - r[1])
+
+
+def _transpose(plan: Plan) -> Plan:
+    swap = lambda r: (r[1], r[0], r[3], r[2])  # noqa: E731
+    return Plan(plan.name, {k: swap(r) for k, r in plan.rooms.items()}, [swap(d) for d in plan.doors])
+
+
+def plan_floor_area(plan: Plan) -> float:
+    """Free floor of the rasterized plan (rooms, hallway, doors), square metres."""
+    world = plan.rasterize() if plan.starts else _with_any_start(plan).rasterize()
+    return world.floor_area(0)
+
+
+def _with_any_start(plan: Plan) -> Plan:
+    name = next(iter(plan.rooms))
+    return Plan(plan.name, plan.rooms, plan.doors, [(*plan.room_centre(name), 0.0)])
+
+
+def generate_apartment(seed: int, area_range: tuple[float, float] = (50.0, 90.0)) -> World:
+    """A procedural apartment as a :class:`World` (deterministic in ``seed``)."""
+    return generate_plan(seed, area_range).rasterize()
+
+
+def build_builtin(out_dir: Path = BUILTIN_DIR) -> list[Path]:
+    """Rewrite the shipped env1/env2/env3 map files."""
+    paths = []
+    for name, make in BUILTIN_PLANS.items():
+        world = make().rasterize()
+        paths.append(save_world(world, out_dir / f"{name}.yaml"))
+    return paths
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description="Write the built-in apartment map files.")
+    parser.add_argument("--out", type=Path, default=BUILTIN_DIR, help="output folder")
+    args = parser.parse_args(argv)
+    for path in build_builtin(args.out):
+        print(path)
+
+
+if __name__ == "__main__":
+    main()

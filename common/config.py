@@ -1,0 +1,102 @@
+"""Typed configs whose field docstrings become ``--help``.
+
+Each role has one dataclass config. A field is declared with :func:`param`,
+which carries its one-line help; :func:`add_arguments` turns a dataclass into
+argparse flags and :func:`from_namespace` builds the dataclass back, so the
+CLI and the code can never disagree about defaults.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import typing
+from typing import Any, TypeVar
+
+T = TypeVar("T")
+
+
+def param(default: Any, help: str, **kwargs: Any) -> Any:
+    """A dataclass field with a help line (and an optional ``choices``)."""
+    metadata = {"help": help}
+    if "choices" in kwargs:
+        metadata["choices"] = kwargs.pop("choices")
+    if isinstance(default, (list, dict, set)):
+        return dataclasses.field(default_factory=lambda: type(default)(default), metadata=metadata)
+    return dataclasses.field(default=default, metadata=metadata, **kwargs)
+
+
+def _flag(prefix: str, name: str) -> str:
+    return "--" + (prefix + name).replace("_", "-")
+
+
+def add_arguments(parser: argparse.ArgumentParser, cls: type, prefix: str = "") -> None:
+    """Add one flag per scalar field of dataclass ``cls``; nested dataclasses get a prefix."""
+    hints = typing.get_type_hints(cls)
+    group = parser.add_argument_group(cls.__name__)
+    for f in dataclasses.fields(cls):
+        kind = hints[f.name]
+        if dataclasses.is_dataclass(kind):
+            add_arguments(parser, kind, prefix=f"{prefix}{f.name}.")
+            continue
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        help_text = f.metadata.get("help", "")
+        flag = _flag(prefix, f.name)
+        dest = (prefix + f.name).replace(".", "__")
+        if kind is bool:
+            group.add_argument(
+                flag,
+                dest=dest,
+                action=argparse.BooleanOptionalAction,
+                default=argparse.SUPPRESS,
+                help=f"{help_text} (default: {default})",
+            )
+            continue
+        base = typing.get_origin(kind) or kind
+        if base in (typing.Union, getattr(__import__("types"), "UnionType", None)):
+            args = [a for a in typing.get_args(kind) if a is not type(None)]
+            base = args[0]
+        group.add_argument(
+            flag,
+            dest=dest,
+            type=base if base in (int, float, str) else str,
+            choices=f.metadata.get("choices"),
+            default=argparse.SUPPRESS,
+            metavar=None if f.metadata.get("choices") else f.name.upper(),
+            help=f"{help_text} (default: {default})",
+        )
+
+
+def from_namespace(cls: type[T], ns: argparse.Namespace, prefix: str = "", **overrides: Any) -> T:
+    """Build ``cls`` from parsed flags; unspecified flags keep the dataclass defaults."""
+    hints = typing.get_type_hints(cls)
+    values: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        kind = hints[f.name]
+        if dataclasses.is_dataclass(kind):
+            values[f.name] = from_namespace(kind, ns, prefix=f"{prefix}{f.name}.")
+            continue
+        dest = (prefix + f.name).replace(".", "__")
+        if hasattr(ns, dest):
+            values[f.name] = getattr(ns, dest)
+    values.update(overrides)
+    return cls(**values)
+
+
+def to_dict(cfg: Any) -> dict[str, Any]:
+    """Plain nested dict of a config (for JSON/checkpoint metadata)."""
+    return dataclasses.asdict(cfg)
+
+
+def from_dict(cls: type[T], data: dict[str, Any]) -> T:
+    """Inverse of :func:`to_dict`; unknown keys are an error, missing keys keep defaults."""
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = set(data) - names
+    if unknown:
+        raise ValueError(f"{cls.__name__}: unknown config keys {sorted(unknown)}")
+    values: dict[str, Any] = {}
+    for key, value in data.items():
+        kind = hints[key]
+        values[key] = from_dict(kind, value) if dataclasses.is_dataclass(kind) else value
+    return cls(**values)
