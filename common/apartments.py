@@ -219,9 +219,7 @@ def generate_plan(
         y_c0 = depth_low + WALL
         y_c1 = _q(y_c0 + corridor)
         y_h0 = y_c1 + WALL
-        rooms: dict[str, tuple[float, float, float, float]] = {
-            "hallway": (0.0, y_c0, width, y_c1)
-        }
+        rooms: dict[str, tuple[float, float, float, float]] = {"hallway": (0.0, y_c0, width, y_c1)}
         doors: list[tuple[float, float, float, float]] = []
         for row, n, (ry0, ry1) in (
             ("low", n_low, (0.0, depth_low)),
@@ -262,7 +260,9 @@ def _rect_area(r: tuple[float, float, float, float]) -> float:
 
 def _transpose(plan: Plan) -> Plan:
     swap = lambda r: (r[1], r[0], r[3], r[2])  # noqa: E731
-    return Plan(plan.name, {k: swap(r) for k, r in plan.rooms.items()}, [swap(d) for d in plan.doors])
+    return Plan(
+        plan.name, {k: swap(r) for k, r in plan.rooms.items()}, [swap(d) for d in plan.doors]
+    )
 
 
 def plan_floor_area(plan: Plan) -> float:

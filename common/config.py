@@ -40,7 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser, cls: type, prefix: str = "") 
             add_arguments(parser, kind, prefix=f"{prefix}{f.name}.")
             continue
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-        help_text = f.metadata.get("help", "")
+        help_text = f.metadata.get("help", "").replace("%", "%%")
         flag = _flag(prefix, f.name)
         dest = (prefix + f.name).replace(".", "__")
         if kind is bool:

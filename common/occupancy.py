@@ -130,7 +130,7 @@ def integrate_scan_reference(grid: OccupancyGrid, pose, ranges, offsets, max_ran
     res = grid.resolution
     px, py, pth = (float(v) for v in pose)
     start = (math.floor((px - ox) / res), math.floor((py - oy) / res))
-    for r, off in zip(ranges, offsets):
+    for r, off in zip(ranges, offsets, strict=True):
         if not (r > 0.0) or r > max_range:
             continue
         hit = r < usable_range and r < max_range
@@ -177,7 +177,9 @@ class OccupancyGrid:
     @classmethod
     def for_world(cls, world: World, start_index: int = 0, **kwargs) -> OccupancyGrid:
         """A grid aligned with ``world`` that measures completeness on its footprint."""
-        return cls(world.shape, world.resolution, world.origin, world.footprint(start_index), **kwargs)
+        return cls(
+            world.shape, world.resolution, world.origin, world.footprint(start_index), **kwargs
+        )
 
     def reset(self) -> None:
         for a in (self.hits, self.visits, self.sum_x, self.sum_y):

@@ -81,7 +81,13 @@ def beam_offsets(beams: int) -> np.ndarray:
 
 
 def cast_ray_reference(
-    solid: np.ndarray, ox: float, oy: float, res: float, x: float, y: float, angle: float,
+    solid: np.ndarray,
+    ox: float,
+    oy: float,
+    res: float,
+    x: float,
+    y: float,
+    angle: float,
     max_range: float,
 ) -> float:
     """Plain-Python twin of :func:`cast_ray`: the nearest entry of the ray into
@@ -107,8 +113,10 @@ def cast_ray_reference(
     for cy in range(rows):
         for cx in range(cols):
             if solid[cy, cx]:
-                best = min(best, entry(ox + cx * res, ox + (cx + 1) * res,
-                                       oy + cy * res, oy + (cy + 1) * res))
+                best = min(
+                    best,
+                    entry(ox + cx * res, ox + (cx + 1) * res, oy + cy * res, oy + (cy + 1) * res),
+                )
     # The border of the grid behaves as a wall.
     xmin, xmax, ymin, ymax = ox, ox + cols * res, oy, oy + rows * res
     for t in (

@@ -28,6 +28,12 @@ class RobotConfig:
     control_period: float = param(0.5, "seconds one action is held")
     substeps: int = param(10, "integration sub-steps per action (collision checks)")
 
+    def __post_init__(self) -> None:
+        if not (self.radius > 0 and self.v_max >= 0 and self.w_max >= 0):
+            raise ValueError(f"robot: need radius > 0 and v_max, w_max >= 0, got {self}")
+        if not (self.control_period > 0 and self.substeps >= 1):
+            raise ValueError(f"robot: need control_period > 0 and substeps >= 1, got {self}")
+
 
 @dataclass
 class LidarConfig:
@@ -37,6 +43,12 @@ class LidarConfig:
     min_range: float = param(0.2, "readings are clipped below this, metres")
     max_range: float = param(10.0, "no return beyond this, metres")
     noise_std: float = param(0.01, "Gaussian range noise, metres")
+
+    def __post_init__(self) -> None:
+        if self.beams < 1 or not (0 <= self.min_range < self.max_range) or self.noise_std < 0:
+            raise ValueError(
+                f"lidar: need beams >= 1, 0 <= min_range < max_range, noise_std >= 0, got {self}"
+            )
 
 
 @dataclass
@@ -53,6 +65,10 @@ class OdometryConfig:
     srt: float = param(0.1, "rotation error (rad) per metre travelled")
     str: float = param(0.05, "translation error (m) per radian turned")
     stt: float = param(0.1, "rotation error per radian turned")
+
+    def __post_init__(self) -> None:
+        if min(self.srr, self.srt, self.str, self.stt) < 0:
+            raise ValueError(f"odometry: noise parameters must be >= 0, got {self}")
 
 
 @nb.njit(cache=True, nogil=True)

@@ -206,7 +206,9 @@ def load_world(path: str | Path) -> World:
         raise WorldError(f"{path}: expected a YAML mapping with map_server keys, got {meta!r:.60}")
     for key, kind in _REQUIRED.items():
         if key not in meta:
-            raise WorldError(f"{path}: missing key '{key}' (map_server YAML needs {list(_REQUIRED)})")
+            raise WorldError(
+                f"{path}: missing key '{key}' (map_server YAML needs {list(_REQUIRED)})"
+            )
         if not isinstance(meta[key], kind):
             raise WorldError(f"{path}: key '{key}' has the wrong type ({meta[key]!r})")
     res = float(meta["resolution"])
@@ -219,7 +221,9 @@ def load_world(path: str | Path) -> World:
         raise WorldError(f"{path}: rotated map origins (yaw != 0) are not supported")
     occ_t, free_t = float(meta["occupied_thresh"]), float(meta["free_thresh"])
     if not (0.0 <= free_t < occ_t <= 1.0):
-        raise WorldError(f"{path}: need 0 <= free_thresh < occupied_thresh <= 1, got {free_t}, {occ_t}")
+        raise WorldError(
+            f"{path}: need 0 <= free_thresh < occupied_thresh <= 1, got {free_t}, {occ_t}"
+        )
     mode = meta.get("mode", "trinary")
     if mode not in ("trinary", "scale"):
         raise WorldError(f"{path}: unsupported mode '{mode}' (trinary or scale)")
@@ -232,7 +236,9 @@ def load_world(path: str | Path) -> World:
             img.load()
             pixels = np.asarray(img.convert("L") if img.mode not in ("L", "LA") else img)
     except (UnidentifiedImageError, OSError) as exc:
-        raise WorldError(f"{path}: image {image_path.name} is not a readable PGM/PNG ({exc})") from exc
+        raise WorldError(
+            f"{path}: image {image_path.name} is not a readable PGM/PNG ({exc})"
+        ) from exc
     if pixels.ndim == 3:  # LA: drop alpha
         pixels = pixels[..., 0]
     if pixels.ndim != 2 or min(pixels.shape) < 3:
@@ -254,7 +260,9 @@ def load_world(path: str | Path) -> World:
         except (TypeError, ValueError) as exc:
             raise WorldError(f"{path}: starts must be a list of [x, y, theta]") from exc
         if starts_arr.ndim != 2 or starts_arr.shape[1] != 3 or len(starts_arr) == 0:
-            raise WorldError(f"{path}: starts must be a non-empty list of [x, y, theta], got {starts}")
+            raise WorldError(
+                f"{path}: starts must be a non-empty list of [x, y, theta], got {starts}"
+            )
     world = World(
         name=meta.get("name", path.stem),
         cells=cells,
@@ -283,8 +291,9 @@ def save_world(world: World, yaml_path: str | Path) -> Path:
         "negate": 0,
         "occupied_thresh": 0.65,
         "free_thresh": 0.196,
-        "starts": [[round(float(v), 4) for v in s] for s in world.starts],
     }
+    if len(world.starts):
+        meta["starts"] = [[round(float(v), 4) for v in s] for s in world.starts]
     yaml_path.write_text(yaml.safe_dump(meta, sort_keys=False))
     return yaml_path
 
@@ -303,7 +312,9 @@ def resolve_world(spec: str | Path | World, rng: np.random.Generator | None = No
             try:
                 seed = int(text.split(":", 1)[1])
             except ValueError as exc:
-                raise WorldError(f"bad world '{text}': expected procedural:SEED with an integer") from exc
+                raise WorldError(
+                    f"bad world '{text}': expected procedural:SEED with an integer"
+                ) from exc
         else:
             seed = int((rng or np.random.default_rng()).integers(2**31))
         return generate_apartment(seed)

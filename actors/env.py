@@ -1,0 +1,234 @@
+"""The apartment-exploration task as a Gymnasium env (paper section 4).
+
+Observation (Eq. 8), float32: 80 LiDAR ranges, the pose estimate (x, y,
+theta), the previous action (2 raw policy outputs), the remaining map fraction
+1 - zeta and the fraction of actions left. Action: the policy's raw outputs, a
+sigmoid in [0, 1] (forward speed) and a tanh in [-1, 1] (turn rate).
+An episode ends (terminated) at completeness >= 0.93 or a crash, and is
+truncated after 500 actions.
+
+Pose and map come from a :class:`~common.interfaces.PoseSource`: ground truth
+with known-pose mapping by default, the RBPF when one is plugged in. Rewards
+and termination see only what that source estimates.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import gymnasium as gym
+import numpy as np
+
+from actors.pose_sources import make_pose_source
+from actors.rewards import CuriosityReward, RewardConfig, RewardContext, make_reward
+from common.config import param
+from common.interfaces import PoseEstimate, PoseSource
+from common.render import render_rgb, save_png
+from common.sim import SimConfig, Simulator
+from common.world import World, resolve_world
+
+POSE_LIMIT = 100.0  # |x|, |y| bound declared for the pose estimate, metres
+
+
+@dataclass
+class EnvConfig:
+    """The exploration task."""
+
+    world: str = param("env1", "env1|env2|env3, procedural[:SEED] or a map_server YAML path")
+    start: str = param(
+        "fixed",
+        "fixed (start 0) or random (one of the world's starts)",
+        choices=["fixed", "random"],
+    )
+    reward: str = param(
+        "curiosity", "reward function", choices=["curiosity", "sparse", "oracle", "infogain"]
+    )
+    pose_source: str = param("truth", "where pose and map come from")
+    max_actions: int = param(500, "actions per episode before truncation")
+    completeness_goal: float = param(0.93, "C: the episode succeeds at this completeness")
+    crash_distance: float = param(0.2, "z_min: a reading at or below this is a crash, metres")
+    sim: SimConfig = field(default_factory=SimConfig)
+    rewards: RewardConfig = field(default_factory=RewardConfig)
+
+
+def observation_size(beams: int) -> int:
+    return beams + 3 + 2 + 1 + 1
+
+
+class ApartmentExploreEnv(gym.Env):
+    """A LiDAR robot mapping an apartment; see the module docstring."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
+
+    def __init__(
+        self,
+        cfg: EnvConfig | None = None,
+        render_mode: str | None = None,
+        pose_source: PoseSource | Callable[[Simulator], PoseSource] | None = None,
+        **overrides,
+    ) -> None:
+        cfg = cfg or EnvConfig()
+        if overrides:
+            cfg = EnvConfig(**{**cfg.__dict__, **overrides})
+        if cfg.start not in ("fixed", "random"):
+            raise ValueError(f"start must be 'fixed' or 'random', got '{cfg.start}'")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.cfg = cfg
+        self.render_mode = render_mode
+        lidar = cfg.sim.lidar
+        self.world: World = resolve_world(cfg.world)
+        self.sim = Simulator(self.world, cfg.sim)
+        if pose_source is None:
+            self.pose_source = make_pose_source(cfg.pose_source, self.sim)
+        elif isinstance(pose_source, PoseSource):
+            self.pose_source = pose_source
+        else:
+            self.pose_source = pose_source(self.sim)
+        self.reward_fn = make_reward(cfg.reward, cfg.rewards)
+
+        low = np.concatenate(
+            [np.full(lidar.beams, 0.0), [-POSE_LIMIT, -POSE_LIMIT, -np.pi], [0.0, -1.0], [0.0, 0.0]]
+        ).astype(np.float32)
+        high = np.concatenate(
+            [np.full(lidar.beams, lidar.max_range), [POSE_LIMIT, POSE_LIMIT, np.pi], [1, 1], [1, 1]]
+        ).astype(np.float32)
+        self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
+        self.action_space = gym.spaces.Box(
+            np.array([0.0, -1.0], np.float32), np.array([1.0, 1.0], np.float32), dtype=np.float32
+        )
+        self._obs = np.zeros(observation_size(lidar.beams), dtype=np.float32)
+        self._prev_action = np.zeros(2, dtype=np.float32)
+        self._estimate: PoseEstimate | None = None
+        self.start_index = 0
+        self.actions = 0
+        self.length = 0.0
+        self.trajectory: list[np.ndarray] = []
+        self.estimates: list[np.ndarray] = []
+
+    # -- Gymnasium API -------------------------------------------------------
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        options = options or {}
+        if "world" in options:
+            world = resolve_world(options["world"], self.np_random)
+            if world is not self.world:
+                self.world = world
+                self.sim.world = world
+        start = options.get("start", self.cfg.start)
+        n_starts = len(self.world.starts)
+        if start == "fixed":
+            self.start_index = 0
+        elif start == "random":
+            self.start_index = int(self.np_random.integers(n_starts))
+        elif isinstance(start, (int, np.integer)) and 0 <= int(start) < n_starts:
+            self.start_index = int(start)
+        else:
+            raise ValueError(
+                f"start must be 'fixed', 'random' or an index < {n_starts}, got {start!r}"
+            )
+        start_pose = self.world.starts[self.start_index]
+        # One child generator for the simulator's noise, drawn from np_random.
+        sim_rng = np.random.default_rng(self.np_random.integers(2**63))
+        self.sim.reset(start_pose, sim_rng)
+        est = self.pose_source.reset(
+            self.world, self.start_index, start_pose.copy(), self.sim.odom.copy(), self.sim.ranges
+        )
+        self._estimate = est
+        self.actions, self.length = 0, 0.0
+        self._prev_action[:] = 0.0
+        self.trajectory = [self.sim.pose.copy()]
+        self.estimates = [est.pose.copy()]
+        self.reward_fn.reset(self._context(est, est, crashed=False), self.np_random)
+        return self._observe(est), self._info(est, crashed=False, collided=False)
+
+    def step(self, action):
+        if self._estimate is None:
+            raise RuntimeError("call reset() before step()")
+        action = np.clip(np.asarray(action, dtype=np.float32).reshape(2), self.action_space.low,
+                         self.action_space.high)  # fmt: skip
+        dist, collided = self.sim.step(action)
+        est = self.pose_source.update(self.sim.odom.copy(), self.sim.ranges)
+        previous, self._estimate = self._estimate, est
+        self.actions += 1
+        self.length += dist
+        self._prev_action[:] = action
+        self.trajectory.append(self.sim.pose.copy())
+        self.estimates.append(est.pose.copy())
+        crashed = collided or float(self.sim.ranges.min()) <= self.cfg.crash_distance
+        ctx = self._context(est, previous, crashed)
+        reward = float(self.reward_fn(ctx))
+        terminated = ctx.completed or crashed
+        truncated = not terminated and self.actions >= self.cfg.max_actions
+        return self._observe(est), reward, terminated, truncated, self._info(est, crashed, collided)
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        return render_rgb(
+            self.world, self.pose_source.map(), np.array(self.trajectory), self.sim.pose,
+            self.novelty_points(),
+        )  # fmt: skip
+
+    def close(self) -> None:
+        self.pose_source.close()
+
+    # -- helpers ----------------------------------------------------------------
+
+    def novelty_points(self) -> np.ndarray | None:
+        if isinstance(self.reward_fn, CuriosityReward):
+            return self.reward_fn.buffer.points.copy()
+        return None
+
+    def save_png(self, path, title: str = "") -> None:
+        """Picture of world, the robot's map, both trajectories and the novelty buffer."""
+        est = self._estimate
+        save_png(
+            path, self.world, self.pose_source.map(), np.array(self.trajectory),
+            np.array(self.estimates), self.novelty_points(), self.cfg.rewards.novelty_k,
+            title or f"{self.world.name}: {self.actions} actions, {self.length:.1f} m, "
+            f"completeness {100 * (est.completeness if est else 0):.1f} %",
+        )  # fmt: skip
+
+    def _context(self, est: PoseEstimate, previous: PoseEstimate, crashed: bool) -> RewardContext:
+        return RewardContext(
+            pose=est.pose,
+            ranges=self.sim.ranges,
+            completeness=est.completeness,
+            previous_completeness=previous.completeness,
+            entropy=est.entropy,
+            previous_entropy=previous.entropy,
+            map_cells=self.world.footprint_cells(self.start_index),
+            completed=est.completeness >= self.cfg.completeness_goal,
+            crashed=crashed,
+        )
+
+    def _observe(self, est: PoseEstimate) -> np.ndarray:
+        lidar = self.cfg.sim.lidar
+        o, b = self._obs, lidar.beams
+        o[:b] = self.sim.ranges
+        o[b] = np.clip(est.pose[0], -POSE_LIMIT, POSE_LIMIT)
+        o[b + 1] = np.clip(est.pose[1], -POSE_LIMIT, POSE_LIMIT)
+        o[b + 2] = np.arctan2(np.sin(est.pose[2]), np.cos(est.pose[2]))
+        o[b + 3 : b + 5] = self._prev_action
+        o[b + 5] = np.clip(1.0 - est.completeness, 0.0, 1.0)
+        o[b + 6] = (self.cfg.max_actions - self.actions) / self.cfg.max_actions
+        return o.copy()
+
+    def _info(self, est: PoseEstimate, crashed: bool, collided: bool) -> dict:
+        return {
+            "pose": self.sim.pose.copy(),
+            "pose_estimate": est.pose.copy(),
+            "odometry": self.sim.odom.copy(),
+            "trajectory_length": self.length,
+            "completeness": est.completeness,
+            "entropy": est.entropy,
+            "crashed": crashed,
+            "collided": collided,
+            "actions": self.actions,
+            "start": self.start_index,
+            "world": self.world.name,
+            "processed": est.processed,
+        }

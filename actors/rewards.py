@@ -1,0 +1,180 @@
+"""The paper's four reward functions (Eq. 9-13), one small class each.
+
+All share the terminal cases: a bonus when the map is complete (zeta >= C) and
+a penalty on a crash (a LiDAR reading <= z_min); they differ in the shaping
+term paid otherwise. The paper gives no bonus/penalty values; ours are in
+:class:`RewardConfig`.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+
+import numpy as np
+
+from common.config import param
+
+
+@dataclass
+class RewardConfig:
+    """Reward values (the paper leaves them open)."""
+
+    completed_bonus: float = param(50.0, "r_map_completed, paid when completeness >= goal")
+    crash_penalty: float = param(-50.0, "r_crashed, paid when a reading <= the crash distance")
+    alpha: float = param(0.1, "curiosity scale: reward per metre of mean distance to the buffer")
+    novelty_k: float = param(1.8, "a position is novel at >= k metres from every buffered one")
+    novelty_capacity: int = param(50, "novelty buffer size M; when full a random entry is dropped")
+    wall_clearance: float = param(0.5, "no novel positions with a LiDAR reading below this, m")
+    gain_scale: float = param(100.0, "oracle: reward per unit of completeness gain (100 = per %)")
+    info_scale: float = param(100.0, "infogain: reward per unit of entropy drop / footprint bits")
+
+
+@dataclass
+class RewardContext:
+    """What a reward may look at after a step (SLAM view only, no ground truth)."""
+
+    pose: np.ndarray  # estimated (x, y, theta)
+    ranges: np.ndarray  # this step's scan
+    completeness: float
+    previous_completeness: float
+    entropy: float
+    previous_entropy: float
+    map_cells: int  # footprint cells the map should reach (normalises entropy)
+    completed: bool
+    crashed: bool
+
+
+class NoveltyBuffer:
+    """A bounded set of novel positions (Eq. 10): novel = >= k from all kept ones."""
+
+    def __init__(self, capacity: int, k: float, rng: np.random.Generator) -> None:
+        if capacity < 1 or k <= 0:
+            raise ValueError(f"novelty buffer needs capacity >= 1 and k > 0, got {capacity}, {k}")
+        self.capacity, self.k, self.rng = capacity, k, rng
+        self._points = np.zeros((capacity, 2))
+        self.size = 0
+
+    @property
+    def points(self) -> np.ndarray:
+        return self._points[: self.size]
+
+    def clear(self, rng: np.random.Generator | None = None) -> None:
+        self.size = 0
+        if rng is not None:
+            self.rng = rng
+
+    def distances(self, xy: np.ndarray) -> np.ndarray:
+        return np.hypot(*(self.points - np.asarray(xy)[:2]).T)
+
+    def mean_distance(self, xy: np.ndarray) -> float:
+        return float(self.distances(xy).mean()) if self.size else 0.0
+
+    def is_novel(self, xy: np.ndarray) -> bool:
+        return self.size == 0 or float(self.distances(xy).min()) >= self.k
+
+    def add(self, xy: np.ndarray) -> None:
+        """Insert; when full, a uniformly random old entry makes room."""
+        slot = self.size if self.size < self.capacity else int(self.rng.integers(self.capacity))
+        self._points[slot] = np.asarray(xy)[:2]
+        self.size = min(self.size + 1, self.capacity)
+
+
+class Reward(abc.ABC):
+    """R(s_t): terminal bonus/penalty, else a reward-specific shaping term."""
+
+    name = "base"
+
+    def __init__(self, cfg: RewardConfig) -> None:
+        self.cfg = cfg
+
+    def reset(self, ctx: RewardContext, rng: np.random.Generator) -> None:
+        """A new episode begins at ``ctx``."""
+
+    def __call__(self, ctx: RewardContext) -> float:
+        if ctx.completed:
+            return self.cfg.completed_bonus
+        if ctx.crashed:
+            return self.cfg.crash_penalty
+        return self.shaping(ctx)
+
+    @abc.abstractmethod
+    def shaping(self, ctx: RewardContext) -> float:
+        """The non-terminal term."""
+
+
+class SparseReward(Reward):
+    """Eq. 11: nothing between the terminal cases."""
+
+    name = "sparse"
+
+    def shaping(self, ctx: RewardContext) -> float:
+        return 0.0
+
+
+class OracleReward(Reward):
+    """Eq. 12: completeness gain zeta_t - zeta_{t-1}."""
+
+    name = "oracle"
+
+    def shaping(self, ctx: RewardContext) -> float:
+        return self.cfg.gain_scale * (ctx.completeness - ctx.previous_completeness)
+
+
+class InfoGainReward(Reward):
+    """Eq. 13 as information gain: the drop of map entropy, per footprint bit.
+
+    The paper prints H_t - H_{t-1}; mapping lowers entropy, so that sign would
+    punish mapping. We pay the reduction H_{t-1} - H_t, which is what its name
+    and its results describe.
+    """
+
+    name = "infogain"
+
+    def shaping(self, ctx: RewardContext) -> float:
+        gain = (ctx.previous_entropy - ctx.entropy) / max(ctx.map_cells, 1)
+        return self.cfg.info_scale * gain
+
+
+class CuriosityReward(Reward):
+    """Eq. 9-10: alpha/M * sum of distances to the novelty buffer.
+
+    The buffer is episodic: it starts with the start position. After paying,
+    the current position joins the buffer when it is novel (>= k from all kept
+    positions) and not close to a wall (every reading >= wall_clearance, so
+    only the robot's own sensing decides).
+    """
+
+    name = "curiosity"
+
+    def __init__(self, cfg: RewardConfig) -> None:
+        super().__init__(cfg)
+        self.buffer = NoveltyBuffer(cfg.novelty_capacity, cfg.novelty_k, np.random.default_rng(0))
+
+    def reset(self, ctx: RewardContext, rng: np.random.Generator) -> None:
+        self.buffer.clear(rng)
+        self.buffer.add(ctx.pose)
+
+    def shaping(self, ctx: RewardContext) -> float:
+        return self.cfg.alpha * self.buffer.mean_distance(ctx.pose)
+
+    def __call__(self, ctx: RewardContext) -> float:
+        reward = super().__call__(ctx)
+        if (
+            not ctx.crashed
+            and float(np.min(ctx.ranges)) >= self.cfg.wall_clearance
+            and self.buffer.is_novel(ctx.pose)
+        ):
+            self.buffer.add(ctx.pose)
+        return reward
+
+
+REWARDS: dict[str, type[Reward]] = {
+    cls.name: cls for cls in (CuriosityReward, SparseReward, OracleReward, InfoGainReward)
+}
+
+
+def make_reward(name: str, cfg: RewardConfig | None = None) -> Reward:
+    if name not in REWARDS:
+        raise ValueError(f"unknown reward '{name}' (choose from {', '.join(REWARDS)})")
+    return REWARDS[name](cfg or RewardConfig())

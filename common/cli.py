@@ -1,0 +1,218 @@
+"""``curiosity-mapper``: one console script, one subcommand per role or task.
+
+Commands that report figures take ``--json`` and then print exactly one JSON
+object as the last line of standard output; progress goes to standard error.
+Handlers import their role's package lazily so ``--help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from common.config import add_arguments, from_namespace
+
+
+def _emit(result: dict, as_json: bool) -> None:
+    if as_json:
+        print(json.dumps(result), flush=True)
+    else:
+        width = max(len(k) for k in result)
+        for key, value in result.items():
+            print(f"{key:<{width}}  {value}")
+
+
+# -- demo ---------------------------------------------------------------------
+
+
+def _add_demo(sub) -> None:
+    from actors.env import EnvConfig
+
+    p = sub.add_parser("demo", help="run one episode with a hand-written policy and save a picture")
+    p.add_argument("--policy", choices=["wander", "random"], default="wander")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, default=Path("runs/demo"), help="folder for the picture")
+    p.add_argument("--json", action="store_true", help="print one JSON object last")
+    add_arguments(p, EnvConfig)
+    p.set_defaults(handler=_run_demo)
+
+
+def _run_demo(args) -> None:
+    from actors.demo import run_demo
+    from actors.env import EnvConfig
+
+    _emit(run_demo(from_namespace(EnvConfig, args), args.policy, args.seed, args.out), args.json)
+
+
+# -- bench --------------------------------------------------------------------
+
+
+def _add_bench(sub) -> None:
+    p = sub.add_parser("bench", help="throughput figures, measured in one run")
+    which = p.add_subparsers(dest="bench", required=True, metavar="{env}")
+    env = which.add_parser(
+        "env", help="simulation + LiDAR (+ known-pose mapping) steps/s, one core"
+    )
+    env.add_argument("--world", default="env1")
+    env.add_argument("--steps", type=int, default=50_000, help="steps per measurement")
+    env.add_argument("--seed", type=int, default=0)
+    env.add_argument("--json", action="store_true", help="print one JSON object last")
+    env.set_defaults(handler=_run_bench_env)
+
+
+def _run_bench_env(args) -> None:
+    from actors.bench_env import bench_env
+
+    if args.steps < 1:
+        raise SystemExit("bench env: --steps must be >= 1")
+    print(f"[bench env] {args.steps} steps on {args.world} ...", file=sys.stderr)
+    _emit(bench_env(args.world, args.steps, args.seed), args.json)
+
+
+# -- worlds -------------------------------------------------------------------
+
+
+def _add_worlds(sub) -> None:
+    p = sub.add_parser("worlds", help="list, picture, build or generate apartment worlds")
+    which = p.add_subparsers(dest="worlds", required=True, metavar="{list,show,build,generate}")
+    ls = which.add_parser("list", help="built-in worlds with floor area and starts")
+    ls.add_argument("--json", action="store_true")
+    ls.set_defaults(handler=_run_worlds_list)
+    show = which.add_parser("show", help="save a PNG of a world with its starts")
+    show.add_argument("world", help="env1|env2|env3, procedural:SEED or a YAML path")
+    show.add_argument("--out", type=Path, required=True, help="PNG path")
+    show.set_defaults(handler=_run_worlds_show)
+    build = which.add_parser("build", help="rewrite the shipped env1-3 map files from their plans")
+    build.add_argument("--out", type=Path, default=None, help="folder (default: common/maps)")
+    build.set_defaults(handler=_run_worlds_build)
+    gen = which.add_parser("generate", help="write procedural apartments as map_server files")
+    gen.add_argument("--seed", type=int, default=0, help="first seed")
+    gen.add_argument("--count", type=int, default=1)
+    gen.add_argument("--min-area", type=float, default=50.0, help="m2")
+    gen.add_argument("--max-area", type=float, default=90.0, help="m2")
+    gen.add_argument("--out", type=Path, required=True, help="folder")
+    gen.set_defaults(handler=_run_worlds_generate)
+
+
+def _world_summary(world) -> dict:
+    return {
+        "name": world.name,
+        "floor_area_m2": round(world.floor_area(), 2),
+        "footprint_cells": world.footprint_cells(),
+        "size_m": [
+            round(world.extent[1] - world.extent[0], 2),
+            round(world.extent[3] - world.extent[2], 2),
+        ],
+        "starts": [[round(float(v), 3) for v in s] for s in world.starts],
+    }
+
+
+def _run_worlds_list(args) -> None:
+    from common.world import BUILTIN_WORLDS, resolve_world
+
+    worlds = [_world_summary(resolve_world(n)) for n in BUILTIN_WORLDS]
+    if args.json:
+        print(json.dumps({"worlds": worlds}))
+    else:
+        for w in worlds:
+            print(
+                f"{w['name']}: {w['floor_area_m2']} m2 of floor, {w['size_m']} m, "
+                f"{len(w['starts'])} starts"
+            )
+
+
+def _run_worlds_show(args) -> None:
+    from common.render import save_png
+    from common.world import resolve_world
+
+    world = resolve_world(args.world)
+    starts = world.starts[:, :2]
+    path = save_png(args.out, world, trajectory=None, novelty=None, title=f"{world.name}: "
+                    f"{world.floor_area():.1f} m2 of floor")  # fmt: skip
+    _annotate_starts(path, world, starts)
+    print(path)
+
+
+def _annotate_starts(path: Path, world, starts) -> None:
+    """Redraw with numbered starts (kept out of save_png, which is about runs)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from common.render import FLOOR, WALL
+
+    xmin, xmax, ymin, ymax = world.extent
+    img = np.where(world.solid[..., None].astype(bool), WALL, FLOOR).astype(np.uint8)
+    fig, ax = plt.subplots(figsize=(6, 6 * (ymax - ymin) / (xmax - xmin) + 0.5), dpi=100)
+    ax.imshow(img, origin="lower", extent=(xmin, xmax, ymin, ymax), interpolation="nearest")
+    for i, (x, y, th) in enumerate(world.starts):
+        ax.annotate("", (x + 0.5 * np.cos(th), y + 0.5 * np.sin(th)), (x, y),
+                    arrowprops={"arrowstyle": "->", "color": "#d62728", "lw": 1.5})  # fmt: skip
+        ax.plot(x, y, "o", color="#d62728")
+        ax.text(x + 0.15, y + 0.15, str(i), color="#d62728", fontsize=11, weight="bold")
+    ax.set_title(
+        f"{world.name}: {world.floor_area():.1f} m2 of floor, starts 0-{len(world.starts) - 1}"
+    )
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def _run_worlds_build(args) -> None:
+    from common.apartments import build_builtin
+    from common.world import BUILTIN_DIR
+
+    for path in build_builtin(args.out or BUILTIN_DIR):
+        print(path)
+
+
+def _run_worlds_generate(args) -> None:
+    from common.apartments import generate_apartment
+    from common.world import save_world
+
+    if args.count < 1:
+        raise SystemExit("worlds generate: --count must be >= 1")
+    for seed in range(args.seed, args.seed + args.count):
+        try:
+            world = generate_apartment(seed, (args.min_area, args.max_area))
+        except ValueError as exc:
+            raise SystemExit(f"worlds generate: {exc}") from exc
+        world.name = f"procedural_{seed}"
+        print(save_world(world, args.out / f"procedural_{seed}.yaml"))
+
+
+# -- entry point --------------------------------------------------------------
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="curiosity-mapper",
+        description="Curiosity-driven RL exploration of unknown apartments with RBPF SLAM.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _add_demo(sub)
+    _add_bench(sub)
+    _add_worlds(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from common.world import WorldError
+
+    try:
+        args.handler(args)
+    except (WorldError, ValueError) as exc:
+        print(f"curiosity-mapper: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,52 @@
+"""The small interfaces the roles talk through.
+
+Each has an in-process implementation (tests, evaluation) and, where a role
+runs in its own process, one over Zenoh. Code that uses an interface never
+knows which one it got.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+
+import numpy as np
+
+from common.occupancy import OccupancyGrid
+from common.world import World
+
+
+@dataclass
+class PoseEstimate:
+    """What the pose source believes after a scan."""
+
+    pose: np.ndarray  # (3,) x, y, theta in the map frame
+    completeness: float  # known map cells / footprint cells, as the source estimates it
+    entropy: float  # map entropy, bits
+    processed: bool  # whether this scan updated the map (SLAM gates on motion)
+    neff: float = float("nan")  # effective sample size (particle filters)
+    seconds: float = 0.0  # time the update took
+
+
+class PoseSource(abc.ABC):
+    """Where the env's pose estimate and map come from."""
+
+    @abc.abstractmethod
+    def reset(
+        self, world: World, start_index: int, initial_pose: np.ndarray, odometry: np.ndarray,
+        ranges: np.ndarray,
+    ) -> PoseEstimate:  # fmt: skip
+        """Start a new episode at ``initial_pose`` (the map frame's origin pose)
+        with the first odometry reading and scan. A SLAM source uses only the
+        world's grid geometry and footprint size, never its cells."""
+
+    @abc.abstractmethod
+    def update(self, odometry: np.ndarray, ranges: np.ndarray) -> PoseEstimate:
+        """Integrate one odometry reading (cumulative pose) and its scan."""
+
+    @abc.abstractmethod
+    def map(self) -> OccupancyGrid:
+        """The current map (the best particle's, for a particle filter)."""
+
+    def close(self) -> None:
+        """Release whatever the source holds (sessions, processes)."""

@@ -1,0 +1,117 @@
+"""Pictures of a run: world, robot map, trajectories, novelty buffer.
+
+:func:`render_rgb` is a fast numpy raster (Gymnasium's ``rgb_array``);
+:func:`save_png` draws the same with matplotlib, with a legend and scale, for
+people reading a report.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from common.occupancy import OccupancyGrid
+from common.world import World
+
+WALL = np.array([60, 60, 60], np.uint8)
+FLOOR = np.array([235, 235, 235], np.uint8)
+MAP_FREE = np.array([170, 215, 255], np.uint8)
+MAP_OCC = np.array([20, 60, 160], np.uint8)
+
+
+def _pixels(world: World, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    ix = np.floor((xy[:, 0] - world.origin[0]) / world.resolution).astype(int)
+    iy = np.floor((xy[:, 1] - world.origin[1]) / world.resolution).astype(int)
+    keep = (ix >= 0) & (iy >= 0) & (ix < world.shape[1]) & (iy < world.shape[0])
+    return ix[keep], iy[keep]
+
+
+def render_rgb(
+    world: World,
+    grid: OccupancyGrid | None,
+    trajectory: np.ndarray,
+    pose: np.ndarray,
+    novelty: np.ndarray | None = None,
+    scale: int = 2,
+) -> np.ndarray:
+    """(H*scale, W*scale, 3) uint8 image, north up."""
+    img = np.where(world.solid[..., None].astype(bool), WALL, FLOOR).astype(np.uint8)
+    if grid is not None and grid.hits.shape == world.shape:
+        img[grid.known()] = MAP_FREE
+        img[grid.occupied()] = MAP_OCC
+    if len(trajectory):
+        ix, iy = _pixels(world, np.asarray(trajectory)[:, :2])
+        img[iy, ix] = (220, 40, 40)
+    if novelty is not None and len(novelty):
+        ix, iy = _pixels(world, np.asarray(novelty))
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                jx = np.clip(ix + dx, 0, world.shape[1] - 1)
+                jy = np.clip(iy + dy, 0, world.shape[0] - 1)
+                img[jy, jx] = (30, 160, 60)
+    ix, iy = _pixels(world, np.asarray(pose)[None, :2])
+    for dx in range(-2, 3):
+        for dy in range(-2, 3):
+            img[
+                np.clip(iy + dy, 0, world.shape[0] - 1), np.clip(ix + dx, 0, world.shape[1] - 1)
+            ] = (
+                250,
+                140,
+                0,
+            )
+    img = np.flipud(img)
+    return np.ascontiguousarray(img.repeat(scale, axis=0).repeat(scale, axis=1))
+
+
+def save_png(
+    path: str | Path,
+    world: World,
+    grid: OccupancyGrid | None = None,
+    trajectory: np.ndarray | None = None,
+    estimate: np.ndarray | None = None,
+    novelty: np.ndarray | None = None,
+    novelty_k: float | None = None,
+    title: str = "",
+) -> Path:
+    """World in grey, the robot's map in blue, trajectories and novelty circles."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    xmin, xmax, ymin, ymax = world.extent
+    img = np.where(world.solid[..., None].astype(bool), WALL, FLOOR).astype(np.uint8)
+    if grid is not None and grid.hits.shape == world.shape:
+        img[grid.known()] = MAP_FREE
+        img[grid.occupied()] = MAP_OCC
+    fig, ax = plt.subplots(figsize=(7, 7 * (ymax - ymin) / (xmax - xmin) + 0.6), dpi=110)
+    ax.imshow(img, origin="lower", extent=(xmin, xmax, ymin, ymax), interpolation="nearest")
+    if trajectory is not None and len(trajectory):
+        t = np.asarray(trajectory)
+        ax.plot(t[:, 0], t[:, 1], color="#d62728", lw=1.4, label="true path")
+        ax.plot(*t[0, :2], "o", color="#d62728", ms=6)
+        ax.plot(*t[-1, :2], "s", color="#d62728", ms=6)
+    if estimate is not None and len(estimate):
+        e = np.asarray(estimate)
+        ax.plot(e[:, 0], e[:, 1], color="#ff7f0e", lw=1.0, ls="--", label="estimated path")
+    if novelty is not None and len(novelty):
+        n = np.asarray(novelty)
+        ax.plot(n[:, 0], n[:, 1], "^", color="#2ca02c", ms=6, label="novelty buffer")
+        if novelty_k:
+            for p in n:
+                ax.add_patch(Circle(p, novelty_k, fill=False, color="#2ca02c", lw=0.6, alpha=0.6))
+    ax.set_xlim(xmin, xmax)
+    ax.set_ylim(ymin, ymax)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(title or world.name)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper right", fontsize=8, framealpha=0.8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path

@@ -1,0 +1,47 @@
+import json
+import subprocess
+import sys
+
+
+def cli(*args, check=True):
+    proc = subprocess.run(
+        [sys.executable, "-m", "common.cli", *args], capture_output=True, text=True, timeout=300
+    )
+    if check:
+        assert proc.returncode == 0, proc.stderr
+    return proc
+
+
+def last_json(proc):
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def test_bench_env_json_has_the_contract_keys():
+    out = last_json(cli("bench", "env", "--json", "--steps", "2000"))
+    assert {"steps_per_s", "steps_per_s_mapping", "beams"} <= set(out)
+    assert out["beams"] == 80 and out["steps_per_s"] > 0 and out["steps_per_s_mapping"] > 0
+
+
+def test_demo_writes_a_picture(tmp_path):
+    out = last_json(cli("demo", "--json", "--out", str(tmp_path), "--max-actions", "40"))
+    assert out["actions"] <= 40 and 0 < out["completeness"] <= 1
+    assert (tmp_path / "demo_env1.png").is_file()
+
+
+def test_worlds_list_and_show(tmp_path):
+    listing = last_json(cli("worlds", "list", "--json"))
+    assert [w["name"] for w in listing["worlds"]] == ["env1", "env2", "env3"]
+    cli("worlds", "show", "env2", "--out", str(tmp_path / "env2.png"))
+    assert (tmp_path / "env2.png").is_file()
+    cli("worlds", "generate", "--seed", "4", "--count", "2", "--out", str(tmp_path))
+    assert (tmp_path / "procedural_5.yaml").is_file()
+    assert cli("demo", "--world", str(tmp_path / "procedural_5.yaml"), "--max-actions", "5")
+
+
+def test_bad_input_gets_a_clear_error():
+    proc = cli("demo", "--world", "nowhere.yaml", check=False)
+    assert proc.returncode == 2 and "not found" in proc.stderr
+    proc = cli("demo", "--reward", "bogus", check=False)
+    assert proc.returncode == 2 and "invalid choice" in proc.stderr
+    proc = cli("bench", "env", "--steps", "0", check=False)
+    assert proc.returncode != 0 and "--steps" in proc.stderr

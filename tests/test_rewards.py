@@ -1,0 +1,114 @@
+import numpy as np
+import pytest
+
+from actors.rewards import (
+    CuriosityReward,
+    InfoGainReward,
+    NoveltyBuffer,
+    OracleReward,
+    RewardConfig,
+    RewardContext,
+    SparseReward,
+    make_reward,
+)
+
+
+def ctx(x=0.0, y=0.0, completeness=0.5, prev_c=0.4, entropy=900.0, prev_h=1000.0, crashed=False,
+        completed=False, min_range=2.0):  # fmt: skip
+    return RewardContext(
+        pose=np.array([x, y, 0.0]), ranges=np.full(80, min_range), completeness=completeness,
+        previous_completeness=prev_c, entropy=entropy, previous_entropy=prev_h, map_cells=1000,
+        completed=completed, crashed=crashed,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("cls", [SparseReward, OracleReward, InfoGainReward, CuriosityReward])
+def test_terminal_cases_are_shared(cls):
+    cfg = RewardConfig(completed_bonus=7.0, crash_penalty=-3.0)
+    reward = cls(cfg)
+    reward.reset(ctx(), np.random.default_rng(0))
+    assert reward(ctx(completed=True)) == 7.0
+    assert reward(ctx(crashed=True)) == -3.0
+    assert reward(ctx(completed=True, crashed=True)) == 7.0  # Eq. 9: completion first
+
+
+def test_sparse_pays_nothing_in_between():
+    assert SparseReward(RewardConfig())(ctx()) == 0.0
+
+
+def test_oracle_pays_completeness_gain():
+    r = OracleReward(RewardConfig(gain_scale=100.0))
+    assert r(ctx(completeness=0.52, prev_c=0.50)) == pytest.approx(2.0)
+
+
+def test_infogain_pays_the_entropy_drop_per_footprint_bit():
+    r = InfoGainReward(RewardConfig(info_scale=100.0))
+    assert r(ctx(entropy=900.0, prev_h=1000.0)) == pytest.approx(10.0)  # 100 bits of 1000
+    assert r(ctx(entropy=1000.0, prev_h=1000.0)) == 0.0
+
+
+def test_curiosity_is_alpha_times_mean_distance_to_the_buffer():
+    r = CuriosityReward(RewardConfig(alpha=0.5, novelty_k=1.8))
+    r.reset(ctx(0.0, 0.0), np.random.default_rng(0))
+    assert r.buffer.size == 1  # the start position
+    assert r(ctx(1.0, 0.0)) == pytest.approx(0.5)  # 1 m away, not novel (< k)
+    assert r.buffer.size == 1
+    assert r(ctx(2.0, 0.0)) == pytest.approx(1.0)  # 2 m away -> novel, added
+    assert r.buffer.size == 2
+    assert r(ctx(1.0, 0.0)) == pytest.approx(0.5 * (1.0 + 1.0) / 2)
+
+
+def test_positions_close_to_walls_are_never_novel():
+    r = CuriosityReward(RewardConfig(wall_clearance=0.5))
+    r.reset(ctx(0.0, 0.0), np.random.default_rng(0))
+    r(ctx(5.0, 0.0, min_range=0.3))
+    assert r.buffer.size == 1
+    r(ctx(5.0, 0.0, min_range=0.6))
+    assert r.buffer.size == 2
+
+
+def test_crash_positions_are_not_added():
+    r = CuriosityReward(RewardConfig())
+    r.reset(ctx(0.0, 0.0), np.random.default_rng(0))
+    r(ctx(5.0, 0.0, crashed=True))
+    assert r.buffer.size == 1
+
+
+def test_buffer_evicts_a_random_entry_when_full():
+    buf = NoveltyBuffer(capacity=3, k=1.0, rng=np.random.default_rng(0))
+    for i in range(3):
+        buf.add(np.array([10.0 * i, 0.0]))
+    assert buf.size == 3
+    survivors = []
+    for seed in range(30):
+        b = NoveltyBuffer(3, 1.0, np.random.default_rng(seed))
+        for i in range(3):
+            b.add(np.array([10.0 * i, 0.0]))
+        b.add(np.array([99.0, 0.0]))
+        assert b.size == 3 and 99.0 in b.points[:, 0]
+        survivors.append(tuple(sorted(b.points[:, 0])))
+    assert len(set(survivors)) == 3  # each of the old entries gets dropped sometimes
+
+
+def test_buffer_novelty_threshold_and_reset():
+    buf = NoveltyBuffer(10, 1.8, np.random.default_rng(0))
+    assert buf.is_novel(np.zeros(2)) and buf.mean_distance(np.zeros(2)) == 0.0
+    buf.add(np.zeros(2))
+    assert not buf.is_novel(np.array([1.79, 0.0])) and buf.is_novel(np.array([1.8, 0.0]))
+    buf.clear()
+    assert buf.size == 0
+    with pytest.raises(ValueError):
+        NoveltyBuffer(0, 1.0, np.random.default_rng(0))
+
+
+def test_episodes_start_with_a_fresh_buffer():
+    r = CuriosityReward(RewardConfig())
+    r.reset(ctx(0.0, 0.0), np.random.default_rng(0))
+    r(ctx(5.0, 0.0))
+    r.reset(ctx(1.0, 1.0), np.random.default_rng(0))
+    np.testing.assert_allclose(r.buffer.points, [[1.0, 1.0]])
+
+
+def test_unknown_reward_name():
+    with pytest.raises(ValueError, match="curiosity"):
+        make_reward("nope")

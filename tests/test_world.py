@@ -1,0 +1,166 @@
+import numpy as np
+import pytest
+import yaml
+from PIL import Image
+
+from common.apartments import BUILTIN_PLANS, FLOOR_AREA_M2, generate_apartment, generate_plan
+from common.world import (
+    BUILTIN_WORLDS,
+    FREE,
+    OCCUPIED,
+    UNKNOWN,
+    World,
+    WorldError,
+    load_world,
+    resolve_world,
+    save_world,
+)
+
+
+@pytest.mark.parametrize("name", BUILTIN_WORLDS)
+def test_builtin_worlds_have_the_papers_floor_areas(name):
+    world = resolve_world(name)
+    assert abs(world.floor_area() / FLOOR_AREA_M2[name] - 1) < 0.03
+    assert world.starts.shape == (4, 3)
+    # every room is reachable: the reachable floor is all the free floor
+    assert world.reachable().sum() == (world.cells == FREE).sum()
+    assert world.resolution == 0.05
+
+
+def test_shipped_map_files_match_their_plans():
+    for name, plan in BUILTIN_PLANS.items():
+        built = plan().rasterize()
+        shipped = resolve_world(name)
+        assert np.array_equal(built.cells, shipped.cells), (
+            f"{name}: run `curiosity-mapper worlds build`"
+        )
+        np.testing.assert_allclose(built.starts, shipped.starts, atol=1e-4)
+
+
+def test_env1_first_start_is_the_middle_of_the_bottom_left_room():
+    plan = BUILTIN_PLANS["env1"]()
+    bottom_left = min(plan.rooms.values(), key=lambda r: r[0] + r[1])
+    x0, y0, x1, y1 = bottom_left
+    assert (x0, y0) == (0.0, 0.0)
+    start = resolve_world("env1").starts[0]
+    assert start[0] == pytest.approx((x0 + x1) / 2) and start[1] == pytest.approx((y0 + y1) / 2)
+
+
+def test_footprint_is_reachable_free_plus_touching_walls():
+    cells = np.full((7, 9), OCCUPIED, dtype=np.int8)
+    cells[2:5, 2:5] = FREE  # a room
+    cells[2:5, 7] = FREE  # a separate pocket, not reachable
+    world = World("t", cells, 1.0, (0.0, 0.0), np.array([[3.5, 3.5, 0.0]]))
+    fp = world.footprint()
+    assert fp[2:5, 2:5].all() and not fp[2:5, 7].any()
+    assert fp[1:6, 1:6].sum() == 25  # the room plus its ring of walls, corners included
+    assert fp.sum() == 25
+    assert world.floor_area() == 9.0
+
+
+def _write_map(tmp_path, img: np.ndarray, **meta):
+    Image.fromarray(img).save(tmp_path / "m.pgm")
+    doc = {"image": "m.pgm", "resolution": 0.1, "origin": [-1.0, -2.0, 0.0], "negate": 0,
+           "occupied_thresh": 0.65, "free_thresh": 0.196}  # fmt: skip
+    doc.update(meta)
+    (tmp_path / "m.yaml").write_text(yaml.safe_dump(doc))
+    return tmp_path / "m.yaml"
+
+
+def test_load_map_server_yaml_flips_rows_and_thresholds(tmp_path):
+    img = np.full((10, 20), 254, dtype=np.uint8)
+    img[0, :] = 0  # top row of the image = walls at the top of the map
+    img[5, 5] = 205  # unknown grey
+    world = load_world(_write_map(tmp_path, img, starts=[[0.0, -1.5, 0.5]]))
+    assert world.shape == (10, 20)
+    assert (world.cells[-1, :] == OCCUPIED).all() and (world.cells[0, :] == FREE).all()
+    assert world.cells[4, 5] == UNKNOWN and world.solid[4, 5] == 1
+    assert world.origin == (-1.0, -2.0)
+    np.testing.assert_allclose(world.starts, [[0.0, -1.5, 0.5]])
+
+
+def test_negate_and_png(tmp_path):
+    img = np.zeros((8, 8), dtype=np.uint8)  # with negate, black = free
+    img[:, 0] = 255
+    Image.fromarray(img).save(tmp_path / "m.png")
+    path = _write_map(tmp_path, img, image="m.png", negate=1)
+    world = load_world(path)
+    assert (world.cells[:, 0] == OCCUPIED).all() and (world.cells[:, 1:] == FREE).all()
+    assert world.starts.shape == (1, 3)  # derived: the free cell farthest from walls
+
+
+def test_save_and_load_round_trip(tmp_path):
+    world = resolve_world("env2")
+    back = load_world(save_world(world, tmp_path / "copy.yaml"))
+    assert np.array_equal(back.cells, world.cells)
+    np.testing.assert_allclose(back.starts, world.starts, atol=1e-4)
+    assert back.floor_area() == pytest.approx(world.floor_area())
+
+
+def _file(name: str, text: str | None):
+    def make(folder):
+        if text is not None:
+            (folder / name).write_text(text)
+        return folder / name
+
+    return make
+
+
+@pytest.mark.parametrize(
+    "setup, message",
+    [
+        (_file("none.yaml", None), "not found"),
+        (_file("bad.yaml", "image: [unclosed"), "not valid YAML"),
+        (_file("list.yaml", "- 1\n- 2\n"), "expected a YAML mapping"),
+        (_file("k.yaml", "image: m.pgm\nresolution: 0.05\n"), "missing key"),
+    ],
+)
+def test_clear_errors_for_bad_files(tmp_path, setup, message):
+    with pytest.raises(WorldError, match=message):
+        load_world(setup(tmp_path))
+
+
+def test_error_for_an_image_that_is_not_an_image(tmp_path):
+    path = _write_map(tmp_path, np.full((5, 5), 254, np.uint8))
+    (tmp_path / "m.pgm").write_text("this is not a picture")
+    with pytest.raises(WorldError, match="not a readable PGM/PNG"):
+        load_world(path)
+
+
+def test_error_for_a_missing_image(tmp_path):
+    path = _write_map(tmp_path, np.full((5, 5), 254, np.uint8), image="elsewhere.pgm")
+    with pytest.raises(WorldError, match="image file not found"):
+        load_world(path)
+
+
+def test_error_for_a_start_inside_a_wall_or_outside(tmp_path):
+    img = np.full((10, 10), 254, dtype=np.uint8)
+    img[:, :3] = 0
+    with pytest.raises(WorldError, match="inside a wall"):
+        load_world(_write_map(tmp_path, img, starts=[[-0.85, -1.5, 0.0]]))
+    with pytest.raises(WorldError, match="outside the map"):
+        load_world(_write_map(tmp_path, img, starts=[[50.0, 0.0, 0.0]]))
+    with pytest.raises(WorldError, match="list of"):
+        load_world(_write_map(tmp_path, img, starts=[[0.0, 0.0]]))
+
+
+def test_unknown_world_name_says_what_is_available():
+    with pytest.raises(WorldError, match="env1, env2, env3"):
+        resolve_world("env9")
+
+
+def test_procedural_apartments_are_seeded_and_in_range():
+    a, b = generate_apartment(7), generate_apartment(7)
+    assert np.array_equal(a.cells, b.cells)
+    c = generate_apartment(8)
+    assert a.cells.shape != c.cells.shape or not np.array_equal(a.cells, c.cells)
+    for seed in range(12):
+        plan = generate_plan(seed, (40.0, 60.0))
+        world = plan.rasterize()
+        assert 40.0 <= world.floor_area() <= 60.0
+        assert len(plan.rooms) >= 5  # hallway + at least 2 rooms per side
+        assert world.reachable().sum() == (world.cells == FREE).sum()
+        assert len(world.starts) == 4
+    assert resolve_world("procedural:3").floor_area() == generate_apartment(3).floor_area()
+    with pytest.raises(ValueError):
+        generate_plan(0, (80.0, 20.0))
