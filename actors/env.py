@@ -20,10 +20,11 @@ from dataclasses import dataclass, field
 import gymnasium as gym
 import numpy as np
 
-from actors.pose_sources import make_pose_source
+from actors.pose_sources import GroundTruthPoseSource, make_pose_source
 from actors.rewards import CuriosityReward, RewardConfig, RewardContext, make_reward
 from common.config import param
 from common.interfaces import PoseEstimate, PoseSource
+from common.occupancy import completeness_on
 from common.render import render_rgb, save_png
 from common.sim import SimConfig, Simulator
 from common.world import World, resolve_world
@@ -44,7 +45,11 @@ class EnvConfig:
     reward: str = param(
         "curiosity", "reward function", choices=["curiosity", "sparse", "oracle", "infogain"]
     )
-    pose_source: str = param("truth", "where pose and map come from")
+    pose_source: str = param(
+        "truth",
+        "where pose and map come from (truth: known poses; rbpf: SLAM in-process)",
+        choices=["truth", "rbpf"],
+    )
     max_actions: int = param(500, "actions per episode before truncation")
     completeness_goal: float = param(0.93, "C: the episode succeeds at this completeness")
     crash_distance: float = param(0.2, "z_min: a reading at or below this is a crash, metres")
@@ -162,7 +167,12 @@ class ApartmentExploreEnv(gym.Env):
         reward = float(self.reward_fn(ctx))
         terminated = ctx.completed or crashed
         truncated = not terminated and self.actions >= self.cfg.max_actions
-        return self._observe(est), reward, terminated, truncated, self._info(est, crashed, collided)
+        info = self._info(est, crashed, collided)
+        if terminated or truncated:
+            # The contract's completeness of the final map, measured against the
+            # world's footprint (equal to the estimate with known poses).
+            info["final_completeness"] = self.map_completeness()
+        return self._observe(est), reward, terminated, truncated, info
 
     def render(self):
         if self.render_mode != "rgb_array":
@@ -176,6 +186,12 @@ class ApartmentExploreEnv(gym.Env):
         self.pose_source.close()
 
     # -- helpers ----------------------------------------------------------------
+
+    def map_completeness(self) -> float:
+        """Known cells of the pose source's map on the footprint / footprint cells."""
+        if isinstance(self.pose_source, GroundTruthPoseSource):
+            return float(self._estimate.completeness)
+        return completeness_on(self.world, self.pose_source.map(), self.start_index)
 
     def novelty_points(self) -> np.ndarray | None:
         if isinstance(self.reward_fn, CuriosityReward):

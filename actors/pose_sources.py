@@ -9,7 +9,6 @@ import numpy as np
 from common.interfaces import PoseEstimate, PoseSource
 from common.occupancy import OccupancyGrid
 from common.sim import Simulator
-from common.world import World
 
 
 class GroundTruthPoseSource(PoseSource):
@@ -50,8 +49,14 @@ class GroundTruthPoseSource(PoseSource):
         return self.grid
 
 
-def make_pose_source(kind: str, sim: Simulator, world: World | None = None) -> PoseSource:
-    """Pose source by name: ``truth`` (known-pose mapping)."""
+def make_pose_source(kind: str, sim: Simulator) -> PoseSource:
+    """Pose source by name: ``truth`` (known-pose mapping) or ``rbpf`` (the
+    filter in this process). The remote service needs a Zenoh session, so the
+    actor process builds that one (``actors.slam_client``)."""
     if kind == "truth":
         return GroundTruthPoseSource(sim)
-    raise ValueError(f"unknown pose source '{kind}' (available: truth)")
+    if kind == "rbpf":
+        from slam_service.local import RbpfPoseSource
+
+        return RbpfPoseSource()
+    raise ValueError(f"unknown pose source '{kind}' (available: truth, rbpf)")

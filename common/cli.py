@@ -51,7 +51,7 @@ def _run_demo(args) -> None:
 
 def _add_bench(sub) -> None:
     p = sub.add_parser("bench", help="throughput figures, measured in one run")
-    which = p.add_subparsers(dest="bench", required=True, metavar="{env}")
+    which = p.add_subparsers(dest="bench", required=True, metavar="{env,slam}")
     env = which.add_parser(
         "env", help="simulation + LiDAR (+ known-pose mapping) steps/s, one core"
     )
@@ -60,6 +60,32 @@ def _add_bench(sub) -> None:
     env.add_argument("--seed", type=int, default=0)
     env.add_argument("--json", action="store_true", help="print one JSON object last")
     env.set_defaults(handler=_run_bench_env)
+    _add_bench_slam(which)
+
+
+def _add_bench_slam(which) -> None:
+    p = which.add_parser("slam", help="RBPF accuracy (ATE vs odometry, completeness) and speed")
+    p.add_argument("--world", default="env2")
+    p.add_argument("--particles", type=int, default=80)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--zenoh-updates", type=int, default=100,
+                   help="updates sent through a SLAM service process (0: skip)")  # fmt: skip
+    p.add_argument("--out", type=Path, default=Path("runs/bench/slam.png"), help="picture")
+    p.add_argument("--json", action="store_true", help="print one JSON object last")
+    p.set_defaults(handler=_run_bench_slam)
+
+
+def _run_bench_slam(args) -> None:
+    from common.world import resolve_world
+    from slam_service.bench import bench_slam
+
+    if args.particles < 1:
+        raise SystemExit("bench slam: --particles must be >= 1")
+    result = bench_slam(
+        resolve_world(args.world), args.particles, args.seed, args.out, args.zenoh_updates,
+        log=lambda m: print(m, file=sys.stderr),
+    )  # fmt: skip
+    _emit(result, args.json)
 
 
 def _run_bench_env(args) -> None:
@@ -69,6 +95,27 @@ def _run_bench_env(args) -> None:
         raise SystemExit("bench env: --steps must be >= 1")
     print(f"[bench env] {args.steps} steps on {args.world} ...", file=sys.stderr)
     _emit(bench_env(args.world, args.steps, args.seed), args.json)
+
+
+# -- slam -------------------------------------------------------------------
+
+
+def _add_slam(sub) -> None:
+    from common.transport import add_zenoh_arguments
+    from slam_service.sessions import SlamServiceConfig
+
+    p = sub.add_parser("slam", help="run the RBPF SLAM service (one process, many sessions)")
+    add_zenoh_arguments(p)
+    add_arguments(p, SlamServiceConfig)
+    p.set_defaults(handler=_run_slam)
+
+
+def _run_slam(args) -> None:
+    from common.transport import options_from_args
+    from slam_service.service import main as slam_main
+    from slam_service.sessions import SlamServiceConfig
+
+    slam_main(from_namespace(SlamServiceConfig, args), options_from_args(args))
 
 
 # -- worlds -------------------------------------------------------------------
@@ -198,6 +245,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_demo(sub)
     _add_bench(sub)
+    _add_slam(sub)
     _add_worlds(sub)
     return parser
 

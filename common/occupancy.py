@@ -24,6 +24,8 @@ import numpy as np
 from common.world import FREE, OCCUPIED, UNKNOWN, World, save_world
 
 KNOWN, KNOWN_FOOTPRINT, ENTROPY = 0, 1, 2  # indices into the stats vector
+MATCH_FULLNESS = 0.1  # gmapping's fullness threshold: a cell a scan matcher may match
+NO_FIELD = np.full((1, 1, 2), np.nan, dtype=np.float32)  # "no match field kept"
 
 
 @nb.njit(cache=True, nogil=True)
@@ -38,7 +40,7 @@ def cell_entropy(hits, visits):
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _touch(hits, visits, sum_x, sum_y, footprint, ix, iy, hit, hx, hy):
+def _touch(hits, visits, sum_x, sum_y, footprint, field, ix, iy, hit, hx, hy):
     """Count one observation of a cell; returns (d_known, d_known_footprint, d_entropy)."""
     h, v = hits[iy, ix], visits[iy, ix]
     visits[iy, ix] = v + 1
@@ -53,15 +55,32 @@ def _touch(hits, visits, sum_x, sum_y, footprint, ix, iy, hit, hx, hy):
         hits[iy, ix] = h
         sum_x[iy, ix] += hx
         sum_y[iy, ix] += hy
+    if field.shape[0] > 1:
+        _refresh_field(field, hits, visits, sum_x, sum_y, ix, iy)
     return new_cell, on_fp, cell_entropy(h, v + 1) - before
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _refresh_field(field, hits, visits, sum_x, sum_y, ix, iy):
+    h = hits[iy, ix]
+    if h > MATCH_FULLNESS * visits[iy, ix]:
+        field[iy, ix, 0] = sum_x[iy, ix] / h
+        field[iy, ix, 1] = sum_y[iy, ix] / h
+    else:
+        field[iy, ix, 0] = np.nan
+        field[iy, ix, 1] = np.nan
 
 
 @nb.njit(cache=True, nogil=True)
 def integrate_scan(
-    hits, visits, sum_x, sum_y, footprint, stats, ox, oy, res,
+    hits, visits, sum_x, sum_y, footprint, field, stats, ox, oy, res,
     px, py, pth, ranges, offsets, max_range, usable_range,
 ):  # fmt: skip
-    """Update the grid with one scan taken at pose (px, py, pth)."""
+    """Update the grid with one scan taken at pose (px, py, pth).
+
+    ``field`` (H, W, 2) float32, when not :data:`NO_FIELD`, is kept equal to
+    each cell's mean hit point where fullness > 0.1 and NaN elsewhere: the one
+    array a scan matcher reads (see :func:`match_field`)."""
     rows, cols = hits.shape
     x0 = int(math.floor((px - ox) / res))
     y0 = int(math.floor((py - oy) / res))
@@ -88,7 +107,9 @@ def integrate_scan(
         x, y = x0, y0
         while x != x1 or y != y1:
             if 0 <= x < cols and 0 <= y < rows:
-                k, f, e = _touch(hits, visits, sum_x, sum_y, footprint, x, y, False, 0.0, 0.0)
+                k, f, e = _touch(
+                    hits, visits, sum_x, sum_y, footprint, field, x, y, False, 0.0, 0.0
+                )
                 known += k
                 known_fp += f
                 entropy += e
@@ -100,13 +121,22 @@ def integrate_scan(
                 err += dx
                 y += sy
         if hit and 0 <= x1 < cols and 0 <= y1 < rows:
-            k, f, e = _touch(hits, visits, sum_x, sum_y, footprint, x1, y1, True, ex, ey)
+            k, f, e = _touch(hits, visits, sum_x, sum_y, footprint, field, x1, y1, True, ex, ey)
             known += k
             known_fp += f
             entropy += e
     stats[0] += known
     stats[1] += known_fp
     stats[2] += entropy
+
+
+def match_field(hits, visits, sum_x, sum_y) -> np.ndarray:
+    """The match field from the counts alone (reference for the kept one)."""
+    field = np.full((*hits.shape, 2), np.nan, dtype=np.float32)
+    ok = hits > MATCH_FULLNESS * visits
+    field[ok, 0] = sum_x[ok] / hits[ok]
+    field[ok, 1] = sum_y[ok] / hits[ok]
+    return field
 
 
 def line_cells(x0: int, y0: int, x1: int, y1: int):
@@ -188,7 +218,7 @@ class OccupancyGrid:
 
     def integrate(self, pose, ranges, offsets, max_range: float, usable_range: float) -> None:
         integrate_scan(
-            self.hits, self.visits, self.sum_x, self.sum_y, self.footprint, self.stats,
+            self.hits, self.visits, self.sum_x, self.sum_y, self.footprint, NO_FIELD, self.stats,
             self.origin[0], self.origin[1], self.resolution,
             float(pose[0]), float(pose[1]), float(pose[2]),
             ranges, offsets, max_range, usable_range,
@@ -238,3 +268,30 @@ class OccupancyGrid:
         """Export as map_server YAML + PGM."""
         world = World(name, self.cells(), self.resolution, self.origin, np.zeros((0, 3)))
         return save_world(world, yaml_path)
+
+
+def aligned_masks(world: World, grid: OccupancyGrid) -> tuple[np.ndarray, np.ndarray]:
+    """(known, occupied) of ``grid`` in ``world``'s cells. Both grids share the
+    cell size; their origins may differ by whole cells (a SLAM map has a margin)."""
+    if abs(grid.resolution - world.resolution) > 1e-9:
+        raise ValueError(f"map resolution {grid.resolution} != world resolution {world.resolution}")
+    dx = round((world.origin[0] - grid.origin[0]) / world.resolution)
+    dy = round((world.origin[1] - grid.origin[1]) / world.resolution)
+    h, w = world.shape
+    gh, gw = grid.hits.shape
+    known = np.zeros((h, w), dtype=bool)
+    occupied = np.zeros((h, w), dtype=bool)
+    y0, y1 = max(dy, 0), min(dy + h, gh)
+    x0, x1 = max(dx, 0), min(dx + w, gw)
+    if y0 < y1 and x0 < x1:
+        dst = (slice(y0 - dy, y1 - dy), slice(x0 - dx, x1 - dx))
+        known[dst] = grid.visits[y0:y1, x0:x1] > 0
+        occupied[dst] = grid.occupied()[y0:y1, x0:x1]
+    return known, occupied
+
+
+def completeness_on(world: World, grid: OccupancyGrid, start_index: int = 0) -> float:
+    """The contract's completeness of any map against the world's footprint."""
+    known, _ = aligned_masks(world, grid)
+    fp = world.footprint(start_index)
+    return float((known & fp).sum() / fp.sum())

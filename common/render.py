@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from common.occupancy import OccupancyGrid
+from common.occupancy import OccupancyGrid, aligned_masks
 from common.world import World
 
 WALL = np.array([60, 60, 60], np.uint8)
@@ -27,6 +27,16 @@ def _pixels(world: World, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return ix[keep], iy[keep]
 
 
+def _base(world: World, grid: OccupancyGrid | None) -> np.ndarray:
+    """World in grey; the map's known cells light blue, its walls dark blue."""
+    img = np.where(world.solid[..., None].astype(bool), WALL, FLOOR).astype(np.uint8)
+    if grid is not None:
+        known, occupied = aligned_masks(world, grid)
+        img[known] = MAP_FREE
+        img[occupied] = MAP_OCC
+    return img
+
+
 def render_rgb(
     world: World,
     grid: OccupancyGrid | None,
@@ -36,10 +46,7 @@ def render_rgb(
     scale: int = 2,
 ) -> np.ndarray:
     """(H*scale, W*scale, 3) uint8 image, north up."""
-    img = np.where(world.solid[..., None].astype(bool), WALL, FLOOR).astype(np.uint8)
-    if grid is not None and grid.hits.shape == world.shape:
-        img[grid.known()] = MAP_FREE
-        img[grid.occupied()] = MAP_OCC
+    img = _base(world, grid)
     if len(trajectory):
         ix, iy = _pixels(world, np.asarray(trajectory)[:, :2])
         img[iy, ix] = (220, 40, 40)
@@ -84,10 +91,7 @@ def save_png(
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     xmin, xmax, ymin, ymax = world.extent
-    img = np.where(world.solid[..., None].astype(bool), WALL, FLOOR).astype(np.uint8)
-    if grid is not None and grid.hits.shape == world.shape:
-        img[grid.known()] = MAP_FREE
-        img[grid.occupied()] = MAP_OCC
+    img = _base(world, grid)
     fig, ax = plt.subplots(figsize=(7, 7 * (ymax - ymin) / (xmax - xmin) + 0.6), dpi=110)
     ax.imshow(img, origin="lower", extent=(xmin, xmax, ymin, ymax), interpolation="nearest")
     if trajectory is not None and len(trajectory):

@@ -1,0 +1,151 @@
+"""Grid path planning and path following (scripted routes, frontier baseline).
+
+:func:`wall_distance` is the distance from each cell to the nearest solid one
+(numba, windowed brute force; :func:`wall_distance_reference` is the plain
+twin). :func:`cost_to_go` runs Dijkstra over 8-neighbours from a goal;
+:func:`extract_path` walks down that field. :class:`PathFollower` is pure
+pursuit that turns the path into the env's raw actions.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+
+import numba as nb
+import numpy as np
+
+SQRT2 = math.sqrt(2.0)
+
+
+@nb.njit(cache=True, nogil=True)
+def wall_distance(solid, res, max_cells):
+    """Metres from each cell centre to the nearest solid cell centre, capped at
+    ``max_cells * res`` (0 on solid cells)."""
+    h, w = solid.shape
+    out = np.full((h, w), max_cells * res)
+    for y in range(h):
+        for x in range(w):
+            if solid[y, x]:
+                out[y, x] = 0.0
+                continue
+            best = max_cells * max_cells
+            for dy in range(-max_cells, max_cells + 1):
+                yy = y + dy
+                if yy < 0 or yy >= h:  # beyond the border: solid
+                    best = min(best, dy * dy)
+                    continue
+                for dx in range(-max_cells, max_cells + 1):
+                    xx = x + dx
+                    d2 = dx * dx + dy * dy
+                    if d2 >= best:
+                        continue
+                    if xx < 0 or xx >= w or solid[yy, xx]:
+                        best = d2
+            out[y, x] = min(math.sqrt(best), max_cells) * res
+    return out
+
+
+def wall_distance_reference(solid: np.ndarray, res: float, max_cells: int) -> np.ndarray:
+    """Plain twin of :func:`wall_distance` (the border counts as solid)."""
+    h, w = solid.shape
+    padded = np.ones((h + 2, w + 2), dtype=bool)
+    padded[1:-1, 1:-1] = solid.astype(bool)
+    ys, xs = np.nonzero(padded)
+    ys, xs = ys - 1, xs - 1
+    out = np.empty((h, w))
+    for y in range(h):
+        for x in range(w):
+            d = math.sqrt(float(np.min((ys - y) ** 2 + (xs - x) ** 2)))
+            out[y, x] = min(d, max_cells) * res
+    return out
+
+
+@nb.njit(cache=True, nogil=True)
+def cost_to_go(cost, gy, gx):
+    """Dijkstra from the goal cell over 8-neighbours; ``cost`` is the price of
+    entering a cell per cell length (inf = forbidden)."""
+    h, w = cost.shape
+    dist = np.full((h, w), np.inf)
+    if not np.isfinite(cost[gy, gx]):
+        return dist
+    dist[gy, gx] = 0.0
+    heap = [(0.0, gy, gx)]
+    while len(heap):
+        d, y, x = heapq.heappop(heap)
+        if d > dist[y, x]:
+            continue
+        for dy in range(-1, 2):
+            for dx in range(-1, 2):
+                if dy == 0 and dx == 0:
+                    continue
+                ny, nx = y + dy, x + dx
+                if ny < 0 or nx < 0 or ny >= h or nx >= w:
+                    continue
+                c = cost[ny, nx]
+                if not np.isfinite(c):
+                    continue
+                nd = d + c * (SQRT2 if dx != 0 and dy != 0 else 1.0)
+                if nd < dist[ny, nx]:
+                    dist[ny, nx] = nd
+                    heapq.heappush(heap, (nd, ny, nx))
+    return dist
+
+
+def extract_path(dist: np.ndarray, start: tuple[int, int]) -> list[tuple[int, int]]:
+    """Cells (iy, ix) from ``start`` down the cost-to-go field to its zero."""
+    y, x = start
+    if not np.isfinite(dist[y, x]):
+        return []
+    path = [(y, x)]
+    h, w = dist.shape
+    while dist[y, x] > 0:
+        best, nxt = dist[y, x], None
+        for dy in (-1, 0, 1):
+            for dx in (-1, 0, 1):
+                ny, nx = y + dy, x + dx
+                if (dy or dx) and 0 <= ny < h and 0 <= nx < w and dist[ny, nx] < best:
+                    best, nxt = dist[ny, nx], (ny, nx)
+        if nxt is None:
+            break
+        y, x = nxt
+        path.append(nxt)
+    return path
+
+
+def navigation_cost(clearance: np.ndarray, robot_radius: float, comfort: float) -> np.ndarray:
+    """Cells closer to walls than the robot radius are forbidden; closer than
+    ``comfort`` cost more, so paths keep to the middle of rooms and doors."""
+    cost = np.full(clearance.shape, np.inf)
+    ok = clearance > robot_radius
+    cost[ok] = 1.0 + 4.0 * np.clip((comfort - clearance[ok]) / comfort, 0.0, None)
+    return cost
+
+
+class PathFollower:
+    """Pure pursuit over a metric path; returns the env's raw action."""
+
+    def __init__(self, lookahead: float = 0.35, v_max: float = 0.4, w_max: float = 1.0) -> None:
+        self.lookahead, self.v_max, self.w_max = lookahead, v_max, w_max
+        self.path = np.zeros((0, 2))
+        self._i = 0
+
+    def set_path(self, points: np.ndarray) -> None:
+        self.path = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        self._i = 0
+
+    def done(self, pose: np.ndarray, tolerance: float = 0.15) -> bool:
+        return len(self.path) == 0 or float(np.hypot(*(self.path[-1] - pose[:2]))) < tolerance
+
+    def __call__(self, pose: np.ndarray) -> np.ndarray:
+        if len(self.path) == 0:
+            return np.zeros(2, np.float32)
+        d = np.hypot(*(self.path[self._i :] - pose[:2]).T)
+        self._i += int(np.argmin(d))  # progress along the path, never backwards
+        ahead = np.flatnonzero(np.hypot(*(self.path[self._i :] - pose[:2]).T) >= self.lookahead)
+        target = self.path[self._i + ahead[0]] if len(ahead) else self.path[-1]
+        err = math.atan2(target[1] - pose[1], target[0] - pose[0]) - pose[2]
+        err = math.atan2(math.sin(err), math.cos(err))
+        w = float(np.clip(2.0 * err, -self.w_max, self.w_max))
+        v = self.v_max * max(0.0, math.cos(err)) ** 3 if abs(err) < 1.2 else 0.0
+        return np.array([v / self.v_max, w / self.w_max], np.float32)

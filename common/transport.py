@@ -1,0 +1,95 @@
+"""The one place a Zenoh session is configured and opened.
+
+Defaults keep a run on this machine: peer mode, multicast scouting off, and
+only the endpoints given. ``--connect tcp/HOST:PORT`` joins a router (or a
+peer that listens); ``--listen`` opens an endpoint of our own.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import socket
+from dataclasses import dataclass, field
+
+import zenoh
+
+from common.config import param
+
+
+@dataclass
+class ZenohOptions:
+    """How a role joins the Zenoh network."""
+
+    mode: str = param("peer", "zenoh mode", choices=["peer", "client", "router"])
+    connect: list[str] = param([], "endpoints to connect to, e.g. tcp/127.0.0.1:7447")
+    listen: list[str] = param([], "endpoints to listen on, e.g. tcp/127.0.0.1:7447")
+    namespace: str = param("cm", "key prefix of this run; runs with different ones never mix")
+    multicast_scouting: bool = param(False, "discover peers by UDP multicast (off: loopback-safe)")
+    config_file: str = param("", "a zenoh json5 config file applied first (TLS, ACL, users)")
+
+    def __post_init__(self) -> None:
+        from common.keys import check_namespace
+
+        check_namespace(self.namespace)
+
+
+def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
+    g = parser.add_argument_group("zenoh")
+    g.add_argument("--mode", choices=["peer", "client", "router"], default="peer")
+    g.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                   help="endpoint to connect to (repeatable), e.g. tcp/127.0.0.1:7447")  # fmt: skip
+    g.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
+                   help="endpoint to listen on (repeatable)")  # fmt: skip
+    g.add_argument("--namespace", default="cm", help="key prefix of this run (default: cm)")
+    g.add_argument("--multicast-scouting", action="store_true",
+                   help="discover peers by UDP multicast (off by default)")  # fmt: skip
+    g.add_argument("--zenoh-config", default="", metavar="FILE",
+                   help="zenoh json5 config applied first (TLS, users, ACL)")  # fmt: skip
+
+
+def options_from_args(args: argparse.Namespace) -> ZenohOptions:
+    return ZenohOptions(
+        mode=args.mode,
+        connect=list(args.connect),
+        listen=list(args.listen),
+        namespace=args.namespace,
+        multicast_scouting=args.multicast_scouting,
+        config_file=args.zenoh_config,
+    )
+
+
+def zenoh_config(opts: ZenohOptions) -> zenoh.Config:
+    conf = zenoh.Config.from_file(opts.config_file) if opts.config_file else zenoh.Config()
+    conf.insert_json5("mode", json.dumps(opts.mode))
+    conf.insert_json5("scouting/multicast/enabled", json.dumps(bool(opts.multicast_scouting)))
+    if opts.connect:
+        conf.insert_json5("connect/endpoints", json.dumps(list(opts.connect)))
+    if opts.listen:
+        conf.insert_json5("listen/endpoints", json.dumps(list(opts.listen)))
+    elif opts.mode != "router":
+        conf.insert_json5("listen/endpoints", "[]")  # a peer listens only when asked
+    return conf
+
+
+def open_session(opts: ZenohOptions) -> zenoh.Session:
+    """Open a session (inside the process that uses it: zenoh does not survive fork)."""
+    return zenoh.open(zenoh_config(opts))
+
+
+def free_tcp_port(host: str = "127.0.0.1") -> int:
+    """A port the OS says is free now (for tests and the local launcher)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
+@dataclass
+class LocalEndpoint:
+    """A loopback router endpoint for a single-machine run."""
+
+    port: int = field(default_factory=free_tcp_port)
+
+    @property
+    def endpoint(self) -> str:
+        return f"tcp/127.0.0.1:{self.port}"

@@ -1,0 +1,298 @@
+"""Numba kernels of the RBPF, each with a plain-Python twin for the tests.
+
+The scan matcher follows gmapping's: a beam's end point is compared with the
+mean hit point of the best cell in a (2k+1)^2 window around it, where a cell
+counts when it is occupied (fullness > 0.1) and the cell one step back toward
+the sensor is not (gmapping: fullness < 0.1; the two differ only at exactly 0.1). Score = sum exp(-d^2 / sigma); log-likelihood = sum
+-d^2 / lsigma, with -0.5 / lsigma for a beam that matched nothing.
+
+Less work per particle than a literal port: the matcher reads one compact
+"match field" per map (mean hit point or NaN, kept up to date by the mapping
+core for the cells a scan changes) instead of four count arrays; the hill
+climber never rescores the pose it just left; beam directions come from
+precomputed cos/sin by angle addition (two trig calls per pose); and particles
+are matched in parallel over both cores.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from common.occupancy import MATCH_FULLNESS, integrate_scan
+
+FULLNESS = MATCH_FULLNESS  # gmapping's m_fullnessThreshold
+MAX_ROUNDS = 200  # safety bound on hill-climbing rounds
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _window_best(field, ex, ey, ix, iy, fx, fy, kernel):
+    """Smallest squared distance from (ex, ey) to a matchable mean hit point
+    in the window; 1e300 when none. Caller guarantees the window is inside."""
+    best = 1e300
+    for wy in range(-kernel, kernel + 1):
+        cy, qy = iy + wy, fy + wy
+        for wx in range(-kernel, kernel + 1):
+            cx = ix + wx
+            mean_x = field[cy, cx, 0]
+            if mean_x != mean_x:
+                continue  # not occupied enough to match
+            qx = fx + wx
+            if field[qy, qx, 0] == field[qy, qx, 0]:
+                continue  # the cell before the hit must not be occupied
+            mx = mean_x - ex
+            my = field[cy, cx, 1] - ey
+            d2 = mx * mx + my * my
+            if d2 < best:
+                best = d2
+    return best
+
+
+@nb.njit(cache=True, nogil=True)
+def score_pose(
+    field, ox, oy, res, px, py, pth, ranges, cos_off, sin_off, usable, sigma, lsigma, kernel,
+):  # fmt: skip
+    """(score, log-likelihood) of a scan at pose (px, py, pth) on one map.
+
+    ``field`` is the map's match field (mean hit point where fullness > 0.1,
+    NaN elsewhere), kept by the mapping core: the matcher reads 8 bytes per
+    window cell instead of four count arrays."""
+    rows, cols = field.shape[0], field.shape[1]
+    c = math.cos(pth)
+    s = math.sin(pth)
+    inv = 1.0 / res
+    score = 0.0
+    like = 0.0
+    no_hit = -0.5 / lsigma
+    for b in range(ranges.shape[0]):
+        r = ranges[b]
+        if not (r > 0.0) or r >= usable:
+            continue
+        dx = c * cos_off[b] - s * sin_off[b]
+        dy = s * cos_off[b] + c * sin_off[b]
+        ex = px + r * dx
+        ey = py + r * dy
+        gx = (ex - ox) * inv
+        gy = (ey - oy) * inv
+        ix = int(math.floor(gx))
+        iy = int(math.floor(gy))
+        fx = int(math.floor(gx - dx))  # one cell back toward the sensor
+        fy = int(math.floor(gy - dy))
+        lo_x, hi_x = min(ix, fx) - kernel, max(ix, fx) + kernel
+        lo_y, hi_y = min(iy, fy) - kernel, max(iy, fy) + kernel
+        if lo_x < 0 or lo_y < 0 or hi_x >= cols or hi_y >= rows:
+            like += no_hit  # the window leaves the map: nothing to match there
+            continue
+        best = _window_best(field, ex, ey, ix, iy, fx, fy, kernel)
+        if best < 1e300:
+            score += math.exp(-best / sigma)
+            like += -best / lsigma
+        else:
+            like += no_hit
+    return score, like
+
+
+@nb.njit(cache=True, nogil=True)
+def hill_climb(
+    field, ox, oy, res, pose, ranges, cos_off, sin_off,
+    usable, sigma, lsigma, kernel, lstep, astep, iterations, out,
+):  # fmt: skip
+    """gmapping's optimiser: try +-lstep in x and y and +-astep in theta, keep
+    the best improvement; without one, halve both steps; stop after
+    ``iterations`` halvings. Writes the pose to ``out``; returns (score, evals)."""
+    x, y, th = pose[0], pose[1], pose[2]
+    best, _ = score_pose(field, ox, oy, res, x, y, th, ranges, cos_off, sin_off, usable, sigma,
+                         lsigma, kernel)  # fmt: skip
+    evals = 1
+    ls, ang = lstep, astep
+    refinements = 0
+    rounds = 0
+    came_from = -1  # the move that undoes the last step: its pose was just scored
+    while refinements < iterations and rounds < MAX_ROUNDS:
+        rounds += 1
+        round_best = best
+        bx, by, bth = x, y, th
+        best_move = -1
+        for move in range(6):
+            if move == came_from:
+                continue
+            cx, cy, cth = x, y, th
+            if move == 0:
+                cx += ls
+            elif move == 1:
+                cx -= ls
+            elif move == 2:
+                cy += ls
+            elif move == 3:
+                cy -= ls
+            elif move == 4:
+                cth += ang
+            else:
+                cth -= ang
+            sc, _ = score_pose(field, ox, oy, res, cx, cy, cth, ranges, cos_off, sin_off, usable,
+                               sigma, lsigma, kernel)  # fmt: skip
+            evals += 1
+            if sc > round_best:
+                round_best = sc
+                bx, by, bth = cx, cy, cth
+                best_move = move
+        if round_best > best:
+            best = round_best
+            x, y, th = bx, by, bth
+            came_from = best_move ^ 1  # moves come in +/- pairs: 0/1, 2/3, 4/5
+        else:
+            came_from = -1
+            ls *= 0.5
+            ang *= 0.5
+            refinements += 1
+    out[0] = x
+    out[1] = y
+    out[2] = math.atan2(math.sin(th), math.cos(th))
+    return best, evals
+
+
+@nb.njit(cache=True, nogil=True, parallel=True)
+def match_particles(
+    field, ox, oy, res, poses, ranges, cos_off, sin_off,
+    usable, sigma, lsigma, kernel, lstep, astep, iterations, minimum_score,
+    log_weights, accumulated, evals_out,
+):  # fmt: skip
+    """Scan-match every particle on its own map (in parallel); the particle
+    moves to the match when its score beats ``minimum_score``, and its weight
+    gains the log-likelihood at the pose it ends on."""
+    n = poses.shape[0]
+    for i in nb.prange(n):
+        out = np.empty(3)
+        score, evals = hill_climb(
+            field[i], ox, oy, res, poses[i], ranges,
+            cos_off, sin_off, usable, sigma, lsigma, kernel, lstep, astep, iterations, out,
+        )  # fmt: skip
+        if score > minimum_score:
+            poses[i, 0] = out[0]
+            poses[i, 1] = out[1]
+            poses[i, 2] = out[2]
+        _, like = score_pose(
+            field[i], ox, oy, res, poses[i, 0], poses[i, 1],
+            poses[i, 2], ranges, cos_off, sin_off, usable, sigma, lsigma, kernel,
+        )  # fmt: skip
+        log_weights[i] += like
+        accumulated[i] += like
+        evals_out[i] = evals
+
+
+@nb.njit(cache=True, nogil=True, parallel=True)
+def integrate_particles(
+    hits, visits, sum_x, sum_y, field, footprint, stats, ox, oy, res, poses, ranges, offsets,
+    max_range, usable,
+):  # fmt: skip
+    """The mapping core of issue 2, once per particle on its own map (parallel)."""
+    for i in nb.prange(poses.shape[0]):
+        integrate_scan(
+            hits[i], visits[i], sum_x[i], sum_y[i], footprint, field[i], stats[i], ox, oy, res,
+            poses[i, 0], poses[i, 1], poses[i, 2], ranges, offsets, max_range, usable,
+        )  # fmt: skip
+
+
+@nb.njit(cache=True, nogil=True, parallel=True)
+def copy_particles(hits, visits, sum_x, sum_y, field, stats, src, dst):
+    """maps[dst[j]] <- maps[src[j]] for each j (the slots resampling freed)."""
+    for j in nb.prange(src.shape[0]):
+        s, d = src[j], dst[j]
+        hits[d] = hits[s]
+        visits[d] = visits[s]
+        sum_x[d] = sum_x[s]
+        sum_y[d] = sum_y[s]
+        field[d] = field[s]
+        stats[d] = stats[s]
+
+
+def systematic_resample(weights: np.ndarray, u: float) -> np.ndarray:
+    """Low-variance resampling: N evenly spaced pointers offset by u in [0, 1)."""
+    n = len(weights)
+    cumulative = np.cumsum(weights / weights.sum())
+    cumulative[-1] = 1.0
+    return np.searchsorted(cumulative, (u + np.arange(n)) / n, side="right").astype(np.int64)
+
+
+def plan_copies(indices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Turn resampled ``indices`` into the fewest map copies.
+
+    A particle drawn at least once keeps its slot (its map stays in place);
+    each extra draw is copied into a slot of a particle that was not drawn.
+    Returns (new_order, src, dst): after copying, slot k holds particle
+    new_order[k], and only len(src) = N - distinct maps were copied.
+    """
+    n = len(indices)
+    counts = np.bincount(indices, minlength=n)
+    free = [k for k in range(n) if counts[k] == 0]
+    order = np.arange(n)
+    src, dst = [], []
+    for j in np.flatnonzero(counts > 1):
+        for _ in range(counts[j] - 1):
+            k = free.pop()
+            src.append(j)
+            dst.append(k)
+            order[k] = j
+    return order, np.array(src, dtype=np.int64), np.array(dst, dtype=np.int64)
+
+
+# -- plain-Python twins (tests) ----------------------------------------------------
+
+
+def score_pose_reference(grid_arrays, origin, res, pose, ranges, offsets, usable, sigma, lsigma,
+                         kernel=1):  # fmt: skip
+    """Twin of :func:`score_pose`, written from gmapping's description."""
+    hits, visits, sum_x, sum_y = grid_arrays
+    rows, cols = hits.shape
+    ox, oy = origin
+    px, py, pth = pose
+    score = like = 0.0
+
+    def fullness(cy, cx):
+        return hits[cy, cx] / visits[cy, cx] if visits[cy, cx] else -1.0
+
+    # A cell matches when fullness > 0.1 and the cell before it does not.
+    for r, off in zip(ranges, offsets, strict=True):
+        if not r > 0 or r >= usable:
+            continue
+        a = pth + off
+        ex, ey = px + r * math.cos(a), py + r * math.sin(a)
+        fx_, fy_ = ex - res * math.cos(a), ey - res * math.sin(a)
+        ix, iy = math.floor((ex - ox) / res), math.floor((ey - oy) / res)
+        fx, fy = math.floor((fx_ - ox) / res), math.floor((fy_ - oy) / res)
+        candidates = []
+        for wy in range(-kernel, kernel + 1):
+            for wx in range(-kernel, kernel + 1):
+                cy, cx, qy, qx = iy + wy, ix + wx, fy + wy, fx + wx
+                if not (0 <= cy < rows and 0 <= cx < cols and 0 <= qy < rows and 0 <= qx < cols):
+                    continue
+                if fullness(cy, cx) > FULLNESS and not fullness(qy, qx) > FULLNESS:
+                    mx = sum_x[cy, cx] / hits[cy, cx] - ex
+                    my = sum_y[cy, cx] / hits[cy, cx] - ey
+                    candidates.append(mx * mx + my * my)
+        if candidates:
+            score += math.exp(-min(candidates) / sigma)
+            like += -min(candidates) / lsigma
+        else:
+            like += -0.5 / lsigma
+    return score, like
+
+
+def hill_climb_reference(score_fn, pose, lstep, astep, iterations):
+    """Twin of :func:`hill_climb` over any ``score_fn(pose) -> float``."""
+    x, y, th = pose
+    best = score_fn((x, y, th))
+    evals = 1
+    while iterations > 0:
+        moves = [(x + lstep, y, th), (x - lstep, y, th), (x, y + lstep, th), (x, y - lstep, th),
+                 (x, y, th + astep), (x, y, th - astep)]  # fmt: skip
+        scores = [score_fn(m) for m in moves]
+        evals += 6
+        k = int(np.argmax(scores))
+        if scores[k] > best:
+            best, (x, y, th) = scores[k], moves[k]
+        else:
+            lstep, astep, iterations = lstep / 2, astep / 2, iterations - 1
+    return (x, y, math.atan2(math.sin(th), math.cos(th))), best, evals

@@ -1,0 +1,37 @@
+"""The in-process RBPF pose source (tests, evaluation, serial runs)."""
+
+from __future__ import annotations
+
+from common.interfaces import PoseEstimate, PoseSource
+from common.occupancy import OccupancyGrid
+from slam_service.rbpf import RBPF, RbpfConfig, SlamUpdate, map_spec_for
+
+
+class RbpfPoseSource(PoseSource):
+    """The same filter the service runs, called directly."""
+
+    def __init__(self, cfg: RbpfConfig | None = None, map_margin: float = 1.0, seed: int = 0):
+        self.cfg = cfg or RbpfConfig()
+        self.map_margin = map_margin
+        self.seed = seed
+        self.filter: RBPF | None = None
+        self._episode = 0
+
+    def reset(self, world, start_index, initial_pose, odometry, ranges) -> PoseEstimate:
+        spec = map_spec_for(world, self.map_margin, start_index)
+        self._episode += 1
+        if self.filter is None or self.filter.spec.shape != spec.shape:
+            self.filter = RBPF(self.cfg, spec, seed=self.seed + self._episode)
+        else:
+            self.filter.spec = spec
+        return _estimate(self.filter.start(initial_pose, odometry, ranges))
+
+    def update(self, odometry, ranges) -> PoseEstimate:
+        return _estimate(self.filter.update(odometry, ranges))
+
+    def map(self) -> OccupancyGrid:
+        return self.filter.best_map()
+
+
+def _estimate(u: SlamUpdate) -> PoseEstimate:
+    return PoseEstimate(u.pose, u.completeness, u.entropy, u.processed, u.neff, u.seconds)

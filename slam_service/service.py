@@ -1,0 +1,76 @@
+"""``curiosity-mapper slam``: the SLAM service as its own process.
+
+Serves a queryable at ``<ns>/slam/<service_id>/rpc`` and declares the
+liveliness token ``<ns>/alive/slam/<service_id>``. Actors discover live
+services by that token and pick theirs by rendezvous hashing of their actor id
+over the live service ids, so several services share the actors evenly and an
+actor keeps its service while the set does not change.
+
+The Zenoh callback only enqueues the query; one worker thread (this process's
+main thread) decodes, runs the filter and replies, so a slow request never
+blocks Zenoh and a bad one only gets an error reply.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import queue
+import signal
+import threading
+import time
+
+from common import keys
+from common.transport import ZenohOptions, open_session
+from slam_service.sessions import SessionTable, SlamServiceConfig
+
+log = logging.getLogger("slam")
+
+
+def serve(cfg: SlamServiceConfig, zopts: ZenohOptions, stop: threading.Event | None = None) -> None:
+    stop = stop or threading.Event()
+    table = SessionTable(cfg)
+    pending: queue.Queue = queue.Queue(maxsize=1024)
+    dropped = [0]
+
+    def on_query(query) -> None:  # zenoh thread: never block
+        try:
+            pending.put_nowait(query)
+        except queue.Full:
+            dropped[0] += 1  # the query is dropped; its client times out
+
+    with open_session(zopts) as session:
+        ns = zopts.namespace
+        queryable = session.declare_queryable(keys.slam_rpc(ns, cfg.service_id), on_query)
+        token = session.liveliness().declare_token(keys.alive(ns, "slam", cfg.service_id))
+        log.info("slam service %s up (pid %d, namespace %s)", cfg.service_id, os.getpid(), ns)
+        last_sweep = time.monotonic()
+        while not stop.is_set():
+            try:
+                query = pending.get(timeout=0.2)
+            except queue.Empty:
+                query = None
+            if query is not None:
+                payload = query.payload.to_bytes() if query.payload is not None else b""
+                ok, reply = table.handle(payload)
+                if ok:
+                    query.reply(query.key_expr, reply)
+                else:
+                    query.reply_err(reply)
+                del query  # dropping it sends the final reply
+            if time.monotonic() - last_sweep > 5.0:
+                for name in table.expire_idle():
+                    log.info("freed idle session %s", name)
+                last_sweep = time.monotonic()
+        token.undeclare()
+        queryable.undeclare()
+        log.info("slam service %s stopped: %s", cfg.service_id, table.stats())
+
+
+def main(cfg: SlamServiceConfig, zopts: ZenohOptions) -> None:
+    """Run until SIGINT/SIGTERM."""
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s[%(process)d] %(message)s")
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    serve(cfg, zopts, stop)
