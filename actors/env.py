@@ -70,10 +70,12 @@ class ApartmentExploreEnv(gym.Env):
         self,
         cfg: EnvConfig | None = None,
         render_mode: str | None = None,
-        pose_source: PoseSource | Callable[[Simulator], PoseSource] | None = None,
+        pose_source: str | PoseSource | Callable[[Simulator], PoseSource] | None = None,
         **overrides,
     ) -> None:
         cfg = cfg or EnvConfig()
+        if isinstance(pose_source, str):  # a name is a config field like the others
+            overrides["pose_source"], pose_source = pose_source, None
         if overrides:
             cfg = EnvConfig(**{**cfg.__dict__, **overrides})
         if cfg.start not in ("fixed", "random"):

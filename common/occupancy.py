@@ -26,6 +26,13 @@ from common.world import FREE, OCCUPIED, UNKNOWN, World, save_world
 KNOWN, KNOWN_FOOTPRINT, ENTROPY = 0, 1, 2  # indices into the stats vector
 MATCH_FULLNESS = 0.1  # gmapping's fullness threshold: a cell a scan matcher may match
 NO_FIELD = np.full((1, 1, 2), np.nan, dtype=np.float32)  # "no match field kept"
+NO_MASK = np.zeros((1, 1), dtype=np.uint8)
+
+
+def mask_shape(shape: tuple[int, int]) -> tuple[int, int]:
+    """Shape of a match mask: one bit per cell, rows of whole bytes plus two
+    bytes of padding so a reader may always load three bytes at once."""
+    return shape[0], (shape[1] + 7) // 8 + 2
 
 
 @nb.njit(cache=True, nogil=True)
@@ -40,7 +47,7 @@ def cell_entropy(hits, visits):
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _touch(hits, visits, sum_x, sum_y, footprint, field, ix, iy, hit, hx, hy):
+def _touch(hits, visits, sum_x, sum_y, footprint, field, mask, ix, iy, hit, hx, hy):
     """Count one observation of a cell; returns (d_known, d_known_footprint, d_entropy)."""
     h, v = hits[iy, ix], visits[iy, ix]
     visits[iy, ix] = v + 1
@@ -56,31 +63,36 @@ def _touch(hits, visits, sum_x, sum_y, footprint, field, ix, iy, hit, hx, hy):
         sum_x[iy, ix] += hx
         sum_y[iy, ix] += hy
     if field.shape[0] > 1:
-        _refresh_field(field, hits, visits, sum_x, sum_y, ix, iy)
+        _refresh_field(field, mask, hits, visits, sum_x, sum_y, ix, iy)
     return new_cell, on_fp, cell_entropy(h, v + 1) - before
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _refresh_field(field, hits, visits, sum_x, sum_y, ix, iy):
+def _refresh_field(field, mask, hits, visits, sum_x, sum_y, ix, iy):
     h = hits[iy, ix]
+    bit = np.uint8(1 << (ix & 7))
     if h > MATCH_FULLNESS * visits[iy, ix]:
         field[iy, ix, 0] = sum_x[iy, ix] / h
         field[iy, ix, 1] = sum_y[iy, ix] / h
+        mask[iy, ix >> 3] |= bit
     else:
         field[iy, ix, 0] = np.nan
         field[iy, ix, 1] = np.nan
+        mask[iy, ix >> 3] &= ~bit
 
 
 @nb.njit(cache=True, nogil=True)
 def integrate_scan(
-    hits, visits, sum_x, sum_y, footprint, field, stats, ox, oy, res,
+    hits, visits, sum_x, sum_y, footprint, field, mask, stats, ox, oy, res,
     px, py, pth, ranges, offsets, max_range, usable_range,
 ):  # fmt: skip
     """Update the grid with one scan taken at pose (px, py, pth).
 
     ``field`` (H, W, 2) float32, when not :data:`NO_FIELD`, is kept equal to
     each cell's mean hit point where fullness > 0.1 and NaN elsewhere: the one
-    array a scan matcher reads (see :func:`match_field`)."""
+    array a scan matcher reads (see :func:`match_field`); ``mask`` holds the
+    same "matchable" flag as one bit per cell, small enough for the matcher to
+    reject empty window cells from L1/L2 cache."""
     rows, cols = hits.shape
     x0 = int(math.floor((px - ox) / res))
     y0 = int(math.floor((py - oy) / res))
@@ -108,7 +120,7 @@ def integrate_scan(
         while x != x1 or y != y1:
             if 0 <= x < cols and 0 <= y < rows:
                 k, f, e = _touch(
-                    hits, visits, sum_x, sum_y, footprint, field, x, y, False, 0.0, 0.0
+                    hits, visits, sum_x, sum_y, footprint, field, mask, x, y, False, 0.0, 0.0
                 )
                 known += k
                 known_fp += f
@@ -121,7 +133,9 @@ def integrate_scan(
                 err += dx
                 y += sy
         if hit and 0 <= x1 < cols and 0 <= y1 < rows:
-            k, f, e = _touch(hits, visits, sum_x, sum_y, footprint, field, x1, y1, True, ex, ey)
+            k, f, e = _touch(
+                hits, visits, sum_x, sum_y, footprint, field, mask, x1, y1, True, ex, ey
+            )
             known += k
             known_fp += f
             entropy += e
@@ -218,7 +232,8 @@ class OccupancyGrid:
 
     def integrate(self, pose, ranges, offsets, max_range: float, usable_range: float) -> None:
         integrate_scan(
-            self.hits, self.visits, self.sum_x, self.sum_y, self.footprint, NO_FIELD, self.stats,
+            self.hits, self.visits, self.sum_x, self.sum_y, self.footprint, NO_FIELD, NO_MASK,
+            self.stats,
             self.origin[0], self.origin[1], self.resolution,
             float(pose[0]), float(pose[1]), float(pose[2]),
             ranges, offsets, max_range, usable_range,

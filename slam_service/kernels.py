@@ -3,8 +3,9 @@
 The scan matcher follows gmapping's: a beam's end point is compared with the
 mean hit point of the best cell in a (2k+1)^2 window around it, where a cell
 counts when it is occupied (fullness > 0.1) and the cell one step back toward
-the sensor is not (gmapping: fullness < 0.1; the two differ only at exactly 0.1). Score = sum exp(-d^2 / sigma); log-likelihood = sum
--d^2 / lsigma, with -0.5 / lsigma for a beam that matched nothing.
+the sensor is not (gmapping: fullness < 0.1; the two differ only at exactly
+0.1). Score = sum exp(-d^2 / sigma); log-likelihood = sum -d^2 / lsigma, with
+-0.5 / lsigma for a beam that matched nothing.
 
 Less work per particle than a literal port: the matcher reads one compact
 "match field" per map (mean hit point or NaN, kept up to date by the mapping
@@ -25,24 +26,38 @@ from common.occupancy import MATCH_FULLNESS, integrate_scan
 
 FULLNESS = MATCH_FULLNESS  # gmapping's m_fullnessThreshold
 MAX_ROUNDS = 200  # safety bound on hill-climbing rounds
+MAX_KERNEL = 7  # a window row must fit in the 16 bits read after a byte shift
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _window_best(field, ex, ey, ix, iy, fx, fy, kernel):
+def _row_bits(mask, y, x0, width):
+    """Mask bits of cells x0 .. x0 + width - 1 of row y (bit j = cell x0 + j)."""
+    byte = x0 >> 3
+    word = np.uint32(mask[y, byte]) | (np.uint32(mask[y, byte + 1]) << 8)
+    word |= np.uint32(mask[y, byte + 2]) << 16
+    return (word >> (x0 & 7)) & ((1 << width) - 1)
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _window_best(field, mask, ex, ey, ix, iy, fx, fy, kernel):
     """Smallest squared distance from (ex, ey) to a matchable mean hit point
-    in the window; 1e300 when none. Caller guarantees the window is inside."""
+    in the window; 1e300 when none. Caller guarantees the window is inside.
+
+    A window cell matches when its mask bit is set and the bit of the cell one
+    step back toward the sensor is not: three rows of bit operations decide
+    that without a branch per cell; only matching cells read the field."""
     best = 1e300
+    width = 2 * kernel + 1
     for wy in range(-kernel, kernel + 1):
-        cy, qy = iy + wy, fy + wy
-        for wx in range(-kernel, kernel + 1):
-            cx = ix + wx
-            mean_x = field[cy, cx, 0]
-            if mean_x != mean_x:
-                continue  # not occupied enough to match
-            qx = fx + wx
-            if field[qy, qx, 0] == field[qy, qx, 0]:
-                continue  # the cell before the hit must not be occupied
-            mx = mean_x - ex
+        cy = iy + wy
+        ok = _row_bits(mask, cy, ix - kernel, width) & ~_row_bits(mask, fy + wy, fx - kernel, width)
+        while ok:
+            j = 0
+            while not (ok >> j) & 1:
+                j += 1
+            ok &= ok - 1  # clear the lowest set bit
+            cx = ix - kernel + j
+            mx = field[cy, cx, 0] - ex
             my = field[cy, cx, 1] - ey
             d2 = mx * mx + my * my
             if d2 < best:
@@ -50,9 +65,9 @@ def _window_best(field, ex, ey, ix, iy, fx, fy, kernel):
     return best
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, fastmath=True)
 def score_pose(
-    field, ox, oy, res, px, py, pth, ranges, cos_off, sin_off, usable, sigma, lsigma, kernel,
+    field, mask, ox, oy, res, px, py, pth, ranges, cos_off, sin_off, usable, sigma, lsigma, kernel,
 ):  # fmt: skip
     """(score, log-likelihood) of a scan at pose (px, py, pth) on one map.
 
@@ -85,7 +100,7 @@ def score_pose(
         if lo_x < 0 or lo_y < 0 or hi_x >= cols or hi_y >= rows:
             like += no_hit  # the window leaves the map: nothing to match there
             continue
-        best = _window_best(field, ex, ey, ix, iy, fx, fy, kernel)
+        best = _window_best(field, mask, ex, ey, ix, iy, fx, fy, kernel)
         if best < 1e300:
             score += math.exp(-best / sigma)
             like += -best / lsigma
@@ -96,23 +111,26 @@ def score_pose(
 
 @nb.njit(cache=True, nogil=True)
 def hill_climb(
-    field, ox, oy, res, pose, ranges, cos_off, sin_off,
+    field, mask, ox, oy, res, pose, ranges, cos_off, sin_off,
     usable, sigma, lsigma, kernel, lstep, astep, iterations, out,
 ):  # fmt: skip
     """gmapping's optimiser: try +-lstep in x and y and +-astep in theta, keep
     the best improvement; without one, halve both steps; stop after
-    ``iterations`` halvings. Writes the pose to ``out``; returns (score, evals)."""
+    ``iterations`` halvings. The move that undoes the last step is skipped (its
+    pose was just scored and lost). Writes the pose to ``out``; returns
+    (score, log-likelihood at the result, log-likelihood at the start, evals)."""
     x, y, th = pose[0], pose[1], pose[2]
-    best, _ = score_pose(field, ox, oy, res, x, y, th, ranges, cos_off, sin_off, usable, sigma,
-                         lsigma, kernel)  # fmt: skip
+    best, best_like = score_pose(field, mask, ox, oy, res, x, y, th, ranges, cos_off, sin_off,
+                                 usable, sigma, lsigma, kernel)  # fmt: skip
+    start_like = best_like
     evals = 1
     ls, ang = lstep, astep
     refinements = 0
     rounds = 0
-    came_from = -1  # the move that undoes the last step: its pose was just scored
+    came_from = -1
     while refinements < iterations and rounds < MAX_ROUNDS:
         rounds += 1
-        round_best = best
+        round_best, round_like = best, best_like
         bx, by, bth = x, y, th
         best_move = -1
         for move in range(6):
@@ -131,15 +149,15 @@ def hill_climb(
                 cth += ang
             else:
                 cth -= ang
-            sc, _ = score_pose(field, ox, oy, res, cx, cy, cth, ranges, cos_off, sin_off, usable,
-                               sigma, lsigma, kernel)  # fmt: skip
+            sc, lk = score_pose(field, mask, ox, oy, res, cx, cy, cth, ranges, cos_off, sin_off,
+                                usable, sigma, lsigma, kernel)  # fmt: skip
             evals += 1
             if sc > round_best:
-                round_best = sc
+                round_best, round_like = sc, lk
                 bx, by, bth = cx, cy, cth
                 best_move = move
         if round_best > best:
-            best = round_best
+            best, best_like = round_best, round_like
             x, y, th = bx, by, bth
             came_from = best_move ^ 1  # moves come in +/- pairs: 0/1, 2/3, 4/5
         else:
@@ -150,12 +168,12 @@ def hill_climb(
     out[0] = x
     out[1] = y
     out[2] = math.atan2(math.sin(th), math.cos(th))
-    return best, evals
+    return best, best_like, start_like, evals
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
 def match_particles(
-    field, ox, oy, res, poses, ranges, cos_off, sin_off,
+    field, mask, ox, oy, res, poses, ranges, cos_off, sin_off,
     usable, sigma, lsigma, kernel, lstep, astep, iterations, minimum_score,
     log_weights, accumulated, evals_out,
 ):  # fmt: skip
@@ -165,18 +183,16 @@ def match_particles(
     n = poses.shape[0]
     for i in nb.prange(n):
         out = np.empty(3)
-        score, evals = hill_climb(
-            field[i], ox, oy, res, poses[i], ranges,
+        score, like, start_like, evals = hill_climb(
+            field[i], mask[i], ox, oy, res, poses[i], ranges,
             cos_off, sin_off, usable, sigma, lsigma, kernel, lstep, astep, iterations, out,
         )  # fmt: skip
         if score > minimum_score:
             poses[i, 0] = out[0]
             poses[i, 1] = out[1]
             poses[i, 2] = out[2]
-        _, like = score_pose(
-            field[i], ox, oy, res, poses[i, 0], poses[i, 1],
-            poses[i, 2], ranges, cos_off, sin_off, usable, sigma, lsigma, kernel,
-        )  # fmt: skip
+        else:
+            like = start_like  # the particle keeps its odometry sample
         log_weights[i] += like
         accumulated[i] += like
         evals_out[i] = evals
@@ -184,19 +200,20 @@ def match_particles(
 
 @nb.njit(cache=True, nogil=True, parallel=True)
 def integrate_particles(
-    hits, visits, sum_x, sum_y, field, footprint, stats, ox, oy, res, poses, ranges, offsets,
+    hits, visits, sum_x, sum_y, field, mask, footprint, stats, ox, oy, res, poses, ranges, offsets,
     max_range, usable,
 ):  # fmt: skip
     """The mapping core of issue 2, once per particle on its own map (parallel)."""
     for i in nb.prange(poses.shape[0]):
         integrate_scan(
-            hits[i], visits[i], sum_x[i], sum_y[i], footprint, field[i], stats[i], ox, oy, res,
+            hits[i], visits[i], sum_x[i], sum_y[i], footprint, field[i], mask[i], stats[i], ox, oy,
+            res,
             poses[i, 0], poses[i, 1], poses[i, 2], ranges, offsets, max_range, usable,
         )  # fmt: skip
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
-def copy_particles(hits, visits, sum_x, sum_y, field, stats, src, dst):
+def copy_particles(hits, visits, sum_x, sum_y, field, mask, stats, src, dst):
     """maps[dst[j]] <- maps[src[j]] for each j (the slots resampling freed)."""
     for j in nb.prange(src.shape[0]):
         s, d = src[j], dst[j]
@@ -205,6 +222,7 @@ def copy_particles(hits, visits, sum_x, sum_y, field, stats, src, dst):
         sum_x[d] = sum_x[s]
         sum_y[d] = sum_y[s]
         field[d] = field[s]
+        mask[d] = mask[s]
         stats[d] = stats[s]
 
 

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from common.config import param
-from common.occupancy import ENTROPY, KNOWN, OccupancyGrid
+from common.occupancy import ENTROPY, KNOWN, OccupancyGrid, mask_shape
 from common.raycast import beam_offsets
 from common.robot import relative_motion
 from slam_service.kernels import (
@@ -65,7 +65,7 @@ class RbpfConfig:
     beams: int = param(80, "beams over 360 deg")
 
     def __post_init__(self) -> None:
-        if self.particles < 1 or self.iterations < 0 or self.kernel_size < 0:
+        if self.particles < 1 or self.iterations < 0 or not 0 <= self.kernel_size <= 7:
             raise ValueError(f"rbpf: bad particles/iterations/kernel_size in {self}")
         if min(self.sigma, self.lsigma, self.ogain, self.lstep, self.astep) <= 0:
             raise ValueError(f"rbpf: sigma, lsigma, ogain, lstep, astep must be > 0 in {self}")
@@ -107,6 +107,7 @@ class RBPF:
         self.sum_x = np.zeros((n, h, w), dtype=np.float64)
         self.sum_y = np.zeros((n, h, w), dtype=np.float64)
         self.field = np.full((n, h, w, 2), np.nan, dtype=np.float32)
+        self.mask = np.zeros((n, *mask_shape((h, w))), dtype=np.uint8)
         self.stats = np.zeros((n, 3))
         self._no_footprint = np.zeros((h, w), dtype=np.uint8)
         self.poses = np.zeros((n, 3))
@@ -135,6 +136,7 @@ class RBPF:
         for a in (self.hits, self.visits, self.sum_x, self.sum_y):
             a.fill(0)
         self.field.fill(np.nan)
+        self.mask.fill(0)
         h, w = self.spec.shape
         self.stats[:] = (0.0, 0.0, float(h * w))
         self.poses[:] = np.asarray(initial_pose, dtype=np.float64)
@@ -166,7 +168,7 @@ class RBPF:
         ranges = self._ranges(ranges)
         s = self.spec
         match_particles(
-            self.field, s.origin[0], s.origin[1],
+            self.field, self.mask, s.origin[0], s.origin[1],
             s.resolution, self.poses, ranges, self._cos, self._sin, cfg.usable_range,
             cfg.sigma, cfg.lsigma, cfg.kernel_size, cfg.lstep, cfg.astep, cfg.iterations,
             cfg.minimum_score, self.log_weights, self.accumulated, self._evals,
@@ -215,7 +217,15 @@ class RBPF:
         order, src, dst = plan_copies(indices)
         if len(src):
             copy_particles(
-                self.hits, self.visits, self.sum_x, self.sum_y, self.field, self.stats, src, dst
+                self.hits,
+                self.visits,
+                self.sum_x,
+                self.sum_y,
+                self.field,
+                self.mask,
+                self.stats,
+                src,
+                dst,
             )
         self.poses[:] = self.poses[order]
         self.accumulated[:] = self.accumulated[order]
@@ -226,7 +236,8 @@ class RBPF:
     def _integrate(self, ranges: np.ndarray) -> None:
         s, c = self.spec, self.cfg
         integrate_particles(
-            self.hits, self.visits, self.sum_x, self.sum_y, self.field, self._no_footprint,
+            self.hits, self.visits, self.sum_x, self.sum_y, self.field, self.mask,
+            self._no_footprint,
             self.stats,
             s.origin[0], s.origin[1], s.resolution, self.poses, ranges, self.offsets,
             c.max_range, c.usable_range,

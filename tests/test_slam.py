@@ -1,0 +1,171 @@
+import math
+
+import numpy as np
+import pytest
+
+from common.occupancy import match_field
+from common.sim import SimConfig
+from common.world import resolve_world
+from slam_service.bench import ate, record_route, run_filter
+from slam_service.kernels import (
+    hill_climb,
+    hill_climb_reference,
+    plan_copies,
+    score_pose,
+    score_pose_reference,
+    systematic_resample,
+)
+from slam_service.rbpf import RBPF, RbpfConfig, map_spec_for
+
+
+@pytest.fixture(scope="module")
+def env1_run():
+    world = resolve_world("env1")
+    route = record_route(world, SimConfig(), seed=3, max_steps=120)
+    estimates, times, f = run_filter(world, route, RbpfConfig(particles=30), seed=1)
+    return world, route, estimates, f
+
+
+def test_filter_tracks_a_known_trajectory(env1_run):
+    world, route, estimates, f = env1_run
+    assert len(route.truth) > 60
+    slam, odom = ate(estimates, route.truth), ate(route.odom, route.truth)
+    assert slam < 0.5 * odom
+    assert slam < 0.15
+    assert f.processed > 0.8 * (len(route.truth) - 1)  # the robot moves >= 0.05 m per action
+
+
+def test_kept_match_field_equals_the_one_from_counts(env1_run):
+    _, _, _, f = env1_run
+    for i in (0, f.best_index()):
+        ref = match_field(f.hits[i], f.visits[i], f.sum_x[i], f.sum_y[i])
+        np.testing.assert_allclose(f.field[i], ref, rtol=1e-6, equal_nan=True)
+        bits = np.unpackbits(f.mask[i], axis=1, bitorder="little")[:, : f.hits.shape[2]]
+        assert np.array_equal(bits.astype(bool), np.isfinite(ref[..., 0]))
+
+
+def test_score_kernel_matches_the_plain_python_twin(env1_run):
+    world, route, _, f = env1_run
+    i, spec, cfg = f.best_index(), f.spec, f.cfg
+    rng = np.random.default_rng(0)
+    ranges = route.ranges[-1]
+    for _ in range(10):
+        pose = f.poses[i] + rng.normal(0, [0.05, 0.05, 0.05])
+        fast = score_pose(f.field[i], f.mask[i], *spec.origin, spec.resolution, *pose, ranges,
+                          f._cos, f._sin, cfg.usable_range, cfg.sigma, cfg.lsigma, 1)  # fmt: skip
+        slow = score_pose_reference(
+            (f.hits[i], f.visits[i], f.sum_x[i], f.sum_y[i]), spec.origin, spec.resolution, pose,
+            ranges, f.offsets, cfg.usable_range, cfg.sigma, cfg.lsigma,
+        )  # fmt: skip
+        np.testing.assert_allclose(fast, slow, rtol=1e-5)
+
+
+def test_hill_climb_matches_its_twin_and_corrects_an_offset(env1_run):
+    world, route, _, f = env1_run
+    i, spec, cfg = f.best_index(), f.spec, f.cfg
+    ranges = route.ranges[-1]
+    args = (f.field[i], f.mask[i], *spec.origin, spec.resolution)
+
+    def score(p):
+        return score_pose(*args, *p, ranges, f._cos, f._sin, 10.0, cfg.sigma, cfg.lsigma, 1)[0]
+
+    start = route.truth[-1] + np.array([0.08, -0.06, 0.04])
+    out = np.zeros(3)
+    s, like, start_like, evals = hill_climb(
+        *args, start.copy(), ranges, f._cos, f._sin, 10.0, cfg.sigma, cfg.lsigma, 1, 0.05, 0.05,
+        5, out,
+    )  # fmt: skip
+    pose_ref, s_ref, evals_ref = hill_climb_reference(score, tuple(start), 0.05, 0.05, 5)
+    np.testing.assert_allclose(out, pose_ref, atol=1e-12)
+    assert s == pytest.approx(s_ref)
+    assert evals < evals_ref  # the climber skips the pose it just left
+    assert 20 < evals < 150 and like > start_like
+    err = np.hypot(*(out[:2] - route.truth[-1][:2]))
+    assert err < 0.5 * np.hypot(0.08, 0.06)
+
+
+def test_systematic_resampling():
+    n = 50
+    assert np.array_equal(systematic_resample(np.full(n, 1 / n), 0.5), np.arange(n))
+    w = np.zeros(n)
+    w[7] = 1.0
+    assert (systematic_resample(w, 0.3) == 7).all()
+    rng = np.random.default_rng(0)
+    w = rng.random(n)
+    counts = np.bincount(systematic_resample(w, rng.random()), minlength=n)
+    assert counts.sum() == n
+    assert np.all(np.abs(counts - n * w / w.sum()) < 1.0 + 1e-9)  # low variance
+
+
+def test_resampling_copies_only_into_freed_slots():
+    indices = np.array([0, 0, 0, 2, 3, 3])  # 1, 4, 5 not drawn
+    order, src, dst = plan_copies(indices)
+    assert sorted(order.tolist()) == sorted(indices.tolist())
+    assert len(src) == 3 and set(dst.tolist()) == {1, 4, 5}
+    assert all(order[k] == k for k in (0, 2, 3))  # survivors keep their slots
+
+
+def test_neff_and_selective_resampling():
+    world = resolve_world("env2")
+    route = record_route(world, SimConfig(), seed=0, max_steps=80)
+    cfg = RbpfConfig(particles=20)
+    f = RBPF(cfg, map_spec_for(world), seed=0)
+    f.start(route.truth[0], route.odom[0], route.ranges[0])
+    assert f.neff == pytest.approx(20.0)
+    resampled_seen = False
+    for t in range(1, len(route.truth)):
+        u = f.update(route.odom[t], route.ranges[t])
+        assert 1.0 <= u.neff <= 20.0 + 1e-9
+        if u.resampled:
+            resampled_seen = True
+            assert u.neff < 0.5 * 20
+            assert (f.log_weights == 0).all()
+    assert f.resamples >= 1 and resampled_seen
+    # resampling duplicates maps: every slot still holds a consistent map
+    for i in range(cfg.particles):
+        np.testing.assert_array_equal(
+            np.isfinite(f.field[i, ..., 0]),
+            np.isfinite(match_field(f.hits[i], f.visits[i], f.sum_x[i], f.sum_y[i])[..., 0]),
+        )
+
+
+def test_small_motions_are_not_processed_but_still_move_particles():
+    world = resolve_world("env1")
+    f = RBPF(RbpfConfig(particles=10), map_spec_for(world), seed=0)
+    route = record_route(world, SimConfig(), seed=0, max_steps=3)
+    f.start(route.truth[0], route.odom[0], route.ranges[0])
+    odom = route.odom[0] + np.array([0.02, 0.0, 0.0])
+    u = f.update(odom, route.ranges[0])
+    assert not u.processed and f.processed == 0
+    assert np.ptp(f.poses[:, 0]) > 0  # motion noise was sampled
+    u = f.update(odom + np.array([0.04, 0.0, 0.0]), route.ranges[0])
+    assert u.processed  # 0.06 m accumulated
+
+
+def test_start_again_gives_a_fresh_map():
+    world = resolve_world("env1")
+    route = record_route(world, SimConfig(), seed=0, max_steps=20)
+    _, _, f = run_filter(world, route, RbpfConfig(particles=10), seed=0)
+    many = f.stats[0, 0]
+    f.start(route.truth[0], route.odom[0], route.ranges[0])
+    assert f.stats[0, 0] < many
+    single = RBPF(RbpfConfig(particles=10), f.spec, seed=0)
+    single.start(route.truth[0], route.odom[0], route.ranges[0])
+    assert f.stats[0, 0] == single.stats[0, 0]
+    assert np.array_equal(f.hits, single.hits)
+
+
+def test_filter_needs_no_ground_truth():
+    world = resolve_world("env2")
+    spec = map_spec_for(world)
+    assert spec.complete_cells == world.footprint_cells()
+    f = RBPF(RbpfConfig(particles=4), spec)
+    assert not hasattr(f, "world")
+    assert math.isclose(spec.origin[0], world.origin[0] - 1.0)
+
+
+def test_config_refuses_nonsense():
+    with pytest.raises(ValueError):
+        RbpfConfig(particles=0)
+    with pytest.raises(ValueError):
+        RbpfConfig(sigma=0)
