@@ -47,27 +47,26 @@ def cell_entropy(hits, visits):
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _touch(hits, visits, sum_x, sum_y, footprint, field, mask, ix, iy, hit, hx, hy):
-    """Count one observation of a cell; returns (d_known, d_known_footprint, d_entropy)."""
+def _touch(hits, visits, sum_x, sum_y, footprint, ix, iy, hit, hx, hy):
+    """Count one observation of a cell; returns (d_known, d_known_footprint,
+    d_entropy, changed) where ``changed`` says the cell's occupancy moved."""
     h, v = hits[iy, ix], visits[iy, ix]
     visits[iy, ix] = v + 1
     new_cell = 1.0 if v == 0 else 0.0
     on_fp = new_cell if footprint[iy, ix] else 0.0
     if h == 0 and not hit:
         # Fast path (most cells): a never-hit cell goes to p = 0, entropy 0.
-        return new_cell, on_fp, -new_cell
+        return new_cell, on_fp, -new_cell, False
     before = cell_entropy(h, v)
     if hit:
         h += 1
         hits[iy, ix] = h
         sum_x[iy, ix] += hx
         sum_y[iy, ix] += hy
-    if field.shape[0] > 1:
-        _refresh_field(field, mask, hits, visits, sum_x, sum_y, ix, iy)
-    return new_cell, on_fp, cell_entropy(h, v + 1) - before
+    return new_cell, on_fp, cell_entropy(h, v + 1) - before, True
 
 
-@nb.njit(cache=True, nogil=True, inline="always")
+@nb.njit(cache=True, nogil=True)
 def _refresh_field(field, mask, hits, visits, sum_x, sum_y, ix, iy):
     h = hits[iy, ix]
     bit = np.uint8(1 << (ix & 7))
@@ -99,6 +98,11 @@ def integrate_scan(
     known = 0.0
     known_fp = 0.0
     entropy = 0.0
+    # Cells whose occupancy changed; their match field is refreshed after the
+    # scan (kept out of the traversal loop, which it would slow down).
+    keep_field = field.shape[0] > 1
+    changed = np.empty((ranges.shape[0] * 4 if keep_field else 1, 2), dtype=np.int32)
+    n_changed = 0
     for b in range(ranges.shape[0]):
         r = ranges[b]
         if not (r > 0.0) or r > max_range:
@@ -119,9 +123,10 @@ def integrate_scan(
         x, y = x0, y0
         while x != x1 or y != y1:
             if 0 <= x < cols and 0 <= y < rows:
-                k, f, e = _touch(
-                    hits, visits, sum_x, sum_y, footprint, field, mask, x, y, False, 0.0, 0.0
-                )
+                k, f, e, c = _touch(hits, visits, sum_x, sum_y, footprint, x, y, False, 0.0, 0.0)
+                if c and keep_field:
+                    n_changed = _note(changed, n_changed, x, y, field, mask, hits, visits,
+                                      sum_x, sum_y)  # fmt: skip
                 known += k
                 known_fp += f
                 entropy += e
@@ -133,15 +138,29 @@ def integrate_scan(
                 err += dx
                 y += sy
         if hit and 0 <= x1 < cols and 0 <= y1 < rows:
-            k, f, e = _touch(
-                hits, visits, sum_x, sum_y, footprint, field, mask, x1, y1, True, ex, ey
-            )
+            k, f, e, c = _touch(hits, visits, sum_x, sum_y, footprint, x1, y1, True, ex, ey)
+            if keep_field:
+                n_changed = _note(changed, n_changed, x1, y1, field, mask, hits, visits,
+                                  sum_x, sum_y)  # fmt: skip
             known += k
             known_fp += f
             entropy += e
     stats[0] += known
     stats[1] += known_fp
     stats[2] += entropy
+    for j in range(n_changed):
+        _refresh_field(field, mask, hits, visits, sum_x, sum_y, changed[j, 0], changed[j, 1])
+
+
+@nb.njit(cache=True, nogil=True)
+def _note(changed, n, x, y, field, mask, hits, visits, sum_x, sum_y):
+    """Remember a changed cell; when the list is full, refresh it right away."""
+    if n < changed.shape[0]:
+        changed[n, 0] = x
+        changed[n, 1] = y
+        return n + 1
+    _refresh_field(field, mask, hits, visits, sum_x, sum_y, x, y)
+    return n
 
 
 def match_field(hits, visits, sum_x, sum_y) -> np.ndarray:
