@@ -47,11 +47,11 @@ def cell_entropy(hits, visits):
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def _touch(hits, visits, sum_x, sum_y, footprint, ix, iy, hit, hx, hy):
+def _touch(counts, sums, footprint, ix, iy, hit, hx, hy):
     """Count one observation of a cell; returns (d_known, d_known_footprint,
     d_entropy, changed) where ``changed`` says the cell's occupancy moved."""
-    h, v = hits[iy, ix], visits[iy, ix]
-    visits[iy, ix] = v + 1
+    h, v = counts[iy, ix, 0], counts[iy, ix, 1]
+    counts[iy, ix, 1] = v + 1
     new_cell = 1.0 if v == 0 else 0.0
     on_fp = new_cell if footprint[iy, ix] else 0.0
     if h == 0 and not hit:
@@ -60,19 +60,19 @@ def _touch(hits, visits, sum_x, sum_y, footprint, ix, iy, hit, hx, hy):
     before = cell_entropy(h, v)
     if hit:
         h += 1
-        hits[iy, ix] = h
-        sum_x[iy, ix] += hx
-        sum_y[iy, ix] += hy
+        counts[iy, ix, 0] = h
+        sums[iy, ix, 0] += hx
+        sums[iy, ix, 1] += hy
     return new_cell, on_fp, cell_entropy(h, v + 1) - before, True
 
 
 @nb.njit(cache=True, nogil=True)
-def _refresh_field(field, mask, hits, visits, sum_x, sum_y, ix, iy):
-    h = hits[iy, ix]
+def _refresh_field(field, mask, counts, sums, ix, iy):
+    h = counts[iy, ix, 0]
     bit = np.uint8(1 << (ix & 7))
-    if h > MATCH_FULLNESS * visits[iy, ix]:
-        field[iy, ix, 0] = sum_x[iy, ix] / h
-        field[iy, ix, 1] = sum_y[iy, ix] / h
+    if h > MATCH_FULLNESS * counts[iy, ix, 1]:
+        field[iy, ix, 0] = sums[iy, ix, 0] / h
+        field[iy, ix, 1] = sums[iy, ix, 1] / h
         mask[iy, ix >> 3] |= bit
     else:
         field[iy, ix, 0] = np.nan
@@ -82,7 +82,7 @@ def _refresh_field(field, mask, hits, visits, sum_x, sum_y, ix, iy):
 
 @nb.njit(cache=True, nogil=True)
 def integrate_scan(
-    hits, visits, sum_x, sum_y, footprint, field, mask, stats, ox, oy, res,
+    counts, sums, footprint, field, mask, stats, ox, oy, res,
     px, py, pth, ranges, offsets, max_range, usable_range,
 ):  # fmt: skip
     """Update the grid with one scan taken at pose (px, py, pth).
@@ -92,7 +92,7 @@ def integrate_scan(
     array a scan matcher reads (see :func:`match_field`); ``mask`` holds the
     same "matchable" flag as one bit per cell, small enough for the matcher to
     reject empty window cells from L1/L2 cache."""
-    rows, cols = hits.shape
+    rows, cols = counts.shape[0], counts.shape[1]
     x0 = int(math.floor((px - ox) / res))
     y0 = int(math.floor((py - oy) / res))
     known = 0.0
@@ -123,10 +123,9 @@ def integrate_scan(
         x, y = x0, y0
         while x != x1 or y != y1:
             if 0 <= x < cols and 0 <= y < rows:
-                k, f, e, c = _touch(hits, visits, sum_x, sum_y, footprint, x, y, False, 0.0, 0.0)
+                k, f, e, c = _touch(counts, sums, footprint, x, y, False, 0.0, 0.0)
                 if c and keep_field:
-                    n_changed = _note(changed, n_changed, x, y, field, mask, hits, visits,
-                                      sum_x, sum_y)  # fmt: skip
+                    n_changed = _note(changed, n_changed, x, y, field, mask, counts, sums)
                 known += k
                 known_fp += f
                 entropy += e
@@ -138,10 +137,9 @@ def integrate_scan(
                 err += dx
                 y += sy
         if hit and 0 <= x1 < cols and 0 <= y1 < rows:
-            k, f, e, c = _touch(hits, visits, sum_x, sum_y, footprint, x1, y1, True, ex, ey)
+            k, f, e, c = _touch(counts, sums, footprint, x1, y1, True, ex, ey)
             if keep_field:
-                n_changed = _note(changed, n_changed, x1, y1, field, mask, hits, visits,
-                                  sum_x, sum_y)  # fmt: skip
+                n_changed = _note(changed, n_changed, x1, y1, field, mask, counts, sums)
             known += k
             known_fp += f
             entropy += e
@@ -149,17 +147,17 @@ def integrate_scan(
     stats[1] += known_fp
     stats[2] += entropy
     for j in range(n_changed):
-        _refresh_field(field, mask, hits, visits, sum_x, sum_y, changed[j, 0], changed[j, 1])
+        _refresh_field(field, mask, counts, sums, changed[j, 0], changed[j, 1])
 
 
 @nb.njit(cache=True, nogil=True)
-def _note(changed, n, x, y, field, mask, hits, visits, sum_x, sum_y):
+def _note(changed, n, x, y, field, mask, counts, sums):
     """Remember a changed cell; when the list is full, refresh it right away."""
     if n < changed.shape[0]:
         changed[n, 0] = x
         changed[n, 1] = y
         return n + 1
-    _refresh_field(field, mask, hits, visits, sum_x, sum_y, x, y)
+    _refresh_field(field, mask, counts, sums, x, y)
     return n
 
 
@@ -225,10 +223,10 @@ class OccupancyGrid:
         self.resolution = float(resolution)
         self.origin = (float(origin[0]), float(origin[1]))
         self.occupied_threshold = occupied_threshold
-        self.hits = np.zeros(shape, dtype=np.int32)
-        self.visits = np.zeros(shape, dtype=np.int32)
-        self.sum_x = np.zeros(shape, dtype=np.float64)
-        self.sum_y = np.zeros(shape, dtype=np.float64)
+        # hits and visits side by side: a beam's traversal touches one cache
+        # line per cell instead of two.
+        self.counts = np.zeros((*shape, 2), dtype=np.int32)
+        self.sums = np.zeros((*shape, 2), dtype=np.float64)  # sum of hit points x, y
         if footprint is None:
             footprint = np.zeros(shape, dtype=bool)
         if footprint.shape != tuple(shape):
@@ -244,15 +242,30 @@ class OccupancyGrid:
             world.shape, world.resolution, world.origin, world.footprint(start_index), **kwargs
         )
 
+    @property
+    def hits(self) -> np.ndarray:
+        return self.counts[..., 0]
+
+    @property
+    def visits(self) -> np.ndarray:
+        return self.counts[..., 1]
+
+    @property
+    def sum_x(self) -> np.ndarray:
+        return self.sums[..., 0]
+
+    @property
+    def sum_y(self) -> np.ndarray:
+        return self.sums[..., 1]
+
     def reset(self) -> None:
-        for a in (self.hits, self.visits, self.sum_x, self.sum_y):
-            a.fill(0)
+        self.counts.fill(0)
+        self.sums.fill(0)
         self.stats[:] = (0.0, 0.0, float(self.hits.size))
 
     def integrate(self, pose, ranges, offsets, max_range: float, usable_range: float) -> None:
         integrate_scan(
-            self.hits, self.visits, self.sum_x, self.sum_y, self.footprint, NO_FIELD, NO_MASK,
-            self.stats,
+            self.counts, self.sums, self.footprint, NO_FIELD, NO_MASK, self.stats,
             self.origin[0], self.origin[1], self.resolution,
             float(pose[0]), float(pose[1]), float(pose[2]),
             ranges, offsets, max_range, usable_range,

@@ -200,27 +200,24 @@ def match_particles(
 
 @nb.njit(cache=True, nogil=True, parallel=True)
 def integrate_particles(
-    hits, visits, sum_x, sum_y, field, mask, footprint, stats, ox, oy, res, poses, ranges, offsets,
+    counts, sums, field, mask, footprint, stats, ox, oy, res, poses, ranges, offsets,
     max_range, usable,
 ):  # fmt: skip
     """The mapping core of issue 2, once per particle on its own map (parallel)."""
     for i in nb.prange(poses.shape[0]):
         integrate_scan(
-            hits[i], visits[i], sum_x[i], sum_y[i], footprint, field[i], mask[i], stats[i], ox, oy,
-            res,
+            counts[i], sums[i], footprint, field[i], mask[i], stats[i], ox, oy, res,
             poses[i, 0], poses[i, 1], poses[i, 2], ranges, offsets, max_range, usable,
         )  # fmt: skip
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
-def copy_particles(hits, visits, sum_x, sum_y, field, mask, stats, src, dst):
+def copy_particles(counts, sums, field, mask, stats, src, dst):
     """maps[dst[j]] <- maps[src[j]] for each j (the slots resampling freed)."""
     for j in nb.prange(src.shape[0]):
         s, d = src[j], dst[j]
-        hits[d] = hits[s]
-        visits[d] = visits[s]
-        sum_x[d] = sum_x[s]
-        sum_y[d] = sum_y[s]
+        counts[d] = counts[s]
+        sums[d] = sums[s]
         field[d] = field[s]
         mask[d] = mask[s]
         stats[d] = stats[s]

@@ -102,10 +102,8 @@ class RBPF:
         n, (h, w) = cfg.particles, spec.shape
         if h * w * n > 400_000_000:
             raise ValueError(f"rbpf: {n} maps of {h}x{w} cells do not fit in memory")
-        self.hits = np.zeros((n, h, w), dtype=np.int32)
-        self.visits = np.zeros((n, h, w), dtype=np.int32)
-        self.sum_x = np.zeros((n, h, w), dtype=np.float64)
-        self.sum_y = np.zeros((n, h, w), dtype=np.float64)
+        self.counts = np.zeros((n, h, w, 2), dtype=np.int32)  # hits, visits
+        self.sums = np.zeros((n, h, w, 2), dtype=np.float64)  # sum of hit points
         self.field = np.full((n, h, w, 2), np.nan, dtype=np.float32)
         self.mask = np.zeros((n, *mask_shape((h, w))), dtype=np.uint8)
         self.stats = np.zeros((n, 3))
@@ -133,8 +131,8 @@ class RBPF:
     ) -> SlamUpdate:
         """Reset to a fresh map; the first scan is registered at the initial pose."""
         t0 = time.perf_counter()
-        for a in (self.hits, self.visits, self.sum_x, self.sum_y):
-            a.fill(0)
+        self.counts.fill(0)
+        self.sums.fill(0)
         self.field.fill(np.nan)
         self.mask.fill(0)
         h, w = self.spec.shape
@@ -216,17 +214,7 @@ class RBPF:
         indices = systematic_resample(weights, float(self.rng.random()))
         order, src, dst = plan_copies(indices)
         if len(src):
-            copy_particles(
-                self.hits,
-                self.visits,
-                self.sum_x,
-                self.sum_y,
-                self.field,
-                self.mask,
-                self.stats,
-                src,
-                dst,
-            )
+            copy_particles(self.counts, self.sums, self.field, self.mask, self.stats, src, dst)
         self.poses[:] = self.poses[order]
         self.accumulated[:] = self.accumulated[order]
         self.log_weights[:] = 0.0
@@ -236,14 +224,28 @@ class RBPF:
     def _integrate(self, ranges: np.ndarray) -> None:
         s, c = self.spec, self.cfg
         integrate_particles(
-            self.hits, self.visits, self.sum_x, self.sum_y, self.field, self.mask,
-            self._no_footprint,
-            self.stats,
+            self.counts, self.sums, self.field, self.mask, self._no_footprint, self.stats,
             s.origin[0], s.origin[1], s.resolution, self.poses, ranges, self.offsets,
             c.max_range, c.usable_range,
         )  # fmt: skip
 
     # -- results ----------------------------------------------------------------
+
+    @property
+    def hits(self) -> np.ndarray:
+        return self.counts[..., 0]
+
+    @property
+    def visits(self) -> np.ndarray:
+        return self.counts[..., 1]
+
+    @property
+    def sum_x(self) -> np.ndarray:
+        return self.sums[..., 0]
+
+    @property
+    def sum_y(self) -> np.ndarray:
+        return self.sums[..., 1]
 
     def best_index(self) -> int:
         return int(np.argmax(self.accumulated))
@@ -271,10 +273,8 @@ class RBPF:
         s = self.spec
         grid = OccupancyGrid(s.shape, s.resolution, s.origin,
                              occupied_threshold=self.cfg.occupied_threshold)  # fmt: skip
-        grid.hits[:] = self.hits[i]
-        grid.visits[:] = self.visits[i]
-        grid.sum_x[:] = self.sum_x[i]
-        grid.sum_y[:] = self.sum_y[i]
+        grid.counts[:] = self.counts[i]
+        grid.sums[:] = self.sums[i]
         grid.stats[:] = self.stats[i]
         return grid
 
