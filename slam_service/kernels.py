@@ -81,6 +81,7 @@ def score_pose(
     score = 0.0
     like = 0.0
     no_hit = -0.5 / lsigma
+    edge = kernel + 1.0
     for b in range(ranges.shape[0]):
         r = ranges[b]
         if not (r > 0.0) or r >= usable:
@@ -91,15 +92,15 @@ def score_pose(
         ey = py + r * dy
         gx = (ex - ox) * inv
         gy = (ey - oy) * inv
-        ix = int(math.floor(gx))
-        iy = int(math.floor(gy))
-        fx = int(math.floor(gx - dx))  # one cell back toward the sensor
-        fy = int(math.floor(gy - dy))
-        lo_x, hi_x = min(ix, fx) - kernel, max(ix, fx) + kernel
-        lo_y, hi_y = min(iy, fy) - kernel, max(iy, fy) + kernel
-        if lo_x < 0 or lo_y < 0 or hi_x >= cols or hi_y >= rows:
-            like += no_hit  # the window leaves the map: nothing to match there
+        # Windows around the end cell and the cell behind it (one cell back)
+        # must lie inside the map; beams ending nearer the border match nothing.
+        if not (edge <= gx < cols - edge and edge <= gy < rows - edge):
+            like += no_hit
             continue
+        ix = int(gx)  # gx > 0 here, so truncation is floor
+        iy = int(gy)
+        fx = int(gx - dx)  # one cell back toward the sensor
+        fy = int(gy - dy)
         best = _window_best(field, mask, ex, ey, ix, iy, fx, fy, kernel)
         if best < 1e300:
             score += math.exp(-best / sigma)
@@ -275,7 +276,11 @@ def score_pose_reference(grid_arrays, origin, res, pose, ranges, offsets, usable
         a = pth + off
         ex, ey = px + r * math.cos(a), py + r * math.sin(a)
         fx_, fy_ = ex - res * math.cos(a), ey - res * math.sin(a)
-        ix, iy = math.floor((ex - ox) / res), math.floor((ey - oy) / res)
+        gx, gy = (ex - ox) / res, (ey - oy) / res
+        if not (kernel + 1 <= gx < cols - kernel - 1 and kernel + 1 <= gy < rows - kernel - 1):
+            like += -0.5 / lsigma  # too near the map's border to match
+            continue
+        ix, iy = math.floor(gx), math.floor(gy)
         fx, fy = math.floor((fx_ - ox) / res), math.floor((fy_ - oy) / res)
         candidates = []
         for wy in range(-kernel, kernel + 1):
