@@ -65,33 +65,39 @@ def _window_best(field, mask, ex, ey, ix, iy, fx, fy, kernel):
     return best
 
 
+def scan_geometry(ranges, cos_off, sin_off, usable, res):
+    """The scan in the robot frame, once per update for every particle and pose:
+    per usable beam its end point in cells (r cos, r sin) / res and its unit
+    direction (for the cell one step back toward the sensor)."""
+    keep = (ranges > 0.0) & (ranges < usable)
+    r = ranges[keep]
+    return np.ascontiguousarray(
+        np.stack(
+            [r * cos_off[keep] / res, r * sin_off[keep] / res, cos_off[keep], sin_off[keep]], axis=1
+        )  # fmt: skip
+    )
+
+
 @nb.njit(cache=True, nogil=True, fastmath=True)
-def score_pose(
-    field, mask, ox, oy, res, px, py, pth, ranges, cos_off, sin_off, usable, sigma, lsigma, kernel,
-):  # fmt: skip
+def score_pose(field, mask, ox, oy, res, px, py, pth, beams, sigma, lsigma, kernel):
     """(score, log-likelihood) of a scan at pose (px, py, pth) on one map.
 
-    ``field`` is the map's match field (mean hit point where fullness > 0.1,
-    NaN elsewhere), kept by the mapping core: the matcher reads 8 bytes per
-    window cell instead of four count arrays."""
+    ``beams`` comes from :func:`scan_geometry`. ``field`` is the map's match
+    field (mean hit point where fullness > 0.1, NaN elsewhere) and ``mask`` the
+    same flag as bits, both kept by the mapping core."""
     rows, cols = field.shape[0], field.shape[1]
     c = math.cos(pth)
     s = math.sin(pth)
-    inv = 1.0 / res
+    gpx = (px - ox) / res
+    gpy = (py - oy) / res
     score = 0.0
     like = 0.0
     no_hit = -0.5 / lsigma
     edge = kernel + 1.0
-    for b in range(ranges.shape[0]):
-        r = ranges[b]
-        if not (r > 0.0) or r >= usable:
-            continue
-        dx = c * cos_off[b] - s * sin_off[b]
-        dy = s * cos_off[b] + c * sin_off[b]
-        ex = px + r * dx
-        ey = py + r * dy
-        gx = (ex - ox) * inv
-        gy = (ey - oy) * inv
+    for b in range(beams.shape[0]):
+        lx, ly, ux, uy = beams[b, 0], beams[b, 1], beams[b, 2], beams[b, 3]
+        gx = gpx + c * lx - s * ly
+        gy = gpy + s * lx + c * ly
         # Windows around the end cell and the cell behind it (one cell back)
         # must lie inside the map; beams ending nearer the border match nothing.
         if not (edge <= gx < cols - edge and edge <= gy < rows - edge):
@@ -99,9 +105,9 @@ def score_pose(
             continue
         ix = int(gx)  # gx > 0 here, so truncation is floor
         iy = int(gy)
-        fx = int(gx - dx)  # one cell back toward the sensor
-        fy = int(gy - dy)
-        best = _window_best(field, mask, ex, ey, ix, iy, fx, fy, kernel)
+        fx = int(gx - (c * ux - s * uy))  # one cell back toward the sensor
+        fy = int(gy - (s * ux + c * uy))
+        best = _window_best(field, mask, ox + gx * res, oy + gy * res, ix, iy, fx, fy, kernel)
         if best < 1e300:
             score += math.exp(-best / sigma)
             like += -best / lsigma
@@ -112,8 +118,7 @@ def score_pose(
 
 @nb.njit(cache=True, nogil=True)
 def hill_climb(
-    field, mask, ox, oy, res, pose, ranges, cos_off, sin_off,
-    usable, sigma, lsigma, kernel, lstep, astep, iterations, out,
+    field, mask, ox, oy, res, pose, beams, sigma, lsigma, kernel, lstep, astep, iterations, out,
 ):  # fmt: skip
     """gmapping's optimiser: try +-lstep in x and y and +-astep in theta, keep
     the best improvement; without one, halve both steps; stop after
@@ -121,8 +126,7 @@ def hill_climb(
     pose was just scored and lost). Writes the pose to ``out``; returns
     (score, log-likelihood at the result, log-likelihood at the start, evals)."""
     x, y, th = pose[0], pose[1], pose[2]
-    best, best_like = score_pose(field, mask, ox, oy, res, x, y, th, ranges, cos_off, sin_off,
-                                 usable, sigma, lsigma, kernel)  # fmt: skip
+    best, best_like = score_pose(field, mask, ox, oy, res, x, y, th, beams, sigma, lsigma, kernel)
     start_like = best_like
     evals = 1
     ls, ang = lstep, astep
@@ -150,8 +154,7 @@ def hill_climb(
                 cth += ang
             else:
                 cth -= ang
-            sc, lk = score_pose(field, mask, ox, oy, res, cx, cy, cth, ranges, cos_off, sin_off,
-                                usable, sigma, lsigma, kernel)  # fmt: skip
+            sc, lk = score_pose(field, mask, ox, oy, res, cx, cy, cth, beams, sigma, lsigma, kernel)
             evals += 1
             if sc > round_best:
                 round_best, round_like = sc, lk
@@ -174,9 +177,8 @@ def hill_climb(
 
 @nb.njit(cache=True, nogil=True, parallel=True)
 def match_particles(
-    field, mask, ox, oy, res, poses, ranges, cos_off, sin_off,
-    usable, sigma, lsigma, kernel, lstep, astep, iterations, minimum_score,
-    log_weights, accumulated, evals_out,
+    field, mask, ox, oy, res, poses, beams, sigma, lsigma, kernel, lstep, astep, iterations,
+    minimum_score, log_weights, accumulated, evals_out,
 ):  # fmt: skip
     """Scan-match every particle on its own map (in parallel); the particle
     moves to the match when its score beats ``minimum_score``, and its weight
@@ -185,8 +187,8 @@ def match_particles(
     for i in nb.prange(n):
         out = np.empty(3)
         score, like, start_like, evals = hill_climb(
-            field[i], mask[i], ox, oy, res, poses[i], ranges,
-            cos_off, sin_off, usable, sigma, lsigma, kernel, lstep, astep, iterations, out,
+            field[i], mask[i], ox, oy, res, poses[i], beams, sigma, lsigma, kernel, lstep, astep,
+            iterations, out,
         )  # fmt: skip
         if score > minimum_score:
             poses[i, 0] = out[0]

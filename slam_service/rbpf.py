@@ -35,6 +35,7 @@ from slam_service.kernels import (
     integrate_particles,
     match_particles,
     plan_copies,
+    scan_geometry,
     systematic_resample,
 )
 
@@ -165,9 +166,9 @@ class RBPF:
         self._moved[:] = 0.0
         ranges = self._ranges(ranges)
         s = self.spec
+        beams = scan_geometry(ranges, self._cos, self._sin, cfg.usable_range, s.resolution)
         match_particles(
-            self.field, self.mask, s.origin[0], s.origin[1],
-            s.resolution, self.poses, ranges, self._cos, self._sin, cfg.usable_range,
+            self.field, self.mask, s.origin[0], s.origin[1], s.resolution, self.poses, beams,
             cfg.sigma, cfg.lsigma, cfg.kernel_size, cfg.lstep, cfg.astep, cfg.iterations,
             cfg.minimum_score, self.log_weights, self.accumulated, self._evals,
         )  # fmt: skip

@@ -11,6 +11,7 @@ from slam_service.kernels import (
     hill_climb,
     hill_climb_reference,
     plan_copies,
+    scan_geometry,
     score_pose,
     score_pose_reference,
     systematic_resample,
@@ -51,8 +52,9 @@ def test_score_kernel_matches_the_plain_python_twin(env1_run):
     ranges = route.ranges[-1]
     for _ in range(10):
         pose = f.poses[i] + rng.normal(0, [0.05, 0.05, 0.05])
-        fast = score_pose(f.field[i], f.mask[i], *spec.origin, spec.resolution, *pose, ranges,
-                          f._cos, f._sin, cfg.usable_range, cfg.sigma, cfg.lsigma, 1)  # fmt: skip
+        beams = scan_geometry(ranges, f._cos, f._sin, cfg.usable_range, spec.resolution)
+        fast = score_pose(f.field[i], f.mask[i], *spec.origin, spec.resolution, *pose, beams,
+                          cfg.sigma, cfg.lsigma, 1)  # fmt: skip
         slow = score_pose_reference(
             (f.hits[i], f.visits[i], f.sum_x[i], f.sum_y[i]), spec.origin, spec.resolution, pose,
             ranges, f.offsets, cfg.usable_range, cfg.sigma, cfg.lsigma,
@@ -65,16 +67,16 @@ def test_hill_climb_matches_its_twin_and_corrects_an_offset(env1_run):
     i, spec, cfg = f.best_index(), f.spec, f.cfg
     ranges = route.ranges[-1]
     args = (f.field[i], f.mask[i], *spec.origin, spec.resolution)
+    beams = scan_geometry(ranges, f._cos, f._sin, cfg.usable_range, spec.resolution)
 
     def score(p):
-        return score_pose(*args, *p, ranges, f._cos, f._sin, 10.0, cfg.sigma, cfg.lsigma, 1)[0]
+        return score_pose(*args, *p, beams, cfg.sigma, cfg.lsigma, 1)[0]
 
     start = route.truth[-1] + np.array([0.08, -0.06, 0.04])
     out = np.zeros(3)
     s, like, start_like, evals = hill_climb(
-        *args, start.copy(), ranges, f._cos, f._sin, 10.0, cfg.sigma, cfg.lsigma, 1, 0.05, 0.05,
-        5, out,
-    )  # fmt: skip
+        *args, start.copy(), beams, cfg.sigma, cfg.lsigma, 1, 0.05, 0.05, 5, out
+    )
     pose_ref, s_ref, evals_ref = hill_climb_reference(score, tuple(start), 0.05, 0.05, 5)
     np.testing.assert_allclose(out, pose_ref, atol=1e-12)
     assert s == pytest.approx(s_ref)
