@@ -118,6 +118,99 @@ def _run_slam(args) -> None:
     slam_main(from_namespace(SlamServiceConfig, args), options_from_args(args))
 
 
+# -- router, learner, actor, train -------------------------------------------
+
+
+def _add_router(sub) -> None:
+    from common.transport import add_zenoh_arguments
+
+    p = sub.add_parser("router", help="a Zenoh router (python, router mode) for multi-host runs")
+    add_zenoh_arguments(p)
+    p.set_defaults(handler=_run_router)
+
+
+def _run_router(args) -> None:
+    from common.router import main as router_main
+    from common.transport import options_from_args
+
+    router_main(options_from_args(args))
+
+
+def _add_learner(sub) -> None:
+    from common.transport import add_zenoh_arguments
+    from learner.service import LearnerConfig
+
+    p = sub.add_parser("learner", help="the DDPG learner process (replay, updates, weights)")
+    add_zenoh_arguments(p)
+    add_arguments(p, LearnerConfig)
+    p.set_defaults(handler=_run_learner)
+
+
+def _run_learner(args) -> None:
+    from common.transport import options_from_args
+    from learner.service import LearnerConfig
+    from learner.service import main as learner_main
+
+    learner_main(from_namespace(LearnerConfig, args), options_from_args(args))
+
+
+def _add_actor(sub) -> None:
+    from actors.actor import ActorConfig
+    from common.transport import add_zenoh_arguments
+
+    p = sub.add_parser(
+        "actor", help="one actor process: a simulated apartment streaming experience"
+    )
+    add_zenoh_arguments(p)
+    add_arguments(p, ActorConfig, flatten=("env",), aliases={"actor_id": "--id"})
+    p.set_defaults(handler=_run_actor)
+
+
+def _run_actor(args) -> None:
+    from actors.actor import ActorConfig
+    from actors.actor import main as actor_main
+    from common.transport import options_from_args
+
+    actor_main(from_namespace(ActorConfig, args, flatten=("env",)), options_from_args(args))
+
+
+def _add_train(sub) -> None:
+    p = sub.add_parser("train", help="train: SLAM service, learner and actors as processes")
+    p.add_argument("--local", action="store_true", required=True,
+                   help="run every role on this machine over Zenoh on loopback")  # fmt: skip
+    p.add_argument("--actors", type=int, default=2)
+    p.add_argument("--reward", choices=["curiosity", "sparse", "oracle", "infogain"],
+                   default="curiosity")  # fmt: skip
+    p.add_argument("--start", choices=["fixed", "random"], default="fixed")
+    p.add_argument("--world", default="env1")
+    goal = p.add_mutually_exclusive_group(required=True)
+    goal.add_argument("--episodes", type=int, default=0, help="stop after N episodes in all")
+    goal.add_argument("--steps", type=int, default=0, help="stop after N env steps in all")
+    p.add_argument("--out", type=Path, default=Path("runs/train"))
+    p.add_argument("--namespace", default="", help="key prefix (default: local<port>)")
+    p.add_argument("--resume", action="store_true", help="learner continues from --out")
+    p.add_argument("--seed", type=int, default=0)
+    for role in ("learner", "actor", "slam"):
+        p.add_argument(f"--{role}-arg", action="append", default=[], metavar="FLAG",
+                       help=f"extra flag for every {role} process (repeatable), "
+                       f"e.g. --{role}-arg=--seed=3")  # fmt: skip
+    p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.add_argument("--json", action="store_true", help="print one JSON object last")
+    p.set_defaults(handler=_run_train)
+
+
+def _run_train(args) -> None:
+    from common.launch import LocalRun, train_local
+
+    run = LocalRun(
+        actors=args.actors, reward=args.reward, start=args.start, world=args.world,
+        episodes=args.episodes, steps=args.steps, out=args.out, namespace=args.namespace,
+        resume=args.resume, seed=args.seed, learner_args=args.learner_arg,
+        actor_args=args.actor_arg, slam_args=args.slam_arg, quiet=args.quiet,
+    )  # fmt: skip
+    _emit(train_local(run), args.json)
+
+
 # -- worlds -------------------------------------------------------------------
 
 
@@ -246,6 +339,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_demo(sub)
     _add_bench(sub)
     _add_slam(sub)
+    _add_router(sub)
+    _add_learner(sub)
+    _add_actor(sub)
+    _add_train(sub)
     _add_worlds(sub)
     return parser
 

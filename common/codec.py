@@ -154,6 +154,48 @@ SCHEMAS: dict[str, dict[str, Field]] = {
         "pose": array("f", 3, cast="float64"),
     },
     "slam.stats_reply": {"stats": scalar("map")},
+    # -- actors -> learner (request / ack) ------------------------------------------
+    "transitions": {
+        "actor": scalar("str"),
+        "incarnation": scalar("str"),  # new for every actor process: its seq restarts at 0
+        "seq": scalar("int"),  # per actor incarnation, from 0, one per batch
+        "policy_version": scalar("int"),  # the weights version that acted
+        "obs": array("f", None, None, cast="float32"),
+        "action": array("f", None, 2, cast="float32"),
+        "reward": array("f", None, cast="float32"),
+        "next_obs": array("f", None, None, cast="float32"),
+        "terminated": array("f", None, cast="float32"),
+        "episodes": scalar("list", optional=True, max_len=1000),
+    },
+    "ack": {
+        "actor": scalar("str"),
+        "seq": scalar("int"),
+        "duplicate": scalar("bool"),
+        "received": scalar("int"),  # transitions from this actor so far
+    },
+    # -- learner -> actors -------------------------------------------------------------
+    "weights": {
+        "version": scalar("int"),
+        "updates": scalar("int"),
+        "flat": array("f", None, cast="float32"),
+        "spec": scalar("list", max_len=64),  # [[name, [shape...]], ...] in order
+    },
+    "weights.query": {},
+    # -- telemetry ---------------------------------------------------------------------
+    "episode": {
+        "actor": scalar("str"),
+        "episode": scalar("int"),
+        "completeness": scalar("float"),
+        "actions": scalar("int"),
+        "length_m": scalar("float"),
+        "return": scalar("float"),
+        "crashed": scalar("bool"),
+        "policy_version": scalar("int"),
+        "world": scalar("str"),
+        "start": scalar("int"),
+        "env_steps": scalar("int"),
+    },
+    "status": {"role": scalar("str"), "id": scalar("str"), "stats": scalar("map")},
     "ok": {"detail": scalar("str", optional=True)},
     "error": {"reason": scalar("str", max_len=2000)},
 }
@@ -236,3 +278,37 @@ def _validate(kind: str, schema: dict[str, Field], body: dict[str, Any]) -> dict
 
 def error_payload(reason: str) -> bytes:
     return encode("error", reason=reason[:2000])
+
+
+def check_fields(kind: str, body: dict[str, Any]) -> dict[str, Any]:
+    """Validate a nested message body (e.g. an episode inside a batch)."""
+    if not isinstance(body, dict):
+        raise CodecError(f"{kind}: expected a map")
+    return _validate(kind, SCHEMAS[kind], body)
+
+
+def pack_weights(state: dict[str, np.ndarray]) -> tuple[np.ndarray, list]:
+    """A state dict as one float32 vector plus [[name, shape], ...]."""
+    spec = [[name, list(np.shape(v))] for name, v in state.items()]
+    flat = np.concatenate([np.asarray(v, np.float32).ravel() for v in state.values()])
+    return flat, spec
+
+
+def unpack_weights(flat: np.ndarray, spec: list) -> dict[str, np.ndarray]:
+    """Inverse of :func:`pack_weights`, checking that the sizes add up."""
+    out, offset = {}, 0
+    for item in spec:
+        if (not isinstance(item, list) or len(item) != 2 or not isinstance(item[0], str)
+                or not isinstance(item[1], list)):  # fmt: skip
+            raise CodecError("weights spec entries must be [name, shape]")
+        name, shape = item
+        if not all(isinstance(s, int) and s >= 0 for s in shape):
+            raise CodecError(f"weights spec: bad shape for {name}")
+        n = math.prod(shape)
+        if offset + n > flat.size:
+            raise CodecError("weights spec describes more values than were sent")
+        out[name] = flat[offset : offset + n].reshape(shape)
+        offset += n
+    if offset != flat.size:
+        raise CodecError(f"weights: {flat.size - offset} values left over after the spec")
+    return out

@@ -30,22 +30,31 @@ def _flag(prefix: str, name: str) -> str:
     return "--" + (prefix + name).replace("_", "-")
 
 
-def add_arguments(parser: argparse.ArgumentParser, cls: type, prefix: str = "") -> None:
-    """Add one flag per scalar field of dataclass ``cls``; nested dataclasses get a prefix."""
+def add_arguments(
+    parser: argparse.ArgumentParser,
+    cls: type,
+    prefix: str = "",
+    flatten: tuple[str, ...] = (),
+    aliases: dict[str, str] | None = None,
+) -> None:
+    """Add one flag per scalar field of dataclass ``cls``; nested dataclasses get
+    a prefix unless named in ``flatten``; ``aliases`` maps field -> extra flag."""
     hints = typing.get_type_hints(cls)
     group = parser.add_argument_group(cls.__name__)
+    aliases = aliases or {}
     for f in dataclasses.fields(cls):
         kind = hints[f.name]
         if dataclasses.is_dataclass(kind):
-            add_arguments(parser, kind, prefix=f"{prefix}{f.name}.")
+            nested = prefix if f.name in flatten else f"{prefix}{f.name}."
+            add_arguments(parser, kind, prefix=nested)
             continue
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
         help_text = f.metadata.get("help", "").replace("%", "%%")
-        flag = _flag(prefix, f.name)
+        flags = [_flag(prefix, f.name)] + ([aliases[f.name]] if f.name in aliases else [])
         dest = (prefix + f.name).replace(".", "__")
         if kind is bool:
             group.add_argument(
-                flag,
+                *flags,
                 dest=dest,
                 action=argparse.BooleanOptionalAction,
                 default=argparse.SUPPRESS,
@@ -56,8 +65,14 @@ def add_arguments(parser: argparse.ArgumentParser, cls: type, prefix: str = "") 
         if base in (typing.Union, getattr(__import__("types"), "UnionType", None)):
             args = [a for a in typing.get_args(kind) if a is not type(None)]
             base = args[0]
+        if base is list:
+            group.add_argument(
+                *flags, dest=dest, action="append", default=argparse.SUPPRESS,
+                help=f"{help_text} (repeatable; default: {default})",
+            )  # fmt: skip
+            continue
         group.add_argument(
-            flag,
+            *flags,
             dest=dest,
             type=base if base in (int, float, str) else str,
             choices=f.metadata.get("choices"),
@@ -67,14 +82,18 @@ def add_arguments(parser: argparse.ArgumentParser, cls: type, prefix: str = "") 
         )
 
 
-def from_namespace(cls: type[T], ns: argparse.Namespace, prefix: str = "", **overrides: Any) -> T:
+def from_namespace(
+    cls: type[T], ns: argparse.Namespace, prefix: str = "", flatten: tuple[str, ...] = (),
+    **overrides: Any,
+) -> T:  # fmt: skip
     """Build ``cls`` from parsed flags; unspecified flags keep the dataclass defaults."""
     hints = typing.get_type_hints(cls)
     values: dict[str, Any] = {}
     for f in dataclasses.fields(cls):
         kind = hints[f.name]
         if dataclasses.is_dataclass(kind):
-            values[f.name] = from_namespace(kind, ns, prefix=f"{prefix}{f.name}.")
+            nested = prefix if f.name in flatten else f"{prefix}{f.name}."
+            values[f.name] = from_namespace(kind, ns, prefix=nested)
             continue
         dest = (prefix + f.name).replace(".", "__")
         if hasattr(ns, dest):

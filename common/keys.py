@@ -4,13 +4,20 @@ Nothing else in the code spells a key by hand. Layout::
 
     <ns>/alive/<role>/<id>          liveliness tokens (role: slam, learner, actor, ...)
     <ns>/slam/<service_id>/rpc      SLAM service queryable (request/reply)
+    <ns>/slam/<service_id>/status   SLAM service telemetry (may drop)
+    <ns>/learner/ingest             learner queryable: transition batches in, acks out
+    <ns>/learner/weights            versioned actor weights (pub/sub, reliable)
+    <ns>/learner/weights_query      learner queryable: the newest weights on request
+    <ns>/learner/status             learner telemetry (may drop)
+    <ns>/actor/<id>/episode         one summary per finished episode (telemetry)
+    <ns>/actor/<id>/status          actor telemetry (may drop)
 """
 
 from __future__ import annotations
 
 import re
 
-ROLES = ("slam", "learner", "actor", "serve", "monitor", "launcher")
+ROLES = ("slam", "learner", "actor", "serve", "monitor", "launcher", "router")
 _SEGMENT = re.compile(r"^[A-Za-z0-9_.\-]+$")
 
 
@@ -48,3 +55,36 @@ def parse_alive(key: str) -> tuple[str, str]:
 
 def slam_rpc(ns: str, service_id: str) -> str:
     return f"{ns}/slam/{check_id(service_id, 'service id')}/rpc"
+
+
+def slam_status(ns: str, service_id: str) -> str:
+    return f"{ns}/slam/{check_id(service_id, 'service id')}/status"
+
+
+def learner_ingest(ns: str) -> str:
+    return f"{ns}/learner/ingest"
+
+
+def learner_weights(ns: str) -> str:
+    return f"{ns}/learner/weights"
+
+
+def learner_weights_query(ns: str) -> str:
+    return f"{ns}/learner/weights_query"
+
+
+def learner_status(ns: str) -> str:
+    return f"{ns}/learner/status"
+
+
+def actor_episode(ns: str, actor_id: str) -> str:
+    return f"{ns}/actor/{check_id(actor_id, 'actor id')}/episode"
+
+
+def actor_status(ns: str, actor_id: str) -> str:
+    return f"{ns}/actor/{check_id(actor_id, 'actor id')}/status"
+
+
+def telemetry_pattern(ns: str) -> str:
+    """Everything the monitor listens to."""
+    return f"{ns}/**"

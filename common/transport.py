@@ -9,12 +9,15 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import socket
 from dataclasses import dataclass, field
 
 import zenoh
 
 from common.config import param
+
+log = logging.getLogger("zenoh")
 
 
 @dataclass
@@ -36,7 +39,9 @@ class ZenohOptions:
 
 def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
     g = parser.add_argument_group("zenoh")
-    g.add_argument("--mode", choices=["peer", "client", "router"], default="peer")
+    g.add_argument("--mode", choices=["peer", "client", "router"], default=None,
+                   help="default: client when --connect is given (a router routes for its "
+                   "clients), else peer")  # fmt: skip
     g.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                    help="endpoint to connect to (repeatable), e.g. tcp/127.0.0.1:7447")  # fmt: skip
     g.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
@@ -49,8 +54,9 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def options_from_args(args: argparse.Namespace) -> ZenohOptions:
+    mode = args.mode or ("client" if args.connect else "peer")
     return ZenohOptions(
-        mode=args.mode,
+        mode=mode,
         connect=list(args.connect),
         listen=list(args.listen),
         namespace=args.namespace,
@@ -65,6 +71,13 @@ def zenoh_config(opts: ZenohOptions) -> zenoh.Config:
     conf.insert_json5("scouting/multicast/enabled", json.dumps(bool(opts.multicast_scouting)))
     if opts.connect:
         conf.insert_json5("connect/endpoints", json.dumps(list(opts.connect)))
+        # A role may start before the one it connects to: keep trying instead of
+        # failing (a client's open() returns once connected; a peer's at once).
+        conf.insert_json5("connect/timeout_ms", '{"router": -1, "peer": -1, "client": -1}')
+        conf.insert_json5("connect/exit_on_failure",
+                          '{"router": false, "peer": false, "client": false}')  # fmt: skip
+        retry = {"period_init_ms": 200, "period_max_ms": 2000, "period_increase_factor": 2}
+        conf.insert_json5("connect/retry", json.dumps(retry))
     if opts.listen:
         conf.insert_json5("listen/endpoints", json.dumps(list(opts.listen)))
     elif opts.mode != "router":
@@ -73,7 +86,10 @@ def zenoh_config(opts: ZenohOptions) -> zenoh.Config:
 
 
 def open_session(opts: ZenohOptions) -> zenoh.Session:
-    """Open a session (inside the process that uses it: zenoh does not survive fork)."""
+    """Open a session (inside the process that uses it: zenoh does not survive fork).
+    With --connect in client mode this waits until the endpoint answers."""
+    if opts.connect and opts.mode == "client":
+        log.info("connecting to %s (waiting until it is up)", ", ".join(opts.connect))
     return zenoh.open(zenoh_config(opts))
 
 

@@ -1,0 +1,173 @@
+"""``curiosity-mapper actor``: one simulated apartment streaming experience.
+
+The env (with the remote SLAM service as its pose source, or the in-process
+RBPF / ground truth when asked), the chosen reward, a local copy of the policy
+with OU exploration noise. Transitions (s, a, r, s', terminated; truncation is
+not terminal) go to the learner in acknowledged batches; episode summaries ride
+with them and are also published for the monitor. New weights are swapped in
+between steps. SIGINT/SIGTERM end the episode loop and flush what was
+collected before the process exits.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from actors.env import ApartmentExploreEnv, EnvConfig, observation_size
+from actors.noise import NoiseConfig, OUNoise
+from actors.sender import TransitionSender
+from actors.weights import LocalPolicy, WeightReceiver
+from common import keys
+from common.codec import encode
+from common.config import param
+from common.transport import ZenohOptions, open_session
+
+log = logging.getLogger("actor")
+
+
+@dataclass
+class ActorConfig:
+    """One actor process."""
+
+    actor_id: str = param("actor0", "this actor's id (unique in the run)")
+    slam: str = param("remote", "pose source", choices=["remote", "rbpf", "truth"])
+    slam_service: str = param("", "SLAM service id to use (empty: pick among the live ones)")
+    seed: int = param(0, "env, noise and SLAM seed")
+    max_episodes: int = param(0, "stop after this many episodes (0: until stopped)")
+    max_steps: int = param(0, "stop after this many env steps (0: until stopped)")
+    batch_size: int = param(64, "transitions per message to the learner")
+    max_queued: int = param(256, "batches kept while unacknowledged (then the actor waits)")
+    ack_timeout: float = param(5.0, "seconds before an unacknowledged batch is sent again")
+    weights_timeout: float = param(120.0, "seconds to wait for the learner's first weights")
+    status_every: float = param(2.0, "seconds between status messages")
+    torch_threads: int = param(1, "threads for the local policy")
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
+    env: EnvConfig = field(default_factory=EnvConfig)
+
+
+def _pose_source(cfg: ActorConfig, session, ns: str):
+    if cfg.slam == "remote":
+        from actors.slam_client import RemoteSlamPoseSource
+
+        return RemoteSlamPoseSource(session, ns, cfg.actor_id, cfg.slam_service or None,
+                                    discover_timeout=120.0)  # fmt: skip
+    return cfg.slam  # "rbpf" / "truth": built by the env
+
+
+def run(cfg: ActorConfig, zopts: ZenohOptions, stop: threading.Event | None = None) -> dict:
+    stop = stop or threading.Event()
+    torch.set_num_threads(max(1, cfg.torch_threads))
+    ns = zopts.namespace
+    beams = cfg.env.sim.lidar.beams
+    with open_session(zopts) as session:
+        import zenoh
+
+        token = session.liveliness().declare_token(keys.alive(ns, "actor", cfg.actor_id))
+        status_pub = session.declare_publisher(
+            keys.actor_status(ns, cfg.actor_id), congestion_control=zenoh.CongestionControl.DROP
+        )
+        episode_pub = session.declare_publisher(
+            keys.actor_episode(ns, cfg.actor_id), congestion_control=zenoh.CongestionControl.DROP
+        )
+        receiver = WeightReceiver(session, ns)
+        policy = LocalPolicy()
+        log.info("actor %s up (pid %d, namespace %s); waiting for weights", cfg.actor_id,
+                 os.getpid(), ns)  # fmt: skip
+        if not receiver.fetch(policy, cfg.weights_timeout):
+            raise RuntimeError(f"actor {cfg.actor_id}: no weights from a learner within "
+                               f"{cfg.weights_timeout:.0f} s")  # fmt: skip
+        env = ApartmentExploreEnv(cfg.env, pose_source=_pose_source(cfg, session, ns))
+        sender = TransitionSender(
+            session, ns, cfg.actor_id, observation_size(beams), cfg.batch_size, cfg.max_queued,
+            ack_timeout=cfg.ack_timeout,
+        )  # fmt: skip
+        rng = np.random.default_rng(cfg.seed)
+        noise = OUNoise(cfg.noise, 2, rng)
+        low, high = env.action_space.low, env.action_space.high
+        episodes = steps = 0
+        t_start = last_status = time.monotonic()
+        swaps = 0
+        last = {}
+        try:
+            while not stop.is_set():
+                if cfg.max_episodes and episodes >= cfg.max_episodes:
+                    break
+                if cfg.max_steps and steps >= cfg.max_steps:
+                    break
+                obs, info = env.reset(seed=int(rng.integers(2**31)) if episodes == 0 else None)
+                noise.reset()
+                ep_return, done = 0.0, False
+                while not done and not stop.is_set():
+                    swaps += receiver.poll(policy)  # between steps, never inside one
+                    action = np.clip(policy(obs) + noise(), low, high).astype(np.float32)
+                    next_obs, reward, terminated, truncated, info = env.step(action)
+                    sender.add(obs, action, reward, next_obs, terminated, policy.version)
+                    obs, ep_return, steps = next_obs, ep_return + reward, steps + 1
+                    done = terminated or truncated
+                    now = time.monotonic()
+                    if now - last_status >= cfg.status_every:
+                        _status(status_pub, cfg, steps, episodes, t_start, policy, receiver,
+                                sender, last)  # fmt: skip
+                        last_status = now
+                if not done:
+                    break  # stopped mid-episode: the partial episode's steps are kept
+                episodes += 1
+                last = {
+                    "actor": cfg.actor_id, "episode": episodes,
+                    "completeness": float(info.get("final_completeness", info["completeness"])),
+                    "actions": int(info["actions"]), "length_m": float(info["trajectory_length"]),
+                    "return": float(ep_return), "crashed": bool(info["crashed"]),
+                    "policy_version": policy.version, "world": str(info["world"]),
+                    "start": int(info["start"]), "env_steps": steps,
+                }  # fmt: skip
+                sender.add_episode(last)
+                episode_pub.put(encode("episode", **last))
+                log.info("episode %d: completeness %.1f %%, %d actions, %.1f m, return %.1f%s",
+                         episodes, 100 * last["completeness"], last["actions"], last["length_m"],
+                         last["return"], " (crash)" if last["crashed"] else "")  # fmt: skip
+        finally:
+            flushed = sender.close(timeout=30.0)
+            env.close()
+            _status(status_pub, cfg, steps, episodes, t_start, policy, receiver, sender, last)
+            receiver.close()
+            token.undeclare()
+        result = {
+            "actor": cfg.actor_id, "episodes": episodes, "env_steps": steps,
+            "acked_transitions": sender.stats.acked_transitions, "flushed": flushed,
+            "policy_version": policy.version, "weight_swaps": swaps,
+        }  # fmt: skip
+        log.info("actor %s stopped: %s", cfg.actor_id, result)
+        return result
+
+
+def _status(pub, cfg, steps, episodes, t_start, policy, receiver, sender, last) -> None:
+    elapsed = max(time.monotonic() - t_start, 1e-9)
+    st = {
+        "steps": steps,
+        "steps_per_s": round(steps / elapsed, 2),
+        "episodes": episodes,
+        "policy_version": policy.version,
+        "policy_lag": max(0, receiver.newest_seen - policy.version),
+        "unacked_batches": sender.unacked,
+        "acked_transitions": sender.stats.acked_transitions,
+        "resends": sender.stats.resends,
+        "blocked_s": round(sender.stats.blocked_s, 2),
+        "last_episode": last,
+    }
+    pub.put(encode("status", role="actor", id=cfg.actor_id, stats=st))
+
+
+def main(cfg: ActorConfig, zopts: ZenohOptions) -> None:
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s[%(process)d] %(message)s")
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    run(cfg, zopts, stop)

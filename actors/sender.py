@@ -1,0 +1,198 @@
+"""Reliable, batched transition delivery from an actor to the learner.
+
+The env loop appends transitions; full batches get a per-actor sequence number
+and wait in a bounded queue. A sender thread keeps up to ``window`` batches in
+flight as Zenoh queries to the learner's ingest queryable and drops a batch
+only when the learner acknowledged its sequence number. No reply (learner
+gone, link cut) means the batch is sent again later, in order; the learner
+acknowledges duplicates without inserting them twice. When the queue is full
+the env loop waits (backpressure) instead of dropping anything.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+import uuid
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+import zenoh
+
+from common import keys
+from common.codec import CodecError, decode, encode
+
+log = logging.getLogger("sender")
+
+
+@dataclass
+class SenderStats:
+    sends: int = 0  # queries sent, resends included
+    resends: int = 0
+    acked_batches: int = 0
+    acked_transitions: int = 0
+    rejected_batches: int = 0  # the learner refused them: logged, counted
+    blocked_s: float = 0.0  # time the env loop waited for queue space
+
+
+class TransitionSender:
+    def __init__(self, session: zenoh.Session, namespace: str, actor_id: str, obs_dim: int,
+                 batch_size: int = 64, max_queued: int = 256, window: int = 8,
+                 ack_timeout: float = 5.0, first_seq: int = 0) -> None:  # fmt: skip
+        self.session, self.actor_id = session, actor_id
+        self.key = keys.learner_ingest(namespace)
+        self.batch_size, self.max_queued, self.window = batch_size, max_queued, window
+        self.ack_timeout = ack_timeout
+        self._obs = np.zeros((batch_size, obs_dim), np.float32)
+        self._next = np.zeros((batch_size, obs_dim), np.float32)
+        self._act = np.zeros((batch_size, 2), np.float32)
+        self._rew = np.zeros(batch_size, np.float32)
+        self._term = np.zeros(batch_size, np.float32)
+        self._n = 0
+        self._version = 0
+        self._episodes: list[dict] = []
+        self.seq = first_seq
+        self.incarnation = uuid.uuid4().hex[:16]
+        self.stats = SenderStats()
+        self._queue: deque[tuple[int, bytes, int]] = deque()  # (seq, payload, transitions)
+        self._cv = threading.Condition()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name=f"sender-{actor_id}", daemon=True)
+        self._thread.start()
+
+    # -- producer side (env loop) ------------------------------------------------
+
+    def add(self, obs, action, reward, next_obs, terminated: bool, policy_version: int) -> None:
+        i = self._n
+        self._obs[i], self._act[i], self._rew[i] = obs, action, reward
+        self._next[i], self._term[i] = next_obs, float(terminated)
+        self._version = policy_version
+        self._n += 1
+        if self._n == self.batch_size:
+            self._seal()
+
+    def add_episode(self, summary: dict) -> None:
+        """Episode summaries ride with the next batch (reliably, in order)."""
+        self._episodes.append(summary)
+
+    def flush(self) -> None:
+        """Seal a partial batch (or pending episode summaries) now."""
+        if self._n or self._episodes:
+            self._seal()
+
+    def _seal(self) -> None:
+        n = self._n
+        payload = encode(
+            "transitions", actor=self.actor_id, incarnation=self.incarnation, seq=self.seq,
+            policy_version=self._version,
+            obs=self._obs[:n], action=self._act[:n], reward=self._rew[:n],
+            next_obs=self._next[:n], terminated=self._term[:n], episodes=self._episodes,
+        )  # fmt: skip
+        with self._cv:
+            t0 = time.monotonic()
+            while len(self._queue) >= self.max_queued and not self._stop.is_set():
+                self._cv.wait(0.5)  # backpressure: wait for acks, drop nothing
+            self.stats.blocked_s += time.monotonic() - t0
+            self._queue.append((self.seq, payload, n))
+            self._cv.notify_all()
+        self.seq += 1
+        self._n = 0
+        self._episodes = []
+
+    @property
+    def unacked(self) -> int:
+        with self._cv:
+            return len(self._queue)
+
+    def drain(self, timeout: float) -> bool:
+        """Flush and wait until every batch is acknowledged (or ``timeout``)."""
+        self.flush()
+        deadline = time.monotonic() + timeout
+        with self._cv:
+            while self._queue and time.monotonic() < deadline:
+                self._cv.wait(0.1)
+            return not self._queue
+
+    def close(self, timeout: float = 10.0) -> bool:
+        done = self.drain(timeout)
+        self._stop.set()
+        with self._cv:
+            self._cv.notify_all()
+        self._thread.join(timeout=5.0)
+        if not done:
+            log.warning("%s: %d batches were never acknowledged", self.actor_id, self.unacked)
+        return done
+
+    # -- sender thread -------------------------------------------------------------
+
+    def _run(self) -> None:
+        in_flight: dict[int, tuple[object, float]] = {}  # seq -> (reply handler, sent at)
+        backoff = 0.05
+        while not self._stop.is_set():
+            with self._cv:
+                pending = list(self._queue)[: self.window]
+                if not pending:
+                    self._cv.wait(0.1)
+                    continue
+            for seq, payload, _ in pending:
+                if seq not in in_flight:
+                    in_flight[seq] = (self._send(payload), time.monotonic())
+            progressed = False
+            for seq, _payload, n in pending:
+                handler, _sent = in_flight[seq]
+                outcome = self._poll(handler)
+                if outcome is None:
+                    continue
+                progressed = True
+                del in_flight[seq]
+                if outcome == "ack":
+                    self._pop(seq, n)
+                    backoff = 0.05
+                elif outcome == "rejected":
+                    self.stats.rejected_batches += 1
+                    self._pop(seq, 0)
+                else:  # no answer: send it again
+                    self.stats.resends += 1
+                    time.sleep(backoff)
+                    backoff = min(backoff * 2, 2.0)
+            if not progressed:
+                time.sleep(0.0005)
+
+    def _send(self, payload: bytes):
+        self.stats.sends += 1
+        return self.session.get(self.key, payload=payload, timeout=self.ack_timeout)
+
+    def _poll(self, handler) -> str | None:
+        """'ack', 'rejected', 'retry' (no answer), or None (still waiting)."""
+        try:
+            reply = handler.try_recv()
+        except zenoh.ZError:
+            return "retry"  # the query ended without a reply
+        if reply is None:
+            return None
+        if reply.ok is None:
+            try:
+                reason = decode(reply.err.payload, expect="error")["reason"]
+            except CodecError:
+                reason = "unreadable error"
+            log.error("%s: learner refused a batch: %s", self.actor_id, reason)
+            return "rejected"
+        try:
+            decode(reply.ok.payload, expect="ack")
+        except CodecError as exc:
+            log.error("%s: bad ack (%s); resending", self.actor_id, exc)
+            return "retry"
+        return "ack"
+
+    def _pop(self, seq: int, n: int) -> None:
+        with self._cv:
+            for i, item in enumerate(self._queue):
+                if item[0] == seq:
+                    del self._queue[i]
+                    break
+            self._cv.notify_all()
+        if n:
+            self.stats.acked_batches += 1
+            self.stats.acked_transitions += n

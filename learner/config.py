@@ -1,0 +1,44 @@
+"""The learner's typed config: DDPG as the paper's Table 2, plus the system."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from common.config import param
+
+
+@dataclass
+class DDPGConfig:
+    """DDPG (paper section 4.3, Table 2)."""
+
+    hidden: int = param(512, "units per hidden layer (paper: 512)")
+    layers: int = param(3, "hidden layers (paper: 3)")
+    actor_lr: float = param(1e-3, "actor Adam learning rate (Table 2 as printed)")
+    critic_lr: float = param(1e-4, "critic Adam learning rate (Table 2 as printed)")
+    gamma: float = param(0.99, "discount factor")
+    batch_size: int = param(64, "transitions per update")
+    tau: float = param(0.005, "soft target update rate (1 - EMA decay; the paper gives none)")
+
+    def __post_init__(self) -> None:
+        if self.hidden < 1 or self.layers < 2 or self.batch_size < 1:
+            raise ValueError(f"ddpg: need hidden >= 1, layers >= 2, batch_size >= 1 in {self}")
+        if not (0 < self.tau <= 1 and 0 <= self.gamma <= 1):
+            raise ValueError(f"ddpg: need 0 < tau <= 1 and 0 <= gamma <= 1 in {self}")
+
+
+@dataclass
+class ReplayConfig:
+    """Replay buffer and the samples-per-insert rate limiter."""
+
+    capacity: int = param(1_000_000, "transitions kept (paper: 1e6)")
+    min_size: int = param(1000, "no updates before this many transitions arrived")
+    samples_per_insert: float = param(
+        64.0, "target sampled transitions per inserted one: 64 = one update per step (0: no limit)"
+    )
+    spi_tolerance: float = param(
+        2000.0, "how far (in samples) the learner may run ahead before it waits"
+    )
+
+    def __post_init__(self) -> None:
+        if self.capacity < 1 or self.min_size < 1 or self.samples_per_insert < 0:
+            raise ValueError(f"replay: bad capacity/min_size/samples_per_insert in {self}")

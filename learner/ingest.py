@@ -1,0 +1,140 @@
+"""The learner's side of transition delivery: validate, de-duplicate, insert, ack.
+
+Per actor it tracks the next expected batch sequence number: an older number
+is a resend of something already inserted (acknowledged again, not inserted);
+a newer one means batches went missing (counted as a gap, then accepted).
+Every refusal says why and is counted; a refused batch never touches the
+replay buffer.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections import defaultdict
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from common.codec import CodecError, check_fields, decode, encode, error_payload
+from common.keys import check_id
+from learner.replay import ReplayBuffer
+
+MAX_BATCH = 4096
+
+
+@dataclass
+class ActorLedger:
+    incarnation: str = ""
+    next_seq: int = 0
+    received: int = 0  # transitions inserted
+    batches: int = 0
+    duplicates: int = 0
+    gaps: int = 0  # batches that never arrived
+    last_version: int = -1
+    max_lag: int = 0
+
+
+@dataclass
+class IngestStats:
+    rejected: int = 0
+    last_rejection: str = ""
+    actors: dict[str, ActorLedger] = field(default_factory=lambda: defaultdict(ActorLedger))
+
+
+class Ingest:
+    def __init__(self, replay: ReplayBuffer, obs_dim: int, current_version=lambda: 0) -> None:
+        self.replay, self.obs_dim = replay, obs_dim
+        self.current_version = current_version
+        self.stats = IngestStats()
+        self.episodes: list[dict] = []  # drained by the learner loop
+        self._lock = threading.Lock()
+
+    def handle(self, payload) -> tuple[bool, bytes]:
+        try:
+            msg = decode(payload, expect="transitions")
+            reply = self._insert(msg)
+        except (CodecError, ValueError) as exc:
+            with self._lock:
+                self.stats.rejected += 1
+                self.stats.last_rejection = str(exc)[:300]
+            return False, error_payload(str(exc))
+        return True, reply
+
+    def _insert(self, msg) -> bytes:
+        actor = check_id(msg["actor"], "actor id")
+        obs, nxt = msg["obs"], msg["next_obs"]
+        act, rew, term = msg["action"], msg["reward"], msg["terminated"]
+        n = len(rew)
+        if n > MAX_BATCH:
+            raise ValueError(f"batch of {n} transitions exceeds {MAX_BATCH}")
+        if obs.shape != (n, self.obs_dim) or nxt.shape != (n, self.obs_dim):
+            raise ValueError(
+                f"observations must be ({n}, {self.obs_dim}), got {obs.shape} and {nxt.shape}"
+            )
+        if act.shape != (n, 2) or term.shape != (n,):
+            raise ValueError(f"actions must be ({n}, 2) and terminated ({n},)")
+        if not np.isin(term, (0.0, 1.0)).all():
+            raise ValueError("terminated must be 0 or 1")
+        episodes = [check_fields("episode", e) for e in msg.get("episodes", [])]
+        for e in episodes:
+            if not all(math.isfinite(e[k]) for k in ("completeness", "length_m", "return")):
+                raise ValueError("episode summary with a non-finite value")
+        seq = msg["seq"]
+        if seq < 0:
+            raise ValueError(f"negative sequence number {seq}")
+        with self._lock:
+            ledger = self.stats.actors[actor]
+            if msg["incarnation"] != ledger.incarnation:
+                # A new process under this id (restarted actor): its numbering restarts.
+                ledger.incarnation, ledger.next_seq = msg["incarnation"], 0
+            if seq < ledger.next_seq:
+                ledger.duplicates += 1
+                return encode("ack", actor=actor, seq=seq, duplicate=True, received=ledger.received)
+            if seq > ledger.next_seq:
+                ledger.gaps += seq - ledger.next_seq
+            if n:
+                self.replay.add_batch(obs, act, rew, nxt, term)
+            ledger.next_seq = seq + 1
+            ledger.received += n
+            ledger.batches += 1
+            ledger.last_version = msg["policy_version"]
+            ledger.max_lag = max(ledger.max_lag, self.current_version() - msg["policy_version"])
+            self.episodes.extend(episodes)
+            return encode("ack", actor=actor, seq=seq, duplicate=False, received=ledger.received)
+
+    def take_episodes(self) -> list[dict]:
+        with self._lock:
+            out, self.episodes = self.episodes, []
+        return out
+
+    def snapshot(self) -> dict:
+        with self._lock:
+            return {
+                "rejected": self.stats.rejected,
+                "last_rejection": self.stats.last_rejection,
+                "actors": {
+                    a: {"received": l.received, "batches": l.batches, "duplicates": l.duplicates,
+                        "gaps": l.gaps, "policy_version": l.last_version, "max_lag": l.max_lag}
+                    for a, l in self.stats.actors.items()
+                },
+            }  # fmt: skip
+
+    def restore(self, snapshot: dict) -> None:
+        """Resume: keep expecting the actors' sequence numbers where they were."""
+        with self._lock:
+            for a, d in snapshot.get("actors", {}).items():
+                ledger = self.stats.actors[a]
+                ledger.received, ledger.batches = d["received"], d["batches"]
+                ledger.next_seq = d.get("next_seq", d["batches"])
+                ledger.incarnation = d.get("incarnation", "")
+
+
+def ledger_state(ingest: Ingest) -> dict:
+    """Snapshot plus the next expected sequence numbers (for checkpoints)."""
+    snap = ingest.snapshot()
+    with ingest._lock:
+        for a, l in ingest.stats.actors.items():
+            snap["actors"][a]["next_seq"] = l.next_seq
+            snap["actors"][a]["incarnation"] = l.incarnation
+    return snap

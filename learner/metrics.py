@@ -1,0 +1,130 @@
+"""Metrics: TensorBoard scalars and CSV files, and the per-episode curves
+(completeness and actions per episode: the paper's Figure 4) as CSV and PNG."""
+
+from __future__ import annotations
+
+import csv
+import time
+from pathlib import Path
+
+import numpy as np
+
+EPISODE_FIELDS = ["wall_s", "actor", "episode", "completeness", "actions", "length_m", "return",
+                  "crashed", "policy_version", "world", "start", "env_steps"]  # fmt: skip
+
+
+class Metrics:
+    """``charts/...``, ``losses/...`` scalars to TensorBoard and metrics.csv."""
+
+    def __init__(self, out: Path, tensorboard: bool = True) -> None:
+        self.out = Path(out)
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.t0 = time.time()
+        self.writer = None
+        if tensorboard:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self.writer = SummaryWriter(str(self.out / "tensorboard"))
+        self._csv = open(self.out / "metrics.csv", "a", newline="")  # noqa: SIM115
+        self._fields: list[str] | None = None
+        self.episodes = EpisodeLog(self.out / "episodes.csv")
+
+    def scalars(self, step: int, values: dict[str, float]) -> None:
+        if self.writer is not None:
+            for k, v in values.items():
+                self.writer.add_scalar(k, v, step)
+        row = {"wall_s": round(time.time() - self.t0, 3), "updates": step, **values}
+        if self._fields is None:
+            self._fields = list(row)
+            if self._csv.tell() == 0:
+                csv.writer(self._csv).writerow(self._fields)
+        csv.writer(self._csv).writerow([row.get(f, "") for f in self._fields])
+        self._csv.flush()
+
+    def episode(self, step: int, summary: dict) -> None:
+        self.episodes.add({"wall_s": round(time.time() - self.t0, 3), **summary})
+        if self.writer is not None:
+            n = len(self.episodes)
+            self.writer.add_scalar("charts/episode_completeness", summary["completeness"], n)
+            self.writer.add_scalar("charts/episode_actions", summary["actions"], n)
+            self.writer.add_scalar("charts/episode_return", summary["return"], n)
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+        self._csv.close()
+        self.episodes.close()
+
+
+class EpisodeLog:
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        exists = path.is_file() and path.stat().st_size > 0
+        self.rows: list[dict] = read_episodes(path) if exists else []
+        self._fh = open(path, "a", newline="")  # noqa: SIM115
+        self._w = csv.DictWriter(self._fh, EPISODE_FIELDS, extrasaction="ignore")
+        if not exists:
+            self._w.writeheader()
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def add(self, row: dict) -> None:
+        self.rows.append(row)
+        self._w.writerow(row)
+        self._fh.flush()
+
+    def close(self) -> None:
+        self._fh.close()
+
+
+def read_episodes(path: Path) -> list[dict]:
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    for r in rows:
+        for k in ("completeness", "length_m", "return", "wall_s"):
+            r[k] = float(r[k])
+        for k in ("episode", "actions", "policy_version", "start", "env_steps"):
+            r[k] = int(r[k])
+        r["crashed"] = r["crashed"] in ("True", "true", "1")
+    return rows
+
+
+def moving_average(x: np.ndarray, window: int) -> np.ndarray:
+    if len(x) == 0:
+        return x
+    window = max(1, min(window, len(x)))
+    c = np.cumsum(np.insert(np.asarray(x, float), 0, 0.0))
+    out = np.empty(len(x))
+    for i in range(len(x)):
+        lo = max(0, i + 1 - window)
+        out[i] = (c[i + 1] - c[lo]) / (i + 1 - lo)
+    return out
+
+
+def plot_curves(rows: list[dict], path: Path, title: str = "", window: int = 20) -> Path:
+    """Completeness and actions per episode in arrival order (Figure 4 a/b)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    comp = np.array([r["completeness"] for r in rows])
+    acts = np.array([r["actions"] for r in rows])
+    x = np.arange(1, len(rows) + 1)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), dpi=100)
+    for ax, y, label in ((axes[0], 100 * comp, "map completeness [%]"),
+                         (axes[1], acts, "actions per episode")):  # fmt: skip
+        ax.plot(x, y, ".", color="#9ecae1", ms=4, label="episode")
+        ax.plot(x, moving_average(y, window), color="#08519c", lw=2, label=f"mean of {window}")
+        ax.set_xlabel("training episode")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    axes[0].axhline(93, color="#d62728", ls="--", lw=1)
+    fig.suptitle(title)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path

@@ -1,0 +1,101 @@
+"""The paper's networks (section 4.3) and the policy file format.
+
+Actor: 3 x 512 ReLU, outputs a sigmoid (forward speed) and a tanh (turn rate).
+Critic: the state into layer 1, the action concatenated into layer 2, 3 x 512
+ReLU, a linear scalar. Both scale the raw Eq. 8 observation by a fixed vector
+stored with the weights, so a policy file is self-contained.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+POLICY_FORMAT = "curiosity-mapper/policy/v1"
+
+
+def observation_scale(beams: int, max_range: float, pose_scale: float = 10.0) -> np.ndarray:
+    """Per-entry divisor that brings Eq. 8 to roughly [-1, 1]."""
+    return np.concatenate(
+        [np.full(beams, max_range), [pose_scale, pose_scale, np.pi], [1.0, 1.0], [1.0, 1.0]]
+    ).astype(np.float32)
+
+
+def observation_layout(beams: int) -> list[dict]:
+    """Names of the observation's slices (for people and for serving)."""
+    return [
+        {"name": "ranges", "start": 0, "size": beams},
+        {"name": "pose_estimate", "start": beams, "size": 3},
+        {"name": "previous_action", "start": beams + 3, "size": 2},
+        {"name": "remaining_map_fraction", "start": beams + 5, "size": 1},
+        {"name": "actions_left_fraction", "start": beams + 6, "size": 1},
+    ]
+
+
+class Actor(nn.Module):
+    def __init__(self, obs_dim: int, hidden: int, layers: int, obs_scale: np.ndarray) -> None:
+        super().__init__()
+        self.register_buffer("obs_scale", torch.as_tensor(obs_scale, dtype=torch.float32))
+        dims = [obs_dim] + [hidden] * layers
+        body = []
+        for a, b in zip(dims[:-1], dims[1:], strict=True):
+            body += [nn.Linear(a, b), nn.ReLU()]
+        self.body = nn.Sequential(*body)
+        self.head = nn.Linear(hidden, 2)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        z = self.head(self.body(obs / self.obs_scale))
+        return torch.stack([torch.sigmoid(z[..., 0]), torch.tanh(z[..., 1])], dim=-1)
+
+
+class Critic(nn.Module):
+    def __init__(self, obs_dim: int, hidden: int, layers: int, obs_scale: np.ndarray) -> None:
+        super().__init__()
+        self.register_buffer("obs_scale", torch.as_tensor(obs_scale, dtype=torch.float32))
+        self.first = nn.Linear(obs_dim, hidden)
+        self.second = nn.Linear(hidden + 2, hidden)  # the action enters here
+        rest = []
+        for _ in range(max(layers - 2, 0)):
+            rest += [nn.Linear(hidden, hidden), nn.ReLU()]
+        self.rest = nn.Sequential(*rest)
+        self.out = nn.Linear(hidden, 1)
+
+    def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        h = torch.relu(self.first(obs / self.obs_scale))
+        h = torch.relu(self.second(torch.cat([h, action], dim=-1)))
+        return self.out(self.rest(h)).squeeze(-1)
+
+
+def save_policy(path: str | Path, actor: Actor, meta: dict) -> Path:
+    """Actor weights + what is needed to rebuild it, written atomically."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    blob = {"format": POLICY_FORMAT, "actor": actor.state_dict(), "meta": meta}
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    os.close(fd)
+    torch.save(blob, tmp)
+    os.replace(tmp, path)
+    return path
+
+
+def load_policy(path: str | Path) -> tuple[Actor, dict]:
+    """An Actor from a policy file or a training checkpoint."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"policy file not found: {path}")
+    try:
+        blob = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as exc:  # torch raises many kinds for a bad file
+        raise ValueError(f"{path}: not a curiosity-mapper policy or checkpoint ({exc})") from exc
+    if not isinstance(blob, dict) or "meta" not in blob:
+        raise ValueError(f"{path}: not a curiosity-mapper policy or checkpoint")
+    meta = blob["meta"]
+    actor = Actor(meta["obs_dim"], meta["hidden"], meta["layers"], np.asarray(meta["obs_scale"]))
+    actor.load_state_dict(blob["actor"])
+    actor.eval()
+    return actor, meta

@@ -1,0 +1,92 @@
+"""A preallocated replay buffer and a samples-per-insert rate limiter.
+
+The buffer is a ring of numpy arrays allocated once (no per-transition
+objects, no growth): memory is capacity x (2 obs + action + reward + flag).
+It is safe to insert from the ingestion thread while the update loop samples.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import torch
+
+from learner.ddpg import Batch
+
+
+class ReplayBuffer:
+    def __init__(self, capacity: int, obs_dim: int, seed: int = 0) -> None:
+        self.capacity, self.obs_dim = capacity, obs_dim
+        self.obs = np.empty((capacity, obs_dim), dtype=np.float32)
+        self.next_obs = np.empty((capacity, obs_dim), dtype=np.float32)
+        self.action = np.empty((capacity, 2), dtype=np.float32)
+        self.reward = np.empty(capacity, dtype=np.float32)
+        self.terminated = np.empty(capacity, dtype=np.float32)
+        self.size = 0
+        self.inserted = 0  # ever
+        self._next = 0
+        self._lock = threading.Lock()
+        self.rng = np.random.default_rng(seed)
+
+    @property
+    def nbytes(self) -> int:
+        return sum(a.nbytes for a in (self.obs, self.next_obs, self.action, self.reward,
+                                      self.terminated))  # fmt: skip
+
+    def add_batch(self, obs, action, reward, next_obs, terminated) -> None:
+        n = len(reward)
+        with self._lock:
+            idx = (self._next + np.arange(n)) % self.capacity
+            self.obs[idx] = obs
+            self.action[idx] = action
+            self.reward[idx] = reward
+            self.next_obs[idx] = next_obs
+            self.terminated[idx] = terminated
+            self._next = (self._next + n) % self.capacity
+            self.size = min(self.size + n, self.capacity)
+            self.inserted += n
+
+    def sample(self, batch_size: int, device: torch.device | str = "cpu") -> Batch:
+        with self._lock:
+            idx = self.rng.integers(0, self.size, batch_size)
+            parts = (self.obs[idx], self.action[idx], self.reward[idx], self.next_obs[idx],
+                     self.terminated[idx])  # fmt: skip
+        return Batch(*(torch.from_numpy(p).to(device) for p in parts))
+
+
+class RateLimiter:
+    """Keeps sampled transitions near ``spi`` x inserted ones.
+
+    Only the learner waits (actors are never slowed by it), and it waits in
+    short timed slices that return control to the caller, so a learner whose
+    actors all left keeps serving its stop signal and weights: it idles, it
+    never deadlocks.
+    """
+
+    def __init__(self, samples_per_insert: float, min_size: int, tolerance: float) -> None:
+        self.spi, self.min_size, self.tolerance = samples_per_insert, min_size, tolerance
+        self.samples = 0
+        self.waited_s = 0.0
+
+    def can_sample(self, inserted: int, batch: int) -> bool:
+        if inserted < self.min_size:
+            return False
+        if self.spi <= 0:
+            return True
+        allowed = self.spi * (inserted - self.min_size) + self.tolerance
+        return self.samples + batch <= allowed
+
+    def wait(self, inserted_fn, batch: int, timeout: float) -> bool:
+        """Wait up to ``timeout`` seconds for permission; True when granted."""
+        deadline = time.monotonic() + timeout
+        while not self.can_sample(inserted_fn(), batch):
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.002)
+            self.waited_s += 0.002
+        return True
+
+    def sampled(self, batch: int) -> None:
+        self.samples += batch

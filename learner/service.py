@@ -1,0 +1,311 @@
+"""``curiosity-mapper learner``: the DDPG learner as its own process.
+
+Zenoh wiring: a queryable at ``<ns>/learner/ingest`` takes transition batches
+and answers with acks; a queryable at ``<ns>/learner/weights_query`` answers
+with the newest weights; versioned weights are published on
+``<ns>/learner/weights`` every ``publish_every`` updates; telemetry goes to
+``<ns>/learner/status``. Callbacks only enqueue; an ingestion thread decodes
+and inserts; the main thread runs the update loop.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import queue
+import signal
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+
+from common import keys
+from common.codec import encode, pack_weights
+from common.config import param, to_dict
+from common.transport import ZenohOptions, open_session
+from learner.checkpoint import load_latest, save_checkpoint
+from learner.config import DDPGConfig, ReplayConfig
+from learner.ddpg import DDPG
+from learner.ingest import Ingest, ledger_state
+from learner.metrics import Metrics, plot_curves
+from learner.networks import POLICY_FORMAT, observation_layout, observation_scale
+from learner.replay import RateLimiter, ReplayBuffer
+
+log = logging.getLogger("learner")
+
+
+@dataclass
+class LearnerConfig:
+    """The learner process."""
+
+    out: str = param("runs/train", "run folder: checkpoints, metrics, curves")
+    resume: bool = param(False, "continue from the newest checkpoint in --out")
+    device: str = param("cpu", "torch device", choices=["cpu", "cuda", "auto"])
+    seed: int = param(0, "torch and replay seed")
+    beams: int = param(80, "LiDAR beams in the observation")
+    max_range: float = param(10.0, "LiDAR range used to scale observations")
+    publish_every: int = param(50, "updates between published weight versions")
+    checkpoint_every: int = param(1000, "updates between checkpoints")
+    checkpoint_keep: int = param(3, "checkpoints kept")
+    status_every: float = param(2.0, "seconds between metrics rows / status messages")
+    torch_threads: int = param(1, "threads torch may use for updates")
+    max_updates: int = param(0, "stop after this many updates (0: run until stopped)")
+    tensorboard: bool = param(True, "write TensorBoard event files")
+    ddpg: DDPGConfig = field(default_factory=DDPGConfig)
+    replay: ReplayConfig = field(default_factory=ReplayConfig)
+
+
+def pick_device(name: str) -> str:
+    if name == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if name == "cuda" and not torch.cuda.is_available():
+        raise ValueError("--device cuda asked for, but torch sees no CUDA device")
+    return name
+
+
+class Learner:
+    """Everything but the transport: usable in-process by tests and benches."""
+
+    def __init__(self, cfg: LearnerConfig) -> None:
+        self.cfg = cfg
+        self.out = Path(cfg.out)
+        self.out.mkdir(parents=True, exist_ok=True)
+        torch.set_num_threads(max(1, cfg.torch_threads))
+        self.obs_dim = cfg.beams + 7
+        self.obs_scale = observation_scale(cfg.beams, cfg.max_range)
+        self.device = pick_device(cfg.device)
+        self.ddpg = DDPG(cfg.ddpg, self.obs_dim, self.obs_scale, self.device, cfg.seed)
+        self.replay = ReplayBuffer(cfg.replay.capacity, self.obs_dim, cfg.seed)
+        self.limiter = RateLimiter(cfg.replay.samples_per_insert, cfg.replay.min_size,
+                                   cfg.replay.spi_tolerance)  # fmt: skip
+        self.version = 0
+        self.ingest = Ingest(self.replay, self.obs_dim, lambda: self.version)
+        self.metrics = Metrics(self.out, tensorboard=cfg.tensorboard)
+        self.last_checkpoint: Path | None = None
+        self.last_losses: dict[str, float] = {}
+        self.inserted_before = 0  # transitions received by earlier runs (resume)
+        if cfg.resume:
+            self._resume()
+        self._weights_cache: tuple[int, bytes] | None = None
+
+    # -- state -------------------------------------------------------------------------
+
+    def meta(self) -> dict:
+        c = self.cfg.ddpg
+        return {
+            "format": POLICY_FORMAT,
+            "obs_dim": self.obs_dim,
+            "hidden": c.hidden,
+            "layers": c.layers,
+            "obs_scale": self.obs_scale.tolist(),
+            "beams": self.cfg.beams,
+            "observation_layout": observation_layout(self.cfg.beams),
+            "action": {"low": [0.0, -1.0], "high": [1.0, 1.0],
+                       "meaning": ["sigmoid: fraction of v_max", "tanh: fraction of w_max"]},
+        }  # fmt: skip
+
+    def checkpoint(self) -> Path:
+        state = {
+            "format": "curiosity-mapper/checkpoint/v1",
+            "ddpg": self.ddpg.state_dict(),
+            "actor": self.ddpg.actor.state_dict(),
+            "meta": self.meta(),
+            "counters": {
+                "updates": self.ddpg.updates,
+                "version": self.version,
+                "samples": self.limiter.samples,
+                "inserted": self.inserted_before + self.replay.inserted,
+                "episodes": len(self.metrics.episodes),
+            },
+            "ingest": ledger_state(self.ingest),
+            "config": to_dict(self.cfg),
+        }
+        self.last_checkpoint = save_checkpoint(
+            self.out, self.ddpg.updates, state, to_dict(self.cfg), self.cfg.checkpoint_keep
+        )
+        return self.last_checkpoint
+
+    def _resume(self) -> None:
+        found = load_latest(self.out)
+        if found is None:
+            raise FileNotFoundError(f"--resume: no readable checkpoint under {self.out}")
+        state, path = found
+        self.ddpg.load_state_dict(state["ddpg"])
+        c = state["counters"]
+        self.version = c["version"]
+        self.inserted_before = c["inserted"]
+        # The replay is not checkpointed: the limiter restarts with it.
+        self.ingest.restore(state.get("ingest", {}))
+        self.last_checkpoint = path
+        log.info("resumed from %s: %d updates, policy version %d", path, c["updates"], c["version"])
+
+    def weights_payload(self) -> bytes:
+        if self._weights_cache is None or self._weights_cache[0] != self.version:
+            flat, spec = pack_weights(self.ddpg.actor_weights())
+            payload = encode("weights", version=self.version, updates=self.ddpg.updates,
+                             flat=flat, spec=spec)  # fmt: skip
+            self._weights_cache = (self.version, payload)
+        return self._weights_cache[1]
+
+    # -- the update loop -----------------------------------------------------------------
+
+    def try_update(self, wait: float = 0.05) -> bool:
+        """One DDPG update if the rate limiter allows within ``wait`` seconds."""
+        b = self.cfg.ddpg.batch_size
+        if not self.limiter.wait(lambda: self.replay.inserted, b, wait):
+            return False
+        batch = self.replay.sample(b, self.device)
+        self.limiter.sampled(b)
+        self.last_losses = self.ddpg.update(batch)
+        return True
+
+    def record_episodes(self) -> int:
+        eps = self.ingest.take_episodes()
+        for e in eps:
+            self.metrics.episode(self.ddpg.updates, e)
+        return len(eps)
+
+    def status(self, updates_per_s: float) -> dict:
+        snap = self.ingest.snapshot()
+        return {
+            "updates": self.ddpg.updates,
+            "updates_per_s": round(updates_per_s, 2),
+            "policy_version": self.version,
+            "replay_size": self.replay.size,
+            "replay_capacity": self.replay.capacity,
+            "inserted": self.inserted_before + self.replay.inserted,
+            "samples_per_insert": round(self.limiter.samples / max(self.replay.inserted, 1), 2),
+            "limiter_wait_s": round(self.limiter.waited_s, 1),
+            "episodes": len(self.metrics.episodes),
+            "rejected": snap["rejected"],
+            "last_rejection": snap["last_rejection"],
+            "actors": snap["actors"],
+            "losses": self.last_losses,
+            "device": self.device,
+        }
+
+    def summary(self) -> dict:
+        snap = self.ingest.snapshot()
+        per_actor = {a: d["received"] for a, d in snap["actors"].items()}
+        return {
+            "episodes": len(self.metrics.episodes),
+            "env_steps": int(sum(per_actor.values())),
+            "transitions_received": int(sum(per_actor.values())),
+            "per_actor_transitions": per_actor,
+            "learner_updates": self.ddpg.updates,
+            "policy_version": self.version,
+            "checkpoint": str(self.last_checkpoint) if self.last_checkpoint else None,
+            "rejected": snap["rejected"],
+            "gaps": int(sum(d["gaps"] for d in snap["actors"].values())),
+            "duplicates": int(sum(d["duplicates"] for d in snap["actors"].values())),
+        }
+
+    def write_curves(self) -> None:
+        rows = self.metrics.episodes.rows
+        if rows:
+            plot_curves(rows, self.out / "curves.png", f"{len(rows)} episodes")
+
+    def close(self) -> None:
+        self.metrics.close()
+
+
+def serve(cfg: LearnerConfig, zopts: ZenohOptions, stop: threading.Event | None = None) -> dict:
+    stop = stop or threading.Event()
+    learner = Learner(cfg)
+    ns = zopts.namespace
+    requests: queue.Queue = queue.Queue(maxsize=4096)
+    dropped = [0]
+
+    def enqueue(kind):
+        def on_query(query) -> None:  # zenoh thread: never block
+            try:
+                requests.put_nowait((kind, query))
+            except queue.Full:
+                dropped[0] += 1  # the actor gets no answer and sends again
+
+        return on_query
+
+    def ingestion() -> None:
+        while not stop.is_set() or not requests.empty():
+            try:
+                kind, query = requests.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            if kind == "weights":
+                query.reply(query.key_expr, learner.weights_payload())
+            else:
+                payload = query.payload.to_bytes() if query.payload is not None else b""
+                ok, reply = learner.ingest.handle(payload)
+                if ok:
+                    query.reply(query.key_expr, reply)
+                else:
+                    query.reply_err(reply)
+            del query
+
+    with open_session(zopts) as session:
+        import zenoh
+
+        ingest_q = session.declare_queryable(keys.learner_ingest(ns), enqueue("ingest"))
+        weights_q = session.declare_queryable(keys.learner_weights_query(ns), enqueue("weights"))
+        weights_pub = session.declare_publisher(
+            keys.learner_weights(ns), reliability=zenoh.Reliability.RELIABLE,
+            congestion_control=zenoh.CongestionControl.BLOCK,
+        )  # fmt: skip
+        status_pub = session.declare_publisher(
+            keys.learner_status(ns), congestion_control=zenoh.CongestionControl.DROP
+        )
+        token = session.liveliness().declare_token(keys.alive(ns, "learner", "learner"))
+        worker = threading.Thread(target=ingestion, name="ingestion", daemon=True)
+        worker.start()
+        log.info("learner up (pid %d, namespace %s, device %s, out %s)", os.getpid(), ns,
+                 learner.device, learner.out)  # fmt: skip
+        weights_pub.put(learner.weights_payload())
+        last_status, last_updates = time.monotonic(), learner.ddpg.updates
+        while not stop.is_set():
+            if learner.try_update(wait=0.05):
+                u = learner.ddpg.updates
+                if u % cfg.publish_every == 0:
+                    learner.version += 1
+                    weights_pub.put(learner.weights_payload())
+                if u % cfg.checkpoint_every == 0:
+                    learner.checkpoint()
+                    learner.write_curves()
+                if cfg.max_updates and u >= cfg.max_updates:
+                    break
+            learner.record_episodes()
+            now = time.monotonic()
+            if now - last_status >= cfg.status_every:
+                rate = (learner.ddpg.updates - last_updates) / (now - last_status)
+                st = learner.status(rate)
+                st["dropped_requests"] = dropped[0]
+                learner.metrics.scalars(learner.ddpg.updates, {
+                    "perf/updates_per_s": rate, "replay/size": st["replay_size"],
+                    "replay/samples_per_insert": st["samples_per_insert"],
+                    "charts/policy_version": learner.version, **learner.last_losses,
+                })  # fmt: skip
+                status_pub.put(encode("status", role="learner", id="learner", stats=st))
+                last_status, last_updates = now, learner.ddpg.updates
+        stop.set()
+        worker.join(timeout=10)
+        learner.record_episodes()
+        learner.checkpoint()
+        learner.write_curves()
+        summary = learner.summary()
+        (learner.out / "summary.json").write_text(json.dumps(summary, indent=2))
+        token.undeclare()
+        for entity in (ingest_q, weights_q, weights_pub, status_pub):
+            entity.undeclare()
+        learner.close()
+        log.info("learner stopped: %s", summary)
+        return summary
+
+
+def main(cfg: LearnerConfig, zopts: ZenohOptions) -> None:
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s[%(process)d] %(message)s")
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    serve(cfg, zopts, stop)

@@ -1,0 +1,135 @@
+import threading
+
+import numpy as np
+import pytest
+import torch
+
+from learner.checkpoint import latest_checkpoint, load_latest, save_checkpoint
+from learner.config import DDPGConfig
+from learner.ddpg import DDPG, Batch
+from learner.networks import Actor, Critic, load_policy, observation_scale, save_policy
+from learner.replay import RateLimiter, ReplayBuffer
+
+OBS = 87
+
+
+def small():
+    return DDPGConfig(hidden=32, layers=3, batch_size=16)
+
+
+def test_networks_follow_the_paper():
+    scale = observation_scale(80, 10.0)
+    actor = Actor(OBS, 512, 3, scale)
+    linears = [m for m in actor.modules() if isinstance(m, torch.nn.Linear)]
+    assert [m.out_features for m in linears] == [512, 512, 512, 2]
+    out = actor(torch.randn(5, OBS) * 5)
+    assert out.shape == (5, 2)
+    assert (out[:, 0] >= 0).all() and (out[:, 0] <= 1).all() and out[:, 1].abs().max() <= 1
+    critic = Critic(OBS, 512, 3, scale)
+    assert critic.first.in_features == OBS and critic.second.in_features == 512 + 2
+    assert critic(torch.randn(5, OBS), out).shape == (5,)
+
+
+def test_ddpg_learns_a_one_step_problem():
+    """Reward = -(a0 - 0.8)^2 - a1^2, terminal: the actor must find (0.8, 0)."""
+    torch.manual_seed(0)
+    agent = DDPG(DDPGConfig(hidden=64, layers=3, batch_size=64, actor_lr=1e-4, critic_lr=1e-3),
+                 OBS, np.ones(OBS, np.float32))  # fmt: skip
+    rng = np.random.default_rng(0)
+    for _ in range(1500):
+        obs = torch.from_numpy(rng.normal(scale=0.1, size=(64, OBS)).astype(np.float32))
+        act = torch.from_numpy(
+            np.stack([rng.random(64), rng.uniform(-1, 1, 64)], 1).astype(np.float32)
+        )
+        rew = -((act[:, 0] - 0.8) ** 2) - act[:, 1] ** 2
+        agent.update(Batch(obs, act, rew, obs, torch.ones(64)))
+    a = agent.actor(torch.from_numpy(rng.normal(scale=0.1, size=(32, OBS)).astype(np.float32)))
+    a = a.detach()
+    assert abs(float(a[:, 0].mean()) - 0.8) < 0.1 and float(a[:, 1].abs().mean()) < 0.15
+
+
+def test_soft_update_moves_targets_by_tau():
+    agent = DDPG(small(), OBS, np.ones(OBS, np.float32))
+    before = [p.clone() for p in agent.actor_target.parameters()]
+    b = Batch(torch.randn(16, OBS), torch.rand(16, 2), torch.randn(16), torch.randn(16, OBS),
+              torch.zeros(16))  # fmt: skip
+    agent.update(b)
+    for t0, t1, p in zip(before, agent.actor_target.parameters(), agent.actor.parameters(),
+                         strict=True):  # fmt: skip
+        np.testing.assert_allclose(t1.detach(), t0 + 0.005 * (p.detach() - t0), atol=1e-6)
+
+
+def test_replay_ring_and_thread_safety():
+    buf = ReplayBuffer(100, OBS)
+    for i in range(3):
+        n = 40
+        obs = np.full((n, OBS), i, np.float32)
+        buf.add_batch(obs, np.zeros((n, 2)), np.full(n, i), obs, np.zeros(n))
+    assert buf.size == 100 and buf.inserted == 120
+    assert set(np.unique(buf.reward)) == {0.0, 1.0, 2.0}
+    assert (buf.reward[:20] == 2).all()  # the oldest 20 were overwritten
+    stop = threading.Event()
+
+    def writer():
+        while not stop.is_set():
+            obs = np.ones((10, OBS), np.float32)
+            buf.add_batch(obs, np.zeros((10, 2)), np.ones(10), obs, np.zeros(10))
+
+    t = threading.Thread(target=writer)
+    t.start()
+    for _ in range(200):
+        b = buf.sample(32)
+        assert b.obs.shape == (32, OBS) and torch.isfinite(b.obs).all()
+    stop.set()
+    t.join()
+
+
+def test_rate_limiter_bounds_samples_per_insert_and_never_blocks_forever():
+    lim = RateLimiter(samples_per_insert=4.0, min_size=10, tolerance=8)
+    assert not lim.can_sample(5, 4)  # below min size
+    assert lim.can_sample(10, 4)
+    inserted = 20
+    granted = 0
+    while lim.can_sample(inserted, 4):
+        lim.sampled(4)
+        granted += 1
+    assert lim.samples <= 4.0 * (inserted - 10) + 8
+    assert granted == (4 * 10 + 8) // 4
+    assert lim.wait(lambda: inserted, 4, timeout=0.05) is False  # actors gone: returns
+    assert lim.wait(lambda: inserted + 100, 4, timeout=0.05) is True
+    free = RateLimiter(0.0, 1, 0)
+    assert free.can_sample(1, 1000)
+
+
+def test_checkpoints_are_atomic_rotated_and_resumable(tmp_path):
+    agent = DDPG(small(), OBS, np.ones(OBS, np.float32))
+    for k in range(1, 6):
+        save_checkpoint(tmp_path, k * 100, {"ddpg": agent.state_dict(), "k": k}, {"a": 1}, keep=3)
+    names = sorted(p.name for p in (tmp_path / "checkpoints").glob("ckpt_*.pt"))
+    assert names == ["ckpt_0000000300.pt", "ckpt_0000000400.pt", "ckpt_0000000500.pt"]
+    assert (tmp_path / "checkpoints" / "config.json").is_file()
+    assert not list((tmp_path / "checkpoints").glob("*.tmp"))
+    # a torn newest file is skipped in favour of the previous one
+    (tmp_path / "checkpoints" / "ckpt_0000000600.pt").write_bytes(b"torn")
+    state, path = load_latest(tmp_path)
+    assert state["k"] == 5 and path.name == "ckpt_0000000500.pt"
+    assert latest_checkpoint(tmp_path).name == "ckpt_0000000600.pt"
+    other = DDPG(small(), OBS, np.ones(OBS, np.float32), seed=1)
+    other.load_state_dict(state["ddpg"])
+    for a, b in zip(agent.actor.parameters(), other.actor.parameters(), strict=True):
+        assert torch.equal(a, b)
+
+
+def test_policy_file_round_trip(tmp_path):
+    scale = observation_scale(80, 10.0)
+    actor = Actor(OBS, 32, 3, scale)
+    meta = {"obs_dim": OBS, "hidden": 32, "layers": 3, "obs_scale": scale.tolist()}
+    save_policy(tmp_path / "p.pt", actor, meta)
+    back, m = load_policy(tmp_path / "p.pt")
+    x = torch.randn(4, OBS)
+    assert torch.equal(actor(x), back(x)) and m["hidden"] == 32
+    (tmp_path / "bad.pt").write_bytes(b"nope")
+    with pytest.raises(ValueError):
+        load_policy(tmp_path / "bad.pt")
+    with pytest.raises(FileNotFoundError):
+        load_policy(tmp_path / "missing.pt")
