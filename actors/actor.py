@@ -106,6 +106,8 @@ def run(cfg: ActorConfig, zopts: ZenohOptions, stop: threading.Event | None = No
                 noise.reset()
                 ep_return, done = 0.0, False
                 while not done and not stop.is_set():
+                    if cfg.max_steps and steps >= cfg.max_steps:
+                        break  # the step budget ends mid-episode: its steps are kept
                     swaps += receiver.poll(policy)  # between steps, never inside one
                     action = np.clip(policy(obs) + noise(), low, high).astype(np.float32)
                     next_obs, reward, terminated, truncated, info = env.step(action)
@@ -118,7 +120,7 @@ def run(cfg: ActorConfig, zopts: ZenohOptions, stop: threading.Event | None = No
                                 sender, last)  # fmt: skip
                         last_status = now
                 if not done:
-                    break  # stopped mid-episode: the partial episode's steps are kept
+                    break  # stopped mid-episode (signal or step budget)
                 episodes += 1
                 last = {
                     "actor": cfg.actor_id, "episode": episodes,

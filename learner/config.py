@@ -18,6 +18,11 @@ class DDPGConfig:
     gamma: float = param(0.99, "discount factor")
     batch_size: int = param(64, "transitions per update")
     tau: float = param(0.005, "soft target update rate (1 - EMA decay; the paper gives none)")
+    preactivation_penalty: float = param(
+        1e-2,
+        "actor loss += this x mean squared pre-activation: keeps the sigmoid/tanh heads "
+        "out of saturation, where their gradient vanishes and the policy freezes (0: off)",
+    )
 
     def __post_init__(self) -> None:
         if self.hidden < 1 or self.layers < 2 or self.batch_size < 1:

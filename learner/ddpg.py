@@ -48,10 +48,17 @@ class DDPG:
         self.critic_opt.zero_grad(set_to_none=True)
         critic_loss.backward()
         self.critic_opt.step()
-        # Actor: deterministic policy gradient (Eq. 1).
-        actor_loss = -self.critic(b.obs, self.actor(b.obs)).mean()
+        # Actor: deterministic policy gradient (Eq. 1), plus a small pull of the
+        # pre-activations toward 0. Without it the paper's actor learning rate
+        # (1e-3, ten times the critic's) drives the sigmoid/tanh heads into
+        # saturation within a few thousand updates (measured: v = 0, w = -1 for
+        # every state, a robot spinning on the spot), where dQ/da no longer
+        # reaches the weights and no amount of exploration noise brings it back.
+        z = self.actor.pre_activation(b.obs)
+        actor_loss = -self.critic(b.obs, self.actor.squash(z)).mean()
+        penalty = cfg.preactivation_penalty * z.pow(2).mean()
         self.actor_opt.zero_grad(set_to_none=True)
-        actor_loss.backward()
+        (actor_loss + penalty).backward()
         self.actor_opt.step()
         # Targets: exponential moving average of the weights (Eq. 3).
         with torch.no_grad():
@@ -63,6 +70,7 @@ class DDPG:
             "losses/critic": float(critic_loss.detach()),
             "losses/actor": float(actor_loss.detach()),
             "values/q_mean": float(q.detach().mean()),
+            "values/preactivation_abs": float(z.detach().abs().mean()),
         }
 
     def state_dict(self) -> dict:

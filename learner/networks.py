@@ -48,9 +48,16 @@ class Actor(nn.Module):
         self.body = nn.Sequential(*body)
         self.head = nn.Linear(hidden, 2)
 
-    def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        z = self.head(self.body(obs / self.obs_scale))
+    def pre_activation(self, obs: torch.Tensor) -> torch.Tensor:
+        """The two outputs before the sigmoid / tanh."""
+        return self.head(self.body(obs / self.obs_scale))
+
+    @staticmethod
+    def squash(z: torch.Tensor) -> torch.Tensor:
         return torch.stack([torch.sigmoid(z[..., 0]), torch.tanh(z[..., 1])], dim=-1)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.squash(self.pre_activation(obs))
 
 
 class Critic(nn.Module):

@@ -195,6 +195,8 @@ class Learner:
             "env_steps": int(sum(per_actor.values())),
             "transitions_received": int(sum(per_actor.values())),
             "per_actor_transitions": per_actor,
+            "per_actor_policy_version": {a: d["policy_version"] for a, d in snap["actors"].items()},
+            "max_policy_lag": max((d["max_lag"] for d in snap["actors"].values()), default=0),
             "learner_updates": self.ddpg.updates,
             "policy_version": self.version,
             "checkpoint": str(self.last_checkpoint) if self.last_checkpoint else None,

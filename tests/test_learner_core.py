@@ -133,3 +133,30 @@ def test_policy_file_round_trip(tmp_path):
         load_policy(tmp_path / "bad.pt")
     with pytest.raises(FileNotFoundError):
         load_policy(tmp_path / "missing.pt")
+
+
+def test_preactivation_penalty_keeps_the_heads_out_of_saturation():
+    """A critic that always wants more of both outputs pushes a plain DDPG actor
+    into saturation; the penalty holds the pre-activations at a finite level."""
+    rng = np.random.default_rng(0)
+    results = {}
+    for penalty in (0.0, 1e-2):
+        torch.manual_seed(0)
+        agent = DDPG(
+            DDPGConfig(
+                hidden=32, layers=3, batch_size=32, actor_lr=1e-3, preactivation_penalty=penalty
+            ),
+            OBS,
+            np.ones(OBS, np.float32),
+        )
+        for _ in range(600):
+            obs = torch.from_numpy(rng.normal(scale=0.1, size=(32, OBS)).astype(np.float32))
+            act = torch.from_numpy(
+                np.stack([rng.random(32), rng.uniform(-1, 1, 32)], 1).astype(np.float32)
+            )
+            rew = 10 * (act[:, 0] - act[:, 1])  # more speed and more right turn, always
+            agent.update(Batch(obs, act, rew, obs, torch.ones(32)))
+        z = agent.actor.pre_activation(torch.zeros(8, OBS)).detach().abs().mean()
+        results[penalty] = float(z)
+    assert results[0.0] > 8  # saturated: sigmoid'(8) ~ 3e-4
+    assert results[1e-2] < 0.6 * results[0.0]

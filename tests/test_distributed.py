@@ -1,0 +1,184 @@
+"""The system as a user runs it: separate processes over real Zenoh on loopback."""
+
+import json
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+import zenoh
+
+from actors.sender import TransitionSender
+from common import keys
+from common.codec import decode, encode
+from common.transport import ZenohOptions, free_tcp_port, open_session
+from learner.ingest import Ingest
+from learner.replay import ReplayBuffer
+
+SMALL = [
+    "--learner-arg=--ddpg.hidden=32", "--learner-arg=--replay.min-size=50",
+    "--learner-arg=--publish-every=5", "--learner-arg=--checkpoint-every=50",
+    "--learner-arg=--no-tensorboard", "--slam-arg=--rbpf.particles=10",
+]  # fmt: skip
+
+
+def train(out, *extra, timeout=400):
+    proc = subprocess.run(
+        [sys.executable, "-m", "common.cli", "train", "--local", "--actors", "2", "--out", str(out),
+         "--json", "--quiet", *SMALL, *extra],
+        capture_output=True, text=True, timeout=timeout,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.slow
+def test_two_actors_learner_and_slam_train_and_resume(tmp_path):
+    first = train(tmp_path, "--steps", "300")
+    per_actor = first["per_actor_transitions"]
+    assert set(per_actor) == {"actor0", "actor1"} and min(per_actor.values()) > 0
+    assert first["env_steps"] == first["transitions_received"] == 300  # exact shares, none lost
+    assert first["rejected"] == 0 and first["gaps"] == 0
+    assert first["learner_updates"] > 0 and first["policy_version"] > 0
+    # weights reached both actors: the versions they acted with moved past 0
+    assert min(first["per_actor_policy_version"].values()) > 0
+    assert set(first["pids"]) >= {"learner", "slam", "actors"} and len(first["pids"]["actors"]) == 2
+    assert all(code == 0 for code in first["exit_codes"].values())
+    assert (tmp_path / "episodes.csv").is_file() and (tmp_path / "metrics.csv").is_file()
+
+    second = train(tmp_path, "--steps", "120", "--resume")
+    assert second["policy_version"] > first["policy_version"]
+    assert second["learner_updates"] > first["learner_updates"]
+    assert second["checkpoint"] != first["checkpoint"]
+
+
+@pytest.fixture
+def ingest_service():
+    """An Ingest behind a queryable that loses the replies to the first sends."""
+    port = free_tcp_port()
+    endpoint, ns = f"tcp/127.0.0.1:{port}", f"ing{port}"
+    replay = ReplayBuffer(10_000, 87)
+    ingest = Ingest(replay, 87)
+    lost = {"left": 3}
+    lock = threading.Lock()
+
+    def on_query(query):
+        ok, reply = ingest.handle(query.payload.to_bytes())
+        with lock:
+            if lost["left"] > 0:
+                lost["left"] -= 1
+                return  # inserted, but the ack never reaches the actor
+        query.reply(query.key_expr, reply) if ok else query.reply_err(reply)
+
+    with open_session(ZenohOptions(listen=[endpoint], namespace=ns)) as server:
+        q = server.declare_queryable(keys.learner_ingest(ns), on_query)
+        yield endpoint, ns, replay, ingest
+        q.undeclare()
+
+
+def test_lost_acks_are_resent_and_never_inserted_twice(ingest_service):
+    endpoint, ns, replay, ingest = ingest_service
+    with open_session(ZenohOptions(connect=[endpoint], namespace=ns)) as s:
+        sender = TransitionSender(s, ns, "a0", 87, batch_size=10, ack_timeout=0.5)
+        for i in range(95):
+            obs = np.full(87, i, np.float32)
+            sender.add(obs, np.zeros(2), float(i), obs, i % 40 == 39, policy_version=1)
+        sender.add_episode(
+            {
+                "actor": "a0",
+                "episode": 1,
+                "completeness": 0.5,
+                "actions": 40,
+                "length_m": 3.0,
+                "return": 1.0,
+                "crashed": False,
+                "policy_version": 1,
+                "world": "env1",
+                "start": 0,
+                "env_steps": 95,
+            }
+        )
+        assert sender.close(timeout=30)
+    assert sender.stats.resends >= 1
+    assert replay.inserted == 95  # each transition exactly once
+    assert sorted(replay.reward[:95].tolist()) == [float(i) for i in range(95)]
+    ledger = ingest.snapshot()["actors"]["a0"]
+    assert ledger["duplicates"] >= 1 and ledger["gaps"] == 0
+    assert len(ingest.take_episodes()) == 1
+
+
+def test_a_restarted_actor_with_the_same_id_is_accepted():
+    replay = ReplayBuffer(100, 87)
+    ingest = Ingest(replay, 87)
+
+    def batch(incarnation, seq):
+        obs = np.zeros((2, 87), np.float32)
+        return encode("transitions", actor="a0", incarnation=incarnation, seq=seq,
+                      policy_version=0, obs=obs, action=np.zeros((2, 2)), reward=np.zeros(2),
+                      next_obs=obs, terminated=np.zeros(2))  # fmt: skip
+
+    for seq in range(3):
+        assert ingest.handle(batch("first", seq))[0]
+    ok, reply = ingest.handle(batch("second", 0))  # new process, numbering from 0
+    assert ok and not decode(reply)["duplicate"] and replay.inserted == 8
+
+
+@pytest.mark.parametrize(
+    "change, reason",
+    [
+        (dict(obs=np.zeros((2, 80), np.float32)), "observations must be"),
+        (dict(terminated=np.array([0.0, 0.5])), "terminated must be 0 or 1"),
+        (dict(action=np.zeros((3, 2))), "actions must be"),
+        (dict(seq=-1), "negative sequence"),
+        (dict(actor="bad/id"), "bad actor id"),
+        (dict(episodes=[{"actor": "a0"}]), "missing field"),
+    ],
+)
+def test_ingest_refuses_bad_batches_and_leaves_replay_alone(change, reason):
+    replay = ReplayBuffer(100, 87)
+    ingest = Ingest(replay, 87)
+    obs = np.zeros((2, 87), np.float32)
+    fields = dict(actor="a0", incarnation="x", seq=0, policy_version=0, obs=obs,
+                  action=np.zeros((2, 2)), reward=np.zeros(2), next_obs=obs,
+                  terminated=np.zeros(2))  # fmt: skip
+    fields.update(change)
+    ok, reply = ingest.handle(encode("transitions", **fields))
+    assert not ok and reason in decode(reply)["reason"]
+    assert replay.inserted == 0 and ingest.stats.rejected == 1
+
+
+def test_actor_waits_for_a_learner_and_says_so(tmp_path):
+    port = free_tcp_port()
+    proc = subprocess.run(
+        [sys.executable, "-m", "common.cli", "actor", "--listen", f"tcp/127.0.0.1:{port}",
+         "--namespace", f"lonely{port}", "--weights-timeout", "2", "--slam", "truth"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode != 0 and "no weights from a learner" in proc.stderr
+
+
+def test_weights_reach_a_subscriber_newest_only():
+    from actors.weights import LocalPolicy, WeightReceiver
+    from common.codec import pack_weights
+    from learner.networks import Actor, observation_scale
+
+    port = free_tcp_port()
+    endpoint, ns = f"tcp/127.0.0.1:{port}", f"w{port}"
+    actor = Actor(87, 16, 3, observation_scale(80, 10.0))
+    flat, spec = pack_weights({k: v.numpy() for k, v in actor.state_dict().items()})
+    with open_session(ZenohOptions(listen=[endpoint], namespace=ns)) as a, \
+            open_session(ZenohOptions(connect=[endpoint], namespace=ns)) as b:  # fmt: skip
+        pub = a.declare_publisher(keys.learner_weights(ns), reliability=zenoh.Reliability.RELIABLE)
+        receiver = WeightReceiver(b, ns)
+        time.sleep(0.5)
+        for v in range(1, 6):
+            pub.put(encode("weights", version=v, updates=10 * v, flat=flat, spec=spec))
+        time.sleep(0.5)
+        policy = LocalPolicy()
+        assert receiver.poll(policy) and policy.version == 5  # older ones were dropped unread
+        assert not receiver.poll(policy)
+        out = policy(np.zeros(87, np.float32))
+        assert out.shape == (2,) and 0 <= out[0] <= 1
+        receiver.close()
