@@ -45,7 +45,11 @@ class ActorConfig:
     max_steps: int = param(0, "stop after this many env steps (0: until stopped)")
     batch_size: int = param(64, "transitions per message to the learner")
     max_queued: int = param(256, "batches kept while unacknowledged (then the actor waits)")
-    ack_timeout: float = param(5.0, "seconds before an unacknowledged batch is sent again")
+    ack_timeout: float = param(
+        30.0,
+        "seconds before an unacknowledged batch is sent again (the learner may hold "
+        "acks back up to its max_ack_delay)",
+    )
     weights_timeout: float = param(120.0, "seconds to wait for the learner's first weights")
     status_every: float = param(2.0, "seconds between status messages")
     torch_threads: int = param(1, "threads for the local policy")

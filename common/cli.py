@@ -51,7 +51,7 @@ def _run_demo(args) -> None:
 
 def _add_bench(sub) -> None:
     p = sub.add_parser("bench", help="throughput figures, measured in one run")
-    which = p.add_subparsers(dest="bench", required=True, metavar="{env,slam}")
+    which = p.add_subparsers(dest="bench", required=True, metavar="{env,slam,learner,transport}")
     env = which.add_parser(
         "env", help="simulation + LiDAR (+ known-pose mapping) steps/s, one core"
     )
@@ -61,6 +61,7 @@ def _add_bench(sub) -> None:
     env.add_argument("--json", action="store_true", help="print one JSON object last")
     env.set_defaults(handler=_run_bench_env)
     _add_bench_slam(which)
+    _add_bench_learner_transport(which)
 
 
 def _add_bench_slam(which) -> None:
@@ -86,6 +87,40 @@ def _run_bench_slam(args) -> None:
         log=lambda m: print(m, file=sys.stderr),
     )  # fmt: skip
     _emit(result, args.json)
+
+
+def _add_bench_learner_transport(which) -> None:
+    p = which.add_parser("learner", help="learner updates/s vs a plain PyTorch DDPG loop")
+    p.add_argument("--updates", type=int, default=500, help="updates per round")
+    p.add_argument("--rounds", type=int, default=3)
+    p.add_argument("--threads", type=int, default=1, help="torch threads")
+    p.add_argument("--json", action="store_true", help="print one JSON object last")
+    p.set_defaults(handler=_run_bench_learner)
+    t = which.add_parser("transport", help="actor -> learner transitions/s over Zenoh, lost count")
+    t.add_argument("--transitions", type=int, default=200_000)
+    t.add_argument("--batch-size", type=int, default=256)
+    t.add_argument("--json", action="store_true", help="print one JSON object last")
+    t.set_defaults(handler=_run_bench_transport)
+
+
+def _run_bench_learner(args) -> None:
+    from learner.bench import bench_learner
+
+    if args.updates < 1 or args.rounds < 1:
+        raise SystemExit("bench learner: --updates and --rounds must be >= 1")
+    _emit(bench_learner(args.updates, args.rounds, args.threads, log=_log), args.json)
+
+
+def _run_bench_transport(args) -> None:
+    from learner.bench import bench_transport
+
+    if args.transitions < 1 or args.batch_size < 1:
+        raise SystemExit("bench transport: --transitions and --batch-size must be >= 1")
+    _emit(bench_transport(args.transitions, args.batch_size, log=_log), args.json)
+
+
+def _log(message: str) -> None:
+    print(message, file=sys.stderr)
 
 
 def _run_bench_env(args) -> None:

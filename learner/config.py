@@ -43,6 +43,14 @@ class ReplayConfig:
     spi_tolerance: float = param(
         2000.0, "how far (in samples) the learner may run ahead before it waits"
     )
+    max_insert_lead: int = param(
+        1000,
+        "how far (in transitions) the actors may run ahead of the learner before their "
+        "acks are held back (backpressure; 0: never)",
+    )
+    max_ack_delay: float = param(
+        10.0, "longest an ack is held back, seconds (< actors' ack timeout)"
+    )
 
     def __post_init__(self) -> None:
         if self.capacity < 1 or self.min_size < 1 or self.samples_per_insert < 0:

@@ -59,16 +59,22 @@ class ReplayBuffer:
 class RateLimiter:
     """Keeps sampled transitions near ``spi`` x inserted ones.
 
-    Only the learner waits (actors are never slowed by it), and it waits in
-    short timed slices that return control to the caller, so a learner whose
-    actors all left keeps serving its stop signal and weights: it idles, it
-    never deadlocks.
+    Both sides are held inside a band, as in Acme/Reverb: the learner waits
+    when it ran ``tolerance`` samples ahead; the actors' acks are held back
+    when they ran ``max_lead`` transitions ahead (their bounded send queues
+    then slow the env loops). Every wait is a short timed slice that returns
+    control to its caller, and each side only waits for the other side's
+    progress, which never waits for it in turn: the learner idles when its
+    actors leave, ingestion goes on when the learner stops; no deadlock.
     """
 
-    def __init__(self, samples_per_insert: float, min_size: int, tolerance: float) -> None:
+    def __init__(self, samples_per_insert: float, min_size: int, tolerance: float,
+                 max_lead: int = 0) -> None:  # fmt: skip
         self.spi, self.min_size, self.tolerance = samples_per_insert, min_size, tolerance
+        self.max_lead = max_lead
         self.samples = 0
         self.waited_s = 0.0
+        self.insert_waited_s = 0.0
 
     def can_sample(self, inserted: int, batch: int) -> bool:
         if inserted < self.min_size:
@@ -90,3 +96,23 @@ class RateLimiter:
 
     def sampled(self, batch: int) -> None:
         self.samples += batch
+
+    def insert_allowed(self, inserted: int) -> bool:
+        """False while the inserted transitions lead the learner's samples by
+        more than ``max_lead`` transitions' worth."""
+        if self.spi <= 0 or self.max_lead <= 0 or inserted < self.min_size:
+            return True
+        lead = (inserted - self.min_size) - self.samples / self.spi
+        return lead <= self.max_lead
+
+    def wait_insert(self, inserted_fn, timeout: float, stop) -> bool:
+        """Hold an insert up to ``timeout`` s (or until ``stop``); True if allowed."""
+        deadline = time.monotonic() + timeout
+        t0 = time.monotonic()
+        while not self.insert_allowed(inserted_fn()):
+            if time.monotonic() >= deadline or stop.is_set():
+                self.insert_waited_s += time.monotonic() - t0
+                return False
+            time.sleep(0.005)
+        self.insert_waited_s += time.monotonic() - t0
+        return True

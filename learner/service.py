@@ -79,8 +79,9 @@ class Learner:
         self.device = pick_device(cfg.device)
         self.ddpg = DDPG(cfg.ddpg, self.obs_dim, self.obs_scale, self.device, cfg.seed)
         self.replay = ReplayBuffer(cfg.replay.capacity, self.obs_dim, cfg.seed)
-        self.limiter = RateLimiter(cfg.replay.samples_per_insert, cfg.replay.min_size,
-                                   cfg.replay.spi_tolerance)  # fmt: skip
+        r = cfg.replay
+        self.limiter = RateLimiter(r.samples_per_insert, r.min_size, r.spi_tolerance,
+                                   r.max_insert_lead)  # fmt: skip
         self.version = 0
         self.ingest = Ingest(self.replay, self.obs_dim, lambda: self.version)
         self.metrics = Metrics(self.out, tensorboard=cfg.tensorboard)
@@ -179,6 +180,7 @@ class Learner:
             "inserted": self.inserted_before + self.replay.inserted,
             "samples_per_insert": round(self.limiter.samples / max(self.replay.inserted, 1), 2),
             "limiter_wait_s": round(self.limiter.waited_s, 1),
+            "ack_hold_s": round(self.limiter.insert_waited_s, 1),
             "episodes": len(self.metrics.episodes),
             "rejected": snap["rejected"],
             "last_rejection": snap["last_rejection"],
@@ -239,6 +241,9 @@ def serve(cfg: LearnerConfig, zopts: ZenohOptions, stop: threading.Event | None 
             if kind == "weights":
                 query.reply(query.key_expr, learner.weights_payload())
             else:
+                # Backpressure: hold the ack while the actors lead too far.
+                learner.limiter.wait_insert(lambda: learner.replay.inserted,
+                                            cfg.replay.max_ack_delay, stop)  # fmt: skip
                 payload = query.payload.to_bytes() if query.payload is not None else b""
                 ok, reply = learner.ingest.handle(payload)
                 if ok:

@@ -45,3 +45,19 @@ def test_bad_input_gets_a_clear_error():
     assert proc.returncode == 2 and "invalid choice" in proc.stderr
     proc = cli("bench", "env", "--steps", "0", check=False)
     assert proc.returncode != 0 and "--steps" in proc.stderr
+
+
+def test_bench_transport_and_learner_json():
+    out = last_json(cli("bench", "transport", "--json", "--transitions", "5000"))
+    assert {"transitions_per_s", "sent", "received", "lost"} <= set(out)
+    assert out["sent"] == out["received"] == 5000 and out["lost"] == 0
+    out = last_json(cli("bench", "learner", "--json", "--updates", "5", "--rounds", "1"))
+    assert {"updates_per_s", "baseline_updates_per_s", "ratio"} <= set(out)
+    assert out["updates_per_s"] > 0 and out["ratio"] > 0
+
+
+def test_train_needs_a_budget_and_local():
+    proc = cli("train", "--local", check=False)
+    assert proc.returncode == 2 and "--episodes" in proc.stderr
+    proc = cli("train", "--episodes", "3", check=False)
+    assert proc.returncode == 2 and "--local" in proc.stderr

@@ -1,4 +1,5 @@
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -99,6 +100,20 @@ def test_rate_limiter_bounds_samples_per_insert_and_never_blocks_forever():
     assert lim.wait(lambda: inserted + 100, 4, timeout=0.05) is True
     free = RateLimiter(0.0, 1, 0)
     assert free.can_sample(1, 1000)
+
+
+def test_rate_limiter_holds_inserts_that_lead_too_far():
+    lim = RateLimiter(samples_per_insert=64.0, min_size=100, tolerance=0, max_lead=50)
+    stop = threading.Event()
+    assert lim.insert_allowed(90)  # below min size: always
+    assert lim.insert_allowed(150) and not lim.insert_allowed(151)
+    lim.sampled(64 * 10)  # the learner caught up by 10 transitions' worth
+    assert lim.insert_allowed(160)
+    assert lim.wait_insert(lambda: 500, timeout=0.05, stop=stop) is False  # bounded wait
+    stop.set()
+    t0 = time.monotonic()
+    assert lim.wait_insert(lambda: 500, timeout=30, stop=stop) is False  # a stop ends it
+    assert time.monotonic() - t0 < 1
 
 
 def test_checkpoints_are_atomic_rotated_and_resumable(tmp_path):
