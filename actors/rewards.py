@@ -21,7 +21,7 @@ class RewardConfig:
     """Reward values (the paper leaves them open)."""
 
     completed_bonus: float = param(50.0, "r_map_completed, paid when completeness >= goal")
-    crash_penalty: float = param(-50.0, "r_crashed, paid when a reading <= the crash distance")
+    crash_penalty: float = param(-10.0, "r_crashed, paid when a reading <= the crash distance")
     alpha: float = param(0.1, "curiosity scale: reward per metre of mean distance to the buffer")
     novelty_k: float = param(1.8, "a position is novel at >= k metres from every buffered one")
     novelty_capacity: int = param(50, "novelty buffer size M; when full a random entry is dropped")
