@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import logging
 import os
-import signal
 import threading
 import time
 from dataclasses import dataclass, field
@@ -28,6 +27,7 @@ from actors.weights import LocalPolicy, WeightReceiver
 from common import keys
 from common.codec import encode
 from common.config import param
+from common.process import run_role
 from common.transport import ZenohOptions, open_session
 
 log = logging.getLogger("actor")
@@ -172,8 +172,5 @@ def _status(pub, cfg, steps, episodes, t_start, policy, receiver, sender, last) 
 
 
 def main(cfg: ActorConfig, zopts: ZenohOptions) -> None:
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s[%(process)d] %(message)s")
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    run(cfg, zopts, stop)
+    """Run until SIGINT/SIGTERM."""
+    run_role(lambda stop: run(cfg, zopts, stop))

@@ -14,7 +14,9 @@ class NoiseConfig:
     """OU noise added to the raw policy outputs while training."""
 
     theta: float = param(0.15, "mean reversion rate")
-    sigma: float = param(0.2, "noise scale")
+    sigma: float = param(
+        0.1, "noise scale (stationary std sigma / sqrt(2 theta) = 0.18 per action at dt = 1)"
+    )
     mu: float = param(0.0, "long-run mean")
     dt: float = param(1.0, "time step (in actions)")
 

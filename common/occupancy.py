@@ -209,7 +209,31 @@ def integrate_scan_reference(grid: OccupancyGrid, pose, ranges, offsets, max_ran
     grid.recompute_stats()
 
 
-class OccupancyGrid:
+class CellViews:
+    """Named views into interleaved ``counts`` (hits, visits) and ``sums``
+    (hit point x, y) arrays, for one map or a stack of them."""
+
+    counts: np.ndarray
+    sums: np.ndarray
+
+    @property
+    def hits(self) -> np.ndarray:
+        return self.counts[..., 0]
+
+    @property
+    def visits(self) -> np.ndarray:
+        return self.counts[..., 1]
+
+    @property
+    def sum_x(self) -> np.ndarray:
+        return self.sums[..., 0]
+
+    @property
+    def sum_y(self) -> np.ndarray:
+        return self.sums[..., 1]
+
+
+class OccupancyGrid(CellViews):
     """A count-based occupancy grid in a fixed frame (the world's, here)."""
 
     def __init__(
@@ -241,22 +265,6 @@ class OccupancyGrid:
         return cls(
             world.shape, world.resolution, world.origin, world.footprint(start_index), **kwargs
         )
-
-    @property
-    def hits(self) -> np.ndarray:
-        return self.counts[..., 0]
-
-    @property
-    def visits(self) -> np.ndarray:
-        return self.counts[..., 1]
-
-    @property
-    def sum_x(self) -> np.ndarray:
-        return self.sums[..., 0]
-
-    @property
-    def sum_y(self) -> np.ndarray:
-        return self.sums[..., 1]
 
     def reset(self) -> None:
         self.counts.fill(0)

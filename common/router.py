@@ -8,23 +8,23 @@ from __future__ import annotations
 
 import logging
 import os
-import signal
 import threading
 from dataclasses import replace
 
 from common import keys
+from common.process import run_role
 from common.transport import ZenohOptions, open_session
 
 log = logging.getLogger("router")
 
 
 def main(zopts: ZenohOptions) -> None:
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s[%(process)d] %(message)s")
     if not zopts.listen:
         zopts = replace(zopts, listen=["tcp/127.0.0.1:7447"])
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    run_role(lambda stop: _route(zopts, stop))
+
+
+def _route(zopts: ZenohOptions, stop: threading.Event) -> None:
     with open_session(replace(zopts, mode="router")) as session:
         token = session.liveliness().declare_token(keys.alive(zopts.namespace, "router", "router"))
         log.info("router up (pid %d) listening on %s", os.getpid(), ", ".join(zopts.listen))

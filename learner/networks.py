@@ -19,10 +19,19 @@ from torch import nn
 POLICY_FORMAT = "curiosity-mapper/policy/v1"
 
 
+RANGE_SCALE = 3.0  # metres: LiDAR readings enter the networks as r / 3
+
+
 def observation_scale(beams: int, max_range: float, pose_scale: float = 10.0) -> np.ndarray:
-    """Per-entry divisor that brings Eq. 8 to roughly [-1, 1]."""
+    """Per-entry divisor for Eq. 8.
+
+    Ranges are divided by 3 m, not by the 10 m maximum: the difference that
+    decides a crash (0.2 m vs 0.5 m to a wall) is then 0.1 of input, not 0.03,
+    and readings far beyond anything that matters for steering (up to 10 m)
+    stay below 3.4. ``max_range`` is kept for the layout's documentation."""
+    del max_range
     return np.concatenate(
-        [np.full(beams, max_range), [pose_scale, pose_scale, np.pi], [1.0, 1.0], [1.0, 1.0]]
+        [np.full(beams, RANGE_SCALE), [pose_scale, pose_scale, np.pi], [1.0, 1.0], [1.0, 1.0]]
     ).astype(np.float32)
 
 

@@ -14,7 +14,6 @@ import json
 import logging
 import os
 import queue
-import signal
 import threading
 import time
 from dataclasses import dataclass, field
@@ -25,6 +24,7 @@ import torch
 from common import keys
 from common.codec import encode, pack_weights
 from common.config import param, to_dict
+from common.process import run_role
 from common.transport import ZenohOptions, open_session
 from learner.checkpoint import load_latest, save_checkpoint
 from learner.config import DDPGConfig, ReplayConfig
@@ -311,8 +311,5 @@ def serve(cfg: LearnerConfig, zopts: ZenohOptions, stop: threading.Event | None 
 
 
 def main(cfg: LearnerConfig, zopts: ZenohOptions) -> None:
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s[%(process)d] %(message)s")
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    serve(cfg, zopts, stop)
+    """Run until SIGINT/SIGTERM."""
+    run_role(lambda stop: serve(cfg, zopts, stop))

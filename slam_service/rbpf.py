@@ -95,7 +95,7 @@ class SlamUpdate:
     evaluations: int = 0
 
 
-class RBPF:
+class RBPF(CellViews):
     """One filter = one mapping session (one actor episode)."""
 
     def __init__(self, cfg: RbpfConfig, spec: MapSpec, seed: int = 0) -> None:
@@ -231,22 +231,6 @@ class RBPF:
         )  # fmt: skip
 
     # -- results ----------------------------------------------------------------
-
-    @property
-    def hits(self) -> np.ndarray:
-        return self.counts[..., 0]
-
-    @property
-    def visits(self) -> np.ndarray:
-        return self.counts[..., 1]
-
-    @property
-    def sum_x(self) -> np.ndarray:
-        return self.sums[..., 0]
-
-    @property
-    def sum_y(self) -> np.ndarray:
-        return self.sums[..., 1]
 
     def best_index(self) -> int:
         return int(np.argmax(self.accumulated))

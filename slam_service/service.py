@@ -16,11 +16,11 @@ from __future__ import annotations
 import logging
 import os
 import queue
-import signal
 import threading
 import time
 
 from common import keys
+from common.process import run_role
 from common.transport import ZenohOptions, open_session
 from slam_service.sessions import SessionTable, SlamServiceConfig
 
@@ -69,8 +69,4 @@ def serve(cfg: SlamServiceConfig, zopts: ZenohOptions, stop: threading.Event | N
 
 def main(cfg: SlamServiceConfig, zopts: ZenohOptions) -> None:
     """Run until SIGINT/SIGTERM."""
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s[%(process)d] %(message)s")
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    serve(cfg, zopts, stop)
+    run_role(lambda stop: serve(cfg, zopts, stop))
