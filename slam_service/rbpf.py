@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from common.config import param
-from common.occupancy import ENTROPY, KNOWN, OccupancyGrid, mask_shape
+from common.occupancy import ENTROPY, KNOWN, CellViews, OccupancyGrid, mask_shape
 from common.raycast import beam_offsets
 from common.robot import relative_motion
 from slam_service.kernels import (
