@@ -23,6 +23,7 @@ import zenoh
 
 from common import keys
 from common.codec import CodecError, decode, encode
+from common.interfaces import TransitionSink
 
 log = logging.getLogger("sender")
 
@@ -37,7 +38,7 @@ class SenderStats:
     blocked_s: float = 0.0  # time the env loop waited for queue space
 
 
-class TransitionSender:
+class TransitionSender(TransitionSink):
     def __init__(self, session: zenoh.Session, namespace: str, actor_id: str, obs_dim: int,
                  batch_size: int = 64, max_queued: int = 256, window: int = 8,
                  ack_timeout: float = 5.0, first_seq: int = 0) -> None:  # fmt: skip

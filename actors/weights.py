@@ -18,6 +18,7 @@ import zenoh
 
 from common import keys
 from common.codec import CodecError, decode, unpack_weights
+from common.interfaces import Policy, WeightSource
 from learner.networks import Actor
 
 log = logging.getLogger("weights")
@@ -34,7 +35,7 @@ def actor_from_state(state: dict[str, np.ndarray]) -> Actor:
     return actor
 
 
-class LocalPolicy:
+class LocalPolicy(Policy):
     """A versioned copy of the actor network, run on the CPU."""
 
     def __init__(self) -> None:
@@ -54,7 +55,7 @@ class LocalPolicy:
         return self.actor(torch.as_tensor(obs, dtype=torch.float32)[None])[0].numpy()
 
 
-class WeightReceiver:
+class WeightReceiver(WeightSource):
     def __init__(self, session: zenoh.Session, namespace: str) -> None:
         self.session, self.ns = session, namespace
         self.sub = session.declare_subscriber(keys.learner_weights(namespace),

@@ -50,3 +50,41 @@ class PoseSource(abc.ABC):
 
     def close(self) -> None:
         """Release whatever the source holds (sessions, processes)."""
+
+
+class Policy(abc.ABC):
+    """Observation (Eq. 8) -> the two raw action outputs."""
+
+    version: int = -1  # the weights version acting now
+
+    @abc.abstractmethod
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """The action for one observation, shape (2,)."""
+
+
+class TransitionSink(abc.ABC):
+    """Where an actor's experience goes (the learner, over Zenoh)."""
+
+    @abc.abstractmethod
+    def add(self, obs, action, reward, next_obs, terminated: bool, policy_version: int) -> None:
+        """One transition; ``terminated`` is False for a truncated episode."""
+
+    @abc.abstractmethod
+    def add_episode(self, summary: dict) -> None:
+        """A finished episode's summary, delivered with the transitions."""
+
+    @abc.abstractmethod
+    def close(self, timeout: float) -> bool:
+        """Deliver what is pending; True when nothing was left undelivered."""
+
+
+class WeightSource(abc.ABC):
+    """Where an actor's policy weights come from (the learner, over Zenoh)."""
+
+    @abc.abstractmethod
+    def fetch(self, policy: Policy, timeout: float) -> bool:
+        """Load the current weights, waiting up to ``timeout`` seconds."""
+
+    @abc.abstractmethod
+    def poll(self, policy: Policy) -> bool:
+        """Swap in newer weights if there are any; never blocks."""
