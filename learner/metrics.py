@@ -14,7 +14,8 @@ EPISODE_FIELDS = ["wall_s", "actor", "episode", "completeness", "actions", "leng
 
 
 class Metrics:
-    """``charts/...``, ``losses/...`` scalars to TensorBoard and metrics.csv."""
+    """``charts/...``, ``losses/...`` scalars to TensorBoard and metrics.csv
+    (long format: wall_s, updates, name, value; new names may appear any time)."""
 
     def __init__(self, out: Path, tensorboard: bool = True) -> None:
         self.out = Path(out)
@@ -25,20 +26,21 @@ class Metrics:
             from torch.utils.tensorboard import SummaryWriter
 
             self.writer = SummaryWriter(str(self.out / "tensorboard"))
-        self._csv = open(self.out / "metrics.csv", "a", newline="")  # noqa: SIM115
-        self._fields: list[str] | None = None
+        path = self.out / "metrics.csv"
+        fresh = not path.is_file() or path.stat().st_size == 0
+        self._csv = open(path, "a", newline="")  # noqa: SIM115
+        if fresh:
+            csv.writer(self._csv).writerow(["wall_s", "updates", "name", "value"])
         self.episodes = EpisodeLog(self.out / "episodes.csv")
 
     def scalars(self, step: int, values: dict[str, float]) -> None:
         if self.writer is not None:
             for k, v in values.items():
                 self.writer.add_scalar(k, v, step)
-        row = {"wall_s": round(time.time() - self.t0, 3), "updates": step, **values}
-        if self._fields is None:
-            self._fields = list(row)
-            if self._csv.tell() == 0:
-                csv.writer(self._csv).writerow(self._fields)
-        csv.writer(self._csv).writerow([row.get(f, "") for f in self._fields])
+        wall = round(time.time() - self.t0, 3)
+        w = csv.writer(self._csv)
+        for name, value in values.items():
+            w.writerow([wall, step, name, value])
         self._csv.flush()
 
     def episode(self, step: int, summary: dict) -> None:

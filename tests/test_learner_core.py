@@ -175,3 +175,17 @@ def test_preactivation_penalty_keeps_the_heads_out_of_saturation():
         results[penalty] = float(z)
     assert results[0.0] > 8  # saturated: sigmoid'(8) ~ 3e-4
     assert results[1e-2] < 0.6 * results[0.0]
+
+
+def test_metrics_csv_keeps_every_name(tmp_path):
+    import csv
+
+    from learner.metrics import Metrics
+
+    m = Metrics(tmp_path, tensorboard=False)
+    m.scalars(0, {"perf/updates_per_s": 0.0})
+    m.scalars(10, {"perf/updates_per_s": 5.0, "losses/critic": 1.5})
+    m.close()
+    rows = list(csv.DictReader(open(tmp_path / "metrics.csv")))
+    assert {r["name"] for r in rows} == {"perf/updates_per_s", "losses/critic"}
+    assert [r["value"] for r in rows if r["name"] == "losses/critic"] == ["1.5"]
