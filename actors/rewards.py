@@ -22,7 +22,7 @@ class RewardConfig:
 
     completed_bonus: float = param(50.0, "r_map_completed, paid when completeness >= goal")
     crash_penalty: float = param(-10.0, "r_crashed, paid when a reading <= the crash distance")
-    alpha: float = param(0.1, "curiosity scale: reward per metre of mean distance to the buffer")
+    alpha: float = param(1.0, "curiosity scale: reward per metre of mean distance to the buffer")
     novelty_k: float = param(1.8, "a position is novel at >= k metres from every buffered one")
     novelty_capacity: int = param(50, "novelty buffer size M; when full a random entry is dropped")
     wall_clearance: float = param(0.5, "no novel positions with a LiDAR reading below this, m")
@@ -137,12 +137,19 @@ class InfoGainReward(Reward):
 
 
 class CuriosityReward(Reward):
-    """Eq. 9-10: alpha/M * sum of distances to the novelty buffer.
+    """Eq. 9-10: alpha/M * sum of distances to the novelty buffer, paid when the
+    (estimated) position is novel: >= k from every kept position and not close
+    to a wall (every reading >= wall_clearance, so only the robot's own sensing
+    decides). A novel position then joins the buffer; elsewhere the term is 0.
 
-    The buffer is episodic: it starts with the start position. After paying,
-    the current position joins the buffer when it is novel (>= k from all kept
-    positions) and not close to a wall (every reading >= wall_clearance, so
-    only the robot's own sensing decides).
+    Paying it at novel positions only is the paper's text ("anything that is
+    easily reachable by the agent becomes quickly uninteresting since no
+    further reward can be obtained from it, whilst reaching positions further
+    away from the known positions, i.e. at least distant k, is encouraged").
+    Paid at every step, Eq. 10 is largest far from where the robot has been and
+    stays so while it stands still: our first env1 runs learned exactly that,
+    drive 4.5 m into the kitchen corner and circle there for 480 actions.
+    The buffer is episodic: it starts with the start position.
     """
 
     name = "curiosity"
@@ -156,16 +163,10 @@ class CuriosityReward(Reward):
         self.buffer.add(ctx.pose)
 
     def shaping(self, ctx: RewardContext) -> float:
-        return self.cfg.alpha * self.buffer.mean_distance(ctx.pose)
-
-    def __call__(self, ctx: RewardContext) -> float:
-        reward = super().__call__(ctx)
-        if (
-            not ctx.crashed
-            and float(np.min(ctx.ranges)) >= self.cfg.wall_clearance
-            and self.buffer.is_novel(ctx.pose)
-        ):
-            self.buffer.add(ctx.pose)
+        if float(np.min(ctx.ranges)) < self.cfg.wall_clearance or not self.buffer.is_novel(ctx.pose):
+            return 0.0
+        reward = self.cfg.alpha * self.buffer.mean_distance(ctx.pose)
+        self.buffer.add(ctx.pose)
         return reward
 
 

@@ -47,23 +47,24 @@ def test_infogain_pays_the_entropy_drop_per_footprint_bit():
     assert r(ctx(entropy=1000.0, prev_h=1000.0)) == 0.0
 
 
-def test_curiosity_is_alpha_times_mean_distance_to_the_buffer():
+def test_curiosity_pays_alpha_times_mean_distance_at_novel_positions():
     r = CuriosityReward(RewardConfig(alpha=0.5, novelty_k=1.8))
     r.reset(ctx(0.0, 0.0), np.random.default_rng(0))
     assert r.buffer.size == 1  # the start position
-    assert r(ctx(1.0, 0.0)) == pytest.approx(0.5)  # 1 m away, not novel (< k)
+    assert r(ctx(1.0, 0.0)) == 0.0  # 1 m away: not novel (< k), nothing to gain
     assert r.buffer.size == 1
-    assert r(ctx(2.0, 0.0)) == pytest.approx(1.0)  # 2 m away -> novel, added
+    assert r(ctx(2.0, 0.0)) == pytest.approx(0.5 * 2.0)  # novel: paid, then added
     assert r.buffer.size == 2
-    assert r(ctx(1.0, 0.0)) == pytest.approx(0.5 * (1.0 + 1.0) / 2)
+    assert r(ctx(2.0, 0.0)) == 0.0  # staying there earns nothing more
+    assert r(ctx(4.0, 0.0)) == pytest.approx(0.5 * (4.0 + 2.0) / 2)  # >= k from both
 
 
 def test_positions_close_to_walls_are_never_novel():
     r = CuriosityReward(RewardConfig(wall_clearance=0.5))
     r.reset(ctx(0.0, 0.0), np.random.default_rng(0))
-    r(ctx(5.0, 0.0, min_range=0.3))
+    assert r(ctx(5.0, 0.0, min_range=0.3)) == 0.0
     assert r.buffer.size == 1
-    r(ctx(5.0, 0.0, min_range=0.6))
+    assert r(ctx(5.0, 0.0, min_range=0.6)) > 0
     assert r.buffer.size == 2
 
 
