@@ -91,7 +91,7 @@ def run(cfg: ActorConfig, zopts: ZenohOptions, stop: threading.Event | None = No
         env = ApartmentExploreEnv(cfg.env, pose_source=_pose_source(cfg, session, ns))
         sender = TransitionSender(
             session, ns, cfg.actor_id, observation_size(beams), cfg.batch_size, cfg.max_queued,
-            ack_timeout=cfg.ack_timeout,
+            ack_timeout=cfg.ack_timeout, give_up=stop,
         )  # fmt: skip
         rng = np.random.default_rng(cfg.seed)
         noise = OUNoise(cfg.noise, 2, rng)

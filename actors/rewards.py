@@ -163,7 +163,9 @@ class CuriosityReward(Reward):
         self.buffer.add(ctx.pose)
 
     def shaping(self, ctx: RewardContext) -> float:
-        if float(np.min(ctx.ranges)) < self.cfg.wall_clearance or not self.buffer.is_novel(ctx.pose):
+        if float(np.min(ctx.ranges)) < self.cfg.wall_clearance or not self.buffer.is_novel(
+            ctx.pose
+        ):
             return 0.0
         reward = self.cfg.alpha * self.buffer.mean_distance(ctx.pose)
         self.buffer.add(ctx.pose)

@@ -41,7 +41,8 @@ class SenderStats:
 class TransitionSender(TransitionSink):
     def __init__(self, session: zenoh.Session, namespace: str, actor_id: str, obs_dim: int,
                  batch_size: int = 64, max_queued: int = 256, window: int = 8,
-                 ack_timeout: float = 5.0, first_seq: int = 0) -> None:  # fmt: skip
+                 ack_timeout: float = 5.0, first_seq: int = 0,
+                 give_up: threading.Event | None = None) -> None:  # fmt: skip
         self.session, self.actor_id = session, actor_id
         self.key = keys.learner_ingest(namespace)
         self.batch_size, self.max_queued, self.window = batch_size, max_queued, window
@@ -60,6 +61,8 @@ class TransitionSender(TransitionSink):
         self._queue: deque[tuple[int, bytes, int]] = deque()  # (seq, payload, transitions)
         self._cv = threading.Condition()
         self._stop = threading.Event()
+        # The owner's stop: a full queue no longer holds the env loop once it is set.
+        self._give_up = give_up or threading.Event()
         self._thread = threading.Thread(target=self._run, name=f"sender-{actor_id}", daemon=True)
         self._thread.start()
 
@@ -93,7 +96,8 @@ class TransitionSender(TransitionSink):
         )  # fmt: skip
         with self._cv:
             t0 = time.monotonic()
-            while len(self._queue) >= self.max_queued and not self._stop.is_set():
+            while (len(self._queue) >= self.max_queued and not self._stop.is_set()
+                   and not self._give_up.is_set()):  # fmt: skip
                 self._cv.wait(0.5)  # backpressure: wait for acks, drop nothing
             self.stats.blocked_s += time.monotonic() - t0
             self._queue.append((self.seq, payload, n))
@@ -177,7 +181,9 @@ class TransitionSender(TransitionSink):
             try:
                 reason = decode(reply.err.payload, expect="error")["reason"]
             except CodecError:
-                reason = "unreadable error"
+                # Not the learner's refusal but the network's (e.g. no route to
+                # the queryable any more): keep the batch and try again.
+                return "retry"
             log.error("%s: learner refused a batch: %s", self.actor_id, reason)
             return "rejected"
         try:
