@@ -186,6 +186,7 @@ def test_metrics_csv_keeps_every_name(tmp_path):
     m.scalars(0, {"perf/updates_per_s": 0.0})
     m.scalars(10, {"perf/updates_per_s": 5.0, "losses/critic": 1.5})
     m.close()
-    rows = list(csv.DictReader(open(tmp_path / "metrics.csv")))
+    with open(tmp_path / "metrics.csv") as fh:
+        rows = list(csv.DictReader(fh))
     assert {r["name"] for r in rows} == {"perf/updates_per_s", "losses/critic"}
     assert [r["value"] for r in rows if r["name"] == "losses/critic"] == ["1.5"]
