@@ -171,3 +171,14 @@ def test_config_refuses_nonsense():
         RbpfConfig(particles=0)
     with pytest.raises(ValueError):
         RbpfConfig(sigma=0)
+
+
+def test_best_map_exports_as_map_server_files(env1_run, tmp_path):
+    from common.world import OCCUPIED, load_world
+
+    _, _, _, f = env1_run
+    path = f.best_map().save(tmp_path / "slam_map.yaml", name="slam")
+    back = load_world(path)
+    assert back.resolution == f.spec.resolution
+    assert back.origin == tuple(f.spec.origin)
+    assert (back.cells == OCCUPIED).sum() > 100
