@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
-# The README's main command: bootstrap .venv, then run the short demo that
-# exists today (one exploration episode on env1 with known-pose mapping) and
-# write its picture under runs/demo/. Extra arguments go to the demo.
+# The README's main command: bootstrap .venv, then a short local run of the
+# whole system (router, SLAM service, learner and two actors as processes over
+# Zenoh on loopback), and a demo episode picture. Extra arguments go to train.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 # shellcheck source=scripts/bootstrap.sh
 source "$ROOT/scripts/bootstrap.sh"
 cd "$ROOT"
-curiosity-mapper bench env --steps 20000 --json
-curiosity-mapper demo --world env1 --out runs/demo --json "$@"
-echo "picture: runs/demo/demo_env1.png" >&2
+curiosity-mapper train --local --actors 2 --episodes 6 --world env1 --out runs/quickstart \
+    --learner-arg=--replay.min-size=200 --json "$@"
+curiosity-mapper demo --world env1 --out runs/quickstart --json
+echo "pictures: runs/quickstart/curves.png (training curves), runs/quickstart/demo_env1.png" >&2
