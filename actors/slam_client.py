@@ -55,21 +55,25 @@ class SlamClient:
         self.timeout = timeout
         self.round_trips: list[float] = []
 
-    def request(self, kind: str, expect: str, **fields):
+    def request(self, kind: str, expect: str, timeout: float | None = None, **fields):
         payload = encode(kind, **fields)
+        timeout = self.timeout if timeout is None else timeout
         t0 = time.perf_counter()
-        replies = list(self.session.get(self.key, payload=payload, timeout=self.timeout))
+        replies = list(self.session.get(self.key, payload=payload, timeout=timeout))
         self.round_trips.append(time.perf_counter() - t0)
         if not replies:
             raise SlamServiceError(
-                f"SLAM service '{self.service_id}' did not answer {kind} within {self.timeout} s"
+                f"SLAM service '{self.service_id}' did not answer {kind} within {timeout} s"
             )
         reply = replies[0]
         if reply.ok is None:
             try:
                 reason = decode(reply.err.payload, expect="error")["reason"]
-            except CodecError:
+            except CodecError:  # zenoh's own error (a timeout, no route), not the service's
                 reason = reply.err.payload.to_bytes().decode("utf-8", "replace")[:500]
+                raise SlamServiceError(
+                    f"SLAM service '{self.service_id}' did not answer {kind} ({reason})"
+                ) from None
             raise SlamServiceError(f"SLAM service '{self.service_id}' refused {kind}: {reason}")
         return decode(reply.ok.payload, expect=expect)
 
@@ -78,7 +82,7 @@ class RemoteSlamPoseSource(PoseSource):
     """PoseSource backed by a SLAM service session (one per actor)."""
 
     def __init__(self, session: zenoh.Session, namespace: str, actor_id: str,
-                 service_id: str | None = None, timeout: float = 10.0, map_margin: float = 1.0,
+                 service_id: str | None = None, timeout: float = 30.0, map_margin: float = 1.0,
                  discover_timeout: float = 10.0) -> None:  # fmt: skip
         self.actor_id = actor_id
         self.session_name = f"{keys.check_id(actor_id, 'actor id')}-{uuid.uuid4().hex[:8]}"
@@ -99,7 +103,7 @@ class RemoteSlamPoseSource(PoseSource):
         spec = map_spec_for(world, self.map_margin, start_index)
         self._episode += 1
         reply = self.client.request(
-            "slam.open", "slam.result",
+            "slam.open", "slam.result", timeout=max(self.client.timeout, 120.0),
             session=self.session_name, initial_pose=np.asarray(initial_pose, np.float64),
             odometry=np.asarray(odometry, np.float64), ranges=np.asarray(ranges, np.float32),
             shape=np.array(spec.shape, np.int64), resolution=spec.resolution,

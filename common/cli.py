@@ -243,7 +243,13 @@ def _run_train(args) -> None:
         resume=args.resume, seed=args.seed, learner_args=args.learner_arg,
         actor_args=args.actor_arg, slam_args=args.slam_arg, quiet=args.quiet,
     )  # fmt: skip
-    _emit(train_local(run), args.json)
+    result = train_local(run)
+    _emit(result, args.json)
+    failed = {n: c for n, c in result["exit_codes"].items() if c not in (0, None)}
+    if failed:
+        print(f"curiosity-mapper train: roles failed: {failed} (logs in {run.out}/logs)",
+              file=sys.stderr)  # fmt: skip
+        raise SystemExit(1)
 
 
 # -- worlds -------------------------------------------------------------------

@@ -39,6 +39,7 @@ def serve(cfg: SlamServiceConfig, zopts: ZenohOptions, stop: threading.Event | N
         except queue.Full:
             dropped[0] += 1  # the query is dropped; its client times out
 
+    warm_up(cfg)
     with open_session(zopts) as session:
         ns = zopts.namespace
         queryable = session.declare_queryable(keys.slam_rpc(ns, cfg.service_id), on_query)
@@ -65,6 +66,25 @@ def serve(cfg: SlamServiceConfig, zopts: ZenohOptions, stop: threading.Event | N
         token.undeclare()
         queryable.undeclare()
         log.info("slam service %s stopped: %s", cfg.service_id, table.stats())
+
+
+def warm_up(cfg: SlamServiceConfig) -> None:
+    """Compile every kernel (numba caches them on disk, but a fresh checkout
+    compiles for tens of seconds) before the service says it is alive, so no
+    actor's first request waits behind the compiler."""
+    import numpy as np
+
+    from slam_service.rbpf import RBPF, MapSpec, RbpfConfig
+
+    t0 = time.perf_counter()
+    tiny = RbpfConfig(**{**cfg.rbpf.__dict__, "particles": 4})
+    f = RBPF(tiny, MapSpec((60, 60), 0.05, (0.0, 0.0), 100), seed=0)
+    ranges = np.full(tiny.beams, 1.0)
+    f.start(np.array([1.5, 1.5, 0.0]), np.zeros(3), ranges)
+    for k in range(1, 4):
+        f.update(np.array([0.1 * k, 0.0, 0.1 * k]), ranges)
+    f._resample(np.full(4, 0.25))  # compiles the copy kernel too
+    log.info("kernels ready in %.1f s", time.perf_counter() - t0)
 
 
 def main(cfg: SlamServiceConfig, zopts: ZenohOptions) -> None:
