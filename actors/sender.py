@@ -112,12 +112,16 @@ class TransitionSender(TransitionSink):
             return len(self._queue)
 
     def drain(self, timeout: float) -> bool:
-        """Flush and wait until every batch is acknowledged (or ``timeout``)."""
+        """Flush and wait until every batch is acknowledged. Gives up only after
+        ``timeout`` seconds without a single acknowledgement: a learner that
+        holds acks back to pace the actors is still making progress."""
         self.flush()
-        deadline = time.monotonic() + timeout
         with self._cv:
+            left, deadline = len(self._queue), time.monotonic() + timeout
             while self._queue and time.monotonic() < deadline:
                 self._cv.wait(0.1)
+                if len(self._queue) < left:
+                    left, deadline = len(self._queue), time.monotonic() + timeout
             return not self._queue
 
     def close(self, timeout: float = 10.0) -> bool:

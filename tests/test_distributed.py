@@ -109,6 +109,49 @@ def test_lost_acks_are_resent_and_never_inserted_twice(ingest_service):
     assert len(ingest.take_episodes()) == 1
 
 
+def test_drain_waits_for_a_learner_that_paces_its_acks():
+    """Acks held back 0.3 s each: 12 batches need ~4 s, far past a 1 s drain
+    timeout, yet every transition arrives because acks keep coming."""
+    port = free_tcp_port()
+    endpoint, ns = f"tcp/127.0.0.1:{port}", f"pace{port}"
+    replay = ReplayBuffer(10_000, 87)
+    ingest = Ingest(replay, 87)
+    pending = []
+    lock = threading.Lock()
+
+    def on_query(query):
+        with lock:
+            pending.append((time.monotonic() + 0.3 * (len(pending) + 1), query))
+
+    def answer(stop):
+        while not stop.is_set():
+            with lock:
+                now = time.monotonic()
+                due = [item for item in pending if item[0] <= now]
+                pending[:] = [item for item in pending if item[0] > now]
+            while due:
+                _, q = due.pop()
+                ok, reply = ingest.handle(q.payload.to_bytes())
+                q.reply(q.key_expr, reply)
+                del q  # dropping the query finalizes it: the reply is delivered
+            time.sleep(0.01)
+
+    stop = threading.Event()
+    with open_session(ZenohOptions(listen=[endpoint], namespace=ns)) as server:
+        q = server.declare_queryable(keys.learner_ingest(ns), on_query)
+        t = threading.Thread(target=answer, args=(stop,), daemon=True)
+        t.start()
+        with open_session(ZenohOptions(connect=[endpoint], namespace=ns)) as s:
+            sender = TransitionSender(s, ns, "a0", 87, batch_size=10, window=1, ack_timeout=20)
+            for i in range(120):
+                obs = np.zeros(87, np.float32)
+                sender.add(obs, np.zeros(2), float(i), obs, False, policy_version=0)
+            assert sender.close(timeout=1.0)
+        stop.set()
+        q.undeclare()
+    assert replay.inserted == 120 and sender.stats.acked_transitions == 120
+
+
 def test_a_restarted_actor_with_the_same_id_is_accepted():
     replay = ReplayBuffer(100, 87)
     ingest = Ingest(replay, 87)
