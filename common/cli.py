@@ -305,19 +305,15 @@ def _run_worlds_list(args) -> None:
 
 
 def _run_worlds_show(args) -> None:
-    from common.render import save_png
     from common.world import resolve_world
 
     world = resolve_world(args.world)
-    starts = world.starts[:, :2]
-    path = save_png(args.out, world, trajectory=None, novelty=None, title=f"{world.name}: "
-                    f"{world.floor_area():.1f} m2 of floor")  # fmt: skip
-    _annotate_starts(path, world, starts)
-    print(path)
+    _draw_world(Path(args.out), world)
+    print(args.out)
 
 
-def _annotate_starts(path: Path, world, starts) -> None:
-    """Redraw with numbered starts (kept out of save_png, which is about runs)."""
+def _draw_world(path: Path, world) -> None:
+    """The world with its numbered starts (save_png is about runs, not worlds)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -341,6 +337,7 @@ def _annotate_starts(path: Path, world, starts) -> None:
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
     plt.close(fig)
 

@@ -123,6 +123,7 @@ class RBPF(CellViews):
         self.updates = 0
         self.processed = 0
         self.resamples = 0
+        self.last_copies = 0  # maps copied by the last resampling
         self.started = False
 
     # -- lifecycle ------------------------------------------------------------
