@@ -137,6 +137,7 @@ class ApartmentExploreEnv(gym.Env):
                 f"start must be 'fixed', 'random' or an index < {n_starts}, got {start!r}"
             )
         start_pose = self.world.starts[self.start_index]
+        self._footprint_cells = self.world.footprint_cells(self.start_index)  # once, not per step
         # One child generator for the simulator's noise, drawn from np_random.
         sim_rng = np.random.default_rng(self.np_random.integers(2**63))
         self.sim.reset(start_pose, sim_rng)
@@ -218,7 +219,7 @@ class ApartmentExploreEnv(gym.Env):
             previous_completeness=previous.completeness,
             entropy=est.entropy,
             previous_entropy=previous.entropy,
-            map_cells=self.world.footprint_cells(self.start_index),
+            map_cells=self._footprint_cells,
             completed=est.completeness >= self.cfg.completeness_goal,
             crashed=crashed,
         )

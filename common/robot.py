@@ -147,13 +147,22 @@ def compose(pose, delta):
 
 
 @nb.njit(cache=True, nogil=True)
-def perturb_motion(delta, srr, srt, s_tr, stt, n0, n1, n2):
-    """gmapping's motion noise applied in place to a robot-frame increment,
-    with standard normals n0..n2 supplied by the caller (seeded upstream)."""
-    dx, dy, dth = delta[0], delta[1], delta[2]
+def motion_std(dx, dy, dth, srr, srt, s_tr, stt):
+    """gmapping's motion model: standard deviations (x, y, theta) of the noise
+    on a robot-frame increment. The simulator's odometry drift and the RBPF's
+    particle sampling both use it."""
     sx = srr * abs(dx) + s_tr * abs(dth) + 0.3 * srr * abs(dy)
     sy = srr * abs(dy) + s_tr * abs(dth) + 0.3 * srr * abs(dx)
     sth = stt * abs(dth) + srt * math.sqrt(dx * dx + dy * dy)
+    return sx, sy, sth
+
+
+@nb.njit(cache=True, nogil=True)
+def perturb_motion(delta, srr, srt, s_tr, stt, n0, n1, n2):
+    """:func:`motion_std` noise applied in place to a robot-frame increment,
+    with standard normals n0..n2 supplied by the caller (seeded upstream)."""
+    dx, dy, dth = delta[0], delta[1], delta[2]
+    sx, sy, sth = motion_std(dx, dy, dth, srr, srt, s_tr, stt)
     delta[0] = dx + sx * n0
     delta[1] = dy + sy * n1
     delta[2] = dth + sth * n2

@@ -29,7 +29,7 @@ import numpy as np
 from common.config import param
 from common.occupancy import ENTROPY, KNOWN, CellViews, OccupancyGrid, mask_shape
 from common.raycast import beam_offsets
-from common.robot import relative_motion
+from common.robot import motion_std, relative_motion
 from slam_service.kernels import (
     copy_particles,
     integrate_particles,
@@ -196,9 +196,7 @@ class RBPF(CellViews):
         dx, dy, dth = delta
         if dx == 0.0 and dy == 0.0 and dth == 0.0:
             return
-        sx = c.srr * abs(dx) + c.str * abs(dth) + 0.3 * c.srr * abs(dy)
-        sy = c.srr * abs(dy) + c.str * abs(dth) + 0.3 * c.srr * abs(dx)
-        sth = c.stt * abs(dth) + c.srt * math.hypot(dx, dy)
+        sx, sy, sth = motion_std(dx, dy, dth, c.srr, c.srt, c.str, c.stt)
         noise = self.rng.standard_normal((c.particles, 3)) * (sx, sy, sth)
         ndx, ndy, ndth = dx + noise[:, 0], dy + noise[:, 1], dth + noise[:, 2]
         th = self.poses[:, 2]
