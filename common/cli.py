@@ -71,6 +71,8 @@ def _add_bench_slam(which) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--zenoh-updates", type=int, default=100,
                    help="updates sent through a SLAM service process (0: skip)")  # fmt: skip
+    p.add_argument("--repeats", type=int, default=3,
+                   help="timed runs per thread count; the best is reported")  # fmt: skip
     p.add_argument("--out", type=Path, default=Path("runs/bench/slam.png"), help="picture")
     p.add_argument("--json", action="store_true", help="print one JSON object last")
     p.set_defaults(handler=_run_bench_slam)
@@ -80,11 +82,11 @@ def _run_bench_slam(args) -> None:
     from common.world import resolve_world
     from slam_service.bench import bench_slam
 
-    if args.particles < 1:
-        raise SystemExit("bench slam: --particles must be >= 1")
+    if args.particles < 1 or args.repeats < 1:
+        raise SystemExit("bench slam: --particles and --repeats must be >= 1")
     result = bench_slam(
         resolve_world(args.world), args.particles, args.seed, args.out, args.zenoh_updates,
-        log=lambda m: print(m, file=sys.stderr),
+        args.repeats, log=lambda m: print(m, file=sys.stderr),
     )  # fmt: skip
     _emit(result, args.json)
 

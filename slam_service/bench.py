@@ -165,8 +165,12 @@ def save_picture(path: Path, world: World, route: Route, estimates: np.ndarray, 
     return path
 
 
+def _speeds(values: list[float]) -> str:
+    return f"best {max(values):.1f} of " + ", ".join(f"{v:.1f}" for v in values)
+
+
 def bench_slam(world: World, particles: int = 80, seed: int = 0, out: Path | None = None,
-               zenoh_updates: int = 100, log=print) -> dict:  # fmt: skip
+               zenoh_updates: int = 100, repeats: int = 3, log=print) -> dict:  # fmt: skip
     sim_cfg = SimConfig()
     route = record_route(world, sim_cfg, seed)
     log(f"[bench slam] route of {len(route.truth)} steps on {world.name}")
@@ -178,14 +182,20 @@ def bench_slam(world: World, particles: int = 80, seed: int = 0, out: Path | Non
     warm = Route(route.truth[:6], route.odom[:6], route.ranges[:6])
     run_filter(world, warm, cfg, seed)  # compile the kernels outside the timing
     threads = numba.get_num_threads()
-    estimates, times, f = run_filter(world, route, cfg, seed)
-    log(f"[bench slam] {threads} threads: {1 / times.mean():.1f} processed updates/s")
+    # Each speed is the best of ``repeats`` runs of the route (timeit's rule:
+    # other tenants of a shared machine only ever add time); all are reported.
+    speeds, speeds1 = [], []
+    for _ in range(repeats):
+        estimates, times, f = run_filter(world, route, cfg, seed)
+        speeds.append(1 / times.mean())
+    log(f"[bench slam] {threads} threads: {_speeds(speeds)} processed updates/s")
     numba.set_num_threads(1)
     try:
-        _, times1, _ = run_filter(world, route, cfg, seed)
+        for _ in range(repeats):
+            speeds1.append(1 / run_filter(world, route, cfg, seed)[1].mean())
     finally:
         numba.set_num_threads(threads)
-    log(f"[bench slam] 1 thread: {1 / times1.mean():.1f} processed updates/s")
+    log(f"[bench slam] 1 thread: {_speeds(speeds1)} processed updates/s")
     grid = f.best_map()
     result = {
         "world": world.name,
@@ -193,8 +203,10 @@ def bench_slam(world: World, particles: int = 80, seed: int = 0, out: Path | Non
         "beams": cfg.beams,
         "steps": int(len(route.truth)),
         "processed_updates": int(len(times)),
-        "updates_per_s": round(float(1 / times.mean()), 1),
-        "updates_per_s_1core": round(float(1 / times1.mean()), 1),
+        "updates_per_s": round(float(max(speeds)), 1),
+        "updates_per_s_1core": round(float(max(speeds1)), 1),
+        "updates_per_s_runs": [round(float(v), 1) for v in speeds],
+        "updates_per_s_1core_runs": [round(float(v), 1) for v in speeds1],
         "threads": threads,
         "ate_slam_m": round(ate(estimates, route.truth), 4),
         "ate_odom_m": round(ate(route.odom, route.truth), 4),

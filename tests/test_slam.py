@@ -62,6 +62,26 @@ def test_score_kernel_matches_the_plain_python_twin(env1_run):
         np.testing.assert_allclose(fast, slow, rtol=1e-5)
 
 
+def test_a_bound_gives_up_only_poses_that_cannot_beat_it(env1_run):
+    world, route, _, f = env1_run
+    i, spec, cfg = f.best_index(), f.spec, f.cfg
+    args = (f.field[i], f.mask[i], *spec.origin, spec.resolution)
+    beams = scan_geometry(route.ranges[-1], f._cos, f._sin, cfg.usable_range, spec.resolution)
+    rng = np.random.default_rng(1)
+    given_up = 0
+    for _ in range(40):
+        pose = route.truth[-1] + rng.normal(0, [0.05, 0.05, 0.05])
+        exact = score_pose(*args, *pose, beams, cfg.sigma, cfg.lsigma, 1)
+        bound = exact[0] + rng.uniform(-3.0, 3.0)
+        got = score_pose(*args, *pose, beams, cfg.sigma, cfg.lsigma, 1, bound)
+        if exact[0] > bound:
+            assert got == exact  # a pose that beats the bound is scored in full
+        else:
+            assert got == (-math.inf, -math.inf)
+            given_up += 1
+    assert 5 < given_up < 35
+
+
 def test_hill_climb_matches_its_twin_and_corrects_an_offset(env1_run):
     world, route, _, f = env1_run
     i, spec, cfg = f.best_index(), f.spec, f.cfg
