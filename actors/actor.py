@@ -89,6 +89,7 @@ def run(cfg: ActorConfig, zopts: ZenohOptions, stop: threading.Event | None = No
             raise RuntimeError(f"actor {cfg.actor_id}: no weights from a learner within "
                                f"{cfg.weights_timeout:.0f} s")  # fmt: skip
         env = ApartmentExploreEnv(cfg.env, pose_source=_pose_source(cfg, session, ns))
+        slam = _slam_info(cfg, env.pose_source)
         sender = TransitionSender(
             session, ns, cfg.actor_id, observation_size(beams), cfg.batch_size, cfg.max_queued,
             ack_timeout=cfg.ack_timeout, give_up=stop,
@@ -121,7 +122,7 @@ def run(cfg: ActorConfig, zopts: ZenohOptions, stop: threading.Event | None = No
                     now = time.monotonic()
                     if now - last_status >= cfg.status_every:
                         _status(status_pub, cfg, steps, episodes, t_start, policy, receiver,
-                                sender, last)  # fmt: skip
+                                sender, last, slam)  # fmt: skip
                         last_status = now
                 if not done:
                     break  # stopped mid-episode (signal or step budget)
@@ -142,7 +143,8 @@ def run(cfg: ActorConfig, zopts: ZenohOptions, stop: threading.Event | None = No
         finally:
             flushed = sender.close(timeout=30.0)
             env.close()
-            _status(status_pub, cfg, steps, episodes, t_start, policy, receiver, sender, last)
+            _status(status_pub, cfg, steps, episodes, t_start, policy, receiver, sender, last,
+                    slam)  # fmt: skip
             receiver.close()
             token.undeclare()
         result = {
@@ -154,7 +156,15 @@ def run(cfg: ActorConfig, zopts: ZenohOptions, stop: threading.Event | None = No
         return result
 
 
-def _status(pub, cfg, steps, episodes, t_start, policy, receiver, sender, last) -> None:
+def _slam_info(cfg: ActorConfig, pose_source) -> dict:
+    """Where this actor's map lives (the monitor asks there for snapshots)."""
+    if cfg.slam != "remote":
+        return {"mode": cfg.slam}
+    return {"mode": "remote", "service": pose_source.client.service_id,
+            "session": pose_source.session_name}  # fmt: skip
+
+
+def _status(pub, cfg, steps, episodes, t_start, policy, receiver, sender, last, slam) -> None:
     elapsed = max(time.monotonic() - t_start, 1e-9)
     st = {
         "steps": steps,
@@ -167,6 +177,7 @@ def _status(pub, cfg, steps, episodes, t_start, policy, receiver, sender, last) 
         "resends": sender.stats.resends,
         "blocked_s": round(sender.stats.blocked_s, 2),
         "last_episode": last,
+        "slam": slam,
     }
     pub.put(encode("status", role="actor", id=cfg.actor_id, stats=st))
 

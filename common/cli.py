@@ -51,7 +51,8 @@ def _run_demo(args) -> None:
 
 def _add_bench(sub) -> None:
     p = sub.add_parser("bench", help="throughput figures, measured in one run")
-    which = p.add_subparsers(dest="bench", required=True, metavar="{env,slam,learner,transport}")
+    which = p.add_subparsers(dest="bench", required=True,
+                             metavar="{env,slam,learner,transport,serve}")  # fmt: skip
     env = which.add_parser(
         "env", help="simulation + LiDAR (+ known-pose mapping) steps/s, one core"
     )
@@ -103,6 +104,12 @@ def _add_bench_learner_transport(which) -> None:
     t.add_argument("--batch-size", type=int, default=256)
     t.add_argument("--json", action="store_true", help="print one JSON object last")
     t.set_defaults(handler=_run_bench_transport)
+    sv = which.add_parser("serve", help="policy serving latency over HTTP and Zenoh (loopback)")
+    sv.add_argument("--checkpoint", default="results/policies/curiosity_env1.pt")
+    sv.add_argument("--requests", type=int, default=2000, help="requests per interface")
+    sv.add_argument("--batch", type=int, default=1, help="observations per request")
+    sv.add_argument("--json", action="store_true", help="print one JSON object last")
+    sv.set_defaults(handler=_run_bench_serve)
 
 
 def _run_bench_learner(args) -> None:
@@ -119,6 +126,16 @@ def _run_bench_transport(args) -> None:
     if args.transitions < 1 or args.batch_size < 1:
         raise SystemExit("bench transport: --transitions and --batch-size must be >= 1")
     _emit(bench_transport(args.transitions, args.batch_size, log=_log), args.json)
+
+
+def _run_bench_serve(args) -> None:
+    from learner.bench_serve import bench_serve
+
+    if args.requests < 10 or args.batch < 1:
+        raise SystemExit("bench serve: --requests must be >= 10 and --batch >= 1")
+    if not Path(args.checkpoint).is_file():
+        raise SystemExit(f"bench serve: no such policy file: {args.checkpoint}")
+    _emit(bench_serve(args.checkpoint, args.requests, args.batch, log=_log), args.json)
 
 
 def _log(message: str) -> None:
@@ -225,6 +242,8 @@ def _add_train(sub) -> None:
     goal.add_argument("--steps", type=int, default=0, help="stop after N env steps in all")
     p.add_argument("--out", type=Path, default=Path("runs/train"))
     p.add_argument("--namespace", default="", help="key prefix (default: local<port>)")
+    p.add_argument("--port", type=int, default=0,
+                   help="the router's loopback port (default: a free one)")  # fmt: skip
     p.add_argument("--resume", action="store_true", help="learner continues from --out")
     p.add_argument("--seed", type=int, default=0)
     for role in ("learner", "actor", "slam"):
@@ -244,6 +263,7 @@ def _run_train(args) -> None:
         episodes=args.episodes, steps=args.steps, out=args.out, namespace=args.namespace,
         resume=args.resume, seed=args.seed, learner_args=args.learner_arg,
         actor_args=args.actor_arg, slam_args=args.slam_arg, quiet=args.quiet,
+        port=args.port,
     )  # fmt: skip
     result = train_local(run)
     _emit(result, args.json)
@@ -367,6 +387,80 @@ def _run_worlds_generate(args) -> None:
         print(save_world(world, args.out / f"procedural_{seed}.yaml"))
 
 
+# -- serve ------------------------------------------------------------------
+
+
+def _add_serve(sub) -> None:
+    from common.transport import add_zenoh_arguments
+    from learner.serve import ServeConfig
+
+    p = sub.add_parser("serve", help="serve a policy over Zenoh and HTTP (POST /act)")
+    add_zenoh_arguments(p)
+    add_arguments(p, ServeConfig)
+    p.set_defaults(handler=_run_serve)
+
+
+def _run_serve(args) -> None:
+    from common.transport import options_from_args
+    from learner.serve import ServeConfig
+    from learner.serve import main as serve_main
+
+    cfg = from_namespace(ServeConfig, args)
+    if cfg.checkpoint and not Path(cfg.checkpoint).is_file():
+        raise SystemExit(f"serve: no such policy file: {cfg.checkpoint}")
+    serve_main(cfg, options_from_args(args))
+
+
+# -- monitor ------------------------------------------------------------------
+
+
+def _add_monitor(sub) -> None:
+    from common.monitor import MonitorConfig
+    from common.transport import add_zenoh_arguments
+
+    p = sub.add_parser("monitor", help="watch a run: live dashboard, --once --json, --raw, --map")
+    add_zenoh_arguments(p)
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument("--once", action="store_true",
+                      help="listen --wait seconds, print one snapshot, exit")  # fmt: skip
+    mode.add_argument("--raw", nargs="?", const="", metavar="KEYEXPR",
+                      help="print decoded messages on KEYEXPR (default: <ns>/**)")  # fmt: skip
+    mode.add_argument("--map", metavar="ACTOR", help="save ACTOR's current SLAM map (--out)")
+    p.add_argument("--out", type=Path, default=None, help="--map: the PNG to write")
+    p.add_argument("--limit", type=int, default=0, help="--raw: stop after N messages")
+    p.add_argument("--json", action="store_true", help="print one JSON object last")
+    add_arguments(p, MonitorConfig)
+    p.set_defaults(handler=_run_monitor)
+
+
+def _run_monitor(args) -> None:
+    from common import monitor
+    from common.keys import telemetry_pattern
+    from common.process import run_role
+    from common.transport import options_from_args
+
+    cfg = from_namespace(monitor.MonitorConfig, args)
+    zopts = options_from_args(args)
+    if cfg.wait <= 0 or cfg.refresh <= 0 or cfg.silent_after <= 0:
+        raise SystemExit("monitor: --wait, --refresh and --silent-after must be > 0")
+    if args.map is not None:
+        out = args.out or Path(f"runs/monitor/{args.map}_map.png")
+        _emit(monitor.save_map(zopts, cfg, args.map, out), args.json)
+    elif args.raw is not None:
+        key = args.raw or telemetry_pattern(zopts.namespace)
+        run_role(lambda stop: monitor.raw(zopts, key, stop, limit=args.limit))
+    elif args.once or args.json:
+        doc = monitor.watch_once(zopts, cfg)
+        if args.json:
+            print(json.dumps(doc), flush=True)
+        else:
+            from rich.console import Console
+
+            Console().print(monitor.render(doc, doc["telemetry_dropped"]))
+    else:
+        run_role(lambda stop: monitor.dashboard(zopts, cfg, stop))
+
+
 # -- entry point --------------------------------------------------------------
 
 
@@ -383,6 +477,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_learner(sub)
     _add_actor(sub)
     _add_train(sub)
+    _add_serve(sub)
+    _add_monitor(sub)
     _add_worlds(sub)
     return parser
 

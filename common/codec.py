@@ -152,6 +152,7 @@ SCHEMAS: dict[str, dict[str, Field]] = {
         "resolution": scalar("float"),
         "occupied_threshold": scalar("float"),
         "pose": array("f", 3, cast="float64"),
+        "trajectory": array("f", None, 3, cast="float64", optional=True),
     },
     "slam.stats_reply": {"stats": scalar("map")},
     # -- actors -> learner (request / ack) ------------------------------------------
@@ -181,6 +182,12 @@ SCHEMAS: dict[str, dict[str, Field]] = {
         "spec": scalar("list", max_len=64),  # [[name, [shape...]], ...] in order
     },
     "weights.query": {},
+    # -- policy serving (request / reply) --------------------------------------------
+    "act": {"observation": array("f", None, None, cast="float64", finite=False)},
+    "act.reply": {
+        "actions": array("f", None, 2, cast="float32"),
+        "policy_version": scalar("int"),
+    },
     # -- telemetry ---------------------------------------------------------------------
     "episode": {
         "actor": scalar("str"),

@@ -11,6 +11,7 @@ Nothing else in the code spells a key by hand. Layout::
     <ns>/learner/status             learner telemetry (may drop)
     <ns>/actor/<id>/episode         one summary per finished episode (telemetry)
     <ns>/actor/<id>/status          actor telemetry (may drop)
+    <ns>/serve/<id>/act             policy server queryable: observations in, actions out
 """
 
 from __future__ import annotations
@@ -85,6 +86,17 @@ def actor_status(ns: str, actor_id: str) -> str:
     return f"{ns}/actor/{check_id(actor_id, 'actor id')}/status"
 
 
+def serve_act(ns: str, server_id: str) -> str:
+    return f"{ns}/serve/{check_id(server_id, 'server id')}/act"
+
+
 def telemetry_pattern(ns: str) -> str:
-    """Everything the monitor listens to."""
+    """Everything under a namespace (``monitor --raw`` default)."""
     return f"{ns}/**"
+
+
+def telemetry_keys(ns: str) -> list[str]:
+    """What the monitor's dashboard subscribes to: status and episode telemetry
+    only, never the weights (megabytes each) or the request/reply keys."""
+    return [f"{ns}/actor/*/status", f"{ns}/actor/*/episode", learner_status(ns),
+            f"{ns}/slam/*/status"]  # fmt: skip

@@ -41,6 +41,7 @@ class LocalRun:
     actor_args: list[str] = field(default_factory=list)
     slam_args: list[str] = field(default_factory=list)
     quiet: bool = False
+    port: int = 0  # the router's loopback port; 0: a free one
 
 
 def _cli(*args: str) -> list[str]:
@@ -54,7 +55,7 @@ class Launcher:
         if run.episodes <= 0 and run.steps <= 0:
             raise ValueError("give --episodes N or --steps N")
         self.run = run
-        self.port = free_tcp_port()
+        self.port = run.port or free_tcp_port()
         self.endpoint = f"tcp/127.0.0.1:{self.port}"
         self.ns = run.namespace or f"local{self.port}"
         self.out = Path(run.out)
@@ -72,6 +73,10 @@ class Launcher:
     def start(self) -> None:
         r, net = self.run, ["--connect", self.endpoint, "--namespace", self.ns]
         self._spawn("router", _cli("router", "--listen", self.endpoint, "--namespace", self.ns))
+        if not r.quiet:
+            print(f"[train] router {self.endpoint}, namespace {self.ns}; watch with: "
+                  f"curiosity-mapper monitor --connect {self.endpoint} --namespace {self.ns}",
+                  file=sys.stderr, flush=True)  # fmt: skip
         self._spawn("slam", _cli("slam", *net, "--service-id", "slam0", *r.slam_args))
         learner = _cli("learner", *net, "--out", str(self.out), "--seed", str(r.seed),
                        *r.learner_args)  # fmt: skip

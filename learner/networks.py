@@ -110,7 +110,12 @@ def load_policy(path: str | Path) -> tuple[Actor, dict]:
         raise ValueError(f"{path}: not a curiosity-mapper policy or checkpoint ({exc})") from exc
     if not isinstance(blob, dict) or "meta" not in blob:
         raise ValueError(f"{path}: not a curiosity-mapper policy or checkpoint")
-    meta = blob["meta"]
+    meta = dict(blob["meta"])
+    if "policy_version" not in meta:  # the version that was trained, when the file knows it
+        counters = blob.get("counters") or {}
+        meta["policy_version"] = int(
+            counters.get("version", (meta.get("trained") or {}).get("policy_version", 0))
+        )
     actor = Actor(meta["obs_dim"], meta["hidden"], meta["layers"], np.asarray(meta["obs_scale"]))
     actor.load_state_dict(blob["actor"])
     actor.eval()

@@ -8,7 +8,9 @@ actor keeps its service while the set does not change.
 
 The Zenoh callback only enqueues the query; one worker thread (this process's
 main thread) decodes, runs the filter and replies, so a slow request never
-blocks Zenoh and a bad one only gets an error reply.
+blocks Zenoh and a bad one only gets an error reply. Every ``status_every``
+seconds the service publishes its counters on ``<ns>/slam/<service_id>/status``
+(telemetry: dropped under congestion, never waited for).
 """
 
 from __future__ import annotations
@@ -19,7 +21,10 @@ import queue
 import threading
 import time
 
+import zenoh
+
 from common import keys
+from common.codec import encode
 from common.process import run_role
 from common.transport import ZenohOptions, open_session
 from slam_service.sessions import SessionTable, SlamServiceConfig
@@ -44,8 +49,11 @@ def serve(cfg: SlamServiceConfig, zopts: ZenohOptions, stop: threading.Event | N
         ns = zopts.namespace
         queryable = session.declare_queryable(keys.slam_rpc(ns, cfg.service_id), on_query)
         token = session.liveliness().declare_token(keys.alive(ns, "slam", cfg.service_id))
+        status_pub = session.declare_publisher(
+            keys.slam_status(ns, cfg.service_id), congestion_control=zenoh.CongestionControl.DROP
+        )
         log.info("slam service %s up (pid %d, namespace %s)", cfg.service_id, os.getpid(), ns)
-        last_sweep = time.monotonic()
+        last_sweep = last_status = time.monotonic()
         while not stop.is_set():
             try:
                 query = pending.get(timeout=0.2)
@@ -63,6 +71,11 @@ def serve(cfg: SlamServiceConfig, zopts: ZenohOptions, stop: threading.Event | N
                 for name in table.expire_idle():
                     log.info("freed idle session %s", name)
                 last_sweep = time.monotonic()
+            if time.monotonic() - last_status >= cfg.status_every:
+                stats = {**table.stats(), "queue_dropped": dropped[0], "queued": pending.qsize()}
+                status_pub.put(encode("status", role="slam", id=cfg.service_id, stats=stats))
+                last_status = time.monotonic()
+        status_pub.undeclare()
         token.undeclare()
         queryable.undeclare()
         log.info("slam service %s stopped: %s", cfg.service_id, table.stats())

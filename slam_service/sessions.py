@@ -28,6 +28,8 @@ class SlamServiceConfig:
     idle_timeout: float = param(300.0, "free sessions idle longer than this, seconds")
     max_sessions: int = param(8, "sessions held at once (each holds particles x map cells)")
     max_cells: int = param(1_000_000, "largest map (cells) a session may ask for")
+    status_every: float = param(2.0, "seconds between status messages (telemetry)")
+    trajectory: int = param(5000, "pose estimates kept per session for map snapshots")
     rbpf: RbpfConfig = field(default_factory=RbpfConfig)
 
 
@@ -35,6 +37,7 @@ class SlamServiceConfig:
 class Session:
     filter: RBPF
     last_used: float
+    trajectory: deque  # the filter's pose estimates since the session (re)opened
     seq: int = -1
     updates: int = 0
 
@@ -52,7 +55,8 @@ class SessionTable:
         self.served = 0
         self.expired = 0
         self.processed = 0
-        self._latency = deque(maxlen=200)  # (end time, seconds) of recent updates
+        self._latency = deque(maxlen=2000)  # (end time, seconds) of recent requests
+        self._processed_at = deque(maxlen=2000)  # end times of recent processed updates
 
     def handle(self, payload) -> tuple[bool, bytes]:
         """Serve one request: (ok, reply payload). Never raises for bad input;
@@ -97,13 +101,16 @@ class SessionTable:
                 raise RequestError(
                     f"service {self.cfg.service_id} is full ({self.cfg.max_sessions} sessions)"
                 )
-            session = Session(RBPF(self.cfg.rbpf, spec, seed=msg.get("seed", 0)), self.clock())
+            session = Session(RBPF(self.cfg.rbpf, spec, seed=msg.get("seed", 0)), self.clock(),
+                              deque(maxlen=self.cfg.trajectory))  # fmt: skip
             self.sessions[name] = session
         else:
             session.filter.spec = spec
             session.filter.rng = np.random.default_rng(msg.get("seed", 0))
         result = session.filter.start(msg["initial_pose"], msg["odometry"], msg["ranges"])
         session.seq, session.last_used = -1, self.clock()
+        session.trajectory.clear()
+        session.trajectory.append(result.pose)
         return self._result(name, -1, result)
 
     def _update(self, msg: Message) -> bytes:
@@ -116,7 +123,10 @@ class SessionTable:
         result = session.filter.update(msg["odometry"], msg["ranges"])
         session.seq, session.last_used = msg["seq"], self.clock()
         session.updates += 1
-        self.processed += int(result.processed)
+        session.trajectory.append(result.pose)
+        if result.processed:
+            self.processed += 1
+            self._processed_at.append(self.clock())
         return self._result(msg["session"], msg["seq"], result)
 
     def _close(self, msg: Message) -> bytes:
@@ -137,6 +147,7 @@ class SessionTable:
             resolution=f.spec.resolution,
             occupied_threshold=f.cfg.occupied_threshold,
             pose=f.poses[i],
+            trajectory=np.array(session.trajectory, dtype=np.float64).reshape(-1, 3),
         )
 
     def _stats(self, msg: Message) -> bytes:
@@ -144,18 +155,25 @@ class SessionTable:
 
     # -- helpers ------------------------------------------------------------------
 
-    def stats(self) -> dict:
+    def stats(self, window: float = 10.0) -> dict:
+        """Counters since start; rates and latencies over the last ``window`` s."""
         now = self.clock()
-        recent = [s for t, s in self._latency if now - t < 10.0]
+        recent = np.array([s for t, s in self._latency if now - t < window])
+        processed = sum(1 for t in self._processed_at if now - t < window)
+        ms = 1000 * recent if len(recent) else np.zeros(1)
         return {
             "service_id": self.cfg.service_id,
             "sessions": len(self.sessions),
+            "session_names": sorted(self.sessions)[:32],
             "served": self.served,
             "rejected": self.rejected,
             "expired": self.expired,
             "processed_updates": self.processed,
-            "requests_per_s": len(recent) / 10.0,
-            "latency_ms_mean": 1000 * float(np.mean(recent)) if recent else 0.0,
+            "requests_per_s": round(len(recent) / window, 2),
+            "updates_per_s": round(processed / window, 2),
+            "latency_ms_mean": round(float(ms.mean()), 3),
+            "latency_ms_p50": round(float(np.percentile(ms, 50)), 3),
+            "latency_ms_p99": round(float(np.percentile(ms, 99)), 3),
         }
 
     def _session(self, name: str) -> Session:

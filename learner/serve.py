@@ -1,0 +1,321 @@
+"""``curiosity-mapper serve``: a trained policy behind Zenoh and HTTP.
+
+The policy comes from a file (``--checkpoint``: a shipped policy or a training
+checkpoint) or follows a live learner (``--follow``: the newest published
+weights, fetched at start from ``weights_query``). The network and its version
+are one immutable pair swapped by a single assignment, so a request is always
+answered by one consistent version, never by weights half-way through a swap.
+
+Interfaces (the contract):
+
+- Zenoh queryable ``<ns>/serve/<id>/act``: an ``act`` message (observations,
+  one row each) in, an ``act.reply`` (actions, policy version) or an error
+  reply saying why out.
+- HTTP (stdlib ``ThreadingHTTPServer``, HTTP/1.1 keep-alive): ``POST /act`` with
+  ``{"observation": [...]}`` (or a list of observations for a batch) ->
+  ``{"action": [v, w], "policy_version": n}`` (``"actions"`` for a batch);
+  ``GET /health``; ``GET /info`` (observation layout, action bounds, version,
+  checkpoint). Bad input gets a 4xx with ``{"error": reason}``.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import logging
+import math
+import threading
+import time
+from dataclasses import dataclass
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from common import keys
+from common.codec import CodecError, decode, encode, error_payload
+from common.config import param
+from learner.networks import Actor, load_policy, observation_layout
+
+log = logging.getLogger("serve")
+
+
+@dataclass
+class ServeConfig:
+    """The policy server."""
+
+    checkpoint: str = param("", "policy file or training checkpoint to serve")
+    follow: bool = param(False, "serve the live learner's newest weights instead")
+    server_id: str = param("policy0", "this server's id (Zenoh key <ns>/serve/<id>/act)")
+    http_host: str = param("127.0.0.1", "HTTP address to bind (0.0.0.0: every interface)")
+    http_port: int = param(8080, "HTTP port (0: pick a free one; -1: no HTTP)")
+    max_batch: int = param(1024, "most observations in one request")
+    max_body: int = param(4_000_000, "largest HTTP request body, bytes")
+    weights_timeout: float = param(60.0, "--follow: wait this long for the first weights, s")
+    threads: int = param(1, "torch threads for inference")
+
+    def __post_init__(self) -> None:
+        if bool(self.checkpoint) == bool(self.follow):
+            raise ValueError("serve: give exactly one of --checkpoint PATH or --follow")
+        if self.max_batch < 1 or self.max_body < 1 or self.threads < 1:
+            raise ValueError("serve: --max-batch, --max-body and --threads must be >= 1")
+        keys.check_id(self.server_id, "server id")
+
+
+class BadRequest(ValueError):
+    """A request the server refuses; ``status`` is the HTTP code."""
+
+    def __init__(self, reason: str, status: int = 400) -> None:
+        super().__init__(reason)
+        self.status = status
+
+
+@dataclass(frozen=True)
+class Served:
+    actor: Actor
+    version: int
+
+
+class PolicyServer:
+    """Validation, inference and the swap; no transport."""
+
+    def __init__(self, actor: Actor, meta: dict, version: int, source: str, max_batch: int):
+        self.meta, self.source, self.max_batch = meta, source, max_batch
+        self.obs_dim = int(meta["obs_dim"])
+        self.current = Served(actor, version)
+        self.started = time.monotonic()
+        self.requests = 0
+        self.rejected = 0
+        self._count = threading.Lock()
+
+    def swap(self, actor: Actor, version: int) -> None:
+        actor.eval()
+        self.current = Served(actor, version)  # one assignment: atomic for readers
+
+    def observations(self, value) -> tuple[np.ndarray, bool]:
+        """(rows, batched) from JSON-ish input, or BadRequest saying why."""
+        if not isinstance(value, list) or not value:
+            raise BadRequest("'observation' must be a non-empty list of numbers (or of lists)")
+        batched = isinstance(value[0], list)
+        rows = value if batched else [value]
+        if len(rows) > self.max_batch:
+            raise BadRequest(f"batch of {len(rows)} observations exceeds {self.max_batch}", 413)
+        for i, row in enumerate(rows):
+            if not isinstance(row, list) or len(row) != self.obs_dim:
+                got = len(row) if isinstance(row, list) else type(row).__name__
+                raise BadRequest(f"observation {i} has {got} values, expected {self.obs_dim}")
+            if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in row):
+                raise BadRequest(f"observation {i} holds something that is not a number")
+        return self.check(np.asarray(rows, dtype=np.float64)), batched
+
+    def check(self, obs: np.ndarray) -> np.ndarray:
+        if obs.ndim != 2 or obs.shape[1] != self.obs_dim or obs.shape[0] < 1:
+            raise BadRequest(f"observations of shape {obs.shape}, expected (n, {self.obs_dim})")
+        if obs.shape[0] > self.max_batch:
+            raise BadRequest(f"batch of {obs.shape[0]} observations exceeds {self.max_batch}", 413)
+        bad = ~np.isfinite(obs)
+        if bad.any():
+            row, col = map(int, np.argwhere(bad)[0])
+            raise BadRequest(f"observation {row} has a NaN or infinite value at index {col}")
+        return obs.astype(np.float32)
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray) -> tuple[np.ndarray, int]:
+        served = self.current  # read once: one version answers the whole request
+        actions = served.actor(torch.from_numpy(obs)).numpy()
+        with self._count:
+            self.requests += 1
+        return actions, served.version
+
+    def refused(self) -> None:
+        with self._count:
+            self.rejected += 1
+
+    def health(self) -> dict:
+        return {"status": "ok", "policy_version": self.current.version,
+                "uptime_s": round(time.monotonic() - self.started, 1),
+                "requests": self.requests, "rejected": self.rejected}  # fmt: skip
+
+    def info(self) -> dict:
+        beams = int(self.meta.get("beams", self.obs_dim - 7))
+        return {
+            "observation_size": self.obs_dim,
+            "observation_layout": self.meta.get("observation_layout", observation_layout(beams)),
+            "action": self.meta.get("action", {"low": [0.0, -1.0], "high": [1.0, 1.0]}),
+            "policy_version": self.current.version,
+            "source": self.source,
+            "network": {"hidden": self.meta.get("hidden"), "layers": self.meta.get("layers")},
+            "trained": self.meta.get("trained"),
+            "max_batch": self.max_batch,
+        }
+
+
+# -- HTTP ---------------------------------------------------------------------
+
+
+def make_http_server(server: PolicyServer, host: str, port: int, max_body: int):
+    class Handler(BaseHTTPRequestHandler):
+        protocol_version = "HTTP/1.1"  # keep-alive: a robot loop reuses one connection
+        # Headers and body are two writes: with Nagle on, the second waits for
+        # the keep-alive client's delayed ACK, 40 ms per request.
+        disable_nagle_algorithm = True
+
+        def log_message(self, fmt, *args) -> None:
+            log.debug("%s " + fmt, self.client_address[0], *args)
+
+        def _send(self, status: int, doc: dict) -> None:
+            body = json.dumps(doc).encode()
+            self.send_response(status)
+            self.send_header("Content-Type", "application/json")
+            self.send_header("Content-Length", str(len(body)))
+            self.end_headers()
+            self.wfile.write(body)
+
+        def _refuse(self, status: int, reason: str) -> None:
+            server.refused()
+            self._send(status, {"error": reason})
+
+        def do_GET(self) -> None:
+            if self.path == "/health":
+                self._send(200, server.health())
+            elif self.path == "/info":
+                self._send(200, server.info())
+            else:
+                self._refuse(404, f"no such endpoint: GET {self.path} (try /act, /health, /info)")
+
+        def do_POST(self) -> None:
+            if self.path != "/act":
+                self._refuse(404, f"no such endpoint: POST {self.path} (POST /act)")
+                return
+            length = self.headers.get("Content-Length")
+            if length is None or not length.isdigit():
+                self._refuse(411, "a Content-Length header is required")
+                return
+            if int(length) > max_body:
+                self.close_connection = True  # the unread body would poison the connection
+                self._refuse(413, f"body of {length} bytes exceeds {max_body}")
+                return
+            raw = self.rfile.read(int(length))
+            try:
+                doc = json.loads(raw, parse_constant=lambda c: math.nan)
+            except (ValueError, UnicodeDecodeError) as exc:
+                self._refuse(400, f"body is not JSON: {exc}")
+                return
+            if not isinstance(doc, dict) or "observation" not in doc:
+                self._refuse(400, 'expected a JSON object {"observation": [...]}')
+                return
+            try:
+                obs, batched = server.observations(doc["observation"])
+            except BadRequest as exc:
+                self._refuse(exc.status, str(exc))
+                return
+            actions, version = server.act(obs)
+            if batched:
+                self._send(200, {"actions": actions.tolist(), "policy_version": version})
+            else:
+                self._send(200, {"action": actions[0].tolist(), "policy_version": version})
+
+        def do_PUT(self) -> None:
+            self._refuse(405, "method not allowed (POST /act, GET /health, GET /info)")
+
+        do_DELETE = do_PATCH = do_PUT
+
+    httpd = ThreadingHTTPServer((host, port), Handler)
+    httpd.daemon_threads = True
+    return httpd
+
+
+# -- Zenoh --------------------------------------------------------------------
+
+
+def on_zenoh_query(server: PolicyServer, query) -> None:
+    payload = query.payload.to_bytes() if query.payload is not None else b""
+    try:
+        msg = decode(payload, expect="act")
+        obs = server.check(np.asarray(msg["observation"], dtype=np.float64))
+    except (CodecError, BadRequest) as exc:
+        server.refused()
+        query.reply_err(error_payload(str(exc)))
+        return
+    actions, version = server.act(obs)
+    query.reply(query.key_expr, encode("act.reply", actions=actions, policy_version=version))
+
+
+# -- the process ----------------------------------------------------------------
+
+
+def _initial(cfg: ServeConfig, session, namespace: str) -> PolicyServer:
+    if cfg.checkpoint:
+        actor, meta = load_policy(cfg.checkpoint)
+        return PolicyServer(actor, meta, int(meta["policy_version"]),
+                            f"checkpoint {Path(cfg.checkpoint)}", cfg.max_batch)  # fmt: skip
+    from actors.weights import LocalPolicy, WeightReceiver
+
+    receiver = WeightReceiver(session, namespace)
+    policy = LocalPolicy()
+    if not receiver.fetch(policy, cfg.weights_timeout):
+        receiver.close()
+        raise RuntimeError(f"serve --follow: no weights from a learner within "
+                           f"{cfg.weights_timeout:.0f} s")  # fmt: skip
+    first = policy.actor.body[0]
+    meta = {"obs_dim": first.in_features, "hidden": first.out_features,
+            "layers": len(policy.actor.body) // 2}  # fmt: skip
+    server = PolicyServer(copy.deepcopy(policy.actor), meta, policy.version,
+                          "following the learner", cfg.max_batch)  # fmt: skip
+    server.follow = (receiver, policy)
+    return server
+
+
+def serve(cfg: ServeConfig, zopts, stop: threading.Event, ready=None) -> dict:
+    """Serve until ``stop``; ``ready(info)`` is called once both interfaces are up."""
+    from common.transport import open_session
+
+    torch.set_num_threads(cfg.threads)
+    with open_session(zopts) as session:
+        server = _initial(cfg, session, zopts.namespace)
+        queryable = session.declare_queryable(
+            keys.serve_act(zopts.namespace, cfg.server_id), lambda q: on_zenoh_query(server, q)
+        )
+        token = session.liveliness().declare_token(
+            keys.alive(zopts.namespace, "serve", cfg.server_id)
+        )
+        httpd = None
+        if cfg.http_port >= 0:
+            httpd = make_http_server(server, cfg.http_host, cfg.http_port, cfg.max_body)
+            threading.Thread(target=httpd.serve_forever, daemon=True, name="http").start()
+        port = httpd.server_address[1] if httpd else None
+        up = {"server_id": cfg.server_id, "http_port": port,
+              "policy_version": server.current.version, "source": server.source,
+              "key": keys.serve_act(zopts.namespace, cfg.server_id)}  # fmt: skip
+        log.info("serving %s (version %d) on %s%s", server.source, server.current.version,
+                 up["key"], f" and http://{cfg.http_host}:{port}" if httpd else "")  # fmt: skip
+        if ready is not None:
+            ready(up)
+        follow = getattr(server, "follow", None)
+        while not stop.wait(0.2):
+            if follow is not None:
+                receiver, policy = follow
+                if receiver.poll(policy):
+                    server.swap(copy.deepcopy(policy.actor), policy.version)
+                    log.info("now serving version %d", policy.version)
+        if httpd is not None:
+            httpd.shutdown()
+            httpd.server_close()
+        if follow is not None:
+            follow[0].close()
+        token.undeclare()
+        queryable.undeclare()
+    return {**up, "requests": server.requests, "rejected": server.rejected}
+
+
+def main(cfg: ServeConfig, zopts) -> None:
+    from common.process import run_role
+
+    def body(stop):
+        def ready(up):
+            print(json.dumps(up), flush=True)  # one line for scripts: the port it took
+
+        serve(cfg, zopts, stop, ready)
+
+    run_role(body)

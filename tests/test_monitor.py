@@ -1,0 +1,127 @@
+"""The monitor: its view of telemetry, and the CLI against a small real run."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from common.codec import encode
+from common.monitor import RunView, describe
+from common.transport import free_tcp_port
+from tests.test_distributed import SMALL
+
+
+class Clock:
+    def __init__(self):
+        self.t = 100.0
+
+    def __call__(self):
+        return self.t
+
+
+def status(role, ident, **stats):
+    return encode("status", role=role, id=ident, stats=stats)
+
+
+def test_view_flags_silent_and_gone_roles():
+    clock = Clock()
+    view = RunView("ns", silent_after=5.0, clock=clock)
+    for role, ident in (("actor", "a0"), ("actor", "a1"), ("learner", "learner"),
+                        ("slam", "slam0")):  # fmt: skip
+        view.on_alive(f"ns/alive/{role}/{ident}", True)
+    view.on_sample("ns/actor/a0/status", status("actor", "a0", steps=10, steps_per_s=5.0))
+    view.on_sample("ns/actor/a1/status", status("actor", "a1", steps=3, steps_per_s=1.0))
+    learner = status("learner", "learner", replay_size=50, replay_capacity=1000,
+                     actors={"a0": {"gaps": 2}})  # fmt: skip
+    view.on_sample("ns/learner/status", learner)
+    episode = {"actor": "a0", "episode": 1, "completeness": 0.5, "actions": 20, "length_m": 2.0,
+               "return": 1.5, "crashed": False, "policy_version": 3, "world": "env1", "start": 0,
+               "env_steps": 20}  # fmt: skip
+    view.on_sample("ns/actor/a0/episode", encode("episode", **episode))
+    clock.t += 3.0
+    view.on_sample("ns/actor/a1/status", status("actor", "a1", steps=9, steps_per_s=2.0))
+    clock.t += 3.0
+    view.on_alive("ns/alive/actor/a1", False)
+    doc = view.snapshot()
+    assert doc["actors"]["a0"]["state"] == "silent"  # alive, but 6 s without telemetry
+    assert doc["actors"]["a1"]["state"] == "gone" and doc["actors"]["a1"]["steps"] == 9
+    assert doc["actors"]["a0"]["last_episode"]["completeness"] == 0.5
+    assert doc["learner"]["replay_fill"] == 0.05 and doc["learner"]["gaps"] == 2
+    assert doc["slam"]["slam0"]["state"] == "silent"  # a token, never a status
+    assert doc["alive"]["actor"] == ["a0"]
+
+
+def test_view_counts_undecodable_telemetry():
+    view = RunView("ns")
+    view.on_sample("ns/actor/x/status", b"\x01\x02garbage")
+    view.on_sample("ns/actor/x/status", encode("ok", detail="not telemetry"))
+    assert view.snapshot()["telemetry_undecodable"] == 2 and not view.snapshot()["actors"]
+
+
+def test_raw_lines_summarise_arrays_and_name_bad_payloads():
+    line = describe(encode("act", observation=np.zeros((4, 87))))
+    assert line.startswith("act ") and "<float64 (4, 87)>" in line
+    assert "not a curiosity-mapper message" in describe(b"\xc1")
+
+
+def cli(*args, timeout=60):
+    return subprocess.run([sys.executable, "-m", "common.cli", *args], capture_output=True,
+                          text=True, timeout=timeout)  # fmt: skip
+
+
+@pytest.mark.slow
+def test_monitor_sees_a_real_run(tmp_path):
+    port = free_tcp_port()
+    ns = f"mon{port}"
+    net = ["--connect", f"tcp/127.0.0.1:{port}", "--namespace", ns]
+    train = subprocess.Popen(
+        [sys.executable, "-m", "common.cli", "train", "--local", "--actors", "2", "--steps",
+         "100000", "--out", str(tmp_path / "run"), "--port", str(port), "--namespace", ns,
+         "--quiet", "--json", *SMALL],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        deadline, doc = time.monotonic() + 180, {}
+        while time.monotonic() < deadline:
+            proc = cli("monitor", *net, "--once", "--json", "--wait", "3")
+            assert proc.returncode == 0, proc.stderr[-2000:]
+            doc = json.loads(proc.stdout.strip().splitlines()[-1])
+            lr, sl = doc["learner"], doc["slam"].get("slam0", {})
+            if (len(doc["actors"]) == 2 and lr and (lr["updates"] or 0) > 0
+                    and (sl.get("updates_per_s") or 0) > 0):  # fmt: skip
+                break
+        assert set(doc["actors"]) == {"actor0", "actor1"}, doc
+        for a in doc["actors"].values():
+            assert a["state"] == "ok" and a["steps"] > 0 and a["steps_per_s"] > 0
+            assert a["policy_lag"] >= 0 and a["slam"]["service"] == "slam0"
+        lr = doc["learner"]
+        assert lr["state"] == "ok" and lr["replay_size"] > 0 and 0 < lr["replay_fill"] < 1
+        assert lr["updates"] > 0 and lr["rejected"] == 0 and lr["gaps"] == 0
+        sl = doc["slam"]["slam0"]
+        assert sl["state"] == "ok" and sl["sessions"] >= 1 and sl["updates_per_s"] > 0
+        assert 0 < sl["latency_ms_p50"] <= sl["latency_ms_p99"]
+        assert set(doc["alive"]) >= {"actor", "learner", "slam", "router"}
+
+        out = tmp_path / "map.png"
+        proc = cli("monitor", *net, "--map", "actor0", "--out", str(out), "--json")
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        snap = json.loads(proc.stdout.strip().splitlines()[-1])
+        assert out.stat().st_size > 10_000 and snap["trajectory_poses"] > 0
+        assert snap["known_cells"] > 1000
+
+        proc = cli("monitor", *net, "--raw", f"{ns}/learner/status", "--limit", "2")
+        lines = proc.stdout.strip().splitlines()
+        assert proc.returncode == 0 and len(lines) == 2 and " status " in lines[0]
+        assert "replay_size" in lines[0]
+
+        proc = cli("monitor", *net, "--map", "nobody", "--wait", "1")
+        assert proc.returncode != 0 and "no status from actor 'nobody'" in proc.stderr
+    finally:
+        train.send_signal(signal.SIGINT)
+        out, err = train.communicate(timeout=120)
+    assert train.returncode == 0, err[-2000:]
+    assert json.loads(out.strip().splitlines()[-1])["rejected"] == 0

@@ -1,0 +1,148 @@
+"""Policy serving, as a client sees it: a real ``serve`` process, HTTP and Zenoh."""
+
+import http.client
+import json
+import socket
+
+import numpy as np
+import pytest
+import torch
+
+from common import keys
+from common.codec import decode, encode
+from common.transport import ZenohOptions, free_tcp_port, open_session
+from learner.bench_serve import start_server
+from learner.networks import load_policy
+
+POLICY = "results/policies/curiosity_env1.pt"
+
+
+@pytest.fixture(scope="module")
+def server():
+    port = free_tcp_port()
+    ns = f"serve{port}"
+    proc, up = start_server(POLICY, port, ns)
+    actor, meta = load_policy(POLICY)
+    zopts = ZenohOptions(mode="client", connect=[f"tcp/127.0.0.1:{port}"], namespace=ns)
+    with open_session(zopts) as session:
+        yield up, actor, meta, session, keys.serve_act(ns, up["server_id"])
+    proc.terminate()
+    assert proc.wait(timeout=20) == 0
+
+
+def http_call(up, method, path, body=None, headers=None):
+    conn = http.client.HTTPConnection("127.0.0.1", up["http_port"], timeout=10)
+    conn.request(method, path, body, headers or {"Content-Type": "application/json"})
+    r = conn.getresponse()
+    doc = json.loads(r.read())
+    conn.close()
+    return r.status, doc
+
+
+def observation(seed=0, dim=87):
+    rng = np.random.default_rng(seed)
+    return np.concatenate([rng.uniform(0.2, 6.0, dim - 7), rng.uniform(-1, 1, 7)]).astype(
+        np.float32
+    )
+
+
+def expected(actor, obs):
+    with torch.no_grad():
+        return actor(torch.from_numpy(np.atleast_2d(obs))).numpy()
+
+
+def test_http_action_equals_the_checkpoint_network(server):
+    up, actor, _, _, _ = server
+    obs = observation(1)
+    status, doc = http_call(up, "POST", "/act", json.dumps({"observation": obs.tolist()}))
+    assert status == 200
+    np.testing.assert_allclose(doc["action"], expected(actor, obs)[0], atol=1e-6)
+    assert doc["policy_version"] == up["policy_version"] > 0
+    batch = np.stack([observation(s) for s in range(5)])
+    status, doc = http_call(up, "POST", "/act", json.dumps({"observation": batch.tolist()}))
+    assert status == 200 and len(doc["actions"]) == 5
+    np.testing.assert_allclose(doc["actions"], expected(actor, batch), atol=1e-6)
+
+
+def test_health_and_info(server):
+    up, _, meta, _, _ = server
+    status, doc = http_call(up, "GET", "/health")
+    assert status == 200 and doc["status"] == "ok"
+    status, doc = http_call(up, "GET", "/info")
+    assert status == 200 and doc["observation_size"] == meta["obs_dim"] == 87
+    assert [s["name"] for s in doc["observation_layout"]][0] == "ranges"
+    assert doc["action"]["low"] == [0.0, -1.0] and doc["action"]["high"] == [1.0, 1.0]
+    assert POLICY in doc["source"] and doc["policy_version"] == up["policy_version"]
+
+
+@pytest.mark.parametrize(
+    "body, status, reason",
+    [
+        (json.dumps({"observation": [0.5] * 86}), 400, "has 86 values, expected 87"),
+        ('{"observation": [' + ", ".join(["NaN"] + ["1.0"] * 86) + "]}", 400, "NaN"),
+        ("this is not json", 400, "not JSON"),
+        (json.dumps({"obs": [0.5] * 87}), 400, '{"observation"'),
+        (json.dumps({"observation": [[0.5] * 87] * 1025}), 413, "exceeds 1024"),
+        (json.dumps({"observation": ["a"] * 87}), 400, "not a number"),
+        (json.dumps({"observation": []}), 400, "non-empty"),
+    ],
+)
+def test_http_refuses_bad_input_and_keeps_serving(server, body, status, reason):
+    up, actor, _, _, _ = server
+    got, doc = http_call(up, "POST", "/act", body)
+    assert got == status and reason in doc["error"]
+    obs = observation(2)
+    got, doc = http_call(up, "POST", "/act", json.dumps({"observation": obs.tolist()}))
+    assert got == 200
+    np.testing.assert_allclose(doc["action"], expected(actor, obs)[0], atol=1e-6)
+
+
+def test_http_refuses_huge_bodies_and_unknown_endpoints(server):
+    up = server[0]
+    # The server answers from the headers, before a 5 MB body is sent at all.
+    with socket.create_connection(("127.0.0.1", up["http_port"]), timeout=10) as sock:
+        sock.sendall(b"POST /act HTTP/1.1\r\nHost: x\r\nContent-Length: 5000000\r\n\r\n")
+        head = b""
+        while chunk := sock.recv(4096):  # the server closes after refusing
+            head += chunk
+        head = head.decode()
+    assert head.startswith("HTTP/1.1 413") and "exceeds" in head
+    assert http_call(up, "GET", "/nowhere")[0] == 404
+    assert http_call(up, "PUT", "/act", b"{}")[0] == 405
+    assert http_call(up, "GET", "/health")[0] == 200
+
+
+def _zenoh_act(session, key, payload):
+    replies = list(session.get(key, payload=payload, timeout=10.0))
+    assert len(replies) == 1
+    return replies[0]
+
+
+def test_zenoh_action_equals_the_checkpoint_network(server):
+    up, actor, _, session, key = server
+    batch = np.stack([observation(s) for s in range(3)])
+    reply = _zenoh_act(session, key, encode("act", observation=batch))
+    msg = decode(reply.ok.payload.to_bytes(), expect="act.reply")
+    np.testing.assert_allclose(msg["actions"], expected(actor, batch), atol=1e-6)
+    assert msg["policy_version"] == up["policy_version"]
+
+
+@pytest.mark.parametrize(
+    "payload, reason",
+    [
+        (b"\x00garbage", "not a msgpack message"),
+        (encode("act", observation=np.zeros((1, 5))), "expected (n, 87)"),
+        (encode("act", observation=np.full((1, 87), np.nan)), "NaN"),
+        (encode("ok", detail="wrong kind"), "expected act"),
+    ],
+)
+def test_zenoh_refuses_bad_requests_and_keeps_serving(server, payload, reason):
+    _, actor, _, session, key = server
+    reply = _zenoh_act(session, key, payload)
+    assert reply.ok is None
+    assert reason in decode(reply.err.payload.to_bytes(), expect="error")["reason"]
+    obs = observation(3)[None]
+    good = _zenoh_act(session, key, encode("act", observation=obs))
+    np.testing.assert_allclose(
+        decode(good.ok.payload.to_bytes())["actions"], expected(actor, obs), atol=1e-6
+    )
