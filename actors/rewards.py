@@ -25,9 +25,7 @@ class RewardConfig:
     alpha: float = param(1.0, "curiosity scale: reward per metre of mean distance to the buffer")
     novelty_k: float = param(1.8, "a position is novel at >= k metres from every buffered one")
     novelty_capacity: int = param(50, "novelty buffer size M; when full a random entry is dropped")
-    wall_clearance: float = param(
-        0.35, "no novel positions with a LiDAR reading below this, m (see CuriosityReward)"
-    )
+    wall_clearance: float = param(0.5, "no novel positions with a LiDAR reading below this, m")
     gain_scale: float = param(100.0, "oracle: reward per unit of completeness gain (100 = per %)")
     info_scale: float = param(100.0, "infogain: reward per unit of entropy drop / footprint bits")
 
@@ -154,10 +152,9 @@ class CuriosityReward(Reward):
     The buffer is episodic: it starts with the start position.
 
     The paper gives no number for "close to the walls". At 0.5 m only 15-21 %
-    of the 1.1 m wide hallway, bathroom and WC of env1 could ever be novel (the
-    robot had to hold their centre line within +-5 cm), so the way to the
-    rooms off the hallway paid nothing and our run-4 agent never mapped them;
-    0.35 m (0.2 m of air around the 0.15 m body) opens 40-50 % of them.
+    of env1's 1.1 m wide hallway, bathroom and WC can ever be novel; our run 5
+    tried 0.35 m (40-50 %): the greedy route did not change and the agent
+    crashed into door jambs twice as often, so the default stays 0.5 m.
     """
 
     name = "curiosity"

@@ -58,6 +58,7 @@ class TransitionSender(TransitionSink):
         self.seq = first_seq
         self.incarnation = uuid.uuid4().hex[:16]
         self.stats = SenderStats()
+        self._said_leaving = False
         self._queue: deque[tuple[int, bytes, int]] = deque()  # (seq, payload, transitions)
         self._cv = threading.Condition()
         self._stop = threading.Event()
@@ -116,6 +117,7 @@ class TransitionSender(TransitionSink):
         ``timeout`` seconds without a single acknowledgement: a learner that
         holds acks back to pace the actors is still making progress."""
         self.flush()
+        self._say_leaving()
         with self._cv:
             left, deadline = len(self._queue), time.monotonic() + timeout
             while self._queue and time.monotonic() < deadline:
@@ -123,6 +125,19 @@ class TransitionSender(TransitionSink):
                 if len(self._queue) < left:
                     left, deadline = len(self._queue), time.monotonic() + timeout
             return not self._queue
+
+    def _say_leaving(self) -> None:
+        """Tell the learner this incarnation only flushes now (best effort:
+        without it the flush is merely paced)."""
+        if self._said_leaving:
+            return
+        self._said_leaving = True
+        payload = encode("leaving", actor=self.actor_id, incarnation=self.incarnation)
+        try:
+            for _ in self.session.get(self.key, payload=payload, timeout=2.0):
+                pass
+        except zenoh.ZError as exc:
+            log.warning("%s: could not tell the learner it is leaving: %s", self.actor_id, exc)
 
     def close(self, timeout: float = 10.0) -> bool:
         done = self.drain(timeout)

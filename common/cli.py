@@ -387,6 +387,43 @@ def _run_worlds_generate(args) -> None:
         print(save_world(world, args.out / f"procedural_{seed}.yaml"))
 
 
+# -- evaluate -----------------------------------------------------------------
+
+
+def _add_evaluate(sub) -> None:
+    p = sub.add_parser("evaluate", help="the paper's test protocol: K starts x R runs per world")
+    p.add_argument("--policy", required=True, help="a policy file / checkpoint, frontier, random")
+    p.add_argument("--world", default="env2,env3", help="comma-separated worlds")
+    p.add_argument("--starts", type=int, default=4, help="the first K starts of each world")
+    p.add_argument("--runs", type=int, default=3, help="runs per start")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--max-actions", type=int, default=500)
+    p.add_argument("--completeness-goal", type=float, default=0.99,
+                   help="a run ends when the SLAM map reaches this (training: 0.93)")  # fmt: skip
+    p.add_argument("--out", type=Path, default=Path("runs/evaluate"),
+                   help="pictures, <policy>.json and <policy>.md")  # fmt: skip
+    p.add_argument("--json", action="store_true", help="print one JSON object last")
+    p.set_defaults(handler=_run_evaluate)
+
+
+def _run_evaluate(args) -> None:
+    from actors.env import EnvConfig
+    from actors.evaluate import evaluate, markdown_table, policy_label
+
+    worlds = [w for w in args.world.split(",") if w]
+    if not worlds:
+        raise SystemExit("evaluate: --world needs at least one world")
+    if not 0 < args.completeness_goal <= 1 or args.max_actions < 1:
+        raise SystemExit("evaluate: --completeness-goal must be in (0, 1], --max-actions >= 1")
+    env_cfg = EnvConfig(max_actions=args.max_actions, completeness_goal=args.completeness_goal)
+    doc = evaluate(args.policy, worlds, args.starts, args.runs, args.out, env_cfg, args.seed,
+                   log=_log)  # fmt: skip
+    if args.json:
+        print(json.dumps(doc), flush=True)
+    else:
+        print(markdown_table({policy_label(args.policy): doc}), end="")
+
+
 # -- serve ------------------------------------------------------------------
 
 
@@ -477,6 +514,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_learner(sub)
     _add_actor(sub)
     _add_train(sub)
+    _add_evaluate(sub)
     _add_serve(sub)
     _add_monitor(sub)
     _add_worlds(sub)

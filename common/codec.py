@@ -168,6 +168,8 @@ SCHEMAS: dict[str, dict[str, Field]] = {
         "terminated": array("f", None, cast="float32"),
         "episodes": scalar("list", optional=True, max_len=1000),
     },
+    # An actor that stops collecting and only flushes: the learner stops pacing its acks.
+    "leaving": {"actor": scalar("str"), "incarnation": scalar("str")},
     "ack": {
         "actor": scalar("str"),
         "seq": scalar("int"),

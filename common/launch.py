@@ -148,17 +148,22 @@ class Launcher:
         return reason
 
     def shutdown(self, timeout: float = 60.0) -> None:
-        order = [n for n in self.procs if n.startswith("actor")] + ["learner", "slam", "router"]
-        for name in order:
-            p = self.procs.get(name)
-            if p is None or p.poll() is not None:
-                continue
-            p.send_signal(signal.SIGTERM)
-            try:
-                p.wait(timeout=timeout)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        """Stop the actors together (they flush to the learner), then the
+        learner (it checkpoints), the SLAM service and the router; a role that
+        outlives ``timeout`` is killed."""
+        actors = [n for n in self.procs if n.startswith("actor")]
+        for stage in (actors, ["learner"], ["slam"], ["router"]):
+            live = [self.procs[n] for n in stage if n in self.procs]
+            live = [p for p in live if p.poll() is None]
+            for p in live:
+                p.send_signal(signal.SIGTERM)
+            deadline = time.monotonic() + timeout
+            for p in live:
+                try:
+                    p.wait(timeout=max(deadline - time.monotonic(), 0.1))
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait()
 
     def summary(self) -> dict:
         path = self.out / "summary.json"

@@ -33,6 +33,7 @@ class ActorLedger:
     gaps: int = 0  # batches that never arrived
     last_version: int = -1
     max_lag: int = 0
+    leaving: str = ""  # the incarnation that said it only flushes now
 
 
 @dataclass
@@ -50,9 +51,16 @@ class Ingest:
         self.episodes: list[dict] = []  # drained by the learner loop
         self._lock = threading.Lock()
 
-    def handle(self, payload) -> tuple[bool, bytes]:
+    def handle(self, payload, hold=None) -> tuple[bool, bytes]:
+        """Serve one ingest request. ``hold()`` (the insert-side rate limiter)
+        runs between validation and insertion, except for an actor that said
+        it is leaving: pacing a flush only delays a clean stop."""
         try:
-            msg = decode(payload, expect="transitions")
+            msg = decode(payload, expect=("transitions", "leaving"))
+            if msg.kind == "leaving":
+                return True, self._leaving(msg)
+            if hold is not None and not self._is_leaving(msg):
+                hold()
             reply = self._insert(msg)
         except (CodecError, ValueError) as exc:
             with self._lock:
@@ -60,6 +68,17 @@ class Ingest:
                 self.stats.last_rejection = str(exc)[:300]
             return False, error_payload(str(exc))
         return True, reply
+
+    def _leaving(self, msg) -> bytes:
+        actor = check_id(msg["actor"], "actor id")
+        with self._lock:
+            self.stats.actors[actor].leaving = msg["incarnation"]
+        return encode("ok", detail=f"{actor} flushing")
+
+    def _is_leaving(self, msg) -> bool:
+        with self._lock:
+            ledger = self.stats.actors.get(msg["actor"])
+            return ledger is not None and ledger.leaving == msg["incarnation"]
 
     def _insert(self, msg) -> bytes:
         actor = check_id(msg["actor"], "actor id")

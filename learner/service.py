@@ -241,11 +241,13 @@ def serve(cfg: LearnerConfig, zopts: ZenohOptions, stop: threading.Event | None 
             if kind == "weights":
                 query.reply(query.key_expr, learner.weights_payload())
             else:
-                # Backpressure: hold the ack while the actors lead too far.
-                learner.limiter.wait_insert(lambda: learner.replay.inserted,
-                                            cfg.replay.max_ack_delay, stop)  # fmt: skip
                 payload = query.payload.to_bytes() if query.payload is not None else b""
-                ok, reply = learner.ingest.handle(payload)
+
+                def hold() -> None:  # backpressure: hold the ack while actors lead too far
+                    learner.limiter.wait_insert(lambda: learner.replay.inserted,
+                                                cfg.replay.max_ack_delay, stop)  # fmt: skip
+
+                ok, reply = learner.ingest.handle(payload, hold)
                 if ok:
                     query.reply(query.key_expr, reply)
                 else:

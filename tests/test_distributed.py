@@ -192,6 +192,25 @@ def test_ingest_refuses_bad_batches_and_leaves_replay_alone(change, reason):
     assert replay.inserted == 0 and ingest.stats.rejected == 1
 
 
+def test_a_leaving_actor_is_not_paced_but_a_new_incarnation_is():
+    replay = ReplayBuffer(100, 87)
+    ingest = Ingest(replay, 87)
+    held = []
+    obs = np.zeros((2, 87), np.float32)
+
+    def batch(seq, incarnation="x"):
+        return encode("transitions", actor="a0", incarnation=incarnation, seq=seq,
+                      policy_version=0, obs=obs, action=np.zeros((2, 2)), reward=np.zeros(2),
+                      next_obs=obs, terminated=np.zeros(2))  # fmt: skip
+
+    assert ingest.handle(batch(0), lambda: held.append(0))[0]
+    ok, reply = ingest.handle(encode("leaving", actor="a0", incarnation="x"))
+    assert ok and decode(reply, expect="ok")["detail"] == "a0 flushing"
+    assert ingest.handle(batch(1), lambda: held.append(1))[0]  # flushed without a hold
+    assert ingest.handle(batch(0, "y"), lambda: held.append(2))[0]  # a restart is paced again
+    assert held == [0, 2] and replay.inserted == 6
+
+
 def test_actor_waits_for_a_learner_and_says_so(tmp_path):
     port = free_tcp_port()
     proc = subprocess.run(

@@ -125,3 +125,20 @@ def test_monitor_sees_a_real_run(tmp_path):
         out, err = train.communicate(timeout=120)
     assert train.returncode == 0, err[-2000:]
     assert json.loads(out.strip().splitlines()[-1])["rejected"] == 0
+
+
+def test_dashboard_renders_every_section():
+    from rich.console import Console
+
+    from common.monitor import render
+
+    clock = Clock()
+    view = RunView("ns", clock=clock)
+    view.on_alive("ns/alive/actor/a0", True)
+    view.on_sample("ns/actor/a0/status", status("actor", "a0", steps=10, steps_per_s=5.0,
+                                                policy_lag=1))  # fmt: skip
+    view.on_sample("ns/slam/slam0/status", status("slam", "slam0", sessions=1, updates_per_s=9.5))
+    console = Console(width=160, record=True)
+    console.print(render(view.snapshot(), dropped=3))
+    text = console.export_text()
+    assert "a0" in text and "slam0" in text and "9.5" in text and "dropped: 3" in text

@@ -3,13 +3,16 @@
 import http.client
 import json
 import socket
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
 import torch
 
 from common import keys
-from common.codec import decode, encode
+from common.codec import decode, encode, pack_weights
 from common.transport import ZenohOptions, free_tcp_port, open_session
 from learner.bench_serve import start_server
 from learner.networks import load_policy
@@ -146,3 +149,64 @@ def test_zenoh_refuses_bad_requests_and_keeps_serving(server, payload, reason):
     np.testing.assert_allclose(
         decode(good.ok.payload.to_bytes())["actions"], expected(actor, obs), atol=1e-6
     )
+
+
+def _weights(version, seed):
+    torch.manual_seed(seed)
+    from learner.networks import Actor, observation_scale
+
+    actor = Actor(87, 16, 2, observation_scale(80, 10.0))
+    flat, spec = pack_weights({k: v.numpy() for k, v in actor.state_dict().items()})
+    return actor.eval(), encode("weights", version=version, updates=10 * version, flat=flat,
+                                spec=spec)  # fmt: skip
+
+
+def test_follow_swaps_to_the_newest_learner_weights(tmp_path):
+    """A stand-in learner (the real weights protocol: queryable + publications)."""
+    port = free_tcp_port()
+    ns = f"follow{port}"
+    first, first_payload = _weights(1, 0)
+    second, second_payload = _weights(2, 1)
+    current = {"payload": first_payload}
+
+    def on_query(query):
+        query.reply(query.key_expr, current["payload"])
+        del query
+
+    with open_session(ZenohOptions(listen=[f"tcp/127.0.0.1:{port}"], namespace=ns)) as learner:
+        q = learner.declare_queryable(keys.learner_weights_query(ns), on_query)
+        pub = learner.declare_publisher(keys.learner_weights(ns))
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "common.cli", "serve", "--follow", "--http-port", "0",
+             "--connect", f"tcp/127.0.0.1:{port}", "--namespace", ns],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        try:
+            up = json.loads(proc.stdout.readline())
+            assert up["policy_version"] == 1 and up["source"] == "following the learner"
+            obs = observation(4)
+            _, doc = http_call(up, "POST", "/act", json.dumps({"observation": obs.tolist()}))
+            np.testing.assert_allclose(doc["action"], expected(first, obs)[0], atol=1e-6)
+            current["payload"] = second_payload
+            deadline = time.monotonic() + 30
+            while doc["policy_version"] != 2 and time.monotonic() < deadline:
+                pub.put(second_payload)
+                time.sleep(0.3)
+                _, doc = http_call(up, "POST", "/act", json.dumps({"observation": obs.tolist()}))
+            assert doc["policy_version"] == 2
+            np.testing.assert_allclose(doc["action"], expected(second, obs)[0], atol=1e-6)
+        finally:
+            proc.terminate()
+            proc.wait(timeout=20)
+        pub.undeclare()
+        q.undeclare()
+    assert proc.returncode == 0, proc.stderr.read()[-2000:]
+
+
+def test_serve_refuses_a_missing_file_and_an_ambiguous_source():
+    run = subprocess.run([sys.executable, "-m", "common.cli", "serve", "--checkpoint", "nope.pt"],
+                         capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert run.returncode != 0 and "no such policy file: nope.pt" in run.stderr
+    run = subprocess.run([sys.executable, "-m", "common.cli", "serve"], capture_output=True,
+                         text=True, timeout=60)  # fmt: skip
+    assert run.returncode != 0 and "exactly one of --checkpoint PATH or --follow" in run.stderr

@@ -1,0 +1,167 @@
+"""``curiosity-mapper evaluate``: the paper's test protocol.
+
+For each world, K starts x R runs, with the RBPF in the loop (in-process, the
+same filter the service runs): the policy acts on the env's observation, the
+episode ends as in training (completeness goal on the SLAM estimate, a crash,
+or the action budget) or when a frontier explorer has no frontier left.
+Reported per run: the map's true completeness (the SLAM map aligned with the
+world's footprint), trajectory length, actions, crash, and the compute per
+decision; then mean +- std per world, a markdown table like the paper's
+Table 1, and one picture per run.
+
+Policies: a policy file or training checkpoint (greedy: no exploration
+noise), ``frontier`` (:mod:`actors.frontier`) or ``random``.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from actors.env import ApartmentExploreEnv, EnvConfig
+from actors.frontier import FrontierExplorer
+from actors.policies import RandomPolicy
+
+BUILTIN_POLICIES = ("frontier", "random")
+
+
+class _Greedy:
+    def __init__(self, path: str) -> None:
+        from learner.networks import load_policy
+
+        self.actor, self.meta = load_policy(path)
+        self.finished = False
+
+    def reset(self) -> None:
+        pass
+
+    @torch.no_grad()
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        return self.actor(torch.as_tensor(obs, dtype=torch.float32)[None])[0].numpy()
+
+
+class _Random(RandomPolicy):
+    finished = False
+
+    def reset(self) -> None:
+        pass
+
+
+def make_policy(spec: str, env: ApartmentExploreEnv, seed: int):
+    if spec == "frontier":
+        robot = env.cfg.sim.robot
+        from actors.frontier import FrontierConfig
+
+        cfg = FrontierConfig(v_max=robot.v_max, w_max=robot.w_max, robot_radius=robot.radius)
+        return FrontierExplorer(env.pose_source.map, cfg, env.cfg.sim.lidar.beams)
+    if spec == "random":
+        return _Random(seed)
+    if not Path(spec).is_file():
+        raise ValueError(f"evaluate: --policy must be frontier, random or a policy file; "
+                         f"no such file: {spec}")  # fmt: skip
+    return _Greedy(spec)
+
+
+def policy_label(spec: str) -> str:
+    return spec if spec in BUILTIN_POLICIES else Path(spec).stem
+
+
+def run_episode(env: ApartmentExploreEnv, policy, start: int, seed: int) -> dict:
+    obs, info = env.reset(seed=seed, options={"start": start})
+    policy.reset()
+    done, think = False, []
+    while not done:
+        t0 = time.perf_counter()
+        action = policy(obs)
+        think.append(time.perf_counter() - t0)
+        if policy.finished:
+            break
+        obs, _, terminated, truncated, info = env.step(action)
+        done = terminated or truncated
+    completeness = info.get("final_completeness")
+    if completeness is None:  # stopped by the policy, not by the env
+        completeness = env.map_completeness()
+    return {
+        "start": start,
+        "completeness": round(float(completeness), 4),
+        "length_m": round(float(info["trajectory_length"]), 3),
+        "actions": int(info["actions"]),
+        "crashed": bool(info["crashed"]),
+        "decision_ms": round(1000 * float(np.mean(think)), 3),
+    }
+
+
+def _stats(runs: list[dict]) -> dict:
+    c = np.array([r["completeness"] for r in runs])
+    length = np.array([r["length_m"] for r in runs])
+    return {
+        "completeness_mean": round(float(c.mean()), 4),
+        "completeness_std": round(float(c.std()), 4),
+        "length_mean": round(float(length.mean()), 3),
+        "length_std": round(float(length.std()), 3),
+        "crashes": int(sum(r["crashed"] for r in runs)),
+        "decision_ms_mean": round(float(np.mean([r["decision_ms"] for r in runs])), 3),
+    }
+
+
+def evaluate(spec: str, worlds: list[str], starts: int, runs: int, out: Path | None,
+             env_cfg: EnvConfig | None = None, seed: int = 0, log=print) -> dict:  # fmt: skip
+    base = replace(env_cfg or EnvConfig(), pose_source="rbpf")
+    if starts < 1 or runs < 1:
+        raise ValueError("evaluate: --starts and --runs must be >= 1")
+    all_runs, per_world = [], {}
+    label = policy_label(spec)
+    for world in worlds:
+        env = ApartmentExploreEnv(replace(base, world=world))
+        if starts > len(env.world.starts):
+            raise ValueError(f"evaluate: {world} has {len(env.world.starts)} starts, "
+                             f"asked for {starts}")  # fmt: skip
+        policy = make_policy(spec, env, seed)
+        world_runs = []
+        for k in range(starts):
+            for r in range(runs):
+                episode = run_episode(env, policy, k, seed + 1000 * k + r)
+                result = {"world": env.world.name, **episode, "run": r}
+                if out is not None:
+                    picture = out / f"{label}_{env.world.name}_start{k}_run{r}.png"
+                    env.save_png(picture, f"{label} on {env.world.name}, start {k}, run {r}")
+                    result["picture"] = str(picture)
+                world_runs.append(result)
+                log(f"[evaluate] {label} {env.world.name} start {k} run {r}: completeness "
+                    f"{100 * result['completeness']:.1f} %, {result['length_m']:.1f} m, "
+                    f"{result['actions']} actions{' (crash)' if result['crashed'] else ''}, "
+                    f"{result['decision_ms']:.2f} ms/decision")  # fmt: skip
+        env.close()
+        per_world[env.world.name] = _stats(world_runs)
+        all_runs += world_runs
+    doc = {"policy": spec, "world": ",".join(per_world), "runs": all_runs, **_stats(all_runs),
+           "per_world": per_world, "starts": starts, "runs_per_start": runs}  # fmt: skip
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / f"{label}.json").write_text(json.dumps(doc, indent=1))
+        (out / f"{label}.md").write_text(markdown_table({label: doc}))
+    return doc
+
+
+def markdown_table(results: dict[str, dict]) -> str:
+    """Table 1's layout: env, approach, completeness %, length m (mean +- std)."""
+    lines = ["| env | approach | completeness % | length m | crashes | ms / decision |",
+             "| --- | --- | --- | --- | --- | --- |"]  # fmt: skip
+    worlds = sorted({w for doc in results.values() for w in doc["per_world"]})
+    for world in worlds:
+        for label, doc in results.items():
+            s = doc["per_world"].get(world)
+            if s is None:
+                continue
+            n = sum(1 for r in doc["runs"] if r["world"] == world)
+            lines.append(
+                f"| {world} | {label} | {100 * s['completeness_mean']:.2f} +- "
+                f"{100 * s['completeness_std']:.2f} | {s['length_mean']:.2f} +- "
+                f"{s['length_std']:.2f} | {s['crashes']} / {n} | {s['decision_ms_mean']:.2f} |"
+            )
+    return "\n".join(lines) + "\n"
