@@ -28,6 +28,9 @@ from actors.frontier import FrontierExplorer
 from actors.policies import RandomPolicy
 
 BUILTIN_POLICIES = ("frontier", "random")
+# Test runs end when the SLAM map is this complete. Not the training goal
+# (0.93): the paper's Table 1 reports up to 99 %, so its test runs went past it.
+EVAL_GOAL = 0.99
 
 
 class _Greedy:
@@ -111,7 +114,7 @@ def _stats(runs: list[dict]) -> dict:
 
 def evaluate(spec: str, worlds: list[str], starts: int, runs: int, out: Path | None,
              env_cfg: EnvConfig | None = None, seed: int = 0, log=print) -> dict:  # fmt: skip
-    base = replace(env_cfg or EnvConfig(), pose_source="rbpf")
+    base = replace(env_cfg or EnvConfig(completeness_goal=EVAL_GOAL), pose_source="rbpf")
     if starts < 1 or runs < 1:
         raise ValueError("evaluate: --starts and --runs must be >= 1")
     all_runs, per_world = [], {}

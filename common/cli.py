@@ -398,7 +398,7 @@ def _add_evaluate(sub) -> None:
     p.add_argument("--runs", type=int, default=3, help="runs per start")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--max-actions", type=int, default=500)
-    p.add_argument("--completeness-goal", type=float, default=0.99,
+    p.add_argument("--completeness-goal", type=float, default=0.99,  # actors.evaluate.EVAL_GOAL
                    help="a run ends when the SLAM map reaches this (training: 0.93)")  # fmt: skip
     p.add_argument("--out", type=Path, default=Path("runs/evaluate"),
                    help="pictures, <policy>.json and <policy>.md")  # fmt: skip
@@ -422,6 +422,44 @@ def _run_evaluate(args) -> None:
         print(json.dumps(doc), flush=True)
     else:
         print(markdown_table({policy_label(args.policy): doc}), end="")
+
+
+# -- reproduce ----------------------------------------------------------------
+
+
+def _add_reproduce(sub) -> None:
+    p = sub.add_parser(
+        "reproduce", help="the paper's protocol: train variants, evaluate, RESULTS.md"
+    )
+    p.add_argument("--out", type=Path, default=Path("results"))
+    p.add_argument("--episodes", type=int, default=400, help="training episodes per variant")
+    p.add_argument("--variants", default="curiosity,sparse,oracle,infogain")
+    p.add_argument("--start-modes", default="fixed,random")
+    p.add_argument("--eval-worlds", default="env2,env3")
+    p.add_argument("--eval-starts", type=int, default=4)
+    p.add_argument("--eval-runs", type=int, default=3)
+    p.add_argument("--eval-max-actions", type=int, default=500)
+    p.add_argument("--baselines", default="frontier", help="frontier, random (comma-separated)")
+    p.add_argument("--procedural", type=int, default=0, help="procedural apartments (0: skip)")
+    p.add_argument("--train-arg", action="append", default=[],
+                   help="passed to every train --local (repeatable)")  # fmt: skip
+    p.add_argument("--json", action="store_true", help="print one JSON object last")
+    p.set_defaults(handler=_run_reproduce)
+
+
+def _run_reproduce(args) -> None:
+    from common.reproduce import Plan, reproduce
+
+    def items(text: str) -> list[str]:
+        return [t for t in text.split(",") if t]
+
+    plan = Plan(out=args.out, episodes=args.episodes, variants=items(args.variants),
+                starts=items(args.start_modes), eval_worlds=items(args.eval_worlds),
+                eval_starts=args.eval_starts, eval_runs=args.eval_runs,
+                eval_max_actions=args.eval_max_actions,
+                baselines=items(args.baselines), procedural=args.procedural,
+                train_args=args.train_arg)  # fmt: skip
+    _emit(reproduce(plan, log=_log), args.json)
 
 
 # -- serve ------------------------------------------------------------------
@@ -515,6 +553,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_actor(sub)
     _add_train(sub)
     _add_evaluate(sub)
+    _add_reproduce(sub)
     _add_serve(sub)
     _add_monitor(sub)
     _add_worlds(sub)

@@ -96,3 +96,26 @@ def test_markdown_table_has_one_row_per_world_and_policy():
     doc = {"runs": runs, "per_world": {"env2": stats}}
     table = markdown_table({"curiosity": doc, "frontier": doc})
     assert table.count("| env2 |") == 2 and "90.00 +- 0.00" in table
+
+
+@pytest.mark.slow
+def test_reproduce_trains_evaluates_writes_results_and_resumes(tmp_path):
+    from tests.test_distributed import SMALL
+
+    args = ["reproduce", "--out", str(tmp_path), "--episodes", "2", "--variants", "sparse",
+            "--start-modes", "fixed", "--eval-worlds", "env1", "--eval-starts", "1",
+            "--eval-runs", "1", "--eval-max-actions", "15", "--baselines", "random", "--json",
+            *[a.replace("--learner-arg=", "--train-arg=--learner-arg=").replace(
+                "--slam-arg=", "--train-arg=--slam-arg=") for a in SMALL]]  # fmt: skip
+    proc = cli(*args, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    doc = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert set(doc["table"]) == {"sparse_fixed", "random"}
+    results = (tmp_path / "RESULTS.md").read_text()
+    assert "| sparse / fixed start | 2 (shorter than the paper's 400)" in results
+    assert "| env1 | sparse_fixed |" in results and "| env1 | random |" in results
+    assert (tmp_path / "figure4_fixed.png").is_file()
+    assert (tmp_path / "policies" / "sparse_fixed.pt").is_file()
+    again = cli(*args, timeout=300)  # everything is there: nothing is trained or run again
+    assert again.returncode == 0 and "already, skipped" in again.stderr
+    assert again.stderr.count("cached") == 2

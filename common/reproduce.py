@@ -1,0 +1,242 @@
+"""``curiosity-mapper reproduce``: the paper's protocol in one resumable command.
+
+1. Train each reward variant on env1 (``train --local``: SLAM service,
+   learner, two actors over Zenoh) with fixed and/or random starts, for
+   ``--episodes`` each, under ``OUT/runs/<reward>_<start>``. A run that has its
+   episodes already is skipped; one that stopped part-way is resumed
+   (``--resume``) for the episodes it still lacks.
+2. Export each run's actor as a policy file ``OUT/policies/<reward>_<start>.pt``.
+3. Evaluate every policy, frontier exploration and (optionally) a random
+   policy on the test worlds (K starts x R runs, RBPF in the loop); each
+   evaluation is cached as ``OUT/eval/<label>.json``.
+4. Optionally, generalisation over N procedural apartments (curiosity vs
+   frontier).
+5. Write ``OUT/RESULTS.md``: the budgets, Table 1, the Figure 4 curves
+   (``figure4_<start>.png``), compute per decision and the procedural table.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+REWARDS = ("curiosity", "sparse", "oracle", "infogain")
+STARTS = ("fixed", "random")
+
+
+@dataclass
+class Plan:
+    out: Path = Path("results")
+    episodes: int = 400
+    variants: list[str] = field(default_factory=lambda: list(REWARDS))
+    starts: list[str] = field(default_factory=lambda: list(STARTS))
+    eval_worlds: list[str] = field(default_factory=lambda: ["env2", "env3"])
+    eval_starts: int = 4
+    eval_runs: int = 3
+    eval_max_actions: int = 500
+    baselines: list[str] = field(default_factory=lambda: ["frontier"])
+    procedural: int = 0  # apartments for the generalisation study (0: skip)
+    train_args: list[str] = field(default_factory=list)  # passed to train --local
+
+    def __post_init__(self) -> None:
+        bad = [v for v in self.variants if v not in REWARDS]
+        if bad:
+            raise ValueError(f"reproduce: unknown variants {bad} (from {', '.join(REWARDS)})")
+        bad = [s for s in self.starts if s not in STARTS]
+        if bad:
+            raise ValueError(f"reproduce: unknown start modes {bad} (fixed, random)")
+        if self.episodes < 1 or self.eval_starts < 1 or self.eval_runs < 1 or self.procedural < 0:
+            raise ValueError("reproduce: --episodes, --eval-starts, --eval-runs must be >= 1")
+
+
+def episodes_done(run_dir: Path) -> int:
+    path = run_dir / "episodes.csv"
+    if not path.is_file():
+        return 0
+    with path.open() as fh:
+        return sum(1 for _ in csv.DictReader(fh))
+
+
+def read_episodes(run_dir: Path) -> list[dict]:
+    with (run_dir / "episodes.csv").open() as fh:
+        return [{"completeness": float(r["completeness"]), "actions": int(r["actions"])}
+                for r in csv.DictReader(fh)]  # fmt: skip
+
+
+def _cli(*args: str) -> list[str]:
+    return [sys.executable, "-m", "common.cli", *args]
+
+
+def train_variant(plan: Plan, reward: str, start: str, log) -> Path:
+    run_dir = plan.out / "runs" / f"{reward}_{start}"
+    done = episodes_done(run_dir)
+    if done >= plan.episodes:
+        log(f"[reproduce] {reward}/{start}: {done} episodes already, skipped")
+        return run_dir
+    resume = ["--resume"] if any((run_dir / "checkpoints").glob("ckpt_*.pt")) else []
+    log(f"[reproduce] {reward}/{start}: training {plan.episodes - done} episodes"
+        f"{' (resumed)' if resume else ''} -> {run_dir}")  # fmt: skip
+    cmd = _cli("train", "--local", "--actors", "2", "--world", "env1", "--reward", reward,
+               "--start", start, "--episodes", str(plan.episodes - done), "--out", str(run_dir),
+               "--json", *resume, *plan.train_args)  # fmt: skip
+    proc = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=sys.stderr, text=True)
+    if proc.returncode != 0:
+        raise RuntimeError(f"reproduce: training {reward}/{start} failed (logs in {run_dir}/logs)")
+    return run_dir
+
+
+def export_policy(run_dir: Path, path: Path, reward: str, start: str) -> Path:
+    from learner.checkpoint import load_latest
+    from learner.networks import load_policy, save_policy
+
+    found = load_latest(run_dir)
+    if found is None:
+        raise RuntimeError(f"reproduce: no checkpoint under {run_dir}")
+    _, ckpt = found
+    actor, meta = load_policy(ckpt)
+    rows = read_episodes(run_dir)
+    meta = {**meta, "trained": {
+        "world": "env1", "start": start, "reward": reward, "episodes": len(rows),
+        "policy_version": meta.get("policy_version"), "checkpoint": Path(ckpt).name,
+        "last20_completeness_mean": round(float(np.mean([r["completeness"]
+                                                          for r in rows[-20:]])), 4),
+    }}  # fmt: skip
+    return save_policy(path, actor, meta)
+
+
+def evaluate_cached(plan: Plan, spec: str, label: str, worlds: list[str], starts: int, runs: int,
+                    log) -> dict:  # fmt: skip
+    from actors.evaluate import evaluate
+
+    path = plan.out / "eval" / f"{label}.json"
+    if path.is_file():
+        log(f"[reproduce] evaluation of {label}: cached ({path})")
+        return json.loads(path.read_text())
+    from actors.env import EnvConfig
+    from actors.evaluate import EVAL_GOAL
+
+    env_cfg = EnvConfig(max_actions=plan.eval_max_actions, completeness_goal=EVAL_GOAL)
+    doc = evaluate(spec, worlds, starts, runs, plan.out / "eval" / label, env_cfg, log=log)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(doc, indent=1))
+    return doc
+
+
+def figure4(plan: Plan, start: str, path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from learner.metrics import moving_average
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), dpi=100)
+    for reward in plan.variants:
+        run_dir = plan.out / "runs" / f"{reward}_{start}"
+        if not (run_dir / "episodes.csv").is_file():
+            continue
+        rows = read_episodes(run_dir)
+        x = np.arange(1, len(rows) + 1)
+        axes[0].plot(x, moving_average(100 * np.array([r["completeness"] for r in rows]), 20),
+                     label=reward)  # fmt: skip
+        axes[1].plot(x, moving_average(np.array([r["actions"] for r in rows], float), 20),
+                     label=reward)  # fmt: skip
+    axes[0].axhline(93, color="#d62728", ls="--", lw=1)
+    for ax, label in ((axes[0], "map completeness [%] (mean of 20)"),
+                      (axes[1], "actions per episode (mean of 20)")):  # fmt: skip
+        ax.set_xlabel("training episode")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(f"Figure 4 ({start} start, env1): our runs")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def procedural_study(plan: Plan, policy: Path | None, log) -> dict:
+    """Curiosity vs frontier on N procedurally generated apartments (start 0, one run)."""
+    worlds = [f"procedural:{seed}" for seed in range(plan.procedural)]
+    out = {}
+    for label, spec in (("curiosity", str(policy) if policy else None), ("frontier", "frontier")):
+        if spec is None:
+            continue
+        out[label] = evaluate_cached(plan, spec, f"procedural_{label}", worlds, 1, 1, log)
+    return out
+
+
+def reproduce(plan: Plan, log=print) -> dict:
+    from actors.evaluate import markdown_table
+
+    plan.out.mkdir(parents=True, exist_ok=True)
+    policies = {}
+    for start in plan.starts:
+        for reward in plan.variants:
+            run_dir = train_variant(plan, reward, start, log)
+            policies[f"{reward}_{start}"] = export_policy(
+                run_dir, plan.out / "policies" / f"{reward}_{start}.pt", reward, start
+            )
+    results = {}
+    for label, path in policies.items():
+        results[label] = evaluate_cached(plan, str(path), label, plan.eval_worlds,
+                                         plan.eval_starts, plan.eval_runs, log)  # fmt: skip
+    for baseline in plan.baselines:
+        results[baseline] = evaluate_cached(plan, baseline, baseline, plan.eval_worlds,
+                                            plan.eval_starts, plan.eval_runs, log)  # fmt: skip
+    figures = {s: figure4(plan, s, plan.out / f"figure4_{s}.png") for s in plan.starts}
+    procedural = {}
+    if plan.procedural:
+        procedural = procedural_study(plan, policies.get("curiosity_fixed"), log)
+    write_results(plan, results, figures, procedural, markdown_table)
+    return {"results": str(plan.out / "RESULTS.md"),
+            "policies": {k: str(v) for k, v in policies.items()},
+            "table": {k: v["per_world"] for k, v in results.items()}}  # fmt: skip
+
+
+def write_results(plan: Plan, results: dict, figures: dict, procedural: dict, table_fn) -> str:
+    lines = ["# Results: the paper's comparison, measured by us", ""]
+    lines += ["Written by `curiosity-mapper reproduce`. Budgets used:", ""]
+    lines += ["| run | episodes trained | last-20 completeness (training) |", "| --- | --- | --- |"]
+    for start in plan.starts:
+        for reward in plan.variants:
+            run_dir = plan.out / "runs" / f"{reward}_{start}"
+            rows = read_episodes(run_dir)
+            last = np.mean([r["completeness"] for r in rows[-20:]]) if rows else float("nan")
+            short = "" if len(rows) >= 400 else " (shorter than the paper's 400)"
+            lines.append(f"| {reward} / {start} start | {len(rows)}{short} | {100 * last:.1f} % |")
+    lines += ["", f"Test: {', '.join(plan.eval_worlds)}, {plan.eval_starts} starts x "
+              f"{plan.eval_runs} runs each, RBPF in the loop; a run ends at 99 % completeness of "
+              "the SLAM map, a crash, 500 actions, or (frontier) when no frontier is left. "
+              "Completeness is the SLAM map's against the world's floor, in %; length is the "
+              "true trajectory, in m; ms / decision is the policy's compute per action.",
+              ""]  # fmt: skip
+    lines.append(table_fn(results))
+    for start, path in figures.items():
+        lines += [f"![Figure 4, {start} start]({path.name})", ""]
+    if procedural:
+        lines += ["## Generalisation: procedural apartments", ""]
+        lines.append(table_fn({k: {**v, "per_world": {"procedural": _pool(v)}}
+                               for k, v in procedural.items()}))  # fmt: skip
+    text = "\n".join(lines) + "\n"
+    (plan.out / "RESULTS.md").write_text(text)
+    return text
+
+
+def _pool(doc: dict) -> dict:
+    """Stats over every run of a multi-world evaluation, as one 'world'."""
+    runs = doc["runs"]
+    for r in runs:
+        r["world"] = "procedural"
+    c = np.array([r["completeness"] for r in runs])
+    length = np.array([r["length_m"] for r in runs])
+    return {"completeness_mean": float(c.mean()), "completeness_std": float(c.std()),
+            "length_mean": float(length.mean()), "length_std": float(length.std()),
+            "crashes": int(sum(r["crashed"] for r in runs)),
+            "decision_ms_mean": float(np.mean([r["decision_ms"] for r in runs]))}  # fmt: skip
