@@ -57,7 +57,13 @@ class RbpfConfig:
     astep: float = param(0.05, "initial angular step of the hill climber, rad")
     iterations: int = param(5, "step halvings before the hill climber stops")
     lsigma: float = param(0.075, "likelihood kernel, m^2")
-    ogain: float = param(3.0, "weight smoothing gain")
+    # gmapping's ogain is 3, made for scans of hundreds of beams: it divides the
+    # log-likelihood by 3 N before the weights. With 80 beams the log-likelihood
+    # differences are ~10x smaller and weights at ogain 3 stay nearly uniform
+    # (Neff ~ 0.9 N): particles 1-2 m off survive, their smeared maps score
+    # well, and in a recorded training episode the best particle jumped 1.7 m.
+    # 0.3 scales the gain to the beam count (tests/test_slam.py replays it).
+    ogain: float = param(0.3, "weight smoothing gain (gmapping: 3 for dense scans)")
     minimum_score: float = param(0.0, "a match below this keeps the odometry sample")
     resample_threshold: float = param(0.5, "resample when Neff < this * particles")
     occupied_threshold: float = param(0.6, "occupancy above which a cell is a wall (paper: 0.6)")

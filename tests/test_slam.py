@@ -92,7 +92,9 @@ def test_hill_climb_matches_its_twin_and_corrects_an_offset(env1_run):
     def score(p):
         return score_pose(*args, *p, beams, cfg.sigma, cfg.lsigma, 1)[0]
 
-    start = route.truth[-1] + np.array([0.08, -0.06, 0.04])
+    # The map is in this particle's frame: the scan belongs at its own pose.
+    home = f.poses[i].copy()
+    start = home + np.array([0.08, -0.06, 0.04])
     out = np.zeros(3)
     s, like, start_like, evals = hill_climb(
         *args, start.copy(), beams, cfg.sigma, cfg.lsigma, 1, 0.05, 0.05, 5, out
@@ -102,7 +104,7 @@ def test_hill_climb_matches_its_twin_and_corrects_an_offset(env1_run):
     assert s == pytest.approx(s_ref)
     assert evals < evals_ref  # the climber skips the pose it just left
     assert 20 < evals < 150 and like > start_like
-    err = np.hypot(*(out[:2] - route.truth[-1][:2]))
+    err = np.hypot(*(out[:2] - home[:2]))
     assert err < 0.5 * np.hypot(0.08, 0.06)
 
 
@@ -202,3 +204,21 @@ def test_best_map_exports_as_map_server_files(env1_run, tmp_path):
     assert back.resolution == f.spec.resolution
     assert back.origin == tuple(f.spec.origin)
     assert (back.cells == OCCUPIED).sum() > 100
+
+
+def test_filter_does_not_diverge_on_a_recorded_training_episode():
+    """500 actions of a curiosity agent circling in env1's bedroom (recorded
+    from training). With gmapping's ogain 3 and 80 beams the weights stayed
+    nearly flat, far particles survived, and with this seed the best particle
+    jumped 1.7 m at action 220."""
+    d = np.load("tests/data/env1_training_episode.npz")
+    world = resolve_world("env1")
+    f = RBPF(RbpfConfig(), map_spec_for(world), seed=4)
+    f.start(d["truth"][0], d["odom"][0], d["ranges"][0].astype(float))
+    worst, spread = 0.0, []
+    for t in range(1, len(d["truth"])):
+        u = f.update(d["odom"][t], d["ranges"][t].astype(float))
+        worst = max(worst, float(np.hypot(*(u.pose[:2] - d["truth"][t][:2]))))
+        spread.append(float(np.hypot(*(f.poses[:, :2] - d["truth"][t][:2]).T).max()))
+    assert worst < 0.3
+    assert np.median(spread) < 0.5  # no particle cloud of metres
