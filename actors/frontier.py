@@ -40,7 +40,10 @@ class FrontierConfig:
     potential_scale: float = param(3.0, "cost per metre of path to the frontier")
     gain_scale: float = param(1.0, "gain per metre of frontier")
     robot_radius: float = param(0.15, "m")
-    inflation: float = param(0.12, "extra clearance from walls for planned paths, m")
+    # Path cells keep robot_radius + inflation = 0.35 m from walls: the crash
+    # rule is a reading <= 0.2 m, and pure pursuit cuts a 90-degree corner into
+    # a door by ~0.1 m (at 0.27 m one env3 run clipped a door jamb).
+    inflation: float = param(0.2, "extra clearance from walls for planned paths, m")
     replan_every: int = param(5, "actions between replans")
     patience: int = param(25, "actions without getting closer before a goal is blacklisted")
     lookahead: float = param(0.35, "pure pursuit lookahead, m")
