@@ -23,7 +23,7 @@ import numpy as np
 from actors.pose_sources import GroundTruthPoseSource, make_pose_source
 from actors.rewards import CuriosityReward, RewardConfig, RewardContext, make_reward
 from common.config import param
-from common.interfaces import PoseEstimate, PoseSource
+from common.interfaces import PoseEstimate, PoseSource, PoseSourceLost
 from common.occupancy import completeness_on
 from common.render import render_rgb, save_png
 from common.sim import SimConfig, Simulator
@@ -158,7 +158,13 @@ class ApartmentExploreEnv(gym.Env):
         action = np.clip(np.asarray(action, dtype=np.float32).reshape(2), self.action_space.low,
                          self.action_space.high)  # fmt: skip
         dist, collided = self.sim.step(action)
-        est = self.pose_source.update(self.sim.odom.copy(), self.sim.ranges)
+        lost = ""
+        try:
+            est = self.pose_source.update(self.sim.odom.copy(), self.sim.ranges)
+        except PoseSourceLost as exc:
+            # The episode is cut short (truncated, not terminal): it keeps the
+            # last estimate for this step; the next reset starts a fresh map.
+            lost, est = str(exc), self._estimate
         previous, self._estimate = self._estimate, est
         self.actions += 1
         self.length += dist
@@ -169,12 +175,18 @@ class ApartmentExploreEnv(gym.Env):
         ctx = self._context(est, previous, crashed)
         reward = float(self.reward_fn(ctx))
         terminated = ctx.completed or crashed
-        truncated = not terminated and self.actions >= self.cfg.max_actions
+        truncated = not terminated and (self.actions >= self.cfg.max_actions or bool(lost))
         info = self._info(est, crashed, collided)
+        if lost:
+            info["pose_source_lost"] = lost
         if terminated or truncated:
             # The contract's completeness of the final map, measured against the
-            # world's footprint (equal to the estimate with known poses).
-            info["final_completeness"] = self.map_completeness()
+            # world's footprint (equal to the estimate with known poses); the
+            # estimate when the map is gone with its source.
+            try:
+                info["final_completeness"] = self.map_completeness()
+            except PoseSourceLost:
+                info["final_completeness"] = float(est.completeness)
         return self._observe(est), reward, terminated, truncated, info
 
     def render(self):

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import logging
 import time
 import uuid
 
@@ -17,13 +18,19 @@ import zenoh
 
 from common import keys
 from common.codec import CodecError, decode, encode
-from common.interfaces import PoseEstimate, PoseSource
+from common.interfaces import PoseEstimate, PoseSource, PoseSourceLost
 from common.occupancy import OccupancyGrid
 from slam_service.rbpf import map_spec_for
+
+log = logging.getLogger("slam_client")
 
 
 class SlamServiceError(RuntimeError):
     """The SLAM service refused a request or did not answer."""
+
+
+class SlamSessionLost(SlamServiceError, PoseSourceLost):
+    """The service is gone or no longer knows the session (e.g. it restarted)."""
 
 
 def pick_service(actor_id: str, service_ids: list[str]) -> str:
@@ -62,7 +69,7 @@ class SlamClient:
         replies = list(self.session.get(self.key, payload=payload, timeout=timeout))
         self.round_trips.append(time.perf_counter() - t0)
         if not replies:
-            raise SlamServiceError(
+            raise SlamSessionLost(
                 f"SLAM service '{self.service_id}' did not answer {kind} within {timeout} s"
             )
         reply = replies[0]
@@ -71,10 +78,11 @@ class SlamClient:
                 reason = decode(reply.err.payload, expect="error")["reason"]
             except CodecError:  # zenoh's own error (a timeout, no route), not the service's
                 reason = reply.err.payload.to_bytes().decode("utf-8", "replace")[:500]
-                raise SlamServiceError(
+                raise SlamSessionLost(
                     f"SLAM service '{self.service_id}' did not answer {kind} ({reason})"
                 ) from None
-            raise SlamServiceError(f"SLAM service '{self.service_id}' refused {kind}: {reason}")
+            error = SlamSessionLost if reason.startswith("unknown session") else SlamServiceError
+            raise error(f"SLAM service '{self.service_id}' refused {kind}: {reason}")
         return decode(reply.ok.payload, expect=expect)
 
 
@@ -83,43 +91,72 @@ class RemoteSlamPoseSource(PoseSource):
 
     def __init__(self, session: zenoh.Session, namespace: str, actor_id: str,
                  service_id: str | None = None, timeout: float = 30.0, map_margin: float = 1.0,
-                 discover_timeout: float = 10.0) -> None:  # fmt: skip
+                 discover_timeout: float = 10.0,
+                 reopen_timeout: float = 300.0) -> None:  # fmt: skip
         self.actor_id = actor_id
         self.session_name = f"{keys.check_id(actor_id, 'actor id')}-{uuid.uuid4().hex[:8]}"
-        if service_id is None:
-            deadline = time.monotonic() + discover_timeout
-            services = live_services(session, namespace)
-            while not services and time.monotonic() < deadline:
-                time.sleep(0.2)
-                services = live_services(session, namespace)
-            service_id = pick_service(actor_id, services)
-        self.client = SlamClient(session, namespace, service_id, timeout)
+        self.session, self.namespace, self.fixed_service = session, namespace, service_id
+        self.discover_timeout, self.reopen_timeout = discover_timeout, reopen_timeout
+        self.client = SlamClient(session, namespace, service_id or self._discover(), timeout)
+        self.lost = 0  # sessions lost to a dead or restarted service
         self.map_margin = map_margin
         self.seq = 0
         self._open = False
         self._episode = 0
 
+    def _discover(self) -> str:
+        deadline = time.monotonic() + self.discover_timeout
+        services = live_services(self.session, self.namespace)
+        while not services and time.monotonic() < deadline:
+            time.sleep(0.2)
+            services = live_services(self.session, self.namespace)
+        return pick_service(self.actor_id, services)
+
     def reset(self, world, start_index, initial_pose, odometry, ranges) -> PoseEstimate:
         spec = map_spec_for(world, self.map_margin, start_index)
         self._episode += 1
-        reply = self.client.request(
-            "slam.open", "slam.result", timeout=max(self.client.timeout, 120.0),
+        fields = dict(
             session=self.session_name, initial_pose=np.asarray(initial_pose, np.float64),
             odometry=np.asarray(odometry, np.float64), ranges=np.asarray(ranges, np.float32),
             shape=np.array(spec.shape, np.int64), resolution=spec.resolution,
             origin=np.array(spec.origin), complete_cells=spec.complete_cells,
             seed=self._episode,
         )  # fmt: skip
+        deadline = time.monotonic() + self.reopen_timeout
+        while True:
+            try:
+                wait = max(self.client.timeout, 120.0)
+                reply = self.client.request("slam.open", "slam.result", timeout=wait, **fields)
+                break
+            except SlamSessionLost as exc:
+                if time.monotonic() > deadline:
+                    raise
+                # The service is gone: wait for one (it or another) to come up.
+                log.warning("%s: %s; looking for a live SLAM service", self.actor_id, exc)
+                time.sleep(1.0)
+                try:
+                    service = self.fixed_service or self._discover()
+                except SlamServiceError:
+                    continue  # none alive yet
+                self.client = SlamClient(self.session, self.namespace, service,
+                                         self.client.timeout)  # fmt: skip
         self._open = True
         self.seq = 0
         return self._estimate(reply)
 
     def update(self, odometry: np.ndarray, ranges: np.ndarray) -> PoseEstimate:
         self.seq += 1
-        reply = self.client.request(
-            "slam.update", "slam.result", session=self.session_name, seq=self.seq,
-            odometry=np.asarray(odometry, np.float64), ranges=np.asarray(ranges, np.float32),
-        )  # fmt: skip
+        try:
+            reply = self.client.request(
+                "slam.update", "slam.result", session=self.session_name, seq=self.seq,
+                odometry=np.asarray(odometry, np.float64), ranges=np.asarray(ranges, np.float32),
+            )  # fmt: skip
+        except SlamSessionLost as exc:
+            self.lost += 1
+            self._open = False
+            log.error("%s: SLAM session lost (%s); the episode ends here and the next one "
+                      "opens a new session", self.actor_id, exc)  # fmt: skip
+            raise
         return self._estimate(reply)
 
     def map(self) -> OccupancyGrid:

@@ -28,6 +28,11 @@ class PoseEstimate:
     seconds: float = 0.0  # time the update took
 
 
+class PoseSourceLost(RuntimeError):
+    """The pose source's state is gone (e.g. its SLAM service died): this
+    episode cannot go on; a new one (reset) may."""
+
+
 class PoseSource(abc.ABC):
     """Where the env's pose estimate and map come from."""
 

@@ -202,3 +202,42 @@ def test_slam_command_help_and_bad_flags():
                          capture_output=True, text=True, timeout=60)  # fmt: skip
     assert bad.returncode == 2 and "bad namespace" in bad.stderr
     assert os.environ.get("NO_SUCH_VAR") is None
+
+
+def _start_slam(endpoint, ns):
+    return subprocess.Popen(
+        [sys.executable, "-m", "common.cli", "slam", "--listen", endpoint, "--namespace", ns,
+         "--service-id", "t0", "--rbpf.particles", "16"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )  # fmt: skip
+
+
+def test_env_survives_a_killed_and_restarted_slam_service(slam_process):
+    from actors.env import ApartmentExploreEnv
+    from actors.policies import WanderPolicy
+
+    proc, endpoint, ns = slam_process
+    with open_session(ZenohOptions(connect=[endpoint], namespace=ns)) as session:
+        source = RemoteSlamPoseSource(session, ns, "actor0", timeout=5.0, discover_timeout=60)
+        env = ApartmentExploreEnv(pose_source=source, max_actions=400)
+        policy = WanderPolicy(80, 0)
+        obs, _ = env.reset(seed=0)
+        for _ in range(5):
+            obs, _, terminated, truncated, info = env.step(policy(obs))
+            assert not (terminated or truncated)
+        proc.kill()  # kill -9: the service and every session it held are gone
+        proc.wait()
+        obs, reward, terminated, truncated, info = env.step(policy(obs))
+        assert truncated and not terminated  # cut short, not a terminal state
+        assert "did not answer" in info["pose_source_lost"] and source.lost == 1
+        assert 0 < info["final_completeness"] <= 1
+        restarted = _start_slam(endpoint, ns)
+        try:
+            obs, info = env.reset()  # waits for the restarted service, opens a new session
+            for _ in range(5):
+                obs, _, terminated, truncated, info = env.step(policy(obs))
+            assert not truncated and info["actions"] == 5
+        finally:
+            env.close()
+            restarted.terminate()
+            restarted.wait(timeout=30)
