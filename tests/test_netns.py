@@ -1,0 +1,125 @@
+"""Several hosts on one machine: network namespaces joined by veth pairs and a
+bridge. The router, the learner + SLAM service and the actors each live in
+their own namespace ("host"); links are cut the way a network fails.
+
+Needs root and iproute2 (CI runs as root); skipped otherwise.
+"""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+import uuid
+
+import pytest
+
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif(
+        os.geteuid() != 0 or shutil.which("ip") is None,
+        reason="needs root and iproute2 for network namespaces",
+    ),  # fmt: skip
+]
+
+SMALL_LEARNER = ["--ddpg.hidden=32", "--replay.min-size=50", "--publish-every=5",
+                 "--checkpoint-every=100", "--no-tensorboard"]  # fmt: skip
+
+
+def sh(*args):
+    subprocess.run(args, check=True, capture_output=True, timeout=30)
+
+
+class Hosts:
+    """Namespaces on a bridge: host name -> (namespace, address)."""
+
+    def __init__(self, names):
+        tag = uuid.uuid4().hex[:5]
+        self.bridge = f"cmbr{tag}"
+        self.subnet = 100 + int(tag, 16) % 150
+        self.hosts, self.links = {}, {}
+        sh("ip", "link", "add", self.bridge, "type", "bridge")
+        sh("ip", "link", "set", self.bridge, "up")
+        for i, name in enumerate(names, start=1):
+            ns, outer, inner = f"cm{tag}{name}", f"cm{tag}{i}o", f"cm{tag}{i}i"
+            addr = f"10.77.{self.subnet}.{i}"
+            sh("ip", "netns", "add", ns)
+            sh("ip", "link", "add", outer, "type", "veth", "peer", "name", inner)
+            sh("ip", "link", "set", inner, "netns", ns)
+            sh("ip", "link", "set", outer, "master", self.bridge, "up")
+            sh("ip", "netns", "exec", ns, "ip", "addr", "add", f"{addr}/24", "dev", inner)
+            sh("ip", "netns", "exec", ns, "ip", "link", "set", inner, "up")
+            sh("ip", "netns", "exec", ns, "ip", "link", "set", "lo", "up")
+            self.hosts[name], self.links[name] = (ns, addr), outer
+
+    def run(self, host, *args, log):
+        ns = self.hosts[host][0]
+        return subprocess.Popen(["ip", "netns", "exec", ns, sys.executable, "-m", "common.cli",
+                                 *args], stdout=log, stderr=subprocess.STDOUT)  # fmt: skip
+
+    def cut(self, host):
+        sh("ip", "link", "set", self.links[host], "down")
+
+    def restore(self, host):
+        sh("ip", "link", "set", self.links[host], "up")
+
+    def close(self):
+        for ns, _ in self.hosts.values():
+            subprocess.run(["ip", "netns", "del", ns], capture_output=True)
+        subprocess.run(["ip", "link", "del", self.bridge], capture_output=True)
+
+
+@pytest.fixture
+def hosts():
+    h = Hosts(["router", "learner", "actors"])
+    yield h
+    h.close()
+
+
+def test_three_hosts_train_and_survive_a_cut_link(hosts, tmp_path):
+    router_addr = hosts.hosts["router"][1]
+    ep = f"tcp/{router_addr}:7447"
+    ns = "netns1"
+    net = ["--connect", ep, "--namespace", ns]
+    logs = {name: open(tmp_path / f"{name}.log", "wb") for name in  # noqa: SIM115
+            ("router", "slam", "learner", "a0", "a1")}  # fmt: skip
+    procs = {}
+    try:
+        # started in the "wrong" order: actors first, router last; they wait and connect
+        for aid in ("a0", "a1"):
+            procs[aid] = hosts.run("actors", "actor", *net, "--id", aid, "--world", "env1",
+                                   "--max-steps", "700", "--batch-size", "16",
+                                   "--weights-timeout", "180", log=logs[aid])  # fmt: skip
+        procs["learner"] = hosts.run("learner", "learner", *net, "--out", str(tmp_path / "run"),
+                                     *SMALL_LEARNER, log=logs["learner"])  # fmt: skip
+        procs["slam"] = hosts.run("learner", "slam", *net, "--service-id", "s0",
+                                  "--rbpf.particles", "10", log=logs["slam"])  # fmt: skip
+        time.sleep(2)
+        procs["router"] = hosts.run("router", "router", "--listen", f"tcp/{router_addr}:7447",
+                                    "--namespace", ns, log=logs["router"])  # fmt: skip
+        # let them train a while, then cut the actors' host off for 10 s
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline and b"episode" not in (tmp_path / "a0.log").read_bytes():
+            time.sleep(1)
+        hosts.cut("actors")
+        time.sleep(10)
+        hosts.restore("actors")
+        for aid in ("a0", "a1"):
+            assert procs[aid].wait(timeout=400) == 0, (tmp_path / f"{aid}.log").read_text()[-3000:]
+        procs["learner"].terminate()
+        assert procs["learner"].wait(timeout=120) == 0
+    finally:
+        for p in procs.values():
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+        for f in logs.values():
+            f.close()
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    # every step of both actors reached the replay exactly once
+    assert summary["per_actor_transitions"] == {"a0": 700, "a1": 700}, summary
+    assert summary["gaps"] == 0 and summary["rejected"] == 0
+    assert min(summary["per_actor_policy_version"].values()) > 0  # weights reached both
+    actor_log = (tmp_path / "a0.log").read_text()
+    assert "'flushed': True" in actor_log
