@@ -1,0 +1,113 @@
+"""10,000 malformed payloads at every queryable and subscribed key of a live
+learner and SLAM service: nothing crashes, every refusal is counted (and shows
+in the monitor), and the replay buffer stays untouched."""
+
+import json
+import subprocess
+import sys
+import time
+
+import msgpack
+import numpy as np
+import pytest
+
+from common import keys
+from common.codec import SCHEMA_VERSION, encode
+from common.monitor import MonitorConfig, watch_once
+from common.transport import ZenohOptions, free_tcp_port, open_session
+
+
+def garbage(rng: np.random.Generator, i: int) -> bytes:
+    """A rotating mix of the ways a payload can be wrong."""
+    kind = i % 8
+    if kind == 0:  # random bytes
+        return rng.bytes(int(rng.integers(0, 2000)))
+    if kind == 1:  # msgpack, not our envelope
+        return msgpack.packb({"x": int(rng.integers(1000)), "y": [1, 2, 3]})
+    if kind == 2:  # a schema version nobody speaks
+        return msgpack.packb({"v": SCHEMA_VERSION + 7, "kind": "transitions", "body": {}})
+    if kind == 3:  # an unknown kind
+        return msgpack.packb({"v": SCHEMA_VERSION, "kind": "shutdown", "body": {}})
+    obs = np.zeros((4, 87), np.float32)
+    batch = dict(actor="fuzz", incarnation="f", seq=int(rng.integers(10**6)), policy_version=0,
+                 obs=obs, action=np.zeros((4, 2)), reward=np.zeros(4), next_obs=obs,
+                 terminated=np.zeros(4))  # fmt: skip
+    if kind == 4:  # wrong shapes
+        return encode("transitions", **{**batch, "obs": np.zeros((4, 5), np.float32),
+                                        "next_obs": np.zeros((4, 5), np.float32)})  # fmt: skip
+    if kind == 5:  # NaN rewards, crafted past the encoder's own check
+        body = {k: v for k, v in batch.items() if not isinstance(v, np.ndarray)}
+        for k, v in batch.items():
+            if isinstance(v, np.ndarray):
+                a = np.full(v.shape, np.nan, "<f4") if k == "reward" else v.astype("<f4")
+                body[k] = {"dtype": "<f4", "shape": list(a.shape), "data": a.tobytes()}
+        return msgpack.packb({"v": SCHEMA_VERSION, "kind": "transitions", "body": body},
+                             use_bin_type=True)  # fmt: skip
+    if kind == 6:  # an array header that lies about its size
+        lie = {"dtype": "<f8", "shape": [10**9], "data": b"\x00" * 8}
+        body = {"session": "s", "seq": 1, "odometry": lie,
+                "ranges": {"dtype": "<f8", "shape": [80], "data": b""}}  # fmt: skip
+        return msgpack.packb({"v": SCHEMA_VERSION, "kind": "slam.update", "body": body},
+                             use_bin_type=True)  # fmt: skip
+    return rng.bytes(200_000) if i % 500 == 7 else b""  # big noise, now and then; or nothing
+
+
+@pytest.mark.slow
+def test_ten_thousand_bad_payloads_change_nothing(tmp_path):
+    port = free_tcp_port()
+    ns = f"fuzz{port}"
+    ep = f"tcp/127.0.0.1:{port}"
+    router = subprocess.Popen([sys.executable, "-m", "common.cli", "router", "--listen", ep,
+                               "--namespace", ns], stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)  # fmt: skip
+    net = ["--connect", ep, "--namespace", ns]
+    learner = subprocess.Popen(
+        [sys.executable, "-m", "common.cli", "learner", *net, "--out", str(tmp_path),
+         "--ddpg.hidden=32", "--no-tensorboard", "--status-every=0.5"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    slam = subprocess.Popen(
+        [sys.executable, "-m", "common.cli", "slam", *net, "--service-id", "f0",
+         "--rbpf.particles", "4", "--status-every=0.5"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    rng = np.random.default_rng(0)
+    zopts = ZenohOptions(mode="client", connect=[ep], namespace=ns)
+    try:
+        with open_session(zopts) as session:
+            deadline = time.monotonic() + 180
+            while time.monotonic() < deadline:
+                alive = [str(r.ok.key_expr) for r in session.liveliness().get(
+                    keys.alive_pattern(ns), timeout=2.0) if r.ok is not None]  # fmt: skip
+                if any("/learner/" in a for a in alive) and any("/slam/" in a for a in alive):
+                    break
+                time.sleep(0.5)
+            queryables = [keys.learner_ingest(ns), keys.slam_rpc(ns, "f0"),
+                          keys.learner_weights_query(ns)]  # fmt: skip
+            published = [keys.learner_status(ns), keys.actor_status(ns, "fuzz"),
+                         keys.actor_episode(ns, "fuzz"), keys.slam_status(ns, "f0")]  # fmt: skip
+            errors = 0
+            for i in range(10_000):
+                payload = garbage(rng, i)
+                if i % 4 == 3:  # telemetry keys (subscribed by the launcher and the monitor)
+                    session.put(published[i % len(published)], payload)
+                    continue
+                for reply in session.get(queryables[i % 2], payload=payload, timeout=10.0):
+                    errors += reply.ok is None
+            # the weights query answers whatever it is sent: real weights
+            reply = next(iter(session.get(queryables[2], payload=b"junk", timeout=10.0)))
+            assert reply.ok is not None
+            assert learner.poll() is None and slam.poll() is None and router.poll() is None
+            assert errors == 7500  # every request on the two queryables got an error reply
+        doc = watch_once(zopts, MonitorConfig(wait=3.0))
+        # i % 4 in (0, 2) went to the learner's ingest, i % 4 == 1 to the SLAM service
+        assert doc["learner"]["rejected"] == 5000 and doc["learner"]["replay_size"] == 0
+        assert doc["slam"]["f0"]["rejected"] == 2500 and doc["slam"]["f0"]["sessions"] == 0
+        assert doc["telemetry_undecodable"] == 0  # the monitor's own view since it joined
+    finally:
+        for p in (learner, slam, router):
+            p.terminate()
+        codes = [p.wait(timeout=60) for p in (learner, slam, router)]
+    assert codes == [0, 0, 0]
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["transitions_received"] == 0 and summary["rejected"] == 5000
