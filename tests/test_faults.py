@@ -1,0 +1,85 @@
+"""Faults on loopback: an actor killed with -9 and restarted under the same id;
+two runs on one router in different namespaces."""
+
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from common.monitor import MonitorConfig, watch_once
+from common.transport import ZenohOptions, free_tcp_port
+
+LEARNER = ["--ddpg.hidden=32", "--replay.min-size=50", "--publish-every=5", "--no-tensorboard",
+           "--status-every=0.5"]  # fmt: skip
+
+
+def cli(*args):
+    return subprocess.Popen([sys.executable, "-m", "common.cli", *args],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+
+
+def actor(net, ident, *extra):
+    return cli("actor", *net, "--id", ident, "--slam", "truth", "--batch-size", "16",
+               "--status-every", "0.5", *extra)  # fmt: skip
+
+
+def snapshot(ep, ns):
+    return watch_once(ZenohOptions(mode="client", connect=[ep], namespace=ns),
+                      MonitorConfig(wait=2.0))  # fmt: skip
+
+
+def wait_for(check, timeout=180):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = check()
+        if value:
+            return value
+        time.sleep(0.5)
+    raise AssertionError("condition not met in time")
+
+
+@pytest.mark.slow
+def test_killed_actor_rejoins_and_other_namespaces_stay_apart(tmp_path):
+    port = free_tcp_port()
+    ep = f"tcp/127.0.0.1:{port}"
+    a, b = f"runA{port}", f"runB{port}"
+    procs = [cli("router", "--listen", ep, "--namespace", a)]
+    try:
+        for ns in (a, b):
+            procs.append(cli("learner", "--connect", ep, "--namespace", ns, "--out",
+                             str(tmp_path / ns), *LEARNER))  # fmt: skip
+        net_a = ["--connect", ep, "--namespace", a]
+        first = actor(net_a, "a0")
+        procs.append(first)
+
+        def received(ns, ident):
+            lr = snapshot(ep, ns)["learner"]
+            return lr and lr["state"] == "ok" and lr["actors_seen"] == [ident] and lr
+
+        wait_for(lambda: received(a, "a0") and received(a, "a0")["replay_size"] > 200)
+        first.send_signal(signal.SIGKILL)  # no flush, no goodbye
+        first.wait()
+        before = snapshot(ep, a)["learner"]["replay_size"]
+        time.sleep(2)
+        doc = snapshot(ep, a)
+        assert doc["learner"]["state"] == "ok"  # the learner goes on without it
+        assert "a0" not in doc["alive"].get("actor", [])  # its token went with the process
+        procs.append(actor(net_a, "a0", "--seed", "5"))  # a new process, the same id
+        doc = wait_for(lambda: (d := snapshot(ep, a))["actors"].get("a0", {}).get("state") == "ok"
+                       and d["learner"]["replay_size"] > before + 200 and d)  # fmt: skip
+        assert doc["learner"]["gaps"] == 0 and doc["learner"]["rejected"] == 0
+        # run B shares the router but never saw run A's actor or its data
+        other = snapshot(ep, b)
+        assert other["learner"]["replay_size"] == 0 and other["learner"]["actors_seen"] == []
+        assert other["actors"] == {} and set(other["alive"]) == {"learner"}
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                p.kill()
