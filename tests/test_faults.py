@@ -83,3 +83,15 @@ def test_killed_actor_rejoins_and_other_namespaces_stay_apart(tmp_path):
                 p.wait(timeout=60)
             except subprocess.TimeoutExpired:
                 p.kill()
+
+
+@pytest.mark.slow
+def test_eight_light_actors_lose_nothing(tmp_path):
+    from tests.test_distributed import train
+
+    result = train(tmp_path, "--steps", "1600", "--actors", "8", "--actor-arg=--slam=truth",
+                   "--actor-arg=--batch-size=32", timeout=600)  # fmt: skip
+    per_actor = result["per_actor_transitions"]
+    assert per_actor == {f"actor{i}": 200 for i in range(8)}
+    assert result["gaps"] == 0 and result["rejected"] == 0
+    assert all(code == 0 for code in result["exit_codes"].values())
