@@ -55,30 +55,60 @@ class Ingest:
         """Serve one ingest request. ``hold()`` (the insert-side rate limiter)
         runs between validation and insertion, except for an actor that said
         it is leaving: pacing a flush only delays a clean stop."""
+        msg, error = self.parse(payload)
+        if msg is None:
+            return False, error
+        if hold is not None and msg.kind == "transitions" and self.may_pace(msg):
+            hold()
+        return self.serve(msg)
+
+    def parse(self, payload):
+        """(message, None) or (None, error reply) for a refused payload."""
         try:
-            msg = decode(payload, expect=("transitions", "leaving"))
+            return decode(payload, expect=("transitions", "leaving")), None
+        except CodecError as exc:
+            return None, self._refuse(exc)
+
+    def serve(self, msg) -> tuple[bool, bytes]:
+        """Insert (or mark leaving) a parsed message: (ok, reply)."""
+        try:
             if msg.kind == "leaving":
                 return True, self._leaving(msg)
-            if hold is not None and not self._is_leaving(msg):
-                hold()
-            reply = self._insert(msg)
+            return True, self._insert(msg)
         except (CodecError, ValueError) as exc:
-            with self._lock:
-                self.stats.rejected += 1
-                self.stats.last_rejection = str(exc)[:300]
-            return False, error_payload(str(exc))
-        return True, reply
+            return False, self._refuse(exc)
+
+    def may_pace(self, msg) -> bool:
+        """Whether the rate limiter may hold this batch's ack: not for an actor
+        that is leaving (it only flushes) and not for a resend of a batch that
+        is in already (its ack only repeats)."""
+        return not self.is_resend(msg) and not self.is_leaving(msg)
+
+    def _ledger(self, msg):
+        ledger = self.stats.actors.get(msg["actor"])
+        return ledger if ledger is not None and ledger.incarnation == msg["incarnation"] else None
+
+    def is_resend(self, msg) -> bool:
+        with self._lock:
+            ledger = self._ledger(msg)
+            return ledger is not None and msg["seq"] < ledger.next_seq
+
+    def is_leaving(self, msg) -> bool:
+        with self._lock:
+            ledger = self._ledger(msg)
+            return ledger is not None and ledger.leaving == msg["incarnation"]
+
+    def _refuse(self, exc: Exception) -> bytes:
+        with self._lock:
+            self.stats.rejected += 1
+            self.stats.last_rejection = str(exc)[:300]
+        return error_payload(str(exc))
 
     def _leaving(self, msg) -> bytes:
         actor = check_id(msg["actor"], "actor id")
         with self._lock:
             self.stats.actors[actor].leaving = msg["incarnation"]
         return encode("ok", detail=f"{actor} flushing")
-
-    def _is_leaving(self, msg) -> bool:
-        with self._lock:
-            ledger = self.stats.actors.get(msg["actor"])
-            return ledger is not None and ledger.leaving == msg["incarnation"]
 
     def _insert(self, msg) -> bytes:
         actor = check_id(msg["actor"], "actor id")

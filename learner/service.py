@@ -216,6 +216,57 @@ class Learner:
         self.metrics.close()
 
 
+class HeldAcks:
+    """Batches whose acks the insert-side rate limiter holds, oldest first.
+
+    A batch is held when the actors lead the learner too far; it is inserted
+    and acknowledged once they do not, or after ``max_delay`` seconds (the
+    limiter paces, it never stalls anyone). Batches of one actor stay in order:
+    while one of its batches is held, its later ones queue behind it. Leaving
+    actors and resends are never held (see :meth:`Ingest.may_pace`)."""
+
+    def __init__(self, learner: Learner, max_delay: float) -> None:
+        self.learner, self.max_delay = learner, max_delay
+        self.items: list[tuple[float, str, object, object]] = []  # (since, actor, query, msg)
+
+    def __bool__(self) -> bool:
+        return bool(self.items)
+
+    def _allowed(self) -> bool:
+        return self.learner.limiter.insert_allowed(self.learner.replay.inserted)
+
+    def offer(self, query, msg) -> bool:
+        """Hold the batch if it must wait; False: serve it now."""
+        if msg.kind != "transitions":
+            return False
+        if self.learner.ingest.is_resend(msg):
+            return False  # only its ack is repeated: order does not matter
+        actor = msg["actor"]
+        waiting = any(a == actor for _, a, _, _ in self.items)
+        if not waiting and (self._allowed() or not self.learner.ingest.may_pace(msg)):
+            return False
+        self.items.append((time.monotonic(), actor, query, msg))
+        return True
+
+    def release(self, force: bool = False) -> list:
+        """Serve every held batch that may go now: [(query, ok, reply)]."""
+        out, blocked, keep = [], set(), []
+        now = time.monotonic()
+        for since, actor, query, msg in self.items:
+            go = actor not in blocked and (
+                force or now - since >= self.max_delay or self._allowed()
+                or not self.learner.ingest.may_pace(msg)
+            )  # fmt: skip
+            if go:
+                self.learner.limiter.insert_waited_s += now - since
+                out.append((query, *self.learner.ingest.serve(msg)))
+            else:
+                blocked.add(actor)
+                keep.append((since, actor, query, msg))
+        self.items = keep
+        return out
+
+
 def serve(cfg: LearnerConfig, zopts: ZenohOptions, stop: threading.Event | None = None) -> dict:
     stop = stop or threading.Event()
     learner = Learner(cfg)
@@ -232,26 +283,36 @@ def serve(cfg: LearnerConfig, zopts: ZenohOptions, stop: threading.Event | None 
 
         return on_query
 
+    def answer(query, ok: bool, reply: bytes) -> None:
+        if ok:
+            query.reply(query.key_expr, reply)
+        else:
+            query.reply_err(reply)
+
+    held = HeldAcks(learner, cfg.replay.max_ack_delay)
+
     def ingestion() -> None:
-        while not stop.is_set() or not requests.empty():
+        # Backpressure without head-of-line blocking: a batch whose ack the
+        # rate limiter holds waits in ``held`` (in order per actor) while the
+        # thread goes on serving everyone else: a leaving actor's flush, resends,
+        # the weights query.
+        while not stop.is_set() or not requests.empty() or held:
+            for query, ok, reply in held.release(force=stop.is_set()):
+                answer(query, ok, reply)
+                del query
             try:
-                kind, query = requests.get(timeout=0.1)
+                kind, query = requests.get(timeout=0.005 if held else 0.1)
             except queue.Empty:
                 continue
             if kind == "weights":
                 query.reply(query.key_expr, learner.weights_payload())
             else:
                 payload = query.payload.to_bytes() if query.payload is not None else b""
-
-                def hold() -> None:  # backpressure: hold the ack while actors lead too far
-                    learner.limiter.wait_insert(lambda: learner.replay.inserted,
-                                                cfg.replay.max_ack_delay, stop)  # fmt: skip
-
-                ok, reply = learner.ingest.handle(payload, hold)
-                if ok:
-                    query.reply(query.key_expr, reply)
-                else:
-                    query.reply_err(reply)
+                msg, error = learner.ingest.parse(payload)
+                if msg is None:
+                    answer(query, False, error)
+                elif not held.offer(query, msg):
+                    answer(query, *learner.ingest.serve(msg))
             del query
 
     with open_session(zopts) as session:

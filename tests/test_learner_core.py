@@ -190,3 +190,39 @@ def test_metrics_csv_keeps_every_name(tmp_path):
         rows = list(csv.DictReader(fh))
     assert {r["name"] for r in rows} == {"perf/updates_per_s", "losses/critic"}
     assert [r["value"] for r in rows if r["name"] == "losses/critic"] == ["1.5"]
+
+
+def test_held_acks_never_block_the_others():
+    """The rate limiter holds one actor's batches (in order); a leaving actor's
+    flush and a resend go through at once; held ones go after max_delay."""
+    from types import SimpleNamespace
+
+    from common.codec import decode, encode
+    from learner.ingest import Ingest
+    from learner.service import HeldAcks
+
+    replay = ReplayBuffer(10_000, 87)
+    learner = SimpleNamespace(replay=replay, ingest=Ingest(replay, 87),
+                              limiter=RateLimiter(64.0, 0, 0, max_lead=1))  # fmt: skip
+    held = HeldAcks(learner, max_delay=0.3)
+    obs = np.zeros((4, 87), np.float32)
+
+    def batch(actor, seq):
+        payload = encode("transitions", actor=actor, incarnation=actor, seq=seq, policy_version=0,
+                         obs=obs, action=np.zeros((4, 2)), reward=np.zeros(4), next_obs=obs,
+                         terminated=np.zeros(4))  # fmt: skip
+        return learner.ingest.parse(payload)[0]
+
+    assert not held.offer("a0/0", batch("a0", 0))  # nothing leads yet: served now
+    learner.ingest.serve(batch("a0", 0))
+    assert held.offer("a0/1", batch("a0", 1)) and held.offer("a0/2", batch("a0", 2))
+    assert not held.offer("a0/0 again", batch("a0", 0))  # a resend is only acked again
+    learner.ingest.serve(batch("b1", 0))
+    learner.ingest.serve(learner.ingest.parse(encode("leaving", actor="b1", incarnation="b1"))[0])
+    assert not held.offer("b1/1", batch("b1", 1))  # the leaving actor is not paced
+    assert held.release() == []  # a0 still leads, its batches wait
+    time.sleep(0.35)
+    released = held.release()
+    assert [q for q, _, _ in released] == ["a0/1", "a0/2"]  # after max_delay, in order
+    assert all(ok and not decode(r)["duplicate"] for _, ok, r in released)
+    assert not held and replay.inserted == 16
