@@ -115,17 +115,46 @@ def evaluate_cached(plan: Plan, spec: str, label: str, worlds: list[str], starts
     from actors.evaluate import evaluate
 
     path = plan.out / "eval" / f"{label}.json"
+    key = _cache_key(spec, worlds, starts, runs, plan.eval_max_actions)
     if path.is_file():
-        log(f"[reproduce] evaluation of {label}: cached ({path})")
-        return json.loads(path.read_text())
+        cached = json.loads(path.read_text())
+        if cached.get("cache_key") == key:
+            log(f"[reproduce] evaluation of {label}: cached ({path})")
+            return cached
+        log(f"[reproduce] evaluation of {label}: the policy or protocol changed, evaluating again")
     from actors.env import EnvConfig
     from actors.evaluate import EVAL_GOAL
 
     env_cfg = EnvConfig(max_actions=plan.eval_max_actions, completeness_goal=EVAL_GOAL)
     doc = evaluate(spec, worlds, starts, runs, plan.out / "eval" / label, env_cfg, log=log)
+    doc["cache_key"] = key
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(doc, indent=1))
     return doc
+
+
+def _cache_key(spec: str, worlds: list[str], starts: int, runs: int, max_actions: int) -> str:
+    """What an evaluation depends on: the policy (its file's bytes, or the
+    baseline's settings) and the protocol."""
+    import hashlib
+    from dataclasses import asdict
+
+    from actors.frontier import FrontierConfig
+
+    if Path(spec).is_file():  # the weights, not the file (a re-export rewrites the file)
+        from learner.networks import load_policy
+
+        actor, _ = load_policy(spec)
+        digest = hashlib.sha256()
+        for name, tensor in sorted(actor.state_dict().items()):
+            digest.update(name.encode())
+            digest.update(tensor.numpy().tobytes())
+        policy = digest.hexdigest()[:16]
+    elif spec == "frontier":
+        policy = json.dumps(asdict(FrontierConfig()), sort_keys=True)
+    else:
+        policy = spec
+    return json.dumps([policy, worlds, starts, runs, max_actions])
 
 
 def figure4(plan: Plan, start: str, path: Path) -> Path:
