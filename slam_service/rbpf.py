@@ -62,8 +62,10 @@ class RbpfConfig:
     # differences are ~10x smaller and weights at ogain 3 stay nearly uniform
     # (Neff ~ 0.9 N): particles 1-2 m off survive, their smeared maps score
     # well, and in a recorded training episode the best particle jumped 1.7 m.
-    # 0.3 scales the gain to the beam count (tests/test_slam.py replays it).
-    ogain: float = param(0.3, "weight smoothing gain (gmapping: 3 for dense scans)")
+    # At 1.0 the replay stays within 0.15 m (tests/test_slam.py) with ~27
+    # resamplings in 500 updates; 0.3 also works but resamples ~100 times, and
+    # the map copies cost 10 % of the one-core speed.
+    ogain: float = param(1.0, "weight smoothing gain (gmapping: 3 for dense scans)")
     minimum_score: float = param(0.0, "a match below this keeps the odometry sample")
     resample_threshold: float = param(0.5, "resample when Neff < this * particles")
     occupied_threshold: float = param(0.6, "occupancy above which a cell is a wall (paper: 0.6)")
