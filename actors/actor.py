@@ -176,6 +176,7 @@ def _status(pub, cfg, steps, episodes, t_start, policy, receiver, sender, last, 
         "acked_transitions": sender.stats.acked_transitions,
         "resends": sender.stats.resends,
         "blocked_s": round(sender.stats.blocked_s, 2),
+        "weights_rejected": receiver.rejected,
         "last_episode": last,
         "slam": slam,
     }

@@ -99,7 +99,8 @@ class RunView:
         return {
             **self._base("actor", ident),
             **{k: st.get(k) for k in ("steps", "steps_per_s", "episodes", "policy_version",
-                                      "policy_lag", "unacked_batches", "resends", "blocked_s")},
+                                      "policy_lag", "unacked_batches", "resends", "blocked_s",
+                                      "weights_rejected")},
             "last_episode": {k: last.get(k) for k in ("episode", "completeness", "actions",
                                                       "length_m", "return", "crashed")},
             "slam": st.get("slam", {}),

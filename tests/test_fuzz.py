@@ -111,3 +111,59 @@ def test_ten_thousand_bad_payloads_change_nothing(tmp_path):
     assert codes == [0, 0, 0]
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["transitions_received"] == 0 and summary["rejected"] == 5000
+
+
+@pytest.mark.slow
+def test_bad_weights_and_bad_action_requests_change_nothing(tmp_path):
+    """Garbage on the weights key an actor subscribes to and at the policy
+    server's queryable: the actor keeps acting (rejects counted in its status,
+    seen by the monitor), the server refuses each request and keeps serving."""
+    port = free_tcp_port()
+    ns = f"fuzzw{port}"
+    ep = f"tcp/127.0.0.1:{port}"
+    net = ["--connect", ep, "--namespace", ns]
+
+    def start(*args):
+        return subprocess.Popen([sys.executable, "-m", "common.cli", *args],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+
+    procs = [start("router", "--listen", ep, "--namespace", ns),
+             start("learner", *net, "--out", str(tmp_path), "--ddpg.hidden=32",
+                   "--no-tensorboard", "--status-every=0.5"),
+             start("actor", *net, "--id", "a0", "--slam", "truth", "--status-every", "0.5",
+                   "--batch-size", "16"),
+             start("serve", *net, "--checkpoint", "results/policies/curiosity_env1.pt",
+                   "--http-port", "-1")]  # fmt: skip
+    rng = np.random.default_rng(1)
+    zopts = ZenohOptions(mode="client", connect=[ep], namespace=ns)
+    try:
+        with open_session(zopts) as session:
+            deadline = time.monotonic() + 180
+            while time.monotonic() < deadline:
+                doc = watch_once(zopts, MonitorConfig(wait=1.0))
+                if doc["actors"].get("a0", {}).get("steps") and "serve" in doc["alive"]:
+                    break
+            for i in range(1000):
+                session.put(keys.learner_weights(ns), garbage(rng, i))
+            act = keys.serve_act(ns, "policy0")
+            refused = 0
+            for i in range(500):
+                refused += sum(r.ok is None for r in session.get(act, payload=garbage(rng, i),
+                                                                  timeout=10.0))  # fmt: skip
+            good = next(iter(session.get(act, payload=encode("act", observation=np.ones((1, 87))),
+                                         timeout=10.0)))  # fmt: skip
+            assert refused == 500 and good.ok is not None
+            time.sleep(2)
+            doc = watch_once(zopts, MonitorConfig(wait=2.0))
+            a0 = doc["actors"]["a0"]
+            # the ring keeps only the newest sample between steps: some garbage is read
+            assert a0["state"] == "ok" and a0["weights_rejected"] >= 1
+            steps = a0["steps"]
+            time.sleep(2)
+            assert watch_once(zopts, MonitorConfig(wait=2.0))["actors"]["a0"]["steps"] > steps
+            assert all(p.poll() is None for p in procs)
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        codes = [p.wait(timeout=90) for p in reversed(procs)]
+    assert codes == [0, 0, 0, 0]
