@@ -95,3 +95,41 @@ def test_eight_light_actors_lose_nothing(tmp_path):
     assert per_actor == {f"actor{i}": 200 for i in range(8)}
     assert result["gaps"] == 0 and result["rejected"] == 0
     assert all(code == 0 for code in result["exit_codes"].values())
+
+
+@pytest.mark.slow
+def test_learner_killed_while_checkpointing_resumes_every_time(tmp_path):
+    """kill -9 at arbitrary moments of a learner that checkpoints every few
+    updates (so some kills land mid-write): every restart with --resume comes
+    up from the newest readable checkpoint and its policy versions go on."""
+    import random
+
+    port = free_tcp_port()
+    ep = f"tcp/127.0.0.1:{port}"
+    ns = f"ck{port}"
+    net = ["--connect", ep, "--namespace", ns]
+    out = str(tmp_path / "run")
+    args = ["learner", *net, "--out", out, *LEARNER, "--checkpoint-every=3",
+            "--checkpoint-keep=2"]  # fmt: skip
+    procs = [cli("router", "--listen", ep, "--namespace", ns), actor(net, "a0")]
+    rng = random.Random(0)
+    versions = []
+    try:
+        learner = cli(*args)
+        for _ in range(4):
+            lr = wait_for(lambda: (d := snapshot(ep, ns)["learner"]) and d["state"] == "ok"
+                          and d["updates"] > 0 and d)  # fmt: skip
+            versions.append(lr["policy_version"])
+            time.sleep(rng.uniform(0.5, 3.0))
+            learner.send_signal(signal.SIGKILL)
+            learner.wait()
+            learner = cli(*args, "--resume")
+        lr = wait_for(lambda: (d := snapshot(ep, ns)["learner"]) and d["state"] == "ok" and d)
+        versions.append(lr["policy_version"])
+        learner.terminate()
+        assert learner.wait(timeout=60) == 0
+    finally:
+        for p in procs:
+            p.terminate()
+            p.wait(timeout=60)
+    assert versions == sorted(versions) and versions[-1] > versions[0]

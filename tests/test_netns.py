@@ -123,3 +123,120 @@ def test_three_hosts_train_and_survive_a_cut_link(hosts, tmp_path):
     assert min(summary["per_actor_policy_version"].values()) > 0  # weights reached both
     actor_log = (tmp_path / "a0.log").read_text()
     assert "'flushed': True" in actor_log
+
+
+def monitor(hosts, host, ep, ns):
+    """A monitor snapshot taken from inside ``host``."""
+    cmd = [
+        "ip",
+        "netns",
+        "exec",
+        hosts.hosts[host][0],
+        sys.executable,
+        "-m",
+        "common.cli",
+        "monitor",
+        "--connect",
+        ep,
+        "--namespace",
+        ns,
+        "--once",
+        "--json",
+        "--wait",
+        "2",
+    ]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def wait_for(check, timeout=240):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = check()
+        if value:
+            return value
+        time.sleep(1)
+    raise AssertionError("condition not met in time")
+
+
+def test_faults_across_hosts(hosts, tmp_path):
+    """kill -9 of an actor and its rejoin, the learner stopped and resumed, the
+    SLAM service killed and restarted, a 10 s cut: the run goes on each time."""
+    router_addr = hosts.hosts["router"][1]
+    ep = f"tcp/{router_addr}:7447"
+    ns = "netns2"
+    net = ["--connect", ep, "--namespace", ns]
+    logs = []
+
+    def run(host, name, *args):
+        log = open(tmp_path / f"{name}.log", "ab")  # noqa: SIM115
+        logs.append(log)
+        return hosts.run(host, *args, log=log)
+
+    learner_args = ["learner", *net, "--out", str(tmp_path / "run"), *SMALL_LEARNER,
+                    "--status-every=0.5"]  # fmt: skip
+    procs = {
+        "router": run("router", "router", "router", "--listen", ep, "--namespace", ns),
+        "learner": run("learner", "learner", *learner_args),
+        "slam": run("learner", "slam", "slam", *net, "--service-id", "s0", "--rbpf.particles",
+                    "10"),
+    }  # fmt: skip
+    for aid in ("a0", "a1"):
+        procs[aid] = run("actors", aid, "actor", *net, "--id", aid, "--world", "env1",
+                         "--batch-size", "16", "--status-every", "0.5")  # fmt: skip
+    try:
+
+        def steps(doc, aid):
+            return (doc["actors"].get(aid) or {}).get("steps") or 0
+
+        wait_for(lambda: (d := monitor(hosts, "router", ep, ns)) and steps(d, "a0") > 50
+                       and steps(d, "a1") > 50 and d["learner"] and d)  # fmt: skip
+        # 1. kill -9 an actor, start it again under the same id
+        procs["a1"].kill()
+        procs["a1"].wait()
+        procs["a1"] = run("actors", "a1b", "actor", *net, "--id", "a1", "--world", "env1",
+                          "--batch-size", "16", "--status-every", "0.5", "--seed", "9")  # fmt: skip
+        wait_for(lambda: (d := monitor(hosts, "router", ep, ns))["actors"].get("a1", {}).get(
+            "state") == "ok" and steps(d, "a1") > 20)  # fmt: skip
+        # 2. the learner stopped (SIGTERM: checkpoint) and resumed
+        before = monitor(hosts, "router", ep, ns)["learner"]["policy_version"]
+        procs["learner"].terminate()
+        assert procs["learner"].wait(timeout=120) == 0
+        procs["learner"] = run("learner", "learner2", *learner_args, "--resume")
+        lr = wait_for(lambda: (d := monitor(hosts, "router", ep, ns))["learner"] and
+                      d["learner"]["state"] == "ok" and d["learner"]["policy_version"] > before
+                      and d["learner"])  # fmt: skip
+        assert lr["gaps"] == 0
+        # 3. the SLAM service killed and restarted: actors reopen sessions and go on
+        procs["slam"].kill()
+        procs["slam"].wait()
+        procs["slam"] = run("learner", "slam2", "slam", *net, "--service-id", "s0",
+                            "--rbpf.particles", "10")  # fmt: skip
+        marks = {a: steps(monitor(hosts, "router", ep, ns), a) for a in ("a0", "a1")}
+        wait_for(lambda: all(steps(d := monitor(hosts, "router", ep, ns), a) > marks[a] + 30
+                             for a in ("a0", "a1")) and (d["slam"].get("s0") or {}).get(
+            "sessions", 0) >= 2)  # fmt: skip
+        # 4. the actors' link cut for 10 s; afterwards the learner goes on updating
+        updates = monitor(hosts, "router", ep, ns)["learner"]["updates"]
+        hosts.cut("actors")
+        time.sleep(10)
+        hosts.restore("actors")
+        wait_for(lambda: monitor(hosts, "router", ep, ns)["learner"]["updates"] > updates + 50)
+        for aid in ("a0", "a1"):
+            assert procs[aid].poll() is None, (tmp_path / f"{aid}.log").read_text()[-2000:]
+        procs["a0"].terminate()
+        procs["a1"].terminate()
+        assert procs["a0"].wait(timeout=120) == 0 and procs["a1"].wait(timeout=120) == 0
+        procs["learner"].terminate()
+        assert procs["learner"].wait(timeout=120) == 0
+    finally:
+        for p in procs.values():
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+        for f in logs:
+            f.close()
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["gaps"] == 0 and summary["rejected"] == 0
+    assert "'flushed': True" in (tmp_path / "a0.log").read_text()
+    assert "SLAM session lost" in (tmp_path / "a0.log").read_text()
