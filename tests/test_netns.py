@@ -15,6 +15,8 @@ import uuid
 
 import pytest
 
+from tests.test_faults import wait_for
+
 pytestmark = [
     pytest.mark.slow,
     pytest.mark.skipif(
@@ -147,16 +149,6 @@ def monitor(hosts, host, ep, ns):
     ]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
     return json.loads(out.stdout.strip().splitlines()[-1])
-
-
-def wait_for(check, timeout=240):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = check()
-        if value:
-            return value
-        time.sleep(1)
-    raise AssertionError("condition not met in time")
 
 
 def test_faults_across_hosts(hosts, tmp_path):
