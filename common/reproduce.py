@@ -251,21 +251,15 @@ def write_results(plan: Plan, results: dict, figures: dict, procedural: dict, ta
         lines += [f"![Figure 4, {start} start]({path.name})", ""]
     if procedural:
         lines += ["## Generalisation: procedural apartments", ""]
-        lines.append(table_fn({k: {**v, "per_world": {"procedural": _pool(v)}}
-                               for k, v in procedural.items()}))  # fmt: skip
+        lines.append(table_fn({k: _pooled(v) for k, v in procedural.items()}))
     text = "\n".join(lines) + "\n"
     (plan.out / "RESULTS.md").write_text(text)
     return text
 
 
-def _pool(doc: dict) -> dict:
-    """Stats over every run of a multi-world evaluation, as one 'world'."""
-    runs = doc["runs"]
-    for r in runs:
-        r["world"] = "procedural"
-    c = np.array([r["completeness"] for r in runs])
-    length = np.array([r["length_m"] for r in runs])
-    return {"completeness_mean": float(c.mean()), "completeness_std": float(c.std()),
-            "length_mean": float(length.mean()), "length_std": float(length.std()),
-            "crashes": int(sum(r["crashed"] for r in runs)),
-            "decision_ms_mean": float(np.mean([r["decision_ms"] for r in runs]))}  # fmt: skip
+def _pooled(doc: dict) -> dict:
+    """A multi-world evaluation as one world 'procedural' (the table's row)."""
+    from actors.evaluate import _stats
+
+    runs = [{**r, "world": "procedural"} for r in doc["runs"]]
+    return {**doc, "runs": runs, "per_world": {"procedural": _stats(runs)}}

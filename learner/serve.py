@@ -245,11 +245,12 @@ def on_zenoh_query(server: PolicyServer, query) -> None:
 # -- the process ----------------------------------------------------------------
 
 
-def _initial(cfg: ServeConfig, session, namespace: str) -> PolicyServer:
+def _initial(cfg: ServeConfig, session, namespace: str):
+    """(server, follow): ``follow`` is (receiver, local policy) with --follow, else None."""
     if cfg.checkpoint:
         actor, meta = load_policy(cfg.checkpoint)
         return PolicyServer(actor, meta, int(meta["policy_version"]),
-                            f"checkpoint {Path(cfg.checkpoint)}", cfg.max_batch)  # fmt: skip
+                            f"checkpoint {Path(cfg.checkpoint)}", cfg.max_batch), None  # fmt: skip
     from actors.weights import LocalPolicy, WeightReceiver
 
     receiver = WeightReceiver(session, namespace)
@@ -263,8 +264,7 @@ def _initial(cfg: ServeConfig, session, namespace: str) -> PolicyServer:
             "layers": len(policy.actor.body) // 2}  # fmt: skip
     server = PolicyServer(copy.deepcopy(policy.actor), meta, policy.version,
                           "following the learner", cfg.max_batch)  # fmt: skip
-    server.follow = (receiver, policy)
-    return server
+    return server, (receiver, policy)
 
 
 def serve(cfg: ServeConfig, zopts, stop: threading.Event, ready=None) -> dict:
@@ -273,7 +273,7 @@ def serve(cfg: ServeConfig, zopts, stop: threading.Event, ready=None) -> dict:
 
     torch.set_num_threads(cfg.threads)
     with open_session(zopts) as session:
-        server = _initial(cfg, session, zopts.namespace)
+        server, follow = _initial(cfg, session, zopts.namespace)
         queryable = session.declare_queryable(
             keys.serve_act(zopts.namespace, cfg.server_id), lambda q: on_zenoh_query(server, q)
         )
@@ -292,7 +292,6 @@ def serve(cfg: ServeConfig, zopts, stop: threading.Event, ready=None) -> dict:
                  up["key"], f" and http://{cfg.http_host}:{port}" if httpd else "")  # fmt: skip
         if ready is not None:
             ready(up)
-        follow = getattr(server, "follow", None)
         while not stop.wait(0.2):
             if follow is not None:
                 receiver, policy = follow

@@ -72,6 +72,16 @@ class Hosts:
         subprocess.run(["ip", "link", "del", self.bridge], capture_output=True)
 
 
+def kill_all(procs, logs):
+    """Whatever still runs after a test (a failed one) is killed; logs closed."""
+    for p in procs:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    for f in logs:
+        f.close()
+
+
 @pytest.fixture
 def hosts():
     h = Hosts(["router", "learner", "actors"])
@@ -112,12 +122,7 @@ def test_three_hosts_train_and_survive_a_cut_link(hosts, tmp_path):
         procs["learner"].terminate()
         assert procs["learner"].wait(timeout=120) == 0
     finally:
-        for p in procs.values():
-            if p.poll() is None:
-                p.kill()
-                p.wait()
-        for f in logs.values():
-            f.close()
+        kill_all(procs.values(), logs.values())
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     # every step of both actors reached the replay exactly once
     assert summary["per_actor_transitions"] == {"a0": 700, "a1": 700}, summary
@@ -222,12 +227,7 @@ def test_faults_across_hosts(hosts, tmp_path):
         procs["learner"].terminate()
         assert procs["learner"].wait(timeout=120) == 0
     finally:
-        for p in procs.values():
-            if p.poll() is None:
-                p.kill()
-                p.wait()
-        for f in logs:
-            f.close()
+        kill_all(procs.values(), logs)
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["gaps"] == 0 and summary["rejected"] == 0
     assert "'flushed': True" in (tmp_path / "a0.log").read_text()
