@@ -2,9 +2,10 @@
 
 The env (with the remote SLAM service as its pose source, or the in-process
 RBPF / ground truth when asked), the chosen reward, a local copy of the policy
-with OU exploration noise. Transitions (s, a, r, s', terminated; truncation is
-not terminal) go to the learner in acknowledged batches; episode summaries ride
-with them and are also published for the monitor. New weights are swapped in
+with exploration noise (OU on the actions, or adaptive noise on the weights).
+Transitions (s, a, r, s', terminated; truncation is not terminal) go to the
+learner in acknowledged batches; episode summaries ride with them and are also
+published for the monitor. New weights are swapped in
 between steps. SIGINT/SIGTERM end the episode loop and flush what was
 collected before the process exits.
 """
@@ -21,7 +22,7 @@ import numpy as np
 import torch
 
 from actors.env import ApartmentExploreEnv, EnvConfig, observation_size
-from actors.noise import NoiseConfig, OUNoise
+from actors.noise import NoiseConfig, make_exploration
 from actors.sender import TransitionSender
 from actors.weights import LocalPolicy, WeightReceiver
 from common import keys
@@ -95,7 +96,7 @@ def run(cfg: ActorConfig, zopts: ZenohOptions, stop: threading.Event | None = No
             ack_timeout=cfg.ack_timeout, give_up=stop,
         )  # fmt: skip
         rng = np.random.default_rng(cfg.seed)
-        noise = OUNoise(cfg.noise, 2, rng)
+        explore = make_exploration(cfg.noise, rng)
         low, high = env.action_space.low, env.action_space.high
         episodes = steps = 0
         t_start = last_status = time.monotonic()
@@ -108,13 +109,15 @@ def run(cfg: ActorConfig, zopts: ZenohOptions, stop: threading.Event | None = No
                 if cfg.max_steps and steps >= cfg.max_steps:
                     break
                 obs, info = env.reset(seed=int(rng.integers(2**31)) if episodes == 0 else None)
-                noise.reset()
+                explore.reset(policy.actor)
                 ep_return, done = 0.0, False
                 while not done and not stop.is_set():
                     if cfg.max_steps and steps >= cfg.max_steps:
                         break  # the step budget ends mid-episode: its steps are kept
-                    swaps += receiver.poll(policy)  # between steps, never inside one
-                    action = np.clip(policy(obs) + noise(), low, high).astype(np.float32)
+                    if receiver.poll(policy):  # between steps, never inside one
+                        swaps += 1
+                        explore.weights_changed(policy.actor)
+                    action = np.clip(explore.act(policy.actor, obs), low, high).astype(np.float32)
                     next_obs, reward, terminated, truncated, info = env.step(action)
                     sender.add(obs, action, reward, next_obs, terminated, policy.version)
                     obs, ep_return, steps = next_obs, ep_return + reward, steps + 1
@@ -122,7 +125,7 @@ def run(cfg: ActorConfig, zopts: ZenohOptions, stop: threading.Event | None = No
                     now = time.monotonic()
                     if now - last_status >= cfg.status_every:
                         _status(status_pub, cfg, steps, episodes, t_start, policy, receiver,
-                                sender, last, slam)  # fmt: skip
+                                sender, last, slam, explore)  # fmt: skip
                         last_status = now
                 if not done:
                     break  # stopped mid-episode (signal or step budget)
@@ -137,14 +140,15 @@ def run(cfg: ActorConfig, zopts: ZenohOptions, stop: threading.Event | None = No
                 }  # fmt: skip
                 sender.add_episode(last)
                 episode_pub.put(encode("episode", **last))
-                log.info("episode %d: completeness %.1f %%, %d actions, %.1f m, return %.1f%s",
+                log.info("episode %d: completeness %.1f %%, %d actions, %.1f m, return %.1f%s %s",
                          episodes, 100 * last["completeness"], last["actions"], last["length_m"],
-                         last["return"], " (crash)" if last["crashed"] else "")  # fmt: skip
+                         last["return"], " (crash)" if last["crashed"] else "",
+                         explore.stats() or "")  # fmt: skip
         finally:
             flushed = sender.close(timeout=30.0)
             env.close()
             _status(status_pub, cfg, steps, episodes, t_start, policy, receiver, sender, last,
-                    slam)  # fmt: skip
+                    slam, explore)  # fmt: skip
             receiver.close()
             token.undeclare()
         result = {
@@ -164,7 +168,9 @@ def _slam_info(cfg: ActorConfig, pose_source) -> dict:
             "session": pose_source.session_name}  # fmt: skip
 
 
-def _status(pub, cfg, steps, episodes, t_start, policy, receiver, sender, last, slam) -> None:
+def _status(
+    pub, cfg, steps, episodes, t_start, policy, receiver, sender, last, slam, explore
+) -> None:
     elapsed = max(time.monotonic() - t_start, 1e-9)
     st = {
         "steps": steps,
@@ -179,6 +185,7 @@ def _status(pub, cfg, steps, episodes, t_start, policy, receiver, sender, last, 
         "weights_rejected": receiver.rejected,
         "last_episode": last,
         "slam": slam,
+        "noise": {"kind": cfg.noise.kind, **explore.stats()},
     }
     pub.put(encode("status", role="actor", id=cfg.actor_id, stats=st))
 

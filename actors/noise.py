@@ -1,28 +1,64 @@
-"""Ornstein-Uhlenbeck exploration noise (DDPG's, per Lillicrap et al.)."""
+"""Exploration for the actors: DDPG's Ornstein-Uhlenbeck action noise, and
+adaptive parameter-space noise (Plappert et al., 2018).
+
+Both sit behind one small interface, :class:`Exploration`: ``reset`` at the
+start of an episode, ``weights_changed`` after the actor swapped in new
+weights, and ``act`` for the action to execute. DDPG is off-policy, so the
+learner never needs to know which one produced the executed actions.
+
+Action noise perturbs every action independently (OU correlates it over ~1 /
+theta actions): the robot wobbles around the policy's route but rarely takes
+a different one. Parameter noise perturbs the actor's weights once per episode,
+so the perturbed policy behaves differently *and consistently* for a whole
+episode (turns the other way at the same junction, every time it is there), and
+it still reacts to its LiDAR the way the network does. Its scale is adapted so
+that the perturbed actions stay at a target distance ``param_delta`` from the
+unperturbed ones on recently seen states.
+"""
 
 from __future__ import annotations
 
+import abc
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 
 from common.config import param
+
+NOISE_KINDS = ("ou", "param", "param+ou")
 
 
 @dataclass
 class NoiseConfig:
-    """OU noise added to the raw policy outputs while training."""
+    """Exploration while training."""
 
-    theta: float = param(0.15, "mean reversion rate")
+    kind: str = param("ou", "exploration: OU action noise, parameter noise, or both",
+                      choices=list(NOISE_KINDS))  # fmt: skip
+    theta: float = param(0.15, "OU mean reversion rate")
     sigma: float = param(
-        0.1, "noise scale (stationary std sigma / sqrt(2 theta) = 0.18 per action at dt = 1)"
+        0.1, "OU noise scale (stationary std sigma / sqrt(2 theta) = 0.18 per action at dt = 1)"
     )
-    mu: float = param(0.0, "long-run mean")
-    dt: float = param(1.0, "time step (in actions)")
+    mu: float = param(0.0, "OU long-run mean")
+    dt: float = param(1.0, "OU time step (in actions)")
+    param_delta: float = param(
+        0.2, "parameter noise: target RMS distance between perturbed and clean actions"
+    )
+    param_sigma: float = param(0.05, "parameter noise: initial weight perturbation std")
+    param_adapt_every: int = param(25, "parameter noise: actions between scale adaptations")
+    param_adapt_factor: float = param(1.05, "parameter noise: scale change per adaptation")
+    param_states: int = param(256, "parameter noise: recent states kept to measure the distance")
 
     def __post_init__(self) -> None:
+        if self.kind not in NOISE_KINDS:
+            kinds = ", ".join(NOISE_KINDS)
+            raise ValueError(f"noise: kind must be one of {kinds}, got {self.kind!r}")
         if self.theta < 0 or self.sigma < 0 or self.dt <= 0:
             raise ValueError(f"noise: need theta, sigma >= 0 and dt > 0 in {self}")
+        if self.param_delta <= 0 or self.param_sigma <= 0 or self.param_adapt_factor <= 1:
+            raise ValueError("noise: need param_delta > 0, param_sigma > 0, param_adapt_factor > 1")
+        if self.param_adapt_every < 1 or self.param_states < 1:
+            raise ValueError("noise: need param_adapt_every >= 1 and param_states >= 1")
 
 
 class OUNoise:
@@ -39,3 +75,126 @@ class OUNoise:
             self.rng.standard_normal(self.state.shape)
         )
         return self.state.copy()
+
+
+class Exploration(abc.ABC):
+    """How an actor turns its policy into the actions it executes."""
+
+    def reset(self, actor: torch.nn.Module) -> None:
+        """A new episode begins with this network."""
+
+    def weights_changed(self, actor: torch.nn.Module) -> None:
+        """The network's weights were replaced (between two steps)."""
+
+    @abc.abstractmethod
+    def act(self, actor: torch.nn.Module, obs: np.ndarray) -> np.ndarray:
+        """The raw action to execute for ``obs`` (before clipping to the action box)."""
+
+    def stats(self) -> dict:
+        return {}
+
+
+@torch.no_grad()
+def _clean(actor: torch.nn.Module, obs: np.ndarray) -> np.ndarray:
+    return actor(torch.as_tensor(obs, dtype=torch.float32)[None])[0].numpy()
+
+
+class ActionNoise(Exploration):
+    """policy(s) + OU noise."""
+
+    def __init__(self, cfg: NoiseConfig, rng: np.random.Generator) -> None:
+        self.ou = OUNoise(cfg, 2, rng)
+
+    def reset(self, actor: torch.nn.Module) -> None:
+        self.ou.reset()
+
+    def act(self, actor: torch.nn.Module, obs: np.ndarray) -> np.ndarray:
+        return _clean(actor, obs) + self.ou()
+
+
+class ParameterNoise(Exploration):
+    """A perturbed copy of the actor, theta + sigma * eps with eps ~ N(0, I)
+    drawn once per episode (kept when new weights arrive, so the episode's
+    perturbation stays the same direction), sigma adapted multiplicatively every
+    ``param_adapt_every`` actions: down when the RMS distance between perturbed
+    and clean actions on the last ``param_states`` states exceeds
+    ``param_delta``, up otherwise. With ``with_ou`` OU noise is added on top.
+    """
+
+    def __init__(self, cfg: NoiseConfig, rng: np.random.Generator, with_ou: bool = False) -> None:
+        self.cfg = cfg
+        self.sigma = cfg.param_sigma
+        self.gen = torch.Generator().manual_seed(int(rng.integers(2**62)))
+        self.ou = OUNoise(cfg, 2, rng) if with_ou else None
+        self.perturbed: torch.nn.Module | None = None
+        self.eps: list[torch.Tensor] = []
+        self.states: np.ndarray | None = None
+        self.filled = self.cursor = self.since_adapt = 0
+        self.distance = float("nan")
+
+    def _perturbable(self, module: torch.nn.Module) -> list[torch.nn.Parameter]:
+        return list(module.parameters())  # weights and biases; obs_scale is a buffer
+
+    @torch.no_grad()
+    def _apply(self, actor: torch.nn.Module) -> None:
+        if self.perturbed is None or not self.eps:
+            return
+        for clean, noisy, eps in zip(self._perturbable(actor), self._perturbable(self.perturbed),
+                                     self.eps, strict=True):  # fmt: skip
+            torch.add(clean, eps, alpha=self.sigma, out=noisy)
+
+    def reset(self, actor: torch.nn.Module) -> None:
+        if self.perturbed is None:
+            import copy
+
+            self.perturbed = copy.deepcopy(actor)
+            self.perturbed.eval()
+        self.eps = [torch.randn(p.shape, generator=self.gen) for p in self._perturbable(actor)]
+        self._apply(actor)
+        if self.ou is not None:
+            self.ou.reset()
+
+    def weights_changed(self, actor: torch.nn.Module) -> None:
+        self._apply(actor)
+
+    def _remember(self, obs: np.ndarray) -> None:
+        if self.states is None:
+            self.states = np.zeros((self.cfg.param_states, obs.shape[0]), np.float32)
+        self.states[self.cursor] = obs
+        self.cursor = (self.cursor + 1) % len(self.states)
+        self.filled = min(self.filled + 1, len(self.states))
+
+    @torch.no_grad()
+    def measure(self, actor: torch.nn.Module) -> float:
+        """RMS action distance between the perturbed and the clean actor."""
+        batch = torch.as_tensor(self.states[: self.filled])
+        return float(torch.sqrt(((actor(batch) - self.perturbed(batch)) ** 2).mean()))
+
+    def _adapt(self, actor: torch.nn.Module) -> None:
+        self.distance = self.measure(actor)
+        f = self.cfg.param_adapt_factor
+        self.sigma = self.sigma / f if self.distance > self.cfg.param_delta else self.sigma * f
+        self._apply(actor)
+
+    def act(self, actor: torch.nn.Module, obs: np.ndarray) -> np.ndarray:
+        if self.perturbed is None:
+            self.reset(actor)
+        self._remember(obs)
+        self.since_adapt += 1
+        if self.since_adapt >= self.cfg.param_adapt_every:
+            self.since_adapt = 0
+            self._adapt(actor)
+        action = _clean(self.perturbed, obs)
+        return action + self.ou() if self.ou is not None else action
+
+    def stats(self) -> dict:
+        out = {"param_sigma": round(self.sigma, 5)}
+        if np.isfinite(self.distance):
+            out["param_distance"] = round(self.distance, 4)
+        return out
+
+
+def make_exploration(cfg: NoiseConfig, rng: np.random.Generator) -> Exploration:
+    if cfg.kind == "ou":
+        return ActionNoise(cfg, rng)
+    return ParameterNoise(cfg, rng, with_ou=cfg.kind == "param+ou")

@@ -104,6 +104,7 @@ class RunView:
             "last_episode": {k: last.get(k) for k in ("episode", "completeness", "actions",
                                                       "length_m", "return", "crashed")},
             "slam": st.get("slam", {}),
+            "noise": st.get("noise", {}),
         }  # fmt: skip
 
     def learner(self) -> dict | None:
@@ -241,6 +242,15 @@ def _fmt(value, spec: str = "") -> str:
 _STATE_STYLE = {"ok": "green", "silent": "bold yellow", "gone": "bold red"}
 
 
+def _noise(noise: dict) -> str:
+    """OU, or the parameter noise's current weight std and action distance."""
+    kind = noise.get("kind")
+    if kind is None or "param_sigma" not in noise:
+        return kind or "-"
+    dist = noise.get("param_distance")
+    return f"{kind} {noise['param_sigma']:.3f}" + ("" if dist is None else f" d{dist:.2f}")
+
+
 def render(doc: dict, dropped: int = 0):
     """The dashboard for one snapshot (rich renderables)."""
     from rich.console import Group
@@ -252,7 +262,7 @@ def render(doc: dict, dropped: int = 0):
     actors = Table(title="actors (last %: completeness of the last episode, ! = crashed)",
                    expand=True)  # fmt: skip
     for col in ("id", "state", "step/s", "steps", "eps", "ver", "lag", "last %", "acts", "m",
-                "return", "unack"):  # fmt: skip
+                "return", "unack", "noise"):  # fmt: skip
         actors.add_column(col, justify="right" if col not in ("id", "state") else "left")
     for ident, a in doc["actors"].items():
         last = a["last_episode"]
@@ -262,7 +272,7 @@ def render(doc: dict, dropped: int = 0):
             _fmt(a["policy_version"]), _fmt(a["policy_lag"]),
             "-" if compl is None else f"{100 * compl:.1f}" + ("!" if last["crashed"] else ""),
             _fmt(last.get("actions")), _fmt(last.get("length_m"), ".1f"),
-            _fmt(last.get("return"), ".1f"), _fmt(a["unacked_batches"]),
+            _fmt(last.get("return"), ".1f"), _fmt(a["unacked_batches"]), _noise(a["noise"]),
         )  # fmt: skip
     parts = [actors]
     lr = doc["learner"]

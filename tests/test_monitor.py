@@ -81,7 +81,7 @@ def test_monitor_sees_a_real_run(tmp_path):
     train = subprocess.Popen(
         [sys.executable, "-m", "common.cli", "train", "--local", "--actors", "2", "--steps",
          "100000", "--out", str(tmp_path / "run"), "--port", str(port), "--namespace", ns,
-         "--quiet", "--json", *SMALL],
+         "--quiet", "--json", "--actor-arg=--noise.kind=param", *SMALL],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     try:
@@ -98,6 +98,7 @@ def test_monitor_sees_a_real_run(tmp_path):
         for a in doc["actors"].values():
             assert a["state"] == "ok" and a["steps"] > 0 and a["steps_per_s"] > 0
             assert a["policy_lag"] >= 0 and a["slam"]["service"] == "slam0"
+            assert a["noise"]["kind"] == "param" and a["noise"]["param_sigma"] > 0
         lr = doc["learner"]
         assert lr["state"] == "ok" and lr["replay_size"] > 0 and 0 < lr["replay_fill"] < 1
         assert lr["updates"] > 0 and lr["rejected"] == 0 and lr["gaps"] == 0
