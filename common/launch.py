@@ -62,6 +62,7 @@ class Launcher:
         self.logs = self.out / "logs"
         self.logs.mkdir(parents=True, exist_ok=True)
         self.procs: dict[str, subprocess.Popen] = {}
+        self.argv: dict[str, list[str]] = {}
         self.status: dict = {}
         self.stop = threading.Event()
         self._last_line = 0.0
@@ -69,9 +70,20 @@ class Launcher:
     def _spawn(self, name: str, argv: list[str]) -> None:
         log = open(self.logs / f"{name}.log", "ab")  # noqa: SIM115 (owned by the child)
         self.procs[name] = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT)
+        self.argv[name] = argv[3:]  # without "python -m common.cli"
+
+    def _record(self) -> None:
+        """Append this launch to ``DIR/launches.jsonl``: every role's flags and
+        the actor config they resolve to, so a run says how it was trained (a
+        resumed run adds a line)."""
+        record = {"wall_time": time.time(), "argv": self.argv,
+                  "actor_config": resolved_actor_config(self.run.actor_args)}  # fmt: skip
+        with open(self.out / "launches.jsonl", "a") as fh:
+            fh.write(json.dumps(record) + "\n")
 
     def start(self) -> None:
         r, net = self.run, ["--connect", self.endpoint, "--namespace", self.ns]
+        resolved_actor_config(r.actor_args)  # bad --actor-arg flags fail here, before any spawn
         self._spawn("router", _cli("router", "--listen", self.endpoint, "--namespace", self.ns))
         if not r.quiet:
             print(f"[train] router {self.endpoint}, namespace {self.ns}; watch with: "
@@ -91,6 +103,7 @@ class Launcher:
                 "--world", r.world, "--start", r.start, "--reward", r.reward, *quota,
                 *r.actor_args,
             ))  # fmt: skip
+        self._record()
 
     def _progress(self, st: dict, t0: float) -> None:
         """One status line: redrawn in a terminal, every 10 s in a log."""
@@ -183,6 +196,16 @@ class Launcher:
         for k in ("rejected", "gaps", "duplicates", "per_actor_policy_version", "max_policy_lag"):
             out[k] = data.get(k)
         return out
+
+
+def resolved_actor_config(actor_args: list[str]) -> dict:
+    """The ActorConfig (as a dict) that ``actor`` builds from these extra flags."""
+    from actors.actor import ActorConfig
+    from common.cli import build_parser
+    from common.config import from_namespace, to_dict
+
+    args = build_parser().parse_args(["actor", *actor_args])
+    return to_dict(from_namespace(ActorConfig, args, flatten=("env",)))
 
 
 def _share(total: int, parts: int, i: int) -> int:

@@ -229,17 +229,33 @@ def reproduce(plan: Plan, log=print) -> dict:
             "table": {k: v["per_world"] for k, v in results.items()}}  # fmt: skip
 
 
+def exploration(run_dir: Path) -> str:
+    """The actors' noise kind(s) over a run's launches (``launches.jsonl``).
+    Runs launched before that record existed all used OU noise."""
+    path = run_dir / "launches.jsonl"
+    if not path.is_file():
+        return "ou (no launch record)"
+    kinds = []
+    for line in path.read_text().splitlines():
+        kind = json.loads(line)["actor_config"]["noise"]["kind"]
+        if kind not in kinds:
+            kinds.append(kind)
+    return ", then ".join(kinds)
+
+
 def write_results(plan: Plan, results: dict, figures: dict, procedural: dict, table_fn) -> str:
     lines = ["# Results: the paper's comparison, measured by us", ""]
     lines += ["Written by `curiosity-mapper reproduce`. Budgets used:", ""]
-    lines += ["| run | episodes trained | last-20 completeness (training) |", "| --- | --- | --- |"]
+    lines += ["| run | episodes trained | last-20 completeness (training) | exploration |",
+              "| --- | --- | --- | --- |"]  # fmt: skip
     for start in plan.starts:
         for reward in plan.variants:
             run_dir = plan.out / "runs" / f"{reward}_{start}"
             rows = read_episodes(run_dir)
             last = np.mean([r["completeness"] for r in rows[-20:]]) if rows else float("nan")
             short = "" if len(rows) >= 400 else " (shorter than the paper's 400)"
-            lines.append(f"| {reward} / {start} start | {len(rows)}{short} | {100 * last:.1f} % |")
+            lines.append(f"| {reward} / {start} start | {len(rows)}{short} | {100 * last:.1f} % "
+                         f"| {exploration(run_dir)} |")  # fmt: skip
     lines += ["", f"Test: {', '.join(plan.eval_worlds)}, {plan.eval_starts} starts x "
               f"{plan.eval_runs} runs each, RBPF in the loop; a run ends at 99 % completeness of "
               "the SLAM map, a crash, 500 actions, or (frontier) when no frontier is left. "

@@ -56,8 +56,12 @@ def test_bench_transport_and_learner_json():
     assert out["updates_per_s"] > 0 and out["ratio"] > 0
 
 
-def test_train_needs_a_budget_and_local():
+def test_train_needs_a_budget_and_local(tmp_path):
     proc = cli("train", "--local", check=False)
     assert proc.returncode == 2 and "--episodes" in proc.stderr
     proc = cli("train", "--episodes", "3", check=False)
     assert proc.returncode == 2 and "--local" in proc.stderr
+    proc = cli("train", "--local", "--episodes", "3", "--out", str(tmp_path),
+               "--actor-arg=--noise.kind=gauss", check=False)  # fmt: skip
+    assert proc.returncode == 2 and "invalid choice: 'gauss'" in proc.stderr
+    assert not (tmp_path / "logs" / "actor0.log").exists()  # refused before any role started

@@ -113,6 +113,10 @@ def test_reproduce_trains_evaluates_writes_results_and_resumes(tmp_path):
     assert set(doc["table"]) == {"sparse_fixed", "random"}
     results = (tmp_path / "RESULTS.md").read_text()
     assert "| sparse / fixed start | 2 (shorter than the paper's 400)" in results
+    from actors.noise import NoiseConfig
+
+    row = next(line for line in results.splitlines() if line.startswith("| sparse / fixed"))
+    assert row.endswith(f"| {NoiseConfig().kind} |"), row  # the launch record says how
     assert "| env1 | sparse_fixed |" in results and "| env1 | random |" in results
     assert (tmp_path / "figure4_fixed.png").is_file()
     assert (tmp_path / "policies" / "sparse_fixed.pt").is_file()
