@@ -89,10 +89,18 @@ def run(cfg: ActorConfig, zopts: ZenohOptions, stop: threading.Event | None = No
         if not receiver.fetch(policy, cfg.weights_timeout):
             raise RuntimeError(f"actor {cfg.actor_id}: no weights from a learner within "
                                f"{cfg.weights_timeout:.0f} s")  # fmt: skip
+        obs_dim = observation_size(beams, cfg.env.novelty_sectors)
+        takes = policy.actor.obs_scale.shape[0]
+        if takes != obs_dim:
+            raise RuntimeError(
+                f"actor {cfg.actor_id}: the learner's policy takes {takes} observation values,"
+                f" this actor's env gives {obs_dim} (--novelty-sectors "
+                f"{cfg.env.novelty_sectors}): start both with the same --novelty-sectors"
+            )
         env = ApartmentExploreEnv(cfg.env, pose_source=_pose_source(cfg, session, ns))
         slam = _slam_info(cfg, env.pose_source)
         sender = TransitionSender(
-            session, ns, cfg.actor_id, observation_size(beams), cfg.batch_size, cfg.max_queued,
+            session, ns, cfg.actor_id, obs_dim, cfg.batch_size, cfg.max_queued,
             ack_timeout=cfg.ack_timeout, give_up=stop,
         )  # fmt: skip
         rng = np.random.default_rng(cfg.seed)

@@ -2,7 +2,10 @@
 
 Observation (Eq. 8), float32: 80 LiDAR ranges, the pose estimate (x, y,
 theta), the previous action (2 raw policy outputs), the remaining map fraction
-1 - zeta and the fraction of actions left. Action: the policy's raw outputs, a
+1 - zeta and the fraction of actions left; with ``novelty_sectors`` N > 0, N
+more values: the distance to the nearest remembered novel position in each of
+N sectors around the robot (the memory the curiosity reward pays against;
+see :meth:`NoveltyBuffer.sectors`). Action: the policy's raw outputs, a
 sigmoid in [0, 1] (forward speed) and a tanh in [-1, 1] (turn rate).
 An episode ends (terminated) at completeness >= 0.93 or a crash, and is
 truncated after 500 actions.
@@ -21,7 +24,13 @@ import gymnasium as gym
 import numpy as np
 
 from actors.pose_sources import GroundTruthPoseSource, make_pose_source
-from actors.rewards import CuriosityReward, RewardConfig, RewardContext, make_reward
+from actors.rewards import (
+    CuriosityReward,
+    NoveltyBuffer,
+    RewardConfig,
+    RewardContext,
+    make_reward,
+)
 from common.config import param
 from common.interfaces import PoseEstimate, PoseSource, PoseSourceLost
 from common.occupancy import completeness_on
@@ -53,12 +62,18 @@ class EnvConfig:
     max_actions: int = param(500, "actions per episode before truncation")
     completeness_goal: float = param(0.93, "C: the episode succeeds at this completeness")
     crash_distance: float = param(0.2, "z_min: a reading at or below this is a crash, metres")
+    novelty_sectors: int = param(
+        0,
+        "observation += distance to the nearest remembered novel position in N sectors "
+        "around the robot (0: the paper's Eq. 8 only)",
+    )
+    novelty_cap: float = param(5.0, "novelty sectors: distances are divided by this, capped at 1")
     sim: SimConfig = field(default_factory=SimConfig)
     rewards: RewardConfig = field(default_factory=RewardConfig)
 
 
-def observation_size(beams: int) -> int:
-    return beams + 3 + 2 + 1 + 1
+def observation_size(beams: int, novelty_sectors: int = 0) -> int:
+    return beams + 3 + 2 + 1 + 1 + novelty_sectors
 
 
 class ApartmentExploreEnv(gym.Env):
@@ -93,19 +108,33 @@ class ApartmentExploreEnv(gym.Env):
             self.pose_source = pose_source
         else:
             self.pose_source = pose_source(self.sim)
+        if cfg.novelty_sectors < 0 or cfg.novelty_cap <= 0:
+            raise ValueError("need novelty_sectors >= 0 and novelty_cap > 0")
         self.reward_fn = make_reward(cfg.reward, cfg.rewards)
+        # The memory of novel positions: the curiosity reward's own buffer, or
+        # one kept by the same rule for the other rewards (same observation).
+        self.places = (
+            self.reward_fn.buffer
+            if isinstance(self.reward_fn, CuriosityReward)
+            else NoveltyBuffer(
+                cfg.rewards.novelty_capacity, cfg.rewards.novelty_k, np.random.default_rng(0)
+            )  # fmt: skip
+        )
+        sectors = cfg.novelty_sectors
 
         low = np.concatenate(
-            [np.full(lidar.beams, 0.0), [-POSE_LIMIT, -POSE_LIMIT, -np.pi], [0.0, -1.0], [0.0, 0.0]]
-        ).astype(np.float32)
+            [np.full(lidar.beams, 0.0), [-POSE_LIMIT, -POSE_LIMIT, -np.pi], [0.0, -1.0], [0.0, 0.0],
+             np.zeros(sectors)]
+        ).astype(np.float32)  # fmt: skip
         high = np.concatenate(
-            [np.full(lidar.beams, lidar.max_range), [POSE_LIMIT, POSE_LIMIT, np.pi], [1, 1], [1, 1]]
-        ).astype(np.float32)
+            [np.full(lidar.beams, lidar.max_range), [POSE_LIMIT, POSE_LIMIT, np.pi], [1, 1], [1, 1],
+             np.ones(sectors)]
+        ).astype(np.float32)  # fmt: skip
         self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
         self.action_space = gym.spaces.Box(
             np.array([0.0, -1.0], np.float32), np.array([1.0, 1.0], np.float32), dtype=np.float32
         )
-        self._obs = np.zeros(observation_size(lidar.beams), dtype=np.float32)
+        self._obs = np.zeros(observation_size(lidar.beams, sectors), dtype=np.float32)
         self._prev_action = np.zeros(2, dtype=np.float32)
         self._estimate: PoseEstimate | None = None
         self.start_index = 0
@@ -150,6 +179,9 @@ class ApartmentExploreEnv(gym.Env):
         self.trajectory = [self.sim.pose.copy()]
         self.estimates = [est.pose.copy()]
         self.reward_fn.reset(self._context(est, est, crashed=False), self.np_random)
+        if self.places is not getattr(self.reward_fn, "buffer", None):
+            self.places.clear(np.random.default_rng(self.np_random.integers(2**63)))
+            self.places.add(est.pose)
         return self._observe(est), self._info(est, crashed=False, collided=False)
 
     def step(self, action):
@@ -174,6 +206,10 @@ class ApartmentExploreEnv(gym.Env):
         crashed = collided or float(self.sim.ranges.min()) <= self.cfg.crash_distance
         ctx = self._context(est, previous, crashed)
         reward = float(self.reward_fn(ctx))
+        if self.places is not getattr(self.reward_fn, "buffer", None):
+            self.places.offer(
+                est.pose, float(self.sim.ranges.min()), self.cfg.rewards.wall_clearance
+            )
         terminated = ctx.completed or crashed
         truncated = not terminated and (self.actions >= self.cfg.max_actions or bool(lost))
         info = self._info(est, crashed, collided)
@@ -246,6 +282,10 @@ class ApartmentExploreEnv(gym.Env):
         o[b + 3 : b + 5] = self._prev_action
         o[b + 5] = np.clip(1.0 - est.completeness, 0.0, 1.0)
         o[b + 6] = (self.cfg.max_actions - self.actions) / self.cfg.max_actions
+        if self.cfg.novelty_sectors:
+            o[b + 7 :] = self.places.sectors(
+                est.pose, self.cfg.novelty_sectors, self.cfg.novelty_cap
+            )
         return o.copy()
 
     def _info(self, est: PoseEstimate, crashed: bool, collided: bool) -> dict:

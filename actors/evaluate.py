@@ -117,6 +117,11 @@ def evaluate(spec: str, worlds: list[str], starts: int, runs: int, out: Path | N
     base = replace(env_cfg or EnvConfig(completeness_goal=EVAL_GOAL), pose_source="rbpf")
     if starts < 1 or runs < 1:
         raise ValueError("evaluate: --starts and --runs must be >= 1")
+    if spec not in BUILTIN_POLICIES and Path(spec).is_file():
+        from learner.networks import load_policy
+
+        # the observation the policy was trained on (older files: the paper's Eq. 8)
+        base = replace(base, novelty_sectors=int(load_policy(spec)[1].get("novelty_sectors", 0)))
     all_runs, per_world = [], {}
     label = policy_label(spec)
     for world in worlds:

@@ -73,6 +73,29 @@ class NoveltyBuffer:
     def is_novel(self, xy: np.ndarray) -> bool:
         return self.size == 0 or float(self.distances(xy).min()) >= self.k
 
+    def offer(self, xy: np.ndarray, min_range: float, clearance: float) -> bool:
+        """Eq. 10's rule: keep ``xy`` when it is novel and no reading is closer
+        than ``clearance`` (positions near walls are never novel)."""
+        if min_range < clearance or not self.is_novel(xy):
+            return False
+        self.add(xy)
+        return True
+
+    def sectors(self, pose: np.ndarray, count: int, cap: float) -> np.ndarray:
+        """Distance to the nearest kept position in each of ``count`` equal
+        sectors around the robot (sector 0 straight ahead, counter-clockwise,
+        like the LiDAR), divided by ``cap`` and capped at 1 (1: none within cap)."""
+        out = np.ones(count, dtype=np.float32)
+        if self.size == 0:
+            return out
+        d = self.points - np.asarray(pose)[:2]
+        dist = np.hypot(d[:, 0], d[:, 1])
+        width = 2 * np.pi / count
+        bearing = np.arctan2(d[:, 1], d[:, 0]) - pose[2] + width / 2
+        index = np.floor(np.mod(bearing, 2 * np.pi) / width).astype(np.int64) % count
+        np.minimum.at(out, index, np.minimum(dist / cap, 1.0).astype(np.float32))
+        return out
+
     def add(self, xy: np.ndarray) -> None:
         """Insert; when full, a uniformly random old entry makes room."""
         slot = self.size if self.size < self.capacity else int(self.rng.integers(self.capacity))
@@ -168,12 +191,9 @@ class CuriosityReward(Reward):
         self.buffer.add(ctx.pose)
 
     def shaping(self, ctx: RewardContext) -> float:
-        if float(np.min(ctx.ranges)) < self.cfg.wall_clearance or not self.buffer.is_novel(
-            ctx.pose
-        ):
+        reward = self.cfg.alpha * self.buffer.mean_distance(ctx.pose)  # before it joins
+        if not self.buffer.offer(ctx.pose, float(np.min(ctx.ranges)), self.cfg.wall_clearance):
             return 0.0
-        reward = self.cfg.alpha * self.buffer.mean_distance(ctx.pose)
-        self.buffer.add(ctx.pose)
         return reward
 
 

@@ -83,7 +83,9 @@ class Launcher:
 
     def start(self) -> None:
         r, net = self.run, ["--connect", self.endpoint, "--namespace", self.ns]
-        resolved_actor_config(r.actor_args)  # bad --actor-arg flags fail here, before any spawn
+        # Bad --actor-arg flags fail here, before any spawn; the learner's
+        # networks take the observation the actors' env gives.
+        sectors = resolved_actor_config(r.actor_args)["env"]["novelty_sectors"]
         self._spawn("router", _cli("router", "--listen", self.endpoint, "--namespace", self.ns))
         if not r.quiet:
             print(f"[train] router {self.endpoint}, namespace {self.ns}; watch with: "
@@ -91,7 +93,7 @@ class Launcher:
                   file=sys.stderr, flush=True)  # fmt: skip
         self._spawn("slam", _cli("slam", *net, "--service-id", "slam0", *r.slam_args))
         learner = _cli("learner", *net, "--out", str(self.out), "--seed", str(r.seed),
-                       *r.learner_args)  # fmt: skip
+                       "--novelty-sectors", str(sectors), *r.learner_args)  # fmt: skip
         if r.resume:
             learner.append("--resume")
         self._spawn("learner", learner)

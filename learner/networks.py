@@ -22,28 +22,33 @@ POLICY_FORMAT = "curiosity-mapper/policy/v1"
 RANGE_SCALE = 3.0  # metres: LiDAR readings enter the networks as r / 3
 
 
-def observation_scale(beams: int, max_range: float, pose_scale: float = 10.0) -> np.ndarray:
+def observation_scale(
+    beams: int, max_range: float, pose_scale: float = 10.0, novelty_sectors: int = 0
+) -> np.ndarray:
     """Per-entry divisor for Eq. 8.
 
     Ranges are divided by 3 m, not by the 10 m maximum: the difference that
     decides a crash (0.2 m vs 0.5 m to a wall) is then 0.1 of input, not 0.03,
     and readings far beyond anything that matters for steering (up to 10 m)
-    stay below 3.4. ``max_range`` is kept for the layout's documentation."""
+    stay below 3.4. ``max_range`` is kept for the layout's documentation. The
+    novelty sectors are already in [0, 1]."""
     del max_range
     return np.concatenate(
-        [np.full(beams, RANGE_SCALE), [pose_scale, pose_scale, np.pi], [1.0, 1.0], [1.0, 1.0]]
-    ).astype(np.float32)
+        [np.full(beams, RANGE_SCALE), [pose_scale, pose_scale, np.pi], [1.0, 1.0], [1.0, 1.0],
+         np.ones(novelty_sectors)]
+    ).astype(np.float32)  # fmt: skip
 
 
-def observation_layout(beams: int) -> list[dict]:
+def observation_layout(beams: int, novelty_sectors: int = 0) -> list[dict]:
     """Names of the observation's slices (for people and for serving)."""
+    extra = [{"name": "novelty_sectors", "start": beams + 7, "size": novelty_sectors}]
     return [
         {"name": "ranges", "start": 0, "size": beams},
         {"name": "pose_estimate", "start": beams, "size": 3},
         {"name": "previous_action", "start": beams + 3, "size": 2},
         {"name": "remaining_map_fraction", "start": beams + 5, "size": 1},
         {"name": "actions_left_fraction", "start": beams + 6, "size": 1},
-    ]
+    ] + (extra if novelty_sectors else [])
 
 
 class Actor(nn.Module):

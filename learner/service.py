@@ -46,6 +46,7 @@ class LearnerConfig:
     device: str = param("cpu", "torch device", choices=["cpu", "cuda", "auto"])
     seed: int = param(0, "torch and replay seed")
     beams: int = param(80, "LiDAR beams in the observation")
+    novelty_sectors: int = param(0, "novelty sectors in the observation (the actors' env's)")
     max_range: float = param(10.0, "LiDAR range used to scale observations")
     publish_every: int = param(50, "updates between published weight versions")
     checkpoint_every: int = param(1000, "updates between checkpoints")
@@ -74,8 +75,9 @@ class Learner:
         self.out = Path(cfg.out)
         self.out.mkdir(parents=True, exist_ok=True)
         torch.set_num_threads(max(1, cfg.torch_threads))
-        self.obs_dim = cfg.beams + 7
-        self.obs_scale = observation_scale(cfg.beams, cfg.max_range)
+        self.obs_dim = cfg.beams + 7 + cfg.novelty_sectors
+        self.obs_scale = observation_scale(cfg.beams, cfg.max_range,
+                                           novelty_sectors=cfg.novelty_sectors)  # fmt: skip
         self.device = pick_device(cfg.device)
         self.ddpg = DDPG(cfg.ddpg, self.obs_dim, self.obs_scale, self.device, cfg.seed)
         self.replay = ReplayBuffer(cfg.replay.capacity, self.obs_dim, cfg.seed)
@@ -103,7 +105,8 @@ class Learner:
             "layers": c.layers,
             "obs_scale": self.obs_scale.tolist(),
             "beams": self.cfg.beams,
-            "observation_layout": observation_layout(self.cfg.beams),
+            "novelty_sectors": self.cfg.novelty_sectors,
+            "observation_layout": observation_layout(self.cfg.beams, self.cfg.novelty_sectors),
             "action": {"low": [0.0, -1.0], "high": [1.0, 1.0],
                        "meaning": ["sigmoid: fraction of v_max", "tanh: fraction of w_max"]},
         }  # fmt: skip

@@ -81,7 +81,8 @@ def test_monitor_sees_a_real_run(tmp_path):
     train = subprocess.Popen(
         [sys.executable, "-m", "common.cli", "train", "--local", "--actors", "2", "--steps",
          "100000", "--out", str(tmp_path / "run"), "--port", str(port), "--namespace", ns,
-         "--quiet", "--json", "--actor-arg=--noise.kind=param", *SMALL],
+         "--quiet", "--json", "--actor-arg=--noise.kind=param", "--actor-arg=--novelty-sectors=8",
+         *SMALL],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     try:
@@ -125,7 +126,14 @@ def test_monitor_sees_a_real_run(tmp_path):
         train.send_signal(signal.SIGINT)
         out, err = train.communicate(timeout=120)
     assert train.returncode == 0, err[-2000:]
-    assert json.loads(out.strip().splitlines()[-1])["rejected"] == 0
+    summary = json.loads(out.strip().splitlines()[-1])
+    assert summary["rejected"] == 0
+    # the launcher gave the learner the actors' observation: 87 + 8 novelty sectors
+    from learner.networks import load_policy
+
+    _, meta = load_policy(summary["checkpoint"])
+    assert meta["obs_dim"] == 95 and meta["novelty_sectors"] == 8
+    assert meta["observation_layout"][-1] == {"name": "novelty_sectors", "start": 87, "size": 8}
 
 
 def test_dashboard_renders_every_section():
