@@ -443,6 +443,11 @@ def _add_reproduce(sub) -> None:
     p.add_argument("--procedural", type=int, default=0, help="procedural apartments (0: skip)")
     p.add_argument("--train-arg", action="append", default=[],
                    help="passed to every train --local (repeatable)")  # fmt: skip
+    p.add_argument(
+        "--no-train",
+        action="store_true",
+        help="train nothing: evaluate and tabulate the runs already under OUT/runs",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object last")
     p.set_defaults(handler=_run_reproduce)
 
@@ -458,7 +463,7 @@ def _run_reproduce(args) -> None:
                 eval_starts=args.eval_starts, eval_runs=args.eval_runs,
                 eval_max_actions=args.eval_max_actions,
                 baselines=items(args.baselines), procedural=args.procedural,
-                train_args=args.train_arg)  # fmt: skip
+                train_args=args.train_arg, no_train=args.no_train)  # fmt: skip
     _emit(reproduce(plan, log=_log), args.json)
 
 

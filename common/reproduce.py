@@ -43,6 +43,7 @@ class Plan:
     baselines: list[str] = field(default_factory=lambda: ["frontier"])
     procedural: int = 0  # apartments for the generalisation study (0: skip)
     train_args: list[str] = field(default_factory=list)  # passed to train --local
+    no_train: bool = False  # only evaluate / tabulate the runs already there
 
     def __post_init__(self) -> None:
         bad = [v for v in self.variants if v not in REWARDS]
@@ -89,6 +90,12 @@ def train_variant(plan: Plan, reward: str, start: str, log) -> Path:
     if proc.returncode != 0:
         raise RuntimeError(f"reproduce: training {reward}/{start} failed (logs in {run_dir}/logs)")
     return run_dir
+
+
+def load_latest_path(run_dir: Path) -> Path | None:
+    from learner.checkpoint import latest_checkpoint
+
+    return latest_checkpoint(run_dir) if (run_dir / "checkpoints").is_dir() else None
 
 
 def export_policy(run_dir: Path, path: Path, reward: str, start: str) -> Path:
@@ -208,7 +215,13 @@ def reproduce(plan: Plan, log=print) -> dict:
     policies = {}
     for start in plan.starts:
         for reward in plan.variants:
-            run_dir = train_variant(plan, reward, start, log)
+            if plan.no_train:
+                run_dir = plan.out / "runs" / f"{reward}_{start}"
+                if episodes_done(run_dir) == 0 or load_latest_path(run_dir) is None:
+                    log(f"[reproduce] {reward}/{start}: not trained, left out (--no-train)")
+                    continue
+            else:
+                run_dir = train_variant(plan, reward, start, log)
             policies[f"{reward}_{start}"] = export_policy(
                 run_dir, plan.out / "policies" / f"{reward}_{start}.pt", reward, start
             )
@@ -231,9 +244,14 @@ def reproduce(plan: Plan, log=print) -> dict:
 
 def exploration(run_dir: Path) -> str:
     """The actors' noise kind(s) over a run's launches (``launches.jsonl``).
-    Runs launched before that record existed all used OU noise."""
+    Runs launched before that record existed: parameter noise if the actors
+    logged its scale with their episodes, OU otherwise (the only other kind
+    there was)."""
     path = run_dir / "launches.jsonl"
     if not path.is_file():
+        logs = [p.read_text(errors="replace") for p in (run_dir / "logs").glob("actor*.log")]
+        if any("param_sigma" in text for text in logs):
+            return "param (from the actor logs)"
         return "ou (no launch record)"
     kinds = []
     for line in path.read_text().splitlines():
@@ -251,6 +269,9 @@ def write_results(plan: Plan, results: dict, figures: dict, procedural: dict, ta
     for start in plan.starts:
         for reward in plan.variants:
             run_dir = plan.out / "runs" / f"{reward}_{start}"
+            if not (run_dir / "episodes.csv").is_file():
+                lines.append(f"| {reward} / {start} start | not trained | - | - |")
+                continue
             rows = read_episodes(run_dir)
             last = np.mean([r["completeness"] for r in rows[-20:]]) if rows else float("nan")
             short = "" if len(rows) >= 400 else " (shorter than the paper's 400)"

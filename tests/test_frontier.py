@@ -123,3 +123,9 @@ def test_reproduce_trains_evaluates_writes_results_and_resumes(tmp_path):
     again = cli(*args, timeout=300)  # everything is there: nothing is trained or run again
     assert again.returncode == 0 and "already, skipped" in again.stderr
     assert again.stderr.count("cached") == 2
+    tabulate = [a.replace("sparse", "sparse,oracle") for a in args] + ["--no-train"]
+    proc = cli(*tabulate, timeout=300)  # oracle was never trained: left out, not trained now
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "oracle/fixed: not trained, left out" in proc.stderr and "training" not in proc.stderr
+    assert "| oracle / fixed start | not trained | - | - |" in (tmp_path / "RESULTS.md").read_text()
+    assert not (tmp_path / "runs" / "oracle_fixed").exists()
