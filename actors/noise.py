@@ -33,8 +33,12 @@ NOISE_KINDS = ("ou", "param", "param+ou")
 class NoiseConfig:
     """Exploration while training."""
 
-    kind: str = param("ou", "exploration: OU action noise, parameter noise, or both",
-                      choices=list(NOISE_KINDS))  # fmt: skip
+    kind: str = param(
+        "param",
+        "exploration: OU action noise, parameter noise (default since run 8: it found the rooms "
+        "OU never reached), or both",
+        choices=list(NOISE_KINDS),
+    )
     theta: float = param(0.15, "OU mean reversion rate")
     sigma: float = param(
         0.1, "OU noise scale (stationary std sigma / sqrt(2 theta) = 0.18 per action at dt = 1)"

@@ -48,13 +48,13 @@ def test_two_actors_learner_and_slam_train_and_resume(tmp_path):
     assert all(code == 0 for code in first["exit_codes"].values())
     assert (tmp_path / "episodes.csv").is_file() and (tmp_path / "metrics.csv").is_file()
 
-    second = train(tmp_path, "--steps", "120", "--resume", "--actor-arg=--noise.kind=param")
+    second = train(tmp_path, "--steps", "120", "--resume", "--actor-arg=--noise.kind=ou")
     assert second["policy_version"] > first["policy_version"]
     assert second["learner_updates"] > first["learner_updates"]
     assert second["checkpoint"] != first["checkpoint"]
     # each launch is on record with the exploration its actors used
     launches = [json.loads(line) for line in (tmp_path / "launches.jsonl").read_text().splitlines()]
-    assert [rec["actor_config"]["noise"]["kind"] for rec in launches] == ["ou", "param"]
+    assert [rec["actor_config"]["noise"]["kind"] for rec in launches] == ["param", "ou"]
     assert "--resume" in launches[1]["argv"]["learner"] and len(launches[1]["argv"]) == 5
 
 
