@@ -163,7 +163,7 @@ class Learner:
             return False
         batch = self.replay.sample(b, self.device)
         self.limiter.sampled(b)
-        self.last_losses = self.ddpg.update(batch)
+        self.last_losses.update(self.ddpg.update(batch))  # delayed actor steps: keep its last
         return True
 
     def record_episodes(self) -> int:
