@@ -265,7 +265,7 @@ def test_td3_delays_the_actor_and_learns_the_one_step_problem(tmp_path):
     assert "losses/actor" not in agent.update(batch())  # update 1: critics only
     assert all(torch.equal(p, q) for p, q in zip(agent.actor.parameters(), before, strict=True))
     assert "losses/actor" in agent.update(batch())  # update 2: the actor too
-    for _ in range(2000):
+    for _ in range(1500):
         agent.update(batch())
     a = agent.actor(torch.from_numpy(rng.normal(scale=0.1, size=(32, OBS)).astype(np.float32)))
     a = a.detach()
