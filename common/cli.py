@@ -424,6 +424,34 @@ def _run_evaluate(args) -> None:
         print(markdown_table({policy_label(args.policy): doc}), end="")
 
 
+def _add_probe(sub) -> None:
+    p = sub.add_parser("probe", help="a checkpoint's critic Q against the return it predicts")
+    p.add_argument("--checkpoint", required=True, help="a training checkpoint (ckpt_*.pt)")
+    p.add_argument("--world", default="env1")
+    p.add_argument("--start", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", action="store_true", help="print one JSON object last")
+    p.set_defaults(handler=_run_probe)
+
+
+def _run_probe(args) -> None:
+    from learner.probe import probe
+
+    if not Path(args.checkpoint).is_file():
+        raise SystemExit(f"probe: no such checkpoint: {args.checkpoint}")
+    doc = probe(args.checkpoint, args.world, args.start, args.seed)
+    if args.json:
+        print(json.dumps(doc), flush=True)
+        return
+    print(f"{doc['checkpoint']} on {doc['world']} start {doc['start']}: completeness "
+          f"{100 * doc['completeness']:.1f} %, {doc['actions']} actions; Q at the start "
+          f"{doc['q_start']:.2f} vs return {doc['return_start']:.2f}; mean Q over the "
+          f"{doc['actions_with_no_return_left']} actions with no return left: "
+          f"{doc['q_mean_where_no_return_left']}")  # fmt: skip
+    for row in doc["steps"]:
+        print(f"  t {row['t']:3d}  Q {row['q']:7.2f}  return {row['return']:7.2f}  at {row['xy']}")
+
+
 # -- reproduce ----------------------------------------------------------------
 
 
@@ -558,6 +586,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_actor(sub)
     _add_train(sub)
     _add_evaluate(sub)
+    _add_probe(sub)
     _add_reproduce(sub)
     _add_serve(sub)
     _add_monitor(sub)
