@@ -111,16 +111,18 @@ class ApartmentExploreEnv(gym.Env):
         if cfg.novelty_sectors < 0 or cfg.novelty_cap <= 0:
             raise ValueError("need novelty_sectors >= 0 and novelty_cap > 0")
         self.reward_fn = make_reward(cfg.reward, cfg.rewards)
-        # The memory of novel positions: the curiosity reward's own buffer, or
-        # one kept by the same rule for the other rewards (same observation).
+        # The memory of novel positions the sectors read: the curiosity reward's
+        # own buffer, or (only when sectors are asked for) one the env keeps by
+        # the same rule for the other rewards, so they see the same observation.
+        sectors = cfg.novelty_sectors
+        self._own_places = sectors > 0 and not isinstance(self.reward_fn, CuriosityReward)
         self.places = (
-            self.reward_fn.buffer
-            if isinstance(self.reward_fn, CuriosityReward)
-            else NoveltyBuffer(
+            NoveltyBuffer(
                 cfg.rewards.novelty_capacity, cfg.rewards.novelty_k, np.random.default_rng(0)
             )  # fmt: skip
+            if self._own_places
+            else getattr(self.reward_fn, "buffer", None)
         )
-        sectors = cfg.novelty_sectors
 
         low = np.concatenate(
             [np.full(lidar.beams, 0.0), [-POSE_LIMIT, -POSE_LIMIT, -np.pi], [0.0, -1.0], [0.0, 0.0],
@@ -179,7 +181,7 @@ class ApartmentExploreEnv(gym.Env):
         self.trajectory = [self.sim.pose.copy()]
         self.estimates = [est.pose.copy()]
         self.reward_fn.reset(self._context(est, est, crashed=False), self.np_random)
-        if self.places is not getattr(self.reward_fn, "buffer", None):
+        if self._own_places:
             self.places.clear(np.random.default_rng(self.np_random.integers(2**63)))
             self.places.add(est.pose)
         return self._observe(est), self._info(est, crashed=False, collided=False)
@@ -206,7 +208,7 @@ class ApartmentExploreEnv(gym.Env):
         crashed = collided or float(self.sim.ranges.min()) <= self.cfg.crash_distance
         ctx = self._context(est, previous, crashed)
         reward = float(self.reward_fn(ctx))
-        if self.places is not getattr(self.reward_fn, "buffer", None):
+        if self._own_places:
             self.places.offer(
                 est.pose, float(self.sim.ranges.min()), self.cfg.rewards.wall_clearance
             )
