@@ -63,6 +63,7 @@ class Launcher:
         self.logs.mkdir(parents=True, exist_ok=True)
         self.procs: dict[str, subprocess.Popen] = {}
         self.argv: dict[str, list[str]] = {}
+        self.actor_config: dict = {}
         self.status: dict = {}
         self.stop = threading.Event()
         self._last_line = 0.0
@@ -76,8 +77,7 @@ class Launcher:
         """Append this launch to ``DIR/launches.jsonl``: every role's flags and
         the actor config they resolve to, so a run says how it was trained (a
         resumed run adds a line)."""
-        record = {"wall_time": time.time(), "argv": self.argv,
-                  "actor_config": resolved_actor_config(self.run.actor_args)}  # fmt: skip
+        record = {"wall_time": time.time(), "argv": self.argv, "actor_config": self.actor_config}
         with open(self.out / "launches.jsonl", "a") as fh:
             fh.write(json.dumps(record) + "\n")
 
@@ -85,7 +85,8 @@ class Launcher:
         r, net = self.run, ["--connect", self.endpoint, "--namespace", self.ns]
         # Bad --actor-arg flags fail here, before any spawn; the learner's
         # networks take the observation the actors' env gives.
-        sectors = resolved_actor_config(r.actor_args)["env"]["novelty_sectors"]
+        self.actor_config = resolved_actor_config(r.actor_args)
+        sectors = self.actor_config["env"]["novelty_sectors"]
         self._spawn("router", _cli("router", "--listen", self.endpoint, "--namespace", self.ns))
         if not r.quiet:
             print(f"[train] router {self.endpoint}, namespace {self.ns}; watch with: "
