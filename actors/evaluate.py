@@ -117,11 +117,11 @@ def evaluate(spec: str, worlds: list[str], starts: int, runs: int, out: Path | N
     base = replace(env_cfg or EnvConfig(completeness_goal=EVAL_GOAL), pose_source="rbpf")
     if starts < 1 or runs < 1:
         raise ValueError("evaluate: --starts and --runs must be >= 1")
-    if spec not in BUILTIN_POLICIES and Path(spec).is_file():
-        from learner.networks import load_policy
-
-        # the observation the policy was trained on (older files: the paper's Eq. 8)
-        base = replace(base, novelty_sectors=int(load_policy(spec)[1].get("novelty_sectors", 0)))
+    # A policy file is loaded once; its env gets the observation the policy was
+    # trained on (older files: the paper's Eq. 8).
+    greedy = _Greedy(spec) if spec not in BUILTIN_POLICIES and Path(spec).is_file() else None
+    if greedy is not None:
+        base = replace(base, novelty_sectors=int(greedy.meta.get("novelty_sectors", 0)))
     all_runs, per_world = [], {}
     label = policy_label(spec)
     for world in worlds:
@@ -129,7 +129,7 @@ def evaluate(spec: str, worlds: list[str], starts: int, runs: int, out: Path | N
         if starts > len(env.world.starts):
             raise ValueError(f"evaluate: {world} has {len(env.world.starts)} starts, "
                              f"asked for {starts}")  # fmt: skip
-        policy = make_policy(spec, env, seed)
+        policy = greedy or make_policy(spec, env, seed)
         world_runs = []
         for k in range(starts):
             for r in range(runs):

@@ -73,10 +73,14 @@ class NoveltyBuffer:
     def is_novel(self, xy: np.ndarray) -> bool:
         return self.size == 0 or float(self.distances(xy).min()) >= self.k
 
+    def accepts(self, xy: np.ndarray, min_range: float, clearance: float) -> bool:
+        """Eq. 10's rule: ``xy`` is novel and no reading is closer than
+        ``clearance`` (positions near walls are never novel)."""
+        return min_range >= clearance and self.is_novel(xy)
+
     def offer(self, xy: np.ndarray, min_range: float, clearance: float) -> bool:
-        """Eq. 10's rule: keep ``xy`` when it is novel and no reading is closer
-        than ``clearance`` (positions near walls are never novel)."""
-        if min_range < clearance or not self.is_novel(xy):
+        """Keep ``xy`` when the rule accepts it."""
+        if not self.accepts(xy, min_range, clearance):
             return False
         self.add(xy)
         return True
@@ -191,9 +195,10 @@ class CuriosityReward(Reward):
         self.buffer.add(ctx.pose)
 
     def shaping(self, ctx: RewardContext) -> float:
-        reward = self.cfg.alpha * self.buffer.mean_distance(ctx.pose)  # before it joins
-        if not self.buffer.offer(ctx.pose, float(np.min(ctx.ranges)), self.cfg.wall_clearance):
+        if not self.buffer.accepts(ctx.pose, float(np.min(ctx.ranges)), self.cfg.wall_clearance):
             return 0.0
+        reward = self.cfg.alpha * self.buffer.mean_distance(ctx.pose)  # before it joins
+        self.buffer.add(ctx.pose)
         return reward
 
 

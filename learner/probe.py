@@ -17,25 +17,24 @@ import numpy as np
 import torch
 
 from actors.env import ApartmentExploreEnv, EnvConfig
-from learner.networks import Actor, Critic
+from learner.networks import Actor, Critic, load_policy
 
 
 def _nets(path: Path) -> tuple[Actor, list[Critic], dict]:
     blob = torch.load(path, map_location="cpu", weights_only=False)
     if not isinstance(blob, dict) or "ddpg" not in blob:
         raise ValueError(f"{path}: not a training checkpoint (a policy file has no critic)")
-    state, meta = blob["ddpg"], blob["meta"]
+    actor, meta = load_policy(path)
+    state = blob["ddpg"]
     dim, hidden, layers = meta["obs_dim"], meta["hidden"], meta["layers"]
     scale = np.asarray(meta["obs_scale"])
-    actor = Actor(dim, hidden, layers, scale)
-    actor.load_state_dict(state["actor"])
     critics = []
     for key in ("critic", "critic2"):
         if key in state:
             critic = Critic(dim, hidden, layers, scale)
             critic.load_state_dict(state[key])
             critics.append(critic.eval())
-    return actor.eval(), critics, meta
+    return actor, critics, meta
 
 
 @torch.no_grad()
