@@ -3,10 +3,10 @@
 The env (with the remote SLAM service as its pose source, or the in-process
 RBPF / ground truth when asked), the chosen reward, a local copy of the policy
 with exploration noise (OU on the actions, or adaptive noise on the weights).
-Transitions (s, a, r, s', terminated; truncation is not terminal) go to the
-learner in acknowledged batches; episode summaries ride with them and are also
-published for the monitor. New weights are swapped in
-between steps. SIGINT/SIGTERM end the episode loop and flush what was
+Transitions (s, a, r, s', terminated, episode end; truncation ends an episode
+but is not terminal) go to the learner in acknowledged batches; episode
+summaries ride with them and are also published for the monitor. New weights
+are swapped in between steps. SIGINT/SIGTERM end the episode loop and flush what was
 collected before the process exits.
 """
 
@@ -127,9 +127,10 @@ def run(cfg: ActorConfig, zopts: ZenohOptions, stop: threading.Event | None = No
                         explore.weights_changed(policy.actor)
                     action = np.clip(explore.act(policy.actor, obs), low, high).astype(np.float32)
                     next_obs, reward, terminated, truncated, info = env.step(action)
-                    sender.add(obs, action, reward, next_obs, terminated, policy.version)
-                    obs, ep_return, steps = next_obs, ep_return + reward, steps + 1
                     done = terminated or truncated
+                    sender.add(obs, action, reward, next_obs, terminated, policy.version,
+                               episode_end=done)  # fmt: skip
+                    obs, ep_return, steps = next_obs, ep_return + reward, steps + 1
                     now = time.monotonic()
                     if now - last_status >= cfg.status_every:
                         _status(status_pub, cfg, steps, episodes, t_start, policy, receiver,

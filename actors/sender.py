@@ -52,6 +52,7 @@ class TransitionSender(TransitionSink):
         self._act = np.zeros((batch_size, 2), np.float32)
         self._rew = np.zeros(batch_size, np.float32)
         self._term = np.zeros(batch_size, np.float32)
+        self._end = np.zeros(batch_size, np.float32)
         self._n = 0
         self._version = 0
         self._episodes: list[dict] = []
@@ -69,10 +70,14 @@ class TransitionSender(TransitionSink):
 
     # -- producer side (env loop) ------------------------------------------------
 
-    def add(self, obs, action, reward, next_obs, terminated: bool, policy_version: int) -> None:
+    def add(self, obs, action, reward, next_obs, terminated: bool, policy_version: int,
+            episode_end: bool | None = None) -> None:  # fmt: skip
+        """One step; ``episode_end`` (default: ``terminated``) marks the last step of
+        an episode, truncated ones included."""
         i = self._n
         self._obs[i], self._act[i], self._rew[i] = obs, action, reward
         self._next[i], self._term[i] = next_obs, float(terminated)
+        self._end[i] = float(terminated if episode_end is None else episode_end)
         self._version = policy_version
         self._n += 1
         if self._n == self.batch_size:
@@ -93,7 +98,8 @@ class TransitionSender(TransitionSink):
             "transitions", actor=self.actor_id, incarnation=self.incarnation, seq=self.seq,
             policy_version=self._version,
             obs=self._obs[:n], action=self._act[:n], reward=self._rew[:n],
-            next_obs=self._next[:n], terminated=self._term[:n], episodes=self._episodes,
+            next_obs=self._next[:n], terminated=self._term[:n], episode_end=self._end[:n],
+            episodes=self._episodes,
         )  # fmt: skip
         with self._cv:
             t0 = time.monotonic()

@@ -166,6 +166,9 @@ SCHEMAS: dict[str, dict[str, Field]] = {
         "reward": array("f", None, cast="float32"),
         "next_obs": array("f", None, None, cast="float32"),
         "terminated": array("f", None, cast="float32"),
+        # 1 where the episode ended after this step (terminated or truncated): where
+        # the learner's n-step returns stop. Optional: a one-step learner needs none.
+        "episode_end": array("f", None, cast="float32", optional=True),
         "episodes": scalar("list", optional=True, max_len=1000),
     },
     # An actor that stops collecting and only flushes: the learner stops pacing its acks.

@@ -18,6 +18,11 @@ class DDPGConfig:
     gamma: float = param(0.99, "discount factor")
     batch_size: int = param(64, "transitions per update")
     tau: float = param(0.005, "soft target update rate (1 - EMA decay; the paper gives none)")
+    n_step: int = param(
+        1,
+        "TD targets from n-step returns, assembled by the learner from each actor's "
+        "stream (1: the paper's one-step DDPG)",
+    )
     twin_critics: bool = param(
         False, "TD3's clipped double Q: two critics, the TD target takes the smaller (off: DDPG)"
     )
@@ -35,6 +40,8 @@ class DDPGConfig:
     def __post_init__(self) -> None:
         if self.hidden < 1 or self.layers < 2 or self.batch_size < 1:
             raise ValueError(f"ddpg: need hidden >= 1, layers >= 2, batch_size >= 1 in {self}")
+        if self.n_step < 1 or self.n_step > 100:
+            raise ValueError(f"ddpg: need 1 <= n_step <= 100 in {self}")
         if self.policy_delay < 1 or self.target_noise < 0 or self.target_noise_clip < 0:
             raise ValueError(f"ddpg: need policy_delay >= 1 and target noise >= 0 in {self}")
         if not (0 < self.tau <= 1 and 0 <= self.gamma <= 1):

@@ -20,6 +20,7 @@ class Batch:
     reward: torch.Tensor
     next_obs: torch.Tensor
     terminated: torch.Tensor  # 1 where s' is terminal (not for truncation)
+    discount: torch.Tensor | None = None  # gamma^k of a k-step transition (None: gamma)
 
 
 class DDPG:
@@ -49,8 +50,9 @@ class DDPG:
         self.updates = 0
 
     def target_value(self, b: Batch) -> torch.Tensor:
-        """r + gamma (1 - terminated) Q'(s', mu'(s')) (Eq. 2); with TD3's parts on,
-        mu' gets clipped noise and Q' is the smaller of the two target critics."""
+        """r + gamma (1 - terminated) Q'(s', mu'(s')) (Eq. 2), gamma^k for a k-step
+        transition (r its discounted k-step return); with TD3's parts on, mu' gets
+        clipped noise and Q' is the smaller of the two target critics."""
         cfg = self.cfg
         with torch.no_grad():
             next_action = self.actor_target(b.next_obs)
@@ -62,7 +64,8 @@ class DDPG:
             next_q = self.critic_target(b.next_obs, next_action)
             if self.critic2_target is not None:
                 next_q = torch.min(next_q, self.critic2_target(b.next_obs, next_action))
-            return b.reward + cfg.gamma * (1.0 - b.terminated) * next_q
+            discount = cfg.gamma if b.discount is None else b.discount
+            return b.reward + discount * (1.0 - b.terminated) * next_q
 
     def update(self, b: Batch) -> dict[str, float]:
         cfg = self.cfg

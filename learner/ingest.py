@@ -4,7 +4,9 @@ Per actor it tracks the next expected batch sequence number: an older number
 is a resend of something already inserted (acknowledged again, not inserted);
 a newer one means batches went missing (counted as a gap, then accepted).
 Every refusal says why and is counted; a refused batch never touches the
-replay buffer.
+replay buffer. Accepted steps go through the actor's n-step window
+(learner/nstep.py) on their way in: with n > 1 a step reaches the replay once
+n - 1 more steps of its episode arrived, or its episode ended.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import numpy as np
 
 from common.codec import CodecError, check_fields, decode, encode, error_payload
 from common.keys import check_id
+from learner.nstep import NStepWindow
 from learner.replay import ReplayBuffer
 
 MAX_BATCH = 4096
@@ -34,6 +37,7 @@ class ActorLedger:
     last_version: int = -1
     max_lag: int = 0
     leaving: str = ""  # the incarnation that said it only flushes now
+    window: NStepWindow | None = None  # steps waiting for their n-step return
 
 
 @dataclass
@@ -44,8 +48,10 @@ class IngestStats:
 
 
 class Ingest:
-    def __init__(self, replay: ReplayBuffer, obs_dim: int, current_version=lambda: 0) -> None:
+    def __init__(self, replay: ReplayBuffer, obs_dim: int, current_version=lambda: 0,
+                 n_step: int = 1, gamma: float = 0.99) -> None:  # fmt: skip
         self.replay, self.obs_dim = replay, obs_dim
+        self.n_step, self.gamma = n_step, gamma
         self.current_version = current_version
         self.stats = IngestStats()
         self.episodes: list[dict] = []  # drained by the learner loop
@@ -125,6 +131,18 @@ class Ingest:
             raise ValueError(f"actions must be ({n}, 2) and terminated ({n},)")
         if not np.isin(term, (0.0, 1.0)).all():
             raise ValueError("terminated must be 0 or 1")
+        end = msg.get("episode_end")
+        if end is None:
+            if self.n_step > 1 and n:
+                raise ValueError(
+                    f"this learner uses {self.n_step}-step returns and needs episode_end "
+                    "with every batch (an actor from an older version?)"
+                )
+            end = term
+        elif end.shape != (n,) or not np.isin(end, (0.0, 1.0)).all():
+            raise ValueError(f"episode_end must be ({n},) of 0 or 1")
+        elif (term > end).any():
+            raise ValueError("a terminated step must also end its episode")
         episodes = [check_fields("episode", e) for e in msg.get("episodes", [])]
         for e in episodes:
             if not all(math.isfinite(e[k]) for k in ("completeness", "length_m", "return")):
@@ -135,7 +153,9 @@ class Ingest:
         with self._lock:
             ledger = self.stats.actors[actor]
             if msg["incarnation"] != ledger.incarnation:
-                # A new process under this id (restarted actor): its numbering restarts.
+                # A new process under this id (restarted actor): its numbering restarts,
+                # and the old process's waiting steps bootstrap from where it stopped.
+                self._flush_window(ledger)
                 ledger.incarnation, ledger.next_seq = msg["incarnation"], 0
             if seq < ledger.next_seq:
                 ledger.duplicates += 1
@@ -143,7 +163,11 @@ class Ingest:
             if seq > ledger.next_seq:
                 ledger.gaps += seq - ledger.next_seq
             if n:
-                self.replay.add_batch(obs, act, rew, nxt, term)
+                if ledger.window is None:
+                    ledger.window = NStepWindow(self.n_step, self.gamma)
+                ready = ledger.window.push(obs, act, rew, nxt, term, end)
+                if len(ready[2]):
+                    self.replay.add_batch(*ready)
             ledger.next_seq = seq + 1
             ledger.received += n
             ledger.batches += 1
@@ -151,6 +175,19 @@ class Ingest:
             ledger.max_lag = max(ledger.max_lag, self.current_version() - msg["policy_version"])
             self.episodes.extend(episodes)
             return encode("ack", actor=actor, seq=seq, duplicate=False, received=ledger.received)
+
+    def _flush_window(self, ledger: ActorLedger) -> None:
+        if ledger.window is not None and ledger.window.pending:
+            self.replay.add_batch(*ledger.window.flush(self.obs_dim))
+
+    def flush(self) -> int:
+        """Insert every step still waiting for its n-step return (the learner is
+        stopping); returns how many."""
+        with self._lock:
+            before = self.replay.inserted
+            for ledger in self.stats.actors.values():
+                self._flush_window(ledger)
+            return self.replay.inserted - before
 
     def take_episodes(self) -> list[dict]:
         with self._lock:

@@ -1,7 +1,9 @@
 """A preallocated replay buffer and a samples-per-insert rate limiter.
 
 The buffer is a ring of numpy arrays allocated once (no per-transition
-objects, no growth): memory is capacity x (2 obs + action + reward + flag).
+objects, no growth): memory is capacity x (2 obs + action + reward + flag + discount). The discount
+column is the factor on the bootstrapped value: gamma for a one-step
+transition, gamma^k for a k-step one (learner/nstep.py).
 It is safe to insert from the ingestion thread while the update loop samples.
 """
 
@@ -17,13 +19,14 @@ from learner.ddpg import Batch
 
 
 class ReplayBuffer:
-    def __init__(self, capacity: int, obs_dim: int, seed: int = 0) -> None:
-        self.capacity, self.obs_dim = capacity, obs_dim
+    def __init__(self, capacity: int, obs_dim: int, seed: int = 0, gamma: float = 0.99) -> None:
+        self.capacity, self.obs_dim, self.gamma = capacity, obs_dim, gamma
         self.obs = np.empty((capacity, obs_dim), dtype=np.float32)
         self.next_obs = np.empty((capacity, obs_dim), dtype=np.float32)
         self.action = np.empty((capacity, 2), dtype=np.float32)
         self.reward = np.empty(capacity, dtype=np.float32)
         self.terminated = np.empty(capacity, dtype=np.float32)
+        self.discount = np.empty(capacity, dtype=np.float32)
         self.size = 0
         self.inserted = 0  # ever
         self._next = 0
@@ -33,9 +36,10 @@ class ReplayBuffer:
     @property
     def nbytes(self) -> int:
         return sum(a.nbytes for a in (self.obs, self.next_obs, self.action, self.reward,
-                                      self.terminated))  # fmt: skip
+                                      self.terminated, self.discount))  # fmt: skip
 
-    def add_batch(self, obs, action, reward, next_obs, terminated) -> None:
+    def add_batch(self, obs, action, reward, next_obs, terminated, discount=None) -> None:
+        """Insert n transitions; ``discount`` defaults to gamma (one-step)."""
         n = len(reward)
         with self._lock:
             idx = (self._next + np.arange(n)) % self.capacity
@@ -44,6 +48,7 @@ class ReplayBuffer:
             self.reward[idx] = reward
             self.next_obs[idx] = next_obs
             self.terminated[idx] = terminated
+            self.discount[idx] = self.gamma if discount is None else discount
             self._next = (self._next + n) % self.capacity
             self.size = min(self.size + n, self.capacity)
             self.inserted += n
@@ -52,7 +57,7 @@ class ReplayBuffer:
         with self._lock:
             idx = self.rng.integers(0, self.size, batch_size)
             parts = (self.obs[idx], self.action[idx], self.reward[idx], self.next_obs[idx],
-                     self.terminated[idx])  # fmt: skip
+                     self.terminated[idx], self.discount[idx])  # fmt: skip
         return Batch(*(torch.from_numpy(p).to(device) for p in parts))
 
 

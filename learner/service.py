@@ -80,12 +80,13 @@ class Learner:
                                            novelty_sectors=cfg.novelty_sectors)  # fmt: skip
         self.device = pick_device(cfg.device)
         self.ddpg = DDPG(cfg.ddpg, self.obs_dim, self.obs_scale, self.device, cfg.seed)
-        self.replay = ReplayBuffer(cfg.replay.capacity, self.obs_dim, cfg.seed)
+        self.replay = ReplayBuffer(cfg.replay.capacity, self.obs_dim, cfg.seed, cfg.ddpg.gamma)
         r = cfg.replay
         self.limiter = RateLimiter(r.samples_per_insert, r.min_size, r.spi_tolerance,
                                    r.max_insert_lead)  # fmt: skip
         self.version = 0
-        self.ingest = Ingest(self.replay, self.obs_dim, lambda: self.version)
+        self.ingest = Ingest(self.replay, self.obs_dim, lambda: self.version,
+                             cfg.ddpg.n_step, cfg.ddpg.gamma)  # fmt: skip
         self.metrics = Metrics(self.out, tensorboard=cfg.tensorboard)
         self.last_checkpoint: Path | None = None
         self.last_losses: dict[str, float] = {}
@@ -363,6 +364,7 @@ def serve(cfg: LearnerConfig, zopts: ZenohOptions, stop: threading.Event | None 
                 last_status, last_updates = now, learner.ddpg.updates
         stop.set()
         worker.join(timeout=10)
+        learner.ingest.flush()  # steps still waiting for their n-step return
         learner.record_episodes()
         learner.checkpoint()
         learner.write_curves()

@@ -36,7 +36,8 @@ def train(out, *extra, timeout=400):
 
 @pytest.mark.slow
 def test_two_actors_learner_and_slam_train_and_resume(tmp_path):
-    first = train(tmp_path, "--steps", "300")
+    # n-step returns on: the learner refuses any batch without clean episode ends
+    first = train(tmp_path, "--steps", "300", "--learner-arg=--ddpg.n-step=3")
     per_actor = first["per_actor_transitions"]
     assert set(per_actor) == {"actor0", "actor1"} and min(per_actor.values()) > 0
     assert first["env_steps"] == first["transitions_received"] == 300  # exact shares, none lost
