@@ -29,6 +29,7 @@ from actors.rewards import (
     NoveltyBuffer,
     RewardConfig,
     RewardContext,
+    VisitCounts,
     make_reward,
 )
 from common.config import param
@@ -111,6 +112,12 @@ class ApartmentExploreEnv(gym.Env):
         if cfg.novelty_sectors < 0 or cfg.novelty_cap <= 0:
             raise ValueError("need novelty_sectors >= 0 and novelty_cap > 0")
         self.reward_fn = make_reward(cfg.reward, cfg.rewards)
+        # Across episodes (never reset): the optional lifelong exploration bonus.
+        self.visits = (
+            VisitCounts(cfg.rewards.visit_cell, cfg.rewards.visit_bonus)
+            if cfg.rewards.visit_bonus > 0
+            else None
+        )
         # The memory of novel positions the sectors read: the curiosity reward's
         # own buffer, or (only when sectors are asked for) one the env keeps by
         # the same rule for the other rewards, so they see the same observation.
@@ -208,6 +215,8 @@ class ApartmentExploreEnv(gym.Env):
         crashed = collided or float(self.sim.ranges.min()) <= self.cfg.crash_distance
         ctx = self._context(est, previous, crashed)
         reward = float(self.reward_fn(ctx))
+        bonus = self.visits.visit(est.pose) if self.visits is not None and not crashed else 0.0
+        reward += bonus
         if self._own_places:
             self.places.offer(
                 est.pose, float(self.sim.ranges.min()), self.cfg.rewards.wall_clearance
@@ -217,6 +226,8 @@ class ApartmentExploreEnv(gym.Env):
         info = self._info(est, crashed, collided)
         if lost:
             info["pose_source_lost"] = lost
+        if self.visits is not None:
+            info["visit_bonus"] = bonus
         if terminated or truncated:
             # The contract's completeness of the final map, measured against the
             # world's footprint (equal to the estimate with known poses); the
