@@ -6,6 +6,7 @@ from gymnasium.utils.env_checker import check_env
 import actors
 from actors.env import ApartmentExploreEnv, EnvConfig
 from actors.policies import WanderPolicy
+from actors.rewards import RewardConfig
 
 
 def test_check_env_passes():
@@ -41,8 +42,10 @@ def test_truncated_after_max_actions_not_terminated():
     assert not terminated and truncated and info["actions"] == 20
 
 
-def test_crash_terminates_with_the_penalty():
-    env = ApartmentExploreEnv()
+@pytest.mark.parametrize("visit_bonus", [0.0, 0.5])
+def test_crash_terminates_with_the_penalty(visit_bonus):
+    # with the visit bonus on, a crash is not sweetened
+    env = ApartmentExploreEnv(EnvConfig(rewards=RewardConfig(visit_bonus=visit_bonus)))
     env.reset(seed=0)
     for _ in range(100):
         _, reward, terminated, truncated, info = env.step(
