@@ -162,6 +162,8 @@ class Ingest:
                 return encode("ack", actor=actor, seq=seq, duplicate=True, received=ledger.received)
             if seq > ledger.next_seq:
                 ledger.gaps += seq - ledger.next_seq
+                # the steps on either side of a gap are not consecutive: no return spans it
+                self._flush_window(ledger)
             if n:
                 if ledger.window is None:
                     ledger.window = NStepWindow(self.n_step, self.gamma)
