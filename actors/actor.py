@@ -6,8 +6,8 @@ with exploration noise (OU on the actions, or adaptive noise on the weights).
 Transitions (s, a, r, s', terminated, episode end; truncation ends an episode
 but is not terminal) go to the learner in acknowledged batches; episode
 summaries ride with them and are also published for the monitor. New weights
-are swapped in between steps. SIGINT/SIGTERM end the episode loop and flush what was
-collected before the process exits.
+are swapped in between steps. SIGINT/SIGTERM end the episode loop and flush
+what was collected before the process exits.
 """
 
 from __future__ import annotations

@@ -1,10 +1,10 @@
 """A preallocated replay buffer and a samples-per-insert rate limiter.
 
 The buffer is a ring of numpy arrays allocated once (no per-transition
-objects, no growth): memory is capacity x (2 obs + action + reward + flag + discount). The discount
-column is the factor on the bootstrapped value: gamma for a one-step
-transition, gamma^k for a k-step one (learner/nstep.py).
-It is safe to insert from the ingestion thread while the update loop samples.
+objects, no growth): memory is capacity x (2 obs + action + reward + flag +
+discount). The discount column is the factor on the bootstrapped value: gamma
+for a one-step transition, gamma^k for a k-step one (learner/nstep.py). It is
+safe to insert from the ingestion thread while the update loop samples.
 """
 
 from __future__ import annotations
