@@ -22,6 +22,7 @@ import numpy as np
 import torch
 
 from actors.env import ApartmentExploreEnv, EnvConfig, observation_size
+from actors.guide import GuideConfig, frontier_guide
 from actors.noise import NoiseConfig, make_exploration
 from actors.sender import TransitionSender
 from actors.weights import LocalPolicy, WeightReceiver
@@ -55,6 +56,7 @@ class ActorConfig:
     status_every: float = param(2.0, "seconds between status messages")
     torch_threads: int = param(1, "threads for the local policy")
     noise: NoiseConfig = field(default_factory=NoiseConfig)
+    guide: GuideConfig = field(default_factory=GuideConfig)
     env: EnvConfig = field(default_factory=EnvConfig)
 
 
@@ -105,6 +107,11 @@ def run(cfg: ActorConfig, zopts: ZenohOptions, stop: threading.Event | None = No
         )  # fmt: skip
         rng = np.random.default_rng(cfg.seed)
         explore = make_exploration(cfg.noise, rng)
+        guide = (
+            frontier_guide(cfg.guide, env, np.random.default_rng([cfg.seed, 1]))
+            if cfg.guide.kind != "none"
+            else None
+        )
         low, high = env.action_space.low, env.action_space.high
         episodes = steps = 0
         t_start = last_status = time.monotonic()
@@ -118,6 +125,8 @@ def run(cfg: ActorConfig, zopts: ZenohOptions, stop: threading.Event | None = No
                     break
                 obs, info = env.reset(seed=int(rng.integers(2**31)) if episodes == 0 else None)
                 explore.reset(policy.actor)
+                if guide is not None:
+                    guide.reset(info["completeness"], policy.version)
                 ep_return, done = 0.0, False
                 while not done and not stop.is_set():
                     if cfg.max_steps and steps >= cfg.max_steps:
@@ -125,8 +134,13 @@ def run(cfg: ActorConfig, zopts: ZenohOptions, stop: threading.Event | None = No
                     if receiver.poll(policy):  # between steps, never inside one
                         swaps += 1
                         explore.weights_changed(policy.actor)
-                    action = np.clip(explore.act(policy.actor, obs), low, high).astype(np.float32)
+                    action = guide.act(obs) if guide is not None else None
+                    if action is None:
+                        action = explore.act(policy.actor, obs)
+                    action = np.clip(action, low, high).astype(np.float32)
                     next_obs, reward, terminated, truncated, info = env.step(action)
+                    if guide is not None:
+                        guide.observe(info["completeness"])
                     done = terminated or truncated
                     sender.add(obs, action, reward, next_obs, terminated, policy.version,
                                episode_end=done)  # fmt: skip
@@ -146,12 +160,14 @@ def run(cfg: ActorConfig, zopts: ZenohOptions, stop: threading.Event | None = No
                     "return": float(ep_return), "crashed": bool(info["crashed"]),
                     "policy_version": policy.version, "world": str(info["world"]),
                     "start": int(info["start"]), "env_steps": steps,
+                    "guided_actions": guide.actions if guide is not None else 0,
                 }  # fmt: skip
                 sender.add_episode(last)
                 episode_pub.put(encode("episode", **last))
-                log.info("episode %d: completeness %.1f %%, %d actions, %.1f m, return %.1f%s %s",
+                log.info("episode %d: completeness %.1f %%, %d actions, %.1f m, return %.1f%s%s %s",
                          episodes, 100 * last["completeness"], last["actions"], last["length_m"],
                          last["return"], " (crash)" if last["crashed"] else "",
+                         f" ({last['guided_actions']} guided)" if last["guided_actions"] else "",
                          explore.stats() or "")  # fmt: skip
         finally:
             flushed = sender.close(timeout=30.0)

@@ -206,6 +206,7 @@ SCHEMAS: dict[str, dict[str, Field]] = {
         "world": scalar("str"),
         "start": scalar("int"),
         "env_steps": scalar("int"),
+        "guided_actions": scalar("int", optional=True),  # actions a training guide chose
     },
     "status": {"role": scalar("str"), "id": scalar("str"), "stats": scalar("map")},
     "ok": {"detail": scalar("str", optional=True)},

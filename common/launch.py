@@ -196,7 +196,14 @@ class Launcher:
         out["exit_codes"] = {n: p.returncode for n, p in self.procs.items()}
         out["out"] = str(self.out)
         out["curves"] = str(self.out / "curves.png")
-        for k in ("rejected", "gaps", "duplicates", "per_actor_policy_version", "max_policy_lag"):
+        for k in (
+            "rejected",
+            "gaps",
+            "duplicates",
+            "per_actor_policy_version",
+            "max_policy_lag",
+            "guided_episodes",
+        ):
             out[k] = data.get(k)
         return out
 

@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 
 EPISODE_FIELDS = ["wall_s", "actor", "episode", "completeness", "actions", "length_m", "return",
-                  "crashed", "policy_version", "world", "start", "env_steps"]  # fmt: skip
+                  "crashed", "policy_version", "world", "start", "env_steps",
+                  "guided_actions"]  # fmt: skip
 
 
 class Metrics:
@@ -63,8 +64,12 @@ class EpisodeLog:
         self.path = path
         exists = path.is_file() and path.stat().st_size > 0
         self.rows: list[dict] = read_episodes(path) if exists else []
+        fields = EPISODE_FIELDS
+        if exists:  # a resumed run appends under the header its file already has
+            with open(path, newline="") as fh:
+                fields = next(csv.reader(fh))
         self._fh = open(path, "a", newline="")  # noqa: SIM115
-        self._w = csv.DictWriter(self._fh, EPISODE_FIELDS, extrasaction="ignore")
+        self._w = csv.DictWriter(self._fh, fields, extrasaction="ignore", restval=0)
         if not exists:
             self._w.writeheader()
 
@@ -88,6 +93,7 @@ def read_episodes(path: Path) -> list[dict]:
             r[k] = float(r[k])
         for k in ("episode", "actions", "policy_version", "start", "env_steps"):
             r[k] = int(r[k])
+        r["guided_actions"] = int(r.get("guided_actions") or 0)  # older files: none
         r["crashed"] = r["crashed"] in ("True", "true", "1")
     return rows
 
@@ -113,11 +119,15 @@ def plot_curves(rows: list[dict], path: Path, title: str = "", window: int = 20)
 
     comp = np.array([r["completeness"] for r in rows])
     acts = np.array([r["actions"] for r in rows])
+    guided = np.array([int(r.get("guided_actions") or 0) > 0 for r in rows], bool)
     x = np.arange(1, len(rows) + 1)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), dpi=100)
     for ax, y, label in ((axes[0], 100 * comp, "map completeness [%]"),
                          (axes[1], acts, "actions per episode")):  # fmt: skip
-        ax.plot(x, y, ".", color="#9ecae1", ms=4, label="episode")
+        ax.plot(x[~guided], y[~guided], ".", color="#9ecae1", ms=4, label="episode")
+        if guided.any():
+            ax.plot(x[guided], y[guided], "x", color="#fd8d3c", ms=4,
+                    label="episode with guided actions")  # fmt: skip
         ax.plot(x, moving_average(y, window), color="#08519c", lw=2, label=f"mean of {window}")
         ax.set_xlabel("training episode")
         ax.set_ylabel(label)

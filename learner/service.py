@@ -209,6 +209,9 @@ class Learner:
             "rejected": snap["rejected"],
             "gaps": int(sum(d["gaps"] for d in snap["actors"].values())),
             "duplicates": int(sum(d["duplicates"] for d in snap["actors"].values())),
+            "guided_episodes": sum(
+                1 for r in self.metrics.episodes.rows if r.get("guided_actions", 0)
+            ),
         }
 
     def write_curves(self) -> None:

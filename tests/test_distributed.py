@@ -15,6 +15,7 @@ from common import keys
 from common.codec import decode, encode
 from common.transport import ZenohOptions, free_tcp_port, open_session
 from learner.ingest import Ingest
+from learner.metrics import read_episodes
 from learner.replay import ReplayBuffer
 
 SMALL = [
@@ -49,8 +50,17 @@ def test_two_actors_learner_and_slam_train_and_resume(tmp_path):
     assert all(code == 0 for code in first["exit_codes"].values())
     assert (tmp_path / "episodes.csv").is_file() and (tmp_path / "metrics.csv").is_file()
 
-    second = train(tmp_path, "--steps", "120", "--resume", "--actor-arg=--noise.kind=ou")
+    # The resumed run with the frontier guide driving after 3 actions of any gain
+    # below 100 % (episodes cut at 40 actions, so some end within the budget): it
+    # plans on the remote SLAM service's map, its episodes are on record as guided.
+    guide = ["--actor-arg=--guide.kind=frontier", "--actor-arg=--guide.patience=3",
+             "--actor-arg=--guide.min-gain=1.0", "--actor-arg=--guide.until-version=100000",
+             "--actor-arg=--max-actions=40"]  # fmt: skip
+    second = train(tmp_path, "--steps", "120", "--resume", "--actor-arg=--noise.kind=ou", *guide)
     assert second["policy_version"] > first["policy_version"]
+    assert first["guided_episodes"] == 0
+    rows = read_episodes(tmp_path / "episodes.csv")
+    assert sum(r["guided_actions"] for r in rows) > 0 and second["guided_episodes"] > 0
     assert second["learner_updates"] > first["learner_updates"]
     assert second["checkpoint"] != first["checkpoint"]
     # each launch is on record with the exploration its actors used
