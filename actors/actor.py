@@ -124,7 +124,7 @@ def run(cfg: ActorConfig, zopts: ZenohOptions, stop: threading.Event | None = No
                 if cfg.max_steps and steps >= cfg.max_steps:
                     break
                 obs, info = env.reset(seed=int(rng.integers(2**31)) if episodes == 0 else None)
-                explore.reset(policy.actor)
+                explore.reset(policy.actor, policy.version)
                 if guide is not None:
                     guide.reset(info["completeness"], policy.version)
                 ep_return, done = 0.0, False

@@ -52,7 +52,7 @@ class GuideConfig:
         choices=list(GUIDE_KINDS),
     )
     until_version: int = param(
-        600, "guidance fades out linearly over the policy versions up to this one (then off)"
+        400, "guidance fades out linearly over the policy versions up to this one (then off)"
     )
     probability: float = param(1.0, "chance that the guide is armed at policy version 0")
     patience: int = param(30, "stuck: the map grew less than min_gain over this many actions")

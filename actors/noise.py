@@ -52,6 +52,12 @@ class NoiseConfig:
     param_adapt_every: int = param(25, "parameter noise: actions between scale adaptations")
     param_adapt_factor: float = param(1.05, "parameter noise: scale change per adaptation")
     param_states: int = param(256, "parameter noise: recent states kept to measure the distance")
+    decay_until_version: int = param(
+        0,
+        "anneal the exploration linearly over the policy versions up to this one (0: constant); "
+        "it scales the OU sigma and the parameter-noise target distance",
+    )
+    final_scale: float = param(0.25, "the fraction of the exploration kept after the anneal")
 
     def __post_init__(self) -> None:
         if self.kind not in NOISE_KINDS:
@@ -63,6 +69,18 @@ class NoiseConfig:
             raise ValueError("noise: need param_delta > 0, param_sigma > 0, param_adapt_factor > 1")
         if self.param_adapt_every < 1 or self.param_states < 1:
             raise ValueError("noise: need param_adapt_every >= 1 and param_states >= 1")
+        if self.decay_until_version < 0 or not 0.0 < self.final_scale <= 1.0:
+            raise ValueError("noise: need decay_until_version >= 0 and 0 < final_scale <= 1")
+
+    def scale(self, version: int) -> float:
+        """How much of the configured exploration an episode with policy
+        ``version`` gets: 1 at version 0, falling linearly to ``final_scale``
+        at ``decay_until_version`` (the learner's clock, so a resumed run and
+        any number of actors follow one schedule), then constant."""
+        if self.decay_until_version == 0:
+            return 1.0
+        progress = min(max(version, 0) / self.decay_until_version, 1.0)
+        return 1.0 - (1.0 - self.final_scale) * progress
 
 
 class OUNoise:
@@ -84,8 +102,10 @@ class OUNoise:
 class Exploration(abc.ABC):
     """How an actor turns its policy into the actions it executes."""
 
-    def reset(self, actor: torch.nn.Module) -> None:
-        """A new episode begins with this network."""
+    scale = 1.0  # the share of the configured noise this episode gets
+
+    def reset(self, actor: torch.nn.Module, version: int = 0) -> None:
+        """A new episode begins with this network (policy ``version``)."""
 
     def weights_changed(self, actor: torch.nn.Module) -> None:
         """The network's weights were replaced (between two steps)."""
@@ -107,13 +127,19 @@ class ActionNoise(Exploration):
     """policy(s) + OU noise."""
 
     def __init__(self, cfg: NoiseConfig, rng: np.random.Generator) -> None:
+        self.cfg = cfg
         self.ou = OUNoise(cfg, 2, rng)
 
-    def reset(self, actor: torch.nn.Module) -> None:
+    def reset(self, actor: torch.nn.Module, version: int = 0) -> None:
+        self.scale = self.cfg.scale(version)
         self.ou.reset()
 
     def act(self, actor: torch.nn.Module, obs: np.ndarray) -> np.ndarray:
-        return _clean(actor, obs) + self.ou()
+        # OU is linear in sigma (from mu = 0): scaling its output scales sigma.
+        return _clean(actor, obs) + self.scale * self.ou()
+
+    def stats(self) -> dict:
+        return {"scale": round(self.scale, 3)} if self.cfg.decay_until_version else {}
 
 
 class ParameterNoise(Exploration):
@@ -122,7 +148,8 @@ class ParameterNoise(Exploration):
     perturbation stays the same direction), sigma adapted multiplicatively every
     ``param_adapt_every`` actions: down when the RMS distance between perturbed
     and clean actions on the last ``param_states`` states exceeds
-    ``param_delta``, up otherwise. With ``with_ou`` OU noise is added on top.
+    ``param_delta`` (times the episode's :meth:`NoiseConfig.scale`), up
+    otherwise. With ``with_ou`` OU noise is added on top (scaled the same way).
     """
 
     def __init__(self, cfg: NoiseConfig, rng: np.random.Generator, with_ou: bool = False) -> None:
@@ -147,7 +174,8 @@ class ParameterNoise(Exploration):
                                      self.eps, strict=True):  # fmt: skip
             torch.add(clean, eps, alpha=self.sigma, out=noisy)
 
-    def reset(self, actor: torch.nn.Module) -> None:
+    def reset(self, actor: torch.nn.Module, version: int = 0) -> None:
+        self.scale = self.cfg.scale(version)
         if self.perturbed is None:
             import copy
 
@@ -177,7 +205,8 @@ class ParameterNoise(Exploration):
     def _adapt(self, actor: torch.nn.Module) -> None:
         self.distance = self.measure(actor)
         f = self.cfg.param_adapt_factor
-        self.sigma = self.sigma / f if self.distance > self.cfg.param_delta else self.sigma * f
+        target = self.cfg.param_delta * self.scale
+        self.sigma = self.sigma / f if self.distance > target else self.sigma * f
         self._apply(actor)
 
     def act(self, actor: torch.nn.Module, obs: np.ndarray) -> np.ndarray:
@@ -189,10 +218,12 @@ class ParameterNoise(Exploration):
             self.since_adapt = 0
             self._adapt(actor)
         action = _clean(self.perturbed, obs)
-        return action + self.ou() if self.ou is not None else action
+        return action + self.scale * self.ou() if self.ou is not None else action
 
     def stats(self) -> dict:
         out = {"param_sigma": round(self.sigma, 5)}
+        if self.cfg.decay_until_version:
+            out["scale"] = round(self.scale, 3)
         if np.isfinite(self.distance):
             out["param_distance"] = round(self.distance, 4)
         return out

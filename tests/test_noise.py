@@ -98,8 +98,53 @@ def test_param_plus_ou_adds_action_noise_on_top():
     assert np.abs(a - b).max() > 1e-4  # the OU part moves, the perturbed net does not
 
 
+def test_anneal_schedule_falls_linearly_to_the_final_scale():
+    cfg = NoiseConfig(decay_until_version=100, final_scale=0.2)
+    assert [round(cfg.scale(v), 3) for v in (0, 50, 100, 10_000)] == [1.0, 0.6, 0.2, 0.2]
+    assert NoiseConfig().scale(10_000) == 1.0  # default: constant exploration
+
+
+def test_annealed_ou_is_the_scaled_ou():
+    actor, obs = _actor(), _observations(1)[0]
+    cfg = NoiseConfig(kind="ou", decay_until_version=100, final_scale=0.25)
+    noise = ActionNoise(cfg, np.random.default_rng(3))
+    twin = OUNoise(cfg, 2, np.random.default_rng(3))
+    noise.reset(actor, version=50)
+    with torch.no_grad():
+        clean = actor(torch.as_tensor(obs)[None])[0].numpy()
+    for _ in range(5):
+        np.testing.assert_allclose(noise.act(actor, obs), clean + 0.625 * twin(), rtol=1e-6)
+    assert noise.stats() == {"scale": 0.625}
+
+
+def test_annealed_parameter_noise_is_the_noise_with_the_scaled_distance():
+    """Past the anneal, parameter noise with target 0.3 x 0.2 behaves exactly like
+    constant parameter noise with target 0.06 (same draws, same adaptation)."""
+    actor, obs = _actor(), _observations(1000)
+    annealed = NoiseConfig(kind="param", param_delta=0.3, param_sigma=0.01,
+                           decay_until_version=10, final_scale=0.2)  # fmt: skip
+    twin_cfg = NoiseConfig(kind="param", param_delta=0.3 * 0.2, param_sigma=0.01)
+    noise = ParameterNoise(annealed, np.random.default_rng(0))
+    twin = ParameterNoise(twin_cfg, np.random.default_rng(0))
+    for i, o in enumerate(obs):
+        if i % 300 == 0:
+            noise.reset(actor, version=10)
+            twin.reset(actor)
+        np.testing.assert_array_equal(noise.act(actor, o), twin.act(actor, o))
+    assert noise.sigma == twin.sigma and noise.stats()["scale"] == 0.2
+    # Before the anneal ends the target is larger, so the perturbation grows larger.
+    early = ParameterNoise(annealed, np.random.default_rng(0))
+    for i, o in enumerate(obs):
+        if i % 300 == 0:
+            early.reset(actor, version=0)
+        early.act(actor, o)
+    assert early.sigma > 1.5 * noise.sigma
+
+
 def test_noise_config_rejects_nonsense():
     for bad in ({"kind": "gauss"}, {"sigma": -1.0}, {"param_delta": 0.0},
-                {"param_adapt_factor": 1.0}, {"param_adapt_every": 0}):  # fmt: skip
+                {"param_adapt_factor": 1.0}, {"param_adapt_every": 0},
+                {"decay_until_version": -1}, {"final_scale": 0.0},
+                {"final_scale": 1.5}):  # fmt: skip
         with pytest.raises(ValueError):
             NoiseConfig(**bad)
