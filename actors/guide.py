@@ -44,11 +44,11 @@ GUIDE_KINDS = ("none", "frontier")
 
 @dataclass
 class GuideConfig:
-    """Training-time guided exploration (not in the paper; off by default)."""
+    """Training-time guided exploration (not in the paper; on since run 17)."""
 
     kind: str = param(
-        "none",
-        "none, or frontier: a frontier explorer drives while the policy is stuck",
+        "frontier",
+        "frontier: a frontier explorer drives while the policy is stuck (none: off)",
         choices=list(GUIDE_KINDS),
     )
     until_version: int = param(

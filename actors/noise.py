@@ -53,7 +53,7 @@ class NoiseConfig:
     param_adapt_factor: float = param(1.05, "parameter noise: scale change per adaptation")
     param_states: int = param(256, "parameter noise: recent states kept to measure the distance")
     decay_until_version: int = param(
-        0,
+        800,
         "anneal the exploration linearly over the policy versions up to this one (0: constant); "
         "it scales the OU sigma and the parameter-noise target distance",
     )

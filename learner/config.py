@@ -19,9 +19,9 @@ class DDPGConfig:
     batch_size: int = param(64, "transitions per update")
     tau: float = param(0.005, "soft target update rate (1 - EMA decay; the paper gives none)")
     n_step: int = param(
-        1,
+        5,
         "TD targets from n-step returns, assembled by the learner from each actor's "
-        "stream (1: the paper's one-step DDPG)",
+        "stream (1: the paper's one-step DDPG; 5 since run 17, with it the critic is right)",
     )
     twin_critics: bool = param(
         False, "TD3's clipped double Q: two critics, the TD target takes the smaller (off: DDPG)"

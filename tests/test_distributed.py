@@ -58,7 +58,6 @@ def test_two_actors_learner_and_slam_train_and_resume(tmp_path):
              "--actor-arg=--max-actions=40"]  # fmt: skip
     second = train(tmp_path, "--steps", "120", "--resume", "--actor-arg=--noise.kind=ou", *guide)
     assert second["policy_version"] > first["policy_version"]
-    assert first["guided_episodes"] == 0
     rows = read_episodes(tmp_path / "episodes.csv")
     assert sum(r["guided_actions"] for r in rows) > 0 and second["guided_episodes"] > 0
     assert second["learner_updates"] > first["learner_updates"]

@@ -101,7 +101,7 @@ def test_param_plus_ou_adds_action_noise_on_top():
 def test_anneal_schedule_falls_linearly_to_the_final_scale():
     cfg = NoiseConfig(decay_until_version=100, final_scale=0.2)
     assert [round(cfg.scale(v), 3) for v in (0, 50, 100, 10_000)] == [1.0, 0.6, 0.2, 0.2]
-    assert NoiseConfig().scale(10_000) == 1.0  # default: constant exploration
+    assert NoiseConfig(decay_until_version=0).scale(10_000) == 1.0  # 0: constant
 
 
 def test_annealed_ou_is_the_scaled_ou():
