@@ -243,7 +243,8 @@ def reproduce(plan: Plan, log=print) -> dict:
 
 
 def exploration(run_dir: Path) -> str:
-    """The actors' noise kind(s) over a run's launches (``launches.jsonl``).
+    """How the actors explored over a run's launches (``launches.jsonl``): the
+    noise kind, its anneal and the training guide, when they were on.
     Runs launched before that record existed: parameter noise if the actors
     logged its scale with their episodes, OU otherwise (the only other kind
     there was)."""
@@ -255,7 +256,14 @@ def exploration(run_dir: Path) -> str:
         return "ou (no launch record)"
     kinds = []
     for line in path.read_text().splitlines():
-        kind = json.loads(line)["actor_config"]["noise"]["kind"]
+        actor = json.loads(line)["actor_config"]
+        noise, guide = actor["noise"], actor.get("guide", {})  # older records: no guide
+        kind = noise["kind"]
+        if noise.get("decay_until_version"):
+            kind += f" annealed to {noise['final_scale']:g} by v{noise['decay_until_version']}"
+        if guide.get("kind", "none") != "none":
+            until = f" to v{guide['until_version']}" if "until_version" in guide else ""
+            kind += f" + {guide['kind']} guide{until}"
         if kind not in kinds:
             kinds.append(kind)
     return ", then ".join(kinds)

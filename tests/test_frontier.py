@@ -113,10 +113,14 @@ def test_reproduce_trains_evaluates_writes_results_and_resumes(tmp_path):
     assert set(doc["table"]) == {"sparse_fixed", "random"}
     results = (tmp_path / "RESULTS.md").read_text()
     assert "| sparse / fixed start | 2 (shorter than the paper's 400)" in results
+    from actors.guide import GuideConfig
     from actors.noise import NoiseConfig
 
+    noise, guide = NoiseConfig(), GuideConfig()
     row = next(line for line in results.splitlines() if line.startswith("| sparse / fixed"))
-    assert row.endswith(f"| {NoiseConfig().kind} |"), row  # the launch record says how
+    how = (f"{noise.kind} annealed to {noise.final_scale:g} by v{noise.decay_until_version}"
+           f" + {guide.kind} guide to v{guide.until_version}")  # fmt: skip
+    assert row.endswith(f"| {how} |"), row  # the launch record says how
     assert "| env1 | sparse_fixed |" in results and "| env1 | random |" in results
     assert (tmp_path / "figure4_fixed.png").is_file()
     assert (tmp_path / "policies" / "sparse_fixed.pt").is_file()
