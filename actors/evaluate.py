@@ -24,7 +24,7 @@ import numpy as np
 import torch
 
 from actors.env import ApartmentExploreEnv, EnvConfig
-from actors.frontier import FrontierExplorer
+from actors.frontier import explorer_for
 from actors.policies import RandomPolicy
 
 BUILTIN_POLICIES = ("frontier", "random")
@@ -57,11 +57,7 @@ class _Random(RandomPolicy):
 
 def make_policy(spec: str, env: ApartmentExploreEnv, seed: int):
     if spec == "frontier":
-        robot = env.cfg.sim.robot
-        from actors.frontier import FrontierConfig
-
-        cfg = FrontierConfig(v_max=robot.v_max, w_max=robot.w_max, robot_radius=robot.radius)
-        return FrontierExplorer(env.pose_source.map, cfg, env.cfg.sim.lidar.beams)
+        return explorer_for(env)
     if spec == "random":
         return _Random(seed)
     if not Path(spec).is_file():

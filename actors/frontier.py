@@ -234,3 +234,11 @@ class FrontierExplorer:
         if self.finished:
             return np.zeros(2, np.float32)
         return self.follower(pose)
+
+
+def explorer_for(env) -> FrontierExplorer:
+    """A frontier explorer on ``env``'s SLAM map, with the robot's speed limits
+    and radius (the evaluation baseline and the training guide alike)."""
+    robot = env.cfg.sim.robot
+    cfg = FrontierConfig(v_max=robot.v_max, w_max=robot.w_max, robot_radius=robot.radius)
+    return FrontierExplorer(env.pose_source.map, cfg, env.cfg.sim.lidar.beams)

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from actors.frontier import FrontierConfig, FrontierExplorer
+from actors.frontier import explorer_for
 from common.config import param
 
 GUIDE_KINDS = ("none", "frontier")
@@ -137,6 +137,4 @@ class Guide:
 
 def frontier_guide(cfg: GuideConfig, env, rng: np.random.Generator) -> Guide:
     """A guide whose explorer plans on ``env``'s SLAM map with the robot's limits."""
-    robot = env.cfg.sim.robot
-    fcfg = FrontierConfig(v_max=robot.v_max, w_max=robot.w_max, robot_radius=robot.radius)
-    return Guide(cfg, FrontierExplorer(env.pose_source.map, fcfg, env.cfg.sim.lidar.beams), rng)
+    return Guide(cfg, explorer_for(env), rng)
