@@ -110,8 +110,8 @@ class Guide:
         if not self.driving:
             return None
         action = self.explorer(obs)
-        if self.explorer.finished:  # nothing left to explore: the policy's turn
-            self.driving = False
+        if self.explorer.finished:  # nothing left to explore: the policy's, for good
+            self.driving = self.armed = False  # (no replanning on every later stall)
             return None
         self.actions += 1
         self._since += 1
