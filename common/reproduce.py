@@ -12,7 +12,9 @@
 4. Optionally, generalisation over N procedural apartments (curiosity vs
    frontier).
 5. Write ``OUT/RESULTS.md``: the budgets, Table 1, the Figure 4 curves
-   (``figure4_<start>.png``), compute per decision and the procedural table.
+   (``figure4_<start>.png``), compute per decision and the procedural table,
+   over everything on record under OUT (runs outside this invocation keep
+   their rows while their cached evaluations are valid).
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ import numpy as np
 
 REWARDS = ("curiosity", "sparse", "oracle", "infogain")
 STARTS = ("fixed", "random")
+BASELINES = ("frontier", "random")
 
 
 @dataclass
@@ -52,6 +55,9 @@ class Plan:
         bad = [s for s in self.starts if s not in STARTS]
         if bad:
             raise ValueError(f"reproduce: unknown start modes {bad} (fixed, random)")
+        bad = [b for b in self.baselines if b not in BASELINES]
+        if bad:
+            raise ValueError(f"reproduce: unknown baselines {bad} (from {', '.join(BASELINES)})")
         if self.episodes < 1 or self.eval_starts < 1 or self.eval_runs < 1 or self.procedural < 0:
             raise ValueError("reproduce: --episodes, --eval-starts, --eval-runs must be >= 1")
 
@@ -117,24 +123,49 @@ def export_policy(run_dir: Path, path: Path, reward: str, start: str) -> Path:
     return save_policy(path, actor, meta)
 
 
+def cached_evaluation(
+    plan: Plan,
+    spec: str,
+    label: str,
+    worlds: list[str] | None = None,
+    starts: int | None = None,
+    runs: int | None = None,
+) -> dict | None:
+    """``OUT/eval/<label>.json`` if it is still valid for ``spec`` under this
+    protocol, else None. Left-out ``worlds``/``starts``/``runs`` are taken from
+    the cached file itself (a study this invocation does not run, such as
+    the procedural one, is still valid if its policy did not change)."""
+    path = plan.out / "eval" / f"{label}.json"
+    if not path.is_file():
+        return None
+    cached = json.loads(path.read_text())
+    try:
+        _, c_worlds, c_starts, c_runs, _ = json.loads(cached.get("cache_key", "null"))
+    except (TypeError, ValueError):
+        return None
+    key = _cache_key(spec, c_worlds if worlds is None else worlds,
+                     c_starts if starts is None else starts, c_runs if runs is None else runs,
+                     plan.eval_max_actions)  # fmt: skip
+    return cached if cached.get("cache_key") == key else None
+
+
 def evaluate_cached(plan: Plan, spec: str, label: str, worlds: list[str], starts: int, runs: int,
                     log) -> dict:  # fmt: skip
     from actors.evaluate import evaluate
 
     path = plan.out / "eval" / f"{label}.json"
-    key = _cache_key(spec, worlds, starts, runs, plan.eval_max_actions)
+    cached = cached_evaluation(plan, spec, label, worlds, starts, runs)
+    if cached is not None:
+        log(f"[reproduce] evaluation of {label}: cached ({path})")
+        return cached
     if path.is_file():
-        cached = json.loads(path.read_text())
-        if cached.get("cache_key") == key:
-            log(f"[reproduce] evaluation of {label}: cached ({path})")
-            return cached
         log(f"[reproduce] evaluation of {label}: the policy or protocol changed, evaluating again")
     from actors.env import EnvConfig
     from actors.evaluate import EVAL_GOAL
 
     env_cfg = EnvConfig(max_actions=plan.eval_max_actions, completeness_goal=EVAL_GOAL)
     doc = evaluate(spec, worlds, starts, runs, plan.out / "eval" / label, env_cfg, log=log)
-    doc["cache_key"] = key
+    doc["cache_key"] = _cache_key(spec, worlds, starts, runs, plan.eval_max_actions)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(doc, indent=1))
     return doc
@@ -173,7 +204,7 @@ def figure4(plan: Plan, start: str, path: Path) -> Path:
     from learner.metrics import moving_average
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), dpi=100)
-    for reward in plan.variants:
+    for reward in REWARDS:
         run_dir = plan.out / "runs" / f"{reward}_{start}"
         if not (run_dir / "episodes.csv").is_file():
             continue
@@ -198,45 +229,77 @@ def figure4(plan: Plan, start: str, path: Path) -> Path:
 
 
 def procedural_study(plan: Plan, policy: Path | None, log) -> dict:
-    """Curiosity vs frontier on N procedurally generated apartments (start 0, one run)."""
+    """Curiosity vs frontier on N procedurally generated apartments (start 0,
+    one run); with ``--procedural 0``, the study already on record if it is
+    still valid for today's policies."""
     worlds = [f"procedural:{seed}" for seed in range(plan.procedural)]
+    if policy is None:
+        log("[reproduce] procedural study: no curiosity/fixed policy under OUT/runs, "
+            "frontier only")  # fmt: skip
     out = {}
     for label, spec in (("curiosity", str(policy) if policy else None), ("frontier", "frontier")):
         if spec is None:
             continue
-        out[label] = evaluate_cached(plan, spec, f"procedural_{label}", worlds, 1, 1, log)
+        if plan.procedural:
+            out[label] = evaluate_cached(plan, spec, f"procedural_{label}", worlds, 1, 1, log)
+        elif (doc := cached_evaluation(plan, spec, f"procedural_{label}")) is not None:
+            out[label] = doc
     return out
 
 
+def trained(plan: Plan, reward: str, start: str) -> Path | None:
+    """The run directory of a variant that has episodes and a checkpoint."""
+    run_dir = plan.out / "runs" / f"{reward}_{start}"
+    if episodes_done(run_dir) == 0 or load_latest_path(run_dir) is None:
+        return None
+    return run_dir
+
+
 def reproduce(plan: Plan, log=print) -> dict:
+    """Train and evaluate what the plan names; tabulate everything under OUT.
+
+    RESULTS.md always covers every trained run under ``OUT/runs`` and every
+    baseline and study on record: a run outside this invocation's variants
+    or start modes keeps its row while its cached evaluation is still valid
+    (same weights, same protocol), and is named as not evaluated otherwise,
+    so a partial invocation never drops earlier results from the page."""
     from actors.evaluate import markdown_table
 
     plan.out.mkdir(parents=True, exist_ok=True)
-    policies = {}
-    for start in plan.starts:
-        for reward in plan.variants:
-            if plan.no_train:
-                run_dir = plan.out / "runs" / f"{reward}_{start}"
-                if episodes_done(run_dir) == 0 or load_latest_path(run_dir) is None:
+    planned = {(r, s) for s in plan.starts for r in plan.variants}
+    if not plan.no_train:
+        for start in plan.starts:
+            for reward in plan.variants:
+                train_variant(plan, reward, start, log)
+    policies, results, stale = {}, {}, []
+    protocol = (plan.eval_worlds, plan.eval_starts, plan.eval_runs)
+    for start in STARTS:
+        for reward in REWARDS:
+            run_dir = trained(plan, reward, start)
+            if run_dir is None:
+                if (reward, start) in planned:
                     log(f"[reproduce] {reward}/{start}: not trained, left out (--no-train)")
-                    continue
+                continue
+            label = f"{reward}_{start}"
+            path = export_policy(run_dir, plan.out / "policies" / f"{label}.pt", reward, start)
+            policies[label] = path
+            if (reward, start) in planned:
+                results[label] = evaluate_cached(plan, str(path), label, *protocol, log)
+            elif (doc := cached_evaluation(plan, str(path), label, *protocol)) is not None:
+                results[label] = doc
             else:
-                run_dir = train_variant(plan, reward, start, log)
-            policies[f"{reward}_{start}"] = export_policy(
-                run_dir, plan.out / "policies" / f"{reward}_{start}.pt", reward, start
-            )
-    results = {}
-    for label, path in policies.items():
-        results[label] = evaluate_cached(plan, str(path), label, plan.eval_worlds,
-                                         plan.eval_starts, plan.eval_runs, log)  # fmt: skip
-    for baseline in plan.baselines:
-        results[baseline] = evaluate_cached(plan, baseline, baseline, plan.eval_worlds,
-                                            plan.eval_starts, plan.eval_runs, log)  # fmt: skip
-    figures = {s: figure4(plan, s, plan.out / f"figure4_{s}.png") for s in plan.starts}
-    procedural = {}
-    if plan.procedural:
-        procedural = procedural_study(plan, policies.get("curiosity_fixed"), log)
-    write_results(plan, results, figures, procedural, markdown_table)
+                stale.append(label)
+                log(f"[reproduce] {label}: no valid evaluation under this protocol, not in "
+                    f"the table (name it in --variants/--start-modes to evaluate it)")  # fmt: skip
+    for baseline in dict.fromkeys([*plan.baselines, *BASELINES]):
+        if baseline in plan.baselines:
+            results[baseline] = evaluate_cached(plan, baseline, baseline, *protocol, log)
+        elif (doc := cached_evaluation(plan, baseline, baseline, *protocol)) is not None:
+            results[baseline] = doc
+    starts_on_record = [s for s in STARTS if any(trained(plan, r, s) for r in REWARDS)]
+    figures = {s: figure4(plan, s, plan.out / f"figure4_{s}.png") for s in starts_on_record}
+    procedural = procedural_study(plan, policies.get("curiosity_fixed"), log)
+    write_results(plan, results, figures, procedural, markdown_table, stale)
     return {"results": str(plan.out / "RESULTS.md"),
             "policies": {k: str(v) for k, v in policies.items()},
             "table": {k: v["per_world"] for k, v in results.items()}}  # fmt: skip
@@ -269,16 +332,19 @@ def exploration(run_dir: Path) -> str:
     return ", then ".join(kinds)
 
 
-def write_results(plan: Plan, results: dict, figures: dict, procedural: dict, table_fn) -> str:
+def write_results(plan: Plan, results: dict, figures: dict, procedural: dict, table_fn,
+                  stale: list[str] = ()) -> str:  # fmt: skip
     lines = ["# Results: the paper's comparison, measured by us", ""]
     lines += ["Written by `curiosity-mapper reproduce`. Budgets used:", ""]
     lines += ["| run | episodes trained | last-20 completeness (training) | exploration |",
               "| --- | --- | --- | --- |"]  # fmt: skip
-    for start in plan.starts:
-        for reward in plan.variants:
+    planned = {(r, s) for s in plan.starts for r in plan.variants}
+    for start in STARTS:
+        for reward in REWARDS:
             run_dir = plan.out / "runs" / f"{reward}_{start}"
             if not (run_dir / "episodes.csv").is_file():
-                lines.append(f"| {reward} / {start} start | not trained | - | - |")
+                if (reward, start) in planned:
+                    lines.append(f"| {reward} / {start} start | not trained | - | - |")
                 continue
             rows = read_episodes(run_dir)
             last = np.mean([r["completeness"] for r in rows[-20:]]) if rows else float("nan")
@@ -287,10 +353,13 @@ def write_results(plan: Plan, results: dict, figures: dict, procedural: dict, ta
                          f"| {exploration(run_dir)} |")  # fmt: skip
     lines += ["", f"Test: {', '.join(plan.eval_worlds)}, {plan.eval_starts} starts x "
               f"{plan.eval_runs} runs each, RBPF in the loop; a run ends at 99 % completeness of "
-              "the SLAM map, a crash, 500 actions, or (frontier) when no frontier is left. "
-              "Completeness is the SLAM map's against the world's floor, in %; length is the "
-              "true trajectory, in m; ms / decision is the policy's compute per action.",
-              ""]  # fmt: skip
+              f"the SLAM map, a crash, {plan.eval_max_actions} actions, or (frontier) when no "
+              "frontier is left. Completeness is the SLAM map's against the world's floor, in %; "
+              "length is the true trajectory, in m; ms / decision is the policy's compute per "
+              "action.", ""]  # fmt: skip
+    if stale:
+        lines += [f"Not in the table (trained, but no evaluation under this protocol for "
+                  f"these weights): {', '.join(stale)}.", ""]  # fmt: skip
     lines.append(table_fn(results))
     for start, path in figures.items():
         lines += [f"![Figure 4, {start} start]({path.name})", ""]

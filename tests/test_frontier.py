@@ -133,3 +133,21 @@ def test_reproduce_trains_evaluates_writes_results_and_resumes(tmp_path):
     assert "oracle/fixed: not trained, left out" in proc.stderr and "training" not in proc.stderr
     assert "| oracle / fixed start | not trained | - | - |" in (tmp_path / "RESULTS.md").read_text()
     assert not (tmp_path / "runs" / "oracle_fixed").exists()
+    # A partial invocation keeps what is on record: sparse and random stay in
+    # RESULTS.md from their cached evaluations although neither is named.
+    only = [a.replace("sparse", "oracle").replace("random", "") for a in args] + ["--no-train"]
+    proc = cli(*only, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    results = (tmp_path / "RESULTS.md").read_text()
+    assert "| sparse / fixed start | 2 " in results
+    assert "| env1 | sparse_fixed |" in results and "| env1 | random |" in results
+    assert "[evaluate]" not in proc.stderr  # nothing evaluated again
+    # Under another protocol the cached evaluation no longer holds: named, not shown.
+    other = [a if a != "15" else "14" for a in only]
+    proc = cli(*other, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    results = (tmp_path / "RESULTS.md").read_text()
+    assert "| env1 | sparse_fixed |" not in results and "14 actions" in results
+    assert "no evaluation under this protocol for these weights): sparse_fixed." in results
+    bad = cli(*[a.replace("--baselines", "--baselines=oops,") for a in args if a != "random"])
+    assert bad.returncode != 0 and "unknown baselines ['oops']" in bad.stderr
