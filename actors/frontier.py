@@ -13,17 +13,27 @@ up) the explorer takes the SLAM service's best map and the SLAM pose:
   distance; cost = potential_scale x distance - gain_scale x size (metres,
   explore_lite's 3.0 and 1.0); the goal is the frontier's reachable free
   neighbour nearest its centroid;
+- a robot inside the inflation (a tight turn, a start near a wall, a pose
+  estimate that drifted) may leave it: cells within ``inflation`` + one cell
+  of it that keep ``robot_radius`` from walls are allowed at a steep price
+  (:data:`ESCAPE_COST` per cell), so the path takes the shortest way out;
 - pure pursuit follows the path; a goal that has not come closer for
-  ``patience`` actions is blacklisted (with everything within 0.5 m of it).
+  ``patience`` actions is blacklisted, and a frontier whose goal lies within
+  0.5 m of a blacklisted one is not chosen again.
 
-With no frontier left it reports ``finished`` and stands still.
+Frontiers that exist but cannot be reached from where the robot is make it
+turn in place (new scans, a corrected pose) and try again at every action;
+after ``patience`` such actions, or with no frontier left at all, it reports
+``finished`` and stands still.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
 from collections import deque
 from dataclasses import dataclass
+from pathlib import Path
 
 import numba as nb
 import numpy as np
@@ -31,6 +41,21 @@ import numpy as np
 from common.config import param
 from common.occupancy import OccupancyGrid
 from common.planning import PathFollower, cost_to_go, extract_path, navigation_cost, wall_distance
+
+ESCAPE_COST = 20.0  # per cell inside the inflation, next to the robot
+TURN_IN_PLACE = np.array([0.0, 0.5], np.float32)  # raw action: stand, turn left at half rate
+
+
+def behaviour_digest() -> str:
+    """A digest of the code the explorer's behaviour depends on (this module
+    and the planner): evaluations cached for the baseline are valid while it
+    is unchanged."""
+    import common.planning
+
+    digest = hashlib.sha256()
+    for path in (Path(__file__), Path(common.planning.__file__)):
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
 
 
 @dataclass
@@ -130,6 +155,8 @@ class FrontierExplorer:
 
     def reset(self) -> None:
         self.finished = False
+        self.unreachable = 0  # frontiers found on the last plan that no path reaches
+        self.stuck_for = 0  # actions in a row with frontiers but none reachable
         self.blacklist: list[tuple[float, float]] = []
         self.goal_xy: tuple[float, float] | None = None
         self.best_distance = math.inf
@@ -155,21 +182,18 @@ class FrontierExplorer:
         cost[~free] = np.inf
         ix = min(max(int(math.floor((pose[0] - grid.origin[0]) / res)), 0), known.shape[1] - 1)
         iy = min(max(int(math.floor((pose[1] - grid.origin[1]) / res)), 0), known.shape[0] - 1)
-        # The robot's own cell may sit inside the inflation (e.g. after a tight
-        # turn): let it leave from there.
-        cost[iy, ix] = 1.0 if free[iy, ix] else cost[iy, ix]
+        self._open_escape(cost, free, clearance, iy, ix, res)
         dist = cost_to_go(cost, iy, ix)
         mask = frontier_cells(free, known)
         labels, count = label_frontiers(mask)
         found = []
+        self.unreachable = 0
         ox, oy = grid.origin
         for k in range(count):
             ys, xs = np.nonzero(labels == k)
             if len(ys) * res < c.min_frontier_size:
                 continue
             cx, cy = ox + (xs.mean() + 0.5) * res, oy + (ys.mean() + 0.5) * res
-            if any(math.hypot(cx - bx, cy - by) < 0.5 for bx, by in self.blacklist):
-                continue
             # free 4-neighbours of the frontier cells that the robot can reach
             cand = set()
             for y, x in zip(ys, xs, strict=True):
@@ -181,16 +205,38 @@ class FrontierExplorer:
                     ):
                         cand.add((ny, nx))
             if not cand:
+                self.unreachable += 1
                 continue
             cells = np.array(sorted(cand))
             d = dist[cells[:, 0], cells[:, 1]]
             gxy = np.stack([ox + (cells[:, 1] + 0.5) * res, oy + (cells[:, 0] + 0.5) * res], 1)
-            goal = tuple(cells[int(np.argmin(np.hypot(gxy[:, 0] - cx, gxy[:, 1] - cy)))])
+            near = int(np.argmin(np.hypot(gxy[:, 0] - cx, gxy[:, 1] - cy)))
+            goal = tuple(cells[near])
+            # the blacklist holds goals (where the path ended), so compare goals
+            if any(math.hypot(gxy[near, 0] - bx, gxy[near, 1] - by) < 0.5
+                   for bx, by in self.blacklist):  # fmt: skip
+                continue
             distance = float(d.min()) * res
             cost = c.potential_scale * distance - c.gain_scale * len(ys) * res
             found.append(Frontier(len(ys), (cx, cy), goal, distance, cost))
         found.sort(key=lambda f: f.cost)
         return found, dist
+
+    def _open_escape(self, cost, free, clearance, iy, ix, res) -> None:
+        """Let the robot leave the inflated band it stands in: free cells
+        within ``inflation`` + one cell of it that keep ``robot_radius`` from
+        walls cost :data:`ESCAPE_COST` instead of being forbidden."""
+        c = self.cfg
+        r = int(math.ceil(c.inflation / res)) + 1
+        y0, y1 = max(iy - r, 0), min(iy + r + 1, cost.shape[0])
+        x0, x1 = max(ix - r, 0), min(ix + r + 1, cost.shape[1])
+        yy, xx = np.ogrid[y0 - iy : y1 - iy, x0 - ix : x1 - ix]
+        window = cost[y0:y1, x0:x1]  # a view: written in place
+        escape = ((yy * yy + xx * xx <= r * r) & np.isinf(window) & free[y0:y1, x0:x1]
+                  & (clearance[y0:y1, x0:x1] > c.robot_radius))  # fmt: skip
+        window[escape] = ESCAPE_COST
+        if free[iy, ix]:  # the robot's own cell, however close to a wall
+            cost[iy, ix] = min(cost[iy, ix], ESCAPE_COST)
 
     def _replan(self, pose: np.ndarray) -> None:
         grid = self.map_fn()
@@ -198,9 +244,12 @@ class FrontierExplorer:
         found, dist = self.frontiers(grid, pose)
         self.last_frontiers = found
         if not found:
-            self.finished = True
             self.follower.set_path(np.zeros((0, 2)))
+            self.goal_xy = None
+            self.stuck_for += 1
+            self.finished = self.unreachable == 0 or self.stuck_for > self.cfg.patience
             return
+        self.stuck_for = 0
         best = found[0]
         cells = extract_path(dist, best.goal)[::-1]  # robot -> goal
         ox, oy = grid.origin
@@ -233,6 +282,8 @@ class FrontierExplorer:
             self._replan(pose)
         if self.finished:
             return np.zeros(2, np.float32)
+        if self.goal_xy is None:  # frontiers, none reachable from here yet
+            return TURN_IN_PLACE.copy()
         return self.follower(pose)
 
 

@@ -172,12 +172,12 @@ def evaluate_cached(plan: Plan, spec: str, label: str, worlds: list[str], starts
 
 
 def _cache_key(spec: str, worlds: list[str], starts: int, runs: int, max_actions: int) -> str:
-    """What an evaluation depends on: the policy (its file's bytes, or the
-    baseline's settings) and the protocol."""
+    """What an evaluation depends on: the policy (its weights, or the
+    baseline's settings and, for frontier, its code) and the protocol."""
     import hashlib
     from dataclasses import asdict
 
-    from actors.frontier import FrontierConfig
+    from actors.frontier import FrontierConfig, behaviour_digest
 
     if Path(spec).is_file():  # the weights, not the file (a re-export rewrites the file)
         from learner.networks import load_policy
@@ -188,8 +188,8 @@ def _cache_key(spec: str, worlds: list[str], starts: int, runs: int, max_actions
             digest.update(name.encode())
             digest.update(tensor.numpy().tobytes())
         policy = digest.hexdigest()[:16]
-    elif spec == "frontier":
-        policy = json.dumps(asdict(FrontierConfig()), sort_keys=True)
+    elif spec == "frontier":  # its settings and its code
+        policy = json.dumps([asdict(FrontierConfig()), behaviour_digest()], sort_keys=True)
     else:
         policy = spec
     return json.dumps([policy, worlds, starts, runs, max_actions])

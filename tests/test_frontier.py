@@ -1,6 +1,7 @@
 """Frontier exploration baseline and the evaluation protocol."""
 
 import json
+import math
 import subprocess
 import sys
 
@@ -15,6 +16,7 @@ from actors.frontier import (
     label_frontiers,
     label_frontiers_reference,
 )
+from common.occupancy import OccupancyGrid
 
 
 @pytest.mark.parametrize("seed", range(5))
@@ -48,6 +50,73 @@ def test_frontier_explorer_maps_env2_and_stops():
         done = terminated or truncated
     assert explorer.finished and not info["crashed"]
     assert env.map_completeness() > 0.97 and info["actions"] < 300
+
+
+def room_grid(unknown: tuple[slice, slice], wall_x: int | None = None):
+    """A 4 m x 4 m room, all seen (walls on its border), but ``unknown``;
+    ``wall_x``: a full wall across it at that column."""
+    grid = OccupancyGrid((80, 80), 0.05, (0.0, 0.0))
+    grid.visits[:] = 5
+    solid = np.zeros((80, 80), bool)
+    solid[[0, -1], :] = solid[:, [0, -1]] = True
+    if wall_x is not None:
+        solid[:, wall_x] = True
+    grid.hits[solid] = 5
+    grid.visits[unknown] = 0
+    grid.hits[unknown] = 0
+    return grid
+
+
+def pose_obs(x: float, y: float, theta: float = 0.0, beams: int = 80) -> np.ndarray:
+    obs = np.zeros(beams + 10, np.float32)
+    obs[beams : beams + 3] = x, y, theta
+    return obs
+
+
+def test_a_robot_inside_the_inflation_still_finds_its_way_out():
+    grid = room_grid((slice(30, 50), slice(60, 70)))
+    explorer = FrontierExplorer(lambda: grid)
+    margin = explorer.cfg.robot_radius + explorer.cfg.inflation  # 0.35 m
+    for gap in (0.5, 0.3, 0.25, 0.21):  # the robot's distance to the left wall's face
+        x = 0.05 + gap  # the wall cell is 0.05 m wide
+        found, dist = explorer.frontiers(grid, np.array([x, 2.0, 0.0]))
+        assert found, f"no frontier at {gap} m from the wall (inflation to {margin} m)"
+        assert found[0].distance < 4.0  # a path across the room, not a detour
+    explorer.reset()
+    first = explorer(pose_obs(0.05 + 0.25, 2.0))
+    assert not explorer.finished and first[0] >= 0.0  # it drives, it did not give up
+
+
+def test_a_blacklisted_goal_is_not_chosen_again_through_its_frontier():
+    # The top-right quadrant unknown: one L-shaped frontier whose centroid
+    # lies far (> 0.5 m) from the goal the robot drives to.
+    grid = room_grid((slice(40, 79), slice(40, 79)))
+    explorer = FrontierExplorer(lambda: grid)
+    pose = np.array([1.0, 1.0, 0.0])
+    (frontier,), _ = explorer.frontiers(grid, pose)
+    gy, gx = frontier.goal
+    goal = ((gx + 0.5) * 0.05, (gy + 0.5) * 0.05)
+    assert math.dist(goal, frontier.centroid) > 0.5  # the case the old check missed
+    explorer.blacklist.append(goal)
+    found, _ = explorer.frontiers(grid, pose)
+    assert all(math.dist(((f.goal[1] + 0.5) * 0.05, (f.goal[0] + 0.5) * 0.05), goal) >= 0.5
+               for f in found)  # fmt: skip
+
+
+def test_unreachable_frontiers_make_it_turn_then_give_up():
+    # A wall across the room: the unknown patch's frontier is behind it.
+    grid = room_grid((slice(30, 50), slice(60, 70)), wall_x=40)
+    explorer = FrontierExplorer(lambda: grid)
+    obs = pose_obs(1.0, 2.0)
+    actions = [explorer(obs) for _ in range(explorer.cfg.patience)]
+    assert explorer.unreachable == 1 and not explorer.finished
+    assert all(a[0] == 0.0 and a[1] > 0.0 for a in actions)  # turning in place
+    for _ in range(2):
+        last = explorer(obs)
+    assert explorer.finished and not last.any()
+    # With nothing unknown left it is finished at once.
+    done = FrontierExplorer(lambda: room_grid((slice(0, 0), slice(0, 0))))
+    assert not done(obs).any() and done.finished
 
 
 def cli(*args, timeout=600):
