@@ -22,6 +22,7 @@ from pathlib import Path
 
 from common import keys
 from common.codec import CodecError, decode
+from common.runs import run_on_record, set_aside
 from common.transport import ZenohOptions, free_tcp_port, open_session
 
 
@@ -59,6 +60,11 @@ class Launcher:
         self.endpoint = f"tcp/127.0.0.1:{self.port}"
         self.ns = run.namespace or f"local{self.port}"
         self.out = Path(run.out)
+        if not run.resume and run_on_record(self.out):
+            stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+            moved = set_aside(self.out, stamp)
+            print(f"[train] {self.out} held an earlier run: moved to {moved} "
+                  "(--resume goes on with a run instead)", file=sys.stderr, flush=True)  # fmt: skip
         self.logs = self.out / "logs"
         self.logs.mkdir(parents=True, exist_ok=True)
         self.procs: dict[str, subprocess.Popen] = {}

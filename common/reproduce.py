@@ -81,12 +81,19 @@ def _cli(*args: str) -> list[str]:
 
 
 def train_variant(plan: Plan, reward: str, start: str, log) -> Path:
+    """Train one variant up to ``plan.episodes``. The episodes done are those
+    its newest checkpoint learned from (the learner moves any logged after
+    it to episodes.lost.csv on --resume); a run with no checkpoint starts
+    afresh (``train --local`` sets the old folder aside)."""
+    from learner.checkpoint import checkpoint_episodes
+
     run_dir = plan.out / "runs" / f"{reward}_{start}"
-    done = episodes_done(run_dir)
+    learned = checkpoint_episodes(run_dir) if (run_dir / "checkpoints").is_dir() else None
+    done = learned or 0
     if done >= plan.episodes:
         log(f"[reproduce] {reward}/{start}: {done} episodes already, skipped")
         return run_dir
-    resume = ["--resume"] if any((run_dir / "checkpoints").glob("ckpt_*.pt")) else []
+    resume = ["--resume"] if learned is not None else []
     log(f"[reproduce] {reward}/{start}: training {plan.episodes - done} episodes"
         f"{' (resumed)' if resume else ''} -> {run_dir}")  # fmt: skip
     cmd = _cli("train", "--local", "--actors", "2", "--world", "env1", "--reward", reward,

@@ -15,12 +15,13 @@ from pathlib import Path
 
 import torch
 
+from common.runs import CHECKPOINTS, PATTERN
+
 log = logging.getLogger("checkpoint")
-PATTERN = "ckpt_*.pt"
 
 
 def checkpoint_dir(out: Path) -> Path:
-    return Path(out) / "checkpoints"
+    return Path(out) / CHECKPOINTS
 
 
 def _atomic_write(path: Path, write) -> None:
@@ -47,6 +48,13 @@ def save_checkpoint(out: Path, updates: int, state: dict, config: dict, keep: in
     for old in sorted(folder.glob(PATTERN))[:-keep]:
         old.unlink(missing_ok=True)
     return path
+
+
+def checkpoint_episodes(out: Path) -> int | None:
+    """The episodes the newest readable checkpoint has learned from (None:
+    no checkpoint)."""
+    found = load_latest(out)
+    return None if found is None else int(found[0]["counters"]["episodes"])
 
 
 def latest_checkpoint(out: Path) -> Path | None:

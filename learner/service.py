@@ -25,6 +25,7 @@ from common import keys
 from common.codec import encode, pack_weights
 from common.config import param, to_dict
 from common.process import run_role
+from common.runs import run_on_record
 from common.transport import ZenohOptions, open_session
 from learner.checkpoint import load_latest, save_checkpoint
 from learner.config import DDPGConfig, ReplayConfig
@@ -73,6 +74,9 @@ class Learner:
     def __init__(self, cfg: LearnerConfig) -> None:
         self.cfg = cfg
         self.out = Path(cfg.out)
+        if not cfg.resume and (there := run_on_record(self.out)):
+            raise ValueError(f"--out {self.out} holds a run already ({', '.join(there[:3])}): "
+                             "pass --resume to go on with it, or choose another --out")  # fmt: skip
         self.out.mkdir(parents=True, exist_ok=True)
         torch.set_num_threads(max(1, cfg.torch_threads))
         self.obs_dim = cfg.beams + 7 + cfg.novelty_sectors
@@ -145,6 +149,12 @@ class Learner:
         # The replay is not checkpointed: the limiter restarts with it.
         self.ingest.restore(state.get("ingest", {}))
         self.last_checkpoint = path
+        # Episodes logged after this checkpoint (a process killed before its
+        # next one) taught the networks nothing that survived: they leave
+        # episodes.csv, so its rows are the episodes the run has learned from.
+        lost = self.metrics.episodes.truncate(c["episodes"], self.out / "episodes.lost.csv")
+        if lost:
+            log.warning("%d episodes logged after %s moved to episodes.lost.csv", lost, path.name)
         log.info("resumed from %s: %d updates, policy version %d", path, c["updates"], c["version"])
 
     def weights_payload(self) -> bytes:

@@ -276,3 +276,57 @@ def test_td3_delays_the_actor_and_learns_the_one_step_problem(tmp_path):
         assert torch.equal(p, q)
     with pytest.raises(ValueError, match="one critic"):
         twin.load_state_dict(DDPG(small(), OBS, np.ones(OBS, np.float32)).state_dict())
+
+
+def _episode(k: int) -> dict:
+    return {"actor": "a0", "episode": k, "completeness": 0.5, "actions": 10, "length_m": 1.0,
+            "return": 1.0, "crashed": False, "policy_version": 0, "world": "env1", "start": 0,
+            "env_steps": 10, "guided_actions": 0}  # fmt: skip
+
+
+def test_a_resumed_learner_keeps_the_episodes_its_checkpoint_learned_from(tmp_path):
+    from learner.config import ReplayConfig
+    from learner.metrics import read_episodes
+    from learner.service import Learner, LearnerConfig
+
+    def cfg(resume: bool) -> LearnerConfig:
+        return LearnerConfig(out=str(tmp_path), tensorboard=False, resume=resume,
+                             ddpg=DDPGConfig(hidden=16),
+                             replay=ReplayConfig(capacity=1000))  # fmt: skip
+
+    first = Learner(cfg(False))
+    for k in range(3):
+        first.metrics.episode(0, _episode(k))
+    first.checkpoint()
+    for k in range(3, 5):  # logged after the checkpoint: a kill -9 loses what they taught
+        first.metrics.episode(0, _episode(k))
+    first.metrics.close()
+    with pytest.raises(ValueError, match="holds a run already"):
+        Learner(cfg(False))  # a fresh learner never mixes with the run on record
+    again = Learner(cfg(True))
+    assert len(again.metrics.episodes) == 3
+    assert [r["episode"] for r in read_episodes(tmp_path / "episodes.csv")] == [0, 1, 2]
+    assert [r["episode"] for r in read_episodes(tmp_path / "episodes.lost.csv")] == [3, 4]
+    again.metrics.episode(0, _episode(5))
+    again.metrics.close()
+    assert [r["episode"] for r in read_episodes(tmp_path / "episodes.csv")] == [0, 1, 2, 5]
+    from learner.checkpoint import checkpoint_episodes
+
+    assert checkpoint_episodes(tmp_path) == 3
+
+
+def test_a_fresh_local_run_sets_an_old_one_aside(tmp_path):
+    from common.launch import Launcher, LocalRun
+
+    (tmp_path / "episodes.csv").write_text("wall_s,episode\n1.0,0\n")
+    (tmp_path / "checkpoints").mkdir()
+    (tmp_path / "checkpoints" / "ckpt_0000000100.pt").write_bytes(b"old")
+    Launcher(LocalRun(out=tmp_path, episodes=1, resume=True))  # --resume: it stays
+    assert (tmp_path / "episodes.csv").is_file() and not (tmp_path / "previous").exists()
+    Launcher(LocalRun(out=tmp_path, episodes=1))
+    (moved,) = (tmp_path / "previous").iterdir()
+    assert (moved / "episodes.csv").read_text().endswith("1.0,0\n")
+    assert (moved / "checkpoints" / "ckpt_0000000100.pt").read_bytes() == b"old"
+    assert not (tmp_path / "episodes.csv").exists() and (tmp_path / "logs").is_dir()
+    Launcher(LocalRun(out=tmp_path, episodes=1))  # nothing of a run left: nothing moves
+    assert len(list((tmp_path / "previous").iterdir())) == 1
