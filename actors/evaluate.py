@@ -26,6 +26,7 @@ import torch
 from actors.env import ApartmentExploreEnv, EnvConfig
 from actors.frontier import explorer_for
 from actors.policies import RandomPolicy
+from common.world import resolve_world
 
 BUILTIN_POLICIES = ("frontier", "random")
 # Test runs end when the SLAM map is this complete. Not the training goal
@@ -118,6 +119,11 @@ def evaluate(spec: str, worlds: list[str], starts: int, runs: int, out: Path | N
     greedy = _Greedy(spec) if spec not in BUILTIN_POLICIES and Path(spec).is_file() else None
     if greedy is not None:
         base = replace(base, novelty_sectors=int(greedy.meta.get("novelty_sectors", 0)))
+    names = [resolve_world(w).name for w in worlds]  # results and pictures go by name
+    if len(set(names)) < len(names):
+        twice = sorted({n for n in names if names.count(n) > 1})
+        raise ValueError(f"evaluate: more than one world is named {', '.join(twice)} "
+                         f"(from {', '.join(worlds)}); give each map its own name")  # fmt: skip
     all_runs, per_world = [], {}
     label = policy_label(spec)
     for world in worlds:

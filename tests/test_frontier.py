@@ -220,3 +220,16 @@ def test_reproduce_trains_evaluates_writes_results_and_resumes(tmp_path):
     assert "no evaluation under this protocol for these weights): sparse_fixed." in results
     bad = cli(*[a.replace("--baselines", "--baselines=oops,") for a in args if a != "random"])
     assert bad.returncode != 0 and "unknown baselines ['oops']" in bad.stderr
+
+
+def test_evaluate_refuses_two_worlds_of_one_name(tmp_path):
+    from actors.evaluate import evaluate
+    from common.world import resolve_world, save_world
+
+    a = save_world(resolve_world("env1"), tmp_path / "a" / "flat.yaml")
+    b = save_world(resolve_world("env2"), tmp_path / "b" / "flat.yaml")
+    for path in (a, b):  # both carry the name "flat"
+        path.write_text(path.read_text().replace("name: env1", "name: flat").replace(
+            "name: env2", "name: flat"))  # fmt: skip
+    with pytest.raises(ValueError, match="more than one world is named flat"):
+        evaluate("random", [str(a), str(b)], 1, 1, None)
