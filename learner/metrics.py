@@ -79,22 +79,23 @@ class EpisodeLog:
     def truncate(self, n: int, aside: Path) -> int:
         """Keep the first ``n`` episodes; append the others to ``aside`` (same
         header) and return how many moved. The rows move as written."""
+        if len(self.rows) <= n:
+            return 0
         self._fh.close()
         with open(self.path, newline="") as fh:
             header, *raw = list(csv.reader(fh))
         keep, extra = raw[:n], raw[n:]
-        if extra:
-            new = not aside.is_file() or aside.stat().st_size == 0
-            with open(aside, "a", newline="") as fh:
-                w = csv.writer(fh)
-                if new:
-                    w.writerow(header)
-                w.writerows(extra)
-            tmp = self.path.with_name(f".{self.path.name}.tmp")
-            with open(tmp, "w", newline="") as fh:
-                csv.writer(fh).writerows([header, *keep])
-            tmp.replace(self.path)
-            self.rows = self.rows[:n]
+        new = not aside.is_file() or aside.stat().st_size == 0
+        with open(aside, "a", newline="") as fh:
+            w = csv.writer(fh)
+            if new:
+                w.writerow(header)
+            w.writerows(extra)
+        tmp = self.path.with_name(f".{self.path.name}.tmp")
+        with open(tmp, "w", newline="") as fh:
+            csv.writer(fh).writerows([header, *keep])
+        tmp.replace(self.path)
+        self.rows = self.rows[:n]
         self._fh = open(self.path, "a", newline="")  # noqa: SIM115
         self._w = csv.DictWriter(self._fh, header, extrasaction="ignore", restval=0)
         return len(extra)

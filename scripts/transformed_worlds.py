@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from common.robot import wrap_angle
 from common.world import World, resolve_world, save_world
 
 
@@ -31,7 +32,7 @@ def mirrored(world: World) -> World:
     x1 = x0 + world.cells.shape[1] * world.resolution
     starts = world.starts.copy()
     starts[:, 0] = x0 + x1 - starts[:, 0]
-    starts[:, 2] = [math.atan2(math.sin(math.pi - t), math.cos(math.pi - t)) for t in starts[:, 2]]
+    starts[:, 2] = [wrap_angle(math.pi - t) for t in starts[:, 2]]
     cells = world.cells[:, ::-1].copy()
     return World(f"{world.name}_mirrored", cells, world.resolution, world.origin, starts)
 
@@ -40,8 +41,7 @@ def transposed(world: World) -> World:
     """Mirror image about the line y - oy = x - ox (x and y swap)."""
     (ox, oy), starts = world.origin, world.starts.copy()
     starts[:, 0], starts[:, 1] = ox + (world.starts[:, 1] - oy), oy + (world.starts[:, 0] - ox)
-    starts[:, 2] = [math.atan2(math.sin(math.pi / 2 - t), math.cos(math.pi / 2 - t))
-                    for t in world.starts[:, 2]]  # fmt: skip
+    starts[:, 2] = [wrap_angle(math.pi / 2 - t) for t in world.starts[:, 2]]
     return World(f"{world.name}_transposed", world.cells.T.copy(), world.resolution, (ox, oy),
                  starts)  # fmt: skip
 
