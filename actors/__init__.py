@@ -9,4 +9,4 @@ import gymnasium
 ENV_ID = "curiosity_mapper/ApartmentExplore-v0"
 
 if ENV_ID not in gymnasium.registry:
-    gymnasium.register(id=ENV_ID, entry_point="actors.env:ApartmentExploreEnv")
+    gymnasium.register(id=ENV_ID, entry_point="curiosity_mapper.actors.env:ApartmentExploreEnv")

@@ -1,8 +1,15 @@
 """``curiosity-mapper actor``: one simulated apartment streaming experience.
 
-The env (with the remote SLAM service as its pose source, or the in-process
-RBPF / ground truth when asked), the chosen reward, a local copy of the policy
-with exploration noise (OU on the actions, or adaptive noise on the weights).
+:class:`ActorLoop` is the episode loop over the four interfaces it is handed
+(the env's :class:`PoseSource`, the :class:`LocalPolicy`, a
+:class:`TransitionSink` and a :class:`WeightSource`) plus a telemetry sink: it
+knows nothing of Zenoh, so ``train --serial`` and the tests run it in one
+process. :func:`run` wires it over Zenoh for the actor process; the pose
+source (remote SLAM service, in-process RBPF, ground truth) is built by the
+application and handed in.
+
+The env with its reward and a local copy of the policy with exploration noise
+(OU on the actions, or adaptive noise on the weights).
 Transitions (s, a, r, s', terminated, episode end; truncation ends an episode
 but is not terminal) go to the learner in acknowledged batches; episode
 summaries ride with them and are also published for the monitor. New weights
@@ -12,25 +19,30 @@ what was collected before the process exits.
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 import torch
-
-from actors.env import ApartmentExploreEnv, EnvConfig, observation_size
-from actors.guide import GuideConfig, frontier_guide
-from actors.noise import NoiseConfig, make_exploration
-from actors.sender import TransitionSender
-from actors.weights import LocalPolicy, WeightReceiver
-from common import keys
-from common.codec import encode
-from common.config import param
-from common.process import run_role
-from common.transport import ZenohOptions, open_session
+from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig, environment_spec
+from curiosity_mapper.actors.guide import GuideConfig, frontier_guide
+from curiosity_mapper.actors.noise import NoiseConfig, make_exploration
+from curiosity_mapper.actors.sender import TransitionSender
+from curiosity_mapper.actors.weights import WeightReceiver
+from curiosity_mapper.common import keys
+from curiosity_mapper.common.codec import encode
+from curiosity_mapper.common.config import param
+from curiosity_mapper.common.errors import RunFailed, SpecMismatch
+from curiosity_mapper.common.files import atomic_write_text
+from curiosity_mapper.common.interfaces import PoseSource, TransitionSink, WeightSource
+from curiosity_mapper.common.policy import LocalPolicy
+from curiosity_mapper.common.process import run_role
+from curiosity_mapper.common.transport import ZenohOptions, open_session
 
 log = logging.getLogger("actor")
 
@@ -55,134 +67,222 @@ class ActorConfig:
     weights_timeout: float = param(120.0, "seconds to wait for the learner's first weights")
     status_every: float = param(2.0, "seconds between status messages")
     torch_threads: int = param(1, "threads for the local policy")
+    report: str = param("", "write the final report (JSON: episodes, env_steps, ...) here on exit")
     noise: NoiseConfig = field(default_factory=NoiseConfig)
     guide: GuideConfig = field(default_factory=GuideConfig)
     env: EnvConfig = field(default_factory=EnvConfig)
 
 
-def _pose_source(cfg: ActorConfig, session, ns: str):
-    if cfg.slam == "remote":
-        from actors.slam_client import RemoteSlamPoseSource
+class Telemetry:
+    """Where the loop's status and episode summaries go (may drop; the
+    learner gets the summaries with the transitions anyway). Silent here."""
 
-        return RemoteSlamPoseSource(session, ns, cfg.actor_id, cfg.slam_service or None,
-                                    discover_timeout=120.0)  # fmt: skip
-    return cfg.slam  # "rbpf" / "truth": built by the env
+    def status(self, stats: dict) -> None:
+        pass
+
+    def episode(self, summary: dict) -> None:
+        pass
 
 
-def run(cfg: ActorConfig, zopts: ZenohOptions, stop: threading.Event | None = None) -> dict:
-    stop = stop or threading.Event()
-    torch.set_num_threads(max(1, cfg.torch_threads))
-    ns = zopts.namespace
-    beams = cfg.env.sim.lidar.beams
-    with open_session(zopts) as session:
+class ZenohTelemetry(Telemetry):
+    def __init__(self, session, ns: str, actor_id: str) -> None:
         import zenoh
 
-        token = session.liveliness().declare_token(keys.alive(ns, "actor", cfg.actor_id))
-        status_pub = session.declare_publisher(
-            keys.actor_status(ns, cfg.actor_id), congestion_control=zenoh.CongestionControl.DROP
-        )
-        episode_pub = session.declare_publisher(
-            keys.actor_episode(ns, cfg.actor_id), congestion_control=zenoh.CongestionControl.DROP
-        )
-        receiver = WeightReceiver(session, ns)
-        policy = LocalPolicy()
-        log.info("actor %s up (pid %d, namespace %s); waiting for weights", cfg.actor_id,
-                 os.getpid(), ns)  # fmt: skip
-        if not receiver.fetch(policy, cfg.weights_timeout):
-            raise RuntimeError(f"actor {cfg.actor_id}: no weights from a learner within "
-                               f"{cfg.weights_timeout:.0f} s")  # fmt: skip
-        obs_dim = observation_size(beams, cfg.env.novelty_sectors)
-        takes = policy.actor.obs_scale.shape[0]
-        if takes != obs_dim:
-            raise RuntimeError(
-                f"actor {cfg.actor_id}: the learner's policy takes {takes} observation values,"
-                f" this actor's env gives {obs_dim} (--novelty-sectors "
-                f"{cfg.env.novelty_sectors}): start both with the same --novelty-sectors"
-            )
-        env = ApartmentExploreEnv(cfg.env, pose_source=_pose_source(cfg, session, ns))
-        slam = _slam_info(cfg, env.pose_source)
-        sender = TransitionSender(
-            session, ns, cfg.actor_id, obs_dim, cfg.batch_size, cfg.max_queued,
-            ack_timeout=cfg.ack_timeout, give_up=stop,
-        )  # fmt: skip
-        rng = np.random.default_rng(cfg.seed)
-        explore = make_exploration(cfg.noise, rng)
-        guide = (
+        drop = zenoh.CongestionControl.DROP
+        self.actor_id = actor_id
+        self.status_pub = session.declare_publisher(keys.actor_status(ns, actor_id),
+                                                    congestion_control=drop)  # fmt: skip
+        self.episode_pub = session.declare_publisher(keys.actor_episode(ns, actor_id),
+                                                     congestion_control=drop)  # fmt: skip
+
+    def status(self, stats: dict) -> None:
+        self.status_pub.put(encode("status", role="actor", id=self.actor_id, stats=stats))
+
+    def episode(self, summary: dict) -> None:
+        self.episode_pub.put(encode("episode", **summary))
+
+
+class ActorLoop:
+    """Episodes until the budget (``max_episodes`` / ``max_steps``) or ``stop``.
+
+    :meth:`start` loads the first weights; each :meth:`step` is one env step
+    (a reset first when an episode ended); :meth:`close` flushes the sink and
+    returns the actor's final report. :meth:`run` does all three."""
+
+    def __init__(self, cfg: ActorConfig, env: ApartmentExploreEnv, policy: LocalPolicy,
+                 sink: TransitionSink, weights: WeightSource,
+                 telemetry: Telemetry | None = None, stop: threading.Event | None = None,
+                 slam_info: dict | None = None) -> None:  # fmt: skip
+        self.cfg, self.env, self.policy, self.sink, self.weights = cfg, env, policy, sink, weights
+        self.telemetry = telemetry or Telemetry()
+        self.stop = stop or threading.Event()
+        self.slam_info = slam_info or {"mode": cfg.slam}
+        self.rng = np.random.default_rng(cfg.seed)
+        self.explore = make_exploration(cfg.noise, self.rng)
+        self.guide = (
             frontier_guide(cfg.guide, env, np.random.default_rng([cfg.seed, 1]))
             if cfg.guide.kind != "none"
             else None
         )
-        low, high = env.action_space.low, env.action_space.high
-        episodes = steps = 0
-        t_start = last_status = time.monotonic()
-        swaps = 0
-        last = {}
+        self.low, self.high = env.action_space.low, env.action_space.high
+        self.episodes = self.steps = self.swaps = 0
+        self.last: dict = {}
+        self.obs = None
+        self.info: dict = {}
+        self.ep_return = 0.0
+        self.t_start = self.last_status = time.monotonic()
+
+    def start(self) -> None:
+        """Load the learner's current weights (or raise: none came, or they do
+        not take this env's observation)."""
+        cfg = self.cfg
+        if not self.weights.fetch(self.policy, cfg.weights_timeout):
+            raise RunFailed(f"actor {cfg.actor_id}: no weights from a learner within "
+                            f"{cfg.weights_timeout:.0f} s")  # fmt: skip
+        spec = self.env.environment_spec
+        if self.policy.obs_dim != spec.obs_dim:
+            raise SpecMismatch(
+                f"actor {cfg.actor_id}: the learner's policy takes {self.policy.obs_dim} "
+                f"observation values, this actor's env gives {spec.describe()}: start both "
+                "with the same --sim.lidar.beams and --novelty-sectors"
+            )
+
+    def _budget_left(self) -> bool:
+        cfg = self.cfg
+        if self.stop.is_set() or (cfg.max_steps and self.steps >= cfg.max_steps):
+            return False
+        return not (self.obs is None and cfg.max_episodes and self.episodes >= cfg.max_episodes)
+
+    def step(self) -> bool:
+        """One env step; False when the budget is spent or a stop was asked for
+        (a step budget may end an episode midway: its steps are kept)."""
+        if not self._budget_left():
+            return False
+        if self.obs is None:
+            seed = int(self.rng.integers(2**31)) if self.episodes == 0 else None
+            self.obs, self.info = self.env.reset(seed=seed)
+            self.explore.reset(self.policy.actor, self.policy.version)
+            if self.guide is not None:
+                self.guide.reset(self.info["completeness"], self.policy.version)
+            self.ep_return = 0.0
+        if self.weights.poll(self.policy):  # between steps, never inside one
+            self.swaps += 1
+            self.explore.weights_changed(self.policy.actor)
+        action = self.guide.act(self.obs) if self.guide is not None else None
+        if action is None:
+            action = self.explore.act(self.policy.actor, self.obs)
+        action = np.clip(action, self.low, self.high).astype(np.float32)
+        next_obs, reward, terminated, truncated, self.info = self.env.step(action)
+        if self.guide is not None:
+            self.guide.observe(self.info["completeness"])
+        done = terminated or truncated
+        self.sink.add(self.obs, action, reward, next_obs, terminated, self.policy.version,
+                      episode_end=done)  # fmt: skip
+        self.obs, self.ep_return, self.steps = next_obs, self.ep_return + reward, self.steps + 1
+        if done:
+            self._episode_ended()
+        now = time.monotonic()
+        if now - self.last_status >= self.cfg.status_every:
+            self.telemetry.status(self.status())
+            self.last_status = now
+        return True
+
+    def _episode_ended(self) -> None:
+        info, guide = self.info, self.guide
+        self.episodes += 1
+        self.obs = None
+        self.last = {
+            "actor": self.cfg.actor_id, "episode": self.episodes,
+            "completeness": float(info.get("final_completeness", info["completeness"])),
+            "actions": int(info["actions"]), "length_m": float(info["trajectory_length"]),
+            "return": float(self.ep_return), "crashed": bool(info["crashed"]),
+            "policy_version": self.policy.version, "world": str(info["world"]),
+            "start": int(info["start"]), "env_steps": self.steps,
+            "guided_actions": guide.actions if guide is not None else 0,
+        }  # fmt: skip
+        self.sink.add_episode(self.last)
+        self.telemetry.episode(self.last)
+        last = self.last
+        log.info("episode %d: completeness %.1f %%, %d actions, %.1f m, return %.1f%s%s %s",
+                 self.episodes, 100 * last["completeness"], last["actions"], last["length_m"],
+                 last["return"], " (crash)" if last["crashed"] else "",
+                 f" ({last['guided_actions']} guided)" if last["guided_actions"] else "",
+                 self.explore.stats() or "")  # fmt: skip
+
+    def status(self) -> dict:
+        elapsed = max(time.monotonic() - self.t_start, 1e-9)
+        stats = self.sink.stats
+        return {
+            "steps": self.steps,
+            "steps_per_s": round(self.steps / elapsed, 2),
+            "episodes": self.episodes,
+            "policy_version": self.policy.version,
+            "policy_lag": max(0, self.weights.newest_seen - self.policy.version),
+            "unacked_batches": self.sink.unacked,
+            "acked_transitions": stats.acked_transitions,
+            "resends": stats.resends,
+            "blocked_s": round(stats.blocked_s, 2),
+            "weights_rejected": self.weights.rejected,
+            "last_episode": self.last,
+            "slam": self.slam_info,
+            "noise": {"kind": self.cfg.noise.kind, **self.explore.stats()},
+        }
+
+    def close(self, flush_timeout: float = 30.0) -> dict:
+        """Flush the sink, close the env, send the last status: the final report."""
+        flushed = self.sink.close(timeout=flush_timeout)
+        self.env.close()
+        self.telemetry.status(self.status())
+        result = {
+            "actor": self.cfg.actor_id, "episodes": self.episodes, "env_steps": self.steps,
+            "acked_transitions": self.sink.stats.acked_transitions, "flushed": flushed,
+            "policy_version": self.policy.version, "weight_swaps": self.swaps,
+        }  # fmt: skip
+        log.info("actor %s stopped: %s", self.cfg.actor_id, result)
+        return result
+
+    def run(self) -> dict:
         try:
-            while not stop.is_set():
-                if cfg.max_episodes and episodes >= cfg.max_episodes:
-                    break
-                if cfg.max_steps and steps >= cfg.max_steps:
-                    break
-                obs, info = env.reset(seed=int(rng.integers(2**31)) if episodes == 0 else None)
-                explore.reset(policy.actor, policy.version)
-                if guide is not None:
-                    guide.reset(info["completeness"], policy.version)
-                ep_return, done = 0.0, False
-                while not done and not stop.is_set():
-                    if cfg.max_steps and steps >= cfg.max_steps:
-                        break  # the step budget ends mid-episode: its steps are kept
-                    if receiver.poll(policy):  # between steps, never inside one
-                        swaps += 1
-                        explore.weights_changed(policy.actor)
-                    action = guide.act(obs) if guide is not None else None
-                    if action is None:
-                        action = explore.act(policy.actor, obs)
-                    action = np.clip(action, low, high).astype(np.float32)
-                    next_obs, reward, terminated, truncated, info = env.step(action)
-                    if guide is not None:
-                        guide.observe(info["completeness"])
-                    done = terminated or truncated
-                    sender.add(obs, action, reward, next_obs, terminated, policy.version,
-                               episode_end=done)  # fmt: skip
-                    obs, ep_return, steps = next_obs, ep_return + reward, steps + 1
-                    now = time.monotonic()
-                    if now - last_status >= cfg.status_every:
-                        _status(status_pub, cfg, steps, episodes, t_start, policy, receiver,
-                                sender, last, slam, explore)  # fmt: skip
-                        last_status = now
-                if not done:
-                    break  # stopped mid-episode (signal or step budget)
-                episodes += 1
-                last = {
-                    "actor": cfg.actor_id, "episode": episodes,
-                    "completeness": float(info.get("final_completeness", info["completeness"])),
-                    "actions": int(info["actions"]), "length_m": float(info["trajectory_length"]),
-                    "return": float(ep_return), "crashed": bool(info["crashed"]),
-                    "policy_version": policy.version, "world": str(info["world"]),
-                    "start": int(info["start"]), "env_steps": steps,
-                    "guided_actions": guide.actions if guide is not None else 0,
-                }  # fmt: skip
-                sender.add_episode(last)
-                episode_pub.put(encode("episode", **last))
-                log.info("episode %d: completeness %.1f %%, %d actions, %.1f m, return %.1f%s%s %s",
-                         episodes, 100 * last["completeness"], last["actions"], last["length_m"],
-                         last["return"], " (crash)" if last["crashed"] else "",
-                         f" ({last['guided_actions']} guided)" if last["guided_actions"] else "",
-                         explore.stats() or "")  # fmt: skip
+            self.start()
+            while self.step():
+                pass
         finally:
-            flushed = sender.close(timeout=30.0)
-            env.close()
-            _status(status_pub, cfg, steps, episodes, t_start, policy, receiver, sender, last,
-                    slam, explore)  # fmt: skip
+            result = self.close()
+        return result
+
+
+PoseSourceFactory = Callable[[object, str, ActorConfig], "PoseSource | Callable | None"]
+
+
+def run(cfg: ActorConfig, zopts: ZenohOptions, make_pose_source: PoseSourceFactory,
+        stop: threading.Event | None = None) -> dict:  # fmt: skip
+    """The actor process over Zenoh: ``make_pose_source(session, ns, cfg)`` is
+    the application's choice of pose source for ``cfg.slam``."""
+    stop = stop or threading.Event()
+    torch.set_num_threads(max(1, cfg.torch_threads))
+    ns = zopts.namespace
+    spec = environment_spec(cfg.env)
+    with open_session(zopts) as session:
+        token = session.liveliness().declare_token(keys.alive(ns, "actor", cfg.actor_id))
+        telemetry = ZenohTelemetry(session, ns, cfg.actor_id)
+        receiver = WeightReceiver(session, ns, spec)
+        log.info("actor %s up (pid %d, namespace %s); waiting for weights", cfg.actor_id,
+                 os.getpid(), ns)  # fmt: skip
+        try:
+            env = ApartmentExploreEnv(cfg.env, pose_source=make_pose_source(session, ns, cfg))
+            sender = TransitionSender(
+                session, ns, cfg.actor_id, spec.obs_dim, cfg.batch_size, cfg.max_queued,
+                ack_timeout=cfg.ack_timeout, give_up=stop, spec=spec.to_dict(),
+            )  # fmt: skip
+            loop = ActorLoop(cfg, env, LocalPolicy(), sender, receiver, telemetry, stop,
+                             _slam_info(cfg, env.pose_source))  # fmt: skip
+            result = loop.run()
+            if cfg.report:
+                atomic_write_text(cfg.report, json.dumps(result))
+            return result
+        finally:
             receiver.close()
             token.undeclare()
-        result = {
-            "actor": cfg.actor_id, "episodes": episodes, "env_steps": steps,
-            "acked_transitions": sender.stats.acked_transitions, "flushed": flushed,
-            "policy_version": policy.version, "weight_swaps": swaps,
-        }  # fmt: skip
-        log.info("actor %s stopped: %s", cfg.actor_id, result)
-        return result
 
 
 def _slam_info(cfg: ActorConfig, pose_source) -> dict:
@@ -193,28 +293,6 @@ def _slam_info(cfg: ActorConfig, pose_source) -> dict:
             "session": pose_source.session_name}  # fmt: skip
 
 
-def _status(
-    pub, cfg, steps, episodes, t_start, policy, receiver, sender, last, slam, explore
-) -> None:
-    elapsed = max(time.monotonic() - t_start, 1e-9)
-    st = {
-        "steps": steps,
-        "steps_per_s": round(steps / elapsed, 2),
-        "episodes": episodes,
-        "policy_version": policy.version,
-        "policy_lag": max(0, receiver.newest_seen - policy.version),
-        "unacked_batches": sender.unacked,
-        "acked_transitions": sender.stats.acked_transitions,
-        "resends": sender.stats.resends,
-        "blocked_s": round(sender.stats.blocked_s, 2),
-        "weights_rejected": receiver.rejected,
-        "last_episode": last,
-        "slam": slam,
-        "noise": {"kind": cfg.noise.kind, **explore.stats()},
-    }
-    pub.put(encode("status", role="actor", id=cfg.actor_id, stats=st))
-
-
-def main(cfg: ActorConfig, zopts: ZenohOptions) -> None:
+def main(cfg: ActorConfig, zopts: ZenohOptions, make_pose_source: PoseSourceFactory) -> None:
     """Run until SIGINT/SIGTERM."""
-    run_role(lambda stop: run(cfg, zopts, stop))
+    run_role(lambda stop: run(cfg, zopts, make_pose_source, stop))

@@ -5,8 +5,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from actors.env import ApartmentExploreEnv, EnvConfig
-from actors.policies import RandomPolicy, WanderPolicy
+from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig
+from curiosity_mapper.actors.policies import RandomPolicy, WanderPolicy
 
 
 def run_demo(cfg: EnvConfig, policy: str, seed: int, out: Path) -> dict:

@@ -22,9 +22,8 @@ from dataclasses import dataclass, field
 
 import gymnasium as gym
 import numpy as np
-
-from actors.pose_sources import GroundTruthPoseSource, make_pose_source
-from actors.rewards import (
+from curiosity_mapper.actors.pose_sources import GroundTruthPoseSource
+from curiosity_mapper.actors.rewards import (
     CuriosityReward,
     NoveltyBuffer,
     RewardConfig,
@@ -32,12 +31,15 @@ from actors.rewards import (
     VisitCounts,
     make_reward,
 )
-from common.config import param
-from common.interfaces import PoseEstimate, PoseSource, PoseSourceLost
-from common.occupancy import completeness_on
-from common.render import render_rgb, save_png
-from common.sim import SimConfig, Simulator
-from common.world import World, resolve_world
+from curiosity_mapper.common.catalog import resolve_world
+from curiosity_mapper.common.config import param
+from curiosity_mapper.common.errors import ConfigError
+from curiosity_mapper.common.interfaces import PoseEstimate, PoseSource, PoseSourceLost
+from curiosity_mapper.common.occupancy import completeness_on
+from curiosity_mapper.common.render import render_rgb, save_png
+from curiosity_mapper.common.sim import SimConfig, Simulator
+from curiosity_mapper.common.spec import EnvironmentSpec
+from curiosity_mapper.common.world import World
 
 POSE_LIMIT = 100.0  # |x|, |y| bound declared for the pose estimate, metres
 
@@ -73,8 +75,10 @@ class EnvConfig:
     rewards: RewardConfig = field(default_factory=RewardConfig)
 
 
-def observation_size(beams: int, novelty_sectors: int = 0) -> int:
-    return beams + 3 + 2 + 1 + 1 + novelty_sectors
+def environment_spec(cfg: EnvConfig) -> EnvironmentSpec:
+    """The observation and action spec an env with this config gives."""
+    lidar = cfg.sim.lidar
+    return EnvironmentSpec(lidar.beams, cfg.novelty_sectors, lidar.max_range)
 
 
 class ApartmentExploreEnv(gym.Env):
@@ -104,7 +108,12 @@ class ApartmentExploreEnv(gym.Env):
         self.world: World = resolve_world(cfg.world)
         self.sim = Simulator(self.world, cfg.sim)
         if pose_source is None:
-            self.pose_source = make_pose_source(cfg.pose_source, self.sim)
+            if cfg.pose_source != "truth":
+                raise ConfigError(
+                    f"pose source '{cfg.pose_source}' is not built into the env: hand it in "
+                    "(pose_source=...; curiosity_mapper.wiring.make_env builds the RBPF one)"
+                )
+            self.pose_source = GroundTruthPoseSource(self.sim)
         elif isinstance(pose_source, PoseSource):
             self.pose_source = pose_source
         else:
@@ -143,7 +152,8 @@ class ApartmentExploreEnv(gym.Env):
         self.action_space = gym.spaces.Box(
             np.array([0.0, -1.0], np.float32), np.array([1.0, 1.0], np.float32), dtype=np.float32
         )
-        self._obs = np.zeros(observation_size(lidar.beams, sectors), dtype=np.float32)
+        self.environment_spec = environment_spec(cfg)
+        self._obs = np.zeros(self.environment_spec.obs_dim, dtype=np.float32)
         self._prev_action = np.zeros(2, dtype=np.float32)
         self._estimate: PoseEstimate | None = None
         self.start_index = 0

@@ -37,10 +37,15 @@ from pathlib import Path
 
 import numba as nb
 import numpy as np
-
-from common.config import param
-from common.occupancy import OccupancyGrid
-from common.planning import PathFollower, cost_to_go, extract_path, navigation_cost, wall_distance
+from curiosity_mapper.common.config import param
+from curiosity_mapper.common.occupancy import OccupancyGrid
+from curiosity_mapper.common.planning import (
+    PathFollower,
+    cost_to_go,
+    extract_path,
+    navigation_cost,
+    wall_distance,
+)
 
 ESCAPE_COST = 20.0  # per cell inside the inflation, next to the robot
 TURN_IN_PLACE = np.array([0.0, 0.5], np.float32)  # raw action: stand, turn left at half rate
@@ -50,10 +55,10 @@ def behaviour_digest() -> str:
     """A digest of the code the explorer's behaviour depends on (this module
     and the planner): evaluations cached for the baseline are valid while it
     is unchanged."""
-    import common.planning
+    from curiosity_mapper.common import planning
 
     digest = hashlib.sha256()
-    for path in (Path(__file__), Path(common.planning.__file__)):
+    for path in (Path(__file__), Path(planning.__file__)):
         digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
 

@@ -35,9 +35,8 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
-
-from actors.frontier import explorer_for
-from common.config import param
+from curiosity_mapper.actors.frontier import explorer_for
+from curiosity_mapper.common.config import param
 
 GUIDE_KINDS = ("none", "frontier")
 

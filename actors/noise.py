@@ -23,8 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
-
-from common.config import param
+from curiosity_mapper.common.config import param
+from curiosity_mapper.common.policy import greedy_action
 
 NOISE_KINDS = ("ou", "param", "param+ou")
 
@@ -118,9 +118,6 @@ class Exploration(abc.ABC):
         return {}
 
 
-@torch.no_grad()
-def _clean(actor: torch.nn.Module, obs: np.ndarray) -> np.ndarray:
-    return actor(torch.as_tensor(obs, dtype=torch.float32)[None])[0].numpy()
 
 
 class ActionNoise(Exploration):
@@ -136,7 +133,7 @@ class ActionNoise(Exploration):
 
     def act(self, actor: torch.nn.Module, obs: np.ndarray) -> np.ndarray:
         # OU is linear in sigma (from mu = 0): scaling its output scales sigma.
-        return _clean(actor, obs) + self.scale * self.ou()
+        return greedy_action(actor, obs) + self.scale * self.ou()
 
     def stats(self) -> dict:
         return {"scale": round(self.scale, 3)} if self.cfg.decay_until_version else {}
@@ -217,7 +214,7 @@ class ParameterNoise(Exploration):
         if self.since_adapt >= self.cfg.param_adapt_every:
             self.since_adapt = 0
             self._adapt(actor)
-        action = _clean(self.perturbed, obs)
+        action = greedy_action(self.perturbed, obs)
         return action + self.scale * self.ou() if self.ou is not None else action
 
     def stats(self) -> dict:

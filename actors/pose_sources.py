@@ -5,10 +5,9 @@ from __future__ import annotations
 import time
 
 import numpy as np
-
-from common.interfaces import PoseEstimate, PoseSource
-from common.occupancy import OccupancyGrid
-from common.sim import Simulator
+from curiosity_mapper.common.interfaces import PoseEstimate, PoseSource
+from curiosity_mapper.common.occupancy import OccupancyGrid
+from curiosity_mapper.common.sim import Simulator
 
 
 class GroundTruthPoseSource(PoseSource):
@@ -47,16 +46,3 @@ class GroundTruthPoseSource(PoseSource):
 
     def map(self) -> OccupancyGrid:
         return self.grid
-
-
-def make_pose_source(kind: str, sim: Simulator) -> PoseSource:
-    """Pose source by name: ``truth`` (known-pose mapping) or ``rbpf`` (the
-    filter in this process). The remote service needs a Zenoh session, so the
-    actor process builds that one (``actors.slam_client``)."""
-    if kind == "truth":
-        return GroundTruthPoseSource(sim)
-    if kind == "rbpf":
-        from slam_service.local import RbpfPoseSource
-
-        return RbpfPoseSource()
-    raise ValueError(f"unknown pose source '{kind}' (available: truth, rbpf)")

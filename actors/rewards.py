@@ -12,8 +12,7 @@ import abc
 from dataclasses import dataclass
 
 import numpy as np
-
-from common.config import param
+from curiosity_mapper.common.config import param
 
 
 @dataclass

@@ -7,46 +7,37 @@ only when the learner acknowledged its sequence number. No reply (learner
 gone, link cut) means the batch is sent again later, in order; the learner
 acknowledges duplicates without inserting them twice. When the queue is full
 the env loop waits (backpressure) instead of dropping anything.
+
+:class:`QueueTransitionSink` is the same sink in one process (``train
+--serial``, tests): identical batches, the same encoded bytes, handed to a
+queue that the learner's ingest drains.
 """
 
 from __future__ import annotations
 
 import logging
+import queue
 import threading
 import time
 import uuid
 from collections import deque
-from dataclasses import dataclass
 
 import numpy as np
 import zenoh
-
-from common import keys
-from common.codec import CodecError, decode, encode
-from common.interfaces import TransitionSink
+from curiosity_mapper.common import keys
+from curiosity_mapper.common.codec import CodecError, decode, encode
+from curiosity_mapper.common.interfaces import SinkStats, TransitionSink
 
 log = logging.getLogger("sender")
 
 
-@dataclass
-class SenderStats:
-    sends: int = 0  # queries sent, resends included
-    resends: int = 0
-    acked_batches: int = 0
-    acked_transitions: int = 0
-    rejected_batches: int = 0  # the learner refused them: logged, counted
-    blocked_s: float = 0.0  # time the env loop waited for queue space
+class BatchBuilder:
+    """Transitions gathered into ``transitions`` messages of one actor
+    incarnation, numbered from ``first_seq``."""
 
-
-class TransitionSender(TransitionSink):
-    def __init__(self, session: zenoh.Session, namespace: str, actor_id: str, obs_dim: int,
-                 batch_size: int = 64, max_queued: int = 256, window: int = 8,
-                 ack_timeout: float = 5.0, first_seq: int = 0,
-                 give_up: threading.Event | None = None) -> None:  # fmt: skip
-        self.session, self.actor_id = session, actor_id
-        self.key = keys.learner_ingest(namespace)
-        self.batch_size, self.max_queued, self.window = batch_size, max_queued, window
-        self.ack_timeout = ack_timeout
+    def __init__(self, actor_id: str, obs_dim: int, batch_size: int, first_seq: int = 0,
+                 spec: dict | None = None) -> None:  # fmt: skip
+        self.actor_id, self.batch_size, self.spec = actor_id, batch_size, spec
         self._obs = np.zeros((batch_size, obs_dim), np.float32)
         self._next = np.zeros((batch_size, obs_dim), np.float32)
         self._act = np.zeros((batch_size, 2), np.float32)
@@ -58,7 +49,92 @@ class TransitionSender(TransitionSink):
         self._episodes: list[dict] = []
         self.seq = first_seq
         self.incarnation = uuid.uuid4().hex[:16]
-        self.stats = SenderStats()
+
+    def add(self, obs, action, reward, next_obs, terminated, policy_version, episode_end) -> bool:
+        """Append one step; True when the batch is full."""
+        i = self._n
+        self._obs[i], self._act[i], self._rew[i] = obs, action, reward
+        self._next[i], self._term[i] = next_obs, float(terminated)
+        self._end[i] = float(terminated if episode_end is None else episode_end)
+        self._version = policy_version
+        self._n += 1
+        return self._n == self.batch_size
+
+    def add_episode(self, summary: dict) -> None:
+        self._episodes.append(summary)
+
+    @property
+    def pending(self) -> bool:
+        return bool(self._n or self._episodes)
+
+    def seal(self) -> tuple[int, bytes, int]:
+        """(seq, encoded batch, transitions in it); the builder starts the next."""
+        n = self._n
+        extra = {"spec": self.spec} if self.spec is not None else {}
+        payload = encode(
+            "transitions", actor=self.actor_id, incarnation=self.incarnation, seq=self.seq,
+            policy_version=self._version,
+            obs=self._obs[:n], action=self._act[:n], reward=self._rew[:n],
+            next_obs=self._next[:n], terminated=self._term[:n], episode_end=self._end[:n],
+            episodes=self._episodes, **extra,
+        )  # fmt: skip
+        sealed = (self.seq, payload, n)
+        self.seq += 1
+        self._n = 0
+        self._episodes = []
+        return sealed
+
+    def leaving(self) -> bytes:
+        return encode("leaving", actor=self.actor_id, incarnation=self.incarnation)
+
+
+class QueueTransitionSink(TransitionSink):
+    """Batches into a queue in this process, for a learner that drains it with
+    ``Ingest.handle`` (the serial runner): nothing is lost in a queue, so a
+    batch counts as delivered once it is in."""
+
+    def __init__(self, actor_id: str, obs_dim: int, out: queue.Queue, batch_size: int = 64,
+                 spec: dict | None = None) -> None:  # fmt: skip
+        self.batches = BatchBuilder(actor_id, obs_dim, batch_size, spec=spec)
+        self.out = out
+        self.stats = SinkStats()
+
+    def add(self, obs, action, reward, next_obs, terminated: bool, policy_version: int,
+            episode_end: bool | None = None) -> None:  # fmt: skip
+        if self.batches.add(obs, action, reward, next_obs, terminated, policy_version,
+                            episode_end):  # fmt: skip
+            self._seal()
+
+    def add_episode(self, summary: dict) -> None:
+        self.batches.add_episode(summary)
+
+    def _seal(self) -> None:
+        _seq, payload, n = self.batches.seal()
+        self.out.put(payload)
+        self.stats.sends += 1
+        self.stats.acked_batches += 1
+        self.stats.acked_transitions += n
+
+    def close(self, timeout: float = 0.0) -> bool:
+        if self.batches.pending:
+            self._seal()
+        self.out.put(self.batches.leaving())
+        return True
+
+
+class TransitionSender(TransitionSink):
+    def __init__(self, session: zenoh.Session, namespace: str, actor_id: str, obs_dim: int,
+                 batch_size: int = 64, max_queued: int = 256, window: int = 8,
+                 ack_timeout: float = 5.0, first_seq: int = 0,
+                 give_up: threading.Event | None = None,
+                 spec: dict | None = None) -> None:  # fmt: skip
+        self.session, self.actor_id = session, actor_id
+        self.key = keys.learner_ingest(namespace)
+        self.batch_size, self.max_queued, self.window = batch_size, max_queued, window
+        self.ack_timeout = ack_timeout
+        self.batches = BatchBuilder(actor_id, obs_dim, batch_size, first_seq, spec)
+        self.incarnation = self.batches.incarnation
+        self.stats = SinkStats()
         self._said_leaving = False
         self._queue: deque[tuple[int, bytes, int]] = deque()  # (seq, payload, transitions)
         self._cv = threading.Condition()
@@ -74,44 +150,29 @@ class TransitionSender(TransitionSink):
             episode_end: bool | None = None) -> None:  # fmt: skip
         """One step; ``episode_end`` (default: ``terminated``) marks the last step of
         an episode, truncated ones included."""
-        i = self._n
-        self._obs[i], self._act[i], self._rew[i] = obs, action, reward
-        self._next[i], self._term[i] = next_obs, float(terminated)
-        self._end[i] = float(terminated if episode_end is None else episode_end)
-        self._version = policy_version
-        self._n += 1
-        if self._n == self.batch_size:
+        if self.batches.add(obs, action, reward, next_obs, terminated, policy_version,
+                            episode_end):  # fmt: skip
             self._seal()
 
     def add_episode(self, summary: dict) -> None:
         """Episode summaries ride with the next batch (reliably, in order)."""
-        self._episodes.append(summary)
+        self.batches.add_episode(summary)
 
     def flush(self) -> None:
         """Seal a partial batch (or pending episode summaries) now."""
-        if self._n or self._episodes:
+        if self.batches.pending:
             self._seal()
 
     def _seal(self) -> None:
-        n = self._n
-        payload = encode(
-            "transitions", actor=self.actor_id, incarnation=self.incarnation, seq=self.seq,
-            policy_version=self._version,
-            obs=self._obs[:n], action=self._act[:n], reward=self._rew[:n],
-            next_obs=self._next[:n], terminated=self._term[:n], episode_end=self._end[:n],
-            episodes=self._episodes,
-        )  # fmt: skip
+        seq, payload, n = self.batches.seal()
         with self._cv:
             t0 = time.monotonic()
             while (len(self._queue) >= self.max_queued and not self._stop.is_set()
                    and not self._give_up.is_set()):  # fmt: skip
                 self._cv.wait(0.5)  # backpressure: wait for acks, drop nothing
             self.stats.blocked_s += time.monotonic() - t0
-            self._queue.append((self.seq, payload, n))
+            self._queue.append((seq, payload, n))
             self._cv.notify_all()
-        self.seq += 1
-        self._n = 0
-        self._episodes = []
 
     @property
     def unacked(self) -> int:
@@ -138,7 +199,7 @@ class TransitionSender(TransitionSink):
         if self._said_leaving:
             return
         self._said_leaving = True
-        payload = encode("leaving", actor=self.actor_id, incarnation=self.incarnation)
+        payload = self.batches.leaving()
         try:
             for _ in self.session.get(self.key, payload=payload, timeout=2.0):
                 pass

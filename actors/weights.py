@@ -5,59 +5,36 @@ the newest version is kept, older ones are dropped unread. The env loop swaps
 them in between steps (never inside one). At start the actor asks the learner
 for its current weights (``weights_query``) so it does not wait for the next
 publication.
+:class:`NewestWeights` is the same source inside one process.
 """
 
 from __future__ import annotations
 
 import logging
+import threading
 import time
 
 import numpy as np
-import torch
 import zenoh
-
-from common import keys
-from common.codec import CodecError, decode, unpack_weights
-from common.interfaces import Policy, WeightSource
-from learner.networks import Actor
+from curiosity_mapper.common import keys
+from curiosity_mapper.common.codec import CodecError, decode, encode, unpack_weights
+from curiosity_mapper.common.errors import SpecMismatch
+from curiosity_mapper.common.interfaces import WeightSource
+from curiosity_mapper.common.policy import LocalPolicy
+from curiosity_mapper.common.spec import EnvironmentSpec
 
 log = logging.getLogger("weights")
 
 
-def actor_from_state(state: dict[str, np.ndarray]) -> Actor:
-    """Rebuild the network from the shapes in a state dict."""
-    obs_dim = state["body.0.weight"].shape[1]
-    hidden = state["body.0.weight"].shape[0]
-    layers = sum(1 for k in state if k.startswith("body.") and k.endswith(".weight"))
-    actor = Actor(obs_dim, hidden, layers, state["obs_scale"])
-    actor.load_state_dict({k: torch.as_tensor(np.array(v)) for k, v in state.items()})
-    actor.eval()
-    return actor
-
-
-class LocalPolicy(Policy):
-    """A versioned copy of the actor network, run on the CPU."""
-
-    def __init__(self) -> None:
-        self.actor: Actor | None = None
-        self.version = -1
-        self.learner_updates = 0
-
-    def load(self, version: int, updates: int, state: dict[str, np.ndarray]) -> None:
-        if self.actor is None:
-            self.actor = actor_from_state(state)
-        else:
-            self.actor.load_state_dict({k: torch.as_tensor(np.array(v)) for k, v in state.items()})
-        self.version, self.learner_updates = version, updates
-
-    @torch.no_grad()
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        return self.actor(torch.as_tensor(obs, dtype=torch.float32)[None])[0].numpy()
-
-
 class WeightReceiver(WeightSource):
-    def __init__(self, session: zenoh.Session, namespace: str) -> None:
-        self.session, self.ns = session, namespace
+    """Weights from the learner over Zenoh. ``spec`` (the actor env's
+    observation spec) goes with every weights query: a learner that has none
+    yet adopts it, one with another refuses, and :meth:`fetch` raises that
+    refusal as :class:`SpecMismatch` instead of waiting out its timeout."""
+
+    def __init__(self, session: zenoh.Session, namespace: str,
+                 spec: EnvironmentSpec | None = None) -> None:  # fmt: skip
+        self.session, self.ns, self.spec = session, namespace, spec
         self.sub = session.declare_subscriber(keys.learner_weights(namespace),
                                               zenoh.handlers.RingChannel(1))  # fmt: skip
         self.rejected = 0
@@ -65,13 +42,25 @@ class WeightReceiver(WeightSource):
 
     def fetch(self, policy: LocalPolicy, timeout: float) -> bool:
         """Ask the learner for its weights, retrying until ``timeout``."""
+        fields = {"obs_spec": self.spec.to_dict()} if self.spec is not None else {}
+        query = encode("weights.query", **fields)
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            for reply in self.session.get(keys.learner_weights_query(self.ns), timeout=2.0):
+            key = keys.learner_weights_query(self.ns)
+            for reply in self.session.get(key, payload=query, timeout=2.0):
                 if reply.ok is not None and self._apply(reply.ok.payload, policy):
                     return True
+                if reply.ok is None and self.spec is not None:
+                    self._refused(reply.err.payload)
             time.sleep(0.2)
         return False
+
+    def _refused(self, payload) -> None:
+        try:
+            reason = decode(payload, expect="error")["reason"]
+        except CodecError:
+            return  # the network's error, not the learner's: ask again
+        raise SpecMismatch(f"the learner refused this actor's weights query: {reason}")
 
     def poll(self, policy: LocalPolicy) -> bool:
         """Swap in the newest published weights, if newer than the policy's."""
@@ -92,13 +81,64 @@ class WeightReceiver(WeightSource):
         self.newest_seen = max(self.newest_seen, msg["version"])
         if msg["version"] <= policy.version:
             return False
-        try:
-            policy.load(msg["version"], msg["updates"], state)
-        except (KeyError, RuntimeError, ValueError) as exc:
-            self.rejected += 1
-            log.error("weights do not fit the network: %s", exc)
-            return False
-        return True
+        return load_checked(policy, msg["version"], msg["updates"], state, msg.get("obs_spec"),
+                            self.spec, self)  # fmt: skip
 
     def close(self) -> None:
         self.sub.undeclare()
+
+
+def load_checked(policy: LocalPolicy, version: int, updates: int, state: dict,
+                 their_spec: dict | None, my_spec: EnvironmentSpec | None,
+                 source: WeightSource) -> bool:  # fmt: skip
+    """Load weights into ``policy`` unless their spec or shapes do not fit
+    (then count and log the refusal: a bad publication never stops an actor)."""
+    try:
+        if their_spec is not None and my_spec is not None:
+            my_spec.check(EnvironmentSpec.from_dict(their_spec), "this actor's env",
+                          "the learner's network")  # fmt: skip
+        policy.load(version, updates, state)
+        source.obs_spec = their_spec
+    except SpecMismatch as exc:
+        source.rejected += 1
+        log.error("weights refused: %s", exc)
+        return False
+    except (KeyError, RuntimeError, ValueError) as exc:
+        source.rejected += 1
+        log.error("weights do not fit the network: %s", exc)
+        return False
+    return True
+
+
+class NewestWeights(WeightSource):
+    """Weights in this process (``train --serial``, tests): the learner side
+    calls :meth:`publish`, actors keep only the newest version, as over Zenoh."""
+
+    def __init__(self, spec: EnvironmentSpec | None = None) -> None:
+        self.spec = spec
+        self._lock = threading.Lock()
+        self._newest: tuple[int, int, dict, dict | None] | None = None
+        self.rejected = 0
+        self.newest_seen = -1
+
+    def publish(self, version: int, updates: int, state: dict[str, np.ndarray],
+                obs_spec: dict | None = None) -> None:  # fmt: skip
+        with self._lock:
+            self._newest = (version, updates, {k: np.array(v) for k, v in state.items()},
+                            obs_spec)  # fmt: skip
+            self.newest_seen = max(self.newest_seen, version)
+
+    def fetch(self, policy: LocalPolicy, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while not self.poll(policy):
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.01)
+        return True
+
+    def poll(self, policy: LocalPolicy) -> bool:
+        with self._lock:
+            newest = self._newest
+        if newest is None or newest[0] <= policy.version:
+            return False
+        return load_checked(policy, *newest, self.spec, self)

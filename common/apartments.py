@@ -17,8 +17,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-
-from common.world import BUILTIN_DIR, FREE, OCCUPIED, World, save_world, validate_starts
+from curiosity_mapper.common.world import (
+    BUILTIN_DIR,
+    FREE,
+    OCCUPIED,
+    World,
+    save_world,
+    validate_starts,
+)
 
 RESOLUTION = 0.05
 MARGIN = 0.5  # metres of solid map around the interior (exterior wall + outside)

@@ -15,12 +15,13 @@ from typing import Any
 
 import msgpack
 import numpy as np
+from curiosity_mapper.common.errors import CuriosityMapperError
 
 SCHEMA_VERSION = 1
 MAX_MESSAGE_BYTES = 64 * 1024 * 1024
 
 
-class CodecError(ValueError):
+class CodecError(CuriosityMapperError, ValueError):
     """A payload that cannot be accepted, and why."""
 
 
@@ -170,6 +171,8 @@ SCHEMAS: dict[str, dict[str, Field]] = {
         # the learner's n-step returns stop. Optional: a one-step learner needs none.
         "episode_end": array("f", None, cast="float32", optional=True),
         "episodes": scalar("list", optional=True, max_len=1000),
+        # The actor env's observation spec (common/spec.py); the learner checks it.
+        "spec": scalar("map", optional=True),
     },
     # An actor that stops collecting and only flushes: the learner stops pacing its acks.
     "leaving": {"actor": scalar("str"), "incarnation": scalar("str")},
@@ -185,8 +188,11 @@ SCHEMAS: dict[str, dict[str, Field]] = {
         "updates": scalar("int"),
         "flat": array("f", None, cast="float32"),
         "spec": scalar("list", max_len=64),  # [[name, [shape...]], ...] in order
+        "obs_spec": scalar("map", optional=True),  # the observation the network takes
     },
-    "weights.query": {},
+    # The asking actor's observation spec: a learner without one adopts it, a
+    # learner with another refuses with a reply that says how they differ.
+    "weights.query": {"obs_spec": scalar("map", optional=True)},
     # -- policy serving (request / reply) --------------------------------------------
     "act": {"observation": array("f", None, None, cast="float64", finite=False)},
     "act.reply": {

@@ -17,10 +17,14 @@ T = TypeVar("T")
 
 
 def param(default: Any, help: str, **kwargs: Any) -> Any:
-    """A dataclass field with a help line (and an optional ``choices``)."""
+    """A dataclass field with a help line. Options: ``choices``; ``sep`` (a list
+    given as one separated flag, ``--variants a,b``, instead of a repeatable
+    one); ``flag`` (the flag's name when it is not the field's, e.g.
+    ``--zenoh-config`` for ``config_file``); ``metavar``."""
     metadata = {"help": help}
-    if "choices" in kwargs:
-        metadata["choices"] = kwargs.pop("choices")
+    for key in ("choices", "sep", "flag", "metavar"):
+        if key in kwargs:
+            metadata[key] = kwargs.pop(key)
     if isinstance(default, (list, dict, set)):
         return dataclasses.field(default_factory=lambda: type(default)(default), metadata=metadata)
     return dataclasses.field(default=default, metadata=metadata, **kwargs)
@@ -50,13 +54,17 @@ def add_arguments(
             continue
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
         help_text = f.metadata.get("help", "").replace("%", "%%")
-        flags = [_flag(prefix, f.name)] + ([aliases[f.name]] if f.name in aliases else [])
+        primary = f.metadata.get("flag") or _flag(prefix, f.name)
+        flags = [primary] + ([aliases[f.name]] if f.name in aliases else [])
         dest = (prefix + f.name).replace(".", "__")
         if kind is bool:
+            # argparse reads any "--no-..." of a BooleanOptionalAction as False:
+            # a field named no_<x> is a plain switch instead.
+            negative = primary.startswith("--no-")
             group.add_argument(
                 *flags,
                 dest=dest,
-                action=argparse.BooleanOptionalAction,
+                action="store_true" if negative else argparse.BooleanOptionalAction,
                 default=argparse.SUPPRESS,
                 help=f"{help_text} (default: {default})",
             )
@@ -65,9 +73,18 @@ def add_arguments(
         if base in (typing.Union, getattr(__import__("types"), "UnionType", None)):
             args = [a for a in typing.get_args(kind) if a is not type(None)]
             base = args[0]
+        if base is list and f.metadata.get("sep"):
+            sep = f.metadata["sep"]
+            group.add_argument(
+                *flags, dest=dest, default=argparse.SUPPRESS, metavar=f"A{sep}B",
+                type=lambda text, sep=sep: [t for t in text.split(sep) if t],
+                help=f"{help_text} (default: {sep.join(map(str, default))})",
+            )  # fmt: skip
+            continue
         if base is list:
             group.add_argument(
                 *flags, dest=dest, action="append", default=argparse.SUPPRESS,
+                metavar=f.metadata.get("metavar"),
                 help=f"{help_text} (repeatable; default: {default})",
             )  # fmt: skip
             continue
@@ -77,7 +94,7 @@ def add_arguments(
             type=base if base in (int, float, str) else str,
             choices=f.metadata.get("choices"),
             default=argparse.SUPPRESS,
-            metavar=None if f.metadata.get("choices") else f.name.upper(),
+            metavar=None if f.metadata.get("choices") else f.metadata.get("metavar", f.name.upper()),
             help=f"{help_text} (default: {default})",
         )
 

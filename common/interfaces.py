@@ -11,9 +11,8 @@ import abc
 from dataclasses import dataclass
 
 import numpy as np
-
-from common.occupancy import OccupancyGrid
-from common.world import World
+from curiosity_mapper.common.occupancy import OccupancyGrid
+from curiosity_mapper.common.world import World
 
 
 @dataclass
@@ -67,12 +66,30 @@ class Policy(abc.ABC):
         """The action for one observation, shape (2,)."""
 
 
+@dataclass
+class SinkStats:
+    """What a transition sink has done so far (the actor's status reports it)."""
+
+    sends: int = 0  # deliveries tried, resends included
+    resends: int = 0
+    acked_batches: int = 0
+    acked_transitions: int = 0
+    rejected_batches: int = 0  # the learner refused them: logged, counted
+    blocked_s: float = 0.0  # time the env loop waited for room (backpressure)
+
+
 class TransitionSink(abc.ABC):
-    """Where an actor's experience goes (the learner, over Zenoh)."""
+    """Where an actor's experience goes: the learner, over Zenoh
+    (``actors.sender.TransitionSender``) or through a queue in this process
+    (``actors.sender.QueueTransitionSink``)."""
+
+    stats: SinkStats
 
     @abc.abstractmethod
-    def add(self, obs, action, reward, next_obs, terminated: bool, policy_version: int) -> None:
-        """One transition; ``terminated`` is False for a truncated episode."""
+    def add(self, obs, action, reward, next_obs, terminated: bool, policy_version: int,
+            episode_end: bool | None = None) -> None:  # fmt: skip
+        """One transition; ``terminated`` is False for a truncated episode, whose
+        last step ``episode_end`` marks (default: ``terminated``)."""
 
     @abc.abstractmethod
     def add_episode(self, summary: dict) -> None:
@@ -82,9 +99,20 @@ class TransitionSink(abc.ABC):
     def close(self, timeout: float) -> bool:
         """Deliver what is pending; True when nothing was left undelivered."""
 
+    @property
+    def unacked(self) -> int:
+        """Batches handed over but not yet acknowledged."""
+        return 0
+
 
 class WeightSource(abc.ABC):
-    """Where an actor's policy weights come from (the learner, over Zenoh)."""
+    """Where an actor's policy weights come from: the learner over Zenoh
+    (``actors.weights.WeightReceiver``) or in this process
+    (``actors.weights.NewestWeights``). Only the newest version matters."""
+
+    newest_seen: int = -1  # the newest version this source has heard of
+    rejected: int = 0  # weights it refused (undecodable, or not fitting the network)
+    obs_spec: dict | None = None  # the observation spec of the weights loaded last, if known
 
     @abc.abstractmethod
     def fetch(self, policy: Policy, timeout: float) -> bool:
@@ -93,3 +121,6 @@ class WeightSource(abc.ABC):
     @abc.abstractmethod
     def poll(self, policy: Policy) -> bool:
         """Swap in newer weights if there are any; never blocks."""
+
+    def close(self) -> None:
+        """Release what the source holds."""

@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import re
 
+from curiosity_mapper.common.errors import ConfigError
+
 ROLES = ("slam", "learner", "actor", "serve", "monitor", "launcher", "router")
 _SEGMENT = re.compile(r"^[A-Za-z0-9_.\-]+$")
 
@@ -26,7 +28,7 @@ def check_namespace(namespace: str) -> str:
     """A namespace is one or more plain segments separated by '/' (no wildcards)."""
     parts = namespace.split("/")
     if not namespace or not all(_SEGMENT.match(p) for p in parts):
-        raise ValueError(
+        raise ConfigError(
             f"bad namespace '{namespace}': use letters, digits, '_', '-', '.' and '/' between parts"
         )
     return namespace
@@ -34,13 +36,13 @@ def check_namespace(namespace: str) -> str:
 
 def check_id(value: str, what: str = "id") -> str:
     if not _SEGMENT.match(value or ""):
-        raise ValueError(f"bad {what} '{value}': use letters, digits, '_', '-', '.'")
+        raise ConfigError(f"bad {what} '{value}': use letters, digits, '_', '-', '.'")
     return value
 
 
 def alive(ns: str, role: str, ident: str) -> str:
     if role not in ROLES:
-        raise ValueError(f"unknown role '{role}'")
+        raise ConfigError(f"unknown role '{role}'")
     return f"{ns}/alive/{role}/{check_id(ident)}"
 
 

@@ -20,8 +20,7 @@ from pathlib import Path
 
 import numba as nb
 import numpy as np
-
-from common.world import FREE, OCCUPIED, UNKNOWN, World, save_world
+from curiosity_mapper.common.world import FREE, OCCUPIED, UNKNOWN, World, save_world
 
 KNOWN, KNOWN_FOOTPRINT, ENTROPY = 0, 1, 2  # indices into the stats vector
 MATCH_FULLNESS = 0.1  # gmapping's fullness threshold: a cell a scan matcher may match

@@ -10,9 +10,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-
-from common.occupancy import OccupancyGrid, aligned_masks
-from common.world import World
+from curiosity_mapper.common.occupancy import OccupancyGrid, aligned_masks
+from curiosity_mapper.common.world import World
 
 WALL = np.array([60, 60, 60], np.uint8)
 FLOOR = np.array([235, 235, 235], np.uint8)

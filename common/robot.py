@@ -14,8 +14,7 @@ from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
-
-from common.config import param
+from curiosity_mapper.common.config import param
 
 
 @dataclass

@@ -4,10 +4,12 @@ a fresh run sets an old one aside instead of mixing with it."""
 
 from __future__ import annotations
 
+import csv
 from pathlib import Path
 
 CHECKPOINTS = "checkpoints"  # the folder of ckpt_<updates>.pt files
 PATTERN = "ckpt_*.pt"
+EPISODES = "episodes.csv"  # one row per episode the learner received
 
 
 def run_on_record(out: Path) -> list[str]:
@@ -34,3 +36,29 @@ def set_aside(out: Path, stamp: str) -> Path | None:
     for p in entries:
         p.rename(dest / p.name)
     return dest
+
+
+def read_episodes(path: Path) -> list[dict]:
+    """The rows of an ``episodes.csv`` (a run folder: its episodes.csv), typed."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / EPISODES
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    for r in rows:
+        for k in ("completeness", "length_m", "return", "wall_s"):
+            r[k] = float(r[k])
+        for k in ("episode", "actions", "policy_version", "start", "env_steps"):
+            r[k] = int(r[k])
+        r["guided_actions"] = int(r.get("guided_actions") or 0)  # older files: none
+        r["crashed"] = r["crashed"] in ("True", "true", "1")
+    return rows
+
+
+def episodes_done(run_dir: Path) -> int:
+    """Episodes logged in a run folder (0: none yet)."""
+    path = Path(run_dir) / EPISODES
+    if not path.is_file():
+        return 0
+    with path.open(newline="") as fh:
+        return sum(1 for _ in csv.DictReader(fh))

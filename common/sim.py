@@ -11,9 +11,8 @@ from dataclasses import dataclass, field
 
 import numba as nb
 import numpy as np
-
-from common.raycast import beam_offsets, cast_scan
-from common.robot import (
+from curiosity_mapper.common.raycast import beam_offsets, cast_scan
+from curiosity_mapper.common.robot import (
     LidarConfig,
     OdometryConfig,
     RobotConfig,
@@ -24,7 +23,7 @@ from common.robot import (
     perturb_motion,
     relative_motion,
 )
-from common.world import World
+from curiosity_mapper.common.world import World
 
 
 @dataclass

@@ -14,8 +14,7 @@ import socket
 from dataclasses import dataclass, field
 
 import zenoh
-
-from common.config import param
+from curiosity_mapper.common.config import add_arguments, from_namespace, param
 
 log = logging.getLogger("zenoh")
 
@@ -24,45 +23,33 @@ log = logging.getLogger("zenoh")
 class ZenohOptions:
     """How a role joins the Zenoh network."""
 
-    mode: str = param("peer", "zenoh mode", choices=["peer", "client", "router"])
-    connect: list[str] = param([], "endpoints to connect to, e.g. tcp/127.0.0.1:7447")
-    listen: list[str] = param([], "endpoints to listen on, e.g. tcp/127.0.0.1:7447")
+    mode: str = param(
+        "", "zenoh mode (default: client when --connect is given, a router routing for its "
+        "clients; else peer)", choices=["", "peer", "client", "router"],
+    )  # fmt: skip
+    connect: list[str] = param([], "endpoint to connect to, e.g. tcp/127.0.0.1:7447",
+                               metavar="ENDPOINT")  # fmt: skip
+    listen: list[str] = param([], "endpoint to listen on, e.g. tcp/127.0.0.1:7447",
+                              metavar="ENDPOINT")  # fmt: skip
     namespace: str = param("cm", "key prefix of this run; runs with different ones never mix")
     multicast_scouting: bool = param(False, "discover peers by UDP multicast (off: loopback-safe)")
-    config_file: str = param("", "a zenoh json5 config file applied first (TLS, ACL, users)")
+    config_file: str = param("", "a zenoh json5 config file applied first (TLS, ACL, users)",
+                             flag="--zenoh-config", metavar="FILE")  # fmt: skip
 
     def __post_init__(self) -> None:
-        from common.keys import check_namespace
+        from curiosity_mapper.common.keys import check_namespace
 
+        if not self.mode:
+            self.mode = "client" if self.connect else "peer"
         check_namespace(self.namespace)
 
 
 def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
-    g = parser.add_argument_group("zenoh")
-    g.add_argument("--mode", choices=["peer", "client", "router"], default=None,
-                   help="default: client when --connect is given (a router routes for its "
-                   "clients), else peer")  # fmt: skip
-    g.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
-                   help="endpoint to connect to (repeatable), e.g. tcp/127.0.0.1:7447")  # fmt: skip
-    g.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
-                   help="endpoint to listen on (repeatable)")  # fmt: skip
-    g.add_argument("--namespace", default="cm", help="key prefix of this run (default: cm)")
-    g.add_argument("--multicast-scouting", action="store_true",
-                   help="discover peers by UDP multicast (off by default)")  # fmt: skip
-    g.add_argument("--zenoh-config", default="", metavar="FILE",
-                   help="zenoh json5 config applied first (TLS, users, ACL)")  # fmt: skip
+    add_arguments(parser, ZenohOptions)
 
 
 def options_from_args(args: argparse.Namespace) -> ZenohOptions:
-    mode = args.mode or ("client" if args.connect else "peer")
-    return ZenohOptions(
-        mode=mode,
-        connect=list(args.connect),
-        listen=list(args.listen),
-        namespace=args.namespace,
-        multicast_scouting=args.multicast_scouting,
-        config_file=args.zenoh_config,
-    )
+    return from_namespace(ZenohOptions, args)
 
 
 def zenoh_config(opts: ZenohOptions) -> zenoh.Config:

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+from curiosity_mapper.common.errors import CuriosityMapperError
 from PIL import Image, UnidentifiedImageError
 
 BUILTIN_DIR = Path(__file__).resolve().parent / "maps"
@@ -26,7 +27,7 @@ BUILTIN_WORLDS = ("env1", "env2", "env3")
 FREE, OCCUPIED, UNKNOWN = 0, 100, -1
 
 
-class WorldError(ValueError):
+class WorldError(CuriosityMapperError, ValueError):
     """A world file that cannot be used, with a message saying why."""
 
 
@@ -296,31 +297,3 @@ def save_world(world: World, yaml_path: str | Path) -> Path:
         meta["starts"] = [[round(float(v), 4) for v in s] for s in world.starts]
     yaml_path.write_text(yaml.safe_dump(meta, sort_keys=False))
     return yaml_path
-
-
-def resolve_world(spec: str | Path | World, rng: np.random.Generator | None = None) -> World:
-    """``env1``/``env2``/``env3``, a YAML path, ``procedural[:SEED]`` or a World."""
-    if isinstance(spec, World):
-        return spec
-    text = str(spec)
-    if text in BUILTIN_WORLDS:
-        return load_world(BUILTIN_DIR / f"{text}.yaml")
-    if text == "procedural" or text.startswith("procedural:"):
-        from common.apartments import generate_apartment
-
-        if ":" in text:
-            try:
-                seed = int(text.split(":", 1)[1])
-            except ValueError as exc:
-                raise WorldError(
-                    f"bad world '{text}': expected procedural:SEED with an integer"
-                ) from exc
-        else:
-            seed = int((rng or np.random.default_rng()).integers(2**31))
-        return generate_apartment(seed)
-    if text.endswith((".yaml", ".yml")) or Path(text).exists():
-        return load_world(text)
-    raise WorldError(
-        f"unknown world '{text}': use one of {', '.join(BUILTIN_WORLDS)}, "
-        "procedural[:SEED] or a path to a map_server YAML file"
-    )

@@ -9,13 +9,11 @@ from __future__ import annotations
 
 import json
 import logging
-import os
-import tempfile
 from pathlib import Path
 
 import torch
-
-from common.runs import CHECKPOINTS, PATTERN
+from curiosity_mapper.common.files import atomic_write, atomic_write_text
+from curiosity_mapper.common.runs import CHECKPOINTS, PATTERN
 
 log = logging.getLogger("checkpoint")
 
@@ -24,27 +22,13 @@ def checkpoint_dir(out: Path) -> Path:
     return Path(out) / CHECKPOINTS
 
 
-def _atomic_write(path: Path, write) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        write(tmp)
-        with open(tmp, "rb") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def save_checkpoint(out: Path, updates: int, state: dict, config: dict, keep: int = 3) -> Path:
     """Write ckpt_<updates>.pt atomically, keep the newest ``keep``."""
     folder = checkpoint_dir(out)
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"ckpt_{updates:010d}.pt"
-    _atomic_write(path, lambda tmp: torch.save(state, tmp))
-    _atomic_write(folder / "config.json",
-                  lambda tmp: Path(tmp).write_text(json.dumps(config, indent=2)))  # fmt: skip
+    atomic_write(path, lambda fh: torch.save(state, fh))
+    atomic_write_text(folder / "config.json", json.dumps(config, indent=2))
     for old in sorted(folder.glob(PATTERN))[:-keep]:
         old.unlink(missing_ok=True)
     return path

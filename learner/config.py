@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from common.config import param
+from curiosity_mapper.common.config import param
 
 
 @dataclass

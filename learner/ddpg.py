@@ -8,9 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 import torch.nn.functional as F
-
-from learner.config import DDPGConfig
-from learner.networks import Actor, Critic
+from curiosity_mapper.learner.config import DDPGConfig
+from curiosity_mapper.learner.networks import Actor, Critic
 
 
 @dataclass

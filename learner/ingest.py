@@ -17,11 +17,11 @@ from collections import defaultdict
 from dataclasses import dataclass, field
 
 import numpy as np
-
-from common.codec import CodecError, check_fields, decode, encode, error_payload
-from common.keys import check_id
-from learner.nstep import NStepWindow
-from learner.replay import ReplayBuffer
+from curiosity_mapper.common.codec import CodecError, check_fields, decode, encode, error_payload
+from curiosity_mapper.common.keys import check_id
+from curiosity_mapper.common.spec import EnvironmentSpec
+from curiosity_mapper.learner.nstep import NStepWindow
+from curiosity_mapper.learner.replay import ReplayBuffer
 
 MAX_BATCH = 4096
 
@@ -49,8 +49,9 @@ class IngestStats:
 
 class Ingest:
     def __init__(self, replay: ReplayBuffer, obs_dim: int, current_version=lambda: 0,
-                 n_step: int = 1, gamma: float = 0.99) -> None:  # fmt: skip
-        self.replay, self.obs_dim = replay, obs_dim
+                 n_step: int = 1, gamma: float = 0.99,
+                 spec: EnvironmentSpec | None = None) -> None:  # fmt: skip
+        self.replay, self.obs_dim, self.spec = replay, obs_dim, spec
         self.n_step, self.gamma = n_step, gamma
         self.current_version = current_version
         self.stats = IngestStats()
@@ -121,6 +122,9 @@ class Ingest:
         obs, nxt = msg["obs"], msg["next_obs"]
         act, rew, term = msg["action"], msg["reward"], msg["terminated"]
         n = len(rew)
+        if self.spec is not None and msg.get("spec") is not None:
+            self.spec.check(EnvironmentSpec.from_dict(msg["spec"]), "the learner's networks",
+                            f"actor {actor}'s env")  # fmt: skip
         if n > MAX_BATCH:
             raise ValueError(f"batch of {n} transitions exceeds {MAX_BATCH}")
         if obs.shape != (n, self.obs_dim) or nxt.shape != (n, self.obs_dim):

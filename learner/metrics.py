@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from curiosity_mapper.common.runs import read_episodes
 
 EPISODE_FIELDS = ["wall_s", "actor", "episode", "completeness", "actions", "length_m", "return",
                   "crashed", "policy_version", "world", "start", "env_steps",
@@ -107,19 +108,6 @@ class EpisodeLog:
 
     def close(self) -> None:
         self._fh.close()
-
-
-def read_episodes(path: Path) -> list[dict]:
-    with open(path, newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    for r in rows:
-        for k in ("completeness", "length_m", "return", "wall_s"):
-            r[k] = float(r[k])
-        for k in ("episode", "actions", "policy_version", "start", "env_steps"):
-            r[k] = int(r[k])
-        r["guided_actions"] = int(r.get("guided_actions") or 0)  # older files: none
-        r["crashed"] = r["crashed"] in ("True", "true", "1")
-    return rows
 
 
 def moving_average(x: np.ndarray, window: int) -> np.ndarray:

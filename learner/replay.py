@@ -14,8 +14,7 @@ import time
 
 import numpy as np
 import torch
-
-from learner.ddpg import Batch
+from curiosity_mapper.learner.ddpg import Batch
 
 
 class ReplayBuffer:

@@ -20,20 +20,22 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
-
-from common import keys
-from common.codec import encode, pack_weights
-from common.config import param, to_dict
-from common.process import run_role
-from common.runs import run_on_record
-from common.transport import ZenohOptions, open_session
-from learner.checkpoint import load_latest, save_checkpoint
-from learner.config import DDPGConfig, ReplayConfig
-from learner.ddpg import DDPG
-from learner.ingest import Ingest, ledger_state
-from learner.metrics import Metrics, plot_curves
-from learner.networks import POLICY_FORMAT, observation_layout, observation_scale
-from learner.replay import RateLimiter, ReplayBuffer
+from curiosity_mapper.common import keys
+from curiosity_mapper.common.codec import CodecError, decode, encode, error_payload, pack_weights
+from curiosity_mapper.common.config import param, to_dict
+from curiosity_mapper.common.errors import ConfigError, SpecMismatch
+from curiosity_mapper.common.files import atomic_write_text
+from curiosity_mapper.common.policy import policy_meta
+from curiosity_mapper.common.process import run_role
+from curiosity_mapper.common.runs import run_on_record
+from curiosity_mapper.common.spec import EnvironmentSpec
+from curiosity_mapper.common.transport import ZenohOptions, open_session
+from curiosity_mapper.learner.checkpoint import load_latest, save_checkpoint
+from curiosity_mapper.learner.config import DDPGConfig, ReplayConfig
+from curiosity_mapper.learner.ddpg import DDPG
+from curiosity_mapper.learner.ingest import Ingest, ledger_state
+from curiosity_mapper.learner.metrics import Metrics, plot_curves
+from curiosity_mapper.learner.replay import RateLimiter, ReplayBuffer
 
 log = logging.getLogger("learner")
 
@@ -46,9 +48,12 @@ class LearnerConfig:
     resume: bool = param(False, "continue from the newest checkpoint in --out")
     device: str = param("cpu", "torch device", choices=["cpu", "cuda", "auto"])
     seed: int = param(0, "torch and replay seed")
-    beams: int = param(80, "LiDAR beams in the observation")
-    novelty_sectors: int = param(0, "novelty sectors in the observation (the actors' env's)")
-    max_range: float = param(10.0, "LiDAR range used to scale observations")
+    beams: int = param(
+        0, "LiDAR beams the networks take (0: adopt the first actor's observation spec, or "
+        "the checkpoint's on --resume; actors with another spec are refused)"
+    )
+    novelty_sectors: int = param(0, "novelty sectors in the observation (with --beams)")
+    max_range: float = param(10.0, "LiDAR range of the observation (with --beams)")
     publish_every: int = param(50, "updates between published weight versions")
     checkpoint_every: int = param(1000, "updates between checkpoints")
     checkpoint_keep: int = param(3, "checkpoints kept")
@@ -64,57 +69,112 @@ def pick_device(name: str) -> str:
     if name == "auto":
         return "cuda" if torch.cuda.is_available() else "cpu"
     if name == "cuda" and not torch.cuda.is_available():
-        raise ValueError("--device cuda asked for, but torch sees no CUDA device")
+        raise ConfigError("--device cuda asked for, but torch sees no CUDA device")
     return name
 
 
 class Learner:
     """Everything but the transport: usable in-process by tests and benches."""
 
-    def __init__(self, cfg: LearnerConfig) -> None:
+    def __init__(self, cfg: LearnerConfig, spec: EnvironmentSpec | None = None) -> None:
         self.cfg = cfg
         self.out = Path(cfg.out)
         if not cfg.resume and (there := run_on_record(self.out)):
-            raise ValueError(f"--out {self.out} holds a run already ({', '.join(there[:3])}): "
-                             "pass --resume to go on with it, or choose another --out")  # fmt: skip
+            raise ConfigError(f"--out {self.out} holds a run already ({', '.join(there[:3])}): "
+                              "pass --resume to go on with it, or choose another --out")  # fmt: skip
         self.out.mkdir(parents=True, exist_ok=True)
         torch.set_num_threads(max(1, cfg.torch_threads))
-        self.obs_dim = cfg.beams + 7 + cfg.novelty_sectors
-        self.obs_scale = observation_scale(cfg.beams, cfg.max_range,
-                                           novelty_sectors=cfg.novelty_sectors)  # fmt: skip
         self.device = pick_device(cfg.device)
-        self.ddpg = DDPG(cfg.ddpg, self.obs_dim, self.obs_scale, self.device, cfg.seed)
-        self.replay = ReplayBuffer(cfg.replay.capacity, self.obs_dim, cfg.seed, cfg.ddpg.gamma)
         r = cfg.replay
         self.limiter = RateLimiter(r.samples_per_insert, r.min_size, r.spi_tolerance,
                                    r.max_insert_lead)  # fmt: skip
         self.version = 0
-        self.ingest = Ingest(self.replay, self.obs_dim, lambda: self.version,
-                             cfg.ddpg.n_step, cfg.ddpg.gamma)  # fmt: skip
         self.metrics = Metrics(self.out, tensorboard=cfg.tensorboard)
         self.last_checkpoint: Path | None = None
         self.last_losses: dict[str, float] = {}
         self.inserted_before = 0  # transitions received by earlier runs (resume)
-        if cfg.resume:
-            self._resume()
         self._weights_cache: tuple[int, bytes] | None = None
+        # The networks exist once the observation spec is known: given, from
+        # the flags, from the checkpoint, or adopted from the first actor.
+        self.spec: EnvironmentSpec | None = None
+        self.ddpg: DDPG | None = None
+        self.replay: ReplayBuffer | None = None
+        self.ingest: Ingest | None = None
+        self._lock = threading.Lock()
+        if spec is None and cfg.beams > 0:
+            spec = EnvironmentSpec(cfg.beams, cfg.novelty_sectors, cfg.max_range)
+        found = None
+        if cfg.resume:
+            found = load_latest(self.out)
+            if found is None:
+                raise ConfigError(f"--resume: no readable checkpoint under {self.out}")
+            saved = EnvironmentSpec.from_meta(found[0]["meta"])
+            if spec is not None:
+                saved.check(spec, f"the checkpoint in {self.out}", "the given spec")
+            spec = saved
+        if spec is not None:
+            self._build(spec)
+        if found is not None:
+            self._resume(*found)
+
+    @property
+    def ready(self) -> bool:
+        """Whether the networks exist (the observation spec is known)."""
+        return self.spec is not None
+
+    def _build(self, spec: EnvironmentSpec) -> None:
+        cfg = self.cfg
+        self.ddpg = DDPG(cfg.ddpg, spec.obs_dim, spec.scale(), self.device, cfg.seed)
+        self.replay = ReplayBuffer(cfg.replay.capacity, spec.obs_dim, cfg.seed, cfg.ddpg.gamma)
+        self.ingest = Ingest(self.replay, spec.obs_dim, lambda: self.version,
+                             cfg.ddpg.n_step, cfg.ddpg.gamma, spec=spec)  # fmt: skip
+        self.spec = spec  # last: the update loop starts once this is set
+
+    def adopt(self, spec: EnvironmentSpec, who: str) -> None:
+        """Take ``who``'s observation spec if none is known yet; otherwise
+        raise :class:`SpecMismatch` unless it is the same."""
+        with self._lock:
+            if self.spec is None:
+                self._build(spec)
+                log.info("networks built for %s's observation: %s", who, spec.describe())
+                return
+        self.spec.check(spec, "the learner's networks", who)
+
+    @property
+    def obs_dim(self) -> int:
+        return self.spec.obs_dim
+
+    def weights_reply(self, payload: bytes) -> tuple[bool, bytes]:
+        """Answer a weights query: (ok, weights) or (False, why not)."""
+        try:
+            msg = decode(payload, expect="weights.query") if payload else None
+            if msg is not None and msg.get("obs_spec") is not None:
+                self.adopt(EnvironmentSpec.from_dict(msg["obs_spec"]), "the asking actor")
+        except (CodecError, SpecMismatch) as exc:
+            return False, error_payload(str(exc))
+        if not self.ready:
+            return False, error_payload("the learner has no observation spec yet: ask with "
+                                        "yours (obs_spec), or start it with --beams")  # fmt: skip
+        return True, self.weights_payload()
+
+    def parse_ingest(self, payload: bytes):
+        """(message, None) or (None, error reply); a batch that names its spec
+        lets a learner without one build its networks."""
+        if not self.ready:
+            try:
+                msg = decode(payload, expect=("transitions", "leaving"))
+                if msg.get("spec") is not None:
+                    self.adopt(EnvironmentSpec.from_dict(msg["spec"]), f"actor {msg['actor']}")
+            except (CodecError, SpecMismatch) as exc:
+                return None, error_payload(str(exc))
+            if not self.ready:
+                return None, error_payload("the learner has no observation spec yet")
+        return self.ingest.parse(payload)
 
     # -- state -------------------------------------------------------------------------
 
     def meta(self) -> dict:
-        c = self.cfg.ddpg
-        return {
-            "format": POLICY_FORMAT,
-            "obs_dim": self.obs_dim,
-            "hidden": c.hidden,
-            "layers": c.layers,
-            "obs_scale": self.obs_scale.tolist(),
-            "beams": self.cfg.beams,
-            "novelty_sectors": self.cfg.novelty_sectors,
-            "observation_layout": observation_layout(self.cfg.beams, self.cfg.novelty_sectors),
-            "action": {"low": [0.0, -1.0], "high": [1.0, 1.0],
-                       "meaning": ["sigmoid: fraction of v_max", "tanh: fraction of w_max"]},
-        }  # fmt: skip
+        return policy_meta(self.spec, self.cfg.ddpg.hidden, self.cfg.ddpg.layers)
 
     def checkpoint(self) -> Path:
         state = {
@@ -137,11 +197,7 @@ class Learner:
         )
         return self.last_checkpoint
 
-    def _resume(self) -> None:
-        found = load_latest(self.out)
-        if found is None:
-            raise FileNotFoundError(f"--resume: no readable checkpoint under {self.out}")
-        state, path = found
+    def _resume(self, state: dict, path: Path) -> None:
         self.ddpg.load_state_dict(state["ddpg"])
         c = state["counters"]
         self.version = c["version"]
@@ -161,7 +217,7 @@ class Learner:
         if self._weights_cache is None or self._weights_cache[0] != self.version:
             flat, spec = pack_weights(self.ddpg.actor_weights())
             payload = encode("weights", version=self.version, updates=self.ddpg.updates,
-                             flat=flat, spec=spec)  # fmt: skip
+                             flat=flat, spec=spec, obs_spec=self.spec.to_dict())  # fmt: skip
             self._weights_cache = (self.version, payload)
         return self._weights_cache[1]
 
@@ -170,6 +226,9 @@ class Learner:
     def try_update(self, wait: float = 0.05) -> bool:
         """One DDPG update if the rate limiter allows within ``wait`` seconds."""
         b = self.cfg.ddpg.batch_size
+        if not self.ready:
+            time.sleep(wait)
+            return False
         if not self.limiter.wait(lambda: self.replay.inserted, b, wait):
             return False
         batch = self.replay.sample(b, self.device)
@@ -177,13 +236,40 @@ class Learner:
         self.last_losses.update(self.ddpg.update(batch))  # delayed actor steps: keep its last
         return True
 
+    def train_step(self, wait: float = 0.05) -> bool:
+        """One update if allowed, then the cadence that follows it: a new
+        weights version every ``publish_every`` updates, a checkpoint (and
+        curves) every ``checkpoint_every``. True when a new version is out."""
+        if not self.try_update(wait):
+            return False
+        u = self.ddpg.updates
+        if u % self.cfg.checkpoint_every == 0:
+            self.checkpoint()
+            self.write_curves()
+        if u % self.cfg.publish_every == 0:
+            self.version += 1
+            return True
+        return False
+
+    def done(self) -> bool:
+        return bool(self.cfg.max_updates and self.ready and self.ddpg.updates >= self.cfg.max_updates)
+
     def record_episodes(self) -> int:
+        if not self.ready:
+            return 0
         eps = self.ingest.take_episodes()
         for e in eps:
             self.metrics.episode(self.ddpg.updates, e)
         return len(eps)
 
     def status(self, updates_per_s: float) -> dict:
+        if not self.ready:
+            return {"updates": 0, "updates_per_s": 0.0, "policy_version": self.version,
+                    "waiting_for": "an actor's observation spec", "replay_size": 0,
+                    "replay_capacity": self.cfg.replay.capacity, "inserted": 0,
+                    "samples_per_insert": 0.0, "limiter_wait_s": 0.0, "ack_hold_s": 0.0,
+                    "episodes": 0, "rejected": 0, "last_rejection": "", "actors": {},
+                    "losses": {}, "device": self.device}  # fmt: skip
         snap = self.ingest.snapshot()
         return {
             "updates": self.ddpg.updates,
@@ -204,7 +290,7 @@ class Learner:
         }
 
     def summary(self) -> dict:
-        snap = self.ingest.snapshot()
+        snap = self.ingest.snapshot() if self.ready else {"actors": {}, "rejected": 0}
         per_actor = {a: d["received"] for a, d in snap["actors"].items()}
         return {
             "episodes": len(self.metrics.episodes),
@@ -213,9 +299,10 @@ class Learner:
             "per_actor_transitions": per_actor,
             "per_actor_policy_version": {a: d["policy_version"] for a, d in snap["actors"].items()},
             "max_policy_lag": max((d["max_lag"] for d in snap["actors"].values()), default=0),
-            "learner_updates": self.ddpg.updates,
+            "learner_updates": self.ddpg.updates if self.ready else 0,
             "policy_version": self.version,
             "checkpoint": str(self.last_checkpoint) if self.last_checkpoint else None,
+            "observation_spec": self.spec.to_dict() if self.ready else None,
             "rejected": snap["rejected"],
             "gaps": int(sum(d["gaps"] for d in snap["actors"].values())),
             "duplicates": int(sum(d["duplicates"] for d in snap["actors"].values())),
@@ -223,6 +310,18 @@ class Learner:
                 1 for r in self.metrics.episodes.rows if r.get("guided_actions", 0)
             ),
         }
+
+    def finish(self) -> dict:
+        """The end of a run: pending n-step steps in, a last checkpoint and
+        curves, ``summary.json``; returns the summary."""
+        if self.ready:
+            self.ingest.flush()  # steps still waiting for their n-step return
+            self.record_episodes()
+            self.checkpoint()
+            self.write_curves()
+        summary = self.summary()
+        atomic_write_text(self.out / "summary.json", json.dumps(summary, indent=2))
+        return summary
 
     def write_curves(self) -> None:
         rows = self.metrics.episodes.rows
@@ -321,11 +420,11 @@ def serve(cfg: LearnerConfig, zopts: ZenohOptions, stop: threading.Event | None 
                 kind, query = requests.get(timeout=0.005 if held else 0.1)
             except queue.Empty:
                 continue
+            payload = query.payload.to_bytes() if query.payload is not None else b""
             if kind == "weights":
-                query.reply(query.key_expr, learner.weights_payload())
+                answer(query, *learner.weights_reply(payload))
             else:
-                payload = query.payload.to_bytes() if query.payload is not None else b""
-                msg, error = learner.ingest.parse(payload)
+                msg, error = learner.parse_ingest(payload)
                 if msg is None:
                     answer(query, False, error)
                 elif not held.offer(query, msg):
@@ -349,40 +448,32 @@ def serve(cfg: LearnerConfig, zopts: ZenohOptions, stop: threading.Event | None 
         worker.start()
         log.info("learner up (pid %d, namespace %s, device %s, out %s)", os.getpid(), ns,
                  learner.device, learner.out)  # fmt: skip
-        weights_pub.put(learner.weights_payload())
-        last_status, last_updates = time.monotonic(), learner.ddpg.updates
+        if learner.ready:
+            weights_pub.put(learner.weights_payload())
+        last_status, last_updates = time.monotonic(), 0
         while not stop.is_set():
-            if learner.try_update(wait=0.05):
-                u = learner.ddpg.updates
-                if u % cfg.publish_every == 0:
-                    learner.version += 1
-                    weights_pub.put(learner.weights_payload())
-                if u % cfg.checkpoint_every == 0:
-                    learner.checkpoint()
-                    learner.write_curves()
-                if cfg.max_updates and u >= cfg.max_updates:
-                    break
+            if learner.train_step(wait=0.05):
+                weights_pub.put(learner.weights_payload())
+            if learner.done():
+                break
             learner.record_episodes()
             now = time.monotonic()
             if now - last_status >= cfg.status_every:
-                rate = (learner.ddpg.updates - last_updates) / (now - last_status)
+                updates = learner.ddpg.updates if learner.ready else 0
+                rate = (updates - last_updates) / (now - last_status)
                 st = learner.status(rate)
                 st["dropped_requests"] = dropped[0]
-                learner.metrics.scalars(learner.ddpg.updates, {
-                    "perf/updates_per_s": rate, "replay/size": st["replay_size"],
-                    "replay/samples_per_insert": st["samples_per_insert"],
-                    "charts/policy_version": learner.version, **learner.last_losses,
-                })  # fmt: skip
+                if learner.ready:
+                    learner.metrics.scalars(updates, {
+                        "perf/updates_per_s": rate, "replay/size": st["replay_size"],
+                        "replay/samples_per_insert": st["samples_per_insert"],
+                        "charts/policy_version": learner.version, **learner.last_losses,
+                    })  # fmt: skip
                 status_pub.put(encode("status", role="learner", id="learner", stats=st))
-                last_status, last_updates = now, learner.ddpg.updates
+                last_status, last_updates = now, updates
         stop.set()
         worker.join(timeout=10)
-        learner.ingest.flush()  # steps still waiting for their n-step return
-        learner.record_episodes()
-        learner.checkpoint()
-        learner.write_curves()
-        summary = learner.summary()
-        (learner.out / "summary.json").write_text(json.dumps(summary, indent=2))
+        summary = learner.finish()
         token.undeclare()
         for entity in (ingest_q, weights_q, weights_pub, status_pub):
             entity.undeclare()

@@ -15,9 +15,9 @@ import sys
 from pathlib import Path
 
 import numpy as np
-
-from common.robot import wrap_angle
-from common.world import World, resolve_world, save_world
+from curiosity_mapper.common.catalog import resolve_world
+from curiosity_mapper.common.robot import wrap_angle
+from curiosity_mapper.common.world import World, save_world
 
 
 def shifted(world: World, dx: float, dy: float) -> World:

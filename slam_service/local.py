@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from common.interfaces import PoseEstimate, PoseSource
-from common.occupancy import OccupancyGrid
-from slam_service.rbpf import RBPF, RbpfConfig, SlamUpdate, map_spec_for
+from curiosity_mapper.common.interfaces import PoseEstimate, PoseSource
+from curiosity_mapper.common.occupancy import OccupancyGrid
+from curiosity_mapper.slam_service.rbpf import RBPF, RbpfConfig, SlamUpdate, map_spec_for
 
 
 class RbpfPoseSource(PoseSource):

@@ -25,12 +25,11 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-
-from common.config import param
-from common.occupancy import ENTROPY, KNOWN, CellViews, OccupancyGrid, mask_shape
-from common.raycast import beam_offsets
-from common.robot import motion_std, relative_motion
-from slam_service.kernels import (
+from curiosity_mapper.common.config import param
+from curiosity_mapper.common.occupancy import ENTROPY, KNOWN, CellViews, OccupancyGrid, mask_shape
+from curiosity_mapper.common.raycast import beam_offsets
+from curiosity_mapper.common.robot import motion_std, relative_motion
+from curiosity_mapper.slam_service.kernels import (
     copy_particles,
     integrate_particles,
     match_particles,

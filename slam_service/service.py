@@ -22,12 +22,11 @@ import threading
 import time
 
 import zenoh
-
-from common import keys
-from common.codec import encode
-from common.process import run_role
-from common.transport import ZenohOptions, open_session
-from slam_service.sessions import SessionTable, SlamServiceConfig
+from curiosity_mapper.common import keys
+from curiosity_mapper.common.codec import encode
+from curiosity_mapper.common.process import run_role
+from curiosity_mapper.common.transport import ZenohOptions, open_session
+from curiosity_mapper.slam_service.sessions import SessionTable, SlamServiceConfig
 
 log = logging.getLogger("slam")
 
@@ -86,8 +85,7 @@ def warm_up(cfg: SlamServiceConfig) -> None:
     compiles for tens of seconds) before the service says it is alive, so no
     actor's first request waits behind the compiler."""
     import numpy as np
-
-    from slam_service.rbpf import RBPF, MapSpec, RbpfConfig
+    from curiosity_mapper.slam_service.rbpf import RBPF, MapSpec, RbpfConfig
 
     t0 = time.perf_counter()
     tiny = RbpfConfig(**{**cfg.rbpf.__dict__, "particles": 4})

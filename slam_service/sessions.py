@@ -12,10 +12,9 @@ from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
-
-from common.codec import CodecError, Message, decode, encode, error_payload
-from common.config import param
-from slam_service.rbpf import RBPF, MapSpec, RbpfConfig
+from curiosity_mapper.common.codec import CodecError, Message, decode, encode, error_payload
+from curiosity_mapper.common.config import param
+from curiosity_mapper.slam_service.rbpf import RBPF, MapSpec, RbpfConfig
 
 REQUESTS = ("slam.open", "slam.update", "slam.close", "slam.map", "slam.stats")
 

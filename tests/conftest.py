@@ -1,7 +1,6 @@
 import numpy as np
 import pytest
-
-from common.world import FREE, OCCUPIED, World
+from curiosity_mapper.common.world import FREE, OCCUPIED, World
 
 
 def box_world(width_cells: int = 40, height_cells: int = 30, res: float = 0.05, wall: int = 2):

@@ -5,7 +5,7 @@ import sys
 
 def cli(*args, check=True):
     proc = subprocess.run(
-        [sys.executable, "-m", "common.cli", *args], capture_output=True, text=True, timeout=300
+        [sys.executable, "-m", "curiosity_mapper", *args], capture_output=True, text=True, timeout=300
     )
     if check:
         assert proc.returncode == 0, proc.stderr

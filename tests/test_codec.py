@@ -3,8 +3,13 @@ import contextlib
 import msgpack
 import numpy as np
 import pytest
-
-from common.codec import MAX_MESSAGE_BYTES, SCHEMA_VERSION, CodecError, decode, encode
+from curiosity_mapper.common.codec import (
+    MAX_MESSAGE_BYTES,
+    SCHEMA_VERSION,
+    CodecError,
+    decode,
+    encode,
+)
 
 
 def update(**over):

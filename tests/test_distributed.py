@@ -9,14 +9,13 @@ import time
 import numpy as np
 import pytest
 import zenoh
-
-from actors.sender import TransitionSender
-from common import keys
-from common.codec import decode, encode
-from common.transport import ZenohOptions, free_tcp_port, open_session
-from learner.ingest import Ingest
-from learner.metrics import read_episodes
-from learner.replay import ReplayBuffer
+from curiosity_mapper.actors.sender import TransitionSender
+from curiosity_mapper.common import keys
+from curiosity_mapper.common.codec import decode, encode
+from curiosity_mapper.common.runs import read_episodes
+from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port, open_session
+from curiosity_mapper.learner.ingest import Ingest
+from curiosity_mapper.learner.replay import ReplayBuffer
 
 SMALL = [
     "--learner-arg=--ddpg.hidden=32", "--learner-arg=--replay.min-size=50",
@@ -27,7 +26,7 @@ SMALL = [
 
 def train(out, *extra, timeout=400):
     proc = subprocess.run(
-        [sys.executable, "-m", "common.cli", "train", "--local", "--actors", "2", "--out", str(out),
+        [sys.executable, "-m", "curiosity_mapper", "train", "--local", "--actors", "2", "--out", str(out),
          "--json", "--quiet", *SMALL, *extra],
         capture_output=True, text=True, timeout=timeout,
     )  # fmt: skip
@@ -228,7 +227,7 @@ def test_a_leaving_actor_is_not_paced_but_a_new_incarnation_is():
 def test_actor_waits_for_a_learner_and_says_so(tmp_path):
     port = free_tcp_port()
     proc = subprocess.run(
-        [sys.executable, "-m", "common.cli", "actor", "--listen", f"tcp/127.0.0.1:{port}",
+        [sys.executable, "-m", "curiosity_mapper", "actor", "--listen", f"tcp/127.0.0.1:{port}",
          "--namespace", f"lonely{port}", "--weights-timeout", "2", "--slam", "truth"],
         capture_output=True, text=True, timeout=120,
     )  # fmt: skip
@@ -236,13 +235,14 @@ def test_actor_waits_for_a_learner_and_says_so(tmp_path):
 
 
 def test_weights_reach_a_subscriber_newest_only():
-    from actors.weights import LocalPolicy, WeightReceiver
-    from common.codec import pack_weights
-    from learner.networks import Actor, observation_scale
+    from curiosity_mapper.actors.weights import WeightReceiver
+    from curiosity_mapper.common.codec import pack_weights
+    from curiosity_mapper.common.policy import Actor, LocalPolicy
+    from curiosity_mapper.common.spec import EnvironmentSpec
 
     port = free_tcp_port()
     endpoint, ns = f"tcp/127.0.0.1:{port}", f"w{port}"
-    actor = Actor(87, 16, 3, observation_scale(80, 10.0))
+    actor = Actor(87, 16, 3, EnvironmentSpec(80).scale())
     flat, spec = pack_weights({k: v.numpy() for k, v in actor.state_dict().items()})
     with open_session(ZenohOptions(listen=[endpoint], namespace=ns)) as a, \
             open_session(ZenohOptions(connect=[endpoint], namespace=ns)) as b:  # fmt: skip

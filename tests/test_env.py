@@ -1,12 +1,12 @@
 import gymnasium as gym
 import numpy as np
 import pytest
+from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig
+from curiosity_mapper.actors.policies import WanderPolicy
+from curiosity_mapper.actors.rewards import RewardConfig
 from gymnasium.utils.env_checker import check_env
 
-import actors
-from actors.env import ApartmentExploreEnv, EnvConfig
-from actors.policies import WanderPolicy
-from actors.rewards import RewardConfig
+from curiosity_mapper import actors
 
 
 def test_check_env_passes():

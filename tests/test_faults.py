@@ -7,16 +7,16 @@ import sys
 import time
 
 import pytest
+from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port
 
-from common.monitor import MonitorConfig, watch_once
-from common.transport import ZenohOptions, free_tcp_port
+from curiosity_mapper.monitor import MonitorConfig, watch_once
 
 LEARNER = ["--ddpg.hidden=32", "--replay.min-size=50", "--publish-every=5", "--no-tensorboard",
            "--status-every=0.5"]  # fmt: skip
 
 
 def cli(*args):
-    return subprocess.Popen([sys.executable, "-m", "common.cli", *args],
+    return subprocess.Popen([sys.executable, "-m", "curiosity_mapper", *args],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
 
 

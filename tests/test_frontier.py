@@ -7,16 +7,16 @@ import sys
 
 import numpy as np
 import pytest
-
-from actors.env import ApartmentExploreEnv, EnvConfig
-from actors.evaluate import markdown_table
-from actors.frontier import (
+from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig
+from curiosity_mapper.actors.frontier import (
     FrontierExplorer,
     frontier_cells,
     label_frontiers,
     label_frontiers_reference,
 )
-from common.occupancy import OccupancyGrid
+from curiosity_mapper.common.occupancy import OccupancyGrid
+
+from curiosity_mapper.evaluate import markdown_table
 
 
 @pytest.mark.parametrize("seed", range(5))
@@ -120,7 +120,7 @@ def test_unreachable_frontiers_make_it_turn_then_give_up():
 
 
 def cli(*args, timeout=600):
-    return subprocess.run([sys.executable, "-m", "common.cli", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "curiosity_mapper", *args], capture_output=True,
                           text=True, timeout=timeout)  # fmt: skip
 
 
@@ -182,8 +182,8 @@ def test_reproduce_trains_evaluates_writes_results_and_resumes(tmp_path):
     assert set(doc["table"]) == {"sparse_fixed", "random"}
     results = (tmp_path / "RESULTS.md").read_text()
     assert "| sparse / fixed start | 2 (shorter than the paper's 400)" in results
-    from actors.guide import GuideConfig
-    from actors.noise import NoiseConfig
+    from curiosity_mapper.actors.guide import GuideConfig
+    from curiosity_mapper.actors.noise import NoiseConfig
 
     noise, guide = NoiseConfig(), GuideConfig()
     row = next(line for line in results.splitlines() if line.startswith("| sparse / fixed"))
@@ -223,8 +223,10 @@ def test_reproduce_trains_evaluates_writes_results_and_resumes(tmp_path):
 
 
 def test_evaluate_refuses_two_worlds_of_one_name(tmp_path):
-    from actors.evaluate import evaluate
-    from common.world import resolve_world, save_world
+    from curiosity_mapper.common.catalog import resolve_world
+    from curiosity_mapper.common.world import save_world
+
+    from curiosity_mapper.evaluate import evaluate
 
     a = save_world(resolve_world("env1"), tmp_path / "a" / "flat.yaml")
     b = save_world(resolve_world("env2"), tmp_path / "b" / "flat.yaml")

@@ -10,11 +10,11 @@ import time
 import msgpack
 import numpy as np
 import pytest
+from curiosity_mapper.common import keys
+from curiosity_mapper.common.codec import SCHEMA_VERSION, decode, encode
+from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port, open_session
 
-from common import keys
-from common.codec import SCHEMA_VERSION, encode
-from common.monitor import MonitorConfig, watch_once
-from common.transport import ZenohOptions, free_tcp_port, open_session
+from curiosity_mapper.monitor import MonitorConfig, watch_once
 
 
 def garbage(rng: np.random.Generator, i: int) -> bytes:
@@ -57,17 +57,18 @@ def test_ten_thousand_bad_payloads_change_nothing(tmp_path):
     port = free_tcp_port()
     ns = f"fuzz{port}"
     ep = f"tcp/127.0.0.1:{port}"
-    router = subprocess.Popen([sys.executable, "-m", "common.cli", "router", "--listen", ep,
+    router = subprocess.Popen([sys.executable, "-m", "curiosity_mapper", "router", "--listen", ep,
                                "--namespace", ns], stdout=subprocess.DEVNULL,
                               stderr=subprocess.DEVNULL)  # fmt: skip
     net = ["--connect", ep, "--namespace", ns]
     learner = subprocess.Popen(
-        [sys.executable, "-m", "common.cli", "learner", *net, "--out", str(tmp_path),
-         "--ddpg.hidden=32", "--no-tensorboard", "--status-every=0.5"],
+        [sys.executable, "-m", "curiosity_mapper", "learner", *net, "--out", str(tmp_path),
+         "--ddpg.hidden=32", "--no-tensorboard", "--status-every=0.5",
+             "--beams=80"],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )  # fmt: skip
     slam = subprocess.Popen(
-        [sys.executable, "-m", "common.cli", "slam", *net, "--service-id", "f0",
+        [sys.executable, "-m", "curiosity_mapper", "slam", *net, "--service-id", "f0",
          "--rbpf.particles", "4", "--status-every=0.5"],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )  # fmt: skip
@@ -94,9 +95,12 @@ def test_ten_thousand_bad_payloads_change_nothing(tmp_path):
                     continue
                 for reply in session.get(queryables[i % 2], payload=payload, timeout=10.0):
                     errors += reply.ok is None
-            # the weights query answers whatever it is sent: real weights
+            # a junk weights query gets a reply that says why; a plain one gets weights
             reply = next(iter(session.get(queryables[2], payload=b"junk", timeout=10.0)))
-            assert reply.ok is not None
+            assert reply.ok is None and decode(reply.err.payload, expect="error")["reason"]
+            reply = next(iter(session.get(queryables[2], payload=encode("weights.query"),
+                                          timeout=10.0)))  # fmt: skip
+            assert decode(reply.ok.payload, expect="weights")["obs_spec"]["beams"] == 80
             assert learner.poll() is None and slam.poll() is None and router.poll() is None
             assert errors == 7500  # every request on the two queryables got an error reply
         doc = watch_once(zopts, MonitorConfig(wait=3.0))
@@ -124,7 +128,7 @@ def test_bad_weights_and_bad_action_requests_change_nothing(tmp_path):
     net = ["--connect", ep, "--namespace", ns]
 
     def start(*args):
-        return subprocess.Popen([sys.executable, "-m", "common.cli", *args],
+        return subprocess.Popen([sys.executable, "-m", "curiosity_mapper", *args],
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
 
     procs = [start("router", "--listen", ep, "--namespace", ns),

@@ -5,10 +5,10 @@ import csv
 
 import numpy as np
 import pytest
-
-from actors.env import ApartmentExploreEnv
-from actors.guide import Guide, GuideConfig, frontier_guide
-from learner.metrics import EPISODE_FIELDS, EpisodeLog, plot_curves, read_episodes
+from curiosity_mapper.actors.env import ApartmentExploreEnv
+from curiosity_mapper.actors.guide import Guide, GuideConfig, frontier_guide
+from curiosity_mapper.common.runs import read_episodes
+from curiosity_mapper.learner.metrics import EPISODE_FIELDS, EpisodeLog, plot_curves
 
 
 class _Explorer:

@@ -4,12 +4,13 @@ import time
 import numpy as np
 import pytest
 import torch
-
-from learner.checkpoint import latest_checkpoint, load_latest, save_checkpoint
-from learner.config import DDPGConfig
-from learner.ddpg import DDPG, Batch
-from learner.networks import Actor, Critic, load_policy, observation_scale, save_policy
-from learner.replay import RateLimiter, ReplayBuffer
+from curiosity_mapper.common.policy import Actor, load_policy, save_policy
+from curiosity_mapper.common.spec import EnvironmentSpec
+from curiosity_mapper.learner.checkpoint import latest_checkpoint, load_latest, save_checkpoint
+from curiosity_mapper.learner.config import DDPGConfig
+from curiosity_mapper.learner.ddpg import DDPG, Batch
+from curiosity_mapper.learner.networks import Critic
+from curiosity_mapper.learner.replay import RateLimiter, ReplayBuffer
 
 OBS = 87
 
@@ -19,7 +20,7 @@ def small():
 
 
 def test_networks_follow_the_paper():
-    scale = observation_scale(80, 10.0)
+    scale = EnvironmentSpec(80).scale()
     actor = Actor(OBS, 512, 3, scale)
     linears = [m for m in actor.modules() if isinstance(m, torch.nn.Linear)]
     assert [m.out_features for m in linears] == [512, 512, 512, 2]
@@ -136,7 +137,7 @@ def test_checkpoints_are_atomic_rotated_and_resumable(tmp_path):
 
 
 def test_policy_file_round_trip(tmp_path):
-    scale = observation_scale(80, 10.0)
+    scale = EnvironmentSpec(80).scale()
     actor = Actor(OBS, 32, 3, scale)
     meta = {"obs_dim": OBS, "hidden": 32, "layers": 3, "obs_scale": scale.tolist()}
     save_policy(tmp_path / "p.pt", actor, meta)
@@ -180,7 +181,7 @@ def test_preactivation_penalty_keeps_the_heads_out_of_saturation():
 def test_metrics_csv_keeps_every_name(tmp_path):
     import csv
 
-    from learner.metrics import Metrics
+    from curiosity_mapper.learner.metrics import Metrics
 
     m = Metrics(tmp_path, tensorboard=False)
     m.scalars(0, {"perf/updates_per_s": 0.0})
@@ -197,9 +198,9 @@ def test_held_acks_never_block_the_others():
     flush and a resend go through at once; held ones go after max_delay."""
     from types import SimpleNamespace
 
-    from common.codec import decode, encode
-    from learner.ingest import Ingest
-    from learner.service import HeldAcks
+    from curiosity_mapper.common.codec import decode, encode
+    from curiosity_mapper.learner.ingest import Ingest
+    from curiosity_mapper.learner.service import HeldAcks
 
     replay = ReplayBuffer(10_000, 87)
     learner = SimpleNamespace(replay=replay, ingest=Ingest(replay, 87),
@@ -285,16 +286,16 @@ def _episode(k: int) -> dict:
 
 
 def test_a_resumed_learner_keeps_the_episodes_its_checkpoint_learned_from(tmp_path):
-    from learner.config import ReplayConfig
-    from learner.metrics import read_episodes
-    from learner.service import Learner, LearnerConfig
+    from curiosity_mapper.common.runs import read_episodes
+    from curiosity_mapper.learner.config import ReplayConfig
+    from curiosity_mapper.learner.service import Learner, LearnerConfig
 
     def cfg(resume: bool) -> LearnerConfig:
         return LearnerConfig(out=str(tmp_path), tensorboard=False, resume=resume,
                              ddpg=DDPGConfig(hidden=16),
                              replay=ReplayConfig(capacity=1000))  # fmt: skip
 
-    first = Learner(cfg(False))
+    first = Learner(cfg(False), EnvironmentSpec(80))
     for k in range(3):
         first.metrics.episode(0, _episode(k))
     first.checkpoint()
@@ -310,13 +311,13 @@ def test_a_resumed_learner_keeps_the_episodes_its_checkpoint_learned_from(tmp_pa
     again.metrics.episode(0, _episode(5))
     again.metrics.close()
     assert [r["episode"] for r in read_episodes(tmp_path / "episodes.csv")] == [0, 1, 2, 5]
-    from learner.checkpoint import checkpoint_episodes
+    from curiosity_mapper.learner.checkpoint import checkpoint_episodes
 
     assert checkpoint_episodes(tmp_path) == 3
 
 
 def test_a_fresh_local_run_sets_an_old_one_aside(tmp_path):
-    from common.launch import Launcher, LocalRun
+    from curiosity_mapper.launch import Launcher, LocalRun
 
     (tmp_path / "episodes.csv").write_text("wall_s,episode\n1.0,0\n")
     (tmp_path / "checkpoints").mkdir()

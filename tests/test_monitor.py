@@ -8,10 +8,10 @@ import time
 
 import numpy as np
 import pytest
+from curiosity_mapper.common.codec import encode
+from curiosity_mapper.common.transport import free_tcp_port
 
-from common.codec import encode
-from common.monitor import RunView, describe
-from common.transport import free_tcp_port
+from curiosity_mapper.monitor import RunView, describe
 from tests.test_distributed import SMALL
 
 
@@ -69,7 +69,7 @@ def test_raw_lines_summarise_arrays_and_name_bad_payloads():
 
 
 def cli(*args, timeout=60):
-    return subprocess.run([sys.executable, "-m", "common.cli", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "curiosity_mapper", *args], capture_output=True,
                           text=True, timeout=timeout)  # fmt: skip
 
 
@@ -79,7 +79,7 @@ def test_monitor_sees_a_real_run(tmp_path):
     ns = f"mon{port}"
     net = ["--connect", f"tcp/127.0.0.1:{port}", "--namespace", ns]
     train = subprocess.Popen(
-        [sys.executable, "-m", "common.cli", "train", "--local", "--actors", "2", "--steps",
+        [sys.executable, "-m", "curiosity_mapper", "train", "--local", "--actors", "2", "--steps",
          "100000", "--out", str(tmp_path / "run"), "--port", str(port), "--namespace", ns,
          "--quiet", "--json", "--actor-arg=--noise.kind=param", "--actor-arg=--novelty-sectors=8",
          *SMALL],
@@ -129,7 +129,7 @@ def test_monitor_sees_a_real_run(tmp_path):
     summary = json.loads(out.strip().splitlines()[-1])
     assert summary["rejected"] == 0
     # the launcher gave the learner the actors' observation: 87 + 8 novelty sectors
-    from learner.networks import load_policy
+    from curiosity_mapper.common.policy import load_policy
 
     _, meta = load_policy(summary["checkpoint"])
     assert meta["obs_dim"] == 95 and meta["novelty_sectors"] == 8
@@ -139,7 +139,7 @@ def test_monitor_sees_a_real_run(tmp_path):
 def test_dashboard_renders_every_section():
     from rich.console import Console
 
-    from common.monitor import render
+    from curiosity_mapper.monitor import render
 
     clock = Clock()
     view = RunView("ns", clock=clock)

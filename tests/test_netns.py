@@ -57,7 +57,7 @@ class Hosts:
 
     def run(self, host, *args, log):
         ns = self.hosts[host][0]
-        return subprocess.Popen(["ip", "netns", "exec", ns, sys.executable, "-m", "common.cli",
+        return subprocess.Popen(["ip", "netns", "exec", ns, sys.executable, "-m", "curiosity_mapper",
                                  *args], stdout=log, stderr=subprocess.STDOUT)  # fmt: skip
 
     def cut(self, host):
@@ -141,7 +141,7 @@ def monitor(hosts, host, ep, ns):
         hosts.hosts[host][0],
         sys.executable,
         "-m",
-        "common.cli",
+        "curiosity_mapper",
         "monitor",
         "--connect",
         ep,

@@ -3,14 +3,20 @@
 import numpy as np
 import pytest
 import torch
-
-from actors.noise import ActionNoise, NoiseConfig, OUNoise, ParameterNoise, make_exploration
-from learner.networks import Actor, observation_scale
+from curiosity_mapper.actors.noise import (
+    ActionNoise,
+    NoiseConfig,
+    OUNoise,
+    ParameterNoise,
+    make_exploration,
+)
+from curiosity_mapper.common.policy import Actor
+from curiosity_mapper.common.spec import EnvironmentSpec
 
 
 def _actor(seed: int = 0, hidden: int = 64) -> Actor:
     torch.manual_seed(seed)
-    return Actor(87, hidden, 3, observation_scale(80, 10.0)).eval()
+    return Actor(87, hidden, 3, EnvironmentSpec(80).scale()).eval()
 
 
 def _observations(n: int, seed: int = 1) -> np.ndarray:

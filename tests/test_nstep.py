@@ -3,13 +3,12 @@
 import numpy as np
 import pytest
 import torch
-
-from common.codec import decode, encode
-from learner.config import DDPGConfig
-from learner.ddpg import DDPG, Batch
-from learner.ingest import Ingest
-from learner.nstep import NStepWindow
-from learner.replay import ReplayBuffer
+from curiosity_mapper.common.codec import decode, encode
+from curiosity_mapper.learner.config import DDPGConfig
+from curiosity_mapper.learner.ddpg import DDPG, Batch
+from curiosity_mapper.learner.ingest import Ingest
+from curiosity_mapper.learner.nstep import NStepWindow
+from curiosity_mapper.learner.replay import ReplayBuffer
 
 OBS = 5
 

@@ -1,7 +1,6 @@
 import numpy as np
 import pytest
-
-from actors.rewards import (
+from curiosity_mapper.actors.rewards import (
     CuriosityReward,
     InfoGainReward,
     NoveltyBuffer,
@@ -170,7 +169,7 @@ def test_visit_counts_pay_beta_over_root_visits_per_cell():
 def test_env_visit_bonus_is_lifelong_additive_and_off_by_default():
     from dataclasses import replace
 
-    from actors.env import ApartmentExploreEnv
+    from curiosity_mapper.actors.env import ApartmentExploreEnv
 
     def spin(env, steps):
         return [env.step(np.array([0.0, 0.3])) for _ in range(steps)]

@@ -10,12 +10,12 @@ import time
 import numpy as np
 import pytest
 import torch
+from curiosity_mapper.common import keys
+from curiosity_mapper.common.codec import decode, encode, pack_weights
+from curiosity_mapper.common.policy import load_policy
+from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port, open_session
 
-from common import keys
-from common.codec import decode, encode, pack_weights
-from common.transport import ZenohOptions, free_tcp_port, open_session
-from learner.bench_serve import start_server
-from learner.networks import load_policy
+from curiosity_mapper.bench.serve import start_server
 
 POLICY = "results/policies/curiosity_env1.pt"
 
@@ -153,9 +153,10 @@ def test_zenoh_refuses_bad_requests_and_keeps_serving(server, payload, reason):
 
 def _weights(version, seed):
     torch.manual_seed(seed)
-    from learner.networks import Actor, observation_scale
+    from curiosity_mapper.common.policy import Actor
+    from curiosity_mapper.common.spec import EnvironmentSpec
 
-    actor = Actor(87, 16, 2, observation_scale(80, 10.0))
+    actor = Actor(87, 16, 2, EnvironmentSpec(80).scale())
     flat, spec = pack_weights({k: v.numpy() for k, v in actor.state_dict().items()})
     return actor.eval(), encode("weights", version=version, updates=10 * version, flat=flat,
                                 spec=spec)  # fmt: skip
@@ -177,7 +178,7 @@ def test_follow_swaps_to_the_newest_learner_weights(tmp_path):
         q = learner.declare_queryable(keys.learner_weights_query(ns), on_query)
         pub = learner.declare_publisher(keys.learner_weights(ns))
         proc = subprocess.Popen(
-            [sys.executable, "-m", "common.cli", "serve", "--follow", "--http-port", "0",
+            [sys.executable, "-m", "curiosity_mapper", "serve", "--follow", "--http-port", "0",
              "--connect", f"tcp/127.0.0.1:{port}", "--namespace", ns],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
@@ -204,9 +205,9 @@ def test_follow_swaps_to_the_newest_learner_weights(tmp_path):
 
 
 def test_serve_refuses_a_missing_file_and_an_ambiguous_source():
-    run = subprocess.run([sys.executable, "-m", "common.cli", "serve", "--checkpoint", "nope.pt"],
+    run = subprocess.run([sys.executable, "-m", "curiosity_mapper", "serve", "--checkpoint", "nope.pt"],
                          capture_output=True, text=True, timeout=60)  # fmt: skip
     assert run.returncode != 0 and "no such policy file: nope.pt" in run.stderr
-    run = subprocess.run([sys.executable, "-m", "common.cli", "serve"], capture_output=True,
+    run = subprocess.run([sys.executable, "-m", "curiosity_mapper", "serve"], capture_output=True,
                          text=True, timeout=60)  # fmt: skip
     assert run.returncode != 0 and "exactly one of --checkpoint PATH or --follow" in run.stderr

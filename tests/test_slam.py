@@ -2,12 +2,10 @@ import math
 
 import numpy as np
 import pytest
-
-from common.occupancy import match_field
-from common.sim import SimConfig
-from common.world import resolve_world
-from slam_service.bench import ate, record_route, run_filter
-from slam_service.kernels import (
+from curiosity_mapper.common.catalog import resolve_world
+from curiosity_mapper.common.occupancy import match_field
+from curiosity_mapper.common.sim import SimConfig
+from curiosity_mapper.slam_service.kernels import (
     hill_climb,
     hill_climb_reference,
     plan_copies,
@@ -16,7 +14,9 @@ from slam_service.kernels import (
     score_pose_reference,
     systematic_resample,
 )
-from slam_service.rbpf import RBPF, RbpfConfig, map_spec_for
+from curiosity_mapper.slam_service.rbpf import RBPF, RbpfConfig, map_spec_for
+
+from curiosity_mapper.bench.slam import ate, record_route, run_filter
 
 
 @pytest.fixture(scope="module")
@@ -196,7 +196,7 @@ def test_config_refuses_nonsense():
 
 
 def test_best_map_exports_as_map_server_files(env1_run, tmp_path):
-    from common.world import OCCUPIED, load_world
+    from curiosity_mapper.common.world import OCCUPIED, load_world
 
     _, _, _, f = env1_run
     path = f.best_map().save(tmp_path / "slam_map.yaml", name="slam")

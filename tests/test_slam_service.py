@@ -7,15 +7,21 @@ import time
 import msgpack
 import numpy as np
 import pytest
+from curiosity_mapper.common.catalog import resolve_world
+from curiosity_mapper.common.codec import SCHEMA_VERSION, decode, encode
+from curiosity_mapper.common.sim import SimConfig
+from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port, open_session
+from curiosity_mapper.slam_service.client import (
+    RemoteSlamPoseSource,
+    SlamClient,
+    SlamServiceError,
+    pick_service,
+)
+from curiosity_mapper.slam_service.rbpf import RbpfConfig, map_spec_for
+from curiosity_mapper.slam_service.sessions import SessionTable, SlamServiceConfig
 
-from actors.slam_client import RemoteSlamPoseSource, SlamClient, SlamServiceError, pick_service
-from common.codec import SCHEMA_VERSION, decode, encode
-from common.sim import SimConfig
-from common.transport import ZenohOptions, free_tcp_port, open_session
-from common.world import resolve_world
-from slam_service.bench import record_route
-from slam_service.rbpf import RbpfConfig, map_spec_for
-from slam_service.sessions import SessionTable, SlamServiceConfig
+from curiosity_mapper.bench.slam import record_route
+from curiosity_mapper.wiring import make_env
 
 
 @pytest.fixture(scope="module")
@@ -112,7 +118,7 @@ def slam_process():
     ns = f"test{port}"
     endpoint = f"tcp/127.0.0.1:{port}"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "common.cli", "slam", "--listen", endpoint, "--namespace", ns,
+        [sys.executable, "-m", "curiosity_mapper", "slam", "--listen", endpoint, "--namespace", ns,
          "--service-id", "t0", "--rbpf.particles", "16"],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
     )  # fmt: skip
@@ -178,10 +184,9 @@ def test_client_reports_a_missing_service():
 
 
 def test_env_runs_with_the_in_process_rbpf():
-    from actors.env import ApartmentExploreEnv
-    from actors.policies import WanderPolicy
+    from curiosity_mapper.actors.policies import WanderPolicy
 
-    env = ApartmentExploreEnv(pose_source="rbpf", max_actions=30)
+    env = make_env(pose_source="rbpf", max_actions=30)
     obs, info = env.reset(seed=0)
     policy = WanderPolicy(seed=0)
     done = False
@@ -195,10 +200,10 @@ def test_env_runs_with_the_in_process_rbpf():
 
 
 def test_slam_command_help_and_bad_flags():
-    out = subprocess.run([sys.executable, "-m", "common.cli", "slam", "--help"],
+    out = subprocess.run([sys.executable, "-m", "curiosity_mapper", "slam", "--help"],
                          capture_output=True, text=True)  # fmt: skip
     assert out.returncode == 0 and "--service-id" in out.stdout and "--rbpf.particles" in out.stdout
-    bad = subprocess.run([sys.executable, "-m", "common.cli", "slam", "--namespace", "a/*"],
+    bad = subprocess.run([sys.executable, "-m", "curiosity_mapper", "slam", "--namespace", "a/*"],
                          capture_output=True, text=True, timeout=60)  # fmt: skip
     assert bad.returncode == 2 and "bad namespace" in bad.stderr
     assert os.environ.get("NO_SUCH_VAR") is None
@@ -206,15 +211,15 @@ def test_slam_command_help_and_bad_flags():
 
 def _start_slam(endpoint, ns):
     return subprocess.Popen(
-        [sys.executable, "-m", "common.cli", "slam", "--listen", endpoint, "--namespace", ns,
+        [sys.executable, "-m", "curiosity_mapper", "slam", "--listen", endpoint, "--namespace", ns,
          "--service-id", "t0", "--rbpf.particles", "16"],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
     )  # fmt: skip
 
 
 def test_env_survives_a_killed_and_restarted_slam_service(slam_process):
-    from actors.env import ApartmentExploreEnv
-    from actors.policies import WanderPolicy
+    from curiosity_mapper.actors.env import ApartmentExploreEnv
+    from curiosity_mapper.actors.policies import WanderPolicy
 
     proc, endpoint, ns = slam_process
     with open_session(ZenohOptions(connect=[endpoint], namespace=ns)) as session:

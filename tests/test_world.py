@@ -1,10 +1,13 @@
 import numpy as np
 import pytest
 import yaml
-from PIL import Image
-
-from common.apartments import BUILTIN_PLANS, FLOOR_AREA_M2, generate_apartment, generate_plan
-from common.world import (
+from curiosity_mapper.common.apartments import (
+    BUILTIN_PLANS,
+    FLOOR_AREA_M2,
+    generate_apartment,
+    generate_plan,
+)
+from curiosity_mapper.common.world import (
     BUILTIN_WORLDS,
     FREE,
     OCCUPIED,
@@ -15,6 +18,7 @@ from common.world import (
     resolve_world,
     save_world,
 )
+from PIL import Image
 
 
 @pytest.mark.parametrize("name", BUILTIN_WORLDS)

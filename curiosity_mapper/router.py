@@ -11,9 +11,9 @@ import os
 import threading
 from dataclasses import replace
 
-from common import keys
-from common.process import run_role
-from common.transport import ZenohOptions, open_session
+from curiosity_mapper.common import keys
+from curiosity_mapper.common.process import run_role
+from curiosity_mapper.common.transport import ZenohOptions, open_session
 
 log = logging.getLogger("router")
 

@@ -16,8 +16,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from actors.env import ApartmentExploreEnv, EnvConfig
-from learner.networks import Actor, Critic, load_policy
+from curiosity_mapper.actors.env import EnvConfig
+from curiosity_mapper.common.policy import Actor, load_policy
+from curiosity_mapper.learner.networks import Critic
+from curiosity_mapper.wiring import make_env
 
 
 def _nets(path: Path) -> tuple[Actor, list[Critic], dict]:
@@ -43,7 +45,7 @@ def probe(checkpoint: str | Path, world: str = "env1", start: int = 0, seed: int
     actor, critics, meta = _nets(Path(checkpoint))
     cfg = replace(EnvConfig(), world=world, pose_source="rbpf", max_actions=max_actions,
                   novelty_sectors=int(meta.get("novelty_sectors", 0)))  # fmt: skip
-    env = ApartmentExploreEnv(cfg)
+    env = make_env(cfg)
     obs, info = env.reset(seed=seed, options={"start": start})
     q, rewards, poses, done = [], [], [], False
     while not done:

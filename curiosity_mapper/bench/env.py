@@ -6,9 +6,9 @@ import time
 
 import numpy as np
 
-from common.occupancy import OccupancyGrid
-from common.sim import SimConfig, Simulator
-from common.world import resolve_world
+from curiosity_mapper.common.catalog import resolve_world
+from curiosity_mapper.common.occupancy import OccupancyGrid
+from curiosity_mapper.common.sim import SimConfig, Simulator
 
 
 def _drive(sim: Simulator, world, steps: int, grid: OccupancyGrid | None, seed: int) -> float:
@@ -40,9 +40,9 @@ def bench_env(world_name: str = "env1", steps: int = 50_000, seed: int = 0) -> d
     sim_rate = _drive(sim, world, steps, None, seed)
     map_rate = _drive(sim, world, steps, grid, seed)
 
-    import actors  # noqa: F401  (registers the env)
-    from actors.env import ApartmentExploreEnv
-    from actors.policies import WanderPolicy
+    import curiosity_mapper.actors  # noqa: F401  (registers the env)
+    from curiosity_mapper.actors.env import ApartmentExploreEnv
+    from curiosity_mapper.actors.policies import WanderPolicy
 
     env = ApartmentExploreEnv(world=world_name)
     policy = WanderPolicy(cfg.lidar.beams, seed)

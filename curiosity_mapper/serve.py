@@ -33,10 +33,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from common import keys
-from common.codec import CodecError, decode, encode, error_payload
-from common.config import param
-from learner.networks import Actor, load_policy, observation_layout
+from curiosity_mapper.common import keys
+from curiosity_mapper.common.codec import CodecError, decode, encode, error_payload
+from curiosity_mapper.common.config import param
+from curiosity_mapper.common.errors import ConfigError, RunFailed
+from curiosity_mapper.common.policy import Actor, load_policy
+from curiosity_mapper.common.spec import EnvironmentSpec
 
 log = logging.getLogger("serve")
 
@@ -57,9 +59,9 @@ class ServeConfig:
 
     def __post_init__(self) -> None:
         if bool(self.checkpoint) == bool(self.follow):
-            raise ValueError("serve: give exactly one of --checkpoint PATH or --follow")
+            raise ConfigError("give exactly one of --checkpoint PATH or --follow")
         if self.max_batch < 1 or self.max_body < 1 or self.threads < 1:
-            raise ValueError("serve: --max-batch, --max-body and --threads must be >= 1")
+            raise ConfigError("--max-batch, --max-body and --threads must be >= 1")
         keys.check_id(self.server_id, "server id")
 
 
@@ -82,7 +84,8 @@ class PolicyServer:
 
     def __init__(self, actor: Actor, meta: dict, version: int, source: str, max_batch: int):
         self.meta, self.source, self.max_batch = meta, source, max_batch
-        self.obs_dim = int(meta["obs_dim"])
+        self.spec = EnvironmentSpec.from_meta(meta)
+        self.obs_dim = self.spec.obs_dim
         self.current = Served(actor, version)
         self.started = time.monotonic()
         self.requests = 0
@@ -138,11 +141,11 @@ class PolicyServer:
                 "requests": self.requests, "rejected": self.rejected}  # fmt: skip
 
     def info(self) -> dict:
-        beams = int(self.meta.get("beams", self.obs_dim - 7))
         return {
             "observation_size": self.obs_dim,
-            "observation_layout": self.meta.get("observation_layout", observation_layout(beams)),
-            "action": self.meta.get("action", {"low": [0.0, -1.0], "high": [1.0, 1.0]}),
+            "observation_spec": self.spec.to_dict(),
+            "observation_layout": self.spec.layout(),
+            "action": self.spec.action(),
             "policy_version": self.current.version,
             "source": self.source,
             "network": {"hidden": self.meta.get("hidden"), "layers": self.meta.get("layers")},
@@ -251,17 +254,20 @@ def _initial(cfg: ServeConfig, session, namespace: str):
         actor, meta = load_policy(cfg.checkpoint)
         return PolicyServer(actor, meta, int(meta["policy_version"]),
                             f"checkpoint {Path(cfg.checkpoint)}", cfg.max_batch), None  # fmt: skip
-    from actors.weights import LocalPolicy, WeightReceiver
+    from curiosity_mapper.actors.weights import WeightReceiver
+    from curiosity_mapper.common.policy import LocalPolicy
 
     receiver = WeightReceiver(session, namespace)
     policy = LocalPolicy()
     if not receiver.fetch(policy, cfg.weights_timeout):
         receiver.close()
-        raise RuntimeError(f"serve --follow: no weights from a learner within "
+        raise RunFailed(f"--follow: no weights from a learner within "
                            f"{cfg.weights_timeout:.0f} s")  # fmt: skip
     first = policy.actor.body[0]
     meta = {"obs_dim": first.in_features, "hidden": first.out_features,
             "layers": len(policy.actor.body) // 2}  # fmt: skip
+    if receiver.obs_spec is not None:  # the learner says what its network takes
+        meta["spec"] = receiver.obs_spec
     server = PolicyServer(copy.deepcopy(policy.actor), meta, policy.version,
                           "following the learner", cfg.max_batch)  # fmt: skip
     return server, (receiver, policy)
@@ -269,7 +275,7 @@ def _initial(cfg: ServeConfig, session, namespace: str):
 
 def serve(cfg: ServeConfig, zopts, stop: threading.Event, ready=None) -> dict:
     """Serve until ``stop``; ``ready(info)`` is called once both interfaces are up."""
-    from common.transport import open_session
+    from curiosity_mapper.common.transport import open_session
 
     torch.set_num_threads(cfg.threads)
     with open_session(zopts) as session:
@@ -309,7 +315,7 @@ def serve(cfg: ServeConfig, zopts, stop: threading.Event, ready=None) -> dict:
 
 
 def main(cfg: ServeConfig, zopts) -> None:
-    from common.process import run_role
+    from curiosity_mapper.common.process import run_role
 
     def body(stop):
         def ready(up):

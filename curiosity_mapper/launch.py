@@ -17,44 +17,118 @@ import subprocess
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
-from common import keys
-from common.codec import CodecError, decode
-from common.runs import run_on_record, set_aside
-from common.transport import ZenohOptions, free_tcp_port, open_session
+from curiosity_mapper.cli.base import cli_argv
+from curiosity_mapper.common import keys
+from curiosity_mapper.common.codec import CodecError, decode
+from curiosity_mapper.common.config import param
+from curiosity_mapper.common.errors import ConfigError
+from curiosity_mapper.common.runs import run_on_record, set_aside
+from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port, open_session
+
+REWARDS = ["curiosity", "sparse", "oracle", "infogain"]
 
 
 @dataclass
 class LocalRun:
-    actors: int = 2
-    reward: str = "curiosity"
-    start: str = "fixed"
-    world: str = "env1"
-    episodes: int = 0
-    steps: int = 0
-    out: Path = Path("runs/train")
-    namespace: str = ""
-    resume: bool = False
-    seed: int = 0
-    learner_args: list[str] = field(default_factory=list)
-    actor_args: list[str] = field(default_factory=list)
-    slam_args: list[str] = field(default_factory=list)
-    quiet: bool = False
-    port: int = 0  # the router's loopback port; 0: a free one
+    """A training run on this machine (``train --local`` / ``--serial``)."""
+
+    actors: int = param(2, "actor processes")
+    reward: str = param("curiosity", "reward function", choices=REWARDS)
+    start: str = param("fixed", "fixed (start 0) or random starts", choices=["fixed", "random"])
+    world: str = param("env1", "training world (env1|env2|env3, procedural[:SEED], a YAML)")
+    episodes: int = param(0, "stop after N episodes in all (give this or --steps)")
+    steps: int = param(0, "stop after N env steps in all (give this or --episodes)")
+    out: Path = param(Path("runs/train"), "run folder: checkpoints, curves, logs")
+    namespace: str = param("", "key prefix (default: local<port>)")
+    port: int = param(0, "the router's loopback port (0: a free one)")
+    resume: bool = param(False, "the learner continues the run in --out")
+    seed: int = param(0, "seed of the learner and (x1000 + i) of actor i")
+    learner_arg: list[str] = param(
+        [], "extra flag for the learner (repeatable), e.g. --learner-arg=--ddpg.n-step=5",
+        metavar="FLAG",
+    )  # fmt: skip
+    actor_arg: list[str] = param(
+        [], "extra flag for every actor (repeatable), e.g. --actor-arg=--novelty-sectors=8",
+        metavar="FLAG",
+    )  # fmt: skip
+    slam_arg: list[str] = param([], "extra flag for the SLAM service (repeatable)", metavar="FLAG")
+    quiet: bool = param(False, "no progress line")
+
+    def __post_init__(self) -> None:
+        self.out = Path(self.out)
+        if self.actors < 1:
+            raise ConfigError("--actors must be >= 1")
+        if (self.episodes > 0) == (self.steps > 0) or min(self.episodes, self.steps) < 0:
+            raise ConfigError("give exactly one of --episodes N or --steps N (N >= 1)")
 
 
-def _cli(*args: str) -> list[str]:
-    return [sys.executable, "-m", "common.cli", *args]
+def actor_quota(run: LocalRun, i: int) -> list[str]:
+    """Actor i's share of the run's episode or step budget, as its flags."""
+    if run.episodes:
+        return ["--max-episodes", str(_share(run.episodes, run.actors, i))]
+    return ["--max-steps", str(_share(run.steps, run.actors, i))]
+
+
+def actor_argv(run: LocalRun, i: int) -> list[str]:
+    """Actor i's own flags (the network's aside), the same for every launcher."""
+    return ["--id", f"actor{i}", "--seed", str(run.seed * 1000 + i), "--world", run.world,
+            "--start", run.start, "--reward", run.reward, *actor_quota(run, i),
+            *run.actor_arg]  # fmt: skip
+
+
+def check_run(run: LocalRun) -> dict:
+    """Everything the roles will be given, checked before any starts: the
+    world loads, and every role's flags parse into its config. Returns the
+    actor configs (as dicts) by actor id."""
+    from curiosity_mapper.cli.roles import parse_role
+    from curiosity_mapper.common.catalog import resolve_world
+    from curiosity_mapper.common.config import to_dict
+
+    resolve_world(run.world)
+    parse_role("learner", ["--out", str(run.out), *run.learner_arg])
+    parse_role("slam", list(run.slam_arg))
+    configs = {}
+    for i in range(run.actors):
+        cfg, _ = parse_role("actor", actor_argv(run, i))
+        if cfg.env.world != run.world:
+            resolve_world(cfg.env.world)  # an --actor-arg=--world=... of its own
+        configs[f"actor{i}"] = to_dict(cfg)
+    return configs
+
+
+def actor_reports(folder: Path, ids: list[str]) -> dict[str, dict]:
+    """The final reports the actors wrote (``--report``), by id; missing ones
+    (an actor that died) are left out."""
+    out = {}
+    for ident in ids:
+        path = folder / f"{ident}.report.json"
+        if path.is_file():
+            out[ident] = json.loads(path.read_text())
+    return out
+
+
+def summarize(learner: dict, reports: dict[str, dict], actor_ids: list[str]) -> dict:
+    """The run's summary in the contract's keys: ``env_steps`` as the actors
+    counted them, ``transitions_received`` as the learner did."""
+    keys_ = ["episodes", "transitions_received", "per_actor_transitions", "learner_updates",
+             "policy_version", "checkpoint"]  # fmt: skip
+    out = {k: learner.get(k) for k in keys_}
+    counted = [reports[a]["env_steps"] for a in actor_ids if a in reports]
+    out["env_steps"] = int(sum(counted)) if len(counted) == len(actor_ids) else None
+    out["per_actor_env_steps"] = {a: reports[a]["env_steps"] for a in actor_ids if a in reports}
+    out["actors_reported"] = len(counted)
+    out["actor_episodes"] = int(sum(reports[a]["episodes"] for a in reports))
+    for k in ("rejected", "gaps", "duplicates", "per_actor_policy_version", "max_policy_lag",
+              "guided_episodes", "observation_spec"):  # fmt: skip
+        out[k] = learner.get(k)
+    return out
 
 
 class Launcher:
     def __init__(self, run: LocalRun) -> None:
-        if run.actors < 1:
-            raise ValueError("--actors must be >= 1")
-        if run.episodes <= 0 and run.steps <= 0:
-            raise ValueError("give --episodes N or --steps N")
         self.run = run
         self.port = run.port or free_tcp_port()
         self.endpoint = f"tcp/127.0.0.1:{self.port}"
@@ -77,7 +151,7 @@ class Launcher:
     def _spawn(self, name: str, argv: list[str]) -> None:
         log = open(self.logs / f"{name}.log", "ab")  # noqa: SIM115 (owned by the child)
         self.procs[name] = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT)
-        self.argv[name] = argv[3:]  # without "python -m common.cli"
+        self.argv[name] = argv[len(cli_argv()):]
 
     def _record(self) -> None:
         """Append this launch to ``DIR/launches.jsonl``: every role's flags and
@@ -89,29 +163,25 @@ class Launcher:
 
     def start(self) -> None:
         r, net = self.run, ["--connect", self.endpoint, "--namespace", self.ns]
-        # Bad --actor-arg flags fail here, before any spawn; the learner's
-        # networks take the observation the actors' env gives.
-        self.actor_config = resolved_actor_config(r.actor_args)
-        sectors = self.actor_config["env"]["novelty_sectors"]
-        self._spawn("router", _cli("router", "--listen", self.endpoint, "--namespace", self.ns))
+        # A bad world or flag fails here, before any spawn; the learner's
+        # networks take the observation spec the first actor sends.
+        self.actor_config = next(iter(check_run(r).values()))
+        self._spawn("router", cli_argv("router", "--listen", self.endpoint, "--namespace", self.ns))
         if not r.quiet:
             print(f"[train] router {self.endpoint}, namespace {self.ns}; watch with: "
                   f"curiosity-mapper monitor --connect {self.endpoint} --namespace {self.ns}",
                   file=sys.stderr, flush=True)  # fmt: skip
-        self._spawn("slam", _cli("slam", *net, "--service-id", "slam0", *r.slam_args))
-        learner = _cli("learner", *net, "--out", str(self.out), "--seed", str(r.seed),
-                       "--novelty-sectors", str(sectors), *r.learner_args)  # fmt: skip
+        self._spawn("slam", cli_argv("slam", *net, "--service-id", "slam0", *r.slam_arg))
+        learner = cli_argv("learner", *net, "--out", str(self.out), "--seed", str(r.seed),
+                           *r.learner_arg)  # fmt: skip
         if r.resume:
             learner.append("--resume")
         self._spawn("learner", learner)
         for i in range(r.actors):
-            quota = ["--max-episodes", str(_share(r.episodes, r.actors, i))] if r.episodes else [
-                "--max-steps", str(_share(r.steps, r.actors, i))]  # fmt: skip
-            self._spawn(f"actor{i}", _cli(
-                "actor", *net, "--id", f"actor{i}", "--seed", str(r.seed * 1000 + i),
-                "--world", r.world, "--start", r.start, "--reward", r.reward, *quota,
-                *r.actor_args,
-            ))  # fmt: skip
+            path = self.logs / f"actor{i}.report.json"
+            path.unlink(missing_ok=True)  # an earlier launch's report must not count
+            report = ["--report", str(path)]
+            self._spawn(f"actor{i}", cli_argv("actor", *net, *report, *actor_argv(r, i)))
         self._record()
 
     def _progress(self, st: dict, t0: float) -> None:
@@ -190,38 +260,18 @@ class Launcher:
     def summary(self) -> dict:
         path = self.out / "summary.json"
         data = json.loads(path.read_text()) if path.is_file() else {}
-        keys_ = ["episodes", "env_steps", "transitions_received", "per_actor_transitions",
-                 "learner_updates", "policy_version", "checkpoint"]  # fmt: skip
-        out = {k: data.get(k) for k in keys_}
+        actors = [n for n in self.procs if n.startswith("actor")]
+        out = summarize(data, actor_reports(self.logs, actors), actors)
         out["pids"] = {
             "learner": self.procs["learner"].pid,
             "slam": self.procs["slam"].pid,
-            "actors": [p.pid for n, p in self.procs.items() if n.startswith("actor")],
+            "actors": [self.procs[n].pid for n in actors],
             "router": self.procs["router"].pid,
         }
         out["exit_codes"] = {n: p.returncode for n, p in self.procs.items()}
         out["out"] = str(self.out)
         out["curves"] = str(self.out / "curves.png")
-        for k in (
-            "rejected",
-            "gaps",
-            "duplicates",
-            "per_actor_policy_version",
-            "max_policy_lag",
-            "guided_episodes",
-        ):
-            out[k] = data.get(k)
         return out
-
-
-def resolved_actor_config(actor_args: list[str]) -> dict:
-    """The ActorConfig (as a dict) that ``actor`` builds from these extra flags."""
-    from actors.actor import ActorConfig
-    from common.cli import build_parser
-    from common.config import from_namespace, to_dict
-
-    args = build_parser().parse_args(["actor", *actor_args])
-    return to_dict(from_namespace(ActorConfig, args, flatten=("env",)))
 
 
 def _share(total: int, parts: int, i: int) -> int:

@@ -19,18 +19,18 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from common.occupancy import OccupancyGrid, completeness_on
-from common.planning import (
+from curiosity_mapper.common.occupancy import OccupancyGrid, completeness_on
+from curiosity_mapper.common.planning import (
     PathFollower,
     cost_to_go,
     extract_path,
     navigation_cost,
     wall_distance,
 )
-from common.raycast import beam_offsets
-from common.sim import SimConfig, Simulator
-from common.world import World
-from slam_service.rbpf import RBPF, RbpfConfig, map_spec_for
+from curiosity_mapper.common.raycast import beam_offsets
+from curiosity_mapper.common.sim import SimConfig, Simulator
+from curiosity_mapper.common.world import World
+from curiosity_mapper.slam_service.rbpf import RBPF, RbpfConfig, map_spec_for
 
 
 @dataclass
@@ -88,14 +88,14 @@ def zenoh_round_trip(world: World, route: Route, updates: int = 100) -> dict:
     """Start a SLAM service process on loopback and time updates through it."""
     import zenoh  # noqa: F401  (fail early if missing)
 
-    from actors.slam_client import RemoteSlamPoseSource
-    from common.transport import ZenohOptions, free_tcp_port, open_session
+    from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port, open_session
+    from curiosity_mapper.slam_service.client import RemoteSlamPoseSource
 
     port = free_tcp_port()
     ns = f"bench{port}"
     endpoint = f"tcp/127.0.0.1:{port}"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "common.cli", "slam", "--listen", endpoint, "--namespace", ns,
+        [sys.executable, "-m", "curiosity_mapper", "slam", "--listen", endpoint, "--namespace", ns,
          "--service-id", "bench"],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )  # fmt: skip
@@ -130,8 +130,8 @@ def save_picture(path: Path, world: World, route: Route, estimates: np.ndarray, 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from common.occupancy import aligned_masks
-    from common.render import FLOOR, MAP_OCC, WALL
+    from curiosity_mapper.common.occupancy import aligned_masks
+    from curiosity_mapper.common.render import FLOOR, MAP_OCC, WALL
 
     xmin, xmax, ymin, ymax = world.extent
     fig, axes = plt.subplots(1, 2, figsize=(12, 6 * (ymax - ymin) / (xmax - xmin) + 0.8), dpi=100)

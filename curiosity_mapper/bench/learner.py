@@ -25,8 +25,9 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from learner.config import ReplayConfig
-from learner.service import Learner, LearnerConfig
+from curiosity_mapper.common.spec import EnvironmentSpec
+from curiosity_mapper.learner.config import ReplayConfig
+from curiosity_mapper.learner.service import Learner, LearnerConfig
 
 OBS = 87
 
@@ -72,7 +73,7 @@ def bench_learner(updates: int = 500, rounds: int = 3, threads: int = 1, log=pri
     cfg = LearnerConfig(out=str(out), tensorboard=False, torch_threads=threads,
                         replay=ReplayConfig(capacity=100_000, min_size=1000,
                                             samples_per_insert=0.0))  # fmt: skip
-    learner = Learner(cfg)
+    learner = Learner(cfg, EnvironmentSpec(80))
     _fill(learner, 50_000, rng)
     d = cfg.ddpg
     r = learner.replay
@@ -105,15 +106,15 @@ def bench_learner(updates: int = 500, rounds: int = 3, threads: int = 1, log=pri
 
 
 def bench_transport(transitions: int = 200_000, batch_size: int = 256, log=print) -> dict:
-    from actors.sender import TransitionSender
-    from common import keys
-    from common.transport import ZenohOptions, free_tcp_port, open_session
+    from curiosity_mapper.actors.sender import TransitionSender
+    from curiosity_mapper.common import keys
+    from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port, open_session
 
     port = free_tcp_port()
     endpoint, ns = f"tcp/127.0.0.1:{port}", f"bench{port}"
     out = Path(tempfile.mkdtemp(prefix="bench-transport-"))
     proc = subprocess.Popen(
-        [sys.executable, "-m", "common.cli", "learner", "--listen", endpoint, "--namespace", ns,
+        [sys.executable, "-m", "curiosity_mapper", "learner", "--listen", endpoint, "--namespace", ns,
          "--out", str(out), "--no-tensorboard", "--replay.min-size", str(10**9),
          "--replay.capacity", str(min(transitions, 1_000_000))],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
@@ -127,7 +128,8 @@ def bench_transport(transitions: int = 200_000, batch_size: int = 256, log=print
                     raise RuntimeError("bench transport: the learner did not come up")
                 time.sleep(0.2)
             sender = TransitionSender(session, ns, "bench", OBS, batch_size=batch_size,
-                                      max_queued=64, window=16)  # fmt: skip
+                                      max_queued=64, window=16,
+                                      spec=EnvironmentSpec(80).to_dict())  # fmt: skip
             rng = np.random.default_rng(0)
             obs = rng.normal(size=(1024, OBS)).astype(np.float32)
             act = np.zeros(2, np.float32)

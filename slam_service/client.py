@@ -15,12 +15,11 @@ import uuid
 
 import numpy as np
 import zenoh
-
-from common import keys
-from common.codec import CodecError, decode, encode
-from common.interfaces import PoseEstimate, PoseSource, PoseSourceLost
-from common.occupancy import OccupancyGrid
-from slam_service.rbpf import map_spec_for
+from curiosity_mapper.common import keys
+from curiosity_mapper.common.codec import CodecError, decode, encode
+from curiosity_mapper.common.interfaces import PoseEstimate, PoseSource, PoseSourceLost
+from curiosity_mapper.common.occupancy import OccupancyGrid
+from curiosity_mapper.slam_service.rbpf import map_spec_for
 
 log = logging.getLogger("slam_client")
 

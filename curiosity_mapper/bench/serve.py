@@ -19,14 +19,14 @@ import time
 import numpy as np
 import torch
 
-from common import keys
-from common.codec import decode, encode
-from common.transport import ZenohOptions, free_tcp_port, open_session
-from learner.networks import load_policy
+from curiosity_mapper.common import keys
+from curiosity_mapper.common.codec import decode, encode
+from curiosity_mapper.common.policy import load_policy
+from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port, open_session
 
 
 def _observations(n: int, seed: int = 0) -> np.ndarray:
-    from actors.env import ApartmentExploreEnv, EnvConfig
+    from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig
 
     env = ApartmentExploreEnv(EnvConfig(world="env1", pose_source="truth"))
     rng = np.random.default_rng(seed)
@@ -42,7 +42,7 @@ def _observations(n: int, seed: int = 0) -> np.ndarray:
 
 def start_server(checkpoint: str, port: int, namespace: str, timeout: float = 60.0):
     """A serve process on loopback; returns (process, its 'up' line)."""
-    cmd = [sys.executable, "-m", "common.cli", "serve", "--checkpoint", checkpoint,
+    cmd = [sys.executable, "-m", "curiosity_mapper", "serve", "--checkpoint", checkpoint,
            "--http-port", "0", "--listen", f"tcp/127.0.0.1:{port}",
            "--namespace", namespace]  # fmt: skip
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,

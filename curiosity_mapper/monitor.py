@@ -25,9 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
-from common import keys
-from common.codec import CodecError, decode, encode
-from common.config import param
+from curiosity_mapper.common import keys
+from curiosity_mapper.common.codec import CodecError, decode, encode
+from curiosity_mapper.common.config import param
 
 TELEMETRY_ROLES = ("actor", "learner", "slam")  # roles that publish status messages
 
@@ -197,7 +197,7 @@ class _Feed:
 
 def watch_once(zopts, cfg: MonitorConfig) -> dict:
     """Listen for ``cfg.wait`` seconds; the snapshot then."""
-    from common.transport import open_session
+    from curiosity_mapper.common.transport import open_session
 
     view = RunView(zopts.namespace, cfg.silent_after)
     with open_session(zopts) as session:
@@ -217,7 +217,7 @@ def dashboard(zopts, cfg: MonitorConfig, stop: threading.Event) -> None:
     from rich.console import Console
     from rich.live import Live
 
-    from common.transport import open_session
+    from curiosity_mapper.common.transport import open_session
 
     view = RunView(zopts.namespace, cfg.silent_after)
     console = Console()
@@ -329,7 +329,7 @@ def describe(payload: bytes) -> str:
 
 def raw(zopts, key_expr: str, stop: threading.Event, out=sys.stdout, limit: int = 0) -> int:
     """Print every message on ``key_expr`` (decoded) until ``stop`` or ``limit``."""
-    from common.transport import open_session
+    from curiosity_mapper.common.transport import open_session
 
     q: queue.Queue = queue.Queue(maxsize=10_000)
 
@@ -354,7 +354,7 @@ def raw(zopts, key_expr: str, stop: threading.Event, out=sys.stdout, limit: int 
 def save_map(zopts, cfg: MonitorConfig, actor_id: str, out: Path) -> dict:
     """Ask the actor's SLAM service for its current map; draw it with the
     estimated trajectory."""
-    from common.transport import open_session
+    from curiosity_mapper.common.transport import open_session
 
     view = RunView(zopts.namespace, cfg.silent_after)
     with open_session(zopts) as session:

@@ -19,14 +19,18 @@
 
 from __future__ import annotations
 
-import csv
 import json
 import subprocess
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from curiosity_mapper.cli.base import cli_argv
+from curiosity_mapper.common.config import param
+from curiosity_mapper.common.errors import ConfigError
+from curiosity_mapper.common.runs import episodes_done, read_episodes
 
 REWARDS = ("curiosity", "sparse", "oracle", "infogain")
 STARTS = ("fixed", "random")
@@ -35,49 +39,34 @@ BASELINES = ("frontier", "random")
 
 @dataclass
 class Plan:
-    out: Path = Path("results")
-    episodes: int = 400
-    variants: list[str] = field(default_factory=lambda: list(REWARDS))
-    starts: list[str] = field(default_factory=lambda: list(STARTS))
-    eval_worlds: list[str] = field(default_factory=lambda: ["env2", "env3"])
-    eval_starts: int = 4
-    eval_runs: int = 3
-    eval_max_actions: int = 500
-    baselines: list[str] = field(default_factory=lambda: ["frontier"])
-    procedural: int = 0  # apartments for the generalisation study (0: skip)
-    train_args: list[str] = field(default_factory=list)  # passed to train --local
-    no_train: bool = False  # only evaluate / tabulate the runs already there
+    """What ``reproduce`` trains, evaluates and tabulates."""
+
+    out: Path = param(Path("results"), "folder: runs/, eval/, policies/, RESULTS.md")
+    episodes: int = param(400, "training episodes per variant")
+    variants: list[str] = param(list(REWARDS), "rewards to train", sep=",")
+    start_modes: list[str] = param(list(STARTS), "training start modes", sep=",")
+    eval_worlds: list[str] = param(["env2", "env3"], "test worlds", sep=",")
+    eval_starts: int = param(4, "test starts per world")
+    eval_runs: int = param(3, "test runs per start")
+    eval_max_actions: int = param(500, "actions per test run")
+    baselines: list[str] = param(["frontier"], "baselines to evaluate (frontier, random)", sep=",")
+    procedural: int = param(0, "procedural apartments for the generalisation study (0: skip)")
+    train_arg: list[str] = param([], "passed to every train --local", metavar="FLAG")
+    no_train: bool = param(False, "train nothing: evaluate and tabulate the runs under OUT/runs")
 
     def __post_init__(self) -> None:
+        self.out = Path(self.out)
         bad = [v for v in self.variants if v not in REWARDS]
         if bad:
-            raise ValueError(f"reproduce: unknown variants {bad} (from {', '.join(REWARDS)})")
-        bad = [s for s in self.starts if s not in STARTS]
+            raise ConfigError(f"reproduce: unknown variants {bad} (from {', '.join(REWARDS)})")
+        bad = [s for s in self.start_modes if s not in STARTS]
         if bad:
-            raise ValueError(f"reproduce: unknown start modes {bad} (fixed, random)")
+            raise ConfigError(f"reproduce: unknown start modes {bad} (fixed, random)")
         bad = [b for b in self.baselines if b not in BASELINES]
         if bad:
-            raise ValueError(f"reproduce: unknown baselines {bad} (from {', '.join(BASELINES)})")
+            raise ConfigError(f"reproduce: unknown baselines {bad} (from {', '.join(BASELINES)})")
         if self.episodes < 1 or self.eval_starts < 1 or self.eval_runs < 1 or self.procedural < 0:
-            raise ValueError("reproduce: --episodes, --eval-starts, --eval-runs must be >= 1")
-
-
-def episodes_done(run_dir: Path) -> int:
-    path = run_dir / "episodes.csv"
-    if not path.is_file():
-        return 0
-    with path.open() as fh:
-        return sum(1 for _ in csv.DictReader(fh))
-
-
-def read_episodes(run_dir: Path) -> list[dict]:
-    with (run_dir / "episodes.csv").open() as fh:
-        return [{"completeness": float(r["completeness"]), "actions": int(r["actions"])}
-                for r in csv.DictReader(fh)]  # fmt: skip
-
-
-def _cli(*args: str) -> list[str]:
-    return [sys.executable, "-m", "common.cli", *args]
+            raise ConfigError("reproduce: --episodes, --eval-starts, --eval-runs must be >= 1")
 
 
 def train_variant(plan: Plan, reward: str, start: str, log) -> Path:
@@ -85,7 +74,7 @@ def train_variant(plan: Plan, reward: str, start: str, log) -> Path:
     its newest checkpoint learned from (the learner moves any logged after
     it to episodes.lost.csv on --resume); a run with no checkpoint starts
     afresh (``train --local`` sets the old folder aside)."""
-    from learner.checkpoint import checkpoint_episodes
+    from curiosity_mapper.learner.checkpoint import checkpoint_episodes
 
     run_dir = plan.out / "runs" / f"{reward}_{start}"
     learned = checkpoint_episodes(run_dir) if (run_dir / "checkpoints").is_dir() else None
@@ -96,9 +85,9 @@ def train_variant(plan: Plan, reward: str, start: str, log) -> Path:
     resume = ["--resume"] if learned is not None else []
     log(f"[reproduce] {reward}/{start}: training {plan.episodes - done} episodes"
         f"{' (resumed)' if resume else ''} -> {run_dir}")  # fmt: skip
-    cmd = _cli("train", "--local", "--actors", "2", "--world", "env1", "--reward", reward,
+    cmd = cli_argv("train", "--local", "--actors", "2", "--world", "env1", "--reward", reward,
                "--start", start, "--episodes", str(plan.episodes - done), "--out", str(run_dir),
-               "--json", *resume, *plan.train_args)  # fmt: skip
+               "--json", *resume, *plan.train_arg)  # fmt: skip
     proc = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=sys.stderr, text=True)
     if proc.returncode != 0:
         raise RuntimeError(f"reproduce: training {reward}/{start} failed (logs in {run_dir}/logs)")
@@ -106,14 +95,14 @@ def train_variant(plan: Plan, reward: str, start: str, log) -> Path:
 
 
 def load_latest_path(run_dir: Path) -> Path | None:
-    from learner.checkpoint import latest_checkpoint
+    from curiosity_mapper.learner.checkpoint import latest_checkpoint
 
     return latest_checkpoint(run_dir) if (run_dir / "checkpoints").is_dir() else None
 
 
 def export_policy(run_dir: Path, path: Path, reward: str, start: str) -> Path:
-    from learner.checkpoint import load_latest
-    from learner.networks import load_policy, save_policy
+    from curiosity_mapper.common.policy import load_policy, save_policy
+    from curiosity_mapper.learner.checkpoint import load_latest
 
     found = load_latest(run_dir)
     if found is None:
@@ -158,7 +147,7 @@ def cached_evaluation(
 
 def evaluate_cached(plan: Plan, spec: str, label: str, worlds: list[str], starts: int, runs: int,
                     log) -> dict:  # fmt: skip
-    from actors.evaluate import evaluate
+    from curiosity_mapper.evaluate import evaluate
 
     path = plan.out / "eval" / f"{label}.json"
     cached = cached_evaluation(plan, spec, label, worlds, starts, runs)
@@ -167,8 +156,8 @@ def evaluate_cached(plan: Plan, spec: str, label: str, worlds: list[str], starts
         return cached
     if path.is_file():
         log(f"[reproduce] evaluation of {label}: the policy or protocol changed, evaluating again")
-    from actors.env import EnvConfig
-    from actors.evaluate import EVAL_GOAL
+    from curiosity_mapper.actors.env import EnvConfig
+    from curiosity_mapper.evaluate import EVAL_GOAL
 
     env_cfg = EnvConfig(max_actions=plan.eval_max_actions, completeness_goal=EVAL_GOAL)
     doc = evaluate(spec, worlds, starts, runs, plan.out / "eval" / label, env_cfg, log=log)
@@ -184,10 +173,10 @@ def _cache_key(spec: str, worlds: list[str], starts: int, runs: int, max_actions
     import hashlib
     from dataclasses import asdict
 
-    from actors.frontier import FrontierConfig, behaviour_digest
+    from curiosity_mapper.actors.frontier import FrontierConfig, behaviour_digest
 
     if Path(spec).is_file():  # the weights, not the file (a re-export rewrites the file)
-        from learner.networks import load_policy
+        from curiosity_mapper.common.policy import load_policy
 
         actor, _ = load_policy(spec)
         digest = hashlib.sha256()
@@ -208,7 +197,7 @@ def figure4(plan: Plan, start: str, path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from learner.metrics import moving_average
+    from curiosity_mapper.learner.metrics import moving_average
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), dpi=100)
     for reward in REWARDS:
@@ -270,12 +259,12 @@ def reproduce(plan: Plan, log=print) -> dict:
     or start modes keeps its row while its cached evaluation is still valid
     (same weights, same protocol), and is named as not evaluated otherwise,
     so a partial invocation never drops earlier results from the page."""
-    from actors.evaluate import markdown_table
+    from curiosity_mapper.evaluate import markdown_table
 
     plan.out.mkdir(parents=True, exist_ok=True)
-    planned = {(r, s) for s in plan.starts for r in plan.variants}
+    planned = {(r, s) for s in plan.start_modes for r in plan.variants}
     if not plan.no_train:
-        for start in plan.starts:
+        for start in plan.start_modes:
             for reward in plan.variants:
                 train_variant(plan, reward, start, log)
     policies, results, stale = {}, {}, []
@@ -345,7 +334,7 @@ def write_results(plan: Plan, results: dict, figures: dict, procedural: dict, ta
     lines += ["Written by `curiosity-mapper reproduce`. Budgets used:", ""]
     lines += ["| run | episodes trained | last-20 completeness (training) | exploration |",
               "| --- | --- | --- | --- |"]  # fmt: skip
-    planned = {(r, s) for s in plan.starts for r in plan.variants}
+    planned = {(r, s) for s in plan.start_modes for r in plan.variants}
     for start in STARTS:
         for reward in REWARDS:
             run_dir = plan.out / "runs" / f"{reward}_{start}"
@@ -380,7 +369,7 @@ def write_results(plan: Plan, results: dict, figures: dict, procedural: dict, ta
 
 def _pooled(doc: dict) -> dict:
     """A multi-world evaluation as one world 'procedural' (the table's row)."""
-    from actors.evaluate import _stats
+    from curiosity_mapper.evaluate import _stats
 
     runs = [{**r, "world": "procedural"} for r in doc["runs"]]
     return {**doc, "runs": runs, "per_world": {"procedural": _stats(runs)}}

@@ -21,12 +21,13 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-import torch
 
-from actors.env import ApartmentExploreEnv, EnvConfig
-from actors.frontier import explorer_for
-from actors.policies import RandomPolicy
-from common.world import resolve_world
+from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig
+from curiosity_mapper.actors.frontier import explorer_for
+from curiosity_mapper.actors.policies import RandomPolicy
+from curiosity_mapper.common.catalog import resolve_world
+from curiosity_mapper.common.policy import greedy_action, load_policy
+from curiosity_mapper.wiring import make_env
 
 BUILTIN_POLICIES = ("frontier", "random")
 # Test runs end when the SLAM map is this complete. Not the training goal
@@ -36,17 +37,14 @@ EVAL_GOAL = 0.99
 
 class _Greedy:
     def __init__(self, path: str) -> None:
-        from learner.networks import load_policy
-
         self.actor, self.meta = load_policy(path)
         self.finished = False
 
     def reset(self) -> None:
         pass
 
-    @torch.no_grad()
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        return self.actor(torch.as_tensor(obs, dtype=torch.float32)[None])[0].numpy()
+        return greedy_action(self.actor, obs)
 
 
 class _Random(RandomPolicy):
@@ -127,7 +125,7 @@ def evaluate(spec: str, worlds: list[str], starts: int, runs: int, out: Path | N
     all_runs, per_world = [], {}
     label = policy_label(spec)
     for world in worlds:
-        env = ApartmentExploreEnv(replace(base, world=world))
+        env = make_env(replace(base, world=world))
         if starts > len(env.world.starts):
             raise ValueError(f"evaluate: {world} has {len(env.world.starts)} starts, "
                              f"asked for {starts}")  # fmt: skip

@@ -1,0 +1,105 @@
+"""The observation and action spec, defined once (as Acme's ``EnvironmentSpec``).
+
+The env builds it from its config, the actors send it with their weights
+query and every transition batch, the learner adopts or checks it, and policy
+files and the serving endpoint carry it: a policy can never be fed an
+observation laid out differently from the one it was trained on without a
+message that says how the two differ.
+
+Observation (the paper's Eq. 8, plus optional novelty sectors):
+``ranges[beams], pose_estimate[3], previous_action[2],
+remaining_map_fraction[1], actions_left_fraction[1], novelty_sectors[S]``.
+Action: two raw outputs, a sigmoid (fraction of v_max) and a tanh (fraction
+of w_max).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+from curiosity_mapper.common.errors import SpecMismatch
+
+RANGE_SCALE = 3.0  # metres: LiDAR readings enter the networks as r / 3
+POSE_SCALE = 10.0  # metres: the pose estimate enters as x / 10, y / 10, theta / pi
+ACTION_LOW = (0.0, -1.0)
+ACTION_HIGH = (1.0, 1.0)
+ACTION_MEANING = ("sigmoid: fraction of v_max", "tanh: fraction of w_max")
+_FIXED = (("pose_estimate", 3), ("previous_action", 2), ("remaining_map_fraction", 1),
+          ("actions_left_fraction", 1))  # fmt: skip
+
+
+@dataclass(frozen=True)
+class EnvironmentSpec:
+    """What an observation holds and what an action means."""
+
+    beams: int
+    novelty_sectors: int = 0
+    max_range: float = 10.0
+
+    def __post_init__(self) -> None:
+        if self.beams < 1 or self.novelty_sectors < 0 or not self.max_range > 0:
+            raise SpecMismatch(f"not a valid observation spec: {self.to_dict()}")
+
+    @property
+    def obs_dim(self) -> int:
+        return self.beams + sum(size for _, size in _FIXED) + self.novelty_sectors
+
+    def layout(self) -> list[dict]:
+        """Names of the observation's slices (for people and for serving)."""
+        out, start = [{"name": "ranges", "start": 0, "size": self.beams}], self.beams
+        for name, size in (*_FIXED, ("novelty_sectors", self.novelty_sectors)):
+            if size:
+                out.append({"name": name, "start": start, "size": size})
+            start += size
+        return out
+
+    def scale(self) -> np.ndarray:
+        """Per-entry divisor the networks apply to a raw observation.
+
+        Ranges are divided by 3 m, not by the 10 m maximum: the difference
+        that decides a crash (0.2 m vs 0.5 m to a wall) is then 0.1 of input,
+        not 0.03. The novelty sectors are already in [0, 1]."""
+        return np.concatenate(
+            [np.full(self.beams, RANGE_SCALE), [POSE_SCALE, POSE_SCALE, np.pi], np.ones(4),
+             np.ones(self.novelty_sectors)]
+        ).astype(np.float32)  # fmt: skip
+
+    def action(self) -> dict:
+        return {"low": list(ACTION_LOW), "high": list(ACTION_HIGH), "meaning": list(ACTION_MEANING)}
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: Any) -> EnvironmentSpec:
+        """A spec from a message or a file; a clear error for anything else."""
+        try:
+            return cls(int(data["beams"]), int(data.get("novelty_sectors", 0)),
+                       float(data.get("max_range", 10.0)))  # fmt: skip
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise SpecMismatch(f"not an observation spec: {data!r} ({exc})") from exc
+
+    @classmethod
+    def from_meta(cls, meta: dict) -> EnvironmentSpec:
+        """The spec a policy file or checkpoint was trained with (files written
+        before the spec existed name only beams and sectors)."""
+        if "spec" in meta:
+            return cls.from_dict(meta["spec"])
+        sectors = int(meta.get("novelty_sectors", 0))
+        beams = int(meta.get("beams", int(meta["obs_dim"]) - 7 - sectors))
+        return cls(beams, sectors)
+
+    def describe(self) -> str:
+        return (f"{self.obs_dim} values ({self.beams} beams, {self.novelty_sectors} novelty "
+                f"sectors, range {self.max_range:g} m)")  # fmt: skip
+
+    def check(self, other: EnvironmentSpec, mine: str, theirs: str) -> None:
+        """Raise :class:`SpecMismatch` naming both sides unless ``other`` equals this."""
+        if other != self:
+            raise SpecMismatch(
+                f"{mine} takes observations of {self.describe()}, {theirs} gives "
+                f"{other.describe()}: start both with the same --sim.lidar.beams, "
+                "--novelty-sectors and --sim.lidar.max-range"
+            )

@@ -1,0 +1,1 @@
+"""Benchmarks: the throughput figures of ``curiosity-mapper bench ...``."""

@@ -1,0 +1,54 @@
+"""``curiosity-mapper``: one console script, one subcommand per role or task.
+
+The subcommands are grouped by module: ``roles`` (router, slam, learner,
+actor, serve), ``train`` (train, reproduce), ``evaluation`` (evaluate, probe,
+demo), ``bench``, ``tools`` (worlds, monitor). Commands that report figures
+take ``--json`` and then print exactly one JSON object as the last line of
+standard output; progress goes to standard error. Library code raises typed
+errors (``common/errors.py``); only :func:`main` turns them into a message
+and an exit code, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+from curiosity_mapper.cli import bench, evaluation, roles, tools, train
+from curiosity_mapper.common.errors import CuriosityMapperError
+
+TRACEBACK_ENV = "CURIOSITY_MAPPER_TRACEBACK"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="curiosity-mapper",
+        description="Curiosity-driven RL exploration of unknown apartments with RBPF SLAM.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for group in (evaluation, bench, roles, train, tools):
+        group.add_commands(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    where = f"curiosity-mapper {args.command}"
+    try:
+        args.handler(args)
+    except CuriosityMapperError as exc:
+        print(f"{where}: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except (ValueError, FileNotFoundError) as exc:  # bad input found below the typed errors
+        if os.environ.get(TRACEBACK_ENV):
+            raise
+        print(f"{where}: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

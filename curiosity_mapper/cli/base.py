@@ -1,0 +1,41 @@
+"""What every subcommand shares: the subprocess form of the console script,
+output in the contract's shape, flags that parse without ending the process."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from curiosity_mapper.common.errors import ConfigError
+
+
+def cli_argv(*args: str) -> list[str]:
+    """The console script as a subprocess command (``python -m curiosity_mapper``)."""
+    return [sys.executable, "-m", "curiosity_mapper", *args]
+
+
+def emit(result: dict, as_json: bool) -> None:
+    """``--json``: exactly one JSON object as the last line; else ``key  value`` lines."""
+    if as_json:
+        print(json.dumps(result), flush=True)
+    else:
+        width = max(len(k) for k in result)
+        for key, value in result.items():
+            print(f"{key:<{width}}  {value}")
+
+
+def log(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
+
+
+def add_json(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--json", action="store_true", help="print one JSON object last")
+
+
+class CheckingParser(argparse.ArgumentParser):
+    """A parser whose errors raise :class:`ConfigError` instead of exiting:
+    the launchers check every role's flags this way before starting any."""
+
+    def error(self, message: str):
+        raise ConfigError(f"{self.prog}: {message}")

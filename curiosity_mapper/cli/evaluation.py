@@ -1,0 +1,97 @@
+"""``evaluate`` (the paper's test protocol), ``probe`` (critic vs return), ``demo``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from curiosity_mapper.cli.base import emit, log
+from curiosity_mapper.common.config import add_arguments, from_namespace
+from curiosity_mapper.common.errors import ConfigError
+
+
+def add_commands(sub) -> None:
+    _add_demo(sub)
+    _add_evaluate(sub)
+    _add_probe(sub)
+
+
+def _add_demo(sub) -> None:
+    from curiosity_mapper.actors.env import EnvConfig
+
+    p = sub.add_parser("demo", help="run one episode with a hand-written policy and save a picture")
+    p.add_argument("--policy", choices=["wander", "random"], default="wander")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, default=Path("runs/demo"), help="folder for the picture")
+    p.add_argument("--json", action="store_true", help="print one JSON object last")
+    add_arguments(p, EnvConfig)
+    p.set_defaults(handler=_run_demo)
+
+
+def _run_demo(args) -> None:
+    from curiosity_mapper.actors.demo import run_demo
+    from curiosity_mapper.actors.env import EnvConfig
+
+    emit(run_demo(from_namespace(EnvConfig, args), args.policy, args.seed, args.out), args.json)
+
+
+def _add_evaluate(sub) -> None:
+    p = sub.add_parser("evaluate", help="the paper's test protocol: K starts x R runs per world")
+    p.add_argument("--policy", required=True, help="a policy file / checkpoint, frontier, random")
+    p.add_argument("--world", default="env2,env3", help="comma-separated worlds")
+    p.add_argument("--starts", type=int, default=4, help="the first K starts of each world")
+    p.add_argument("--runs", type=int, default=3, help="runs per start")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--max-actions", type=int, default=500)
+    p.add_argument("--completeness-goal", type=float, default=0.99,  # actors.evaluate.EVAL_GOAL
+                   help="a run ends when the SLAM map reaches this (training: 0.93)")  # fmt: skip
+    p.add_argument("--out", type=Path, default=Path("runs/evaluate"),
+                   help="pictures, <policy>.json and <policy>.md")  # fmt: skip
+    p.add_argument("--json", action="store_true", help="print one JSON object last")
+    p.set_defaults(handler=_run_evaluate)
+
+
+def _run_evaluate(args) -> None:
+    from curiosity_mapper.actors.env import EnvConfig
+    from curiosity_mapper.evaluate import evaluate, markdown_table, policy_label
+
+    worlds = [w for w in args.world.split(",") if w]
+    if not worlds:
+        raise ConfigError("evaluate: --world needs at least one world")
+    if not 0 < args.completeness_goal <= 1 or args.max_actions < 1:
+        raise ConfigError("evaluate: --completeness-goal must be in (0, 1], --max-actions >= 1")
+    env_cfg = EnvConfig(max_actions=args.max_actions, completeness_goal=args.completeness_goal)
+    doc = evaluate(args.policy, worlds, args.starts, args.runs, args.out, env_cfg, args.seed,
+                   log=log)  # fmt: skip
+    if args.json:
+        print(json.dumps(doc), flush=True)
+    else:
+        print(markdown_table({policy_label(args.policy): doc}), end="")
+
+
+def _add_probe(sub) -> None:
+    p = sub.add_parser("probe", help="a checkpoint's critic Q against the return it predicts")
+    p.add_argument("--checkpoint", required=True, help="a training checkpoint (ckpt_*.pt)")
+    p.add_argument("--world", default="env1")
+    p.add_argument("--start", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", action="store_true", help="print one JSON object last")
+    p.set_defaults(handler=_run_probe)
+
+
+def _run_probe(args) -> None:
+    from curiosity_mapper.probe import probe
+
+    if not Path(args.checkpoint).is_file():
+        raise ConfigError(f"probe: no such checkpoint: {args.checkpoint}")
+    doc = probe(args.checkpoint, args.world, args.start, args.seed)
+    if args.json:
+        print(json.dumps(doc), flush=True)
+        return
+    print(f"{doc['checkpoint']} on {doc['world']} start {doc['start']}: completeness "
+          f"{100 * doc['completeness']:.1f} %, {doc['actions']} actions; Q at the start "
+          f"{doc['q_start']:.2f} vs return {doc['return_start']:.2f}; mean Q over the "
+          f"{doc['actions_with_no_return_left']} actions with no return left: "
+          f"{doc['q_mean_where_no_return_left']}")  # fmt: skip
+    for row in doc["steps"]:
+        print(f"  t {row['t']:3d}  Q {row['q']:7.2f}  return {row['return']:7.2f}  at {row['xy']}")

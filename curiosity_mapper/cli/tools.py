@@ -1,0 +1,178 @@
+"""``worlds`` (list, picture, build, generate apartments) and ``monitor`` (watch a run)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from curiosity_mapper.cli.base import emit
+from curiosity_mapper.common.config import add_arguments, from_namespace
+from curiosity_mapper.common.errors import ConfigError
+
+# -- worlds -------------------------------------------------------------------
+
+
+def add_commands(sub) -> None:
+    _add_worlds(sub)
+    _add_monitor(sub)
+
+
+def _add_worlds(sub) -> None:
+    p = sub.add_parser("worlds", help="list, picture, build or generate apartment worlds")
+    which = p.add_subparsers(dest="worlds", required=True, metavar="{list,show,build,generate}")
+    ls = which.add_parser("list", help="built-in worlds with floor area and starts")
+    ls.add_argument("--json", action="store_true")
+    ls.set_defaults(handler=_run_worlds_list)
+    show = which.add_parser("show", help="save a PNG of a world with its starts")
+    show.add_argument("world", help="env1|env2|env3, procedural:SEED or a YAML path")
+    show.add_argument("--out", type=Path, required=True, help="PNG path")
+    show.set_defaults(handler=_run_worlds_show)
+    build = which.add_parser("build", help="rewrite the shipped env1-3 map files from their plans")
+    build.add_argument("--out", type=Path, default=None, help="folder (default: common/maps)")
+    build.set_defaults(handler=_run_worlds_build)
+    gen = which.add_parser("generate", help="write procedural apartments as map_server files")
+    gen.add_argument("--seed", type=int, default=0, help="first seed")
+    gen.add_argument("--count", type=int, default=1)
+    gen.add_argument("--min-area", type=float, default=50.0, help="m2")
+    gen.add_argument("--max-area", type=float, default=90.0, help="m2")
+    gen.add_argument("--out", type=Path, required=True, help="folder")
+    gen.set_defaults(handler=_run_worlds_generate)
+
+
+def _world_summary(world) -> dict:
+    return {
+        "name": world.name,
+        "floor_area_m2": round(world.floor_area(), 2),
+        "footprint_cells": world.footprint_cells(),
+        "size_m": [
+            round(world.extent[1] - world.extent[0], 2),
+            round(world.extent[3] - world.extent[2], 2),
+        ],
+        "starts": [[round(float(v), 3) for v in s] for s in world.starts],
+    }
+
+
+def _run_worlds_list(args) -> None:
+    from curiosity_mapper.common.catalog import resolve_world
+    from curiosity_mapper.common.world import BUILTIN_WORLDS
+
+    worlds = [_world_summary(resolve_world(n)) for n in BUILTIN_WORLDS]
+    if args.json:
+        print(json.dumps({"worlds": worlds}))
+    else:
+        for w in worlds:
+            print(
+                f"{w['name']}: {w['floor_area_m2']} m2 of floor, {w['size_m']} m, "
+                f"{len(w['starts'])} starts"
+            )
+
+
+def _run_worlds_show(args) -> None:
+    from curiosity_mapper.common.catalog import resolve_world
+
+    world = resolve_world(args.world)
+    _draw_world(Path(args.out), world)
+    print(args.out)
+
+
+def _draw_world(path: Path, world) -> None:
+    """The world with its numbered starts (save_png is about runs, not worlds)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from curiosity_mapper.common.render import FLOOR, WALL
+
+    xmin, xmax, ymin, ymax = world.extent
+    img = np.where(world.solid[..., None].astype(bool), WALL, FLOOR).astype(np.uint8)
+    fig, ax = plt.subplots(figsize=(6, 6 * (ymax - ymin) / (xmax - xmin) + 0.5), dpi=100)
+    ax.imshow(img, origin="lower", extent=(xmin, xmax, ymin, ymax), interpolation="nearest")
+    for i, (x, y, th) in enumerate(world.starts):
+        ax.annotate("", (x + 0.5 * np.cos(th), y + 0.5 * np.sin(th)), (x, y),
+                    arrowprops={"arrowstyle": "->", "color": "#d62728", "lw": 1.5})  # fmt: skip
+        ax.plot(x, y, "o", color="#d62728")
+        ax.text(x + 0.15, y + 0.15, str(i), color="#d62728", fontsize=11, weight="bold")
+    ax.set_title(
+        f"{world.name}: {world.floor_area():.1f} m2 of floor, starts 0-{len(world.starts) - 1}"
+    )
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def _run_worlds_build(args) -> None:
+    from curiosity_mapper.common.apartments import build_builtin
+    from curiosity_mapper.common.world import BUILTIN_DIR
+
+    for path in build_builtin(args.out or BUILTIN_DIR):
+        print(path)
+
+
+def _run_worlds_generate(args) -> None:
+    from curiosity_mapper.common.apartments import generate_apartment
+    from curiosity_mapper.common.world import save_world
+
+    if args.count < 1:
+        raise ConfigError("worlds generate: --count must be >= 1")
+    for seed in range(args.seed, args.seed + args.count):
+        try:
+            world = generate_apartment(seed, (args.min_area, args.max_area))
+        except ValueError as exc:
+            raise ConfigError(f"worlds generate: {exc}") from exc
+        world.name = f"procedural_{seed}"
+        print(save_world(world, args.out / f"procedural_{seed}.yaml"))
+
+
+# -- monitor ------------------------------------------------------------------
+
+
+def _add_monitor(sub) -> None:
+    from curiosity_mapper.common.transport import add_zenoh_arguments
+    from curiosity_mapper.monitor import MonitorConfig
+
+    p = sub.add_parser("monitor", help="watch a run: live dashboard, --once --json, --raw, --map")
+    add_zenoh_arguments(p)
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument("--once", action="store_true",
+                      help="listen --wait seconds, print one snapshot, exit")  # fmt: skip
+    mode.add_argument("--raw", nargs="?", const="", metavar="KEYEXPR",
+                      help="print decoded messages on KEYEXPR (default: <ns>/**)")  # fmt: skip
+    mode.add_argument("--map", metavar="ACTOR", help="save ACTOR's current SLAM map (--out)")
+    p.add_argument("--out", type=Path, default=None, help="--map: the PNG to write")
+    p.add_argument("--limit", type=int, default=0, help="--raw: stop after N messages")
+    p.add_argument("--json", action="store_true", help="print one JSON object last")
+    add_arguments(p, MonitorConfig)
+    p.set_defaults(handler=_run_monitor)
+
+
+def _run_monitor(args) -> None:
+    from curiosity_mapper import monitor
+    from curiosity_mapper.common.keys import telemetry_pattern
+    from curiosity_mapper.common.process import run_role
+    from curiosity_mapper.common.transport import options_from_args
+
+    cfg = from_namespace(monitor.MonitorConfig, args)
+    zopts = options_from_args(args)
+    if cfg.wait <= 0 or cfg.refresh <= 0 or cfg.silent_after <= 0:
+        raise ConfigError("monitor: --wait, --refresh and --silent-after must be > 0")
+    if args.map is not None:
+        out = args.out or Path(f"runs/monitor/{args.map}_map.png")
+        emit(monitor.save_map(zopts, cfg, args.map, out), args.json)
+    elif args.raw is not None:
+        key = args.raw or telemetry_pattern(zopts.namespace)
+        run_role(lambda stop: monitor.raw(zopts, key, stop, limit=args.limit))
+    elif args.once or args.json:
+        doc = monitor.watch_once(zopts, cfg)
+        if args.json:
+            print(json.dumps(doc), flush=True)
+        else:
+            from rich.console import Console
+
+            Console().print(monitor.render(doc, doc["telemetry_dropped"]))
+    else:
+        run_role(lambda stop: monitor.dashboard(zopts, cfg, stop))
