@@ -90,10 +90,12 @@ class ZenohTelemetry(Telemetry):
 
         drop = zenoh.CongestionControl.DROP
         self.actor_id = actor_id
-        self.status_pub = session.declare_publisher(keys.actor_status(ns, actor_id),
-                                                    congestion_control=drop)  # fmt: skip
-        self.episode_pub = session.declare_publisher(keys.actor_episode(ns, actor_id),
-                                                     congestion_control=drop)  # fmt: skip
+        self.status_pub = session.declare_publisher(
+            keys.actor_status(ns, actor_id), congestion_control=drop
+        )
+        self.episode_pub = session.declare_publisher(
+            keys.actor_episode(ns, actor_id), congestion_control=drop
+        )
 
     def status(self, stats: dict) -> None:
         self.status_pub.put(encode("status", role="actor", id=self.actor_id, stats=stats))
@@ -109,10 +111,17 @@ class ActorLoop:
     (a reset first when an episode ended); :meth:`close` flushes the sink and
     returns the actor's final report. :meth:`run` does all three."""
 
-    def __init__(self, cfg: ActorConfig, env: ApartmentExploreEnv, policy: LocalPolicy,
-                 sink: TransitionSink, weights: WeightSource,
-                 telemetry: Telemetry | None = None, stop: threading.Event | None = None,
-                 slam_info: dict | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        cfg: ActorConfig,
+        env: ApartmentExploreEnv,
+        policy: LocalPolicy,
+        sink: TransitionSink,
+        weights: WeightSource,
+        telemetry: Telemetry | None = None,
+        stop: threading.Event | None = None,
+        slam_info: dict | None = None,
+    ) -> None:
         self.cfg, self.env, self.policy, self.sink, self.weights = cfg, env, policy, sink, weights
         self.telemetry = telemetry or Telemetry()
         self.stop = stop or threading.Event()
@@ -137,8 +146,10 @@ class ActorLoop:
         not take this env's observation)."""
         cfg = self.cfg
         if not self.weights.fetch(self.policy, cfg.weights_timeout):
-            raise RunFailed(f"actor {cfg.actor_id}: no weights from a learner within "
-                            f"{cfg.weights_timeout:.0f} s")  # fmt: skip
+            raise RunFailed(
+                f"actor {cfg.actor_id}: no weights from a learner within "
+                f"{cfg.weights_timeout:.0f} s"
+            )
         spec = self.env.environment_spec
         if self.policy.obs_dim != spec.obs_dim:
             raise SpecMismatch(
@@ -176,8 +187,9 @@ class ActorLoop:
         if self.guide is not None:
             self.guide.observe(self.info["completeness"])
         done = terminated or truncated
-        self.sink.add(self.obs, action, reward, next_obs, terminated, self.policy.version,
-                      episode_end=done)  # fmt: skip
+        self.sink.add(
+            self.obs, action, reward, next_obs, terminated, self.policy.version, episode_end=done
+        )
         self.obs, self.ep_return, self.steps = next_obs, self.ep_return + reward, self.steps + 1
         if done:
             self._episode_ended()
@@ -192,22 +204,33 @@ class ActorLoop:
         self.episodes += 1
         self.obs = None
         self.last = {
-            "actor": self.cfg.actor_id, "episode": self.episodes,
+            "actor": self.cfg.actor_id,
+            "episode": self.episodes,
             "completeness": float(info.get("final_completeness", info["completeness"])),
-            "actions": int(info["actions"]), "length_m": float(info["trajectory_length"]),
-            "return": float(self.ep_return), "crashed": bool(info["crashed"]),
-            "policy_version": self.policy.version, "world": str(info["world"]),
-            "start": int(info["start"]), "env_steps": self.steps,
+            "actions": int(info["actions"]),
+            "length_m": float(info["trajectory_length"]),
+            "return": float(self.ep_return),
+            "crashed": bool(info["crashed"]),
+            "policy_version": self.policy.version,
+            "world": str(info["world"]),
+            "start": int(info["start"]),
+            "env_steps": self.steps,
             "guided_actions": guide.actions if guide is not None else 0,
-        }  # fmt: skip
+        }
         self.sink.add_episode(self.last)
         self.telemetry.episode(self.last)
         last = self.last
-        log.info("episode %d: completeness %.1f %%, %d actions, %.1f m, return %.1f%s%s %s",
-                 self.episodes, 100 * last["completeness"], last["actions"], last["length_m"],
-                 last["return"], " (crash)" if last["crashed"] else "",
-                 f" ({last['guided_actions']} guided)" if last["guided_actions"] else "",
-                 self.explore.stats() or "")  # fmt: skip
+        log.info(
+            "episode %d: completeness %.1f %%, %d actions, %.1f m, return %.1f%s%s %s",
+            self.episodes,
+            100 * last["completeness"],
+            last["actions"],
+            last["length_m"],
+            last["return"],
+            " (crash)" if last["crashed"] else "",
+            f" ({last['guided_actions']} guided)" if last["guided_actions"] else "",
+            self.explore.stats() or "",
+        )
 
     def status(self) -> dict:
         elapsed = max(time.monotonic() - self.t_start, 1e-9)
@@ -234,10 +257,14 @@ class ActorLoop:
         self.env.close()
         self.telemetry.status(self.status())
         result = {
-            "actor": self.cfg.actor_id, "episodes": self.episodes, "env_steps": self.steps,
-            "acked_transitions": self.sink.stats.acked_transitions, "flushed": flushed,
-            "policy_version": self.policy.version, "weight_swaps": self.swaps,
-        }  # fmt: skip
+            "actor": self.cfg.actor_id,
+            "episodes": self.episodes,
+            "env_steps": self.steps,
+            "acked_transitions": self.sink.stats.acked_transitions,
+            "flushed": flushed,
+            "policy_version": self.policy.version,
+            "weight_swaps": self.swaps,
+        }
         log.info("actor %s stopped: %s", self.cfg.actor_id, result)
         return result
 
@@ -254,8 +281,12 @@ class ActorLoop:
 PoseSourceFactory = Callable[[object, str, ActorConfig], "PoseSource | Callable | None"]
 
 
-def run(cfg: ActorConfig, zopts: ZenohOptions, make_pose_source: PoseSourceFactory,
-        stop: threading.Event | None = None) -> dict:  # fmt: skip
+def run(
+    cfg: ActorConfig,
+    zopts: ZenohOptions,
+    make_pose_source: PoseSourceFactory,
+    stop: threading.Event | None = None,
+) -> dict:
     """The actor process over Zenoh: ``make_pose_source(session, ns, cfg)`` is
     the application's choice of pose source for ``cfg.slam``."""
     stop = stop or threading.Event()
@@ -266,16 +297,32 @@ def run(cfg: ActorConfig, zopts: ZenohOptions, make_pose_source: PoseSourceFacto
         token = session.liveliness().declare_token(keys.alive(ns, "actor", cfg.actor_id))
         telemetry = ZenohTelemetry(session, ns, cfg.actor_id)
         receiver = WeightReceiver(session, ns, spec)
-        log.info("actor %s up (pid %d, namespace %s); waiting for weights", cfg.actor_id,
-                 os.getpid(), ns)  # fmt: skip
+        log.info(
+            "actor %s up (pid %d, namespace %s); waiting for weights", cfg.actor_id, os.getpid(), ns
+        )
         try:
             env = ApartmentExploreEnv(cfg.env, pose_source=make_pose_source(session, ns, cfg))
             sender = TransitionSender(
-                session, ns, cfg.actor_id, spec.obs_dim, cfg.batch_size, cfg.max_queued,
-                ack_timeout=cfg.ack_timeout, give_up=stop, spec=spec.to_dict(),
-            )  # fmt: skip
-            loop = ActorLoop(cfg, env, LocalPolicy(), sender, receiver, telemetry, stop,
-                             _slam_info(cfg, env.pose_source))  # fmt: skip
+                session,
+                ns,
+                cfg.actor_id,
+                spec.obs_dim,
+                cfg.batch_size,
+                cfg.max_queued,
+                ack_timeout=cfg.ack_timeout,
+                give_up=stop,
+                spec=spec.to_dict(),
+            )
+            loop = ActorLoop(
+                cfg,
+                env,
+                LocalPolicy(),
+                sender,
+                receiver,
+                telemetry,
+                stop,
+                _slam_info(cfg, env.pose_source),
+            )
             result = loop.run()
             if cfg.report:
                 atomic_write_text(cfg.report, json.dumps(result))
@@ -289,8 +336,11 @@ def _slam_info(cfg: ActorConfig, pose_source) -> dict:
     """Where this actor's map lives (the monitor asks there for snapshots)."""
     if cfg.slam != "remote":
         return {"mode": cfg.slam}
-    return {"mode": "remote", "service": pose_source.client.service_id,
-            "session": pose_source.session_name}  # fmt: skip
+    return {
+        "mode": "remote",
+        "service": pose_source.client.service_id,
+        "session": pose_source.session_name,
+    }
 
 
 def main(cfg: ActorConfig, zopts: ZenohOptions, make_pose_source: PoseSourceFactory) -> None:

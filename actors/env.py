@@ -99,9 +99,9 @@ class ApartmentExploreEnv(gym.Env):
         if overrides:
             cfg = EnvConfig(**{**cfg.__dict__, **overrides})
         if cfg.start not in ("fixed", "random"):
-            raise ValueError(f"start must be 'fixed' or 'random', got '{cfg.start}'")
+            raise ConfigError(f"start must be 'fixed' or 'random', got '{cfg.start}'")
         if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+            raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.cfg = cfg
         self.render_mode = render_mode
         lidar = cfg.sim.lidar
@@ -119,7 +119,7 @@ class ApartmentExploreEnv(gym.Env):
         else:
             self.pose_source = pose_source(self.sim)
         if cfg.novelty_sectors < 0 or cfg.novelty_cap <= 0:
-            raise ValueError("need novelty_sectors >= 0 and novelty_cap > 0")
+            raise ConfigError("need novelty_sectors >= 0 and novelty_cap > 0")
         self.reward_fn = make_reward(cfg.reward, cfg.rewards)
         # Across episodes (never reset): the optional lifelong exploration bonus.
         self.visits = (
@@ -135,19 +135,29 @@ class ApartmentExploreEnv(gym.Env):
         self.places = (
             NoveltyBuffer(
                 cfg.rewards.novelty_capacity, cfg.rewards.novelty_k, np.random.default_rng(0)
-            )  # fmt: skip
+            )
             if self._own_places
             else getattr(self.reward_fn, "buffer", None)
         )
 
         low = np.concatenate(
-            [np.full(lidar.beams, 0.0), [-POSE_LIMIT, -POSE_LIMIT, -np.pi], [0.0, -1.0], [0.0, 0.0],
-             np.zeros(sectors)]
-        ).astype(np.float32)  # fmt: skip
+            [
+                np.full(lidar.beams, 0.0),
+                [-POSE_LIMIT, -POSE_LIMIT, -np.pi],
+                [0.0, -1.0],
+                [0.0, 0.0],
+                np.zeros(sectors),
+            ]
+        ).astype(np.float32)
         high = np.concatenate(
-            [np.full(lidar.beams, lidar.max_range), [POSE_LIMIT, POSE_LIMIT, np.pi], [1, 1], [1, 1],
-             np.ones(sectors)]
-        ).astype(np.float32)  # fmt: skip
+            [
+                np.full(lidar.beams, lidar.max_range),
+                [POSE_LIMIT, POSE_LIMIT, np.pi],
+                [1, 1],
+                [1, 1],
+                np.ones(sectors),
+            ]
+        ).astype(np.float32)
         self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
         self.action_space = gym.spaces.Box(
             np.array([0.0, -1.0], np.float32), np.array([1.0, 1.0], np.float32), dtype=np.float32
@@ -181,7 +191,7 @@ class ApartmentExploreEnv(gym.Env):
         elif isinstance(start, (int, np.integer)) and 0 <= int(start) < n_starts:
             self.start_index = int(start)
         else:
-            raise ValueError(
+            raise ConfigError(
                 f"start must be 'fixed', 'random' or an index < {n_starts}, got {start!r}"
             )
         start_pose = self.world.starts[self.start_index]
@@ -206,8 +216,11 @@ class ApartmentExploreEnv(gym.Env):
     def step(self, action):
         if self._estimate is None:
             raise RuntimeError("call reset() before step()")
-        action = np.clip(np.asarray(action, dtype=np.float32).reshape(2), self.action_space.low,
-                         self.action_space.high)  # fmt: skip
+        action = np.clip(
+            np.asarray(action, dtype=np.float32).reshape(2),
+            self.action_space.low,
+            self.action_space.high,
+        )
         dist, collided = self.sim.step(action)
         lost = ""
         try:
@@ -252,9 +265,12 @@ class ApartmentExploreEnv(gym.Env):
         if self.render_mode != "rgb_array":
             return None
         return render_rgb(
-            self.world, self.pose_source.map(), np.array(self.trajectory), self.sim.pose,
+            self.world,
+            self.pose_source.map(),
+            np.array(self.trajectory),
+            self.sim.pose,
             self.novelty_points(),
-        )  # fmt: skip
+        )
 
     def close(self) -> None:
         self.pose_source.close()
@@ -276,11 +292,17 @@ class ApartmentExploreEnv(gym.Env):
         """Picture of world, the robot's map, both trajectories and the novelty buffer."""
         est = self._estimate
         save_png(
-            path, self.world, self.pose_source.map(), np.array(self.trajectory),
-            np.array(self.estimates), self.novelty_points(), self.cfg.rewards.novelty_k,
-            title or f"{self.world.name}: {self.actions} actions, {self.length:.1f} m, "
+            path,
+            self.world,
+            self.pose_source.map(),
+            np.array(self.trajectory),
+            np.array(self.estimates),
+            self.novelty_points(),
+            self.cfg.rewards.novelty_k,
+            title
+            or f"{self.world.name}: {self.actions} actions, {self.length:.1f} m, "
             f"completeness {100 * (est.completeness if est else 0):.1f} %",
-        )  # fmt: skip
+        )
 
     def _context(self, est: PoseEstimate, previous: PoseEstimate, crashed: bool) -> RewardContext:
         return RewardContext(

@@ -218,8 +218,9 @@ class FrontierExplorer:
             near = int(np.argmin(np.hypot(gxy[:, 0] - cx, gxy[:, 1] - cy)))
             goal = tuple(cells[near])
             # the blacklist holds goals (where the path ended), so compare goals
-            if any(math.hypot(gxy[near, 0] - bx, gxy[near, 1] - by) < 0.5
-                   for bx, by in self.blacklist):  # fmt: skip
+            if any(
+                math.hypot(gxy[near, 0] - bx, gxy[near, 1] - by) < 0.5 for bx, by in self.blacklist
+            ):
                 continue
             distance = float(d.min()) * res
             cost = c.potential_scale * distance - c.gain_scale * len(ys) * res
@@ -237,8 +238,12 @@ class FrontierExplorer:
         x0, x1 = max(ix - r, 0), min(ix + r + 1, cost.shape[1])
         yy, xx = np.ogrid[y0 - iy : y1 - iy, x0 - ix : x1 - ix]
         window = cost[y0:y1, x0:x1]  # a view: written in place
-        escape = ((yy * yy + xx * xx <= r * r) & np.isinf(window) & free[y0:y1, x0:x1]
-                  & (clearance[y0:y1, x0:x1] > c.robot_radius))  # fmt: skip
+        escape = (
+            (yy * yy + xx * xx <= r * r)
+            & np.isinf(window)
+            & free[y0:y1, x0:x1]
+            & (clearance[y0:y1, x0:x1] > c.robot_radius)
+        )
         window[escape] = ESCAPE_COST
         if free[iy, ix]:  # the robot's own cell, however close to a wall
             cost[iy, ix] = min(cost[iy, ix], ESCAPE_COST)
@@ -261,8 +266,10 @@ class FrontierExplorer:
         res = grid.resolution
         path = np.array([(ox + (x + 0.5) * res, oy + (y + 0.5) * res) for y, x in cells])
         goal_xy = (float(path[-1, 0]), float(path[-1, 1]))
-        if self.goal_xy is None or math.hypot(goal_xy[0] - self.goal_xy[0],
-                                              goal_xy[1] - self.goal_xy[1]) > 0.5:  # fmt: skip
+        if (
+            self.goal_xy is None
+            or math.hypot(goal_xy[0] - self.goal_xy[0], goal_xy[1] - self.goal_xy[1]) > 0.5
+        ):
             self.best_distance, self.since_progress = math.inf, 0  # a new goal
         self.goal_xy = goal_xy
         self.follower.set_path(path)
@@ -282,8 +289,11 @@ class FrontierExplorer:
                 self.blacklist.append(self.goal_xy)
                 self.goal_xy, self.since_progress = None, 0
                 self.follower.set_path(np.zeros((0, 2)))
-        if (self.steps % self.cfg.replan_every == 1 or self.follower.done(pose)
-                or self.goal_xy is None):  # fmt: skip
+        if (
+            self.steps % self.cfg.replan_every == 1
+            or self.follower.done(pose)
+            or self.goal_xy is None
+        ):
             self._replan(pose)
         if self.finished:
             return np.zeros(2, np.float32)

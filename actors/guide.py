@@ -37,13 +37,14 @@ from dataclasses import dataclass
 import numpy as np
 from curiosity_mapper.actors.frontier import explorer_for
 from curiosity_mapper.common.config import param
+from curiosity_mapper.common.errors import ConfigError
 
 GUIDE_KINDS = ("none", "frontier")
 
 
 @dataclass
 class GuideConfig:
-    """Training-time guided exploration (not in the paper; on since run 17)."""
+    """Training-time guided exploration (not in the paper; on by default)."""
 
     kind: str = param(
         "frontier",
@@ -61,14 +62,15 @@ class GuideConfig:
 
     def __post_init__(self) -> None:
         if self.kind not in GUIDE_KINDS:
-            raise ValueError(f"guide: kind must be one of {', '.join(GUIDE_KINDS)}, "
-                             f"got {self.kind!r}")  # fmt: skip
+            raise ConfigError(
+                f"guide: kind must be one of {', '.join(GUIDE_KINDS)}, got {self.kind!r}"
+            )
         if self.until_version < 0 or not 0.0 <= self.probability <= 1.0:
-            raise ValueError("guide: need until_version >= 0 and 0 <= probability <= 1")
+            raise ConfigError("guide: need until_version >= 0 and 0 <= probability <= 1")
         if self.patience < 1 or self.duration < 1:
-            raise ValueError("guide: need patience >= 1 and duration >= 1")
+            raise ConfigError("guide: need patience >= 1 and duration >= 1")
         if self.min_gain < 0 or self.handback_gain <= 0:
-            raise ValueError("guide: need min_gain >= 0 and handback_gain > 0")
+            raise ConfigError("guide: need min_gain >= 0 and handback_gain > 0")
 
 
 class Guide:

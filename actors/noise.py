@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 from curiosity_mapper.common.config import param
+from curiosity_mapper.common.errors import ConfigError
 from curiosity_mapper.common.policy import greedy_action
 
 NOISE_KINDS = ("ou", "param", "param+ou")
@@ -35,8 +36,8 @@ class NoiseConfig:
 
     kind: str = param(
         "param",
-        "exploration: OU action noise, parameter noise (default since run 8: it found the rooms "
-        "OU never reached), or both",
+        "exploration: OU action noise, parameter noise on the actor's weights (reaches rooms "
+        "OU noise does not), or both",
         choices=list(NOISE_KINDS),
     )
     theta: float = param(0.15, "OU mean reversion rate")
@@ -62,15 +63,17 @@ class NoiseConfig:
     def __post_init__(self) -> None:
         if self.kind not in NOISE_KINDS:
             kinds = ", ".join(NOISE_KINDS)
-            raise ValueError(f"noise: kind must be one of {kinds}, got {self.kind!r}")
+            raise ConfigError(f"noise: kind must be one of {kinds}, got {self.kind!r}")
         if self.theta < 0 or self.sigma < 0 or self.dt <= 0:
-            raise ValueError(f"noise: need theta, sigma >= 0 and dt > 0 in {self}")
+            raise ConfigError(f"noise: need theta, sigma >= 0 and dt > 0 in {self}")
         if self.param_delta <= 0 or self.param_sigma <= 0 or self.param_adapt_factor <= 1:
-            raise ValueError("noise: need param_delta > 0, param_sigma > 0, param_adapt_factor > 1")
+            raise ConfigError(
+                "noise: need param_delta > 0, param_sigma > 0, param_adapt_factor > 1"
+            )
         if self.param_adapt_every < 1 or self.param_states < 1:
-            raise ValueError("noise: need param_adapt_every >= 1 and param_states >= 1")
+            raise ConfigError("noise: need param_adapt_every >= 1 and param_states >= 1")
         if self.decay_until_version < 0 or not 0.0 < self.final_scale <= 1.0:
-            raise ValueError("noise: need decay_until_version >= 0 and 0 < final_scale <= 1")
+            raise ConfigError("noise: need decay_until_version >= 0 and 0 < final_scale <= 1")
 
     def scale(self, version: int) -> float:
         """How much of the configured exploration an episode with policy
@@ -116,8 +119,6 @@ class Exploration(abc.ABC):
 
     def stats(self) -> dict:
         return {}
-
-
 
 
 class ActionNoise(Exploration):
@@ -167,8 +168,9 @@ class ParameterNoise(Exploration):
     def _apply(self, actor: torch.nn.Module) -> None:
         if self.perturbed is None or not self.eps:
             return
-        for clean, noisy, eps in zip(self._perturbable(actor), self._perturbable(self.perturbed),
-                                     self.eps, strict=True):  # fmt: skip
+        for clean, noisy, eps in zip(
+            self._perturbable(actor), self._perturbable(self.perturbed), self.eps, strict=True
+        ):
             torch.add(clean, eps, alpha=self.sigma, out=noisy)
 
     def reset(self, actor: torch.nn.Module, version: int = 0) -> None:

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from curiosity_mapper.common.config import param
+from curiosity_mapper.common.errors import ConfigError
 
 
 @dataclass
@@ -56,7 +57,7 @@ class NoveltyBuffer:
 
     def __init__(self, capacity: int, k: float, rng: np.random.Generator) -> None:
         if capacity < 1 or k <= 0:
-            raise ValueError(f"novelty buffer needs capacity >= 1 and k > 0, got {capacity}, {k}")
+            raise ConfigError(f"novelty buffer needs capacity >= 1 and k > 0, got {capacity}, {k}")
         self.capacity, self.k, self.rng = capacity, k, rng
         self._points = np.zeros((capacity, 2))
         self.size = 0
@@ -128,7 +129,7 @@ class VisitCounts:
 
     def __init__(self, cell: float, beta: float) -> None:
         if cell <= 0 or beta < 0:
-            raise ValueError(f"visit bonus needs cell > 0 and beta >= 0, got {cell}, {beta}")
+            raise ConfigError(f"visit bonus needs cell > 0 and beta >= 0, got {cell}, {beta}")
         self.cell, self.beta = cell, beta
         self.counts: dict[tuple[int, int], int] = {}
 
@@ -245,5 +246,5 @@ REWARDS: dict[str, type[Reward]] = {
 
 def make_reward(name: str, cfg: RewardConfig | None = None) -> Reward:
     if name not in REWARDS:
-        raise ValueError(f"unknown reward '{name}' (choose from {', '.join(REWARDS)})")
+        raise ConfigError(f"unknown reward '{name}' (choose from {', '.join(REWARDS)})")
     return REWARDS[name](cfg or RewardConfig())

@@ -35,8 +35,14 @@ class BatchBuilder:
     """Transitions gathered into ``transitions`` messages of one actor
     incarnation, numbered from ``first_seq``."""
 
-    def __init__(self, actor_id: str, obs_dim: int, batch_size: int, first_seq: int = 0,
-                 spec: dict | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        actor_id: str,
+        obs_dim: int,
+        batch_size: int,
+        first_seq: int = 0,
+        spec: dict | None = None,
+    ) -> None:
         self.actor_id, self.batch_size, self.spec = actor_id, batch_size, spec
         self._obs = np.zeros((batch_size, obs_dim), np.float32)
         self._next = np.zeros((batch_size, obs_dim), np.float32)
@@ -72,12 +78,20 @@ class BatchBuilder:
         n = self._n
         extra = {"spec": self.spec} if self.spec is not None else {}
         payload = encode(
-            "transitions", actor=self.actor_id, incarnation=self.incarnation, seq=self.seq,
+            "transitions",
+            actor=self.actor_id,
+            incarnation=self.incarnation,
+            seq=self.seq,
             policy_version=self._version,
-            obs=self._obs[:n], action=self._act[:n], reward=self._rew[:n],
-            next_obs=self._next[:n], terminated=self._term[:n], episode_end=self._end[:n],
-            episodes=self._episodes, **extra,
-        )  # fmt: skip
+            obs=self._obs[:n],
+            action=self._act[:n],
+            reward=self._rew[:n],
+            next_obs=self._next[:n],
+            terminated=self._term[:n],
+            episode_end=self._end[:n],
+            episodes=self._episodes,
+            **extra,
+        )
         sealed = (self.seq, payload, n)
         self.seq += 1
         self._n = 0
@@ -93,16 +107,29 @@ class QueueTransitionSink(TransitionSink):
     ``Ingest.handle`` (the serial runner): nothing is lost in a queue, so a
     batch counts as delivered once it is in."""
 
-    def __init__(self, actor_id: str, obs_dim: int, out: queue.Queue, batch_size: int = 64,
-                 spec: dict | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        actor_id: str,
+        obs_dim: int,
+        out: queue.Queue,
+        batch_size: int = 64,
+        spec: dict | None = None,
+    ) -> None:
         self.batches = BatchBuilder(actor_id, obs_dim, batch_size, spec=spec)
         self.out = out
         self.stats = SinkStats()
 
-    def add(self, obs, action, reward, next_obs, terminated: bool, policy_version: int,
-            episode_end: bool | None = None) -> None:  # fmt: skip
-        if self.batches.add(obs, action, reward, next_obs, terminated, policy_version,
-                            episode_end):  # fmt: skip
+    def add(
+        self,
+        obs,
+        action,
+        reward,
+        next_obs,
+        terminated: bool,
+        policy_version: int,
+        episode_end: bool | None = None,
+    ) -> None:
+        if self.batches.add(obs, action, reward, next_obs, terminated, policy_version, episode_end):
             self._seal()
 
     def add_episode(self, summary: dict) -> None:
@@ -123,11 +150,20 @@ class QueueTransitionSink(TransitionSink):
 
 
 class TransitionSender(TransitionSink):
-    def __init__(self, session: zenoh.Session, namespace: str, actor_id: str, obs_dim: int,
-                 batch_size: int = 64, max_queued: int = 256, window: int = 8,
-                 ack_timeout: float = 5.0, first_seq: int = 0,
-                 give_up: threading.Event | None = None,
-                 spec: dict | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        session: zenoh.Session,
+        namespace: str,
+        actor_id: str,
+        obs_dim: int,
+        batch_size: int = 64,
+        max_queued: int = 256,
+        window: int = 8,
+        ack_timeout: float = 5.0,
+        first_seq: int = 0,
+        give_up: threading.Event | None = None,
+        spec: dict | None = None,
+    ) -> None:
         self.session, self.actor_id = session, actor_id
         self.key = keys.learner_ingest(namespace)
         self.batch_size, self.max_queued, self.window = batch_size, max_queued, window
@@ -146,12 +182,19 @@ class TransitionSender(TransitionSink):
 
     # -- producer side (env loop) ------------------------------------------------
 
-    def add(self, obs, action, reward, next_obs, terminated: bool, policy_version: int,
-            episode_end: bool | None = None) -> None:  # fmt: skip
+    def add(
+        self,
+        obs,
+        action,
+        reward,
+        next_obs,
+        terminated: bool,
+        policy_version: int,
+        episode_end: bool | None = None,
+    ) -> None:
         """One step; ``episode_end`` (default: ``terminated``) marks the last step of
         an episode, truncated ones included."""
-        if self.batches.add(obs, action, reward, next_obs, terminated, policy_version,
-                            episode_end):  # fmt: skip
+        if self.batches.add(obs, action, reward, next_obs, terminated, policy_version, episode_end):
             self._seal()
 
     def add_episode(self, summary: dict) -> None:
@@ -167,8 +210,11 @@ class TransitionSender(TransitionSink):
         seq, payload, n = self.batches.seal()
         with self._cv:
             t0 = time.monotonic()
-            while (len(self._queue) >= self.max_queued and not self._stop.is_set()
-                   and not self._give_up.is_set()):  # fmt: skip
+            while (
+                len(self._queue) >= self.max_queued
+                and not self._stop.is_set()
+                and not self._give_up.is_set()
+            ):
                 self._cv.wait(0.5)  # backpressure: wait for acks, drop nothing
             self.stats.blocked_s += time.monotonic() - t0
             self._queue.append((seq, payload, n))

@@ -32,11 +32,13 @@ class WeightReceiver(WeightSource):
     yet adopts it, one with another refuses, and :meth:`fetch` raises that
     refusal as :class:`SpecMismatch` instead of waiting out its timeout."""
 
-    def __init__(self, session: zenoh.Session, namespace: str,
-                 spec: EnvironmentSpec | None = None) -> None:  # fmt: skip
+    def __init__(
+        self, session: zenoh.Session, namespace: str, spec: EnvironmentSpec | None = None
+    ) -> None:
         self.session, self.ns, self.spec = session, namespace, spec
-        self.sub = session.declare_subscriber(keys.learner_weights(namespace),
-                                              zenoh.handlers.RingChannel(1))  # fmt: skip
+        self.sub = session.declare_subscriber(
+            keys.learner_weights(namespace), zenoh.handlers.RingChannel(1)
+        )
         self.rejected = 0
         self.newest_seen = -1
 
@@ -81,22 +83,30 @@ class WeightReceiver(WeightSource):
         self.newest_seen = max(self.newest_seen, msg["version"])
         if msg["version"] <= policy.version:
             return False
-        return load_checked(policy, msg["version"], msg["updates"], state, msg.get("obs_spec"),
-                            self.spec, self)  # fmt: skip
+        return load_checked(
+            policy, msg["version"], msg["updates"], state, msg.get("obs_spec"), self.spec, self
+        )
 
     def close(self) -> None:
         self.sub.undeclare()
 
 
-def load_checked(policy: LocalPolicy, version: int, updates: int, state: dict,
-                 their_spec: dict | None, my_spec: EnvironmentSpec | None,
-                 source: WeightSource) -> bool:  # fmt: skip
+def load_checked(
+    policy: LocalPolicy,
+    version: int,
+    updates: int,
+    state: dict,
+    their_spec: dict | None,
+    my_spec: EnvironmentSpec | None,
+    source: WeightSource,
+) -> bool:
     """Load weights into ``policy`` unless their spec or shapes do not fit
     (then count and log the refusal: a bad publication never stops an actor)."""
     try:
         if their_spec is not None and my_spec is not None:
-            my_spec.check(EnvironmentSpec.from_dict(their_spec), "this actor's env",
-                          "the learner's network")  # fmt: skip
+            my_spec.check(
+                EnvironmentSpec.from_dict(their_spec), "this actor's env", "the learner's network"
+            )
         policy.load(version, updates, state)
         source.obs_spec = their_spec
     except SpecMismatch as exc:
@@ -121,11 +131,11 @@ class NewestWeights(WeightSource):
         self.rejected = 0
         self.newest_seen = -1
 
-    def publish(self, version: int, updates: int, state: dict[str, np.ndarray],
-                obs_spec: dict | None = None) -> None:  # fmt: skip
+    def publish(
+        self, version: int, updates: int, state: dict[str, np.ndarray], obs_spec: dict | None = None
+    ) -> None:
         with self._lock:
-            self._newest = (version, updates, {k: np.array(v) for k, v in state.items()},
-                            obs_spec)  # fmt: skip
+            self._newest = (version, updates, {k: np.array(v) for k, v in state.items()}, obs_spec)
             self.newest_seen = max(self.newest_seen, version)
 
     def fetch(self, policy: LocalPolicy, timeout: float) -> bool:

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from curiosity_mapper.common.errors import ConfigError
 from curiosity_mapper.common.world import (
     BUILTIN_DIR,
     FREE,
@@ -207,7 +208,7 @@ def generate_plan(
     """
     lo, hi = area_range
     if not (10.0 <= lo <= hi):
-        raise ValueError(f"area range must satisfy 10 <= min <= max, got {area_range}")
+        raise ConfigError(f"area range must satisfy 10 <= min <= max, got {area_range}")
     rng = np.random.default_rng(seed)
     target = rng.uniform(lo, hi)
     for _ in range(max_tries):
@@ -257,7 +258,7 @@ def generate_plan(
                 (*plan.room_centre(r), float(rng.uniform(-np.pi, np.pi))) for r in biggest
             ]
             return plan
-    raise ValueError(f"could not generate an apartment in {area_range} m2 for seed {seed}")
+    raise ConfigError(f"could not generate an apartment in {area_range} m2 for seed {seed}")
 
 
 def _rect_area(r: tuple[float, float, float, float]) -> float:

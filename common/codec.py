@@ -317,8 +317,12 @@ def unpack_weights(flat: np.ndarray, spec: list) -> dict[str, np.ndarray]:
     """Inverse of :func:`pack_weights`, checking that the sizes add up."""
     out, offset = {}, 0
     for item in spec:
-        if (not isinstance(item, list) or len(item) != 2 or not isinstance(item[0], str)
-                or not isinstance(item[1], list)):  # fmt: skip
+        if (
+            not isinstance(item, list)
+            or len(item) != 2
+            or not isinstance(item[0], str)
+            or not isinstance(item[1], list)
+        ):
             raise CodecError("weights spec entries must be [name, shape]")
         name, shape = item
         if not all(isinstance(s, int) and s >= 0 for s in shape):

@@ -76,17 +76,23 @@ def add_arguments(
         if base is list and f.metadata.get("sep"):
             sep = f.metadata["sep"]
             group.add_argument(
-                *flags, dest=dest, default=argparse.SUPPRESS, metavar=f"A{sep}B",
+                *flags,
+                dest=dest,
+                default=argparse.SUPPRESS,
+                metavar=f"A{sep}B",
                 type=lambda text, sep=sep: [t for t in text.split(sep) if t],
                 help=f"{help_text} (default: {sep.join(map(str, default))})",
-            )  # fmt: skip
+            )
             continue
         if base is list:
             group.add_argument(
-                *flags, dest=dest, action="append", default=argparse.SUPPRESS,
+                *flags,
+                dest=dest,
+                action="append",
+                default=argparse.SUPPRESS,
                 metavar=f.metadata.get("metavar"),
                 help=f"{help_text} (repeatable; default: {default})",
-            )  # fmt: skip
+            )
             continue
         group.add_argument(
             *flags,
@@ -94,15 +100,20 @@ def add_arguments(
             type=base if base in (int, float, str) else str,
             choices=f.metadata.get("choices"),
             default=argparse.SUPPRESS,
-            metavar=None if f.metadata.get("choices") else f.metadata.get("metavar", f.name.upper()),
+            metavar=None
+            if f.metadata.get("choices")
+            else f.metadata.get("metavar", f.name.upper()),
             help=f"{help_text} (default: {default})",
         )
 
 
 def from_namespace(
-    cls: type[T], ns: argparse.Namespace, prefix: str = "", flatten: tuple[str, ...] = (),
+    cls: type[T],
+    ns: argparse.Namespace,
+    prefix: str = "",
+    flatten: tuple[str, ...] = (),
     **overrides: Any,
-) -> T:  # fmt: skip
+) -> T:
     """Build ``cls`` from parsed flags; unspecified flags keep the dataclass defaults."""
     hints = typing.get_type_hints(cls)
     values: dict[str, Any] = {}

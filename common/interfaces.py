@@ -37,9 +37,13 @@ class PoseSource(abc.ABC):
 
     @abc.abstractmethod
     def reset(
-        self, world: World, start_index: int, initial_pose: np.ndarray, odometry: np.ndarray,
+        self,
+        world: World,
+        start_index: int,
+        initial_pose: np.ndarray,
+        odometry: np.ndarray,
         ranges: np.ndarray,
-    ) -> PoseEstimate:  # fmt: skip
+    ) -> PoseEstimate:
         """Start a new episode at ``initial_pose`` (the map frame's origin pose)
         with the first odometry reading and scan. A SLAM source uses only the
         world's grid geometry and footprint size, never its cells."""
@@ -86,8 +90,16 @@ class TransitionSink(abc.ABC):
     stats: SinkStats
 
     @abc.abstractmethod
-    def add(self, obs, action, reward, next_obs, terminated: bool, policy_version: int,
-            episode_end: bool | None = None) -> None:  # fmt: skip
+    def add(
+        self,
+        obs,
+        action,
+        reward,
+        next_obs,
+        terminated: bool,
+        policy_version: int,
+        episode_end: bool | None = None,
+    ) -> None:
         """One transition; ``terminated`` is False for a truncated episode, whose
         last step ``episode_end`` marks (default: ``terminated``)."""
 

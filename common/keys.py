@@ -100,5 +100,9 @@ def telemetry_pattern(ns: str) -> str:
 def telemetry_keys(ns: str) -> list[str]:
     """What the monitor's dashboard subscribes to: status and episode telemetry
     only, never the weights (megabytes each) or the request/reply keys."""
-    return [f"{ns}/actor/*/status", f"{ns}/actor/*/episode", learner_status(ns),
-            f"{ns}/slam/*/status"]  # fmt: skip
+    return [
+        f"{ns}/actor/*/status",
+        f"{ns}/actor/*/episode",
+        learner_status(ns),
+        f"{ns}/slam/*/status",
+    ]

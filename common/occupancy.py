@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numba as nb
 import numpy as np
+from curiosity_mapper.common.errors import ConfigError
 from curiosity_mapper.common.world import FREE, OCCUPIED, UNKNOWN, World, save_world
 
 KNOWN, KNOWN_FOOTPRINT, ENTROPY = 0, 1, 2  # indices into the stats vector
@@ -81,9 +82,23 @@ def _refresh_field(field, mask, counts, sums, ix, iy):
 
 @nb.njit(cache=True, nogil=True)
 def integrate_scan(
-    counts, sums, footprint, field, mask, stats, ox, oy, res,
-    px, py, pth, ranges, offsets, max_range, usable_range,
-):  # fmt: skip
+    counts,
+    sums,
+    footprint,
+    field,
+    mask,
+    stats,
+    ox,
+    oy,
+    res,
+    px,
+    py,
+    pth,
+    ranges,
+    offsets,
+    max_range,
+    usable_range,
+):
     """Update the grid with one scan taken at pose (px, py, pth).
 
     ``field`` (H, W, 2) float32, when not :data:`NO_FIELD`, is kept equal to
@@ -253,7 +268,7 @@ class OccupancyGrid(CellViews):
         if footprint is None:
             footprint = np.zeros(shape, dtype=bool)
         if footprint.shape != tuple(shape):
-            raise ValueError(f"footprint shape {footprint.shape} != grid shape {shape}")
+            raise ConfigError(f"footprint shape {footprint.shape} != grid shape {shape}")
         self.footprint = np.ascontiguousarray(footprint, dtype=np.uint8)
         self.footprint_cells = int(self.footprint.sum())
         self.stats = np.array([0.0, 0.0, float(shape[0] * shape[1])])
@@ -272,11 +287,23 @@ class OccupancyGrid(CellViews):
 
     def integrate(self, pose, ranges, offsets, max_range: float, usable_range: float) -> None:
         integrate_scan(
-            self.counts, self.sums, self.footprint, NO_FIELD, NO_MASK, self.stats,
-            self.origin[0], self.origin[1], self.resolution,
-            float(pose[0]), float(pose[1]), float(pose[2]),
-            ranges, offsets, max_range, usable_range,
-        )  # fmt: skip
+            self.counts,
+            self.sums,
+            self.footprint,
+            NO_FIELD,
+            NO_MASK,
+            self.stats,
+            self.origin[0],
+            self.origin[1],
+            self.resolution,
+            float(pose[0]),
+            float(pose[1]),
+            float(pose[2]),
+            ranges,
+            offsets,
+            max_range,
+            usable_range,
+        )
 
     def recompute_stats(self) -> None:
         """Stats from the counts alone (used by the reference twin and tests)."""
@@ -328,7 +355,9 @@ def aligned_masks(world: World, grid: OccupancyGrid) -> tuple[np.ndarray, np.nda
     """(known, occupied) of ``grid`` in ``world``'s cells. Both grids share the
     cell size; their origins may differ by whole cells (a SLAM map has a margin)."""
     if abs(grid.resolution - world.resolution) > 1e-9:
-        raise ValueError(f"map resolution {grid.resolution} != world resolution {world.resolution}")
+        raise ConfigError(
+            f"map resolution {grid.resolution} != world resolution {world.resolution}"
+        )
     dx = round((world.origin[0] - grid.origin[0]) / world.resolution)
     dy = round((world.origin[1] - grid.origin[1]) / world.resolution)
     h, w = world.shape

@@ -117,7 +117,9 @@ def load_policy(path: str | Path) -> tuple[Actor, dict]:
     try:
         blob = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as exc:  # torch raises many kinds for a bad file
-        raise PolicyFileError(f"{path}: not a curiosity-mapper policy or checkpoint ({exc})") from exc
+        raise PolicyFileError(
+            f"{path}: not a curiosity-mapper policy or checkpoint ({exc})"
+        ) from exc
     if not isinstance(blob, dict) or "meta" not in blob:
         raise PolicyFileError(f"{path}: not a curiosity-mapper policy or checkpoint")
     meta = dict(blob["meta"])
@@ -128,8 +130,10 @@ def load_policy(path: str | Path) -> tuple[Actor, dict]:
         )
     spec = EnvironmentSpec.from_meta(meta)
     if spec.obs_dim != int(meta["obs_dim"]):
-        raise PolicyFileError(f"{path}: its spec ({spec.describe()}) does not fit its network "
-                              f"({meta['obs_dim']} inputs)")  # fmt: skip
+        raise PolicyFileError(
+            f"{path}: its spec ({spec.describe()}) does not fit its network "
+            f"({meta['obs_dim']} inputs)"
+        )
     meta["spec"] = spec.to_dict()
     meta.setdefault("observation_layout", spec.layout())
     actor = Actor(meta["obs_dim"], meta["hidden"], meta["layers"], np.asarray(meta["obs_scale"]))

@@ -2,7 +2,8 @@
 
 :func:`render_rgb` is a fast numpy raster (Gymnasium's ``rgb_array``);
 :func:`save_png` draws the same with matplotlib, with a legend and scale, for
-people reading a report.
+people reading a report; :func:`save_world_png` a world with its starts;
+:func:`save_counts_png` a SLAM map from its counts alone (the monitor's).
 """
 
 from __future__ import annotations
@@ -70,6 +71,35 @@ def render_rgb(
     return np.ascontiguousarray(img.repeat(scale, axis=0).repeat(scale, axis=1))
 
 
+def _figure(extent: tuple[float, float, float, float], width: float = 7.0, dpi: int = 110):
+    """A matplotlib figure (Agg: no display needed) sized to the map's aspect."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    xmin, xmax, ymin, ymax = extent
+    height = width * (ymax - ymin) / max(xmax - xmin, 1e-9) + 0.6
+    return plt.subplots(figsize=(width, height), dpi=dpi)
+
+
+def _finish(fig, ax, path: str | Path, title: str) -> Path:
+    """Axes labels, title, legend (if anything is labelled), saved and closed."""
+    import matplotlib.pyplot as plt
+
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(title)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper right", fontsize=8, framealpha=0.8)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
 def save_png(
     path: str | Path,
     world: World,
@@ -81,18 +111,11 @@ def save_png(
     title: str = "",
 ) -> Path:
     """World in grey, the robot's map in blue, trajectories and novelty circles."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.patches import Circle
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     xmin, xmax, ymin, ymax = world.extent
-    img = _base(world, grid)
-    fig, ax = plt.subplots(figsize=(7, 7 * (ymax - ymin) / (xmax - xmin) + 0.6), dpi=110)
-    ax.imshow(img, origin="lower", extent=(xmin, xmax, ymin, ymax), interpolation="nearest")
+    fig, ax = _figure(world.extent)
+    ax.imshow(_base(world, grid), origin="lower", extent=world.extent, interpolation="nearest")
     if trajectory is not None and len(trajectory):
         t = np.asarray(trajectory)
         ax.plot(t[:, 0], t[:, 1], color="#d62728", lw=1.4, label="true path")
@@ -109,12 +132,53 @@ def save_png(
                 ax.add_patch(Circle(p, novelty_k, fill=False, color="#2ca02c", lw=0.6, alpha=0.6))
     ax.set_xlim(xmin, xmax)
     ax.set_ylim(ymin, ymax)
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_title(title or world.name)
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(loc="upper right", fontsize=8, framealpha=0.8)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _finish(fig, ax, path, title or world.name)
+
+
+def save_world_png(path: str | Path, world: World) -> Path:
+    """The world with its numbered starts and their headings."""
+    fig, ax = _figure(world.extent, width=6.0, dpi=100)
+    ax.imshow(_base(world, None), origin="lower", extent=world.extent, interpolation="nearest")
+    for i, (x, y, th) in enumerate(world.starts):
+        ax.annotate(
+            "",
+            (x + 0.5 * np.cos(th), y + 0.5 * np.sin(th)),
+            (x, y),
+            arrowprops={"arrowstyle": "->", "color": "#d62728", "lw": 1.5},
+        )
+        ax.plot(x, y, "o", color="#d62728")
+        ax.text(x + 0.15, y + 0.15, str(i), color="#d62728", fontsize=11, weight="bold")
+    title = f"{world.name}: {world.floor_area():.1f} m2 of floor, starts 0-{len(world.starts) - 1}"
+    return _finish(fig, ax, path, title)
+
+
+def save_counts_png(
+    path: str | Path,
+    hits: np.ndarray,
+    visits: np.ndarray,
+    resolution: float,
+    origin,
+    occupied_threshold: float,
+    pose: np.ndarray,
+    trajectory: np.ndarray | None = None,
+    title: str = "",
+) -> Path:
+    """A map from its hit and visit counts alone (a SLAM map without its
+    world): unknown grey, free white, occupied black, the path and the pose."""
+    occ = np.where(visits > 0, hits / np.maximum(visits, 1), np.nan)
+    img = np.full((*hits.shape, 3), 205, np.uint8)
+    img[visits > 0] = 255
+    img[occ > occupied_threshold] = 30
+    ox, oy = origin
+    extent = (ox, ox + hits.shape[1] * resolution, oy, oy + hits.shape[0] * resolution)
+    fig, ax = _figure(extent, dpi=100)
+    ax.imshow(img, origin="lower", extent=extent)
+    if trajectory is not None and len(trajectory):
+        ax.plot(
+            trajectory[:, 0], trajectory[:, 1], color="#ff7f0e", lw=1.2, label="SLAM trajectory"
+        )
+    ax.plot(pose[0], pose[1], "o", color="#d62728", label="now")
+    ax.arrow(
+        pose[0], pose[1], 0.4 * np.cos(pose[2]), 0.4 * np.sin(pose[2]), width=0.03, color="#d62728"
+    )
+    return _finish(fig, ax, path, title)

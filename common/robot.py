@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 from curiosity_mapper.common.config import param
+from curiosity_mapper.common.errors import ConfigError
 
 
 @dataclass
@@ -29,9 +30,9 @@ class RobotConfig:
 
     def __post_init__(self) -> None:
         if not (self.radius > 0 and self.v_max >= 0 and self.w_max >= 0):
-            raise ValueError(f"robot: need radius > 0 and v_max, w_max >= 0, got {self}")
+            raise ConfigError(f"robot: need radius > 0 and v_max, w_max >= 0, got {self}")
         if not (self.control_period > 0 and self.substeps >= 1):
-            raise ValueError(f"robot: need control_period > 0 and substeps >= 1, got {self}")
+            raise ConfigError(f"robot: need control_period > 0 and substeps >= 1, got {self}")
 
 
 @dataclass
@@ -45,7 +46,7 @@ class LidarConfig:
 
     def __post_init__(self) -> None:
         if self.beams < 1 or not (0 <= self.min_range < self.max_range) or self.noise_std < 0:
-            raise ValueError(
+            raise ConfigError(
                 f"lidar: need beams >= 1, 0 <= min_range < max_range, noise_std >= 0, got {self}"
             )
 
@@ -67,7 +68,7 @@ class OdometryConfig:
 
     def __post_init__(self) -> None:
         if min(self.srr, self.srt, self.str, self.stt) < 0:
-            raise ValueError(f"odometry: noise parameters must be >= 0, got {self}")
+            raise ConfigError(f"odometry: noise parameters must be >= 0, got {self}")
 
 
 @nb.njit(cache=True, nogil=True)

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numba as nb
 import numpy as np
+from curiosity_mapper.common.errors import ConfigError
 from curiosity_mapper.common.raycast import beam_offsets, cast_scan
 from curiosity_mapper.common.robot import (
     LidarConfig,
@@ -37,9 +38,26 @@ class SimConfig:
 
 @nb.njit(cache=True, nogil=True)
 def sim_step(
-    solid, ox, oy, res, pose, odom, v, w, period, substeps, radius,
-    offsets, min_range, max_range, noise_std, odom_noise, normals, scratch, ranges,
-):  # fmt: skip
+    solid,
+    ox,
+    oy,
+    res,
+    pose,
+    odom,
+    v,
+    w,
+    period,
+    substeps,
+    radius,
+    offsets,
+    min_range,
+    max_range,
+    noise_std,
+    odom_noise,
+    normals,
+    scratch,
+    ranges,
+):
     """Advance ``pose`` by one action, drift ``odom`` by the noisy increment and
     write the noisy scan into ``ranges``. Returns (distance, collided).
 
@@ -53,9 +71,15 @@ def sim_step(
     relative_motion(before, pose, delta)
     n = offsets.shape[0]
     perturb_motion(
-        delta, odom_noise[0], odom_noise[1], odom_noise[2], odom_noise[3],
-        normals[n], normals[n + 1], normals[n + 2],
-    )  # fmt: skip
+        delta,
+        odom_noise[0],
+        odom_noise[1],
+        odom_noise[2],
+        odom_noise[3],
+        normals[n],
+        normals[n + 1],
+        normals[n + 2],
+    )
     compose(odom, delta)
     cast_scan(solid, ox, oy, res, pose[0], pose[1], pose[2], offsets, max_range, ranges)
     for i in range(n):
@@ -86,7 +110,7 @@ class Simulator:
         """Raise ValueError when the robot disk does not fit at ``pose``."""
         w = self.world
         if disk_collides(w.solid, *w.origin, w.resolution, pose[0], pose[1], self.cfg.robot.radius):
-            raise ValueError(
+            raise ConfigError(
                 f"start ({pose[0]:.2f}, {pose[1]:.2f}) of {w.name}: the robot "
                 f"(radius {self.cfg.robot.radius} m) overlaps a wall"
             )
@@ -112,9 +136,24 @@ class Simulator:
         r, lidar, world = self.cfg.robot, self.cfg.lidar, self.world
         normals = self.rng.standard_normal(lidar.beams + 3)
         dist, collided = sim_step(
-            world.solid, world.origin[0], world.origin[1], world.resolution,
-            self.pose, self.odom, v, w, r.control_period, r.substeps, r.radius,
-            self.offsets, lidar.min_range, lidar.max_range, lidar.noise_std,
-            self._odom_noise, normals, self._scratch, self.ranges,
-        )  # fmt: skip
+            world.solid,
+            world.origin[0],
+            world.origin[1],
+            world.resolution,
+            self.pose,
+            self.odom,
+            v,
+            w,
+            r.control_period,
+            r.substeps,
+            r.radius,
+            self.offsets,
+            lidar.min_range,
+            lidar.max_range,
+            lidar.noise_std,
+            self._odom_noise,
+            normals,
+            self._scratch,
+            self.ranges,
+        )
         return float(dist), bool(collided)

@@ -26,8 +26,12 @@ POSE_SCALE = 10.0  # metres: the pose estimate enters as x / 10, y / 10, theta /
 ACTION_LOW = (0.0, -1.0)
 ACTION_HIGH = (1.0, 1.0)
 ACTION_MEANING = ("sigmoid: fraction of v_max", "tanh: fraction of w_max")
-_FIXED = (("pose_estimate", 3), ("previous_action", 2), ("remaining_map_fraction", 1),
-          ("actions_left_fraction", 1))  # fmt: skip
+_FIXED = (
+    ("pose_estimate", 3),
+    ("previous_action", 2),
+    ("remaining_map_fraction", 1),
+    ("actions_left_fraction", 1),
+)
 
 
 @dataclass(frozen=True)
@@ -62,9 +66,13 @@ class EnvironmentSpec:
         that decides a crash (0.2 m vs 0.5 m to a wall) is then 0.1 of input,
         not 0.03. The novelty sectors are already in [0, 1]."""
         return np.concatenate(
-            [np.full(self.beams, RANGE_SCALE), [POSE_SCALE, POSE_SCALE, np.pi], np.ones(4),
-             np.ones(self.novelty_sectors)]
-        ).astype(np.float32)  # fmt: skip
+            [
+                np.full(self.beams, RANGE_SCALE),
+                [POSE_SCALE, POSE_SCALE, np.pi],
+                np.ones(4),
+                np.ones(self.novelty_sectors),
+            ]
+        ).astype(np.float32)
 
     def action(self) -> dict:
         return {"low": list(ACTION_LOW), "high": list(ACTION_HIGH), "meaning": list(ACTION_MEANING)}
@@ -76,8 +84,11 @@ class EnvironmentSpec:
     def from_dict(cls, data: Any) -> EnvironmentSpec:
         """A spec from a message or a file; a clear error for anything else."""
         try:
-            return cls(int(data["beams"]), int(data.get("novelty_sectors", 0)),
-                       float(data.get("max_range", 10.0)))  # fmt: skip
+            return cls(
+                int(data["beams"]),
+                int(data.get("novelty_sectors", 0)),
+                float(data.get("max_range", 10.0)),
+            )
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             raise SpecMismatch(f"not an observation spec: {data!r} ({exc})") from exc
 
@@ -92,8 +103,10 @@ class EnvironmentSpec:
         return cls(beams, sectors)
 
     def describe(self) -> str:
-        return (f"{self.obs_dim} values ({self.beams} beams, {self.novelty_sectors} novelty "
-                f"sectors, range {self.max_range:g} m)")  # fmt: skip
+        return (
+            f"{self.obs_dim} values ({self.beams} beams, {self.novelty_sectors} novelty "
+            f"sectors, range {self.max_range:g} m)"
+        )
 
     def check(self, other: EnvironmentSpec, mine: str, theirs: str) -> None:
         """Raise :class:`SpecMismatch` naming both sides unless ``other`` equals this."""

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import queue
 import socket
 from dataclasses import dataclass, field
 
@@ -24,17 +25,25 @@ class ZenohOptions:
     """How a role joins the Zenoh network."""
 
     mode: str = param(
-        "", "zenoh mode (default: client when --connect is given, a router routing for its "
-        "clients; else peer)", choices=["", "peer", "client", "router"],
-    )  # fmt: skip
-    connect: list[str] = param([], "endpoint to connect to, e.g. tcp/127.0.0.1:7447",
-                               metavar="ENDPOINT")  # fmt: skip
-    listen: list[str] = param([], "endpoint to listen on, e.g. tcp/127.0.0.1:7447",
-                              metavar="ENDPOINT")  # fmt: skip
+        "",
+        "zenoh mode (default: client when --connect is given, a router routing for its "
+        "clients; else peer)",
+        choices=["", "peer", "client", "router"],
+    )
+    connect: list[str] = param(
+        [], "endpoint to connect to, e.g. tcp/127.0.0.1:7447", metavar="ENDPOINT"
+    )
+    listen: list[str] = param(
+        [], "endpoint to listen on, e.g. tcp/127.0.0.1:7447", metavar="ENDPOINT"
+    )
     namespace: str = param("cm", "key prefix of this run; runs with different ones never mix")
     multicast_scouting: bool = param(False, "discover peers by UDP multicast (off: loopback-safe)")
-    config_file: str = param("", "a zenoh json5 config file applied first (TLS, ACL, users)",
-                             flag="--zenoh-config", metavar="FILE")  # fmt: skip
+    config_file: str = param(
+        "",
+        "a zenoh json5 config file applied first (TLS, ACL, users)",
+        flag="--zenoh-config",
+        metavar="FILE",
+    )
 
     def __post_init__(self) -> None:
         from curiosity_mapper.common.keys import check_namespace
@@ -61,8 +70,9 @@ def zenoh_config(opts: ZenohOptions) -> zenoh.Config:
         # A role may start before the one it connects to: keep trying instead of
         # failing (a client's open() returns once connected; a peer's at once).
         conf.insert_json5("connect/timeout_ms", '{"router": -1, "peer": -1, "client": -1}')
-        conf.insert_json5("connect/exit_on_failure",
-                          '{"router": false, "peer": false, "client": false}')  # fmt: skip
+        conf.insert_json5(
+            "connect/exit_on_failure", '{"router": false, "peer": false, "client": false}'
+        )
         retry = {"period_init_ms": 200, "period_max_ms": 2000, "period_increase_factor": 2}
         conf.insert_json5("connect/retry", json.dumps(retry))
     if opts.listen:
@@ -96,3 +106,47 @@ class LocalEndpoint:
     @property
     def endpoint(self) -> str:
         return f"tcp/127.0.0.1:{self.port}"
+
+
+class QueryInbox:
+    """Queries taken in on Zenoh's threads and answered on the owner's.
+
+    A queryable's callback must never block, so :meth:`callback` only
+    enqueues; a full inbox drops the query (its client times out and asks
+    again) and counts it. The owner's loop takes them one at a time (:meth:`take`)
+    and answers with :func:`answer`."""
+
+    def __init__(self, maxsize: int = 1024) -> None:
+        self.queue: queue.Queue = queue.Queue(maxsize=maxsize)
+        self.dropped = 0
+
+    def callback(self, kind: str = ""):
+        def on_query(query) -> None:  # zenoh thread: never block
+            try:
+                self.queue.put_nowait((kind, query))
+            except queue.Full:
+                self.dropped += 1
+
+        return on_query
+
+    def take(self, timeout: float):
+        """(kind, query, payload bytes), or None after ``timeout`` seconds."""
+        try:
+            kind, query = self.queue.get(timeout=timeout)
+        except queue.Empty:
+            return None
+        return kind, query, query.payload.to_bytes() if query.payload is not None else b""
+
+    def empty(self) -> bool:
+        return self.queue.empty()
+
+    def qsize(self) -> int:
+        return self.queue.qsize()
+
+
+def answer(query, ok: bool, reply: bytes) -> None:
+    """Reply to a query: the payload on success, an error reply otherwise."""
+    if ok:
+        query.reply(query.key_expr, reply)
+    else:
+        query.reply_err(reply)

@@ -26,6 +26,7 @@ from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig
 from curiosity_mapper.actors.frontier import explorer_for
 from curiosity_mapper.actors.policies import RandomPolicy
 from curiosity_mapper.common.catalog import resolve_world
+from curiosity_mapper.common.errors import ConfigError
 from curiosity_mapper.common.policy import greedy_action, load_policy
 from curiosity_mapper.wiring import make_env
 
@@ -60,8 +61,9 @@ def make_policy(spec: str, env: ApartmentExploreEnv, seed: int):
     if spec == "random":
         return _Random(seed)
     if not Path(spec).is_file():
-        raise ValueError(f"evaluate: --policy must be frontier, random or a policy file; "
-                         f"no such file: {spec}")  # fmt: skip
+        raise ConfigError(
+            f"evaluate: --policy must be frontier, random or a policy file; no such file: {spec}"
+        )
     return _Greedy(spec)
 
 
@@ -107,11 +109,19 @@ def _stats(runs: list[dict]) -> dict:
     }
 
 
-def evaluate(spec: str, worlds: list[str], starts: int, runs: int, out: Path | None,
-             env_cfg: EnvConfig | None = None, seed: int = 0, log=print) -> dict:  # fmt: skip
+def evaluate(
+    spec: str,
+    worlds: list[str],
+    starts: int,
+    runs: int,
+    out: Path | None,
+    env_cfg: EnvConfig | None = None,
+    seed: int = 0,
+    log=print,
+) -> dict:
     base = replace(env_cfg or EnvConfig(completeness_goal=EVAL_GOAL), pose_source="rbpf")
     if starts < 1 or runs < 1:
-        raise ValueError("evaluate: --starts and --runs must be >= 1")
+        raise ConfigError("evaluate: --starts and --runs must be >= 1")
     # A policy file is loaded once; its env gets the observation the policy was
     # trained on (older files: the paper's Eq. 8).
     greedy = _Greedy(spec) if spec not in BUILTIN_POLICIES and Path(spec).is_file() else None
@@ -120,15 +130,18 @@ def evaluate(spec: str, worlds: list[str], starts: int, runs: int, out: Path | N
     names = [resolve_world(w).name for w in worlds]  # results and pictures go by name
     if len(set(names)) < len(names):
         twice = sorted({n for n in names if names.count(n) > 1})
-        raise ValueError(f"evaluate: more than one world is named {', '.join(twice)} "
-                         f"(from {', '.join(worlds)}); give each map its own name")  # fmt: skip
+        raise ConfigError(
+            f"evaluate: more than one world is named {', '.join(twice)} "
+            f"(from {', '.join(worlds)}); give each map its own name"
+        )
     all_runs, per_world = [], {}
     label = policy_label(spec)
     for world in worlds:
         env = make_env(replace(base, world=world))
         if starts > len(env.world.starts):
-            raise ValueError(f"evaluate: {world} has {len(env.world.starts)} starts, "
-                             f"asked for {starts}")  # fmt: skip
+            raise ConfigError(
+                f"evaluate: {world} has {len(env.world.starts)} starts, asked for {starts}"
+            )
         policy = greedy or make_policy(spec, env, seed)
         world_runs = []
         for k in range(starts):
@@ -140,15 +153,24 @@ def evaluate(spec: str, worlds: list[str], starts: int, runs: int, out: Path | N
                     env.save_png(picture, f"{label} on {env.world.name}, start {k}, run {r}")
                     result["picture"] = str(picture)
                 world_runs.append(result)
-                log(f"[evaluate] {label} {env.world.name} start {k} run {r}: completeness "
+                log(
+                    f"[evaluate] {label} {env.world.name} start {k} run {r}: completeness "
                     f"{100 * result['completeness']:.1f} %, {result['length_m']:.1f} m, "
                     f"{result['actions']} actions{' (crash)' if result['crashed'] else ''}, "
-                    f"{result['decision_ms']:.2f} ms/decision")  # fmt: skip
+                    f"{result['decision_ms']:.2f} ms/decision"
+                )
         env.close()
         per_world[env.world.name] = _stats(world_runs)
         all_runs += world_runs
-    doc = {"policy": spec, "world": ",".join(per_world), "runs": all_runs, **_stats(all_runs),
-           "per_world": per_world, "starts": starts, "runs_per_start": runs}  # fmt: skip
+    doc = {
+        "policy": spec,
+        "world": ",".join(per_world),
+        "runs": all_runs,
+        **_stats(all_runs),
+        "per_world": per_world,
+        "starts": starts,
+        "runs_per_start": runs,
+    }
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         (out / f"{label}.json").write_text(json.dumps(doc, indent=1))
@@ -158,8 +180,10 @@ def evaluate(spec: str, worlds: list[str], starts: int, runs: int, out: Path | N
 
 def markdown_table(results: dict[str, dict]) -> str:
     """Table 1's layout: env, approach, completeness %, length m (mean +- std)."""
-    lines = ["| env | approach | completeness % | length m | crashes | ms / decision |",
-             "| --- | --- | --- | --- | --- | --- |"]  # fmt: skip
+    lines = [
+        "| env | approach | completeness % | length m | crashes | ms / decision |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
     worlds = sorted({w for doc in results.values() for w in doc["per_world"]})
     for world in worlds:
         for label, doc in results.items():

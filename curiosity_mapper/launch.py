@@ -47,13 +47,15 @@ class LocalRun:
     resume: bool = param(False, "the learner continues the run in --out")
     seed: int = param(0, "seed of the learner and (x1000 + i) of actor i")
     learner_arg: list[str] = param(
-        [], "extra flag for the learner (repeatable), e.g. --learner-arg=--ddpg.n-step=5",
+        [],
+        "extra flag for the learner (repeatable), e.g. --learner-arg=--ddpg.n-step=5",
         metavar="FLAG",
-    )  # fmt: skip
+    )
     actor_arg: list[str] = param(
-        [], "extra flag for every actor (repeatable), e.g. --actor-arg=--novelty-sectors=8",
+        [],
+        "extra flag for every actor (repeatable), e.g. --actor-arg=--novelty-sectors=8",
         metavar="FLAG",
-    )  # fmt: skip
+    )
     slam_arg: list[str] = param([], "extra flag for the SLAM service (repeatable)", metavar="FLAG")
     quiet: bool = param(False, "no progress line")
 
@@ -74,9 +76,20 @@ def actor_quota(run: LocalRun, i: int) -> list[str]:
 
 def actor_argv(run: LocalRun, i: int) -> list[str]:
     """Actor i's own flags (the network's aside), the same for every launcher."""
-    return ["--id", f"actor{i}", "--seed", str(run.seed * 1000 + i), "--world", run.world,
-            "--start", run.start, "--reward", run.reward, *actor_quota(run, i),
-            *run.actor_arg]  # fmt: skip
+    return [
+        "--id",
+        f"actor{i}",
+        "--seed",
+        str(run.seed * 1000 + i),
+        "--world",
+        run.world,
+        "--start",
+        run.start,
+        "--reward",
+        run.reward,
+        *actor_quota(run, i),
+        *run.actor_arg,
+    ]
 
 
 def check_run(run: LocalRun) -> dict:
@@ -113,16 +126,29 @@ def actor_reports(folder: Path, ids: list[str]) -> dict[str, dict]:
 def summarize(learner: dict, reports: dict[str, dict], actor_ids: list[str]) -> dict:
     """The run's summary in the contract's keys: ``env_steps`` as the actors
     counted them, ``transitions_received`` as the learner did."""
-    keys_ = ["episodes", "transitions_received", "per_actor_transitions", "learner_updates",
-             "policy_version", "checkpoint"]  # fmt: skip
+    keys_ = [
+        "episodes",
+        "transitions_received",
+        "per_actor_transitions",
+        "learner_updates",
+        "policy_version",
+        "checkpoint",
+    ]
     out = {k: learner.get(k) for k in keys_}
     counted = [reports[a]["env_steps"] for a in actor_ids if a in reports]
     out["env_steps"] = int(sum(counted)) if len(counted) == len(actor_ids) else None
     out["per_actor_env_steps"] = {a: reports[a]["env_steps"] for a in actor_ids if a in reports}
     out["actors_reported"] = len(counted)
     out["actor_episodes"] = int(sum(reports[a]["episodes"] for a in reports))
-    for k in ("rejected", "gaps", "duplicates", "per_actor_policy_version", "max_policy_lag",
-              "guided_episodes", "observation_spec"):  # fmt: skip
+    for k in (
+        "rejected",
+        "gaps",
+        "duplicates",
+        "per_actor_policy_version",
+        "max_policy_lag",
+        "guided_episodes",
+        "observation_spec",
+    ):
         out[k] = learner.get(k)
     return out
 
@@ -137,8 +163,12 @@ class Launcher:
         if not run.resume and run_on_record(self.out):
             stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
             moved = set_aside(self.out, stamp)
-            print(f"[train] {self.out} held an earlier run: moved to {moved} "
-                  "(--resume goes on with a run instead)", file=sys.stderr, flush=True)  # fmt: skip
+            print(
+                f"[train] {self.out} held an earlier run: moved to {moved} "
+                "(--resume goes on with a run instead)",
+                file=sys.stderr,
+                flush=True,
+            )
         self.logs = self.out / "logs"
         self.logs.mkdir(parents=True, exist_ok=True)
         self.procs: dict[str, subprocess.Popen] = {}
@@ -151,7 +181,7 @@ class Launcher:
     def _spawn(self, name: str, argv: list[str]) -> None:
         log = open(self.logs / f"{name}.log", "ab")  # noqa: SIM115 (owned by the child)
         self.procs[name] = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT)
-        self.argv[name] = argv[len(cli_argv()):]
+        self.argv[name] = argv[len(cli_argv()) :]
 
     def _record(self) -> None:
         """Append this launch to ``DIR/launches.jsonl``: every role's flags and
@@ -168,12 +198,16 @@ class Launcher:
         self.actor_config = next(iter(check_run(r).values()))
         self._spawn("router", cli_argv("router", "--listen", self.endpoint, "--namespace", self.ns))
         if not r.quiet:
-            print(f"[train] router {self.endpoint}, namespace {self.ns}; watch with: "
-                  f"curiosity-mapper monitor --connect {self.endpoint} --namespace {self.ns}",
-                  file=sys.stderr, flush=True)  # fmt: skip
+            print(
+                f"[train] router {self.endpoint}, namespace {self.ns}; watch with: "
+                f"curiosity-mapper monitor --connect {self.endpoint} --namespace {self.ns}",
+                file=sys.stderr,
+                flush=True,
+            )
         self._spawn("slam", cli_argv("slam", *net, "--service-id", "slam0", *r.slam_arg))
-        learner = cli_argv("learner", *net, "--out", str(self.out), "--seed", str(r.seed),
-                           *r.learner_arg)  # fmt: skip
+        learner = cli_argv(
+            "learner", *net, "--out", str(self.out), "--seed", str(r.seed), *r.learner_arg
+        )
         if r.resume:
             learner.append("--resume")
         self._spawn("learner", learner)
@@ -194,9 +228,11 @@ class Launcher:
             return
         self._last_line = now
         eps = [a.get("received", 0) for a in st.get("actors", {}).values()]
-        line = (f"[train] {now - t0:6.0f} s  episodes {st.get('episodes', 0):4d}"
-                f"  transitions {sum(eps):7d}  updates {st.get('updates', 0):7d}"
-                f"  policy v{st.get('policy_version', 0)}")  # fmt: skip
+        line = (
+            f"[train] {now - t0:6.0f} s  episodes {st.get('episodes', 0):4d}"
+            f"  transitions {sum(eps):7d}  updates {st.get('updates', 0):7d}"
+            f"  policy v{st.get('policy_version', 0)}"
+        )
         print(("\r" + line) if tty else line, end="" if tty else "\n", file=sys.stderr, flush=True)
 
     def _dead(self) -> str | None:

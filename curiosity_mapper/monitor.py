@@ -28,6 +28,7 @@ import numpy as np
 from curiosity_mapper.common import keys
 from curiosity_mapper.common.codec import CodecError, decode, encode
 from curiosity_mapper.common.config import param
+from curiosity_mapper.common.errors import RunFailed
 
 TELEMETRY_ROLES = ("actor", "learner", "slam")  # roles that publish status messages
 
@@ -90,22 +91,38 @@ class RunView:
 
     def _base(self, role: str, ident: str) -> dict:
         state, age = self._state(role, ident)
-        return {"state": state, "alive": bool(self.alive.get((role, ident), False)),
-                "age_s": None if age is None else round(age, 1)}  # fmt: skip
+        return {
+            "state": state,
+            "alive": bool(self.alive.get((role, ident), False)),
+            "age_s": None if age is None else round(age, 1),
+        }
 
     def actor(self, ident: str) -> dict:
         st = self.status.get(("actor", ident), (0.0, {}))[1]
         last = self.episodes.get(ident) or st.get("last_episode") or {}
         return {
             **self._base("actor", ident),
-            **{k: st.get(k) for k in ("steps", "steps_per_s", "episodes", "policy_version",
-                                      "policy_lag", "unacked_batches", "resends", "blocked_s",
-                                      "weights_rejected")},
-            "last_episode": {k: last.get(k) for k in ("episode", "completeness", "actions",
-                                                      "length_m", "return", "crashed")},
+            **{
+                k: st.get(k)
+                for k in (
+                    "steps",
+                    "steps_per_s",
+                    "episodes",
+                    "policy_version",
+                    "policy_lag",
+                    "unacked_batches",
+                    "resends",
+                    "blocked_s",
+                    "weights_rejected",
+                )
+            },
+            "last_episode": {
+                k: last.get(k)
+                for k in ("episode", "completeness", "actions", "length_m", "return", "crashed")
+            },
             "slam": st.get("slam", {}),
             "noise": st.get("noise", {}),
-        }  # fmt: skip
+        }
 
     def learner(self) -> dict | None:
         ids = self._ids("learner")
@@ -116,22 +133,46 @@ class RunView:
         per_actor = st.get("actors") or {}
         return {
             **self._base("learner", ids[0]),
-            **{k: st.get(k) for k in ("updates", "updates_per_s", "policy_version", "replay_size",
-                                      "replay_capacity", "samples_per_insert", "episodes",
-                                      "rejected", "last_rejection", "losses", "device")},
+            **{
+                k: st.get(k)
+                for k in (
+                    "updates",
+                    "updates_per_s",
+                    "policy_version",
+                    "replay_size",
+                    "replay_capacity",
+                    "samples_per_insert",
+                    "episodes",
+                    "rejected",
+                    "last_rejection",
+                    "losses",
+                    "device",
+                )
+            },
             "replay_fill": round(st["replay_size"] / cap, 4) if cap else None,
             "gaps": sum(int(a.get("gaps", 0)) for a in per_actor.values()),
             "actors_seen": sorted(per_actor),
-        }  # fmt: skip
+        }
 
     def slam(self, ident: str) -> dict:
         st = self.status.get(("slam", ident), (0.0, {}))[1]
         return {
             **self._base("slam", ident),
-            **{k: st.get(k) for k in ("sessions", "updates_per_s", "requests_per_s",
-                                      "latency_ms_p50", "latency_ms_p99", "served", "rejected",
-                                      "expired", "queue_dropped")},
-        }  # fmt: skip
+            **{
+                k: st.get(k)
+                for k in (
+                    "sessions",
+                    "updates_per_s",
+                    "requests_per_s",
+                    "latency_ms_p50",
+                    "latency_ms_p99",
+                    "served",
+                    "rejected",
+                    "expired",
+                    "queue_dropped",
+                )
+            },
+        }
 
     def snapshot(self) -> dict:
         """The ``--once --json`` document."""
@@ -175,8 +216,11 @@ class _Feed:
             put(("alive", str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT))
 
         self.subs = [session.declare_subscriber(k, on_sample) for k in key_exprs]
-        self.subs.append(session.liveliness().declare_subscriber(
-            keys.alive_pattern(view.ns), on_alive, history=True))  # fmt: skip
+        self.subs.append(
+            session.liveliness().declare_subscriber(
+                keys.alive_pattern(view.ns), on_alive, history=True
+            )
+        )
 
     def drain(self, timeout: float = 0.0) -> None:
         deadline = time.monotonic() + timeout
@@ -223,8 +267,9 @@ def dashboard(zopts, cfg: MonitorConfig, stop: threading.Event) -> None:
     console = Console()
     with open_session(zopts) as session:
         feed = _Feed(session, view, keys.telemetry_keys(zopts.namespace), cfg.queue_size)
-        with Live(render(view.snapshot(), feed.dropped), console=console,
-                  refresh_per_second=4) as live:  # fmt: skip
+        with Live(
+            render(view.snapshot(), feed.dropped), console=console, refresh_per_second=4
+        ) as live:
             while not stop.is_set():
                 feed.drain(cfg.refresh)
                 live.update(render(view.snapshot(), feed.dropped))
@@ -259,46 +304,88 @@ def render(doc: dict, dropped: int = 0):
     def state(d: dict) -> str:
         return f"[{_STATE_STYLE[d['state']]}]{d['state']}[/]"
 
-    actors = Table(title="actors (last %: completeness of the last episode, ! = crashed)",
-                   expand=True)  # fmt: skip
-    for col in ("id", "state", "step/s", "steps", "eps", "ver", "lag", "last %", "acts", "m",
-                "return", "unack", "noise"):  # fmt: skip
+    actors = Table(
+        title="actors (last %: completeness of the last episode, ! = crashed)", expand=True
+    )
+    for col in (
+        "id",
+        "state",
+        "step/s",
+        "steps",
+        "eps",
+        "ver",
+        "lag",
+        "last %",
+        "acts",
+        "m",
+        "return",
+        "unack",
+        "noise",
+    ):
         actors.add_column(col, justify="right" if col not in ("id", "state") else "left")
     for ident, a in doc["actors"].items():
         last = a["last_episode"]
         compl = last.get("completeness")
         actors.add_row(
-            ident, state(a), _fmt(a["steps_per_s"], ".1f"), _fmt(a["steps"]), _fmt(a["episodes"]),
-            _fmt(a["policy_version"]), _fmt(a["policy_lag"]),
+            ident,
+            state(a),
+            _fmt(a["steps_per_s"], ".1f"),
+            _fmt(a["steps"]),
+            _fmt(a["episodes"]),
+            _fmt(a["policy_version"]),
+            _fmt(a["policy_lag"]),
             "-" if compl is None else f"{100 * compl:.1f}" + ("!" if last["crashed"] else ""),
-            _fmt(last.get("actions")), _fmt(last.get("length_m"), ".1f"),
-            _fmt(last.get("return"), ".1f"), _fmt(a["unacked_batches"]), _noise(a["noise"]),
-        )  # fmt: skip
+            _fmt(last.get("actions")),
+            _fmt(last.get("length_m"), ".1f"),
+            _fmt(last.get("return"), ".1f"),
+            _fmt(a["unacked_batches"]),
+            _noise(a["noise"]),
+        )
     parts = [actors]
     lr = doc["learner"]
     learner = Table(title="learner (fill: replay fill; critic / actor: losses)", expand=True)
-    for col in ("state", "upd/s", "updates", "ver", "replay", "fill", "critic", "actor", "rej",
-                "gaps"):  # fmt: skip
+    for col in (
+        "state",
+        "upd/s",
+        "updates",
+        "ver",
+        "replay",
+        "fill",
+        "critic",
+        "actor",
+        "rej",
+        "gaps",
+    ):
         learner.add_column(col, justify="left" if col == "state" else "right")
     if lr is not None:
         losses = lr.get("losses") or {}
         learner.add_row(
-            state(lr), _fmt(lr["updates_per_s"], ".1f"), _fmt(lr["updates"]),
-            _fmt(lr["policy_version"]), _fmt(lr["replay_size"]),
+            state(lr),
+            _fmt(lr["updates_per_s"], ".1f"),
+            _fmt(lr["updates"]),
+            _fmt(lr["policy_version"]),
+            _fmt(lr["replay_size"]),
             "-" if lr["replay_fill"] is None else f"{100 * lr['replay_fill']:.2f} %",
-            _fmt(losses.get("losses/critic"), ".4f"), _fmt(losses.get("losses/actor"), ".4f"),
-            _fmt(lr["rejected"]), _fmt(lr["gaps"]),
-        )  # fmt: skip
+            _fmt(losses.get("losses/critic"), ".4f"),
+            _fmt(losses.get("losses/actor"), ".4f"),
+            _fmt(lr["rejected"]),
+            _fmt(lr["gaps"]),
+        )
     parts.append(learner)
     slam = Table(title="SLAM services", expand=True)
     for col in ("id", "state", "sessions", "upd/s", "req/s", "p50 ms", "p99 ms", "rej"):
         slam.add_column(col, justify="left" if col in ("id", "state") else "right")
     for ident, s in doc["slam"].items():
         slam.add_row(
-            ident, state(s), _fmt(s["sessions"]), _fmt(s["updates_per_s"], ".1f"),
-            _fmt(s["requests_per_s"], ".1f"), _fmt(s["latency_ms_p50"], ".1f"),
-            _fmt(s["latency_ms_p99"], ".1f"), _fmt(s["rejected"]),
-        )  # fmt: skip
+            ident,
+            state(s),
+            _fmt(s["sessions"]),
+            _fmt(s["updates_per_s"], ".1f"),
+            _fmt(s["requests_per_s"], ".1f"),
+            _fmt(s["latency_ms_p50"], ".1f"),
+            _fmt(s["latency_ms_p99"], ".1f"),
+            _fmt(s["rejected"]),
+        )
     parts.append(slam)
     alive = ", ".join(f"{role}: {' '.join(ids)}" for role, ids in doc["alive"].items())
     parts.append(
@@ -358,61 +445,62 @@ def save_map(zopts, cfg: MonitorConfig, actor_id: str, out: Path) -> dict:
 
     view = RunView(zopts.namespace, cfg.silent_after)
     with open_session(zopts) as session:
-        feed = _Feed(session, view, [keys.actor_status(zopts.namespace, actor_id)],
-                     cfg.queue_size)  # fmt: skip
+        feed = _Feed(session, view, [keys.actor_status(zopts.namespace, actor_id)], cfg.queue_size)
         deadline = time.monotonic() + cfg.wait
         while ("actor", actor_id) not in view.status and time.monotonic() < deadline:
             feed.drain(0.2)
         feed.close()
         if ("actor", actor_id) not in view.status:
-            raise SystemExit(f"monitor: no status from actor '{actor_id}' within {cfg.wait} s "
-                             f"in namespace '{zopts.namespace}'")  # fmt: skip
+            raise RunFailed(
+                f"no status from actor '{actor_id}' within {cfg.wait} s "
+                f"in namespace '{zopts.namespace}'"
+            )
         slam = view.status[("actor", actor_id)][1].get("slam") or {}
         if slam.get("mode") != "remote":
-            raise SystemExit(f"monitor: actor '{actor_id}' runs its SLAM in-process "
-                             f"({slam.get('mode', 'unknown')}); only a SLAM service's map can "
-                             "be fetched")  # fmt: skip
-        replies = list(session.get(keys.slam_rpc(zopts.namespace, slam["service"]),
-                                   payload=encode("slam.map", session=slam["session"]),
-                                   timeout=10.0))  # fmt: skip
+            raise RunFailed(
+                f"actor '{actor_id}' runs its SLAM in-process "
+                f"({slam.get('mode', 'unknown')}); only a SLAM service's map can "
+                "be fetched"
+            )
+        replies = list(
+            session.get(
+                keys.slam_rpc(zopts.namespace, slam["service"]),
+                payload=encode("slam.map", session=slam["session"]),
+                timeout=10.0,
+            )
+        )
     reply = next((r for r in replies if r.ok is not None), None)
     if reply is None:
-        reason = (replies[0].err.payload.to_bytes().decode(errors="replace") if replies
-                  else "no reply")  # fmt: skip
-        raise SystemExit(f"monitor: SLAM service '{slam['service']}' gave no map: {reason}")
+        reason = (
+            replies[0].err.payload.to_bytes().decode(errors="replace") if replies else "no reply"
+        )
+        raise RunFailed(f"SLAM service '{slam['service']}' gave no map: {reason}")
     msg = decode(reply.ok.payload.to_bytes(), expect="slam.map_reply")
-    return {"actor": actor_id, "service": slam["service"], "session": slam["session"],
-            **draw_map(msg.fields, out, f"{actor_id}: SLAM map ({slam['service']})")}  # fmt: skip
+    return {
+        "actor": actor_id,
+        "service": slam["service"],
+        "session": slam["session"],
+        **draw_map(msg.fields, out, f"{actor_id}: SLAM map ({slam['service']})"),
+    }
 
 
 def draw_map(fields: dict, out: Path, title: str) -> dict:
-    import matplotlib
+    from curiosity_mapper.common.render import save_counts_png
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    hits, visits = fields["hits"], fields["visits"]
-    occ = np.where(visits > 0, hits / np.maximum(visits, 1), np.nan)
-    img = np.full((*hits.shape, 3), 205, np.uint8)
-    img[visits > 0] = 255
-    img[occ > fields["occupied_threshold"]] = 30
-    res, (ox, oy) = fields["resolution"], fields["origin"]
-    extent = (ox, ox + hits.shape[1] * res, oy, oy + hits.shape[0] * res)
-    fig, ax = plt.subplots(figsize=(7, 7 * hits.shape[0] / max(hits.shape[1], 1) + 0.5))
-    ax.imshow(img, origin="lower", extent=extent)
     traj = fields.get("trajectory")
-    if traj is not None and len(traj):
-        ax.plot(traj[:, 0], traj[:, 1], color="#ff7f0e", lw=1.2, label="SLAM trajectory")
-    pose = fields["pose"]
-    ax.plot(pose[0], pose[1], "o", color="#d62728", label="now")
-    ax.arrow(pose[0], pose[1], 0.4 * np.cos(pose[2]), 0.4 * np.sin(pose[2]), width=0.03,
-             color="#d62728")  # fmt: skip
-    ax.set_title(title)
-    ax.set_xlabel("x [m]")
-    ax.legend(loc="upper right", fontsize=8)
-    fig.tight_layout()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
-    plt.close(fig)
-    return {"picture": str(out), "known_cells": int((visits > 0).sum()),
-            "trajectory_poses": 0 if traj is None else int(len(traj))}  # fmt: skip
+    save_counts_png(
+        out,
+        fields["hits"],
+        fields["visits"],
+        fields["resolution"],
+        fields["origin"],
+        fields["occupied_threshold"],
+        fields["pose"],
+        traj,
+        title,
+    )
+    return {
+        "picture": str(out),
+        "known_cells": int((fields["visits"] > 0).sum()),
+        "trajectory_poses": 0 if traj is None else int(len(traj)),
+    }

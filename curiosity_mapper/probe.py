@@ -17,6 +17,7 @@ import numpy as np
 import torch
 
 from curiosity_mapper.actors.env import EnvConfig
+from curiosity_mapper.common.errors import ConfigError
 from curiosity_mapper.common.policy import Actor, load_policy
 from curiosity_mapper.learner.networks import Critic
 from curiosity_mapper.wiring import make_env
@@ -25,7 +26,7 @@ from curiosity_mapper.wiring import make_env
 def _nets(path: Path) -> tuple[Actor, list[Critic], dict]:
     blob = torch.load(path, map_location="cpu", weights_only=False)
     if not isinstance(blob, dict) or "ddpg" not in blob:
-        raise ValueError(f"{path}: not a training checkpoint (a policy file has no critic)")
+        raise ConfigError(f"{path}: not a training checkpoint (a policy file has no critic)")
     actor, meta = load_policy(path)
     state = blob["ddpg"]
     dim, hidden, layers = meta["obs_dim"], meta["hidden"], meta["layers"]
@@ -40,11 +41,23 @@ def _nets(path: Path) -> tuple[Actor, list[Critic], dict]:
 
 
 @torch.no_grad()
-def probe(checkpoint: str | Path, world: str = "env1", start: int = 0, seed: int = 0,
-          gamma: float = 0.99, every: int = 25, max_actions: int = 500) -> dict:  # fmt: skip
+def probe(
+    checkpoint: str | Path,
+    world: str = "env1",
+    start: int = 0,
+    seed: int = 0,
+    gamma: float = 0.99,
+    every: int = 25,
+    max_actions: int = 500,
+) -> dict:
     actor, critics, meta = _nets(Path(checkpoint))
-    cfg = replace(EnvConfig(), world=world, pose_source="rbpf", max_actions=max_actions,
-                  novelty_sectors=int(meta.get("novelty_sectors", 0)))  # fmt: skip
+    cfg = replace(
+        EnvConfig(),
+        world=world,
+        pose_source="rbpf",
+        max_actions=max_actions,
+        novelty_sectors=int(meta.get("novelty_sectors", 0)),
+    )
     env = make_env(cfg)
     obs, info = env.reset(seed=seed, options={"start": start})
     q, rewards, poses, done = [], [], [], False
@@ -64,14 +77,25 @@ def probe(checkpoint: str | Path, world: str = "env1", start: int = 0, seed: int
     q_arr = np.array(q)
     zero = ret < 1e-6  # the actions after which the episode paid nothing more
     return {
-        "checkpoint": str(checkpoint), "world": world, "start": start, "actions": len(q),
+        "checkpoint": str(checkpoint),
+        "world": world,
+        "start": start,
+        "actions": len(q),
         "completeness": round(float(info.get("final_completeness", info["completeness"])), 4),
         "critics": len(critics),
-        "q_start": round(q[0], 3), "return_start": round(float(ret[0]), 3),
+        "q_start": round(q[0], 3),
+        "return_start": round(float(ret[0]), 3),
         "actions_with_no_return_left": int(zero.sum()),
         "q_mean_where_no_return_left": round(float(q_arr[zero].mean()), 3) if zero.any() else None,
         "q_minus_return_mean_abs": round(float(np.abs(q_arr - ret).mean()), 3),
-        "steps": [{"t": t, "q": round(q[t], 3), "return": round(float(ret[t]), 3),
-                   "reward": round(rewards[t], 3), "xy": [round(v, 2) for v in poses[t]]}
-                  for t in range(0, len(q), every)],
-    }  # fmt: skip
+        "steps": [
+            {
+                "t": t,
+                "q": round(q[t], 3),
+                "return": round(float(ret[t]), 3),
+                "reward": round(rewards[t], 3),
+                "xy": [round(v, 2) for v in poses[t]],
+            }
+            for t in range(0, len(q), every)
+        ],
+    }

@@ -29,7 +29,7 @@ import numpy as np
 
 from curiosity_mapper.cli.base import cli_argv
 from curiosity_mapper.common.config import param
-from curiosity_mapper.common.errors import ConfigError
+from curiosity_mapper.common.errors import ConfigError, RunFailed
 from curiosity_mapper.common.runs import episodes_done, read_episodes
 
 REWARDS = ("curiosity", "sparse", "oracle", "infogain")
@@ -83,14 +83,32 @@ def train_variant(plan: Plan, reward: str, start: str, log) -> Path:
         log(f"[reproduce] {reward}/{start}: {done} episodes already, skipped")
         return run_dir
     resume = ["--resume"] if learned is not None else []
-    log(f"[reproduce] {reward}/{start}: training {plan.episodes - done} episodes"
-        f"{' (resumed)' if resume else ''} -> {run_dir}")  # fmt: skip
-    cmd = cli_argv("train", "--local", "--actors", "2", "--world", "env1", "--reward", reward,
-               "--start", start, "--episodes", str(plan.episodes - done), "--out", str(run_dir),
-               "--json", *resume, *plan.train_arg)  # fmt: skip
+    log(
+        f"[reproduce] {reward}/{start}: training {plan.episodes - done} episodes"
+        f"{' (resumed)' if resume else ''} -> {run_dir}"
+    )
+    cmd = cli_argv(
+        "train",
+        "--local",
+        "--actors",
+        "2",
+        "--world",
+        "env1",
+        "--reward",
+        reward,
+        "--start",
+        start,
+        "--episodes",
+        str(plan.episodes - done),
+        "--out",
+        str(run_dir),
+        "--json",
+        *resume,
+        *plan.train_arg,
+    )
     proc = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=sys.stderr, text=True)
     if proc.returncode != 0:
-        raise RuntimeError(f"reproduce: training {reward}/{start} failed (logs in {run_dir}/logs)")
+        raise RunFailed(f"training {reward}/{start} failed (logs in {run_dir}/logs)")
     return run_dir
 
 
@@ -106,16 +124,24 @@ def export_policy(run_dir: Path, path: Path, reward: str, start: str) -> Path:
 
     found = load_latest(run_dir)
     if found is None:
-        raise RuntimeError(f"reproduce: no checkpoint under {run_dir}")
+        raise RunFailed(f"no checkpoint under {run_dir}")
     _, ckpt = found
     actor, meta = load_policy(ckpt)
     rows = read_episodes(run_dir)
-    meta = {**meta, "trained": {
-        "world": "env1", "start": start, "reward": reward, "episodes": len(rows),
-        "policy_version": meta.get("policy_version"), "checkpoint": Path(ckpt).name,
-        "last20_completeness_mean": round(float(np.mean([r["completeness"]
-                                                          for r in rows[-20:]])), 4),
-    }}  # fmt: skip
+    meta = {
+        **meta,
+        "trained": {
+            "world": "env1",
+            "start": start,
+            "reward": reward,
+            "episodes": len(rows),
+            "policy_version": meta.get("policy_version"),
+            "checkpoint": Path(ckpt).name,
+            "last20_completeness_mean": round(
+                float(np.mean([r["completeness"] for r in rows[-20:]])), 4
+            ),
+        },
+    }
     return save_policy(path, actor, meta)
 
 
@@ -139,14 +165,19 @@ def cached_evaluation(
         _, c_worlds, c_starts, c_runs, _ = json.loads(cached.get("cache_key", "null"))
     except (TypeError, ValueError):
         return None
-    key = _cache_key(spec, c_worlds if worlds is None else worlds,
-                     c_starts if starts is None else starts, c_runs if runs is None else runs,
-                     plan.eval_max_actions)  # fmt: skip
+    key = _cache_key(
+        spec,
+        c_worlds if worlds is None else worlds,
+        c_starts if starts is None else starts,
+        c_runs if runs is None else runs,
+        plan.eval_max_actions,
+    )
     return cached if cached.get("cache_key") == key else None
 
 
-def evaluate_cached(plan: Plan, spec: str, label: str, worlds: list[str], starts: int, runs: int,
-                    log) -> dict:  # fmt: skip
+def evaluate_cached(
+    plan: Plan, spec: str, label: str, worlds: list[str], starts: int, runs: int, log
+) -> dict:
     from curiosity_mapper.evaluate import evaluate
 
     path = plan.out / "eval" / f"{label}.json"
@@ -206,13 +237,17 @@ def figure4(plan: Plan, start: str, path: Path) -> Path:
             continue
         rows = read_episodes(run_dir)
         x = np.arange(1, len(rows) + 1)
-        axes[0].plot(x, moving_average(100 * np.array([r["completeness"] for r in rows]), 20),
-                     label=reward)  # fmt: skip
-        axes[1].plot(x, moving_average(np.array([r["actions"] for r in rows], float), 20),
-                     label=reward)  # fmt: skip
+        axes[0].plot(
+            x, moving_average(100 * np.array([r["completeness"] for r in rows]), 20), label=reward
+        )
+        axes[1].plot(
+            x, moving_average(np.array([r["actions"] for r in rows], float), 20), label=reward
+        )
     axes[0].axhline(93, color="#d62728", ls="--", lw=1)
-    for ax, label in ((axes[0], "map completeness [%] (mean of 20)"),
-                      (axes[1], "actions per episode (mean of 20)")):  # fmt: skip
+    for ax, label in (
+        (axes[0], "map completeness [%] (mean of 20)"),
+        (axes[1], "actions per episode (mean of 20)"),
+    ):
         ax.set_xlabel("training episode")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
@@ -230,8 +265,7 @@ def procedural_study(plan: Plan, policy: Path | None, log) -> dict:
     still valid for today's policies."""
     worlds = [f"procedural:{seed}" for seed in range(plan.procedural)]
     if policy is None:
-        log("[reproduce] procedural study: no curiosity/fixed policy under OUT/runs, "
-            "frontier only")  # fmt: skip
+        log("[reproduce] procedural study: no curiosity/fixed policy under OUT/runs, frontier only")
     out = {}
     for label, spec in (("curiosity", str(policy) if policy else None), ("frontier", "frontier")):
         if spec is None:
@@ -285,8 +319,10 @@ def reproduce(plan: Plan, log=print) -> dict:
                 results[label] = doc
             else:
                 stale.append(label)
-                log(f"[reproduce] {label}: no valid evaluation under this protocol, not in "
-                    f"the table (name it in --variants/--start-modes to evaluate it)")  # fmt: skip
+                log(
+                    f"[reproduce] {label}: no valid evaluation under this protocol, not in "
+                    f"the table (name it in --variants/--start-modes to evaluate it)"
+                )
     for baseline in dict.fromkeys([*plan.baselines, *BASELINES]):
         if baseline in plan.baselines:
             results[baseline] = evaluate_cached(plan, baseline, baseline, *protocol, log)
@@ -296,9 +332,11 @@ def reproduce(plan: Plan, log=print) -> dict:
     figures = {s: figure4(plan, s, plan.out / f"figure4_{s}.png") for s in starts_on_record}
     procedural = procedural_study(plan, policies.get("curiosity_fixed"), log)
     write_results(plan, results, figures, procedural, markdown_table, stale)
-    return {"results": str(plan.out / "RESULTS.md"),
-            "policies": {k: str(v) for k, v in policies.items()},
-            "table": {k: v["per_world"] for k, v in results.items()}}  # fmt: skip
+    return {
+        "results": str(plan.out / "RESULTS.md"),
+        "policies": {k: str(v) for k, v in policies.items()},
+        "table": {k: v["per_world"] for k, v in results.items()},
+    }
 
 
 def exploration(run_dir: Path) -> str:
@@ -328,12 +366,15 @@ def exploration(run_dir: Path) -> str:
     return ", then ".join(kinds)
 
 
-def write_results(plan: Plan, results: dict, figures: dict, procedural: dict, table_fn,
-                  stale: list[str] = ()) -> str:  # fmt: skip
+def write_results(
+    plan: Plan, results: dict, figures: dict, procedural: dict, table_fn, stale: list[str] = ()
+) -> str:
     lines = ["# Results: the paper's comparison, measured by us", ""]
     lines += ["Written by `curiosity-mapper reproduce`. Budgets used:", ""]
-    lines += ["| run | episodes trained | last-20 completeness (training) | exploration |",
-              "| --- | --- | --- | --- |"]  # fmt: skip
+    lines += [
+        "| run | episodes trained | last-20 completeness (training) | exploration |",
+        "| --- | --- | --- | --- |",
+    ]
     planned = {(r, s) for s in plan.start_modes for r in plan.variants}
     for start in STARTS:
         for reward in REWARDS:
@@ -345,17 +386,26 @@ def write_results(plan: Plan, results: dict, figures: dict, procedural: dict, ta
             rows = read_episodes(run_dir)
             last = np.mean([r["completeness"] for r in rows[-20:]]) if rows else float("nan")
             short = "" if len(rows) >= 400 else " (shorter than the paper's 400)"
-            lines.append(f"| {reward} / {start} start | {len(rows)}{short} | {100 * last:.1f} % "
-                         f"| {exploration(run_dir)} |")  # fmt: skip
-    lines += ["", f"Test: {', '.join(plan.eval_worlds)}, {plan.eval_starts} starts x "
-              f"{plan.eval_runs} runs each, RBPF in the loop; a run ends at 99 % completeness of "
-              f"the SLAM map, a crash, {plan.eval_max_actions} actions, or (frontier) when no "
-              "frontier is left. Completeness is the SLAM map's against the world's floor, in %; "
-              "length is the true trajectory, in m; ms / decision is the policy's compute per "
-              "action.", ""]  # fmt: skip
+            lines.append(
+                f"| {reward} / {start} start | {len(rows)}{short} | {100 * last:.1f} % "
+                f"| {exploration(run_dir)} |"
+            )
+    lines += [
+        "",
+        f"Test: {', '.join(plan.eval_worlds)}, {plan.eval_starts} starts x "
+        f"{plan.eval_runs} runs each, RBPF in the loop; a run ends at 99 % completeness of "
+        f"the SLAM map, a crash, {plan.eval_max_actions} actions, or (frontier) when no "
+        "frontier is left. Completeness is the SLAM map's against the world's floor, in %; "
+        "length is the true trajectory, in m; ms / decision is the policy's compute per "
+        "action.",
+        "",
+    ]
     if stale:
-        lines += [f"Not in the table (trained, but no evaluation under this protocol for "
-                  f"these weights): {', '.join(stale)}.", ""]  # fmt: skip
+        lines += [
+            f"Not in the table (trained, but no evaluation under this protocol for "
+            f"these weights): {', '.join(stale)}.",
+            "",
+        ]
     lines.append(table_fn(results))
     for start, path in figures.items():
         lines += [f"![Figure 4, {start} start]({path.name})", ""]

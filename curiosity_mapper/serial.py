@@ -40,10 +40,14 @@ def _build_actors(run: LocalRun, out: queue.Queue, weights: NewestWeights):
         kind = "rbpf" if cfg.slam == "remote" else cfg.slam
         env = ApartmentExploreEnv(cfg.env, pose_source=in_process_pose_source(kind))
         spec = env.environment_spec
-        sink = QueueTransitionSink(cfg.actor_id, spec.obs_dim, out, cfg.batch_size,
-                                   spec=spec.to_dict())  # fmt: skip
-        loops.append(ActorLoop(cfg, env, LocalPolicy(), sink, weights,
-                               slam_info={"mode": f"{kind} (serial)"}))  # fmt: skip
+        sink = QueueTransitionSink(
+            cfg.actor_id, spec.obs_dim, out, cfg.batch_size, spec=spec.to_dict()
+        )
+        loops.append(
+            ActorLoop(
+                cfg, env, LocalPolicy(), sink, weights, slam_info={"mode": f"{kind} (serial)"}
+            )
+        )
     return loops
 
 
@@ -72,8 +76,9 @@ class SerialRun:
 
     def publish(self) -> None:
         ddpg = self.learner.ddpg
-        self.weights.publish(self.learner.version, ddpg.updates, ddpg.actor_weights(),
-                             self.spec.to_dict())  # fmt: skip
+        self.weights.publish(
+            self.learner.version, ddpg.updates, ddpg.actor_weights(), self.spec.to_dict()
+        )
 
     def _ingest(self) -> None:
         while True:
@@ -104,9 +109,13 @@ class SerialRun:
             return
         self._last_line = now
         steps = sum(loop.steps for loop in self.loops)
-        print(f"[train] {now - t0:6.0f} s  episodes {len(self.learner.metrics.episodes):4d}"
-              f"  env steps {steps:7d}  updates {self.learner.ddpg.updates:7d}"
-              f"  policy v{self.learner.version}", file=sys.stderr, flush=True)  # fmt: skip
+        print(
+            f"[train] {now - t0:6.0f} s  episodes {len(self.learner.metrics.episodes):4d}"
+            f"  env steps {steps:7d}  updates {self.learner.ddpg.updates:7d}"
+            f"  policy v{self.learner.version}",
+            file=sys.stderr,
+            flush=True,
+        )
 
     def run_all(self) -> str:
         self.publish()
@@ -155,6 +164,8 @@ def train_serial(run: LocalRun) -> dict:
         signal.signal(signal.SIGINT, previous)
     result = serial.summary(reason)
     with open(run.out / "launches.jsonl", "a") as fh:
-        fh.write(json.dumps({"wall_time": time.time(), "mode": "serial",
-                             "reports": serial.reports}) + "\n")  # fmt: skip
+        fh.write(
+            json.dumps({"wall_time": time.time(), "mode": "serial", "reports": serial.reports})
+            + "\n"
+        )
     return result

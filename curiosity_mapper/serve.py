@@ -136,9 +136,13 @@ class PolicyServer:
             self.rejected += 1
 
     def health(self) -> dict:
-        return {"status": "ok", "policy_version": self.current.version,
-                "uptime_s": round(time.monotonic() - self.started, 1),
-                "requests": self.requests, "rejected": self.rejected}  # fmt: skip
+        return {
+            "status": "ok",
+            "policy_version": self.current.version,
+            "uptime_s": round(time.monotonic() - self.started, 1),
+            "requests": self.requests,
+            "rejected": self.rejected,
+        }
 
     def info(self) -> dict:
         return {
@@ -252,8 +256,13 @@ def _initial(cfg: ServeConfig, session, namespace: str):
     """(server, follow): ``follow`` is (receiver, local policy) with --follow, else None."""
     if cfg.checkpoint:
         actor, meta = load_policy(cfg.checkpoint)
-        return PolicyServer(actor, meta, int(meta["policy_version"]),
-                            f"checkpoint {Path(cfg.checkpoint)}", cfg.max_batch), None  # fmt: skip
+        return PolicyServer(
+            actor,
+            meta,
+            int(meta["policy_version"]),
+            f"checkpoint {Path(cfg.checkpoint)}",
+            cfg.max_batch,
+        ), None
     from curiosity_mapper.actors.weights import WeightReceiver
     from curiosity_mapper.common.policy import LocalPolicy
 
@@ -261,15 +270,18 @@ def _initial(cfg: ServeConfig, session, namespace: str):
     policy = LocalPolicy()
     if not receiver.fetch(policy, cfg.weights_timeout):
         receiver.close()
-        raise RunFailed(f"--follow: no weights from a learner within "
-                           f"{cfg.weights_timeout:.0f} s")  # fmt: skip
+        raise RunFailed(f"--follow: no weights from a learner within {cfg.weights_timeout:.0f} s")
     first = policy.actor.body[0]
-    meta = {"obs_dim": first.in_features, "hidden": first.out_features,
-            "layers": len(policy.actor.body) // 2}  # fmt: skip
+    meta = {
+        "obs_dim": first.in_features,
+        "hidden": first.out_features,
+        "layers": len(policy.actor.body) // 2,
+    }
     if receiver.obs_spec is not None:  # the learner says what its network takes
         meta["spec"] = receiver.obs_spec
-    server = PolicyServer(copy.deepcopy(policy.actor), meta, policy.version,
-                          "following the learner", cfg.max_batch)  # fmt: skip
+    server = PolicyServer(
+        copy.deepcopy(policy.actor), meta, policy.version, "following the learner", cfg.max_batch
+    )
     return server, (receiver, policy)
 
 
@@ -291,11 +303,20 @@ def serve(cfg: ServeConfig, zopts, stop: threading.Event, ready=None) -> dict:
             httpd = make_http_server(server, cfg.http_host, cfg.http_port, cfg.max_body)
             threading.Thread(target=httpd.serve_forever, daemon=True, name="http").start()
         port = httpd.server_address[1] if httpd else None
-        up = {"server_id": cfg.server_id, "http_port": port,
-              "policy_version": server.current.version, "source": server.source,
-              "key": keys.serve_act(zopts.namespace, cfg.server_id)}  # fmt: skip
-        log.info("serving %s (version %d) on %s%s", server.source, server.current.version,
-                 up["key"], f" and http://{cfg.http_host}:{port}" if httpd else "")  # fmt: skip
+        up = {
+            "server_id": cfg.server_id,
+            "http_port": port,
+            "policy_version": server.current.version,
+            "source": server.source,
+            "key": keys.serve_act(zopts.namespace, cfg.server_id),
+        }
+        log.info(
+            "serving %s (version %d) on %s%s",
+            server.source,
+            server.current.version,
+            up["key"],
+            f" and http://{cfg.http_host}:{port}" if httpd else "",
+        )
         if ready is not None:
             ready(up)
         while not stop.wait(0.2):

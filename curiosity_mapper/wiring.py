@@ -41,8 +41,9 @@ def remote_pose_source(session, namespace: str, client_id: str, service: str = "
     """The SLAM service's client as a pose source (over an open Zenoh session)."""
     from curiosity_mapper.slam_service.client import RemoteSlamPoseSource
 
-    return RemoteSlamPoseSource(session, namespace, client_id, service or None,
-                                discover_timeout=120.0)  # fmt: skip
+    return RemoteSlamPoseSource(
+        session, namespace, client_id, service or None, discover_timeout=120.0
+    )
 
 
 def actor_pose_source(session, namespace: str, cfg):

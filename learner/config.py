@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from curiosity_mapper.common.config import param
+from curiosity_mapper.common.errors import ConfigError
 
 
 @dataclass
@@ -21,7 +22,7 @@ class DDPGConfig:
     n_step: int = param(
         5,
         "TD targets from n-step returns, assembled by the learner from each actor's "
-        "stream (1: the paper's one-step DDPG; 5 since run 17, with it the critic is right)",
+        "stream (1: the paper's one-step DDPG; with 5 the critic's Q follows the returns paid)",
     )
     twin_critics: bool = param(
         False, "TD3's clipped double Q: two critics, the TD target takes the smaller (off: DDPG)"
@@ -39,13 +40,13 @@ class DDPGConfig:
 
     def __post_init__(self) -> None:
         if self.hidden < 1 or self.layers < 2 or self.batch_size < 1:
-            raise ValueError(f"ddpg: need hidden >= 1, layers >= 2, batch_size >= 1 in {self}")
+            raise ConfigError(f"ddpg: need hidden >= 1, layers >= 2, batch_size >= 1 in {self}")
         if self.n_step < 1 or self.n_step > 100:
-            raise ValueError(f"ddpg: need 1 <= n_step <= 100 in {self}")
+            raise ConfigError(f"ddpg: need 1 <= n_step <= 100 in {self}")
         if self.policy_delay < 1 or self.target_noise < 0 or self.target_noise_clip < 0:
-            raise ValueError(f"ddpg: need policy_delay >= 1 and target noise >= 0 in {self}")
+            raise ConfigError(f"ddpg: need policy_delay >= 1 and target noise >= 0 in {self}")
         if not (0 < self.tau <= 1 and 0 <= self.gamma <= 1):
-            raise ValueError(f"ddpg: need 0 < tau <= 1 and 0 <= gamma <= 1 in {self}")
+            raise ConfigError(f"ddpg: need 0 < tau <= 1 and 0 <= gamma <= 1 in {self}")
 
 
 @dataclass
@@ -71,4 +72,4 @@ class ReplayConfig:
 
     def __post_init__(self) -> None:
         if self.capacity < 1 or self.min_size < 1 or self.samples_per_insert < 0:
-            raise ValueError(f"replay: bad capacity/min_size/samples_per_insert in {self}")
+            raise ConfigError(f"replay: bad capacity/min_size/samples_per_insert in {self}")

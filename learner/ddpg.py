@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 import torch.nn.functional as F
+from curiosity_mapper.common.errors import ConfigError
 from curiosity_mapper.learner.config import DDPGConfig
 from curiosity_mapper.learner.networks import Actor, Critic
 
@@ -25,8 +26,14 @@ class Batch:
 class DDPG:
     """Actor, critic, their targets and optimisers."""
 
-    def __init__(self, cfg: DDPGConfig, obs_dim: int, obs_scale: np.ndarray,
-                 device: str = "cpu", seed: int = 0) -> None:  # fmt: skip
+    def __init__(
+        self,
+        cfg: DDPGConfig,
+        obs_dim: int,
+        obs_scale: np.ndarray,
+        device: str = "cpu",
+        seed: int = 0,
+    ) -> None:
         torch.manual_seed(seed)
         self.cfg, self.device = cfg, torch.device(device)
         self.actor = Actor(obs_dim, cfg.hidden, cfg.layers, obs_scale).to(self.device)
@@ -79,8 +86,10 @@ class DDPG:
         self.critic_opt.step()
         self.updates += 1
         if self.updates % cfg.policy_delay:
-            return {"losses/critic": float(critic_loss.detach()),
-                    "values/q_mean": float(q.detach().mean())}  # fmt: skip
+            return {
+                "losses/critic": float(critic_loss.detach()),
+                "values/q_mean": float(q.detach().mean()),
+            }
         # Actor: deterministic policy gradient (Eq. 1), plus a small pull of the
         # pre-activations toward 0. Without it the paper's actor learning rate
         # (1e-3, ten times the critic's) drives the sigmoid/tanh heads into
@@ -117,10 +126,15 @@ class DDPG:
             "actor_opt": self.actor_opt.state_dict(),
             "critic_opt": self.critic_opt.state_dict(),
             "updates": self.updates,
-            **({"critic2": self.critic2.state_dict(),
-                "critic2_target": self.critic2_target.state_dict()}
-               if self.critic2 is not None else {}),
-        }  # fmt: skip
+            **(
+                {
+                    "critic2": self.critic2.state_dict(),
+                    "critic2_target": self.critic2_target.state_dict(),
+                }
+                if self.critic2 is not None
+                else {}
+            ),
+        }
 
     def load_state_dict(self, state: dict) -> None:
         self.actor.load_state_dict(state["actor"])
@@ -130,7 +144,7 @@ class DDPG:
         self.actor_opt.load_state_dict(state["actor_opt"])
         if self.critic2 is not None:
             if "critic2" not in state:
-                raise ValueError("checkpoint has one critic; this learner has twin_critics on")
+                raise ConfigError("checkpoint has one critic; this learner has twin_critics on")
             self.critic2.load_state_dict(state["critic2"])
             self.critic2_target.load_state_dict(state["critic2_target"])
         self.critic_opt.load_state_dict(state["critic_opt"])

@@ -48,9 +48,15 @@ class IngestStats:
 
 
 class Ingest:
-    def __init__(self, replay: ReplayBuffer, obs_dim: int, current_version=lambda: 0,
-                 n_step: int = 1, gamma: float = 0.99,
-                 spec: EnvironmentSpec | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        replay: ReplayBuffer,
+        obs_dim: int,
+        current_version=lambda: 0,
+        n_step: int = 1,
+        gamma: float = 0.99,
+        spec: EnvironmentSpec | None = None,
+    ) -> None:
         self.replay, self.obs_dim, self.spec = replay, obs_dim, spec
         self.n_step, self.gamma = n_step, gamma
         self.current_version = current_version
@@ -123,8 +129,11 @@ class Ingest:
         act, rew, term = msg["action"], msg["reward"], msg["terminated"]
         n = len(rew)
         if self.spec is not None and msg.get("spec") is not None:
-            self.spec.check(EnvironmentSpec.from_dict(msg["spec"]), "the learner's networks",
-                            f"actor {actor}'s env")  # fmt: skip
+            self.spec.check(
+                EnvironmentSpec.from_dict(msg["spec"]),
+                "the learner's networks",
+                f"actor {actor}'s env",
+            )
         if n > MAX_BATCH:
             raise ValueError(f"batch of {n} transitions exceeds {MAX_BATCH}")
         if obs.shape != (n, self.obs_dim) or nxt.shape != (n, self.obs_dim):
@@ -206,11 +215,17 @@ class Ingest:
                 "rejected": self.stats.rejected,
                 "last_rejection": self.stats.last_rejection,
                 "actors": {
-                    a: {"received": l.received, "batches": l.batches, "duplicates": l.duplicates,
-                        "gaps": l.gaps, "policy_version": l.last_version, "max_lag": l.max_lag}
+                    a: {
+                        "received": l.received,
+                        "batches": l.batches,
+                        "duplicates": l.duplicates,
+                        "gaps": l.gaps,
+                        "policy_version": l.last_version,
+                        "max_lag": l.max_lag,
+                    }
                     for a, l in self.stats.actors.items()
                 },
-            }  # fmt: skip
+            }
 
     def restore(self, snapshot: dict) -> None:
         """Resume: keep expecting the actors' sequence numbers where they were."""

@@ -10,9 +10,21 @@ from pathlib import Path
 import numpy as np
 from curiosity_mapper.common.runs import read_episodes
 
-EPISODE_FIELDS = ["wall_s", "actor", "episode", "completeness", "actions", "length_m", "return",
-                  "crashed", "policy_version", "world", "start", "env_steps",
-                  "guided_actions"]  # fmt: skip
+EPISODE_FIELDS = [
+    "wall_s",
+    "actor",
+    "episode",
+    "completeness",
+    "actions",
+    "length_m",
+    "return",
+    "crashed",
+    "policy_version",
+    "world",
+    "start",
+    "env_steps",
+    "guided_actions",
+]
 
 
 class Metrics:
@@ -134,12 +146,20 @@ def plot_curves(rows: list[dict], path: Path, title: str = "", window: int = 20)
     guided = np.array([int(r.get("guided_actions") or 0) > 0 for r in rows], bool)
     x = np.arange(1, len(rows) + 1)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), dpi=100)
-    for ax, y, label in ((axes[0], 100 * comp, "map completeness [%]"),
-                         (axes[1], acts, "actions per episode")):  # fmt: skip
+    for ax, y, label in (
+        (axes[0], 100 * comp, "map completeness [%]"),
+        (axes[1], acts, "actions per episode"),
+    ):
         ax.plot(x[~guided], y[~guided], ".", color="#9ecae1", ms=4, label="episode")
         if guided.any():
-            ax.plot(x[guided], y[guided], "x", color="#fd8d3c", ms=4,
-                    label="episode with guided actions")  # fmt: skip
+            ax.plot(
+                x[guided],
+                y[guided],
+                "x",
+                color="#fd8d3c",
+                ms=4,
+                label="episode with guided actions",
+            )
         ax.plot(x, moving_average(y, window), color="#08519c", lw=2, label=f"mean of {window}")
         ax.set_xlabel("training episode")
         ax.set_ylabel(label)

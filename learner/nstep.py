@@ -19,12 +19,13 @@ from __future__ import annotations
 from collections import deque
 
 import numpy as np
+from curiosity_mapper.common.errors import ConfigError
 
 
 class NStepWindow:
     def __init__(self, n: int, gamma: float) -> None:
         if n < 1:
-            raise ValueError(f"n-step needs n >= 1, got {n}")
+            raise ConfigError(f"n-step needs n >= 1, got {n}")
         self.n, self.gamma = n, float(gamma)
         self._steps: deque[tuple] = deque()  # (obs, action, reward, next_obs, terminated)
         self._out: list[tuple] = []
@@ -41,8 +42,9 @@ class NStepWindow:
             discount = np.full(len(reward), self.gamma, np.float32)
             return obs, action, reward, next_obs, terminated, discount
         for i in range(len(reward)):
-            self._steps.append((obs[i], action[i], float(reward[i]), next_obs[i],
-                                float(terminated[i])))  # fmt: skip
+            self._steps.append(
+                (obs[i], action[i], float(reward[i]), next_obs[i], float(terminated[i]))
+            )
             if terminated[i] or episode_end[i]:
                 self._drain()
             elif len(self._steps) == self.n:
@@ -71,9 +73,21 @@ class NStepWindow:
         out, self._out = self._out, []
         if not out:
             empty = np.zeros(0, np.float32)
-            return (np.zeros((0, obs_dim), np.float32), np.zeros((0, 2), np.float32), empty,
-                    np.zeros((0, obs_dim), np.float32), empty, empty)  # fmt: skip
+            return (
+                np.zeros((0, obs_dim), np.float32),
+                np.zeros((0, 2), np.float32),
+                empty,
+                np.zeros((0, obs_dim), np.float32),
+                empty,
+                empty,
+            )
         obs, act, ret, nxt, term, disc = zip(*out, strict=True)
         f32 = np.float32
-        return (np.asarray(obs, f32), np.asarray(act, f32), np.asarray(ret, f32),
-                np.asarray(nxt, f32), np.asarray(term, f32), np.asarray(disc, f32))  # fmt: skip
+        return (
+            np.asarray(obs, f32),
+            np.asarray(act, f32),
+            np.asarray(ret, f32),
+            np.asarray(nxt, f32),
+            np.asarray(term, f32),
+            np.asarray(disc, f32),
+        )

@@ -34,8 +34,17 @@ class ReplayBuffer:
 
     @property
     def nbytes(self) -> int:
-        return sum(a.nbytes for a in (self.obs, self.next_obs, self.action, self.reward,
-                                      self.terminated, self.discount))  # fmt: skip
+        return sum(
+            a.nbytes
+            for a in (
+                self.obs,
+                self.next_obs,
+                self.action,
+                self.reward,
+                self.terminated,
+                self.discount,
+            )
+        )
 
     def add_batch(self, obs, action, reward, next_obs, terminated, discount=None) -> None:
         """Insert n transitions; ``discount`` defaults to gamma (one-step)."""
@@ -55,8 +64,14 @@ class ReplayBuffer:
     def sample(self, batch_size: int, device: torch.device | str = "cpu") -> Batch:
         with self._lock:
             idx = self.rng.integers(0, self.size, batch_size)
-            parts = (self.obs[idx], self.action[idx], self.reward[idx], self.next_obs[idx],
-                     self.terminated[idx], self.discount[idx])  # fmt: skip
+            parts = (
+                self.obs[idx],
+                self.action[idx],
+                self.reward[idx],
+                self.next_obs[idx],
+                self.terminated[idx],
+                self.discount[idx],
+            )
         return Batch(*(torch.from_numpy(p).to(device) for p in parts))
 
 
@@ -72,8 +87,9 @@ class RateLimiter:
     actors leave, ingestion goes on when the learner stops; no deadlock.
     """
 
-    def __init__(self, samples_per_insert: float, min_size: int, tolerance: float,
-                 max_lead: int = 0) -> None:  # fmt: skip
+    def __init__(
+        self, samples_per_insert: float, min_size: int, tolerance: float, max_lead: int = 0
+    ) -> None:
         self.spi, self.min_size, self.tolerance = samples_per_insert, min_size, tolerance
         self.max_lead = max_lead
         self.samples = 0

@@ -13,7 +13,6 @@ from __future__ import annotations
 import json
 import logging
 import os
-import queue
 import threading
 import time
 from dataclasses import dataclass, field
@@ -29,7 +28,7 @@ from curiosity_mapper.common.policy import policy_meta
 from curiosity_mapper.common.process import run_role
 from curiosity_mapper.common.runs import run_on_record
 from curiosity_mapper.common.spec import EnvironmentSpec
-from curiosity_mapper.common.transport import ZenohOptions, open_session
+from curiosity_mapper.common.transport import QueryInbox, ZenohOptions, answer, open_session
 from curiosity_mapper.learner.checkpoint import load_latest, save_checkpoint
 from curiosity_mapper.learner.config import DDPGConfig, ReplayConfig
 from curiosity_mapper.learner.ddpg import DDPG
@@ -49,8 +48,9 @@ class LearnerConfig:
     device: str = param("cpu", "torch device", choices=["cpu", "cuda", "auto"])
     seed: int = param(0, "torch and replay seed")
     beams: int = param(
-        0, "LiDAR beams the networks take (0: adopt the first actor's observation spec, or "
-        "the checkpoint's on --resume; actors with another spec are refused)"
+        0,
+        "LiDAR beams the networks take (0: adopt the first actor's observation spec, or "
+        "the checkpoint's on --resume; actors with another spec are refused)",
     )
     novelty_sectors: int = param(0, "novelty sectors in the observation (with --beams)")
     max_range: float = param(10.0, "LiDAR range of the observation (with --beams)")
@@ -80,14 +80,17 @@ class Learner:
         self.cfg = cfg
         self.out = Path(cfg.out)
         if not cfg.resume and (there := run_on_record(self.out)):
-            raise ConfigError(f"--out {self.out} holds a run already ({', '.join(there[:3])}): "
-                              "pass --resume to go on with it, or choose another --out")  # fmt: skip
+            raise ConfigError(
+                f"--out {self.out} holds a run already ({', '.join(there[:3])}): "
+                "pass --resume to go on with it, or choose another --out"
+            )
         self.out.mkdir(parents=True, exist_ok=True)
         torch.set_num_threads(max(1, cfg.torch_threads))
         self.device = pick_device(cfg.device)
         r = cfg.replay
-        self.limiter = RateLimiter(r.samples_per_insert, r.min_size, r.spi_tolerance,
-                                   r.max_insert_lead)  # fmt: skip
+        self.limiter = RateLimiter(
+            r.samples_per_insert, r.min_size, r.spi_tolerance, r.max_insert_lead
+        )
         self.version = 0
         self.metrics = Metrics(self.out, tensorboard=cfg.tensorboard)
         self.last_checkpoint: Path | None = None
@@ -126,8 +129,14 @@ class Learner:
         cfg = self.cfg
         self.ddpg = DDPG(cfg.ddpg, spec.obs_dim, spec.scale(), self.device, cfg.seed)
         self.replay = ReplayBuffer(cfg.replay.capacity, spec.obs_dim, cfg.seed, cfg.ddpg.gamma)
-        self.ingest = Ingest(self.replay, spec.obs_dim, lambda: self.version,
-                             cfg.ddpg.n_step, cfg.ddpg.gamma, spec=spec)  # fmt: skip
+        self.ingest = Ingest(
+            self.replay,
+            spec.obs_dim,
+            lambda: self.version,
+            cfg.ddpg.n_step,
+            cfg.ddpg.gamma,
+            spec=spec,
+        )
         self.spec = spec  # last: the update loop starts once this is set
 
     def adopt(self, spec: EnvironmentSpec, who: str) -> None:
@@ -153,8 +162,10 @@ class Learner:
         except (CodecError, SpecMismatch) as exc:
             return False, error_payload(str(exc))
         if not self.ready:
-            return False, error_payload("the learner has no observation spec yet: ask with "
-                                        "yours (obs_spec), or start it with --beams")  # fmt: skip
+            return False, error_payload(
+                "the learner has no observation spec yet: ask with "
+                "yours (obs_spec), or start it with --beams"
+            )
         return True, self.weights_payload()
 
     def parse_ingest(self, payload: bytes):
@@ -216,8 +227,14 @@ class Learner:
     def weights_payload(self) -> bytes:
         if self._weights_cache is None or self._weights_cache[0] != self.version:
             flat, spec = pack_weights(self.ddpg.actor_weights())
-            payload = encode("weights", version=self.version, updates=self.ddpg.updates,
-                             flat=flat, spec=spec, obs_spec=self.spec.to_dict())  # fmt: skip
+            payload = encode(
+                "weights",
+                version=self.version,
+                updates=self.ddpg.updates,
+                flat=flat,
+                spec=spec,
+                obs_spec=self.spec.to_dict(),
+            )
             self._weights_cache = (self.version, payload)
         return self._weights_cache[1]
 
@@ -252,7 +269,9 @@ class Learner:
         return False
 
     def done(self) -> bool:
-        return bool(self.cfg.max_updates and self.ready and self.ddpg.updates >= self.cfg.max_updates)
+        return bool(
+            self.cfg.max_updates and self.ready and self.ddpg.updates >= self.cfg.max_updates
+        )
 
     def record_episodes(self) -> int:
         if not self.ready:
@@ -264,12 +283,24 @@ class Learner:
 
     def status(self, updates_per_s: float) -> dict:
         if not self.ready:
-            return {"updates": 0, "updates_per_s": 0.0, "policy_version": self.version,
-                    "waiting_for": "an actor's observation spec", "replay_size": 0,
-                    "replay_capacity": self.cfg.replay.capacity, "inserted": 0,
-                    "samples_per_insert": 0.0, "limiter_wait_s": 0.0, "ack_hold_s": 0.0,
-                    "episodes": 0, "rejected": 0, "last_rejection": "", "actors": {},
-                    "losses": {}, "device": self.device}  # fmt: skip
+            return {
+                "updates": 0,
+                "updates_per_s": 0.0,
+                "policy_version": self.version,
+                "waiting_for": "an actor's observation spec",
+                "replay_size": 0,
+                "replay_capacity": self.cfg.replay.capacity,
+                "inserted": 0,
+                "samples_per_insert": 0.0,
+                "limiter_wait_s": 0.0,
+                "ack_hold_s": 0.0,
+                "episodes": 0,
+                "rejected": 0,
+                "last_rejection": "",
+                "actors": {},
+                "losses": {},
+                "device": self.device,
+            }
         snap = self.ingest.snapshot()
         return {
             "updates": self.ddpg.updates,
@@ -370,9 +401,11 @@ class HeldAcks:
         now = time.monotonic()
         for since, actor, query, msg in self.items:
             go = actor not in blocked and (
-                force or now - since >= self.max_delay or self._allowed()
+                force
+                or now - since >= self.max_delay
+                or self._allowed()
                 or not self.learner.ingest.may_pace(msg)
-            )  # fmt: skip
+            )
             if go:
                 self.learner.limiter.insert_waited_s += now - since
                 out.append((query, *self.learner.ingest.serve(msg)))
@@ -387,24 +420,7 @@ def serve(cfg: LearnerConfig, zopts: ZenohOptions, stop: threading.Event | None 
     stop = stop or threading.Event()
     learner = Learner(cfg)
     ns = zopts.namespace
-    requests: queue.Queue = queue.Queue(maxsize=4096)
-    dropped = [0]
-
-    def enqueue(kind):
-        def on_query(query) -> None:  # zenoh thread: never block
-            try:
-                requests.put_nowait((kind, query))
-            except queue.Full:
-                dropped[0] += 1  # the actor gets no answer and sends again
-
-        return on_query
-
-    def answer(query, ok: bool, reply: bytes) -> None:
-        if ok:
-            query.reply(query.key_expr, reply)
-        else:
-            query.reply_err(reply)
-
+    inbox = QueryInbox(maxsize=4096)  # a dropped query: the actor gets no answer, sends again
     held = HeldAcks(learner, cfg.replay.max_ack_delay)
 
     def ingestion() -> None:
@@ -412,15 +428,15 @@ def serve(cfg: LearnerConfig, zopts: ZenohOptions, stop: threading.Event | None 
         # rate limiter holds waits in ``held`` (in order per actor) while the
         # thread goes on serving everyone else: a leaving actor's flush, resends,
         # the weights query.
-        while not stop.is_set() or not requests.empty() or held:
+        while not stop.is_set() or not inbox.empty() or held:
             for query, ok, reply in held.release(force=stop.is_set()):
                 answer(query, ok, reply)
                 del query
-            try:
-                kind, query = requests.get(timeout=0.005 if held else 0.1)
-            except queue.Empty:
+            taken = inbox.take(timeout=0.005 if held else 0.1)
+            if taken is None:
                 continue
-            payload = query.payload.to_bytes() if query.payload is not None else b""
+            kind, query, payload = taken
+            del taken
             if kind == "weights":
                 answer(query, *learner.weights_reply(payload))
             else:
@@ -434,20 +450,28 @@ def serve(cfg: LearnerConfig, zopts: ZenohOptions, stop: threading.Event | None 
     with open_session(zopts) as session:
         import zenoh
 
-        ingest_q = session.declare_queryable(keys.learner_ingest(ns), enqueue("ingest"))
-        weights_q = session.declare_queryable(keys.learner_weights_query(ns), enqueue("weights"))
+        ingest_q = session.declare_queryable(keys.learner_ingest(ns), inbox.callback("ingest"))
+        weights_q = session.declare_queryable(
+            keys.learner_weights_query(ns), inbox.callback("weights")
+        )
         weights_pub = session.declare_publisher(
-            keys.learner_weights(ns), reliability=zenoh.Reliability.RELIABLE,
+            keys.learner_weights(ns),
+            reliability=zenoh.Reliability.RELIABLE,
             congestion_control=zenoh.CongestionControl.BLOCK,
-        )  # fmt: skip
+        )
         status_pub = session.declare_publisher(
             keys.learner_status(ns), congestion_control=zenoh.CongestionControl.DROP
         )
         token = session.liveliness().declare_token(keys.alive(ns, "learner", "learner"))
         worker = threading.Thread(target=ingestion, name="ingestion", daemon=True)
         worker.start()
-        log.info("learner up (pid %d, namespace %s, device %s, out %s)", os.getpid(), ns,
-                 learner.device, learner.out)  # fmt: skip
+        log.info(
+            "learner up (pid %d, namespace %s, device %s, out %s)",
+            os.getpid(),
+            ns,
+            learner.device,
+            learner.out,
+        )
         if learner.ready:
             weights_pub.put(learner.weights_payload())
         last_status, last_updates = time.monotonic(), 0
@@ -462,13 +486,18 @@ def serve(cfg: LearnerConfig, zopts: ZenohOptions, stop: threading.Event | None 
                 updates = learner.ddpg.updates if learner.ready else 0
                 rate = (updates - last_updates) / (now - last_status)
                 st = learner.status(rate)
-                st["dropped_requests"] = dropped[0]
+                st["dropped_requests"] = inbox.dropped
                 if learner.ready:
-                    learner.metrics.scalars(updates, {
-                        "perf/updates_per_s": rate, "replay/size": st["replay_size"],
-                        "replay/samples_per_insert": st["samples_per_insert"],
-                        "charts/policy_version": learner.version, **learner.last_losses,
-                    })  # fmt: skip
+                    learner.metrics.scalars(
+                        updates,
+                        {
+                            "perf/updates_per_s": rate,
+                            "replay/size": st["replay_size"],
+                            "replay/samples_per_insert": st["samples_per_insert"],
+                            "charts/policy_version": learner.version,
+                            **learner.last_losses,
+                        },
+                    )
                 status_pub.put(encode("status", role="learner", id="learner", stats=st))
                 last_status, last_updates = now, updates
         stop.set()

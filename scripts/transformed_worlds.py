@@ -42,8 +42,9 @@ def transposed(world: World) -> World:
     (ox, oy), starts = world.origin, world.starts.copy()
     starts[:, 0], starts[:, 1] = ox + (world.starts[:, 1] - oy), oy + (world.starts[:, 0] - ox)
     starts[:, 2] = [wrap_angle(math.pi / 2 - t) for t in world.starts[:, 2]]
-    return World(f"{world.name}_transposed", world.cells.T.copy(), world.resolution, (ox, oy),
-                 starts)  # fmt: skip
+    return World(
+        f"{world.name}_transposed", world.cells.T.copy(), world.resolution, (ox, oy), starts
+    )
 
 
 def main(out: Path) -> None:

@@ -54,8 +54,9 @@ def live_services(session: zenoh.Session, namespace: str, timeout: float = 2.0) 
 class SlamClient:
     """Request/reply with one SLAM service."""
 
-    def __init__(self, session: zenoh.Session, namespace: str, service_id: str,
-                 timeout: float = 10.0) -> None:  # fmt: skip
+    def __init__(
+        self, session: zenoh.Session, namespace: str, service_id: str, timeout: float = 10.0
+    ) -> None:
         self.session, self.namespace, self.service_id = session, namespace, service_id
         self.key = keys.slam_rpc(namespace, service_id)
         self.timeout = timeout
@@ -88,10 +89,17 @@ class SlamClient:
 class RemoteSlamPoseSource(PoseSource):
     """PoseSource backed by a SLAM service session (one per actor)."""
 
-    def __init__(self, session: zenoh.Session, namespace: str, actor_id: str,
-                 service_id: str | None = None, timeout: float = 30.0, map_margin: float = 1.0,
-                 discover_timeout: float = 10.0,
-                 reopen_timeout: float = 300.0) -> None:  # fmt: skip
+    def __init__(
+        self,
+        session: zenoh.Session,
+        namespace: str,
+        actor_id: str,
+        service_id: str | None = None,
+        timeout: float = 30.0,
+        map_margin: float = 1.0,
+        discover_timeout: float = 10.0,
+        reopen_timeout: float = 300.0,
+    ) -> None:
         self.actor_id = actor_id
         self.session_name = f"{keys.check_id(actor_id, 'actor id')}-{uuid.uuid4().hex[:8]}"
         self.session, self.namespace, self.fixed_service = session, namespace, service_id
@@ -115,12 +123,16 @@ class RemoteSlamPoseSource(PoseSource):
         spec = map_spec_for(world, self.map_margin, start_index)
         self._episode += 1
         fields = dict(
-            session=self.session_name, initial_pose=np.asarray(initial_pose, np.float64),
-            odometry=np.asarray(odometry, np.float64), ranges=np.asarray(ranges, np.float32),
-            shape=np.array(spec.shape, np.int64), resolution=spec.resolution,
-            origin=np.array(spec.origin), complete_cells=spec.complete_cells,
+            session=self.session_name,
+            initial_pose=np.asarray(initial_pose, np.float64),
+            odometry=np.asarray(odometry, np.float64),
+            ranges=np.asarray(ranges, np.float32),
+            shape=np.array(spec.shape, np.int64),
+            resolution=spec.resolution,
+            origin=np.array(spec.origin),
+            complete_cells=spec.complete_cells,
             seed=self._episode,
-        )  # fmt: skip
+        )
         deadline = time.monotonic() + self.reopen_timeout
         while True:
             try:
@@ -137,8 +149,7 @@ class RemoteSlamPoseSource(PoseSource):
                     service = self.fixed_service or self._discover()
                 except SlamServiceError:
                     continue  # none alive yet
-                self.client = SlamClient(self.session, self.namespace, service,
-                                         self.client.timeout)  # fmt: skip
+                self.client = SlamClient(self.session, self.namespace, service, self.client.timeout)
         self._open = True
         self.seq = 0
         return self._estimate(reply)
@@ -147,22 +158,34 @@ class RemoteSlamPoseSource(PoseSource):
         self.seq += 1
         try:
             reply = self.client.request(
-                "slam.update", "slam.result", session=self.session_name, seq=self.seq,
-                odometry=np.asarray(odometry, np.float64), ranges=np.asarray(ranges, np.float32),
-            )  # fmt: skip
+                "slam.update",
+                "slam.result",
+                session=self.session_name,
+                seq=self.seq,
+                odometry=np.asarray(odometry, np.float64),
+                ranges=np.asarray(ranges, np.float32),
+            )
         except SlamSessionLost as exc:
             self.lost += 1
             self._open = False
-            log.error("%s: SLAM session lost (%s); the episode ends here and the next one "
-                      "opens a new session", self.actor_id, exc)  # fmt: skip
+            log.error(
+                "%s: SLAM session lost (%s); the episode ends here and the next one "
+                "opens a new session",
+                self.actor_id,
+                exc,
+            )
             raise
         return self._estimate(reply)
 
     def map(self) -> OccupancyGrid:
         reply = self.client.request("slam.map", "slam.map_reply", session=self.session_name)
         hits = reply["hits"]
-        grid = OccupancyGrid(hits.shape, reply["resolution"], tuple(reply["origin"]),
-                             occupied_threshold=reply["occupied_threshold"])  # fmt: skip
+        grid = OccupancyGrid(
+            hits.shape,
+            reply["resolution"],
+            tuple(reply["origin"]),
+            occupied_threshold=reply["occupied_threshold"],
+        )
         grid.hits[:] = hits
         grid.visits[:] = reply["visits"]
         grid.recompute_stats()

@@ -74,13 +74,12 @@ def scan_geometry(ranges, cos_off, sin_off, usable, res):
     return np.ascontiguousarray(
         np.stack(
             [r * cos_off[keep] / res, r * sin_off[keep] / res, cos_off[keep], sin_off[keep]], axis=1
-        )  # fmt: skip
+        )
     )
 
 
 @nb.njit(cache=True, nogil=True, fastmath=True)
-def score_pose(field, mask, ox, oy, res, px, py, pth, beams, sigma, lsigma, kernel,
-               bound=-1.0):  # fmt: skip
+def score_pose(field, mask, ox, oy, res, px, py, pth, beams, sigma, lsigma, kernel, bound=-1.0):
     """(score, log-likelihood) of a scan at pose (px, py, pth) on one map.
 
     ``beams`` comes from :func:`scan_geometry`. ``field`` is the map's match
@@ -127,8 +126,21 @@ def score_pose(field, mask, ox, oy, res, px, py, pth, beams, sigma, lsigma, kern
 
 @nb.njit(cache=True, nogil=True)
 def hill_climb(
-    field, mask, ox, oy, res, pose, beams, sigma, lsigma, kernel, lstep, astep, iterations, out,
-):  # fmt: skip
+    field,
+    mask,
+    ox,
+    oy,
+    res,
+    pose,
+    beams,
+    sigma,
+    lsigma,
+    kernel,
+    lstep,
+    astep,
+    iterations,
+    out,
+):
     """gmapping's optimiser: try +-lstep in x and y and +-astep in theta, keep
     the best improvement; without one, halve both steps; stop after
     ``iterations`` halvings. Writes the pose to ``out``; returns (score,
@@ -167,8 +179,9 @@ def hill_climb(
                 cth += ang
             else:
                 cth -= ang
-            sc, lk = score_pose(field, mask, ox, oy, res, cx, cy, cth, beams, sigma, lsigma, kernel,
-                                round_best)  # fmt: skip
+            sc, lk = score_pose(
+                field, mask, ox, oy, res, cx, cy, cth, beams, sigma, lsigma, kernel, round_best
+            )
             evals += 1
             if sc > round_best:
                 round_best, round_like = sc, lk
@@ -191,9 +204,24 @@ def hill_climb(
 
 @nb.njit(cache=True, nogil=True, parallel=True)
 def match_particles(
-    field, mask, ox, oy, res, poses, beams, sigma, lsigma, kernel, lstep, astep, iterations,
-    minimum_score, log_weights, accumulated, evals_out,
-):  # fmt: skip
+    field,
+    mask,
+    ox,
+    oy,
+    res,
+    poses,
+    beams,
+    sigma,
+    lsigma,
+    kernel,
+    lstep,
+    astep,
+    iterations,
+    minimum_score,
+    log_weights,
+    accumulated,
+    evals_out,
+):
     """Scan-match every particle on its own map (in parallel); the particle
     moves to the match when its score beats ``minimum_score``, and its weight
     gains the log-likelihood at the pose it ends on."""
@@ -201,9 +229,21 @@ def match_particles(
     for i in nb.prange(n):
         out = np.empty(3)
         score, like, start_like, evals = hill_climb(
-            field[i], mask[i], ox, oy, res, poses[i], beams, sigma, lsigma, kernel, lstep, astep,
-            iterations, out,
-        )  # fmt: skip
+            field[i],
+            mask[i],
+            ox,
+            oy,
+            res,
+            poses[i],
+            beams,
+            sigma,
+            lsigma,
+            kernel,
+            lstep,
+            astep,
+            iterations,
+            out,
+        )
         if score > minimum_score:
             poses[i, 0] = out[0]
             poses[i, 1] = out[1]
@@ -217,15 +257,41 @@ def match_particles(
 
 @nb.njit(cache=True, nogil=True, parallel=True)
 def integrate_particles(
-    counts, sums, field, mask, footprint, stats, ox, oy, res, poses, ranges, offsets,
-    max_range, usable,
-):  # fmt: skip
+    counts,
+    sums,
+    field,
+    mask,
+    footprint,
+    stats,
+    ox,
+    oy,
+    res,
+    poses,
+    ranges,
+    offsets,
+    max_range,
+    usable,
+):
     """The mapping core of issue 2, once per particle on its own map (parallel)."""
     for i in nb.prange(poses.shape[0]):
         integrate_scan(
-            counts[i], sums[i], footprint, field[i], mask[i], stats[i], ox, oy, res,
-            poses[i, 0], poses[i, 1], poses[i, 2], ranges, offsets, max_range, usable,
-        )  # fmt: skip
+            counts[i],
+            sums[i],
+            footprint,
+            field[i],
+            mask[i],
+            stats[i],
+            ox,
+            oy,
+            res,
+            poses[i, 0],
+            poses[i, 1],
+            poses[i, 2],
+            ranges,
+            offsets,
+            max_range,
+            usable,
+        )
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
@@ -273,8 +339,9 @@ def plan_copies(indices: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray
 # -- plain-Python twins (tests) ----------------------------------------------------
 
 
-def score_pose_reference(grid_arrays, origin, res, pose, ranges, offsets, usable, sigma, lsigma,
-                         kernel=1):  # fmt: skip
+def score_pose_reference(
+    grid_arrays, origin, res, pose, ranges, offsets, usable, sigma, lsigma, kernel=1
+):
     """Twin of :func:`score_pose`, written from gmapping's description."""
     hits, visits, sum_x, sum_y = grid_arrays
     rows, cols = hits.shape
@@ -322,8 +389,14 @@ def hill_climb_reference(score_fn, pose, lstep, astep, iterations):
     best = score_fn((x, y, th))
     evals = 1
     while iterations > 0:
-        moves = [(x + lstep, y, th), (x - lstep, y, th), (x, y + lstep, th), (x, y - lstep, th),
-                 (x, y, th + astep), (x, y, th - astep)]  # fmt: skip
+        moves = [
+            (x + lstep, y, th),
+            (x - lstep, y, th),
+            (x, y + lstep, th),
+            (x, y - lstep, th),
+            (x, y, th + astep),
+            (x, y, th - astep),
+        ]
         scores = [score_fn(m) for m in moves]
         evals += 6
         k = int(np.argmax(scores))

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from curiosity_mapper.common.config import param
+from curiosity_mapper.common.errors import ConfigError
 from curiosity_mapper.common.occupancy import ENTROPY, KNOWN, CellViews, OccupancyGrid, mask_shape
 from curiosity_mapper.common.raycast import beam_offsets
 from curiosity_mapper.common.robot import motion_std, relative_motion
@@ -74,9 +75,9 @@ class RbpfConfig:
 
     def __post_init__(self) -> None:
         if self.particles < 1 or self.iterations < 0 or not 0 <= self.kernel_size <= 7:
-            raise ValueError(f"rbpf: bad particles/iterations/kernel_size in {self}")
+            raise ConfigError(f"rbpf: bad particles/iterations/kernel_size in {self}")
         if min(self.sigma, self.lsigma, self.ogain, self.lstep, self.astep) <= 0:
-            raise ValueError(f"rbpf: sigma, lsigma, ogain, lstep, astep must be > 0 in {self}")
+            raise ConfigError(f"rbpf: sigma, lsigma, ogain, lstep, astep must be > 0 in {self}")
 
 
 @dataclass
@@ -109,7 +110,7 @@ class RBPF(CellViews):
         self.cfg, self.spec = cfg, spec
         n, (h, w) = cfg.particles, spec.shape
         if h * w * n > 400_000_000:
-            raise ValueError(f"rbpf: {n} maps of {h}x{w} cells do not fit in memory")
+            raise ConfigError(f"rbpf: {n} maps of {h}x{w} cells do not fit in memory")
         self.counts = np.zeros((n, h, w, 2), dtype=np.int32)  # hits, visits
         self.sums = np.zeros((n, h, w, 2), dtype=np.float64)  # sum of hit points
         self.field = np.full((n, h, w, 2), np.nan, dtype=np.float32)
@@ -176,10 +177,24 @@ class RBPF(CellViews):
         s = self.spec
         beams = scan_geometry(ranges, self._cos, self._sin, cfg.usable_range, s.resolution)
         match_particles(
-            self.field, self.mask, s.origin[0], s.origin[1], s.resolution, self.poses, beams,
-            cfg.sigma, cfg.lsigma, cfg.kernel_size, cfg.lstep, cfg.astep, cfg.iterations,
-            cfg.minimum_score, self.log_weights, self.accumulated, self._evals,
-        )  # fmt: skip
+            self.field,
+            self.mask,
+            s.origin[0],
+            s.origin[1],
+            s.resolution,
+            self.poses,
+            beams,
+            cfg.sigma,
+            cfg.lsigma,
+            cfg.kernel_size,
+            cfg.lstep,
+            cfg.astep,
+            cfg.iterations,
+            cfg.minimum_score,
+            self.log_weights,
+            self.accumulated,
+            self._evals,
+        )
         weights = self.normalized_weights()
         self.neff = float(1.0 / np.sum(weights**2))
         resampled = self.neff < cfg.resample_threshold * cfg.particles
@@ -194,7 +209,7 @@ class RBPF(CellViews):
     def _ranges(self, ranges: np.ndarray) -> np.ndarray:
         ranges = np.ascontiguousarray(ranges, dtype=np.float64)
         if ranges.shape != (self.cfg.beams,):
-            raise ValueError(f"rbpf: expected {self.cfg.beams} ranges, got shape {ranges.shape}")
+            raise ConfigError(f"rbpf: expected {self.cfg.beams} ranges, got shape {ranges.shape}")
         return ranges
 
     def _sample_motion(self, delta: np.ndarray) -> None:
@@ -231,10 +246,21 @@ class RBPF(CellViews):
     def _integrate(self, ranges: np.ndarray) -> None:
         s, c = self.spec, self.cfg
         integrate_particles(
-            self.counts, self.sums, self.field, self.mask, self._no_footprint, self.stats,
-            s.origin[0], s.origin[1], s.resolution, self.poses, ranges, self.offsets,
-            c.max_range, c.usable_range,
-        )  # fmt: skip
+            self.counts,
+            self.sums,
+            self.field,
+            self.mask,
+            self._no_footprint,
+            self.stats,
+            s.origin[0],
+            s.origin[1],
+            s.resolution,
+            self.poses,
+            ranges,
+            self.offsets,
+            c.max_range,
+            c.usable_range,
+        )
 
     # -- results ----------------------------------------------------------------
 
@@ -262,8 +288,9 @@ class RBPF(CellViews):
         """The best particle's map as an OccupancyGrid (a copy)."""
         i = self.best_index()
         s = self.spec
-        grid = OccupancyGrid(s.shape, s.resolution, s.origin,
-                             occupied_threshold=self.cfg.occupied_threshold)  # fmt: skip
+        grid = OccupancyGrid(
+            s.shape, s.resolution, s.origin, occupied_threshold=self.cfg.occupied_threshold
+        )
         grid.counts[:] = self.counts[i]
         grid.sums[:] = self.sums[i]
         grid.stats[:] = self.stats[i]

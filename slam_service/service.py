@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import logging
 import os
-import queue
 import threading
 import time
 
@@ -25,7 +24,7 @@ import zenoh
 from curiosity_mapper.common import keys
 from curiosity_mapper.common.codec import encode
 from curiosity_mapper.common.process import run_role
-from curiosity_mapper.common.transport import ZenohOptions, open_session
+from curiosity_mapper.common.transport import QueryInbox, ZenohOptions, answer, open_session
 from curiosity_mapper.slam_service.sessions import SessionTable, SlamServiceConfig
 
 log = logging.getLogger("slam")
@@ -34,19 +33,11 @@ log = logging.getLogger("slam")
 def serve(cfg: SlamServiceConfig, zopts: ZenohOptions, stop: threading.Event | None = None) -> None:
     stop = stop or threading.Event()
     table = SessionTable(cfg)
-    pending: queue.Queue = queue.Queue(maxsize=1024)
-    dropped = [0]
-
-    def on_query(query) -> None:  # zenoh thread: never block
-        try:
-            pending.put_nowait(query)
-        except queue.Full:
-            dropped[0] += 1  # the query is dropped; its client times out
-
+    inbox = QueryInbox(maxsize=1024)
     warm_up(cfg)
     with open_session(zopts) as session:
         ns = zopts.namespace
-        queryable = session.declare_queryable(keys.slam_rpc(ns, cfg.service_id), on_query)
+        queryable = session.declare_queryable(keys.slam_rpc(ns, cfg.service_id), inbox.callback())
         token = session.liveliness().declare_token(keys.alive(ns, "slam", cfg.service_id))
         status_pub = session.declare_publisher(
             keys.slam_status(ns, cfg.service_id), congestion_control=zenoh.CongestionControl.DROP
@@ -54,24 +45,17 @@ def serve(cfg: SlamServiceConfig, zopts: ZenohOptions, stop: threading.Event | N
         log.info("slam service %s up (pid %d, namespace %s)", cfg.service_id, os.getpid(), ns)
         last_sweep = last_status = time.monotonic()
         while not stop.is_set():
-            try:
-                query = pending.get(timeout=0.2)
-            except queue.Empty:
-                query = None
-            if query is not None:
-                payload = query.payload.to_bytes() if query.payload is not None else b""
-                ok, reply = table.handle(payload)
-                if ok:
-                    query.reply(query.key_expr, reply)
-                else:
-                    query.reply_err(reply)
-                del query  # dropping it sends the final reply
+            taken = inbox.take(timeout=0.2)
+            if taken is not None:
+                _, query, payload = taken
+                answer(query, *table.handle(payload))
+                del query, taken  # dropping it sends the final reply
             if time.monotonic() - last_sweep > 5.0:
                 for name in table.expire_idle():
                     log.info("freed idle session %s", name)
                 last_sweep = time.monotonic()
             if time.monotonic() - last_status >= cfg.status_every:
-                stats = {**table.stats(), "queue_dropped": dropped[0], "queued": pending.qsize()}
+                stats = {**table.stats(), "queue_dropped": inbox.dropped, "queued": inbox.qsize()}
                 status_pub.put(encode("status", role="slam", id=cfg.service_id, stats=stats))
                 last_status = time.monotonic()
         status_pub.undeclare()

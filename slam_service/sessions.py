@@ -100,8 +100,11 @@ class SessionTable:
                 raise RequestError(
                     f"service {self.cfg.service_id} is full ({self.cfg.max_sessions} sessions)"
                 )
-            session = Session(RBPF(self.cfg.rbpf, spec, seed=msg.get("seed", 0)), self.clock(),
-                              deque(maxlen=self.cfg.trajectory))  # fmt: skip
+            session = Session(
+                RBPF(self.cfg.rbpf, spec, seed=msg.get("seed", 0)),
+                self.clock(),
+                deque(maxlen=self.cfg.trajectory),
+            )
             self.sessions[name] = session
         else:
             session.filter.spec = spec

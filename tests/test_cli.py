@@ -5,7 +5,10 @@ import sys
 
 def cli(*args, check=True):
     proc = subprocess.run(
-        [sys.executable, "-m", "curiosity_mapper", *args], capture_output=True, text=True, timeout=300
+        [sys.executable, "-m", "curiosity_mapper", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     if check:
         assert proc.returncode == 0, proc.stderr
@@ -61,7 +64,15 @@ def test_train_needs_a_budget_and_local(tmp_path):
     assert proc.returncode == 2 and "--episodes" in proc.stderr
     proc = cli("train", "--episodes", "3", check=False)
     assert proc.returncode == 2 and "--local" in proc.stderr
-    proc = cli("train", "--local", "--episodes", "3", "--out", str(tmp_path),
-               "--actor-arg=--noise.kind=gauss", check=False)  # fmt: skip
+    proc = cli(
+        "train",
+        "--local",
+        "--episodes",
+        "3",
+        "--out",
+        str(tmp_path),
+        "--actor-arg=--noise.kind=gauss",
+        check=False,
+    )
     assert proc.returncode == 2 and "invalid choice: 'gauss'" in proc.stderr
     assert not (tmp_path / "logs" / "actor0.log").exists()  # refused before any role started

@@ -43,12 +43,16 @@ def test_round_trip_keeps_values_and_casts_arrays():
         (raw({"v": SCHEMA_VERSION, "kind": "nope", "body": {}}), "unknown message kind"),
         (raw({"v": SCHEMA_VERSION, "kind": "slam.update", "body": []}), "body must be a map"),
         (raw({"v": SCHEMA_VERSION, "kind": "slam.close", "body": {}}), "missing field 'session'"),
-        (raw({"v": SCHEMA_VERSION, "kind": "slam.close", "body": {"session": "a", "x": 1}}),
-         "unknown field"),
-        (raw({"v": SCHEMA_VERSION, "kind": "slam.close", "body": {"session": 5}}),
-         "must be a string"),
+        (
+            raw({"v": SCHEMA_VERSION, "kind": "slam.close", "body": {"session": "a", "x": 1}}),
+            "unknown field",
+        ),
+        (
+            raw({"v": SCHEMA_VERSION, "kind": "slam.close", "body": {"session": 5}}),
+            "must be a string",
+        ),
     ],
-)  # fmt: skip
+)
 def test_rejections_say_why(payload, reason):
     with pytest.raises(CodecError, match=reason):
         decode(payload)

@@ -37,13 +37,16 @@ def test_acl_keeps_intruders_watchers_and_other_runs_out():
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     got = []
     with zenoh.open(config(DEPLOY / "router-auth.json5", "router", endpoint)):
-        learner = zenoh.open(config(endpoint=endpoint, user="learner",
-                                    password="change-me-learner"))  # fmt: skip
-        sub = learner.declare_subscriber("lab1/learner/status",
-                                         lambda s: got.append(s.payload.to_bytes()))  # fmt: skip
+        learner = zenoh.open(
+            config(endpoint=endpoint, user="learner", password="change-me-learner")
+        )
+        sub = learner.declare_subscriber(
+            "lab1/learner/status", lambda s: got.append(s.payload.to_bytes())
+        )
         actor = zenoh.open(config(endpoint=endpoint, user="actor", password="change-me-actor"))
-        monitor = zenoh.open(config(endpoint=endpoint, user="monitor",
-                                    password="change-me-monitor"))  # fmt: skip
+        monitor = zenoh.open(
+            config(endpoint=endpoint, user="monitor", password="change-me-monitor")
+        )
         time.sleep(0.5)
         with pytest.raises(zenoh.ZError):  # no credentials: the router refuses the session
             zenoh.open(config(endpoint=endpoint))
@@ -64,11 +67,18 @@ def test_acl_keeps_intruders_watchers_and_other_runs_out():
 
 def test_tls_link_with_the_generated_ca(tmp_path):
     certs = tmp_path / "certs"
-    subprocess.run(["bash", "deploy/make-certs.sh", "localhost", str(certs)], check=True,
-                   capture_output=True, timeout=60)  # fmt: skip
+    subprocess.run(
+        ["bash", "deploy/make-certs.sh", "localhost", str(certs)],
+        check=True,
+        capture_output=True,
+        timeout=60,
+    )
     endpoint = f"tls/localhost:{free_tcp_port()}"
-    tls = {"listen_private_key": certs / "router.key", "listen_certificate": certs / "router.crt",
-           "root_ca_certificate": certs / "ca.crt"}  # fmt: skip
+    tls = {
+        "listen_private_key": certs / "router.key",
+        "listen_certificate": certs / "router.crt",
+        "root_ca_certificate": certs / "ca.crt",
+    }
     got = []
     with zenoh.open(config(DEPLOY / "router-tls.json5", "router", endpoint, tls=tls)):
         client_tls = {"root_ca_certificate": certs / "ca.crt"}

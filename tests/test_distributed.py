@@ -18,18 +18,36 @@ from curiosity_mapper.learner.ingest import Ingest
 from curiosity_mapper.learner.replay import ReplayBuffer
 
 SMALL = [
-    "--learner-arg=--ddpg.hidden=32", "--learner-arg=--replay.min-size=50",
-    "--learner-arg=--publish-every=5", "--learner-arg=--checkpoint-every=50",
-    "--learner-arg=--no-tensorboard", "--slam-arg=--rbpf.particles=10",
-]  # fmt: skip
+    "--learner-arg=--ddpg.hidden=32",
+    "--learner-arg=--replay.min-size=50",
+    "--learner-arg=--publish-every=5",
+    "--learner-arg=--checkpoint-every=50",
+    "--learner-arg=--no-tensorboard",
+    "--slam-arg=--rbpf.particles=10",
+]
 
 
 def train(out, *extra, timeout=400):
     proc = subprocess.run(
-        [sys.executable, "-m", "curiosity_mapper", "train", "--local", "--actors", "2", "--out", str(out),
-         "--json", "--quiet", *SMALL, *extra],
-        capture_output=True, text=True, timeout=timeout,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "curiosity_mapper",
+            "train",
+            "--local",
+            "--actors",
+            "2",
+            "--out",
+            str(out),
+            "--json",
+            "--quiet",
+            *SMALL,
+            *extra,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
@@ -52,9 +70,13 @@ def test_two_actors_learner_and_slam_train_and_resume(tmp_path):
     # The resumed run with the frontier guide driving after 3 actions of any gain
     # below 100 % (episodes cut at 40 actions, so some end within the budget): it
     # plans on the remote SLAM service's map, its episodes are on record as guided.
-    guide = ["--actor-arg=--guide.kind=frontier", "--actor-arg=--guide.patience=3",
-             "--actor-arg=--guide.min-gain=1.0", "--actor-arg=--guide.until-version=100000",
-             "--actor-arg=--max-actions=40"]  # fmt: skip
+    guide = [
+        "--actor-arg=--guide.kind=frontier",
+        "--actor-arg=--guide.patience=3",
+        "--actor-arg=--guide.min-gain=1.0",
+        "--actor-arg=--guide.until-version=100000",
+        "--actor-arg=--max-actions=40",
+    ]
     second = train(tmp_path, "--steps", "120", "--resume", "--actor-arg=--noise.kind=ou", *guide)
     assert second["policy_version"] > first["policy_version"]
     rows = read_episodes(tmp_path / "episodes.csv")
@@ -171,9 +193,18 @@ def test_a_restarted_actor_with_the_same_id_is_accepted():
 
     def batch(incarnation, seq):
         obs = np.zeros((2, 87), np.float32)
-        return encode("transitions", actor="a0", incarnation=incarnation, seq=seq,
-                      policy_version=0, obs=obs, action=np.zeros((2, 2)), reward=np.zeros(2),
-                      next_obs=obs, terminated=np.zeros(2))  # fmt: skip
+        return encode(
+            "transitions",
+            actor="a0",
+            incarnation=incarnation,
+            seq=seq,
+            policy_version=0,
+            obs=obs,
+            action=np.zeros((2, 2)),
+            reward=np.zeros(2),
+            next_obs=obs,
+            terminated=np.zeros(2),
+        )
 
     for seq in range(3):
         assert ingest.handle(batch("first", seq))[0]
@@ -196,9 +227,17 @@ def test_ingest_refuses_bad_batches_and_leaves_replay_alone(change, reason):
     replay = ReplayBuffer(100, 87)
     ingest = Ingest(replay, 87)
     obs = np.zeros((2, 87), np.float32)
-    fields = dict(actor="a0", incarnation="x", seq=0, policy_version=0, obs=obs,
-                  action=np.zeros((2, 2)), reward=np.zeros(2), next_obs=obs,
-                  terminated=np.zeros(2))  # fmt: skip
+    fields = dict(
+        actor="a0",
+        incarnation="x",
+        seq=0,
+        policy_version=0,
+        obs=obs,
+        action=np.zeros((2, 2)),
+        reward=np.zeros(2),
+        next_obs=obs,
+        terminated=np.zeros(2),
+    )
     fields.update(change)
     ok, reply = ingest.handle(encode("transitions", **fields))
     assert not ok and reason in decode(reply)["reason"]
@@ -212,9 +251,18 @@ def test_a_leaving_actor_is_not_paced_but_a_new_incarnation_is():
     obs = np.zeros((2, 87), np.float32)
 
     def batch(seq, incarnation="x"):
-        return encode("transitions", actor="a0", incarnation=incarnation, seq=seq,
-                      policy_version=0, obs=obs, action=np.zeros((2, 2)), reward=np.zeros(2),
-                      next_obs=obs, terminated=np.zeros(2))  # fmt: skip
+        return encode(
+            "transitions",
+            actor="a0",
+            incarnation=incarnation,
+            seq=seq,
+            policy_version=0,
+            obs=obs,
+            action=np.zeros((2, 2)),
+            reward=np.zeros(2),
+            next_obs=obs,
+            terminated=np.zeros(2),
+        )
 
     assert ingest.handle(batch(0), lambda: held.append(0))[0]
     ok, reply = ingest.handle(encode("leaving", actor="a0", incarnation="x"))
@@ -227,10 +275,24 @@ def test_a_leaving_actor_is_not_paced_but_a_new_incarnation_is():
 def test_actor_waits_for_a_learner_and_says_so(tmp_path):
     port = free_tcp_port()
     proc = subprocess.run(
-        [sys.executable, "-m", "curiosity_mapper", "actor", "--listen", f"tcp/127.0.0.1:{port}",
-         "--namespace", f"lonely{port}", "--weights-timeout", "2", "--slam", "truth"],
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "curiosity_mapper",
+            "actor",
+            "--listen",
+            f"tcp/127.0.0.1:{port}",
+            "--namespace",
+            f"lonely{port}",
+            "--weights-timeout",
+            "2",
+            "--slam",
+            "truth",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode != 0 and "no weights from a learner" in proc.stderr
 
 
@@ -244,8 +306,10 @@ def test_weights_reach_a_subscriber_newest_only():
     endpoint, ns = f"tcp/127.0.0.1:{port}", f"w{port}"
     actor = Actor(87, 16, 3, EnvironmentSpec(80).scale())
     flat, spec = pack_weights({k: v.numpy() for k, v in actor.state_dict().items()})
-    with open_session(ZenohOptions(listen=[endpoint], namespace=ns)) as a, \
-            open_session(ZenohOptions(connect=[endpoint], namespace=ns)) as b:  # fmt: skip
+    with (
+        open_session(ZenohOptions(listen=[endpoint], namespace=ns)) as a,
+        open_session(ZenohOptions(connect=[endpoint], namespace=ns)) as b,
+    ):
         pub = a.declare_publisher(keys.learner_weights(ns), reliability=zenoh.Reliability.RELIABLE)
         receiver = WeightReceiver(b, ns)
         time.sleep(0.5)

@@ -158,7 +158,8 @@ def test_novelty_sectors_extend_the_observation_with_the_curiosity_memory(reward
         np.testing.assert_array_equal(obs[:87], ref)
         assert env.observation_space.contains(obs)
         np.testing.assert_allclose(
-            obs[87:], env.places.sectors(info["pose_estimate"], 8, 5.0), atol=1e-6)  # fmt: skip
+            obs[87:], env.places.sectors(info["pose_estimate"], 8, 5.0), atol=1e-6
+        )
         if term or trunc:
             break
     assert env.places.size >= 2  # it remembered where it went

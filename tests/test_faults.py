@@ -11,23 +11,43 @@ from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port
 
 from curiosity_mapper.monitor import MonitorConfig, watch_once
 
-LEARNER = ["--ddpg.hidden=32", "--replay.min-size=50", "--publish-every=5", "--no-tensorboard",
-           "--status-every=0.5"]  # fmt: skip
+LEARNER = [
+    "--ddpg.hidden=32",
+    "--replay.min-size=50",
+    "--publish-every=5",
+    "--no-tensorboard",
+    "--status-every=0.5",
+]
 
 
 def cli(*args):
-    return subprocess.Popen([sys.executable, "-m", "curiosity_mapper", *args],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    return subprocess.Popen(
+        [sys.executable, "-m", "curiosity_mapper", *args],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
 
 
 def actor(net, ident, *extra):
-    return cli("actor", *net, "--id", ident, "--slam", "truth", "--batch-size", "16",
-               "--status-every", "0.5", *extra)  # fmt: skip
+    return cli(
+        "actor",
+        *net,
+        "--id",
+        ident,
+        "--slam",
+        "truth",
+        "--batch-size",
+        "16",
+        "--status-every",
+        "0.5",
+        *extra,
+    )
 
 
 def snapshot(ep, ns):
-    return watch_once(ZenohOptions(mode="client", connect=[ep], namespace=ns),
-                      MonitorConfig(wait=2.0))  # fmt: skip
+    return watch_once(
+        ZenohOptions(mode="client", connect=[ep], namespace=ns), MonitorConfig(wait=2.0)
+    )
 
 
 def wait_for(check, timeout=180):
@@ -48,8 +68,18 @@ def test_killed_actor_rejoins_and_other_namespaces_stay_apart(tmp_path):
     procs = [cli("router", "--listen", ep, "--namespace", a)]
     try:
         for ns in (a, b):
-            procs.append(cli("learner", "--connect", ep, "--namespace", ns, "--out",
-                             str(tmp_path / ns), *LEARNER))  # fmt: skip
+            procs.append(
+                cli(
+                    "learner",
+                    "--connect",
+                    ep,
+                    "--namespace",
+                    ns,
+                    "--out",
+                    str(tmp_path / ns),
+                    *LEARNER,
+                )
+            )
         net_a = ["--connect", ep, "--namespace", a]
         first = actor(net_a, "a0")
         procs.append(first)
@@ -67,8 +97,13 @@ def test_killed_actor_rejoins_and_other_namespaces_stay_apart(tmp_path):
         assert doc["learner"]["state"] == "ok"  # the learner goes on without it
         assert "a0" not in doc["alive"].get("actor", [])  # its token went with the process
         procs.append(actor(net_a, "a0", "--seed", "5"))  # a new process, the same id
-        doc = wait_for(lambda: (d := snapshot(ep, a))["actors"].get("a0", {}).get("state") == "ok"
-                       and d["learner"]["replay_size"] > before + 200 and d)  # fmt: skip
+        doc = wait_for(
+            lambda: (
+                (d := snapshot(ep, a))["actors"].get("a0", {}).get("state") == "ok"
+                and d["learner"]["replay_size"] > before + 200
+                and d
+            )
+        )
         assert doc["learner"]["gaps"] == 0 and doc["learner"]["rejected"] == 0
         # run B shares the router but never saw run A's actor or its data
         other = snapshot(ep, b)
@@ -89,8 +124,16 @@ def test_killed_actor_rejoins_and_other_namespaces_stay_apart(tmp_path):
 def test_eight_light_actors_lose_nothing(tmp_path):
     from tests.test_distributed import train
 
-    result = train(tmp_path, "--steps", "1600", "--actors", "8", "--actor-arg=--slam=truth",
-                   "--actor-arg=--batch-size=32", timeout=600)  # fmt: skip
+    result = train(
+        tmp_path,
+        "--steps",
+        "1600",
+        "--actors",
+        "8",
+        "--actor-arg=--slam=truth",
+        "--actor-arg=--batch-size=32",
+        timeout=600,
+    )
     per_actor = result["per_actor_transitions"]
     assert per_actor == {f"actor{i}": 200 for i in range(8)}
     assert result["gaps"] == 0 and result["rejected"] == 0
@@ -109,16 +152,21 @@ def test_learner_killed_while_checkpointing_resumes_every_time(tmp_path):
     ns = f"ck{port}"
     net = ["--connect", ep, "--namespace", ns]
     out = str(tmp_path / "run")
-    args = ["learner", *net, "--out", out, *LEARNER, "--checkpoint-every=3",
-            "--checkpoint-keep=2"]  # fmt: skip
+    args = ["learner", *net, "--out", out, *LEARNER, "--checkpoint-every=3", "--checkpoint-keep=2"]
     procs = [cli("router", "--listen", ep, "--namespace", ns), actor(net, "a0")]
     rng = random.Random(0)
     versions = []
     try:
         learner = cli(*args)
         for _ in range(4):
-            lr = wait_for(lambda: (d := snapshot(ep, ns)["learner"]) and d["state"] == "ok"
-                          and d["updates"] > 0 and d)  # fmt: skip
+            lr = wait_for(
+                lambda: (
+                    (d := snapshot(ep, ns)["learner"])
+                    and d["state"] == "ok"
+                    and d["updates"] > 0
+                    and d
+                )
+            )
             versions.append(lr["policy_version"])
             time.sleep(rng.uniform(0.5, 3.0))
             learner.send_signal(signal.SIGKILL)

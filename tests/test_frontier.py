@@ -99,8 +99,9 @@ def test_a_blacklisted_goal_is_not_chosen_again_through_its_frontier():
     assert math.dist(goal, frontier.centroid) > 0.5  # the case the old check missed
     explorer.blacklist.append(goal)
     found, _ = explorer.frontiers(grid, pose)
-    assert all(math.dist(((f.goal[1] + 0.5) * 0.05, (f.goal[0] + 0.5) * 0.05), goal) >= 0.5
-               for f in found)  # fmt: skip
+    assert all(
+        math.dist(((f.goal[1] + 0.5) * 0.05, (f.goal[0] + 0.5) * 0.05), goal) >= 0.5 for f in found
+    )
 
 
 def test_unreachable_frontiers_make_it_turn_then_give_up():
@@ -120,18 +121,41 @@ def test_unreachable_frontiers_make_it_turn_then_give_up():
 
 
 def cli(*args, timeout=600):
-    return subprocess.run([sys.executable, "-m", "curiosity_mapper", *args], capture_output=True,
-                          text=True, timeout=timeout)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-m", "curiosity_mapper", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
 
 
 @pytest.mark.slow
 def test_evaluate_frontier_with_the_rbpf_in_the_loop(tmp_path):
-    proc = cli("evaluate", "--policy", "frontier", "--world", "env1", "--starts", "2", "--runs",
-               "1", "--out", str(tmp_path), "--json")  # fmt: skip
+    proc = cli(
+        "evaluate",
+        "--policy",
+        "frontier",
+        "--world",
+        "env1",
+        "--starts",
+        "2",
+        "--runs",
+        "1",
+        "--out",
+        str(tmp_path),
+        "--json",
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     doc = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert {"policy", "world", "runs", "completeness_mean", "completeness_std", "length_mean",
-            "length_std"} <= set(doc)  # fmt: skip
+    assert {
+        "policy",
+        "world",
+        "runs",
+        "completeness_mean",
+        "completeness_std",
+        "length_mean",
+        "length_std",
+    } <= set(doc)
     assert doc["world"] == "env1" and [r["start"] for r in doc["runs"]] == [0, 1]
     for r in doc["runs"]:
         assert r["completeness"] > 0.9 and not r["crashed"] and r["length_m"] > 3
@@ -141,9 +165,22 @@ def test_evaluate_frontier_with_the_rbpf_in_the_loop(tmp_path):
 
 
 def test_evaluate_a_policy_file_and_a_map_server_world(tmp_path):
-    proc = cli("evaluate", "--policy", "results/policies/curiosity_env1.pt", "--world",
-               "common/maps/env3.yaml", "--starts", "1", "--runs", "2", "--max-actions", "25",
-               "--out", str(tmp_path), "--json")  # fmt: skip
+    proc = cli(
+        "evaluate",
+        "--policy",
+        "results/policies/curiosity_env1.pt",
+        "--world",
+        "common/maps/env3.yaml",
+        "--starts",
+        "1",
+        "--runs",
+        "2",
+        "--max-actions",
+        "25",
+        "--out",
+        str(tmp_path),
+        "--json",
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     doc = json.loads(proc.stdout.strip().splitlines()[-1])
     assert len(doc["runs"]) == 2 and all(r["actions"] <= 25 for r in doc["runs"])
@@ -158,10 +195,23 @@ def test_evaluate_refuses_bad_input():
 
 
 def test_markdown_table_has_one_row_per_world_and_policy():
-    runs = [{"world": "env2", "completeness": 0.9, "length_m": 10.0, "crashed": False,
-             "decision_ms": 1.0}]  # fmt: skip
-    stats = {"completeness_mean": 0.9, "completeness_std": 0.0, "length_mean": 10.0,
-             "length_std": 0.0, "crashes": 0, "decision_ms_mean": 1.0}  # fmt: skip
+    runs = [
+        {
+            "world": "env2",
+            "completeness": 0.9,
+            "length_m": 10.0,
+            "crashed": False,
+            "decision_ms": 1.0,
+        }
+    ]
+    stats = {
+        "completeness_mean": 0.9,
+        "completeness_std": 0.0,
+        "length_mean": 10.0,
+        "length_std": 0.0,
+        "crashes": 0,
+        "decision_ms_mean": 1.0,
+    }
     doc = {"runs": runs, "per_world": {"env2": stats}}
     table = markdown_table({"curiosity": doc, "frontier": doc})
     assert table.count("| env2 |") == 2 and "90.00 +- 0.00" in table
@@ -171,11 +221,34 @@ def test_markdown_table_has_one_row_per_world_and_policy():
 def test_reproduce_trains_evaluates_writes_results_and_resumes(tmp_path):
     from tests.test_distributed import SMALL
 
-    args = ["reproduce", "--out", str(tmp_path), "--episodes", "2", "--variants", "sparse",
-            "--start-modes", "fixed", "--eval-worlds", "env1", "--eval-starts", "1",
-            "--eval-runs", "1", "--eval-max-actions", "15", "--baselines", "random", "--json",
-            *[a.replace("--learner-arg=", "--train-arg=--learner-arg=").replace(
-                "--slam-arg=", "--train-arg=--slam-arg=") for a in SMALL]]  # fmt: skip
+    args = [
+        "reproduce",
+        "--out",
+        str(tmp_path),
+        "--episodes",
+        "2",
+        "--variants",
+        "sparse",
+        "--start-modes",
+        "fixed",
+        "--eval-worlds",
+        "env1",
+        "--eval-starts",
+        "1",
+        "--eval-runs",
+        "1",
+        "--eval-max-actions",
+        "15",
+        "--baselines",
+        "random",
+        "--json",
+        *[
+            a.replace("--learner-arg=", "--train-arg=--learner-arg=").replace(
+                "--slam-arg=", "--train-arg=--slam-arg="
+            )
+            for a in SMALL
+        ],
+    ]
     proc = cli(*args, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     doc = json.loads(proc.stdout.strip().splitlines()[-1])
@@ -187,8 +260,10 @@ def test_reproduce_trains_evaluates_writes_results_and_resumes(tmp_path):
 
     noise, guide = NoiseConfig(), GuideConfig()
     row = next(line for line in results.splitlines() if line.startswith("| sparse / fixed"))
-    how = (f"{noise.kind} annealed to {noise.final_scale:g} by v{noise.decay_until_version}"
-           f" + {guide.kind} guide to v{guide.until_version}")  # fmt: skip
+    how = (
+        f"{noise.kind} annealed to {noise.final_scale:g} by v{noise.decay_until_version}"
+        f" + {guide.kind} guide to v{guide.until_version}"
+    )
     assert row.endswith(f"| {how} |"), row  # the launch record says how
     assert "| env1 | sparse_fixed |" in results and "| env1 | random |" in results
     assert (tmp_path / "figure4_fixed.png").is_file()
@@ -231,7 +306,8 @@ def test_evaluate_refuses_two_worlds_of_one_name(tmp_path):
     a = save_world(resolve_world("env1"), tmp_path / "a" / "flat.yaml")
     b = save_world(resolve_world("env2"), tmp_path / "b" / "flat.yaml")
     for path in (a, b):  # both carry the name "flat"
-        path.write_text(path.read_text().replace("name: env1", "name: flat").replace(
-            "name: env2", "name: flat"))  # fmt: skip
+        path.write_text(
+            path.read_text().replace("name: env1", "name: flat").replace("name: env2", "name: flat")
+        )
     with pytest.raises(ValueError, match="more than one world is named flat"):
         evaluate("random", [str(a), str(b)], 1, 1, None)

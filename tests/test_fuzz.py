@@ -29,26 +29,46 @@ def garbage(rng: np.random.Generator, i: int) -> bytes:
     if kind == 3:  # an unknown kind
         return msgpack.packb({"v": SCHEMA_VERSION, "kind": "shutdown", "body": {}})
     obs = np.zeros((4, 87), np.float32)
-    batch = dict(actor="fuzz", incarnation="f", seq=int(rng.integers(10**6)), policy_version=0,
-                 obs=obs, action=np.zeros((4, 2)), reward=np.zeros(4), next_obs=obs,
-                 terminated=np.zeros(4))  # fmt: skip
+    batch = dict(
+        actor="fuzz",
+        incarnation="f",
+        seq=int(rng.integers(10**6)),
+        policy_version=0,
+        obs=obs,
+        action=np.zeros((4, 2)),
+        reward=np.zeros(4),
+        next_obs=obs,
+        terminated=np.zeros(4),
+    )
     if kind == 4:  # wrong shapes
-        return encode("transitions", **{**batch, "obs": np.zeros((4, 5), np.float32),
-                                        "next_obs": np.zeros((4, 5), np.float32)})  # fmt: skip
+        return encode(
+            "transitions",
+            **{
+                **batch,
+                "obs": np.zeros((4, 5), np.float32),
+                "next_obs": np.zeros((4, 5), np.float32),
+            },
+        )
     if kind == 5:  # NaN rewards, crafted past the encoder's own check
         body = {k: v for k, v in batch.items() if not isinstance(v, np.ndarray)}
         for k, v in batch.items():
             if isinstance(v, np.ndarray):
                 a = np.full(v.shape, np.nan, "<f4") if k == "reward" else v.astype("<f4")
                 body[k] = {"dtype": "<f4", "shape": list(a.shape), "data": a.tobytes()}
-        return msgpack.packb({"v": SCHEMA_VERSION, "kind": "transitions", "body": body},
-                             use_bin_type=True)  # fmt: skip
+        return msgpack.packb(
+            {"v": SCHEMA_VERSION, "kind": "transitions", "body": body}, use_bin_type=True
+        )
     if kind == 6:  # an array header that lies about its size
         lie = {"dtype": "<f8", "shape": [10**9], "data": b"\x00" * 8}
-        body = {"session": "s", "seq": 1, "odometry": lie,
-                "ranges": {"dtype": "<f8", "shape": [80], "data": b""}}  # fmt: skip
-        return msgpack.packb({"v": SCHEMA_VERSION, "kind": "slam.update", "body": body},
-                             use_bin_type=True)  # fmt: skip
+        body = {
+            "session": "s",
+            "seq": 1,
+            "odometry": lie,
+            "ranges": {"dtype": "<f8", "shape": [80], "data": b""},
+        }
+        return msgpack.packb(
+            {"v": SCHEMA_VERSION, "kind": "slam.update", "body": body}, use_bin_type=True
+        )
     return rng.bytes(200_000) if i % 500 == 7 else b""  # big noise, now and then; or nothing
 
 
@@ -57,36 +77,70 @@ def test_ten_thousand_bad_payloads_change_nothing(tmp_path):
     port = free_tcp_port()
     ns = f"fuzz{port}"
     ep = f"tcp/127.0.0.1:{port}"
-    router = subprocess.Popen([sys.executable, "-m", "curiosity_mapper", "router", "--listen", ep,
-                               "--namespace", ns], stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL)  # fmt: skip
+    router = subprocess.Popen(
+        [sys.executable, "-m", "curiosity_mapper", "router", "--listen", ep, "--namespace", ns],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     net = ["--connect", ep, "--namespace", ns]
     learner = subprocess.Popen(
-        [sys.executable, "-m", "curiosity_mapper", "learner", *net, "--out", str(tmp_path),
-         "--ddpg.hidden=32", "--no-tensorboard", "--status-every=0.5",
-             "--beams=80"],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "curiosity_mapper",
+            "learner",
+            *net,
+            "--out",
+            str(tmp_path),
+            "--ddpg.hidden=32",
+            "--no-tensorboard",
+            "--status-every=0.5",
+            "--beams=80",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     slam = subprocess.Popen(
-        [sys.executable, "-m", "curiosity_mapper", "slam", *net, "--service-id", "f0",
-         "--rbpf.particles", "4", "--status-every=0.5"],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "curiosity_mapper",
+            "slam",
+            *net,
+            "--service-id",
+            "f0",
+            "--rbpf.particles",
+            "4",
+            "--status-every=0.5",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     rng = np.random.default_rng(0)
     zopts = ZenohOptions(mode="client", connect=[ep], namespace=ns)
     try:
         with open_session(zopts) as session:
             deadline = time.monotonic() + 180
             while time.monotonic() < deadline:
-                alive = [str(r.ok.key_expr) for r in session.liveliness().get(
-                    keys.alive_pattern(ns), timeout=2.0) if r.ok is not None]  # fmt: skip
+                alive = [
+                    str(r.ok.key_expr)
+                    for r in session.liveliness().get(keys.alive_pattern(ns), timeout=2.0)
+                    if r.ok is not None
+                ]
                 if any("/learner/" in a for a in alive) and any("/slam/" in a for a in alive):
                     break
                 time.sleep(0.5)
-            queryables = [keys.learner_ingest(ns), keys.slam_rpc(ns, "f0"),
-                          keys.learner_weights_query(ns)]  # fmt: skip
-            published = [keys.learner_status(ns), keys.actor_status(ns, "fuzz"),
-                         keys.actor_episode(ns, "fuzz"), keys.slam_status(ns, "f0")]  # fmt: skip
+            queryables = [
+                keys.learner_ingest(ns),
+                keys.slam_rpc(ns, "f0"),
+                keys.learner_weights_query(ns),
+            ]
+            published = [
+                keys.learner_status(ns),
+                keys.actor_status(ns, "fuzz"),
+                keys.actor_episode(ns, "fuzz"),
+                keys.slam_status(ns, "f0"),
+            ]
             errors = 0
             for i in range(10_000):
                 payload = garbage(rng, i)
@@ -98,8 +152,9 @@ def test_ten_thousand_bad_payloads_change_nothing(tmp_path):
             # a junk weights query gets a reply that says why; a plain one gets weights
             reply = next(iter(session.get(queryables[2], payload=b"junk", timeout=10.0)))
             assert reply.ok is None and decode(reply.err.payload, expect="error")["reason"]
-            reply = next(iter(session.get(queryables[2], payload=encode("weights.query"),
-                                          timeout=10.0)))  # fmt: skip
+            reply = next(
+                iter(session.get(queryables[2], payload=encode("weights.query"), timeout=10.0))
+            )
             assert decode(reply.ok.payload, expect="weights")["obs_spec"]["beams"] == 80
             assert learner.poll() is None and slam.poll() is None and router.poll() is None
             assert errors == 7500  # every request on the two queryables got an error reply
@@ -128,16 +183,39 @@ def test_bad_weights_and_bad_action_requests_change_nothing(tmp_path):
     net = ["--connect", ep, "--namespace", ns]
 
     def start(*args):
-        return subprocess.Popen([sys.executable, "-m", "curiosity_mapper", *args],
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+        return subprocess.Popen(
+            [sys.executable, "-m", "curiosity_mapper", *args],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
 
-    procs = [start("router", "--listen", ep, "--namespace", ns),
-             start("learner", *net, "--out", str(tmp_path), "--ddpg.hidden=32",
-                   "--no-tensorboard", "--status-every=0.5"),
-             start("actor", *net, "--id", "a0", "--slam", "truth", "--status-every", "0.5",
-                   "--batch-size", "16"),
-             start("serve", *net, "--checkpoint", "results/policies/curiosity_env1.pt",
-                   "--http-port", "-1")]  # fmt: skip
+    procs = [
+        start("router", "--listen", ep, "--namespace", ns),
+        start(
+            "learner",
+            *net,
+            "--out",
+            str(tmp_path),
+            "--ddpg.hidden=32",
+            "--no-tensorboard",
+            "--status-every=0.5",
+        ),
+        start(
+            "actor",
+            *net,
+            "--id",
+            "a0",
+            "--slam",
+            "truth",
+            "--status-every",
+            "0.5",
+            "--batch-size",
+            "16",
+        ),
+        start(
+            "serve", *net, "--checkpoint", "results/policies/curiosity_env1.pt", "--http-port", "-1"
+        ),
+    ]
     rng = np.random.default_rng(1)
     zopts = ZenohOptions(mode="client", connect=[ep], namespace=ns)
     try:
@@ -152,10 +230,16 @@ def test_bad_weights_and_bad_action_requests_change_nothing(tmp_path):
             act = keys.serve_act(ns, "policy0")
             refused = 0
             for i in range(500):
-                refused += sum(r.ok is None for r in session.get(act, payload=garbage(rng, i),
-                                                                  timeout=10.0))  # fmt: skip
-            good = next(iter(session.get(act, payload=encode("act", observation=np.ones((1, 87))),
-                                         timeout=10.0)))  # fmt: skip
+                refused += sum(
+                    r.ok is None for r in session.get(act, payload=garbage(rng, i), timeout=10.0)
+                )
+            good = next(
+                iter(
+                    session.get(
+                        act, payload=encode("act", observation=np.ones((1, 87))), timeout=10.0
+                    )
+                )
+            )
             assert refused == 500 and good.ok is not None
             time.sleep(2)
             doc = watch_once(zopts, MonitorConfig(wait=2.0))

@@ -85,8 +85,12 @@ def test_finished_explorer_gives_the_wheels_back():
 def test_guidance_fades_linearly_over_policy_versions():
     guide, _ = _guide(until_version=10, probability=0.8)
     assert [round(guide.arm_probability(v), 3) for v in (0, 5, 9, 10, 50)] == [
-        0.8, 0.4, 0.08, 0.0, 0.0
-    ]  # fmt: skip
+        0.8,
+        0.4,
+        0.08,
+        0.0,
+        0.0,
+    ]
     assert not any(guide.reset(0.0, v) for v in range(10, 2000))
     off, _ = _guide(kind="none")
     assert off.arm_probability(0) == 0.0 and not off.reset(0.0, 0)
@@ -94,17 +98,23 @@ def test_guidance_fades_linearly_over_policy_versions():
         off.observe(0.0)
     assert not off.driving  # never armed: never drives
     # Over many episodes, the armed share follows the schedule.
-    g = Guide(GuideConfig(kind="frontier", until_version=4), _Explorer(),
-              np.random.default_rng(0))  # fmt: skip
+    g = Guide(GuideConfig(kind="frontier", until_version=4), _Explorer(), np.random.default_rng(0))
     shares = [[g.reset(0.0, v) for v in range(4)] for _ in range(400)]
     np.testing.assert_allclose(np.mean(shares, axis=0), [1.0, 0.75, 0.5, 0.25], atol=0.06)
 
 
 @pytest.mark.parametrize(
     "bad",
-    [{"kind": "oracle"}, {"until_version": -1}, {"probability": 1.5}, {"patience": 0},
-     {"duration": 0}, {"handback_gain": 0.0}, {"min_gain": -0.1}],
-)  # fmt: skip
+    [
+        {"kind": "oracle"},
+        {"until_version": -1},
+        {"probability": 1.5},
+        {"patience": 0},
+        {"duration": 0},
+        {"handback_gain": 0.0},
+        {"min_gain": -0.1},
+    ],
+)
 def test_bad_guide_config_is_refused(bad):
     with pytest.raises(ValueError, match="guide"):
         GuideConfig(**bad)
@@ -138,9 +148,20 @@ def test_frontier_guide_gets_a_stuck_robot_out_of_its_room():
 
 
 def test_episode_log_records_guided_actions_and_reads_older_files(tmp_path):
-    row = {"wall_s": 1.0, "actor": "a", "episode": 1, "completeness": 0.5, "actions": 10,
-           "length_m": 2.0, "return": 3.0, "crashed": False, "policy_version": 1,
-           "world": "env1", "start": 0, "env_steps": 10}  # fmt: skip
+    row = {
+        "wall_s": 1.0,
+        "actor": "a",
+        "episode": 1,
+        "completeness": 0.5,
+        "actions": 10,
+        "length_m": 2.0,
+        "return": 3.0,
+        "crashed": False,
+        "policy_version": 1,
+        "world": "env1",
+        "start": 0,
+        "env_steps": 10,
+    }
     log = EpisodeLog(tmp_path / "episodes.csv")
     log.add({**row, "guided_actions": 7})
     log.close()

@@ -89,7 +89,9 @@ def test_imports_point_one_way():
             bad.append(f"{path.relative_to(ROOT)}:{line} {mine} -> {target}")
         for line, target in imports_of(name, path):
             if target.split(".")[0] in FOLDERS:  # the repository folder, not the package
-                bad.append(f"{path.relative_to(ROOT)}:{line} imports '{target}' outside the package")
+                bad.append(
+                    f"{path.relative_to(ROOT)}:{line} imports '{target}' outside the package"
+                )
     assert not bad, "imports that go up or across:\n" + "\n".join(bad)
 
 
@@ -101,7 +103,7 @@ def test_no_module_imports_itself_back():
         state[node] = "open"
         for nxt in sorted(edges[node]):
             if state.get(nxt) == "open":
-                cycles.append(" -> ".join(stack[stack.index(nxt):] + [node, nxt]))
+                cycles.append(" -> ".join(stack[stack.index(nxt) :] + [node, nxt]))
             elif nxt not in state:
                 visit(nxt, [*stack, node] if stack else [node])
         state[node] = "done"
@@ -110,14 +112,18 @@ def test_no_module_imports_itself_back():
         if node not in state:
             visit(node, [])
     # A package importing its own submodules (its __init__) is not a cycle of layers.
-    cycles = [c for c in cycles if not all(p.startswith(c.split(" -> ")[0]) for p in c.split(" -> "))]
+    cycles = [
+        c for c in cycles if not all(p.startswith(c.split(" -> ")[0]) for p in c.split(" -> "))
+    ]
     assert not cycles, "import cycles:\n" + "\n".join(cycles)
 
 
 def test_the_checker_sees_a_forbidden_import(tmp_path):
     """The rules above would catch a role importing another (not a vacuous pass)."""
     probe = tmp_path / "probe.py"
-    probe.write_text("from curiosity_mapper.learner.ddpg import DDPG\nimport curiosity_mapper.common\n")
+    probe.write_text(
+        "from curiosity_mapper.learner.ddpg import DDPG\nimport curiosity_mapper.common\n"
+    )
     targets = [t for _, t in imports_of("curiosity_mapper.actors.probe", probe)]
     assert layer("curiosity_mapper.actors.probe") == "actors"
     assert [layer(t) for t in targets] == ["learner", "learner", "common"]
@@ -126,16 +132,32 @@ def test_the_checker_sees_a_forbidden_import(tmp_path):
 @pytest.mark.slow
 def test_the_wheel_installs_one_top_level_package(tmp_path):
     # Built from a copy of the tracked tree: setuptools leaves build/ beside the source.
-    tracked = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True,
-                             check=True).stdout.decode().split("\0")  # fmt: skip
+    tracked = (
+        subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, check=True)
+        .stdout.decode()
+        .split("\0")
+    )
     src = tmp_path / "src"
     for rel in filter(None, tracked):
         if (ROOT / rel).is_file():
             (src / rel).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(ROOT / rel, src / rel)
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
-                    "-q", "-w", str(tmp_path / "dist"), str(src)], check=True,
-                   timeout=300)  # fmt: skip
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--no-deps",
+            "--no-build-isolation",
+            "-q",
+            "-w",
+            str(tmp_path / "dist"),
+            str(src),
+        ],
+        check=True,
+        timeout=300,
+    )
     (wheel,) = (tmp_path / "dist").glob("curiosity_mapper-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
     top = {n.split("/")[0] for n in names if not n.split("/")[0].endswith((".dist-info", ".data"))}
@@ -143,7 +165,9 @@ def test_the_wheel_installs_one_top_level_package(tmp_path):
     for sub in ("common", "actors", "learner", "slam_service", "cli", "bench"):
         assert f"{PACKAGE}/{sub}/__init__.py" in names
     assert f"{PACKAGE}/common/maps/env1.yaml" in names  # the built-in worlds ship too
-    entry = zipfile.ZipFile(wheel).read(
-        next(n for n in names if n.endswith("entry_points.txt"))
-    ).decode()
+    entry = (
+        zipfile.ZipFile(wheel)
+        .read(next(n for n in names if n.endswith("entry_points.txt")))
+        .decode()
+    )
     assert "curiosity-mapper = curiosity_mapper.cli:main" in entry

@@ -35,8 +35,11 @@ def test_networks_follow_the_paper():
 def test_ddpg_learns_a_one_step_problem():
     """Reward = -(a0 - 0.8)^2 - a1^2, terminal: the actor must find (0.8, 0)."""
     torch.manual_seed(0)
-    agent = DDPG(DDPGConfig(hidden=64, layers=3, batch_size=64, actor_lr=1e-4, critic_lr=1e-3),
-                 OBS, np.ones(OBS, np.float32))  # fmt: skip
+    agent = DDPG(
+        DDPGConfig(hidden=64, layers=3, batch_size=64, actor_lr=1e-4, critic_lr=1e-3),
+        OBS,
+        np.ones(OBS, np.float32),
+    )
     rng = np.random.default_rng(0)
     for _ in range(1500):
         obs = torch.from_numpy(rng.normal(scale=0.1, size=(64, OBS)).astype(np.float32))
@@ -53,11 +56,17 @@ def test_ddpg_learns_a_one_step_problem():
 def test_soft_update_moves_targets_by_tau():
     agent = DDPG(small(), OBS, np.ones(OBS, np.float32))
     before = [p.clone() for p in agent.actor_target.parameters()]
-    b = Batch(torch.randn(16, OBS), torch.rand(16, 2), torch.randn(16), torch.randn(16, OBS),
-              torch.zeros(16))  # fmt: skip
+    b = Batch(
+        torch.randn(16, OBS),
+        torch.rand(16, 2),
+        torch.randn(16),
+        torch.randn(16, OBS),
+        torch.zeros(16),
+    )
     agent.update(b)
-    for t0, t1, p in zip(before, agent.actor_target.parameters(), agent.actor.parameters(),
-                         strict=True):  # fmt: skip
+    for t0, t1, p in zip(
+        before, agent.actor_target.parameters(), agent.actor.parameters(), strict=True
+    ):
         np.testing.assert_allclose(t1.detach(), t0 + 0.005 * (p.detach() - t0), atol=1e-6)
 
 
@@ -203,15 +212,25 @@ def test_held_acks_never_block_the_others():
     from curiosity_mapper.learner.service import HeldAcks
 
     replay = ReplayBuffer(10_000, 87)
-    learner = SimpleNamespace(replay=replay, ingest=Ingest(replay, 87),
-                              limiter=RateLimiter(64.0, 0, 0, max_lead=1))  # fmt: skip
+    learner = SimpleNamespace(
+        replay=replay, ingest=Ingest(replay, 87), limiter=RateLimiter(64.0, 0, 0, max_lead=1)
+    )
     held = HeldAcks(learner, max_delay=0.3)
     obs = np.zeros((4, 87), np.float32)
 
     def batch(actor, seq):
-        payload = encode("transitions", actor=actor, incarnation=actor, seq=seq, policy_version=0,
-                         obs=obs, action=np.zeros((4, 2)), reward=np.zeros(4), next_obs=obs,
-                         terminated=np.zeros(4))  # fmt: skip
+        payload = encode(
+            "transitions",
+            actor=actor,
+            incarnation=actor,
+            seq=seq,
+            policy_version=0,
+            obs=obs,
+            action=np.zeros((4, 2)),
+            reward=np.zeros(4),
+            next_obs=obs,
+            terminated=np.zeros(4),
+        )
         return learner.ingest.parse(payload)[0]
 
     assert not held.offer("a0/0", batch("a0", 0))  # nothing leads yet: served now
@@ -230,14 +249,26 @@ def test_held_acks_never_block_the_others():
 
 
 def td3(**kw) -> DDPGConfig:
-    return DDPGConfig(hidden=32, layers=3, batch_size=16, twin_critics=True, target_noise=0.2,
-                      policy_delay=2, **kw)  # fmt: skip
+    return DDPGConfig(
+        hidden=32,
+        layers=3,
+        batch_size=16,
+        twin_critics=True,
+        target_noise=0.2,
+        policy_delay=2,
+        **kw,
+    )
 
 
 def test_td3_target_is_the_smaller_critic_on_a_smoothed_clipped_action():
     agent = DDPG(td3(target_noise_clip=0.3), OBS, np.ones(OBS, np.float32))
-    b = Batch(torch.randn(16, OBS), torch.rand(16, 2), torch.randn(16), torch.randn(16, OBS),
-              (torch.rand(16) < 0.3).float())  # fmt: skip
+    b = Batch(
+        torch.randn(16, OBS),
+        torch.rand(16, 2),
+        torch.randn(16),
+        torch.randn(16, OBS),
+        (torch.rand(16) < 0.3).float(),
+    )
     torch.manual_seed(7)
     got = agent.target_value(b)
     torch.manual_seed(7)  # the same noise draw, by hand
@@ -280,9 +311,20 @@ def test_td3_delays_the_actor_and_learns_the_one_step_problem(tmp_path):
 
 
 def _episode(k: int) -> dict:
-    return {"actor": "a0", "episode": k, "completeness": 0.5, "actions": 10, "length_m": 1.0,
-            "return": 1.0, "crashed": False, "policy_version": 0, "world": "env1", "start": 0,
-            "env_steps": 10, "guided_actions": 0}  # fmt: skip
+    return {
+        "actor": "a0",
+        "episode": k,
+        "completeness": 0.5,
+        "actions": 10,
+        "length_m": 1.0,
+        "return": 1.0,
+        "crashed": False,
+        "policy_version": 0,
+        "world": "env1",
+        "start": 0,
+        "env_steps": 10,
+        "guided_actions": 0,
+    }
 
 
 def test_a_resumed_learner_keeps_the_episodes_its_checkpoint_learned_from(tmp_path):
@@ -291,9 +333,13 @@ def test_a_resumed_learner_keeps_the_episodes_its_checkpoint_learned_from(tmp_pa
     from curiosity_mapper.learner.service import Learner, LearnerConfig
 
     def cfg(resume: bool) -> LearnerConfig:
-        return LearnerConfig(out=str(tmp_path), tensorboard=False, resume=resume,
-                             ddpg=DDPGConfig(hidden=16),
-                             replay=ReplayConfig(capacity=1000))  # fmt: skip
+        return LearnerConfig(
+            out=str(tmp_path),
+            tensorboard=False,
+            resume=resume,
+            ddpg=DDPGConfig(hidden=16),
+            replay=ReplayConfig(capacity=1000),
+        )
 
     first = Learner(cfg(False), EnvironmentSpec(80))
     for k in range(3):

@@ -30,17 +30,32 @@ def status(role, ident, **stats):
 def test_view_flags_silent_and_gone_roles():
     clock = Clock()
     view = RunView("ns", silent_after=5.0, clock=clock)
-    for role, ident in (("actor", "a0"), ("actor", "a1"), ("learner", "learner"),
-                        ("slam", "slam0")):  # fmt: skip
+    for role, ident in (
+        ("actor", "a0"),
+        ("actor", "a1"),
+        ("learner", "learner"),
+        ("slam", "slam0"),
+    ):
         view.on_alive(f"ns/alive/{role}/{ident}", True)
     view.on_sample("ns/actor/a0/status", status("actor", "a0", steps=10, steps_per_s=5.0))
     view.on_sample("ns/actor/a1/status", status("actor", "a1", steps=3, steps_per_s=1.0))
-    learner = status("learner", "learner", replay_size=50, replay_capacity=1000,
-                     actors={"a0": {"gaps": 2}})  # fmt: skip
+    learner = status(
+        "learner", "learner", replay_size=50, replay_capacity=1000, actors={"a0": {"gaps": 2}}
+    )
     view.on_sample("ns/learner/status", learner)
-    episode = {"actor": "a0", "episode": 1, "completeness": 0.5, "actions": 20, "length_m": 2.0,
-               "return": 1.5, "crashed": False, "policy_version": 3, "world": "env1", "start": 0,
-               "env_steps": 20}  # fmt: skip
+    episode = {
+        "actor": "a0",
+        "episode": 1,
+        "completeness": 0.5,
+        "actions": 20,
+        "length_m": 2.0,
+        "return": 1.5,
+        "crashed": False,
+        "policy_version": 3,
+        "world": "env1",
+        "start": 0,
+        "env_steps": 20,
+    }
     view.on_sample("ns/actor/a0/episode", encode("episode", **episode))
     clock.t += 3.0
     view.on_sample("ns/actor/a1/status", status("actor", "a1", steps=9, steps_per_s=2.0))
@@ -69,8 +84,12 @@ def test_raw_lines_summarise_arrays_and_name_bad_payloads():
 
 
 def cli(*args, timeout=60):
-    return subprocess.run([sys.executable, "-m", "curiosity_mapper", *args], capture_output=True,
-                          text=True, timeout=timeout)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-m", "curiosity_mapper", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
 
 
 @pytest.mark.slow
@@ -79,12 +98,32 @@ def test_monitor_sees_a_real_run(tmp_path):
     ns = f"mon{port}"
     net = ["--connect", f"tcp/127.0.0.1:{port}", "--namespace", ns]
     train = subprocess.Popen(
-        [sys.executable, "-m", "curiosity_mapper", "train", "--local", "--actors", "2", "--steps",
-         "100000", "--out", str(tmp_path / "run"), "--port", str(port), "--namespace", ns,
-         "--quiet", "--json", "--actor-arg=--noise.kind=param", "--actor-arg=--novelty-sectors=8",
-         *SMALL],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "curiosity_mapper",
+            "train",
+            "--local",
+            "--actors",
+            "2",
+            "--steps",
+            "100000",
+            "--out",
+            str(tmp_path / "run"),
+            "--port",
+            str(port),
+            "--namespace",
+            ns,
+            "--quiet",
+            "--json",
+            "--actor-arg=--noise.kind=param",
+            "--actor-arg=--novelty-sectors=8",
+            *SMALL,
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         deadline, doc = time.monotonic() + 180, {}
         while time.monotonic() < deadline:
@@ -92,8 +131,12 @@ def test_monitor_sees_a_real_run(tmp_path):
             assert proc.returncode == 0, proc.stderr[-2000:]
             doc = json.loads(proc.stdout.strip().splitlines()[-1])
             lr, sl = doc["learner"], doc["slam"].get("slam0", {})
-            if (len(doc["actors"]) == 2 and lr and (lr["updates"] or 0) > 0
-                    and (sl.get("updates_per_s") or 0) > 0):  # fmt: skip
+            if (
+                len(doc["actors"]) == 2
+                and lr
+                and (lr["updates"] or 0) > 0
+                and (sl.get("updates_per_s") or 0) > 0
+            ):
                 break
         assert set(doc["actors"]) == {"actor0", "actor1"}, doc
         for a in doc["actors"].values():
@@ -144,8 +187,9 @@ def test_dashboard_renders_every_section():
     clock = Clock()
     view = RunView("ns", clock=clock)
     view.on_alive("ns/alive/actor/a0", True)
-    view.on_sample("ns/actor/a0/status", status("actor", "a0", steps=10, steps_per_s=5.0,
-                                                policy_lag=1))  # fmt: skip
+    view.on_sample(
+        "ns/actor/a0/status", status("actor", "a0", steps=10, steps_per_s=5.0, policy_lag=1)
+    )
     view.on_sample("ns/slam/slam0/status", status("slam", "slam0", sessions=1, updates_per_s=9.5))
     console = Console(width=160, record=True)
     console.print(render(view.snapshot(), dropped=3))

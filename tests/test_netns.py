@@ -22,11 +22,16 @@ pytestmark = [
     pytest.mark.skipif(
         os.geteuid() != 0 or shutil.which("ip") is None,
         reason="needs root and iproute2 for network namespaces",
-    ),  # fmt: skip
+    ),
 ]
 
-SMALL_LEARNER = ["--ddpg.hidden=32", "--replay.min-size=50", "--publish-every=5",
-                 "--checkpoint-every=100", "--no-tensorboard"]  # fmt: skip
+SMALL_LEARNER = [
+    "--ddpg.hidden=32",
+    "--replay.min-size=50",
+    "--publish-every=5",
+    "--checkpoint-every=100",
+    "--no-tensorboard",
+]
 
 
 def sh(*args):
@@ -57,8 +62,11 @@ class Hosts:
 
     def run(self, host, *args, log):
         ns = self.hosts[host][0]
-        return subprocess.Popen(["ip", "netns", "exec", ns, sys.executable, "-m", "curiosity_mapper",
-                                 *args], stdout=log, stderr=subprocess.STDOUT)  # fmt: skip
+        return subprocess.Popen(
+            ["ip", "netns", "exec", ns, sys.executable, "-m", "curiosity_mapper", *args],
+            stdout=log,
+            stderr=subprocess.STDOUT,
+        )
 
     def cut(self, host):
         sh("ip", "link", "set", self.links[host], "down")
@@ -94,22 +102,57 @@ def test_three_hosts_train_and_survive_a_cut_link(hosts, tmp_path):
     ep = f"tcp/{router_addr}:7447"
     ns = "netns1"
     net = ["--connect", ep, "--namespace", ns]
-    logs = {name: open(tmp_path / f"{name}.log", "wb") for name in  # noqa: SIM115
-            ("router", "slam", "learner", "a0", "a1")}  # fmt: skip
+    names = ("router", "slam", "learner", "a0", "a1")
+    logs = {name: open(tmp_path / f"{name}.log", "wb") for name in names}  # noqa: SIM115
     procs = {}
     try:
         # started in the "wrong" order: actors first, router last; they wait and connect
         for aid in ("a0", "a1"):
-            procs[aid] = hosts.run("actors", "actor", *net, "--id", aid, "--world", "env1",
-                                   "--max-steps", "700", "--batch-size", "16",
-                                   "--weights-timeout", "180", log=logs[aid])  # fmt: skip
-        procs["learner"] = hosts.run("learner", "learner", *net, "--out", str(tmp_path / "run"),
-                                     *SMALL_LEARNER, log=logs["learner"])  # fmt: skip
-        procs["slam"] = hosts.run("learner", "slam", *net, "--service-id", "s0",
-                                  "--rbpf.particles", "10", log=logs["slam"])  # fmt: skip
+            procs[aid] = hosts.run(
+                "actors",
+                "actor",
+                *net,
+                "--id",
+                aid,
+                "--world",
+                "env1",
+                "--max-steps",
+                "700",
+                "--batch-size",
+                "16",
+                "--weights-timeout",
+                "180",
+                log=logs[aid],
+            )
+        procs["learner"] = hosts.run(
+            "learner",
+            "learner",
+            *net,
+            "--out",
+            str(tmp_path / "run"),
+            *SMALL_LEARNER,
+            log=logs["learner"],
+        )
+        procs["slam"] = hosts.run(
+            "learner",
+            "slam",
+            *net,
+            "--service-id",
+            "s0",
+            "--rbpf.particles",
+            "10",
+            log=logs["slam"],
+        )
         time.sleep(2)
-        procs["router"] = hosts.run("router", "router", "--listen", f"tcp/{router_addr}:7447",
-                                    "--namespace", ns, log=logs["router"])  # fmt: skip
+        procs["router"] = hosts.run(
+            "router",
+            "router",
+            "--listen",
+            f"tcp/{router_addr}:7447",
+            "--namespace",
+            ns,
+            log=logs["router"],
+        )
         # let them train a while, then cut the actors' host off for 10 s
         deadline = time.monotonic() + 240
         while time.monotonic() < deadline and b"episode" not in (tmp_path / "a0.log").read_bytes():
@@ -170,49 +213,105 @@ def test_faults_across_hosts(hosts, tmp_path):
         logs.append(log)
         return hosts.run(host, *args, log=log)
 
-    learner_args = ["learner", *net, "--out", str(tmp_path / "run"), *SMALL_LEARNER,
-                    "--status-every=0.5"]  # fmt: skip
+    learner_args = [
+        "learner",
+        *net,
+        "--out",
+        str(tmp_path / "run"),
+        *SMALL_LEARNER,
+        "--status-every=0.5",
+    ]
     procs = {
         "router": run("router", "router", "router", "--listen", ep, "--namespace", ns),
         "learner": run("learner", "learner", *learner_args),
-        "slam": run("learner", "slam", "slam", *net, "--service-id", "s0", "--rbpf.particles",
-                    "10"),
-    }  # fmt: skip
+        "slam": run(
+            "learner", "slam", "slam", *net, "--service-id", "s0", "--rbpf.particles", "10"
+        ),
+    }
     for aid in ("a0", "a1"):
-        procs[aid] = run("actors", aid, "actor", *net, "--id", aid, "--world", "env1",
-                         "--batch-size", "16", "--status-every", "0.5")  # fmt: skip
+        procs[aid] = run(
+            "actors",
+            aid,
+            "actor",
+            *net,
+            "--id",
+            aid,
+            "--world",
+            "env1",
+            "--batch-size",
+            "16",
+            "--status-every",
+            "0.5",
+        )
     try:
 
         def steps(doc, aid):
             return (doc["actors"].get(aid) or {}).get("steps") or 0
 
-        wait_for(lambda: (d := monitor(hosts, "router", ep, ns)) and steps(d, "a0") > 50
-                       and steps(d, "a1") > 50 and d["learner"] and d)  # fmt: skip
+        wait_for(
+            lambda: (
+                (d := monitor(hosts, "router", ep, ns))
+                and steps(d, "a0") > 50
+                and steps(d, "a1") > 50
+                and d["learner"]
+                and d
+            )
+        )
         # 1. kill -9 an actor, start it again under the same id
         procs["a1"].kill()
         procs["a1"].wait()
-        procs["a1"] = run("actors", "a1b", "actor", *net, "--id", "a1", "--world", "env1",
-                          "--batch-size", "16", "--status-every", "0.5", "--seed", "9")  # fmt: skip
-        wait_for(lambda: (d := monitor(hosts, "router", ep, ns))["actors"].get("a1", {}).get(
-            "state") == "ok" and steps(d, "a1") > 20)  # fmt: skip
+        procs["a1"] = run(
+            "actors",
+            "a1b",
+            "actor",
+            *net,
+            "--id",
+            "a1",
+            "--world",
+            "env1",
+            "--batch-size",
+            "16",
+            "--status-every",
+            "0.5",
+            "--seed",
+            "9",
+        )
+        wait_for(
+            lambda: (
+                (d := monitor(hosts, "router", ep, ns))["actors"].get("a1", {}).get("state") == "ok"
+                and steps(d, "a1") > 20
+            )
+        )
         # 2. the learner stopped (SIGTERM: checkpoint) and resumed
         before = monitor(hosts, "router", ep, ns)["learner"]["policy_version"]
         procs["learner"].terminate()
         assert procs["learner"].wait(timeout=120) == 0
         procs["learner"] = run("learner", "learner2", *learner_args, "--resume")
-        lr = wait_for(lambda: (d := monitor(hosts, "router", ep, ns))["learner"] and
-                      d["learner"]["state"] == "ok" and d["learner"]["policy_version"] > before
-                      and d["learner"])  # fmt: skip
+        lr = wait_for(
+            lambda: (
+                (d := monitor(hosts, "router", ep, ns))["learner"]
+                and d["learner"]["state"] == "ok"
+                and d["learner"]["policy_version"] > before
+                and d["learner"]
+            )
+        )
         assert lr["gaps"] == 0
         # 3. the SLAM service killed and restarted: actors reopen sessions and go on
         procs["slam"].kill()
         procs["slam"].wait()
-        procs["slam"] = run("learner", "slam2", "slam", *net, "--service-id", "s0",
-                            "--rbpf.particles", "10")  # fmt: skip
+        procs["slam"] = run(
+            "learner", "slam2", "slam", *net, "--service-id", "s0", "--rbpf.particles", "10"
+        )
         marks = {a: steps(monitor(hosts, "router", ep, ns), a) for a in ("a0", "a1")}
-        wait_for(lambda: all(steps(d := monitor(hosts, "router", ep, ns), a) > marks[a] + 30
-                             for a in ("a0", "a1")) and (d["slam"].get("s0") or {}).get(
-            "sessions", 0) >= 2)  # fmt: skip
+        wait_for(
+            lambda: (
+                all(
+                    steps(d := monitor(hosts, "router", ep, ns), a) > marks[a] + 30
+                    for a in ("a0", "a1")
+                )
+                and (d["slam"].get("s0") or {}).get("sessions", 0) >= 2
+            )
+        )
         # 4. the actors' link cut for 10 s; afterwards the learner goes on updating
         updates = monitor(hosts, "router", ep, ns)["learner"]["updates"]
         hosts.cut("actors")

@@ -127,8 +127,9 @@ def test_annealed_parameter_noise_is_the_noise_with_the_scaled_distance():
     """Past the anneal, parameter noise with target 0.3 x 0.2 behaves exactly like
     constant parameter noise with target 0.06 (same draws, same adaptation)."""
     actor, obs = _actor(), _observations(1000)
-    annealed = NoiseConfig(kind="param", param_delta=0.3, param_sigma=0.01,
-                           decay_until_version=10, final_scale=0.2)  # fmt: skip
+    annealed = NoiseConfig(
+        kind="param", param_delta=0.3, param_sigma=0.01, decay_until_version=10, final_scale=0.2
+    )
     twin_cfg = NoiseConfig(kind="param", param_delta=0.3 * 0.2, param_sigma=0.01)
     noise = ParameterNoise(annealed, np.random.default_rng(0))
     twin = ParameterNoise(twin_cfg, np.random.default_rng(0))
@@ -148,9 +149,15 @@ def test_annealed_parameter_noise_is_the_noise_with_the_scaled_distance():
 
 
 def test_noise_config_rejects_nonsense():
-    for bad in ({"kind": "gauss"}, {"sigma": -1.0}, {"param_delta": 0.0},
-                {"param_adapt_factor": 1.0}, {"param_adapt_every": 0},
-                {"decay_until_version": -1}, {"final_scale": 0.0},
-                {"final_scale": 1.5}):  # fmt: skip
+    for bad in (
+        {"kind": "gauss"},
+        {"sigma": -1.0},
+        {"param_delta": 0.0},
+        {"param_adapt_factor": 1.0},
+        {"param_adapt_every": 0},
+        {"decay_until_version": -1},
+        {"final_scale": 0.0},
+        {"final_scale": 1.5},
+    ):
         with pytest.raises(ValueError):
             NoiseConfig(**bad)

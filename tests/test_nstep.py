@@ -64,8 +64,9 @@ def test_window_holds_steps_until_their_return_is_known():
     window = NStepWindow(3, 0.5)
     obs = np.arange(4 * OBS, dtype=np.float32).reshape(4, OBS)
     zeros = np.zeros(4, np.float32)
-    out = window.push(obs, np.zeros((4, 2)), np.array([1, 2, 4, 8], np.float32), obs + 1, zeros,
-                      zeros)  # fmt: skip
+    out = window.push(
+        obs, np.zeros((4, 2)), np.array([1, 2, 4, 8], np.float32), obs + 1, zeros, zeros
+    )
     assert len(out[2]) == 2 and window.pending == 2
     np.testing.assert_allclose(out[2], [1 + 0.5 * 2 + 0.25 * 4, 2 + 0.5 * 4 + 0.25 * 8])
     np.testing.assert_allclose(out[5], [0.125, 0.125])
@@ -77,8 +78,14 @@ def test_window_holds_steps_until_their_return_is_known():
 
 def test_target_uses_the_stored_discount():
     agent = DDPG(DDPGConfig(hidden=16, batch_size=8), OBS, np.ones(OBS, np.float32))
-    b = Batch(torch.randn(8, OBS), torch.rand(8, 2), torch.randn(8), torch.randn(8, OBS),
-              torch.zeros(8), torch.full((8,), 0.5))  # fmt: skip
+    b = Batch(
+        torch.randn(8, OBS),
+        torch.rand(8, 2),
+        torch.randn(8),
+        torch.randn(8, OBS),
+        torch.zeros(8),
+        torch.full((8,), 0.5),
+    )
     with torch.no_grad():
         q = agent.critic_target(b.next_obs, agent.actor_target(b.next_obs))
     torch.testing.assert_close(agent.target_value(b), b.reward + 0.5 * q)
@@ -90,9 +97,17 @@ def batch(seq, rew, end=None, incarnation="x", term=None):
     n = len(rew)
     obs = np.zeros((n, OBS), np.float32)
     term = np.zeros(n) if term is None else np.asarray(term, np.float32)
-    fields = dict(actor="a0", incarnation=incarnation, seq=seq, policy_version=0, obs=obs,
-                  action=np.zeros((n, 2)), reward=np.asarray(rew, np.float32), next_obs=obs,
-                  terminated=term)  # fmt: skip
+    fields = dict(
+        actor="a0",
+        incarnation=incarnation,
+        seq=seq,
+        policy_version=0,
+        obs=obs,
+        action=np.zeros((n, 2)),
+        reward=np.asarray(rew, np.float32),
+        next_obs=obs,
+        terminated=term,
+    )
     if end is not None:
         fields["episode_end"] = np.asarray(end, np.float32)
     return encode("transitions", **fields)

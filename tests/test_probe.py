@@ -10,10 +10,15 @@ from curiosity_mapper.probe import probe
 
 @pytest.mark.parametrize("twin", [False, True])
 def test_probe_pairs_q_with_the_realised_discounted_return(tmp_path, twin):
-    learner = Learner(LearnerConfig(out=str(tmp_path), tensorboard=False,
-                                    ddpg=DDPGConfig(hidden=16, twin_critics=twin),
-                                    replay=ReplayConfig(capacity=1000)),
-                      EnvironmentSpec(80))  # fmt: skip
+    learner = Learner(
+        LearnerConfig(
+            out=str(tmp_path),
+            tensorboard=False,
+            ddpg=DDPGConfig(hidden=16, twin_critics=twin),
+            replay=ReplayConfig(capacity=1000),
+        ),
+        EnvironmentSpec(80),
+    )
     ckpt = learner.checkpoint()
     doc = probe(ckpt, "env1", start=1, every=1, max_actions=30)
     assert doc["critics"] == (2 if twin else 1) and doc["start"] == 1

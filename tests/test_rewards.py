@@ -13,13 +13,28 @@ from curiosity_mapper.actors.rewards import (
 )
 
 
-def ctx(x=0.0, y=0.0, completeness=0.5, prev_c=0.4, entropy=900.0, prev_h=1000.0, crashed=False,
-        completed=False, min_range=2.0):  # fmt: skip
+def ctx(
+    x=0.0,
+    y=0.0,
+    completeness=0.5,
+    prev_c=0.4,
+    entropy=900.0,
+    prev_h=1000.0,
+    crashed=False,
+    completed=False,
+    min_range=2.0,
+):
     return RewardContext(
-        pose=np.array([x, y, 0.0]), ranges=np.full(80, min_range), completeness=completeness,
-        previous_completeness=prev_c, entropy=entropy, previous_entropy=prev_h, map_cells=1000,
-        completed=completed, crashed=crashed,
-    )  # fmt: skip
+        pose=np.array([x, y, 0.0]),
+        ranges=np.full(80, min_range),
+        completeness=completeness,
+        previous_completeness=prev_c,
+        entropy=entropy,
+        previous_entropy=prev_h,
+        map_cells=1000,
+        completed=completed,
+        crashed=crashed,
+    )
 
 
 @pytest.mark.parametrize("cls", [SparseReward, OracleReward, InfoGainReward, CuriosityReward])
@@ -148,8 +163,9 @@ def test_novelty_sectors_name_the_nearest_remembered_position_per_direction():
             buf.add(p)
         pose = np.array([*rng.uniform(-3, 3, 2), rng.uniform(-np.pi, np.pi)])
         count = int(rng.integers(1, 17))
-        np.testing.assert_allclose(buf.sectors(pose, count, 4.0),
-                                   _sectors_twin(pts, pose, count, 4.0), atol=1e-6)  # fmt: skip
+        np.testing.assert_allclose(
+            buf.sectors(pose, count, 4.0), _sectors_twin(pts, pose, count, 4.0), atol=1e-6
+        )
 
 
 def test_visit_counts_pay_beta_over_root_visits_per_cell():

@@ -158,8 +158,9 @@ def _weights(version, seed):
 
     actor = Actor(87, 16, 2, EnvironmentSpec(80).scale())
     flat, spec = pack_weights({k: v.numpy() for k, v in actor.state_dict().items()})
-    return actor.eval(), encode("weights", version=version, updates=10 * version, flat=flat,
-                                spec=spec)  # fmt: skip
+    return actor.eval(), encode(
+        "weights", version=version, updates=10 * version, flat=flat, spec=spec
+    )
 
 
 def test_follow_swaps_to_the_newest_learner_weights(tmp_path):
@@ -178,10 +179,23 @@ def test_follow_swaps_to_the_newest_learner_weights(tmp_path):
         q = learner.declare_queryable(keys.learner_weights_query(ns), on_query)
         pub = learner.declare_publisher(keys.learner_weights(ns))
         proc = subprocess.Popen(
-            [sys.executable, "-m", "curiosity_mapper", "serve", "--follow", "--http-port", "0",
-             "--connect", f"tcp/127.0.0.1:{port}", "--namespace", ns],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        )  # fmt: skip
+            [
+                sys.executable,
+                "-m",
+                "curiosity_mapper",
+                "serve",
+                "--follow",
+                "--http-port",
+                "0",
+                "--connect",
+                f"tcp/127.0.0.1:{port}",
+                "--namespace",
+                ns,
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         try:
             up = json.loads(proc.stdout.readline())
             assert up["policy_version"] == 1 and up["source"] == "following the learner"
@@ -205,9 +219,17 @@ def test_follow_swaps_to_the_newest_learner_weights(tmp_path):
 
 
 def test_serve_refuses_a_missing_file_and_an_ambiguous_source():
-    run = subprocess.run([sys.executable, "-m", "curiosity_mapper", "serve", "--checkpoint", "nope.pt"],
-                         capture_output=True, text=True, timeout=60)  # fmt: skip
+    run = subprocess.run(
+        [sys.executable, "-m", "curiosity_mapper", "serve", "--checkpoint", "nope.pt"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert run.returncode != 0 and "no such policy file: nope.pt" in run.stderr
-    run = subprocess.run([sys.executable, "-m", "curiosity_mapper", "serve"], capture_output=True,
-                         text=True, timeout=60)  # fmt: skip
+    run = subprocess.run(
+        [sys.executable, "-m", "curiosity_mapper", "serve"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert run.returncode != 0 and "exactly one of --checkpoint PATH or --follow" in run.stderr

@@ -41,8 +41,9 @@ def test_the_robot_never_passes_through_walls():
     for _ in range(3000):
         _, collided = sim.step(np.array([1.0, rng.uniform(-0.3, 0.3)]))
         collisions += collided
-        assert not disk_collides(world.solid, *world.origin, world.resolution, *sim.pose[:2],
-                                 sim.cfg.robot.radius)  # fmt: skip
+        assert not disk_collides(
+            world.solid, *world.origin, world.resolution, *sim.pose[:2], sim.cfg.robot.radius
+        )
         assert world.reachable()[world.cell_of(*sim.pose[:2])[::-1]]
     assert collisions > 0  # it did push against walls
 

@@ -53,12 +53,28 @@ def test_score_kernel_matches_the_plain_python_twin(env1_run):
     for _ in range(10):
         pose = f.poses[i] + rng.normal(0, [0.05, 0.05, 0.05])
         beams = scan_geometry(ranges, f._cos, f._sin, cfg.usable_range, spec.resolution)
-        fast = score_pose(f.field[i], f.mask[i], *spec.origin, spec.resolution, *pose, beams,
-                          cfg.sigma, cfg.lsigma, 1)  # fmt: skip
+        fast = score_pose(
+            f.field[i],
+            f.mask[i],
+            *spec.origin,
+            spec.resolution,
+            *pose,
+            beams,
+            cfg.sigma,
+            cfg.lsigma,
+            1,
+        )
         slow = score_pose_reference(
-            (f.hits[i], f.visits[i], f.sum_x[i], f.sum_y[i]), spec.origin, spec.resolution, pose,
-            ranges, f.offsets, cfg.usable_range, cfg.sigma, cfg.lsigma,
-        )  # fmt: skip
+            (f.hits[i], f.visits[i], f.sum_x[i], f.sum_y[i]),
+            spec.origin,
+            spec.resolution,
+            pose,
+            ranges,
+            f.offsets,
+            cfg.usable_range,
+            cfg.sigma,
+            cfg.lsigma,
+        )
         np.testing.assert_allclose(fast, slow, rtol=1e-5)
 
 

@@ -33,15 +33,23 @@ def world_route():
 def open_msg(world, route, session="s1"):
     spec = map_spec_for(world)
     return encode(
-        "slam.open", session=session, initial_pose=route.truth[0], odometry=route.odom[0],
-        ranges=route.ranges[0], shape=np.array(spec.shape), resolution=spec.resolution,
-        origin=np.array(spec.origin), complete_cells=spec.complete_cells, seed=1,
-    )  # fmt: skip
+        "slam.open",
+        session=session,
+        initial_pose=route.truth[0],
+        odometry=route.odom[0],
+        ranges=route.ranges[0],
+        shape=np.array(spec.shape),
+        resolution=spec.resolution,
+        origin=np.array(spec.origin),
+        complete_cells=spec.complete_cells,
+        seed=1,
+    )
 
 
 def update_msg(route, t, session="s1"):
-    return encode("slam.update", session=session, seq=t, odometry=route.odom[t],
-                  ranges=route.ranges[t])  # fmt: skip
+    return encode(
+        "slam.update", session=session, seq=t, odometry=route.odom[t], ranges=route.ranges[t]
+    )
 
 
 def test_session_table_serves_and_refuses_with_reasons(world_route):
@@ -60,7 +68,7 @@ def test_session_table_serves_and_refuses_with_reasons(world_route):
         "stale update": update_msg(route, 5),
         "80 beams": encode(
             "slam.update", session="s1", seq=11, odometry=np.zeros(3), ranges=np.ones(12)
-        ),  # fmt: skip
+        ),
         "schema version": b"\x83\xa1v\x07\xa4kind\xa5slam.\xa4body\x80",
         "not a msgpack": b"\xc1\xc1",
         "expected slam.open": encode("ok"),
@@ -80,8 +88,9 @@ def test_session_table_serves_and_refuses_with_reasons(world_route):
 def test_open_again_is_a_reset_and_idle_sessions_expire(world_route):
     world, route = world_route
     now = [0.0]
-    table = SessionTable(SlamServiceConfig(idle_timeout=10, rbpf=RbpfConfig(particles=4)),
-                         clock=lambda: now[0])  # fmt: skip
+    table = SessionTable(
+        SlamServiceConfig(idle_timeout=10, rbpf=RbpfConfig(particles=4)), clock=lambda: now[0]
+    )
     table.handle(open_msg(world, route))
     table.handle(update_msg(route, 1))
     ok, reply = table.handle(open_msg(world, route))  # new episode, same session
@@ -118,10 +127,24 @@ def slam_process():
     ns = f"test{port}"
     endpoint = f"tcp/127.0.0.1:{port}"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "curiosity_mapper", "slam", "--listen", endpoint, "--namespace", ns,
-         "--service-id", "t0", "--rbpf.particles", "16"],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "curiosity_mapper",
+            "slam",
+            "--listen",
+            endpoint,
+            "--namespace",
+            ns,
+            "--service-id",
+            "t0",
+            "--rbpf.particles",
+            "16",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     yield proc, endpoint, ns
     if proc.poll() is None:
         proc.kill()
@@ -147,11 +170,19 @@ def test_service_process_over_zenoh(world_route, slam_process):
         with pytest.raises(SlamServiceError, match="unknown session"):
             client.request("slam.close", "ok", session="ghost")
         nan_odometry = np.array([0.0, np.nan, 0.0])
-        crafted = msgpack.packb({"v": SCHEMA_VERSION, "kind": "slam.update", "body": {
-            "session": source.session_name, "seq": 999,
-            "odometry": {"dtype": "<f8", "shape": [3], "data": nan_odometry.tobytes()},
-            "ranges": {"dtype": "<f8", "shape": [80], "data": np.ones(80).tobytes()},
-        }}, use_bin_type=True)  # fmt: skip
+        crafted = msgpack.packb(
+            {
+                "v": SCHEMA_VERSION,
+                "kind": "slam.update",
+                "body": {
+                    "session": source.session_name,
+                    "seq": 999,
+                    "odometry": {"dtype": "<f8", "shape": [3], "data": nan_odometry.tobytes()},
+                    "ranges": {"dtype": "<f8", "shape": [80], "data": np.ones(80).tobytes()},
+                },
+            },
+            use_bin_type=True,
+        )
         for payload, reason in ((crafted, "contains NaN"), (b"\x00garbage", "msgpack")):
             replies = list(session.get(client.key, payload=payload, timeout=10))
             assert replies and replies[0].ok is None
@@ -200,21 +231,40 @@ def test_env_runs_with_the_in_process_rbpf():
 
 
 def test_slam_command_help_and_bad_flags():
-    out = subprocess.run([sys.executable, "-m", "curiosity_mapper", "slam", "--help"],
-                         capture_output=True, text=True)  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-m", "curiosity_mapper", "slam", "--help"], capture_output=True, text=True
+    )
     assert out.returncode == 0 and "--service-id" in out.stdout and "--rbpf.particles" in out.stdout
-    bad = subprocess.run([sys.executable, "-m", "curiosity_mapper", "slam", "--namespace", "a/*"],
-                         capture_output=True, text=True, timeout=60)  # fmt: skip
+    bad = subprocess.run(
+        [sys.executable, "-m", "curiosity_mapper", "slam", "--namespace", "a/*"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert bad.returncode == 2 and "bad namespace" in bad.stderr
     assert os.environ.get("NO_SUCH_VAR") is None
 
 
 def _start_slam(endpoint, ns):
     return subprocess.Popen(
-        [sys.executable, "-m", "curiosity_mapper", "slam", "--listen", endpoint, "--namespace", ns,
-         "--service-id", "t0", "--rbpf.particles", "16"],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "curiosity_mapper",
+            "slam",
+            "--listen",
+            endpoint,
+            "--namespace",
+            ns,
+            "--service-id",
+            "t0",
+            "--rbpf.particles",
+            "16",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
 
 
 def test_env_survives_a_killed_and_restarted_slam_service(slam_process):

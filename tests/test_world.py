@@ -7,6 +7,7 @@ from curiosity_mapper.common.apartments import (
     generate_apartment,
     generate_plan,
 )
+from curiosity_mapper.common.catalog import resolve_world
 from curiosity_mapper.common.world import (
     BUILTIN_WORLDS,
     FREE,
@@ -15,7 +16,6 @@ from curiosity_mapper.common.world import (
     World,
     WorldError,
     load_world,
-    resolve_world,
     save_world,
 )
 from PIL import Image
@@ -64,8 +64,14 @@ def test_footprint_is_reachable_free_plus_touching_walls():
 
 def _write_map(tmp_path, img: np.ndarray, **meta):
     Image.fromarray(img).save(tmp_path / "m.pgm")
-    doc = {"image": "m.pgm", "resolution": 0.1, "origin": [-1.0, -2.0, 0.0], "negate": 0,
-           "occupied_thresh": 0.65, "free_thresh": 0.196}  # fmt: skip
+    doc = {
+        "image": "m.pgm",
+        "resolution": 0.1,
+        "origin": [-1.0, -2.0, 0.0],
+        "negate": 0,
+        "occupied_thresh": 0.65,
+        "free_thresh": 0.196,
+    }
     doc.update(meta)
     (tmp_path / "m.yaml").write_text(yaml.safe_dump(doc))
     return tmp_path / "m.yaml"

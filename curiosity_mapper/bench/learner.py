@@ -25,6 +25,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from curiosity_mapper.common.errors import RunFailed
 from curiosity_mapper.common.spec import EnvironmentSpec
 from curiosity_mapper.learner.config import ReplayConfig
 from curiosity_mapper.learner.service import Learner, LearnerConfig
@@ -70,9 +71,12 @@ def bench_learner(updates: int = 500, rounds: int = 3, threads: int = 1, log=pri
     torch.set_num_threads(threads)
     rng = np.random.default_rng(0)
     out = Path(tempfile.mkdtemp(prefix="bench-learner-"))
-    cfg = LearnerConfig(out=str(out), tensorboard=False, torch_threads=threads,
-                        replay=ReplayConfig(capacity=100_000, min_size=1000,
-                                            samples_per_insert=0.0))  # fmt: skip
+    cfg = LearnerConfig(
+        out=str(out),
+        tensorboard=False,
+        torch_threads=threads,
+        replay=ReplayConfig(capacity=100_000, min_size=1000, samples_per_insert=0.0),
+    )
     learner = Learner(cfg, EnvironmentSpec(80))
     _fill(learner, 50_000, rng)
     d = cfg.ddpg
@@ -114,22 +118,45 @@ def bench_transport(transitions: int = 200_000, batch_size: int = 256, log=print
     endpoint, ns = f"tcp/127.0.0.1:{port}", f"bench{port}"
     out = Path(tempfile.mkdtemp(prefix="bench-transport-"))
     proc = subprocess.Popen(
-        [sys.executable, "-m", "curiosity_mapper", "learner", "--listen", endpoint, "--namespace", ns,
-         "--out", str(out), "--no-tensorboard", "--replay.min-size", str(10**9),
-         "--replay.capacity", str(min(transitions, 1_000_000))],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "curiosity_mapper",
+            "learner",
+            "--listen",
+            endpoint,
+            "--namespace",
+            ns,
+            "--out",
+            str(out),
+            "--no-tensorboard",
+            "--replay.min-size",
+            str(10**9),
+            "--replay.capacity",
+            str(min(transitions, 1_000_000)),
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         with open_session(ZenohOptions(connect=[endpoint], namespace=ns)) as session:
             deadline = time.monotonic() + 120
-            while not list(session.liveliness().get(keys.alive(ns, "learner", "learner"),
-                                                    timeout=1.0)):  # fmt: skip
+            while not list(
+                session.liveliness().get(keys.alive(ns, "learner", "learner"), timeout=1.0)
+            ):
                 if time.monotonic() > deadline:
-                    raise RuntimeError("bench transport: the learner did not come up")
+                    raise RunFailed("bench transport: the learner did not come up")
                 time.sleep(0.2)
-            sender = TransitionSender(session, ns, "bench", OBS, batch_size=batch_size,
-                                      max_queued=64, window=16,
-                                      spec=EnvironmentSpec(80).to_dict())  # fmt: skip
+            sender = TransitionSender(
+                session,
+                ns,
+                "bench",
+                OBS,
+                batch_size=batch_size,
+                max_queued=64,
+                window=16,
+                spec=EnvironmentSpec(80).to_dict(),
+            )
             rng = np.random.default_rng(0)
             obs = rng.normal(size=(1024, OBS)).astype(np.float32)
             act = np.zeros(2, np.float32)

@@ -21,6 +21,7 @@ import torch
 
 from curiosity_mapper.common import keys
 from curiosity_mapper.common.codec import decode, encode
+from curiosity_mapper.common.errors import RunFailed
 from curiosity_mapper.common.policy import load_policy
 from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port, open_session
 
@@ -42,16 +43,32 @@ def _observations(n: int, seed: int = 0) -> np.ndarray:
 
 def start_server(checkpoint: str, port: int, namespace: str, timeout: float = 60.0):
     """A serve process on loopback; returns (process, its 'up' line)."""
-    cmd = [sys.executable, "-m", "curiosity_mapper", "serve", "--checkpoint", checkpoint,
-           "--http-port", "0", "--listen", f"tcp/127.0.0.1:{port}",
-           "--namespace", namespace]  # fmt: skip
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "PYTHONUNBUFFERED": "1"})  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "curiosity_mapper",
+        "serve",
+        "--checkpoint",
+        checkpoint,
+        "--http-port",
+        "0",
+        "--listen",
+        f"tcp/127.0.0.1:{port}",
+        "--namespace",
+        namespace,
+    ]
+    proc = subprocess.Popen(
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
     deadline = time.monotonic() + timeout
     line = proc.stdout.readline()
     if not line or time.monotonic() > deadline:
         proc.kill()
-        raise RuntimeError(f"serve did not start: {proc.stderr.read()[-2000:]}")
+        raise RunFailed(f"serve did not start: {proc.stderr.read()[-2000:]}")
     return proc, json.loads(line)
 
 
@@ -80,8 +97,10 @@ def bench_serve(checkpoint: str, requests: int = 2000, batch: int = 1, log=print
                 got = reply["action"] if batch == 1 else reply["actions"]
                 served.append((rows, np.asarray(got)))
         conn.close()
-        log(f"[bench serve] http: p50 {np.percentile(http_ms, 50):.2f} ms, "
-            f"p99 {np.percentile(http_ms, 99):.2f} ms")  # fmt: skip
+        log(
+            f"[bench serve] http: p50 {np.percentile(http_ms, 50):.2f} ms, "
+            f"p99 {np.percentile(http_ms, 99):.2f} ms"
+        )
         zenoh_ms = []
         zopts = ZenohOptions(mode="client", connect=[f"tcp/127.0.0.1:{port}"], namespace=ns)
         with open_session(zopts) as session:
@@ -89,14 +108,17 @@ def bench_serve(checkpoint: str, requests: int = 2000, batch: int = 1, log=print
             for i in range(requests):
                 rows = obs[(i * batch) % len(obs) :][:batch]
                 t0 = time.perf_counter()
-                replies = list(session.get(key, payload=encode("act", observation=rows),
-                                           timeout=10.0))  # fmt: skip
+                replies = list(
+                    session.get(key, payload=encode("act", observation=rows), timeout=10.0)
+                )
                 msg = decode(replies[0].ok.payload.to_bytes(), expect="act.reply")
                 zenoh_ms.append(1000 * (time.perf_counter() - t0))
                 if i < 50:
                     served.append((rows, msg["actions"].reshape(len(rows), 2)))
-        log(f"[bench serve] zenoh: p50 {np.percentile(zenoh_ms, 50):.2f} ms, "
-            f"p99 {np.percentile(zenoh_ms, 99):.2f} ms")  # fmt: skip
+        log(
+            f"[bench serve] zenoh: p50 {np.percentile(zenoh_ms, 50):.2f} ms, "
+            f"p99 {np.percentile(zenoh_ms, 99):.2f} ms"
+        )
     finally:
         proc.terminate()
         try:
@@ -104,8 +126,12 @@ def bench_serve(checkpoint: str, requests: int = 2000, batch: int = 1, log=print
         except subprocess.TimeoutExpired:
             proc.kill()
     with torch.no_grad():
-        err = max(float(np.abs(actor(torch.from_numpy(r)).numpy().reshape(-1, 2)
-                              - a.reshape(-1, 2)).max()) for r, a in served)  # fmt: skip
+        err = max(
+            float(
+                np.abs(actor(torch.from_numpy(r)).numpy().reshape(-1, 2) - a.reshape(-1, 2)).max()
+            )
+            for r, a in served
+        )
     http_p50, http_p99 = _percentiles(http_ms)
     zenoh_p50, zenoh_p99 = _percentiles(zenoh_ms)
     return {

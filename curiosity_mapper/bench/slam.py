@@ -95,10 +95,21 @@ def zenoh_round_trip(world: World, route: Route, updates: int = 100) -> dict:
     ns = f"bench{port}"
     endpoint = f"tcp/127.0.0.1:{port}"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "curiosity_mapper", "slam", "--listen", endpoint, "--namespace", ns,
-         "--service-id", "bench"],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "curiosity_mapper",
+            "slam",
+            "--listen",
+            endpoint,
+            "--namespace",
+            ns,
+            "--service-id",
+            "bench",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         with open_session(ZenohOptions(connect=[endpoint], namespace=ns)) as session:
             source = RemoteSlamPoseSource(session, ns, "bench-actor", discover_timeout=60.0)
@@ -139,8 +150,9 @@ def save_picture(path: Path, world: World, route: Route, estimates: np.ndarray, 
     axes[0].imshow(truth_img, origin="lower", extent=(xmin, xmax, ymin, ymax))
     axes[0].set_title("ground truth, true and odometry paths")
     axes[0].plot(route.truth[:, 0], route.truth[:, 1], color="#d62728", lw=1.4, label="true")
-    axes[0].plot(route.odom[:, 0], route.odom[:, 1], color="#7f7f7f", lw=1.0, ls=":",
-                 label="odometry")  # fmt: skip
+    axes[0].plot(
+        route.odom[:, 0], route.odom[:, 1], color="#7f7f7f", lw=1.0, ls=":", label="odometry"
+    )
     gx0, gy0 = grid.origin
     gh, gw = grid.hits.shape
     extent = (gx0, gx0 + gw * grid.resolution, gy0, gy0 + gh * grid.resolution)
@@ -169,8 +181,15 @@ def _speeds(values: list[float]) -> str:
     return f"best {max(values):.1f} of " + ", ".join(f"{v:.1f}" for v in values)
 
 
-def bench_slam(world: World, particles: int = 80, seed: int = 0, out: Path | None = None,
-               zenoh_updates: int = 100, repeats: int = 3, log=print) -> dict:  # fmt: skip
+def bench_slam(
+    world: World,
+    particles: int = 80,
+    seed: int = 0,
+    out: Path | None = None,
+    zenoh_updates: int = 100,
+    repeats: int = 3,
+    log=print,
+) -> dict:
     sim_cfg = SimConfig()
     route = record_route(world, sim_cfg, seed)
     log(f"[bench slam] route of {len(route.truth)} steps on {world.name}")

@@ -11,8 +11,9 @@ from curiosity_mapper.common.errors import ConfigError
 
 def add_commands(sub) -> None:
     p = sub.add_parser("bench", help="throughput figures, measured in one run")
-    which = p.add_subparsers(dest="bench", required=True,
-                             metavar="{env,slam,learner,transport,serve}")  # fmt: skip
+    which = p.add_subparsers(
+        dest="bench", required=True, metavar="{env,slam,learner,transport,serve}"
+    )
     env = which.add_parser(
         "env", help="simulation + LiDAR (+ known-pose mapping) steps/s, one core"
     )
@@ -30,10 +31,15 @@ def _add_bench_slam(which) -> None:
     p.add_argument("--world", default="env2")
     p.add_argument("--particles", type=int, default=80)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--zenoh-updates", type=int, default=100,
-                   help="updates sent through a SLAM service process (0: skip)")  # fmt: skip
-    p.add_argument("--repeats", type=int, default=3,
-                   help="timed runs per thread count; the best is reported")  # fmt: skip
+    p.add_argument(
+        "--zenoh-updates",
+        type=int,
+        default=100,
+        help="updates sent through a SLAM service process (0: skip)",
+    )
+    p.add_argument(
+        "--repeats", type=int, default=3, help="timed runs per thread count; the best is reported"
+    )
     p.add_argument("--out", type=Path, default=Path("runs/bench/slam.png"), help="picture")
     p.add_argument("--json", action="store_true", help="print one JSON object last")
     p.set_defaults(handler=_run_bench_slam)
@@ -46,9 +52,14 @@ def _run_bench_slam(args) -> None:
     if args.particles < 1 or args.repeats < 1:
         raise ConfigError("bench slam: --particles and --repeats must be >= 1")
     result = bench_slam(
-        resolve_world(args.world), args.particles, args.seed, args.out, args.zenoh_updates,
-        args.repeats, log=lambda m: print(m, file=sys.stderr),
-    )  # fmt: skip
+        resolve_world(args.world),
+        args.particles,
+        args.seed,
+        args.out,
+        args.zenoh_updates,
+        args.repeats,
+        log=lambda m: print(m, file=sys.stderr),
+    )
     emit(result, args.json)
 
 

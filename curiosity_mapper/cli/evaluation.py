@@ -43,10 +43,18 @@ def _add_evaluate(sub) -> None:
     p.add_argument("--runs", type=int, default=3, help="runs per start")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--max-actions", type=int, default=500)
-    p.add_argument("--completeness-goal", type=float, default=0.99,  # actors.evaluate.EVAL_GOAL
-                   help="a run ends when the SLAM map reaches this (training: 0.93)")  # fmt: skip
-    p.add_argument("--out", type=Path, default=Path("runs/evaluate"),
-                   help="pictures, <policy>.json and <policy>.md")  # fmt: skip
+    p.add_argument(
+        "--completeness-goal",
+        type=float,
+        default=0.99,  # actors.evaluate.EVAL_GOAL
+        help="a run ends when the SLAM map reaches this (training: 0.93)",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("runs/evaluate"),
+        help="pictures, <policy>.json and <policy>.md",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object last")
     p.set_defaults(handler=_run_evaluate)
 
@@ -61,8 +69,9 @@ def _run_evaluate(args) -> None:
     if not 0 < args.completeness_goal <= 1 or args.max_actions < 1:
         raise ConfigError("evaluate: --completeness-goal must be in (0, 1], --max-actions >= 1")
     env_cfg = EnvConfig(max_actions=args.max_actions, completeness_goal=args.completeness_goal)
-    doc = evaluate(args.policy, worlds, args.starts, args.runs, args.out, env_cfg, args.seed,
-                   log=log)  # fmt: skip
+    doc = evaluate(
+        args.policy, worlds, args.starts, args.runs, args.out, env_cfg, args.seed, log=log
+    )
     if args.json:
         print(json.dumps(doc), flush=True)
     else:
@@ -88,10 +97,12 @@ def _run_probe(args) -> None:
     if args.json:
         print(json.dumps(doc), flush=True)
         return
-    print(f"{doc['checkpoint']} on {doc['world']} start {doc['start']}: completeness "
-          f"{100 * doc['completeness']:.1f} %, {doc['actions']} actions; Q at the start "
-          f"{doc['q_start']:.2f} vs return {doc['return_start']:.2f}; mean Q over the "
-          f"{doc['actions_with_no_return_left']} actions with no return left: "
-          f"{doc['q_mean_where_no_return_left']}")  # fmt: skip
+    print(
+        f"{doc['checkpoint']} on {doc['world']} start {doc['start']}: completeness "
+        f"{100 * doc['completeness']:.1f} %, {doc['actions']} actions; Q at the start "
+        f"{doc['q_start']:.2f} vs return {doc['return_start']:.2f}; mean Q over the "
+        f"{doc['actions_with_no_return_left']} actions with no return left: "
+        f"{doc['q_mean_where_no_return_left']}"
+    )
     for row in doc["steps"]:
         print(f"  t {row['t']:3d}  Q {row['q']:7.2f}  return {row['return']:7.2f}  at {row['xy']}")

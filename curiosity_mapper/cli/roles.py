@@ -26,7 +26,9 @@ def add_commands(sub) -> None:
     add_learner_arguments(p)
     p.set_defaults(handler=_run_learner)
 
-    p = sub.add_parser("actor", help="one actor process: a simulated apartment streaming experience")
+    p = sub.add_parser(
+        "actor", help="one actor process: a simulated apartment streaming experience"
+    )
     add_actor_arguments(p)
     p.set_defaults(handler=_run_actor)
 
@@ -66,9 +68,11 @@ def parse_role(role: str, argv: list[str]):
     from curiosity_mapper.learner.service import LearnerConfig
     from curiosity_mapper.slam_service.sessions import SlamServiceConfig
 
-    adders = {"actor": (add_actor_arguments, ActorConfig, ACTOR_FLAGS),
-              "learner": (add_learner_arguments, LearnerConfig, {}),
-              "slam": (add_slam_arguments, SlamServiceConfig, {})}  # fmt: skip
+    adders = {
+        "actor": (add_actor_arguments, ActorConfig, ACTOR_FLAGS),
+        "learner": (add_learner_arguments, LearnerConfig, {}),
+        "slam": (add_slam_arguments, SlamServiceConfig, {}),
+    }
     add, cls, flags = adders[role]
     parser = CheckingParser(prog=f"curiosity-mapper {role}", add_help=False)
     add(parser)

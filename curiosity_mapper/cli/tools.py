@@ -71,38 +71,10 @@ def _run_worlds_show(args) -> None:
     from curiosity_mapper.common.catalog import resolve_world
 
     world = resolve_world(args.world)
-    _draw_world(Path(args.out), world)
+    from curiosity_mapper.common.render import save_world_png
+
+    save_world_png(args.out, world)
     print(args.out)
-
-
-def _draw_world(path: Path, world) -> None:
-    """The world with its numbered starts (save_png is about runs, not worlds)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    from curiosity_mapper.common.render import FLOOR, WALL
-
-    xmin, xmax, ymin, ymax = world.extent
-    img = np.where(world.solid[..., None].astype(bool), WALL, FLOOR).astype(np.uint8)
-    fig, ax = plt.subplots(figsize=(6, 6 * (ymax - ymin) / (xmax - xmin) + 0.5), dpi=100)
-    ax.imshow(img, origin="lower", extent=(xmin, xmax, ymin, ymax), interpolation="nearest")
-    for i, (x, y, th) in enumerate(world.starts):
-        ax.annotate("", (x + 0.5 * np.cos(th), y + 0.5 * np.sin(th)), (x, y),
-                    arrowprops={"arrowstyle": "->", "color": "#d62728", "lw": 1.5})  # fmt: skip
-        ax.plot(x, y, "o", color="#d62728")
-        ax.text(x + 0.15, y + 0.15, str(i), color="#d62728", fontsize=11, weight="bold")
-    ax.set_title(
-        f"{world.name}: {world.floor_area():.1f} m2 of floor, starts 0-{len(world.starts) - 1}"
-    )
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
 
 
 def _run_worlds_build(args) -> None:
@@ -138,10 +110,16 @@ def _add_monitor(sub) -> None:
     p = sub.add_parser("monitor", help="watch a run: live dashboard, --once --json, --raw, --map")
     add_zenoh_arguments(p)
     mode = p.add_mutually_exclusive_group()
-    mode.add_argument("--once", action="store_true",
-                      help="listen --wait seconds, print one snapshot, exit")  # fmt: skip
-    mode.add_argument("--raw", nargs="?", const="", metavar="KEYEXPR",
-                      help="print decoded messages on KEYEXPR (default: <ns>/**)")  # fmt: skip
+    mode.add_argument(
+        "--once", action="store_true", help="listen --wait seconds, print one snapshot, exit"
+    )
+    mode.add_argument(
+        "--raw",
+        nargs="?",
+        const="",
+        metavar="KEYEXPR",
+        help="print decoded messages on KEYEXPR (default: <ns>/**)",
+    )
     mode.add_argument("--map", metavar="ACTOR", help="save ACTOR's current SLAM map (--out)")
     p.add_argument("--out", type=Path, default=None, help="--map: the PNG to write")
     p.add_argument("--limit", type=int, default=0, help="--raw: stop after N messages")

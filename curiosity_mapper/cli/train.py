@@ -14,15 +14,21 @@ def add_commands(sub) -> None:
 
     p = sub.add_parser("train", help="train: SLAM service, learner and actors on this machine")
     mode = p.add_mutually_exclusive_group(required=True)
-    mode.add_argument("--local", action="store_true",
-                      help="every role its own process, over Zenoh on loopback")  # fmt: skip
-    mode.add_argument("--serial", action="store_true",
-                      help="every role in this one process, no Zenoh (tests, debugging)")  # fmt: skip
+    mode.add_argument(
+        "--local", action="store_true", help="every role its own process, over Zenoh on loopback"
+    )
+    mode.add_argument(
+        "--serial",
+        action="store_true",
+        help="every role in this one process, no Zenoh (tests, debugging)",
+    )
     add_arguments(p, LocalRun)
     add_json(p)
     p.set_defaults(handler=_run_train)
 
-    p = sub.add_parser("reproduce", help="the paper's protocol: train variants, evaluate, RESULTS.md")
+    p = sub.add_parser(
+        "reproduce", help="the paper's protocol: train variants, evaluate, RESULTS.md"
+    )
     add_arguments(p, Plan)
     add_json(p)
     p.set_defaults(handler=_run_reproduce)
