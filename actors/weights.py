@@ -99,6 +99,7 @@ def load_checked(
     their_spec: dict | None,
     my_spec: EnvironmentSpec | None,
     source: WeightSource,
+    strict: bool = False,
 ) -> bool:
     """Load weights into ``policy`` unless their spec or shapes do not fit
     (then count and log the refusal: a bad publication never stops an actor)."""
@@ -111,6 +112,8 @@ def load_checked(
         source.obs_spec = their_spec
     except SpecMismatch as exc:
         source.rejected += 1
+        if strict:  # the first weights: nothing to act with, say why now
+            raise
         log.error("weights refused: %s", exc)
         return False
     except (KeyError, RuntimeError, ValueError) as exc:
@@ -139,16 +142,21 @@ class NewestWeights(WeightSource):
             self.newest_seen = max(self.newest_seen, version)
 
     def fetch(self, policy: LocalPolicy, timeout: float) -> bool:
+        """Wait for the first weights; :class:`SpecMismatch` when they are for
+        another observation."""
         deadline = time.monotonic() + timeout
-        while not self.poll(policy):
+        while not self._take(policy, strict=True):
             if time.monotonic() >= deadline:
                 return False
             time.sleep(0.01)
         return True
 
     def poll(self, policy: LocalPolicy) -> bool:
+        return self._take(policy, strict=False)
+
+    def _take(self, policy: LocalPolicy, strict: bool) -> bool:
         with self._lock:
             newest = self._newest
         if newest is None or newest[0] <= policy.version:
             return False
-        return load_checked(policy, *newest, self.spec, self)
+        return load_checked(policy, *newest, self.spec, self, strict)

@@ -62,7 +62,7 @@ def make_policy(spec: str, env: ApartmentExploreEnv, seed: int):
         return _Random(seed)
     if not Path(spec).is_file():
         raise ConfigError(
-            f"evaluate: --policy must be frontier, random or a policy file; no such file: {spec}"
+            f"--policy must be frontier, random or a policy file; no such file: {spec}"
         )
     return _Greedy(spec)
 
@@ -121,7 +121,7 @@ def evaluate(
 ) -> dict:
     base = replace(env_cfg or EnvConfig(completeness_goal=EVAL_GOAL), pose_source="rbpf")
     if starts < 1 or runs < 1:
-        raise ConfigError("evaluate: --starts and --runs must be >= 1")
+        raise ConfigError("--starts and --runs must be >= 1")
     # A policy file is loaded once; its env gets the observation the policy was
     # trained on (older files: the paper's Eq. 8).
     greedy = _Greedy(spec) if spec not in BUILTIN_POLICIES and Path(spec).is_file() else None
@@ -131,7 +131,7 @@ def evaluate(
     if len(set(names)) < len(names):
         twice = sorted({n for n in names if names.count(n) > 1})
         raise ConfigError(
-            f"evaluate: more than one world is named {', '.join(twice)} "
+            f"more than one world is named {', '.join(twice)} "
             f"(from {', '.join(worlds)}); give each map its own name"
         )
     all_runs, per_world = [], {}
@@ -139,9 +139,7 @@ def evaluate(
     for world in worlds:
         env = make_env(replace(base, world=world))
         if starts > len(env.world.starts):
-            raise ConfigError(
-                f"evaluate: {world} has {len(env.world.starts)} starts, asked for {starts}"
-            )
+            raise ConfigError(f"{world} has {len(env.world.starts)} starts, asked for {starts}")
         policy = greedy or make_policy(spec, env, seed)
         world_runs = []
         for k in range(starts):

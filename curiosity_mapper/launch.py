@@ -155,6 +155,9 @@ def summarize(learner: dict, reports: dict[str, dict], actor_ids: list[str]) -> 
 
 class Launcher:
     def __init__(self, run: LocalRun) -> None:
+        # A bad world or flag fails here, before any folder is touched or any
+        # role spawned; the learner's networks take the spec the first actor sends.
+        self.actor_configs = check_run(run)
         self.run = run
         self.port = run.port or free_tcp_port()
         self.endpoint = f"tcp/127.0.0.1:{self.port}"
@@ -193,9 +196,7 @@ class Launcher:
 
     def start(self) -> None:
         r, net = self.run, ["--connect", self.endpoint, "--namespace", self.ns]
-        # A bad world or flag fails here, before any spawn; the learner's
-        # networks take the observation spec the first actor sends.
-        self.actor_config = next(iter(check_run(r).values()))
+        self.actor_config = next(iter(self.actor_configs.values()))
         self._spawn("router", cli_argv("router", "--listen", self.endpoint, "--namespace", self.ns))
         if not r.quiet:
             print(

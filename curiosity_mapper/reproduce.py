@@ -58,15 +58,15 @@ class Plan:
         self.out = Path(self.out)
         bad = [v for v in self.variants if v not in REWARDS]
         if bad:
-            raise ConfigError(f"reproduce: unknown variants {bad} (from {', '.join(REWARDS)})")
+            raise ConfigError(f"unknown variants {bad} (from {', '.join(REWARDS)})")
         bad = [s for s in self.start_modes if s not in STARTS]
         if bad:
-            raise ConfigError(f"reproduce: unknown start modes {bad} (fixed, random)")
+            raise ConfigError(f"unknown start modes {bad} (fixed, random)")
         bad = [b for b in self.baselines if b not in BASELINES]
         if bad:
-            raise ConfigError(f"reproduce: unknown baselines {bad} (from {', '.join(BASELINES)})")
+            raise ConfigError(f"unknown baselines {bad} (from {', '.join(BASELINES)})")
         if self.episodes < 1 or self.eval_starts < 1 or self.eval_runs < 1 or self.procedural < 0:
-            raise ConfigError("reproduce: --episodes, --eval-starts, --eval-runs must be >= 1")
+            raise ConfigError("--episodes, --eval-starts, --eval-runs must be >= 1")
 
 
 def train_variant(plan: Plan, reward: str, start: str, log) -> Path:

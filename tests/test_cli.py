@@ -76,3 +76,34 @@ def test_train_needs_a_budget_and_local(tmp_path):
     )
     assert proc.returncode == 2 and "invalid choice: 'gauss'" in proc.stderr
     assert not (tmp_path / "logs" / "actor0.log").exists()  # refused before any role started
+
+
+def test_a_launcher_checks_every_role_before_starting_any(tmp_path):
+    out = tmp_path / "run"
+    for mode in ("--local", "--serial"):
+        proc = cli("train", mode, "--world", "nowhere", "--episodes", "2", "--out", str(out),
+                   check=False)  # fmt: skip
+        assert proc.returncode == 2 and "unknown world 'nowhere'" in proc.stderr
+        assert "Traceback" not in proc.stderr and not out.exists()  # nothing was started
+    proc = cli("train", "--local", "--episodes", "2", "--out", str(out),
+               "--actor-arg=--reward=boredom", check=False)  # fmt: skip
+    assert proc.returncode == 2 and "--reward: invalid choice: 'boredom'" in proc.stderr
+    assert not out.exists()
+    proc = cli("train", "--local", "--out", str(out), check=False)
+    assert proc.returncode == 2 and "exactly one of --episodes N or --steps N" in proc.stderr
+
+
+def test_user_errors_get_a_message_and_no_traceback(tmp_path):
+    cases = [
+        (["evaluate", "--policy", str(tmp_path / "missing.pt"), "--world", "env1"], "no such file"),
+        (
+            ["probe", "--checkpoint", "results/policies/curiosity_env1.pt"],
+            "not a training checkpoint",
+        ),
+        (["monitor", "--namespace", "a/*", "--once"], "bad namespace"),
+        (["reproduce", "--variants", "boredom", "--no-train", "--out", str(tmp_path)], "boredom"),
+    ]
+    for argv, says in cases:
+        proc = cli(*argv, check=False)
+        assert proc.returncode == 2, (argv, proc.stderr)
+        assert says in proc.stderr and "Traceback" not in proc.stderr, (argv, proc.stderr)

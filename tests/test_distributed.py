@@ -58,7 +58,9 @@ def test_two_actors_learner_and_slam_train_and_resume(tmp_path):
     first = train(tmp_path, "--steps", "300", "--learner-arg=--ddpg.n-step=3")
     per_actor = first["per_actor_transitions"]
     assert set(per_actor) == {"actor0", "actor1"} and min(per_actor.values()) > 0
+    # env_steps as the actors counted them (their reports), transitions as the learner did
     assert first["env_steps"] == first["transitions_received"] == 300  # exact shares, none lost
+    assert first["per_actor_env_steps"] == per_actor and first["actors_reported"] == 2
     assert first["rejected"] == 0 and first["gaps"] == 0
     assert first["learner_updates"] > 0 and first["policy_version"] > 0
     # weights reached both actors: the versions they acted with moved past 0

@@ -65,9 +65,9 @@ def _run_evaluate(args) -> None:
 
     worlds = [w for w in args.world.split(",") if w]
     if not worlds:
-        raise ConfigError("evaluate: --world needs at least one world")
+        raise ConfigError("--world needs at least one world")
     if not 0 < args.completeness_goal <= 1 or args.max_actions < 1:
-        raise ConfigError("evaluate: --completeness-goal must be in (0, 1], --max-actions >= 1")
+        raise ConfigError("--completeness-goal must be in (0, 1], --max-actions >= 1")
     env_cfg = EnvConfig(max_actions=args.max_actions, completeness_goal=args.completeness_goal)
     doc = evaluate(
         args.policy, worlds, args.starts, args.runs, args.out, env_cfg, args.seed, log=log
@@ -92,7 +92,7 @@ def _run_probe(args) -> None:
     from curiosity_mapper.probe import probe
 
     if not Path(args.checkpoint).is_file():
-        raise ConfigError(f"probe: no such checkpoint: {args.checkpoint}")
+        raise ConfigError(f"no such checkpoint: {args.checkpoint}")
     doc = probe(args.checkpoint, args.world, args.start, args.seed)
     if args.json:
         print(json.dumps(doc), flush=True)

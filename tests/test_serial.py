@@ -1,0 +1,153 @@
+"""Every role in one process (``train --serial``) and the actor loop on the
+in-process interfaces: no Zenoh, no subprocess, deterministic for a seed."""
+
+import json
+import queue
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+from curiosity_mapper.actors.actor import ActorConfig, ActorLoop
+from curiosity_mapper.actors.env import ApartmentExploreEnv
+from curiosity_mapper.actors.sender import QueueTransitionSink
+from curiosity_mapper.actors.weights import NewestWeights
+from curiosity_mapper.common.codec import decode
+from curiosity_mapper.common.errors import ConfigError, SpecMismatch
+from curiosity_mapper.common.policy import Actor, LocalPolicy
+from curiosity_mapper.common.runs import read_episodes
+
+from curiosity_mapper.launch import LocalRun
+from curiosity_mapper.serial import SerialRun, train_serial
+
+TINY = [
+    "--ddpg.hidden=32",
+    "--replay.min-size=40",
+    "--publish-every=5",
+    "--checkpoint-every=1000",
+    "--no-tensorboard",
+]
+TRUTH = ["--slam=truth", "--max-actions=30", "--batch-size=16"]
+
+
+def tiny_run(out, **kw) -> LocalRun:
+    return LocalRun(out=out, actors=2, learner_arg=TINY, actor_arg=TRUTH, quiet=True, **kw)
+
+
+def published(weights, version: int, seed: int, obs_dim: int = 87, says_spec: bool = True):
+    torch.manual_seed(seed)
+    actor = Actor(obs_dim, 16, 2, np.ones(obs_dim, np.float32))
+    state = {k: v.numpy() for k, v in actor.state_dict().items()}
+    spec = {"beams": 80, "novelty_sectors": obs_dim - 87} if says_spec else None
+    weights.publish(version, 10 * version, state, spec)
+    return actor
+
+
+def test_the_actor_loop_runs_on_in_process_interfaces():
+    cfg = ActorConfig(actor_id="a0", slam="truth", max_steps=50, batch_size=16, weights_timeout=1)
+    cfg.env.max_actions = 20
+    env = ApartmentExploreEnv(cfg.env)
+    out: queue.Queue = queue.Queue()
+    weights = NewestWeights(env.environment_spec)
+    published(weights, 1, seed=0)
+    spec = env.environment_spec.to_dict()
+    loop = ActorLoop(cfg, env, LocalPolicy(), QueueTransitionSink("a0", 87, out, 16, spec), weights)
+    loop.start()
+    for _ in range(20):  # the first batch of 16 goes out with version 1
+        assert loop.step()
+    published(weights, 2, seed=1)  # a new version while the loop runs: swapped between steps
+    while loop.step():
+        pass
+    report = loop.close()
+    assert report["env_steps"] == 50 and report["weight_swaps"] == 1
+    assert (
+        report["episodes"] == 2
+    )  # 20-action episodes: two whole ones, the third cut by the budget
+    messages = [decode(out.get_nowait()) for _ in range(out.qsize())]
+    assert messages[-1].kind == "leaving"
+    batches = [m for m in messages if m.kind == "transitions"]
+    assert [m["seq"] for m in batches] == list(range(len(batches)))
+    assert sum(len(m["reward"]) for m in batches) == 50
+    assert batches[0]["policy_version"] == 1 and batches[-1]["policy_version"] == 2
+    assert all(m["spec"] == spec for m in batches)
+    summaries = [e for m in batches for e in m["episodes"]]
+    assert [e["episode"] for e in summaries] == [1, 2] and summaries[1]["env_steps"] == 40
+
+
+def test_the_actor_loop_refuses_weights_for_another_observation():
+    cfg = ActorConfig(actor_id="a0", slam="truth", max_steps=5, weights_timeout=0.2)
+    env = ApartmentExploreEnv(cfg.env)
+    weights = NewestWeights(env.environment_spec)
+    published(weights, 1, seed=0, obs_dim=95)  # a network for 8 novelty sectors more
+    loop = ActorLoop(cfg, env, LocalPolicy(), QueueTransitionSink("a0", 87, queue.Queue()), weights)
+    with pytest.raises(SpecMismatch, match="95 values .* 8 novelty sectors"):
+        loop.start()  # says why at once, instead of waiting out the weights timeout
+    assert weights.rejected == 1
+    anonymous = NewestWeights(env.environment_spec)  # weights that do not name their spec
+    published(anonymous, 1, seed=0, obs_dim=95, says_spec=False)
+    loop = ActorLoop(
+        cfg, env, LocalPolicy(), QueueTransitionSink("a0", 87, queue.Queue()), anonymous
+    )
+    with pytest.raises(SpecMismatch, match="policy takes 95 observation values"):
+        loop.start()
+
+
+def _trace(out):
+    rows = read_episodes(out)
+    return [(r["actor"], r["completeness"], r["actions"], r["return"]) for r in rows]
+
+
+def test_a_serial_run_trains_counts_everything_and_repeats_for_a_seed(tmp_path):
+    first = train_serial(tiny_run(tmp_path / "a", steps=160, seed=3))
+    assert first["env_steps"] == first["transitions_received"] == 160
+    assert (
+        first["per_actor_env_steps"]
+        == first["per_actor_transitions"]
+        == {
+            "actor0": 80,
+            "actor1": 80,
+        }
+    )
+    assert first["learner_updates"] > 0 and first["policy_version"] > 0
+    assert min(first["per_actor_policy_version"].values()) > 0  # weights reached both
+    assert first["rejected"] == first["gaps"] == 0 and first["episodes"] >= 4
+    assert first["observation_spec"] == {"beams": 80, "novelty_sectors": 0, "max_range": 10.0}
+    again = train_serial(tiny_run(tmp_path / "b", steps=160, seed=3))
+    assert _trace(tmp_path / "a") == _trace(tmp_path / "b")
+    assert again["learner_updates"] == first["learner_updates"]
+    a, b = (
+        torch.load(p, weights_only=False)["actor"]
+        for p in (first["checkpoint"], again["checkpoint"])
+    )
+    assert all(torch.equal(a[k], b[k]) for k in a)  # the same weights, bit for bit
+    other = train_serial(tiny_run(tmp_path / "c", steps=160, seed=4))
+    assert _trace(tmp_path / "c") != _trace(tmp_path / "a")
+    assert other["env_steps"] == 160
+
+
+def test_a_serial_run_resumes_from_its_checkpoint(tmp_path):
+    first = train_serial(tiny_run(tmp_path, episodes=4))
+    assert first["actor_episodes"] == first["episodes"] == 4
+    second = train_serial(tiny_run(tmp_path, episodes=2, resume=True))
+    assert second["episodes"] == 6 and second["learner_updates"] > first["learner_updates"]
+    bad = LocalRun(out=tmp_path, learner_arg=[*TINY, "--out-of-band"], episodes=2)
+    with pytest.raises(ConfigError, match="unrecognized arguments: --out-of-band"):
+        SerialRun(bad)  # refused before the run folder is touched
+    assert not (tmp_path / "previous").exists() and len(read_episodes(tmp_path)) == 6
+
+
+def test_train_serial_from_the_command_line_has_the_local_keys(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "curiosity_mapper", "train", "--serial", "--steps", "60",
+         "--out", str(tmp_path), "--json", "--quiet",
+         *[f"--learner-arg={a}" for a in TINY], *[f"--actor-arg={a}" for a in TRUTH]],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    doc = json.loads(proc.stdout.strip().splitlines()[-1])
+    contract = {"episodes", "env_steps", "transitions_received", "per_actor_transitions",
+                "learner_updates", "policy_version", "checkpoint", "pids"}  # fmt: skip
+    assert contract <= set(doc) and set(doc["pids"]) >= {"learner", "slam", "actors"}
+    assert doc["env_steps"] == doc["transitions_received"] == 60
+    assert (tmp_path / "curves.png").is_file() or doc["episodes"] == 0
