@@ -81,12 +81,21 @@ def test_train_needs_a_budget_and_local(tmp_path):
 def test_a_launcher_checks_every_role_before_starting_any(tmp_path):
     out = tmp_path / "run"
     for mode in ("--local", "--serial"):
-        proc = cli("train", mode, "--world", "nowhere", "--episodes", "2", "--out", str(out),
-                   check=False)  # fmt: skip
+        proc = cli(
+            "train", mode, "--world", "nowhere", "--episodes", "2", "--out", str(out), check=False
+        )
         assert proc.returncode == 2 and "unknown world 'nowhere'" in proc.stderr
         assert "Traceback" not in proc.stderr and not out.exists()  # nothing was started
-    proc = cli("train", "--local", "--episodes", "2", "--out", str(out),
-               "--actor-arg=--reward=boredom", check=False)  # fmt: skip
+    proc = cli(
+        "train",
+        "--local",
+        "--episodes",
+        "2",
+        "--out",
+        str(out),
+        "--actor-arg=--reward=boredom",
+        check=False,
+    )
     assert proc.returncode == 2 and "--reward: invalid choice: 'boredom'" in proc.stderr
     assert not out.exists()
     proc = cli("train", "--local", "--out", str(out), check=False)

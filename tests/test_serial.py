@@ -139,15 +139,37 @@ def test_a_serial_run_resumes_from_its_checkpoint(tmp_path):
 
 def test_train_serial_from_the_command_line_has_the_local_keys(tmp_path):
     proc = subprocess.run(
-        [sys.executable, "-m", "curiosity_mapper", "train", "--serial", "--steps", "60",
-         "--out", str(tmp_path), "--json", "--quiet",
-         *[f"--learner-arg={a}" for a in TINY], *[f"--actor-arg={a}" for a in TRUTH]],
-        capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "curiosity_mapper",
+            "train",
+            "--serial",
+            "--steps",
+            "60",
+            "--out",
+            str(tmp_path),
+            "--json",
+            "--quiet",
+            *[f"--learner-arg={a}" for a in TINY],
+            *[f"--actor-arg={a}" for a in TRUTH],
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     doc = json.loads(proc.stdout.strip().splitlines()[-1])
-    contract = {"episodes", "env_steps", "transitions_received", "per_actor_transitions",
-                "learner_updates", "policy_version", "checkpoint", "pids"}  # fmt: skip
+    contract = {
+        "episodes",
+        "env_steps",
+        "transitions_received",
+        "per_actor_transitions",
+        "learner_updates",
+        "policy_version",
+        "checkpoint",
+        "pids",
+    }
     assert contract <= set(doc) and set(doc["pids"]) >= {"learner", "slam", "actors"}
     assert doc["env_steps"] == doc["transitions_received"] == 60
     assert (tmp_path / "curves.png").is_file() or doc["episodes"] == 0

@@ -19,8 +19,13 @@ SECTORS = EnvironmentSpec(80, novelty_sectors=8)
 
 
 def learner(tmp_path, **kw) -> Learner:
-    cfg = LearnerConfig(out=str(tmp_path), tensorboard=False, ddpg=DDPGConfig(hidden=16),
-                        replay=ReplayConfig(capacity=1000), **kw)  # fmt: skip
+    cfg = LearnerConfig(
+        out=str(tmp_path),
+        tensorboard=False,
+        ddpg=DDPGConfig(hidden=16),
+        replay=ReplayConfig(capacity=1000),
+        **kw,
+    )
     return Learner(cfg)
 
 
