@@ -1,12 +1,7 @@
-"""Actors: the simulated apartment as a Gymnasium env, its rewards, and (later)
-the actor processes that stream transitions to the learner.
+"""The actors role: the simulated apartment as a Gymnasium env, its rewards,
+exploration, the frontier explorer, and the actor loop with its transports
+(Zenoh and in-process). Imports only ``curiosity_mapper.common``.
 
-Importing this package registers the env id ``curiosity_mapper/ApartmentExplore-v0``.
+The Gymnasium id ``curiosity_mapper/ApartmentExplore-v0`` is registered by
+``curiosity_mapper.wiring`` (it wires the RBPF in for ``pose_source="rbpf"``).
 """
-
-import gymnasium
-
-ENV_ID = "curiosity_mapper/ApartmentExplore-v0"
-
-if ENV_ID not in gymnasium.registry:
-    gymnasium.register(id=ENV_ID, entry_point="curiosity_mapper.actors.env:ApartmentExploreEnv")

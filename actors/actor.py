@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import torch
+
 from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig, environment_spec
 from curiosity_mapper.actors.guide import GuideConfig, frontier_guide
 from curiosity_mapper.actors.noise import NoiseConfig, make_exploration

@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numba as nb
 import numpy as np
+
 from curiosity_mapper.common.config import param
 from curiosity_mapper.common.occupancy import OccupancyGrid
 from curiosity_mapper.common.planning import (

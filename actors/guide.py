@@ -35,6 +35,7 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
+
 from curiosity_mapper.actors.frontier import explorer_for
 from curiosity_mapper.common.config import param
 from curiosity_mapper.common.errors import ConfigError

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
+
 from curiosity_mapper.common.config import param
 from curiosity_mapper.common.errors import ConfigError
 from curiosity_mapper.common.policy import greedy_action

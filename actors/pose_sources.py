@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+
 from curiosity_mapper.common.interfaces import PoseEstimate, PoseSource
 from curiosity_mapper.common.occupancy import OccupancyGrid
 from curiosity_mapper.common.sim import Simulator

@@ -12,6 +12,7 @@ import abc
 from dataclasses import dataclass
 
 import numpy as np
+
 from curiosity_mapper.common.config import param
 from curiosity_mapper.common.errors import ConfigError
 

@@ -24,6 +24,7 @@ from collections import deque
 
 import numpy as np
 import zenoh
+
 from curiosity_mapper.common import keys
 from curiosity_mapper.common.codec import CodecError, decode, encode
 from curiosity_mapper.common.interfaces import SinkStats, TransitionSink

@@ -16,6 +16,7 @@ import time
 
 import numpy as np
 import zenoh
+
 from curiosity_mapper.common import keys
 from curiosity_mapper.common.codec import CodecError, decode, encode, unpack_weights
 from curiosity_mapper.common.errors import SpecMismatch

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
 from curiosity_mapper.common.errors import ConfigError
 from curiosity_mapper.common.world import (
     BUILTIN_DIR,

@@ -9,6 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+
 from curiosity_mapper.common.apartments import generate_apartment
 from curiosity_mapper.common.world import BUILTIN_DIR, BUILTIN_WORLDS, World, WorldError, load_world
 

@@ -15,6 +15,7 @@ from typing import Any
 
 import msgpack
 import numpy as np
+
 from curiosity_mapper.common.errors import CuriosityMapperError
 
 SCHEMA_VERSION = 1

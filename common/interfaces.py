@@ -11,6 +11,7 @@ import abc
 from dataclasses import dataclass
 
 import numpy as np
+
 from curiosity_mapper.common.occupancy import OccupancyGrid
 from curiosity_mapper.common.world import World
 

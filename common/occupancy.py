@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numba as nb
 import numpy as np
+
 from curiosity_mapper.common.errors import ConfigError
 from curiosity_mapper.common.world import FREE, OCCUPIED, UNKNOWN, World, save_world
 

@@ -14,11 +14,12 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from torch import nn
+
 from curiosity_mapper.common.errors import PolicyFileError, PolicyFileMissing
 from curiosity_mapper.common.files import atomic_write
 from curiosity_mapper.common.interfaces import Policy
 from curiosity_mapper.common.spec import EnvironmentSpec
-from torch import nn
 
 POLICY_FORMAT = "curiosity-mapper/policy/v1"
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+
 from curiosity_mapper.common.occupancy import OccupancyGrid, aligned_masks
 from curiosity_mapper.common.world import World
 

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
+
 from curiosity_mapper.common.config import param
 from curiosity_mapper.common.errors import ConfigError
 

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numba as nb
 import numpy as np
+
 from curiosity_mapper.common.errors import ConfigError
 from curiosity_mapper.common.raycast import beam_offsets, cast_scan
 from curiosity_mapper.common.robot import (

@@ -19,6 +19,7 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
+
 from curiosity_mapper.common.errors import SpecMismatch
 
 RANGE_SCALE = 3.0  # metres: LiDAR readings enter the networks as r / 3

@@ -15,6 +15,7 @@ import socket
 from dataclasses import dataclass, field
 
 import zenoh
+
 from curiosity_mapper.common.config import add_arguments, from_namespace, param
 
 log = logging.getLogger("zenoh")

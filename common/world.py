@@ -18,8 +18,9 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-from curiosity_mapper.common.errors import CuriosityMapperError
 from PIL import Image, UnidentifiedImageError
+
+from curiosity_mapper.common.errors import CuriosityMapperError
 
 BUILTIN_DIR = Path(__file__).resolve().parent / "maps"
 BUILTIN_WORLDS = ("env1", "env2", "env3")

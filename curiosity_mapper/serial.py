@@ -29,7 +29,7 @@ from curiosity_mapper.cli.roles import parse_role
 from curiosity_mapper.common.policy import LocalPolicy
 from curiosity_mapper.common.runs import run_on_record, set_aside
 from curiosity_mapper.launch import LocalRun, actor_argv, check_run, summarize
-from curiosity_mapper.learner.service import Learner
+from curiosity_mapper.learner.learner import Learner
 from curiosity_mapper.wiring import in_process_pose_source
 
 

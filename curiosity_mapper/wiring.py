@@ -11,12 +11,15 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import replace
 
+import gymnasium
+
 from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig
 from curiosity_mapper.common.errors import ConfigError
 from curiosity_mapper.common.interfaces import PoseSource
 from curiosity_mapper.common.sim import Simulator
 
 IN_PROCESS = ("truth", "rbpf")
+ENV_ID = "curiosity_mapper/ApartmentExplore-v0"
 
 
 def in_process_pose_source(kind: str) -> Callable[[Simulator], PoseSource] | None:
@@ -30,11 +33,14 @@ def in_process_pose_source(kind: str) -> Callable[[Simulator], PoseSource] | Non
     raise ConfigError(f"unknown pose source '{kind}' (in-process ones: {', '.join(IN_PROCESS)})")
 
 
-def make_env(cfg: EnvConfig | None = None, **overrides) -> ApartmentExploreEnv:
+def make_env(
+    cfg: EnvConfig | None = None, render_mode: str | None = None, **overrides
+) -> ApartmentExploreEnv:
     """An env whose ``pose_source`` name (truth or rbpf) is wired in; also the
-    Gymnasium entry point of ``curiosity_mapper.ENV_ID``."""
+    Gymnasium entry point of :data:`ENV_ID`."""
     cfg = replace(cfg or EnvConfig(), **overrides)
-    return ApartmentExploreEnv(cfg, pose_source=in_process_pose_source(cfg.pose_source))
+    source = in_process_pose_source(cfg.pose_source)
+    return ApartmentExploreEnv(cfg, render_mode=render_mode, pose_source=source)
 
 
 def remote_pose_source(session, namespace: str, client_id: str, service: str = ""):
@@ -52,3 +58,7 @@ def actor_pose_source(session, namespace: str, cfg):
     if cfg.slam == "remote":
         return remote_pose_source(session, namespace, cfg.actor_id, cfg.slam_service)
     return in_process_pose_source(cfg.slam)
+
+
+if ENV_ID not in gymnasium.registry:
+    gymnasium.register(id=ENV_ID, entry_point="curiosity_mapper.wiring:make_env")

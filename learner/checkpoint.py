@@ -12,6 +12,7 @@ import logging
 from pathlib import Path
 
 import torch
+
 from curiosity_mapper.common.files import atomic_write, atomic_write_text
 from curiosity_mapper.common.runs import CHECKPOINTS, PATTERN
 

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 import torch.nn.functional as F
+
 from curiosity_mapper.common.errors import ConfigError
 from curiosity_mapper.learner.config import DDPGConfig
 from curiosity_mapper.learner.networks import Actor, Critic

@@ -17,6 +17,7 @@ from collections import defaultdict
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from curiosity_mapper.common.codec import CodecError, check_fields, decode, encode, error_payload
 from curiosity_mapper.common.keys import check_id
 from curiosity_mapper.common.spec import EnvironmentSpec

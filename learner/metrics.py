@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+
 from curiosity_mapper.common.runs import read_episodes
 
 EPISODE_FIELDS = [

@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from curiosity_mapper.common.policy import Actor
 from torch import nn
+
+from curiosity_mapper.common.policy import Actor
 
 __all__ = ["Actor", "Critic"]
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 from collections import deque
 
 import numpy as np
+
 from curiosity_mapper.common.errors import ConfigError
 
 

@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 import torch
+
 from curiosity_mapper.learner.ddpg import Batch
 
 

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The README's main command: bootstrap .venv, then a short local run of the
 # whole system (router, SLAM service, learner and two actors as processes over
-# Zenoh on loopback), and a demo episode picture. Extra arguments go to train.
+# Zenoh on loopback), an evaluation of what it learned on the unseen env2 (the
+# RBPF in the loop), and a demo episode picture. Extra arguments go to train.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 # shellcheck source=scripts/bootstrap.sh
@@ -9,8 +10,13 @@ source "$ROOT/scripts/bootstrap.sh"
 cd "$ROOT"
 # runs/quickstart is this script's scratch run: each call starts it afresh
 # (train itself would keep the old one under runs/quickstart/previous/).
-rm -rf runs/quickstart
+rm -rf runs/quickstart && mkdir -p runs
 curiosity-mapper train --local --actors 2 --episodes 6 --world env1 --out runs/quickstart \
-    --learner-arg=--replay.min-size=200 --json "$@"
+    --learner-arg=--replay.min-size=200 --json "$@" | tee runs/quickstart.train.json
+checkpoint="$(tail -n 1 runs/quickstart.train.json | python -c 'import json, sys; print(json.load(sys.stdin)["checkpoint"])')"
+mv runs/quickstart.train.json runs/quickstart/train.json
+curiosity-mapper evaluate --policy "$checkpoint" --world env2 --starts 1 --runs 1 \
+    --max-actions 150 --out runs/quickstart/eval --json
 curiosity-mapper demo --world env1 --out runs/quickstart --json
-echo "pictures: runs/quickstart/curves.png (training curves), runs/quickstart/demo_env1.png" >&2
+echo "pictures: runs/quickstart/curves.png (training curves), runs/quickstart/eval/ (the" \
+    "learned policy on env2), runs/quickstart/demo_env1.png" >&2

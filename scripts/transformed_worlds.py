@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+
 from curiosity_mapper.common.catalog import resolve_world
 from curiosity_mapper.common.robot import wrap_angle
 from curiosity_mapper.common.world import World, save_world

@@ -15,6 +15,7 @@ import uuid
 
 import numpy as np
 import zenoh
+
 from curiosity_mapper.common import keys
 from curiosity_mapper.common.codec import CodecError, decode, encode
 from curiosity_mapper.common.interfaces import PoseEstimate, PoseSource, PoseSourceLost

@@ -22,6 +22,7 @@ import math
 
 import numba as nb
 import numpy as np
+
 from curiosity_mapper.common.occupancy import MATCH_FULLNESS, integrate_scan
 
 FULLNESS = MATCH_FULLNESS  # gmapping's m_fullnessThreshold

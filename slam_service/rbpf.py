@@ -25,6 +25,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+
 from curiosity_mapper.common.config import param
 from curiosity_mapper.common.errors import ConfigError
 from curiosity_mapper.common.occupancy import ENTROPY, KNOWN, CellViews, OccupancyGrid, mask_shape

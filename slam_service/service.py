@@ -21,6 +21,7 @@ import threading
 import time
 
 import zenoh
+
 from curiosity_mapper.common import keys
 from curiosity_mapper.common.codec import encode
 from curiosity_mapper.common.process import run_role
@@ -69,6 +70,7 @@ def warm_up(cfg: SlamServiceConfig) -> None:
     compiles for tens of seconds) before the service says it is alive, so no
     actor's first request waits behind the compiler."""
     import numpy as np
+
     from curiosity_mapper.slam_service.rbpf import RBPF, MapSpec, RbpfConfig
 
     t0 = time.perf_counter()

@@ -12,6 +12,7 @@ from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from curiosity_mapper.common.codec import CodecError, Message, decode, encode, error_payload
 from curiosity_mapper.common.config import param
 from curiosity_mapper.slam_service.rbpf import RBPF, MapSpec, RbpfConfig

@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+
 from curiosity_mapper.common.world import FREE, OCCUPIED, World
 
 

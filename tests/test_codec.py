@@ -3,6 +3,7 @@ import contextlib
 import msgpack
 import numpy as np
 import pytest
+
 from curiosity_mapper.common.codec import (
     MAX_MESSAGE_BYTES,
     SCHEMA_VERSION,

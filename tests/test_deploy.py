@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 import zenoh
+
 from curiosity_mapper.common.transport import free_tcp_port
 
 DEPLOY = Path("deploy/zenoh")

@@ -9,6 +9,7 @@ import time
 import numpy as np
 import pytest
 import zenoh
+
 from curiosity_mapper.actors.sender import TransitionSender
 from curiosity_mapper.common import keys
 from curiosity_mapper.common.codec import decode, encode

@@ -1,12 +1,12 @@
 import gymnasium as gym
 import numpy as np
 import pytest
+from gymnasium.utils.env_checker import check_env
+
 from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig
 from curiosity_mapper.actors.policies import WanderPolicy
 from curiosity_mapper.actors.rewards import RewardConfig
-from gymnasium.utils.env_checker import check_env
-
-from curiosity_mapper import actors
+from curiosity_mapper.wiring import ENV_ID
 
 
 def test_check_env_passes():
@@ -14,9 +14,13 @@ def test_check_env_passes():
 
 
 def test_registered_namespaced_versioned_id():
-    env = gym.make(actors.ENV_ID, world="env2", reward="oracle")
+    env = gym.make(ENV_ID, world="env2", reward="oracle")
     obs, info = env.reset(seed=0)
     assert info["world"] == "env2" and obs.shape == (87,)
+    env.close()
+    env = gym.make(ENV_ID, world="env1", pose_source="rbpf", max_actions=3)
+    _, info = env.reset(seed=0)  # the SLAM filter in this process, wired in by the application
+    assert type(env.unwrapped.pose_source).__name__ == "RbpfPoseSource"
     env.close()
 
 

@@ -7,8 +7,8 @@ import sys
 import time
 
 import pytest
-from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port
 
+from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port
 from curiosity_mapper.monitor import MonitorConfig, watch_once
 
 LEARNER = [

@@ -7,6 +7,7 @@ import sys
 
 import numpy as np
 import pytest
+
 from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig
 from curiosity_mapper.actors.frontier import (
     FrontierExplorer,
@@ -15,7 +16,6 @@ from curiosity_mapper.actors.frontier import (
     label_frontiers_reference,
 )
 from curiosity_mapper.common.occupancy import OccupancyGrid
-
 from curiosity_mapper.evaluate import markdown_table
 
 
@@ -300,7 +300,6 @@ def test_reproduce_trains_evaluates_writes_results_and_resumes(tmp_path):
 def test_evaluate_refuses_two_worlds_of_one_name(tmp_path):
     from curiosity_mapper.common.catalog import resolve_world
     from curiosity_mapper.common.world import save_world
-
     from curiosity_mapper.evaluate import evaluate
 
     a = save_world(resolve_world("env1"), tmp_path / "a" / "flat.yaml")

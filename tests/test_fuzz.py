@@ -10,10 +10,10 @@ import time
 import msgpack
 import numpy as np
 import pytest
+
 from curiosity_mapper.common import keys
 from curiosity_mapper.common.codec import SCHEMA_VERSION, decode, encode
 from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port, open_session
-
 from curiosity_mapper.monitor import MonitorConfig, watch_once
 
 

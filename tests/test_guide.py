@@ -5,6 +5,7 @@ import csv
 
 import numpy as np
 import pytest
+
 from curiosity_mapper.actors.env import ApartmentExploreEnv
 from curiosity_mapper.actors.guide import Guide, GuideConfig, frontier_guide
 from curiosity_mapper.common.runs import read_episodes

@@ -4,6 +4,7 @@ import time
 import numpy as np
 import pytest
 import torch
+
 from curiosity_mapper.common.policy import Actor, load_policy, save_policy
 from curiosity_mapper.common.spec import EnvironmentSpec
 from curiosity_mapper.learner.checkpoint import latest_checkpoint, load_latest, save_checkpoint
@@ -330,7 +331,7 @@ def _episode(k: int) -> dict:
 def test_a_resumed_learner_keeps_the_episodes_its_checkpoint_learned_from(tmp_path):
     from curiosity_mapper.common.runs import read_episodes
     from curiosity_mapper.learner.config import ReplayConfig
-    from curiosity_mapper.learner.service import Learner, LearnerConfig
+    from curiosity_mapper.learner.learner import Learner, LearnerConfig
 
     def cfg(resume: bool) -> LearnerConfig:
         return LearnerConfig(

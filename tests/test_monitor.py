@@ -8,9 +8,9 @@ import time
 
 import numpy as np
 import pytest
+
 from curiosity_mapper.common.codec import encode
 from curiosity_mapper.common.transport import free_tcp_port
-
 from curiosity_mapper.monitor import RunView, describe
 from tests.test_distributed import SMALL
 

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 import torch
+
 from curiosity_mapper.actors.noise import (
     ActionNoise,
     NoiseConfig,

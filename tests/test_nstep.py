@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 import torch
+
 from curiosity_mapper.common.codec import decode, encode
 from curiosity_mapper.learner.config import DDPGConfig
 from curiosity_mapper.learner.ddpg import DDPG, Batch

@@ -1,11 +1,11 @@
 import numpy as np
 import pytest
+
 from curiosity_mapper.common.catalog import resolve_world
 from curiosity_mapper.common.occupancy import OccupancyGrid, integrate_scan_reference
 from curiosity_mapper.common.raycast import beam_offsets
 from curiosity_mapper.common.sim import SimConfig, Simulator
 from curiosity_mapper.common.world import FREE, OCCUPIED, load_world
-
 from tests.conftest import box_world
 
 

@@ -1,10 +1,10 @@
 """The critic probe: Q along a greedy episode against the return it paid."""
 
 import pytest
+
 from curiosity_mapper.common.spec import EnvironmentSpec
 from curiosity_mapper.learner.config import DDPGConfig, ReplayConfig
-from curiosity_mapper.learner.service import Learner, LearnerConfig
-
+from curiosity_mapper.learner.learner import Learner, LearnerConfig
 from curiosity_mapper.probe import probe
 
 

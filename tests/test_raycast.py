@@ -2,8 +2,8 @@ import math
 
 import numpy as np
 import pytest
-from curiosity_mapper.common.raycast import beam_offsets, cast_ray, cast_ray_reference, cast_scan
 
+from curiosity_mapper.common.raycast import beam_offsets, cast_ray, cast_ray_reference, cast_scan
 from tests.conftest import box_world
 
 

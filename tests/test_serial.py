@@ -9,6 +9,7 @@ import sys
 import numpy as np
 import pytest
 import torch
+
 from curiosity_mapper.actors.actor import ActorConfig, ActorLoop
 from curiosity_mapper.actors.env import ApartmentExploreEnv
 from curiosity_mapper.actors.sender import QueueTransitionSink
@@ -17,7 +18,6 @@ from curiosity_mapper.common.codec import decode
 from curiosity_mapper.common.errors import ConfigError, SpecMismatch
 from curiosity_mapper.common.policy import Actor, LocalPolicy
 from curiosity_mapper.common.runs import read_episodes
-
 from curiosity_mapper.launch import LocalRun
 from curiosity_mapper.serial import SerialRun, train_serial
 

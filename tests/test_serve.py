@@ -10,12 +10,12 @@ import time
 import numpy as np
 import pytest
 import torch
+
+from curiosity_mapper.bench.serve import start_server
 from curiosity_mapper.common import keys
 from curiosity_mapper.common.codec import decode, encode, pack_weights
 from curiosity_mapper.common.policy import load_policy
 from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port, open_session
-
-from curiosity_mapper.bench.serve import start_server
 
 POLICY = "results/policies/curiosity_env1.pt"
 

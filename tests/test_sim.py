@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
+
 from curiosity_mapper.common.catalog import resolve_world
 from curiosity_mapper.common.robot import LidarConfig, OdometryConfig, RobotConfig, disk_collides
 from curiosity_mapper.common.sim import SimConfig, Simulator
-
 from tests.conftest import box_world
 
 

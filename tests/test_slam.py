@@ -2,6 +2,8 @@ import math
 
 import numpy as np
 import pytest
+
+from curiosity_mapper.bench.slam import ate, record_route, run_filter
 from curiosity_mapper.common.catalog import resolve_world
 from curiosity_mapper.common.occupancy import match_field
 from curiosity_mapper.common.sim import SimConfig
@@ -15,8 +17,6 @@ from curiosity_mapper.slam_service.kernels import (
     systematic_resample,
 )
 from curiosity_mapper.slam_service.rbpf import RBPF, RbpfConfig, map_spec_for
-
-from curiosity_mapper.bench.slam import ate, record_route, run_filter
 
 
 @pytest.fixture(scope="module")

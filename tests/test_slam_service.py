@@ -7,6 +7,8 @@ import time
 import msgpack
 import numpy as np
 import pytest
+
+from curiosity_mapper.bench.slam import record_route
 from curiosity_mapper.common.catalog import resolve_world
 from curiosity_mapper.common.codec import SCHEMA_VERSION, decode, encode
 from curiosity_mapper.common.sim import SimConfig
@@ -19,8 +21,6 @@ from curiosity_mapper.slam_service.client import (
 )
 from curiosity_mapper.slam_service.rbpf import RbpfConfig, map_spec_for
 from curiosity_mapper.slam_service.sessions import SessionTable, SlamServiceConfig
-
-from curiosity_mapper.bench.slam import record_route
 from curiosity_mapper.wiring import make_env
 
 

@@ -3,6 +3,7 @@ the learner adopts or refuses it, policy files and the server carry it."""
 
 import numpy as np
 import pytest
+
 from curiosity_mapper.actors.env import ApartmentExploreEnv
 from curiosity_mapper.actors.sender import BatchBuilder
 from curiosity_mapper.common.codec import decode, encode
@@ -10,8 +11,7 @@ from curiosity_mapper.common.errors import SpecMismatch
 from curiosity_mapper.common.policy import load_policy
 from curiosity_mapper.common.spec import EnvironmentSpec
 from curiosity_mapper.learner.config import DDPGConfig, ReplayConfig
-from curiosity_mapper.learner.service import Learner, LearnerConfig
-
+from curiosity_mapper.learner.learner import Learner, LearnerConfig
 from curiosity_mapper.serve import PolicyServer
 
 PAPER = EnvironmentSpec(80)

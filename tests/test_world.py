@@ -1,6 +1,8 @@
 import numpy as np
 import pytest
 import yaml
+from PIL import Image
+
 from curiosity_mapper.common.apartments import (
     BUILTIN_PLANS,
     FLOOR_AREA_M2,
@@ -18,7 +20,6 @@ from curiosity_mapper.common.world import (
     load_world,
     save_world,
 )
-from PIL import Image
 
 
 @pytest.mark.parametrize("name", BUILTIN_WORLDS)

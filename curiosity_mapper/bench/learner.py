@@ -28,7 +28,7 @@ import torch.nn.functional as F
 from curiosity_mapper.common.errors import RunFailed
 from curiosity_mapper.common.spec import EnvironmentSpec
 from curiosity_mapper.learner.config import ReplayConfig
-from curiosity_mapper.learner.service import Learner, LearnerConfig
+from curiosity_mapper.learner.learner import Learner, LearnerConfig
 
 OBS = 87
 

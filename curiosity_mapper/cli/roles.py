@@ -48,7 +48,7 @@ def add_slam_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def add_learner_arguments(p: argparse.ArgumentParser) -> None:
-    from curiosity_mapper.learner.service import LearnerConfig
+    from curiosity_mapper.learner.learner import LearnerConfig
 
     add_zenoh_arguments(p)
     add_arguments(p, LearnerConfig)
@@ -65,7 +65,7 @@ def parse_role(role: str, argv: list[str]):
     """(config, zenoh options) that ``role`` builds from ``argv``, or
     :class:`ConfigError` naming the bad flag: nothing is started."""
     from curiosity_mapper.actors.actor import ActorConfig
-    from curiosity_mapper.learner.service import LearnerConfig
+    from curiosity_mapper.learner.learner import LearnerConfig
     from curiosity_mapper.slam_service.sessions import SlamServiceConfig
 
     adders = {
@@ -97,7 +97,7 @@ def _run_slam(args) -> None:
 
 
 def _run_learner(args) -> None:
-    from curiosity_mapper.learner.service import LearnerConfig
+    from curiosity_mapper.learner.learner import LearnerConfig
     from curiosity_mapper.learner.service import main as learner_main
 
     learner_main(from_namespace(LearnerConfig, args), options_from_args(args))

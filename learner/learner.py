@@ -1,0 +1,357 @@
+"""The DDPG learner without its transport: config, networks built for an
+observation spec, replay, ingest, rate limiter, checkpoints, metrics.
+
+``learner/service.py`` puts it behind Zenoh as its own process; the serial
+runner, the benches and the tests use it in-process.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+
+from curiosity_mapper.common.codec import CodecError, decode, encode, error_payload, pack_weights
+from curiosity_mapper.common.config import param, to_dict
+from curiosity_mapper.common.errors import ConfigError, SpecMismatch
+from curiosity_mapper.common.files import atomic_write_text
+from curiosity_mapper.common.policy import policy_meta
+from curiosity_mapper.common.runs import run_on_record
+from curiosity_mapper.common.spec import EnvironmentSpec
+from curiosity_mapper.learner.checkpoint import load_latest, save_checkpoint
+from curiosity_mapper.learner.config import DDPGConfig, ReplayConfig
+from curiosity_mapper.learner.ddpg import DDPG
+from curiosity_mapper.learner.ingest import Ingest, ledger_state
+from curiosity_mapper.learner.metrics import Metrics, plot_curves
+from curiosity_mapper.learner.replay import RateLimiter, ReplayBuffer
+
+log = logging.getLogger("learner")
+
+
+@dataclass
+class LearnerConfig:
+    """The learner process."""
+
+    out: str = param("runs/train", "run folder: checkpoints, metrics, curves")
+    resume: bool = param(False, "continue from the newest checkpoint in --out")
+    device: str = param("cpu", "torch device", choices=["cpu", "cuda", "auto"])
+    seed: int = param(0, "torch and replay seed")
+    beams: int = param(
+        0,
+        "LiDAR beams the networks take (0: adopt the first actor's observation spec, or "
+        "the checkpoint's on --resume; actors with another spec are refused)",
+    )
+    novelty_sectors: int = param(0, "novelty sectors in the observation (with --beams)")
+    max_range: float = param(10.0, "LiDAR range of the observation (with --beams)")
+    publish_every: int = param(50, "updates between published weight versions")
+    checkpoint_every: int = param(1000, "updates between checkpoints")
+    checkpoint_keep: int = param(3, "checkpoints kept")
+    status_every: float = param(2.0, "seconds between metrics rows / status messages")
+    torch_threads: int = param(1, "threads torch may use for updates")
+    max_updates: int = param(0, "stop after this many updates (0: run until stopped)")
+    tensorboard: bool = param(True, "write TensorBoard event files")
+    ddpg: DDPGConfig = field(default_factory=DDPGConfig)
+    replay: ReplayConfig = field(default_factory=ReplayConfig)
+
+
+def pick_device(name: str) -> str:
+    if name == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if name == "cuda" and not torch.cuda.is_available():
+        raise ConfigError("--device cuda asked for, but torch sees no CUDA device")
+    return name
+
+
+class Learner:
+    """Everything but the transport: usable in-process by tests and benches."""
+
+    def __init__(self, cfg: LearnerConfig, spec: EnvironmentSpec | None = None) -> None:
+        self.cfg = cfg
+        self.out = Path(cfg.out)
+        if not cfg.resume and (there := run_on_record(self.out)):
+            raise ConfigError(
+                f"--out {self.out} holds a run already ({', '.join(there[:3])}): "
+                "pass --resume to go on with it, or choose another --out"
+            )
+        self.out.mkdir(parents=True, exist_ok=True)
+        torch.set_num_threads(max(1, cfg.torch_threads))
+        self.device = pick_device(cfg.device)
+        r = cfg.replay
+        self.limiter = RateLimiter(
+            r.samples_per_insert, r.min_size, r.spi_tolerance, r.max_insert_lead
+        )
+        self.version = 0
+        self.metrics = Metrics(self.out, tensorboard=cfg.tensorboard)
+        self.last_checkpoint: Path | None = None
+        self.last_losses: dict[str, float] = {}
+        self.inserted_before = 0  # transitions received by earlier runs (resume)
+        self._weights_cache: tuple[int, bytes] | None = None
+        # The networks exist once the observation spec is known: given, from
+        # the flags, from the checkpoint, or adopted from the first actor.
+        self.spec: EnvironmentSpec | None = None
+        self.ddpg: DDPG | None = None
+        self.replay: ReplayBuffer | None = None
+        self.ingest: Ingest | None = None
+        self._lock = threading.Lock()
+        if spec is None and cfg.beams > 0:
+            spec = EnvironmentSpec(cfg.beams, cfg.novelty_sectors, cfg.max_range)
+        found = None
+        if cfg.resume:
+            found = load_latest(self.out)
+            if found is None:
+                raise ConfigError(f"--resume: no readable checkpoint under {self.out}")
+            saved = EnvironmentSpec.from_meta(found[0]["meta"])
+            if spec is not None:
+                saved.check(spec, f"the checkpoint in {self.out}", "the given spec")
+            spec = saved
+        if spec is not None:
+            self._build(spec)
+        if found is not None:
+            self._resume(*found)
+
+    @property
+    def ready(self) -> bool:
+        """Whether the networks exist (the observation spec is known)."""
+        return self.spec is not None
+
+    def _build(self, spec: EnvironmentSpec) -> None:
+        cfg = self.cfg
+        self.ddpg = DDPG(cfg.ddpg, spec.obs_dim, spec.scale(), self.device, cfg.seed)
+        self.replay = ReplayBuffer(cfg.replay.capacity, spec.obs_dim, cfg.seed, cfg.ddpg.gamma)
+        self.ingest = Ingest(
+            self.replay,
+            spec.obs_dim,
+            lambda: self.version,
+            cfg.ddpg.n_step,
+            cfg.ddpg.gamma,
+            spec=spec,
+        )
+        self.spec = spec  # last: the update loop starts once this is set
+
+    def adopt(self, spec: EnvironmentSpec, who: str) -> None:
+        """Take ``who``'s observation spec if none is known yet; otherwise
+        raise :class:`SpecMismatch` unless it is the same."""
+        with self._lock:
+            if self.spec is None:
+                self._build(spec)
+                log.info("networks built for %s's observation: %s", who, spec.describe())
+                return
+        self.spec.check(spec, "the learner's networks", who)
+
+    @property
+    def obs_dim(self) -> int:
+        return self.spec.obs_dim
+
+    def weights_reply(self, payload: bytes) -> tuple[bool, bytes]:
+        """Answer a weights query: (ok, weights) or (False, why not)."""
+        try:
+            msg = decode(payload, expect="weights.query") if payload else None
+            if msg is not None and msg.get("obs_spec") is not None:
+                self.adopt(EnvironmentSpec.from_dict(msg["obs_spec"]), "the asking actor")
+        except (CodecError, SpecMismatch) as exc:
+            return False, error_payload(str(exc))
+        if not self.ready:
+            return False, error_payload(
+                "the learner has no observation spec yet: ask with "
+                "yours (obs_spec), or start it with --beams"
+            )
+        return True, self.weights_payload()
+
+    def parse_ingest(self, payload: bytes):
+        """(message, None) or (None, error reply); a batch that names its spec
+        lets a learner without one build its networks."""
+        if not self.ready:
+            try:
+                msg = decode(payload, expect=("transitions", "leaving"))
+                if msg.get("spec") is not None:
+                    self.adopt(EnvironmentSpec.from_dict(msg["spec"]), f"actor {msg['actor']}")
+            except (CodecError, SpecMismatch) as exc:
+                return None, error_payload(str(exc))
+            if not self.ready:
+                return None, error_payload("the learner has no observation spec yet")
+        return self.ingest.parse(payload)
+
+    # -- state -------------------------------------------------------------------------
+
+    def meta(self) -> dict:
+        return policy_meta(self.spec, self.cfg.ddpg.hidden, self.cfg.ddpg.layers)
+
+    def checkpoint(self) -> Path:
+        state = {
+            "format": "curiosity-mapper/checkpoint/v1",
+            "ddpg": self.ddpg.state_dict(),
+            "actor": self.ddpg.actor.state_dict(),
+            "meta": self.meta(),
+            "counters": {
+                "updates": self.ddpg.updates,
+                "version": self.version,
+                "samples": self.limiter.samples,
+                "inserted": self.inserted_before + self.replay.inserted,
+                "episodes": len(self.metrics.episodes),
+            },
+            "ingest": ledger_state(self.ingest),
+            "config": to_dict(self.cfg),
+        }
+        self.last_checkpoint = save_checkpoint(
+            self.out, self.ddpg.updates, state, to_dict(self.cfg), self.cfg.checkpoint_keep
+        )
+        return self.last_checkpoint
+
+    def _resume(self, state: dict, path: Path) -> None:
+        self.ddpg.load_state_dict(state["ddpg"])
+        c = state["counters"]
+        self.version = c["version"]
+        self.inserted_before = c["inserted"]
+        # The replay is not checkpointed: the limiter restarts with it.
+        self.ingest.restore(state.get("ingest", {}))
+        self.last_checkpoint = path
+        # Episodes logged after this checkpoint (a process killed before its
+        # next one) taught the networks nothing that survived: they leave
+        # episodes.csv, so its rows are the episodes the run has learned from.
+        lost = self.metrics.episodes.truncate(c["episodes"], self.out / "episodes.lost.csv")
+        if lost:
+            log.warning("%d episodes logged after %s moved to episodes.lost.csv", lost, path.name)
+        log.info("resumed from %s: %d updates, policy version %d", path, c["updates"], c["version"])
+
+    def weights_payload(self) -> bytes:
+        if self._weights_cache is None or self._weights_cache[0] != self.version:
+            flat, spec = pack_weights(self.ddpg.actor_weights())
+            payload = encode(
+                "weights",
+                version=self.version,
+                updates=self.ddpg.updates,
+                flat=flat,
+                spec=spec,
+                obs_spec=self.spec.to_dict(),
+            )
+            self._weights_cache = (self.version, payload)
+        return self._weights_cache[1]
+
+    # -- the update loop -----------------------------------------------------------------
+
+    def try_update(self, wait: float = 0.05) -> bool:
+        """One DDPG update if the rate limiter allows within ``wait`` seconds."""
+        b = self.cfg.ddpg.batch_size
+        if not self.ready:
+            time.sleep(wait)
+            return False
+        if not self.limiter.wait(lambda: self.replay.inserted, b, wait):
+            return False
+        batch = self.replay.sample(b, self.device)
+        self.limiter.sampled(b)
+        self.last_losses.update(self.ddpg.update(batch))  # delayed actor steps: keep its last
+        return True
+
+    def train_step(self, wait: float = 0.05) -> bool:
+        """One update if allowed, then the cadence that follows it: a new
+        weights version every ``publish_every`` updates, a checkpoint (and
+        curves) every ``checkpoint_every``. True when a new version is out."""
+        if not self.try_update(wait):
+            return False
+        u = self.ddpg.updates
+        if u % self.cfg.checkpoint_every == 0:
+            self.checkpoint()
+            self.write_curves()
+        if u % self.cfg.publish_every == 0:
+            self.version += 1
+            return True
+        return False
+
+    def done(self) -> bool:
+        return bool(
+            self.cfg.max_updates and self.ready and self.ddpg.updates >= self.cfg.max_updates
+        )
+
+    def record_episodes(self) -> int:
+        if not self.ready:
+            return 0
+        eps = self.ingest.take_episodes()
+        for e in eps:
+            self.metrics.episode(self.ddpg.updates, e)
+        return len(eps)
+
+    def status(self, updates_per_s: float) -> dict:
+        if not self.ready:
+            return {
+                "updates": 0,
+                "updates_per_s": 0.0,
+                "policy_version": self.version,
+                "waiting_for": "an actor's observation spec",
+                "replay_size": 0,
+                "replay_capacity": self.cfg.replay.capacity,
+                "inserted": 0,
+                "samples_per_insert": 0.0,
+                "limiter_wait_s": 0.0,
+                "ack_hold_s": 0.0,
+                "episodes": 0,
+                "rejected": 0,
+                "last_rejection": "",
+                "actors": {},
+                "losses": {},
+                "device": self.device,
+            }
+        snap = self.ingest.snapshot()
+        return {
+            "updates": self.ddpg.updates,
+            "updates_per_s": round(updates_per_s, 2),
+            "policy_version": self.version,
+            "replay_size": self.replay.size,
+            "replay_capacity": self.replay.capacity,
+            "inserted": self.inserted_before + self.replay.inserted,
+            "samples_per_insert": round(self.limiter.samples / max(self.replay.inserted, 1), 2),
+            "limiter_wait_s": round(self.limiter.waited_s, 1),
+            "ack_hold_s": round(self.limiter.insert_waited_s, 1),
+            "episodes": len(self.metrics.episodes),
+            "rejected": snap["rejected"],
+            "last_rejection": snap["last_rejection"],
+            "actors": snap["actors"],
+            "losses": self.last_losses,
+            "device": self.device,
+        }
+
+    def summary(self) -> dict:
+        snap = self.ingest.snapshot() if self.ready else {"actors": {}, "rejected": 0}
+        per_actor = {a: d["received"] for a, d in snap["actors"].items()}
+        return {
+            "episodes": len(self.metrics.episodes),
+            "env_steps": int(sum(per_actor.values())),
+            "transitions_received": int(sum(per_actor.values())),
+            "per_actor_transitions": per_actor,
+            "per_actor_policy_version": {a: d["policy_version"] for a, d in snap["actors"].items()},
+            "max_policy_lag": max((d["max_lag"] for d in snap["actors"].values()), default=0),
+            "learner_updates": self.ddpg.updates if self.ready else 0,
+            "policy_version": self.version,
+            "checkpoint": str(self.last_checkpoint) if self.last_checkpoint else None,
+            "observation_spec": self.spec.to_dict() if self.ready else None,
+            "rejected": snap["rejected"],
+            "gaps": int(sum(d["gaps"] for d in snap["actors"].values())),
+            "duplicates": int(sum(d["duplicates"] for d in snap["actors"].values())),
+            "guided_episodes": sum(
+                1 for r in self.metrics.episodes.rows if r.get("guided_actions", 0)
+            ),
+        }
+
+    def finish(self) -> dict:
+        """The end of a run: pending n-step steps in, a last checkpoint and
+        curves, ``summary.json``; returns the summary."""
+        if self.ready:
+            self.ingest.flush()  # steps still waiting for their n-step return
+            self.record_episodes()
+            self.checkpoint()
+            self.write_curves()
+        summary = self.summary()
+        atomic_write_text(self.out / "summary.json", json.dumps(summary, indent=2))
+        return summary
+
+    def write_curves(self) -> None:
+        rows = self.metrics.episodes.rows
+        if rows:
+            plot_curves(rows, self.out / "curves.png", f"{len(rows)} episodes")
+
+    def close(self) -> None:
+        self.metrics.close()
