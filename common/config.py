@@ -103,7 +103,7 @@ def add_arguments(
             metavar=None
             if f.metadata.get("choices")
             else f.metadata.get("metavar", f.name.upper()),
-            help=f"{help_text} (default: {default})",
+            help=help_text + ("" if default in ("", None) else f" (default: {default})"),
         )
 
 

@@ -29,7 +29,7 @@ class ZenohOptions:
         "",
         "zenoh mode (default: client when --connect is given, a router routing for its "
         "clients; else peer)",
-        choices=["", "peer", "client", "router"],
+        choices=["peer", "client", "router"],
     )
     connect: list[str] = param(
         [], "endpoint to connect to, e.g. tcp/127.0.0.1:7447", metavar="ENDPOINT"

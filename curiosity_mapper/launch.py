@@ -42,21 +42,23 @@ class LocalRun:
     episodes: int = param(0, "stop after N episodes in all (give this or --steps)")
     steps: int = param(0, "stop after N env steps in all (give this or --episodes)")
     out: Path = param(Path("runs/train"), "run folder: checkpoints, curves, logs")
-    namespace: str = param("", "key prefix (default: local<port>)")
+    namespace: str = param("", "key prefix (empty: local<port>)")
     port: int = param(0, "the router's loopback port (0: a free one)")
     resume: bool = param(False, "the learner continues the run in --out")
     seed: int = param(0, "seed of the learner and (x1000 + i) of actor i")
     learner_arg: list[str] = param(
         [],
-        "extra flag for the learner (repeatable), e.g. --learner-arg=--ddpg.n-step=5",
+        "extra flag for the learner, e.g. --learner-arg=--ddpg.n-step=5",
         metavar="FLAG",
     )
     actor_arg: list[str] = param(
         [],
-        "extra flag for every actor (repeatable), e.g. --actor-arg=--novelty-sectors=8",
+        "extra flag for every actor, e.g. --actor-arg=--novelty-sectors=8",
         metavar="FLAG",
     )
-    slam_arg: list[str] = param([], "extra flag for the SLAM service (repeatable)", metavar="FLAG")
+    slam_arg: list[str] = param(
+        [], "extra flag for the SLAM service, e.g. --slam-arg=--rbpf.particles=30", metavar="FLAG"
+    )
     quiet: bool = param(False, "no progress line")
 
     def __post_init__(self) -> None:
