@@ -164,6 +164,7 @@ class ApartmentExploreEnv(gym.Env):
             np.array([0.0, -1.0], np.float32), np.array([1.0, 1.0], np.float32), dtype=np.float32
         )
         self.environment_spec = environment_spec(cfg)
+        self._slices = self.environment_spec.slices()
         self._obs = np.zeros(self.environment_spec.obs_dim, dtype=np.float32)
         self._prev_action = np.zeros(2, dtype=np.float32)
         self._estimate: PoseEstimate | None = None
@@ -319,17 +320,17 @@ class ApartmentExploreEnv(gym.Env):
         )
 
     def _observe(self, est: PoseEstimate) -> np.ndarray:
-        lidar = self.cfg.sim.lidar
-        o, b = self._obs, lidar.beams
-        o[:b] = self.sim.ranges
-        o[b] = np.clip(est.pose[0], -POSE_LIMIT, POSE_LIMIT)
-        o[b + 1] = np.clip(est.pose[1], -POSE_LIMIT, POSE_LIMIT)
-        o[b + 2] = np.arctan2(np.sin(est.pose[2]), np.cos(est.pose[2]))
-        o[b + 3 : b + 5] = self._prev_action
-        o[b + 5] = np.clip(1.0 - est.completeness, 0.0, 1.0)
-        o[b + 6] = (self.cfg.max_actions - self.actions) / self.cfg.max_actions
+        o, at = self._obs, self._slices  # the layout of common/spec.py
+        o[at["ranges"]] = self.sim.ranges
+        x, y = np.clip(est.pose[:2], -POSE_LIMIT, POSE_LIMIT)
+        o[at["pose_estimate"]] = (x, y, np.arctan2(np.sin(est.pose[2]), np.cos(est.pose[2])))
+        o[at["previous_action"]] = self._prev_action
+        o[at["remaining_map_fraction"]] = np.clip(1.0 - est.completeness, 0.0, 1.0)
+        o[at["actions_left_fraction"]] = (
+            self.cfg.max_actions - self.actions
+        ) / self.cfg.max_actions
         if self.cfg.novelty_sectors:
-            o[b + 7 :] = self.places.sectors(
+            o[at["novelty_sectors"]] = self.places.sectors(
                 est.pose, self.cfg.novelty_sectors, self.cfg.novelty_cap
             )
         return o.copy()

@@ -60,6 +60,10 @@ class EnvironmentSpec:
             start += size
         return out
 
+    def slices(self) -> dict[str, slice]:
+        """Where each named part of the observation lies (the env fills it by these)."""
+        return {s["name"]: slice(s["start"], s["start"] + s["size"]) for s in self.layout()}
+
     def scale(self) -> np.ndarray:
         """Per-entry divisor the networks apply to a raw observation.
 

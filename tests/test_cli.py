@@ -1,11 +1,12 @@
 import json
 import subprocess
-import sys
+
+from curiosity_mapper.cli.base import cli_argv
 
 
 def cli(*args, check=True):
     proc = subprocess.run(
-        [sys.executable, "-m", "curiosity_mapper", *args],
+        cli_argv(*args),
         capture_output=True,
         text=True,
         timeout=300,

@@ -2,7 +2,6 @@
 
 import json
 import subprocess
-import sys
 import threading
 import time
 
@@ -11,6 +10,7 @@ import pytest
 import zenoh
 
 from curiosity_mapper.actors.sender import TransitionSender
+from curiosity_mapper.cli.base import cli_argv
 from curiosity_mapper.common import keys
 from curiosity_mapper.common.codec import decode, encode
 from curiosity_mapper.common.runs import read_episodes
@@ -30,10 +30,7 @@ SMALL = [
 
 def train(out, *extra, timeout=400):
     proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "curiosity_mapper",
+        cli_argv(
             "train",
             "--local",
             "--actors",
@@ -44,7 +41,7 @@ def train(out, *extra, timeout=400):
             "--quiet",
             *SMALL,
             *extra,
-        ],
+        ),
         capture_output=True,
         text=True,
         timeout=timeout,
@@ -278,10 +275,7 @@ def test_a_leaving_actor_is_not_paced_but_a_new_incarnation_is():
 def test_actor_waits_for_a_learner_and_says_so(tmp_path):
     port = free_tcp_port()
     proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "curiosity_mapper",
+        cli_argv(
             "actor",
             "--listen",
             f"tcp/127.0.0.1:{port}",
@@ -291,7 +285,7 @@ def test_actor_waits_for_a_learner_and_says_so(tmp_path):
             "2",
             "--slam",
             "truth",
-        ],
+        ),
         capture_output=True,
         text=True,
         timeout=120,

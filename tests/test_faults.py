@@ -3,11 +3,11 @@ two runs on one router in different namespaces."""
 
 import signal
 import subprocess
-import sys
 import time
 
 import pytest
 
+from curiosity_mapper.cli.base import cli_argv
 from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port
 from curiosity_mapper.monitor import MonitorConfig, watch_once
 
@@ -22,7 +22,7 @@ LEARNER = [
 
 def cli(*args):
     return subprocess.Popen(
-        [sys.executable, "-m", "curiosity_mapper", *args],
+        cli_argv(*args),
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )

@@ -3,7 +3,6 @@
 import json
 import math
 import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -15,6 +14,7 @@ from curiosity_mapper.actors.frontier import (
     label_frontiers,
     label_frontiers_reference,
 )
+from curiosity_mapper.cli.base import cli_argv
 from curiosity_mapper.common.occupancy import OccupancyGrid
 from curiosity_mapper.evaluate import markdown_table
 
@@ -122,7 +122,7 @@ def test_unreachable_frontiers_make_it_turn_then_give_up():
 
 def cli(*args, timeout=600):
     return subprocess.run(
-        [sys.executable, "-m", "curiosity_mapper", *args],
+        cli_argv(*args),
         capture_output=True,
         text=True,
         timeout=timeout,

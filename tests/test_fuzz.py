@@ -4,13 +4,13 @@ in the monitor), and the replay buffer stays untouched."""
 
 import json
 import subprocess
-import sys
 import time
 
 import msgpack
 import numpy as np
 import pytest
 
+from curiosity_mapper.cli.base import cli_argv
 from curiosity_mapper.common import keys
 from curiosity_mapper.common.codec import SCHEMA_VERSION, decode, encode
 from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port, open_session
@@ -78,16 +78,13 @@ def test_ten_thousand_bad_payloads_change_nothing(tmp_path):
     ns = f"fuzz{port}"
     ep = f"tcp/127.0.0.1:{port}"
     router = subprocess.Popen(
-        [sys.executable, "-m", "curiosity_mapper", "router", "--listen", ep, "--namespace", ns],
+        cli_argv("router", "--listen", ep, "--namespace", ns),
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
     net = ["--connect", ep, "--namespace", ns]
     learner = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "curiosity_mapper",
+        cli_argv(
             "learner",
             *net,
             "--out",
@@ -96,23 +93,12 @@ def test_ten_thousand_bad_payloads_change_nothing(tmp_path):
             "--no-tensorboard",
             "--status-every=0.5",
             "--beams=80",
-        ],
+        ),
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
     slam = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "curiosity_mapper",
-            "slam",
-            *net,
-            "--service-id",
-            "f0",
-            "--rbpf.particles",
-            "4",
-            "--status-every=0.5",
-        ],
+        cli_argv("slam", *net, "--service-id", "f0", "--rbpf.particles", "4", "--status-every=0.5"),
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
@@ -184,7 +170,7 @@ def test_bad_weights_and_bad_action_requests_change_nothing(tmp_path):
 
     def start(*args):
         return subprocess.Popen(
-            [sys.executable, "-m", "curiosity_mapper", *args],
+            cli_argv(*args),
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
         )

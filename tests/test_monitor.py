@@ -3,12 +3,12 @@
 import json
 import signal
 import subprocess
-import sys
 import time
 
 import numpy as np
 import pytest
 
+from curiosity_mapper.cli.base import cli_argv
 from curiosity_mapper.common.codec import encode
 from curiosity_mapper.common.transport import free_tcp_port
 from curiosity_mapper.monitor import RunView, describe
@@ -85,7 +85,7 @@ def test_raw_lines_summarise_arrays_and_name_bad_payloads():
 
 def cli(*args, timeout=60):
     return subprocess.run(
-        [sys.executable, "-m", "curiosity_mapper", *args],
+        cli_argv(*args),
         capture_output=True,
         text=True,
         timeout=timeout,
@@ -98,10 +98,7 @@ def test_monitor_sees_a_real_run(tmp_path):
     ns = f"mon{port}"
     net = ["--connect", f"tcp/127.0.0.1:{port}", "--namespace", ns]
     train = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "curiosity_mapper",
+        cli_argv(
             "train",
             "--local",
             "--actors",
@@ -119,7 +116,7 @@ def test_monitor_sees_a_real_run(tmp_path):
             "--actor-arg=--noise.kind=param",
             "--actor-arg=--novelty-sectors=8",
             *SMALL,
-        ],
+        ),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

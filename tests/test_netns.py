@@ -9,12 +9,12 @@ import json
 import os
 import shutil
 import subprocess
-import sys
 import time
 import uuid
 
 import pytest
 
+from curiosity_mapper.cli.base import cli_argv
 from tests.test_faults import wait_for
 
 pytestmark = [
@@ -63,7 +63,7 @@ class Hosts:
     def run(self, host, *args, log):
         ns = self.hosts[host][0]
         return subprocess.Popen(
-            ["ip", "netns", "exec", ns, sys.executable, "-m", "curiosity_mapper", *args],
+            ["ip", "netns", "exec", ns, *cli_argv(*args)],
             stdout=log,
             stderr=subprocess.STDOUT,
         )
@@ -182,9 +182,7 @@ def monitor(hosts, host, ep, ns):
         "netns",
         "exec",
         hosts.hosts[host][0],
-        sys.executable,
-        "-m",
-        "curiosity_mapper",
+        *cli_argv(),
         "monitor",
         "--connect",
         ep,

@@ -4,7 +4,6 @@ in-process interfaces: no Zenoh, no subprocess, deterministic for a seed."""
 import json
 import queue
 import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -14,6 +13,7 @@ from curiosity_mapper.actors.actor import ActorConfig, ActorLoop
 from curiosity_mapper.actors.env import ApartmentExploreEnv
 from curiosity_mapper.actors.sender import QueueTransitionSink
 from curiosity_mapper.actors.weights import NewestWeights
+from curiosity_mapper.cli.base import cli_argv
 from curiosity_mapper.common.codec import decode
 from curiosity_mapper.common.errors import ConfigError, SpecMismatch
 from curiosity_mapper.common.policy import Actor, LocalPolicy
@@ -139,10 +139,7 @@ def test_a_serial_run_resumes_from_its_checkpoint(tmp_path):
 
 def test_train_serial_from_the_command_line_has_the_local_keys(tmp_path):
     proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "curiosity_mapper",
+        cli_argv(
             "train",
             "--serial",
             "--steps",
@@ -153,7 +150,7 @@ def test_train_serial_from_the_command_line_has_the_local_keys(tmp_path):
             "--quiet",
             *[f"--learner-arg={a}" for a in TINY],
             *[f"--actor-arg={a}" for a in TRUTH],
-        ],
+        ),
         capture_output=True,
         text=True,
         timeout=300,

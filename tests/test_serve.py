@@ -4,7 +4,6 @@ import http.client
 import json
 import socket
 import subprocess
-import sys
 import time
 
 import numpy as np
@@ -12,6 +11,7 @@ import pytest
 import torch
 
 from curiosity_mapper.bench.serve import start_server
+from curiosity_mapper.cli.base import cli_argv
 from curiosity_mapper.common import keys
 from curiosity_mapper.common.codec import decode, encode, pack_weights
 from curiosity_mapper.common.policy import load_policy
@@ -179,10 +179,7 @@ def test_follow_swaps_to_the_newest_learner_weights(tmp_path):
         q = learner.declare_queryable(keys.learner_weights_query(ns), on_query)
         pub = learner.declare_publisher(keys.learner_weights(ns))
         proc = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "curiosity_mapper",
+            cli_argv(
                 "serve",
                 "--follow",
                 "--http-port",
@@ -191,7 +188,7 @@ def test_follow_swaps_to_the_newest_learner_weights(tmp_path):
                 f"tcp/127.0.0.1:{port}",
                 "--namespace",
                 ns,
-            ],
+            ),
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
@@ -220,14 +217,14 @@ def test_follow_swaps_to_the_newest_learner_weights(tmp_path):
 
 def test_serve_refuses_a_missing_file_and_an_ambiguous_source():
     run = subprocess.run(
-        [sys.executable, "-m", "curiosity_mapper", "serve", "--checkpoint", "nope.pt"],
+        cli_argv("serve", "--checkpoint", "nope.pt"),
         capture_output=True,
         text=True,
         timeout=60,
     )
     assert run.returncode != 0 and "no such policy file: nope.pt" in run.stderr
     run = subprocess.run(
-        [sys.executable, "-m", "curiosity_mapper", "serve"],
+        cli_argv("serve"),
         capture_output=True,
         text=True,
         timeout=60,

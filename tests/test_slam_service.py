@@ -1,7 +1,6 @@
 import os
 import signal
 import subprocess
-import sys
 import time
 
 import msgpack
@@ -9,6 +8,7 @@ import numpy as np
 import pytest
 
 from curiosity_mapper.bench.slam import record_route
+from curiosity_mapper.cli.base import cli_argv
 from curiosity_mapper.common.catalog import resolve_world
 from curiosity_mapper.common.codec import SCHEMA_VERSION, decode, encode
 from curiosity_mapper.common.sim import SimConfig
@@ -127,10 +127,7 @@ def slam_process():
     ns = f"test{port}"
     endpoint = f"tcp/127.0.0.1:{port}"
     proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "curiosity_mapper",
+        cli_argv(
             "slam",
             "--listen",
             endpoint,
@@ -140,7 +137,7 @@ def slam_process():
             "t0",
             "--rbpf.particles",
             "16",
-        ],
+        ),
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
@@ -231,12 +228,10 @@ def test_env_runs_with_the_in_process_rbpf():
 
 
 def test_slam_command_help_and_bad_flags():
-    out = subprocess.run(
-        [sys.executable, "-m", "curiosity_mapper", "slam", "--help"], capture_output=True, text=True
-    )
+    out = subprocess.run(cli_argv("slam", "--help"), capture_output=True, text=True)
     assert out.returncode == 0 and "--service-id" in out.stdout and "--rbpf.particles" in out.stdout
     bad = subprocess.run(
-        [sys.executable, "-m", "curiosity_mapper", "slam", "--namespace", "a/*"],
+        cli_argv("slam", "--namespace", "a/*"),
         capture_output=True,
         text=True,
         timeout=60,
@@ -247,10 +242,7 @@ def test_slam_command_help_and_bad_flags():
 
 def _start_slam(endpoint, ns):
     return subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "curiosity_mapper",
+        cli_argv(
             "slam",
             "--listen",
             endpoint,
@@ -260,7 +252,7 @@ def _start_slam(endpoint, ns):
             "t0",
             "--rbpf.particles",
             "16",
-        ],
+        ),
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
