@@ -69,6 +69,11 @@ class ReplayConfig:
     max_ack_delay: float = param(
         10.0, "longest an ack is held back, seconds (< actors' ack timeout)"
     )
+    persist: bool = param(
+        True,
+        "keep the replay in memory-mapped files under OUT/replay, saved with every "
+        "checkpoint: --resume continues with the same transitions (off: in memory only)",
+    )
 
     def __post_init__(self) -> None:
         if self.capacity < 1 or self.min_size < 1 or self.samples_per_insert < 0:

@@ -238,11 +238,18 @@ class Ingest:
                 ledger.incarnation = d.get("incarnation", "")
 
 
-def ledger_state(ingest: Ingest) -> dict:
-    """Snapshot plus the next expected sequence numbers (for checkpoints)."""
+def ledger_state(ingest: Ingest, also=lambda: None) -> tuple[dict, object]:
+    """Snapshot plus the next expected sequence numbers (for checkpoints), and
+    ``also()`` (the replay's flush and cursor) taken while no batch is being
+    inserted, so that ledger and replay describe the same moment."""
     snap = ingest.snapshot()
     with ingest._lock:
         for a, l in ingest.stats.actors.items():
-            snap["actors"][a]["next_seq"] = l.next_seq
-            snap["actors"][a]["incarnation"] = l.incarnation
-    return snap
+            snap["actors"][a].update(
+                received=l.received,
+                batches=l.batches,
+                next_seq=l.next_seq,
+                incarnation=l.incarnation,
+            )
+        extra = also()
+    return snap, extra

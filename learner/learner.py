@@ -91,6 +91,7 @@ class Learner:
         self.last_losses: dict[str, float] = {}
         self.inserted_before = 0  # transitions received by earlier runs (resume)
         self._weights_cache: tuple[int, bytes] | None = None
+        self.replay_flush_s = 0.0  # the last checkpoint's replay flush
         # The networks exist once the observation spec is known: given, from
         # the flags, from the checkpoint, or adopted from the first actor.
         self.spec: EnvironmentSpec | None = None
@@ -122,7 +123,10 @@ class Learner:
     def _build(self, spec: EnvironmentSpec) -> None:
         cfg = self.cfg
         self.ddpg = DDPG(cfg.ddpg, spec.obs_dim, spec.scale(), self.device, cfg.seed)
-        self.replay = ReplayBuffer(cfg.replay.capacity, spec.obs_dim, cfg.seed, cfg.ddpg.gamma)
+        folder = self.out / "replay" if cfg.replay.persist else None
+        self.replay = ReplayBuffer(
+            cfg.replay.capacity, spec.obs_dim, cfg.seed, cfg.ddpg.gamma, folder, reopen=cfg.resume
+        )
         self.ingest = Ingest(
             self.replay,
             spec.obs_dim,
@@ -194,20 +198,39 @@ class Learner:
                 "inserted": self.inserted_before + self.replay.inserted,
                 "episodes": len(self.metrics.episodes),
             },
-            "ingest": ledger_state(self.ingest),
             "config": to_dict(self.cfg),
         }
+        state["ingest"], replay = ledger_state(self.ingest, self._replay_state)
+        if replay is not None:
+            state["replay"] = replay
         self.last_checkpoint = save_checkpoint(
             self.out, self.ddpg.updates, state, to_dict(self.cfg), self.cfg.checkpoint_keep
         )
         return self.last_checkpoint
+
+    def _replay_state(self) -> dict | None:
+        """The replay's part of a checkpoint: its files flushed, its cursor."""
+        if not self.replay.persistent:
+            return None
+        t0 = time.perf_counter()
+        self.replay.flush()
+        self.replay_flush_s = time.perf_counter() - t0
+        return self.replay.state()
 
     def _resume(self, state: dict, path: Path) -> None:
         self.ddpg.load_state_dict(state["ddpg"])
         c = state["counters"]
         self.version = c["version"]
         self.inserted_before = c["inserted"]
-        # The replay is not checkpointed: the limiter restarts with it.
+        if self.replay.persistent and "replay" in state:
+            # The same transitions as at the checkpoint (what arrived later is
+            # lost, and the ledger counts it: those actors' next batches are gaps),
+            # and the limiter where it was.
+            self.replay.restore(state["replay"])
+            self.limiter.samples = c["samples"]
+            self.inserted_before = c["inserted"] - self.replay.inserted
+            log.info("replay restored: %d transitions", self.replay.size)
+        # Without a saved replay the buffer and the limiter start empty.
         self.ingest.restore(state.get("ingest", {}))
         self.last_checkpoint = path
         # Episodes logged after this checkpoint (a process killed before its

@@ -5,33 +5,101 @@ objects, no growth): memory is capacity x (2 obs + action + reward + flag +
 discount). The discount column is the factor on the bootstrapped value: gamma
 for a one-step transition, gamma^k for a k-step one (learner/nstep.py). It is
 safe to insert from the ingestion thread while the update loop samples.
+
+Given a folder, the columns are memory-mapped ``.npy`` files there (sparse
+until written). Each checkpoint flushes them and stores :meth:`state` (the
+write cursor, the counts, the sampling RNG); a resumed learner reopens the
+files and restores that state, so it goes on with the transitions it had at
+the checkpoint. A kill -9 loses only what arrived after it.
 """
 
 from __future__ import annotations
 
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
 
+from curiosity_mapper.common.errors import ConfigError
 from curiosity_mapper.learner.ddpg import Batch
+
+COLUMNS = ("obs", "next_obs", "action", "reward", "terminated", "discount")
 
 
 class ReplayBuffer:
-    def __init__(self, capacity: int, obs_dim: int, seed: int = 0, gamma: float = 0.99) -> None:
+    def __init__(
+        self,
+        capacity: int,
+        obs_dim: int,
+        seed: int = 0,
+        gamma: float = 0.99,
+        folder: Path | None = None,
+        reopen: bool = False,
+    ) -> None:
         self.capacity, self.obs_dim, self.gamma = capacity, obs_dim, gamma
-        self.obs = np.empty((capacity, obs_dim), dtype=np.float32)
-        self.next_obs = np.empty((capacity, obs_dim), dtype=np.float32)
-        self.action = np.empty((capacity, 2), dtype=np.float32)
-        self.reward = np.empty(capacity, dtype=np.float32)
-        self.terminated = np.empty(capacity, dtype=np.float32)
-        self.discount = np.empty(capacity, dtype=np.float32)
+        self.folder = Path(folder) if folder is not None else None
+        shapes = {
+            "obs": (capacity, obs_dim),
+            "next_obs": (capacity, obs_dim),
+            "action": (capacity, 2),
+        }
+        for name in COLUMNS:
+            shape = shapes.get(name, (capacity,))
+            setattr(self, name, self._column(name, shape, reopen))
         self.size = 0
         self.inserted = 0  # ever
         self._next = 0
         self._lock = threading.Lock()
         self.rng = np.random.default_rng(seed)
+
+    def _column(self, name: str, shape: tuple, reopen: bool) -> np.ndarray:
+        if self.folder is None:
+            return np.empty(shape, dtype=np.float32)
+        self.folder.mkdir(parents=True, exist_ok=True)
+        path = self.folder / f"{name}.npy"
+        if reopen and path.is_file():
+            column = np.load(path, mmap_mode="r+")
+            if column.shape != shape or column.dtype != np.float32:
+                raise ConfigError(
+                    f"{path}: a replay column of shape {column.shape}, this learner's is "
+                    f"{shape} (another capacity or observation spec)"
+                )
+            return column
+        return np.lib.format.open_memmap(path, mode="w+", dtype=np.float32, shape=shape)
+
+    @property
+    def persistent(self) -> bool:
+        return self.folder is not None
+
+    def flush(self) -> None:
+        """Write the mapped columns' dirty pages to their files (msync)."""
+        if self.folder is not None:
+            for name in COLUMNS:
+                getattr(self, name).flush()
+
+    def state(self) -> dict:
+        """The cursor, counts and sampling RNG: with the files, the whole buffer."""
+        with self._lock:
+            return {
+                "capacity": self.capacity,
+                "obs_dim": self.obs_dim,
+                "size": self.size,
+                "inserted": self.inserted,
+                "next": self._next,
+                "rng": self.rng.bit_generator.state,
+            }
+
+    def restore(self, state: dict) -> None:
+        if (state["capacity"], state["obs_dim"]) != (self.capacity, self.obs_dim):
+            raise ConfigError(
+                f"the checkpoint's replay holds {state['capacity']} x {state['obs_dim']}, "
+                f"this learner's {self.capacity} x {self.obs_dim}"
+            )
+        with self._lock:
+            self.size, self.inserted, self._next = state["size"], state["inserted"], state["next"]
+            self.rng.bit_generator.state = state["rng"]
 
     @property
     def nbytes(self) -> int:
