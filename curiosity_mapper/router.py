@@ -24,10 +24,23 @@ def main(zopts: ZenohOptions) -> None:
     run_role(lambda stop: _route(zopts, stop))
 
 
+CLOSE_TIMEOUT_S = 15.0
+
+
 def _route(zopts: ZenohOptions, stop: threading.Event) -> None:
-    with open_session(replace(zopts, mode="router")) as session:
-        token = session.liveliness().declare_token(keys.alive(zopts.namespace, "router", "router"))
-        log.info("router up (pid %d) listening on %s", os.getpid(), ", ".join(zopts.listen))
-        stop.wait()
-        token.undeclare()
+    session = open_session(replace(zopts, mode="router"))
+    token = session.liveliness().declare_token(keys.alive(zopts.namespace, "router", "router"))
+    log.info("router up (pid %d) listening on %s", os.getpid(), ", ".join(zopts.listen))
+    stop.wait()
+    token.undeclare()
+    # A router holds nothing to save, and once in a suite run its session's
+    # close did not return for 90 s while its last clients were leaving: it
+    # gets a bounded time, then the process ends anyway (a stop must stop).
+    closer = threading.Thread(target=session.close, name="close", daemon=True)
+    closer.start()
+    closer.join(CLOSE_TIMEOUT_S)
+    if closer.is_alive():
+        log.warning("zenoh session did not close within %.0f s; exiting", CLOSE_TIMEOUT_S)
+        logging.shutdown()
+        os._exit(0)
     log.info("router stopped")
