@@ -307,7 +307,8 @@ def test_faults_across_hosts(hosts, tmp_path):
                     steps(d := monitor(hosts, "router", ep, ns), a) > marks[a] + 30
                     for a in ("a0", "a1")
                 )
-                and (d["slam"].get("s0") or {}).get("sessions", 0) >= 2
+                # a service seen alive before its first status reports sessions None
+                and ((d["slam"].get("s0") or {}).get("sessions") or 0) >= 2
             )
         )
         # 4. the actors' link cut for 10 s; afterwards the learner goes on updating
