@@ -103,7 +103,41 @@ class BatchBuilder:
         return encode("leaving", actor=self.actor_id, incarnation=self.incarnation)
 
 
-class QueueTransitionSink(TransitionSink):
+class BatchedSink(TransitionSink):
+    """A sink that gathers steps into :class:`BatchBuilder` batches and hands
+    each full one to :meth:`_seal` (a queue, or the Zenoh send window)."""
+
+    batches: BatchBuilder
+
+    def add(
+        self,
+        obs,
+        action,
+        reward,
+        next_obs,
+        terminated: bool,
+        policy_version: int,
+        episode_end: bool | None = None,
+    ) -> None:
+        """One step; ``episode_end`` (default: ``terminated``) marks the last step of
+        an episode, truncated ones included."""
+        if self.batches.add(obs, action, reward, next_obs, terminated, policy_version, episode_end):
+            self._seal()
+
+    def add_episode(self, summary: dict) -> None:
+        """Episode summaries ride with the next batch (reliably, in order)."""
+        self.batches.add_episode(summary)
+
+    def flush(self) -> None:
+        """Seal a partial batch (or pending episode summaries) now."""
+        if self.batches.pending:
+            self._seal()
+
+    def _seal(self) -> None:
+        raise NotImplementedError
+
+
+class QueueTransitionSink(BatchedSink):
     """Batches into a queue in this process, for a learner that drains it with
     ``Ingest.handle`` (the serial runner): nothing is lost in a queue, so a
     batch counts as delivered once it is in."""
@@ -120,22 +154,6 @@ class QueueTransitionSink(TransitionSink):
         self.out = out
         self.stats = SinkStats()
 
-    def add(
-        self,
-        obs,
-        action,
-        reward,
-        next_obs,
-        terminated: bool,
-        policy_version: int,
-        episode_end: bool | None = None,
-    ) -> None:
-        if self.batches.add(obs, action, reward, next_obs, terminated, policy_version, episode_end):
-            self._seal()
-
-    def add_episode(self, summary: dict) -> None:
-        self.batches.add_episode(summary)
-
     def _seal(self) -> None:
         _seq, payload, n = self.batches.seal()
         self.out.put(payload)
@@ -144,13 +162,12 @@ class QueueTransitionSink(TransitionSink):
         self.stats.acked_transitions += n
 
     def close(self, timeout: float = 0.0) -> bool:
-        if self.batches.pending:
-            self._seal()
+        self.flush()
         self.out.put(self.batches.leaving())
         return True
 
 
-class TransitionSender(TransitionSink):
+class TransitionSender(BatchedSink):
     def __init__(
         self,
         session: zenoh.Session,
@@ -181,31 +198,7 @@ class TransitionSender(TransitionSink):
         self._thread = threading.Thread(target=self._run, name=f"sender-{actor_id}", daemon=True)
         self._thread.start()
 
-    # -- producer side (env loop) ------------------------------------------------
-
-    def add(
-        self,
-        obs,
-        action,
-        reward,
-        next_obs,
-        terminated: bool,
-        policy_version: int,
-        episode_end: bool | None = None,
-    ) -> None:
-        """One step; ``episode_end`` (default: ``terminated``) marks the last step of
-        an episode, truncated ones included."""
-        if self.batches.add(obs, action, reward, next_obs, terminated, policy_version, episode_end):
-            self._seal()
-
-    def add_episode(self, summary: dict) -> None:
-        """Episode summaries ride with the next batch (reliably, in order)."""
-        self.batches.add_episode(summary)
-
-    def flush(self) -> None:
-        """Seal a partial batch (or pending episode summaries) now."""
-        if self.batches.pending:
-            self._seal()
+    # -- producer side (env loop): add / add_episode / flush from BatchedSink --
 
     def _seal(self) -> None:
         seq, payload, n = self.batches.seal()

@@ -94,12 +94,7 @@ class SerialRun:
         """Every update the rate limiter allows now (it never waits here: the
         actors are this same thread)."""
         while not self.learner.done() and self.learner.try_update(wait=0.0):
-            u = self.learner.ddpg.updates
-            if u % self.learner_cfg.checkpoint_every == 0:
-                self.learner.checkpoint()
-                self.learner.write_curves()
-            if u % self.learner_cfg.publish_every == 0:
-                self.learner.version += 1
+            if self.learner.after_update():
                 self.publish()
         self.learner.record_episodes()
 

@@ -274,8 +274,11 @@ class Learner:
         """One update if allowed, then the cadence that follows it: a new
         weights version every ``publish_every`` updates, a checkpoint (and
         curves) every ``checkpoint_every``. True when a new version is out."""
-        if not self.try_update(wait):
-            return False
+        return self.try_update(wait) and self.after_update()
+
+    def after_update(self) -> bool:
+        """The cadence after an update: checkpoint and curves, then a new
+        weights version; True when a new version is out."""
         u = self.ddpg.updates
         if u % self.cfg.checkpoint_every == 0:
             self.checkpoint()
