@@ -50,8 +50,16 @@ class DDPG:
             self.critic2 = Critic(obs_dim, cfg.hidden, cfg.layers, obs_scale).to(self.device)
             self.critic2_target = copy.deepcopy(self.critic2).requires_grad_(False)
             critic_params += list(self.critic2.parameters())
-        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr)
-        self.critic_opt = torch.optim.Adam(critic_params, lr=cfg.critic_lr)
+        # One fused kernel per parameter for Adam (measured: the optimiser step
+        # took a third of an update on the CPU as the for-each-op default).
+        fused = self.device.type in ("cpu", "cuda")
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr, fused=fused)
+        self.critic_opt = torch.optim.Adam(critic_params, lr=cfg.critic_lr, fused=fused)
+        self._online = list(self.actor.parameters()) + list(self.critic.parameters())
+        self._targets = list(self.actor_target.parameters()) + list(self.critic_target.parameters())
+        if self.critic2 is not None:
+            self._online += list(self.critic2.parameters())
+            self._targets += list(self.critic2_target.parameters())
         self.low = torch.tensor([0.0, -1.0], device=self.device)
         self.high = torch.tensor([1.0, 1.0], device=self.device)
         self.updates = 0
@@ -97,20 +105,23 @@ class DDPG:
         # saturation within a few thousand updates (measured: v = 0, w = -1 for
         # every state, a robot spinning on the spot), where dQ/da no longer
         # reaches the weights and no amount of exploration noise brings it back.
+        # The critic's weights get no gradient from this loss (only the actor
+        # steps on it), so autograd skips their weight products: ~10 % of the
+        # update's matrix work.
         z = self.actor.pre_activation(b.obs)
-        actor_loss = -self.critic(b.obs, self.actor.squash(z)).mean()
-        penalty = cfg.preactivation_penalty * z.pow(2).mean()
-        self.actor_opt.zero_grad(set_to_none=True)
-        (actor_loss + penalty).backward()
+        self.critic.requires_grad_(False)
+        try:
+            actor_loss = -self.critic(b.obs, self.actor.squash(z)).mean()
+            penalty = cfg.preactivation_penalty * z.pow(2).mean()
+            self.actor_opt.zero_grad(set_to_none=True)
+            (actor_loss + penalty).backward()
+        finally:
+            self.critic.requires_grad_(True)
         self.actor_opt.step()
-        # Targets: exponential moving average of the weights (Eq. 3).
-        pairs = [(self.actor, self.actor_target), (self.critic, self.critic_target)]
-        if self.critic2 is not None:
-            pairs.append((self.critic2, self.critic2_target))
+        # Targets: exponential moving average of the weights (Eq. 3), one
+        # multi-tensor lerp over every pair.
         with torch.no_grad():
-            for net, tgt in pairs:
-                for p, tp in zip(net.parameters(), tgt.parameters(), strict=True):
-                    tp.lerp_(p, cfg.tau)
+            torch._foreach_lerp_(self._targets, self._online, cfg.tau)
         return {
             "losses/critic": float(critic_loss.detach()),
             "losses/actor": float(actor_loss.detach()),
@@ -149,6 +160,10 @@ class DDPG:
             self.critic2.load_state_dict(state["critic2"])
             self.critic2_target.load_state_dict(state["critic2_target"])
         self.critic_opt.load_state_dict(state["critic_opt"])
+        fused = self.device.type in ("cpu", "cuda")
+        for opt in (self.actor_opt, self.critic_opt):
+            for group in opt.param_groups:  # a checkpoint of the unfused kind keeps its state
+                group["fused"], group["foreach"] = fused, None
         self.updates = int(state["updates"])
 
     def actor_weights(self) -> dict[str, np.ndarray]:

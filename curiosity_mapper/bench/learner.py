@@ -2,7 +2,8 @@
 
 learner: updates/s of the learner's own loop (rate limiter, replay sampling,
 DDPG update) against a plain PyTorch DDPG loop with the same networks and
-batch, measured alternately in one run.
+batch, measured alternately in one run, the best of R rounds each, at the
+paper's batch (64) and at 256.
 
 transport: an actor-side TransitionSender pushing transitions through Zenoh on
 loopback into a real learner process (with updates held off, so only
@@ -27,7 +28,7 @@ import torch.nn.functional as F
 
 from curiosity_mapper.common.errors import RunFailed
 from curiosity_mapper.common.spec import EnvironmentSpec
-from curiosity_mapper.learner.config import ReplayConfig
+from curiosity_mapper.learner.config import DDPGConfig, ReplayConfig
 from curiosity_mapper.learner.learner import Learner, LearnerConfig
 
 OBS = 87
@@ -39,43 +40,59 @@ def _fill(learner: Learner, n: int, rng: np.random.Generator) -> None:
     learner.replay.add_batch(obs, act, rng.normal(size=n), obs, np.zeros(n))
 
 
-def plain_ddpg_loop(actor, critic, obs, act, rew, nxt, done, updates, batch, cfg) -> float:
-    """CleanRL-style DDPG updates over numpy arrays; returns updates/s."""
-    actor_t, critic_t = copy.deepcopy(actor), copy.deepcopy(critic)
-    a_opt = torch.optim.Adam(actor.parameters(), lr=cfg.actor_lr)
-    c_opt = torch.optim.Adam(critic.parameters(), lr=cfg.critic_lr)
-    rng = np.random.default_rng(1)
-    t0 = time.perf_counter()
-    for _ in range(updates):
-        i = rng.integers(0, len(rew), batch)
-        o, a, r = torch.from_numpy(obs[i]), torch.from_numpy(act[i]), torch.from_numpy(rew[i])
-        n, d = torch.from_numpy(nxt[i]), torch.from_numpy(done[i])
-        with torch.no_grad():
-            target = r + cfg.gamma * (1 - d) * critic_t(n, actor_t(n))
-        loss = F.mse_loss(critic(o, a), target)
-        c_opt.zero_grad()
-        loss.backward()
-        c_opt.step()
-        a_loss = -critic(o, actor(o)).mean()
-        a_opt.zero_grad()
-        a_loss.backward()
-        a_opt.step()
-        with torch.no_grad():
-            for net, tgt in ((actor, actor_t), (critic, critic_t)):
-                for p, tp in zip(net.parameters(), tgt.parameters(), strict=True):
-                    tp.lerp_(p, cfg.tau)
-    return updates / (time.perf_counter() - t0)
+class PlainDDPG:
+    """CleanRL-style DDPG updates over numpy arrays: the baseline."""
+
+    def __init__(self, actor, critic, arrays, batch: int, cfg, device: str) -> None:
+        self.actor, self.critic = actor, critic
+        self.actor_t, self.critic_t = copy.deepcopy(actor), copy.deepcopy(critic)
+        self.a_opt = torch.optim.Adam(actor.parameters(), lr=cfg.actor_lr)
+        self.c_opt = torch.optim.Adam(critic.parameters(), lr=cfg.critic_lr)
+        self.arrays, self.batch, self.cfg, self.device = arrays, batch, cfg, device
+        self.rng = np.random.default_rng(1)
+
+    def run(self, updates: int) -> None:
+        cfg, dev = self.cfg, self.device
+        obs, act, rew, nxt, done = self.arrays
+        actor, critic, actor_t, critic_t = self.actor, self.critic, self.actor_t, self.critic_t
+        for _ in range(updates):
+            i = self.rng.integers(0, len(rew), self.batch)
+            o, a, r = (torch.from_numpy(x[i]).to(dev) for x in (obs, act, rew))
+            n, d = (torch.from_numpy(x[i]).to(dev) for x in (nxt, done))
+            with torch.no_grad():
+                target = r + cfg.gamma * (1 - d) * critic_t(n, actor_t(n))
+            loss = F.mse_loss(critic(o, a), target)
+            self.c_opt.zero_grad()
+            loss.backward()
+            self.c_opt.step()
+            a_loss = -critic(o, actor(o)).mean()
+            self.a_opt.zero_grad()
+            a_loss.backward()
+            self.a_opt.step()
+            with torch.no_grad():
+                for net, tgt in ((actor, actor_t), (critic, critic_t)):
+                    for p, tp in zip(net.parameters(), tgt.parameters(), strict=True):
+                        tp.lerp_(p, cfg.tau)
 
 
-def bench_learner(updates: int = 500, rounds: int = 3, threads: int = 1, log=print) -> dict:
-    torch.set_num_threads(threads)
+def _sync(device: str) -> None:
+    if device.startswith("cuda"):
+        torch.cuda.synchronize()
+
+
+def _compare(batch: int, updates: int, rounds: int, threads: int, device: str, log) -> dict:
+    """Both loops, alternately, ``rounds`` times over the same replay contents."""
     rng = np.random.default_rng(0)
     out = Path(tempfile.mkdtemp(prefix="bench-learner-"))
     cfg = LearnerConfig(
         out=str(out),
         tensorboard=False,
         torch_threads=threads,
-        replay=ReplayConfig(capacity=100_000, min_size=1000, samples_per_insert=0.0),
+        device=device,
+        ddpg=DDPGConfig(batch_size=batch),
+        replay=ReplayConfig(
+            capacity=100_000, min_size=1000, samples_per_insert=0.0, persist=False
+        ),
     )
     learner = Learner(cfg, EnvironmentSpec(80))
     _fill(learner, 50_000, rng)
@@ -83,29 +100,83 @@ def bench_learner(updates: int = 500, rounds: int = 3, threads: int = 1, log=pri
     r = learner.replay
     n = r.size
     arrays = (r.obs[:n], r.action[:n], r.reward[:n], r.next_obs[:n], r.terminated[:n])
-    plain_actor = copy.deepcopy(learner.ddpg.actor)
-    plain_critic = copy.deepcopy(learner.ddpg.critic)
-    for _ in range(20):  # warm both paths up
-        learner.try_update()
-    plain_ddpg_loop(plain_actor, plain_critic, *arrays, 20, d.batch_size, d)
-    ours, plain = [], []
-    for k in range(rounds):
-        t0 = time.perf_counter()
-        for _ in range(updates):
+    plain = PlainDDPG(
+        copy.deepcopy(learner.ddpg.actor),
+        copy.deepcopy(learner.ddpg.critic),
+        arrays,
+        batch,
+        d,
+        learner.device,
+    )
+
+    def ours(n: int) -> None:
+        for _ in range(n):
             learner.try_update()
-        ours.append(updates / (time.perf_counter() - t0))
-        plain.append(plain_ddpg_loop(plain_actor, plain_critic, *arrays, updates, d.batch_size, d))
-        log(f"[bench learner] round {k + 1}: ours {ours[-1]:.1f}/s, plain {plain[-1]:.1f}/s")
+
+    def timed(run, n: int) -> float:
+        _sync(learner.device)
+        t0 = time.perf_counter()
+        run(n)
+        _sync(learner.device)
+        return time.perf_counter() - t0
+
+    ours(20)  # warm both paths up
+    plain.run(20)
+    # Each round interleaves the two loops in short blocks, so that both see
+    # the same moments of a shared, noisy machine.
+    block = max(1, min(25, updates))
+    rates = []
+    for k in range(rounds):
+        t_ours = t_plain = 0.0
+        for _ in range(max(1, updates // block)):
+            t_ours += timed(ours, block)
+            t_plain += timed(plain.run, block)
+        n = max(1, updates // block) * block
+        rates.append((n / t_ours, n / t_plain))
+        log(
+            f"[bench learner] batch {batch} round {k + 1}: "
+            f"ours {rates[-1][0]:.1f}/s, plain {rates[-1][1]:.1f}/s"
+        )
+    ours_r, plain_r = [r[0] for r in rates], [r[1] for r in rates]
     learner.close()
-    o, p = float(np.median(ours)), float(np.median(plain))
     return {
-        "updates_per_s": round(o, 1),
-        "baseline_updates_per_s": round(p, 1),
-        "ratio": round(o / p, 3),
-        "batch_size": d.batch_size,
-        "hidden": d.hidden,
+        "batch_size": batch,
+        "updates_per_s": round(max(ours_r), 1),
+        "baseline_updates_per_s": round(max(plain_r), 1),
+        "ratio": round(max(ours_r) / max(plain_r), 3),
+        "median_ratio": round(float(np.median(ours_r)) / float(np.median(plain_r)), 3),
+        "rounds": [[round(a, 1), round(b, 1)] for a, b in rates],
+    }
+
+
+def bench_learner(
+    updates: int = 300,
+    rounds: int = 3,
+    threads: int = 1,
+    log=print,
+    batches: tuple[int, ...] = (64, 256),
+    device: str = "cpu",
+) -> dict:
+    """The learner's loop (rate limiter, replay sampling, DDPG update) against
+    the plain loop, best round of ``rounds`` each, for every batch size; the
+    top-level figures are the first batch size's (the paper's 64). Batches
+    larger than the first run ``updates x first / batch`` updates a round."""
+    torch.set_num_threads(threads)
+    by_batch = [
+        _compare(b, max(20, updates * batches[0] // b), rounds, threads, device, log)
+        for b in batches
+    ]
+    head = by_batch[0]
+    return {
+        "updates_per_s": head["updates_per_s"],
+        "baseline_updates_per_s": head["baseline_updates_per_s"],
+        "ratio": head["ratio"],
+        "median_ratio": head["median_ratio"],
+        "batch_size": head["batch_size"],
+        "by_batch": by_batch,
+        "hidden": DDPGConfig().hidden,
         "torch_threads": threads,
-        "device": learner.device,
+        "device": device,
     }
 
 

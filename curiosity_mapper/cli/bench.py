@@ -65,9 +65,13 @@ def _run_bench_slam(args) -> None:
 
 def _add_bench_learner_transport(which) -> None:
     p = which.add_parser("learner", help="learner updates/s vs a plain PyTorch DDPG loop")
-    p.add_argument("--updates", type=int, default=500, help="updates per round")
-    p.add_argument("--rounds", type=int, default=3)
+    p.add_argument("--updates", type=int, default=300, help="updates per round at batch 64")
+    p.add_argument("--rounds", type=int, default=3, help="rounds; the best of each loop counts")
     p.add_argument("--threads", type=int, default=1, help="torch threads")
+    p.add_argument(
+        "--batch-sizes", default="64,256", help="comma list; the first gives the top-level figures"
+    )
+    p.add_argument("--device", default="cpu", choices=["cpu", "cuda"], help="torch device")
     p.add_argument("--json", action="store_true", help="print one JSON object last")
     p.set_defaults(handler=_run_bench_learner)
     t = which.add_parser("transport", help="actor -> learner transitions/s over Zenoh, lost count")
@@ -86,9 +90,18 @@ def _add_bench_learner_transport(which) -> None:
 def _run_bench_learner(args) -> None:
     from curiosity_mapper.bench.learner import bench_learner
 
-    if args.updates < 1 or args.rounds < 1:
-        raise ConfigError("bench learner: --updates and --rounds must be >= 1")
-    emit(bench_learner(args.updates, args.rounds, args.threads, log=log), args.json)
+    if args.updates < 1 or args.rounds < 1 or args.threads < 1:
+        raise ConfigError("bench learner: --updates, --rounds and --threads must be >= 1")
+    try:
+        batches = tuple(int(b) for b in args.batch_sizes.split(","))
+    except ValueError:
+        raise ConfigError(f"bench learner: --batch-sizes {args.batch_sizes!r}: not integers")
+    if not batches or min(batches) < 1:
+        raise ConfigError("bench learner: --batch-sizes must be >= 1")
+    result = bench_learner(
+        args.updates, args.rounds, args.threads, log=log, batches=batches, device=args.device
+    )
+    emit(result, args.json)
 
 
 def _run_bench_transport(args) -> None:
