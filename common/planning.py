@@ -1,8 +1,8 @@
 """Grid path planning and path following (scripted routes, frontier baseline).
 
 :func:`wall_distance` is the distance from each cell to the nearest solid one
-(numba, windowed brute force; :func:`wall_distance_reference` is the plain
-twin). :func:`cost_to_go` runs Dijkstra over 8-neighbours from a goal;
+(numba, an exact distance transform; :func:`wall_distance_reference` is the
+plain brute-force twin). :func:`cost_to_go` runs Dijkstra over 8-neighbours from a goal;
 :func:`extract_path` walks down that field. :class:`PathFollower` is pure
 pursuit that turns the path into the env's raw actions.
 """
@@ -19,30 +19,70 @@ SQRT2 = math.sqrt(2.0)
 
 
 @nb.njit(cache=True, nogil=True)
+def _squared_distance_1d(f, out, v, z):
+    """Lower envelope of the parabolas (q - p)^2 + f[p] (Felzenszwalb and
+    Huttenlocher 2012): ``out[q] = min_p (q - p)^2 + f[p]``, exact, O(n).
+    ``v`` and ``z`` are scratch (n and n + 1 long)."""
+    n = f.shape[0]
+    k = 0
+    v[0] = 0
+    z[0] = -np.inf
+    z[1] = np.inf
+    for q in range(1, n):
+        s = ((f[q] + q * q) - (f[v[k]] + v[k] * v[k])) / (2.0 * (q - v[k]))
+        while s <= z[k]:  # stops at k = 0, where z is -inf
+            k -= 1
+            s = ((f[q] + q * q) - (f[v[k]] + v[k] * v[k])) / (2.0 * (q - v[k]))
+        k += 1
+        v[k] = q
+        z[k] = s
+        z[k + 1] = np.inf
+    k = 0
+    for q in range(n):
+        while z[k + 1] < q:
+            k += 1
+        p = v[k]
+        out[q] = (q - p) * (q - p) + f[p]
+
+
+@nb.njit(cache=True, nogil=True)
 def wall_distance(solid, res, max_cells):
     """Metres from each cell centre to the nearest solid cell centre, capped at
-    ``max_cells * res`` (0 on solid cells)."""
+    ``max_cells * res`` (0 on solid cells; beyond the border counts as solid).
+
+    An exact Euclidean distance transform, two 1-D passes over a grid padded
+    with one solid ring: linear in the cells, whatever the cap (the windowed
+    brute force this replaced took 0.12 s a call on a flat's map, which the
+    frontier planner paid at every replan)."""
     h, w = solid.shape
-    out = np.full((h, w), max_cells * res)
+    big = float((h + w + 4) ** 2)
+    hp, wp = h + 2, w + 2
+    d2 = np.empty((hp, wp))
+    for y in range(hp):
+        for x in range(wp):
+            inside = 0 < y < hp - 1 and 0 < x < wp - 1
+            d2[y, x] = big if inside and not solid[y - 1, x - 1] else 0.0
+    n = max(hp, wp)
+    f = np.empty(n)
+    col = np.empty(n)
+    v = np.empty(n, dtype=np.int64)
+    z = np.empty(n + 1)
+    for x in range(wp):
+        for y in range(hp):
+            f[y] = d2[y, x]
+        _squared_distance_1d(f[:hp], col[:hp], v, z)
+        for y in range(hp):
+            d2[y, x] = col[y]
+    for y in range(hp):
+        for x in range(wp):
+            f[x] = d2[y, x]
+        _squared_distance_1d(f[:wp], col[:wp], v, z)
+        for x in range(wp):
+            d2[y, x] = col[x]
+    out = np.empty((h, w))
     for y in range(h):
         for x in range(w):
-            if solid[y, x]:
-                out[y, x] = 0.0
-                continue
-            best = max_cells * max_cells
-            for dy in range(-max_cells, max_cells + 1):
-                yy = y + dy
-                if yy < 0 or yy >= h:  # beyond the border: solid
-                    best = min(best, dy * dy)
-                    continue
-                for dx in range(-max_cells, max_cells + 1):
-                    xx = x + dx
-                    d2 = dx * dx + dy * dy
-                    if d2 >= best:
-                        continue
-                    if xx < 0 or xx >= w or solid[yy, xx]:
-                        best = d2
-            out[y, x] = min(math.sqrt(best), max_cells) * res
+            out[y, x] = min(math.sqrt(d2[y + 1, x + 1]), max_cells) * res
     return out
 
 
