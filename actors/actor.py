@@ -59,7 +59,11 @@ class ActorConfig:
     max_episodes: int = param(0, "stop after this many episodes (0: until stopped)")
     max_steps: int = param(0, "stop after this many env steps (0: until stopped)")
     batch_size: int = param(64, "transitions per message to the learner")
-    max_queued: int = param(256, "batches kept while unacknowledged (then the actor waits)")
+    max_queued: int = param(
+        32,
+        "batches kept while unacknowledged, then the env loop waits: the learner's held acks "
+        "pace the actor once this fills (256 let a known-pose actor run 16k steps ahead)",
+    )
     ack_timeout: float = param(
         30.0,
         "seconds before an unacknowledged batch is sent again (the learner may hold "

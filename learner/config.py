@@ -67,7 +67,9 @@ class ReplayConfig:
         "acks are held back (backpressure; 0: never)",
     )
     max_ack_delay: float = param(
-        10.0, "longest an ack is held back, seconds (< actors' ack timeout)"
+        10.0,
+        "held acks go anyway once the learner has sampled nothing for this long, seconds "
+        "(while it samples they wait for the lead to shrink)",
     )
     persist: bool = param(
         True,

@@ -29,14 +29,26 @@ class HeldAcks:
     """Batches whose acks the insert-side rate limiter holds, oldest first.
 
     A batch is held when the actors lead the learner too far; it is inserted
-    and acknowledged once they do not, or after ``max_delay`` seconds (the
-    limiter paces, it never stalls anyone). Batches of one actor stay in order:
+    and acknowledged once they do not, or once the learner has sampled
+    nothing for ``max_delay`` seconds (the limiter paces, it never stalls
+    anyone). While the learner does sample, a batch waits as long as the lead
+    says: a cap on each wait would let fast actors through at (in-flight
+    batches / cap) whatever the learner does (measured: two known-pose actors
+    at 183 env steps/s against a learner at 16 updates/s, a replay ratio a
+    tenth of the configured one). Batches of one actor stay in order:
     while one of its batches is held, its later ones queue behind it. Leaving
     actors and resends are never held (see :meth:`Ingest.may_pace`)."""
 
     def __init__(self, learner: Learner, max_delay: float) -> None:
         self.learner, self.max_delay = learner, max_delay
         self.items: list[tuple[float, str, object, object]] = []  # (since, actor, query, msg)
+        self._samples, self._progress = learner.limiter.samples, time.monotonic()
+
+    def stalled(self, now: float) -> bool:
+        """True when the learner has sampled nothing for ``max_delay`` s."""
+        if self.learner.limiter.samples != self._samples:
+            self._samples, self._progress = self.learner.limiter.samples, now
+        return now - self._progress >= self.max_delay
 
     def __bool__(self) -> bool:
         return bool(self.items)
@@ -61,10 +73,11 @@ class HeldAcks:
         """Serve every held batch that may go now: [(query, ok, reply)]."""
         out, blocked, keep = [], set(), []
         now = time.monotonic()
+        stalled = self.stalled(now)
         for since, actor, query, msg in self.items:
             go = actor not in blocked and (
                 force
-                or now - since >= self.max_delay
+                or (stalled and now - since >= self.max_delay)
                 or self._allowed()
                 or not self.learner.ingest.may_pace(msg)
             )

@@ -249,6 +249,53 @@ def test_held_acks_never_block_the_others():
     assert not held and replay.inserted == 16
 
 
+def test_held_acks_wait_for_the_lead_while_the_learner_samples():
+    """No cap on a wait while the learner makes progress: a fast actor stays
+    paced at the learner's rate; once the learner stops sampling, the cap
+    releases what it held."""
+    from types import SimpleNamespace
+
+    from curiosity_mapper.common.codec import encode
+    from curiosity_mapper.learner.ingest import Ingest
+    from curiosity_mapper.learner.service import HeldAcks
+
+    replay = ReplayBuffer(10_000, 87)
+    limiter = RateLimiter(4.0, 0, 0, max_lead=8)
+    learner = SimpleNamespace(replay=replay, ingest=Ingest(replay, 87), limiter=limiter)
+    held = HeldAcks(learner, max_delay=0.2)
+    obs = np.zeros((4, 87), np.float32)
+
+    def batch(seq):
+        payload = encode(
+            "transitions",
+            actor="a0",
+            incarnation="a0",
+            seq=seq,
+            policy_version=0,
+            obs=obs,
+            action=np.zeros((4, 2)),
+            reward=np.zeros(4),
+            next_obs=obs,
+            terminated=np.zeros(4),
+        )
+        return learner.ingest.parse(payload)[0]
+
+    for seq in range(3):  # 12 in: the lead (12 - 0 / 4) is past 8
+        learner.ingest.serve(batch(seq))
+    assert held.offer("a0/3", batch(3))
+    for _ in range(4):  # the learner samples a little, never enough
+        time.sleep(0.1)
+        limiter.sampled(2)
+        assert held.release() == []  # the lead is 12 - 8 / 4 = 10 at most: > 8
+    limiter.sampled(12)  # now the lead is 12 - 20 / 4 = 7 <= 8
+    assert [q for q, _, _ in held.release()] == ["a0/3"]
+    for seq in range(4, 7):
+        learner.ingest.serve(batch(seq))
+    assert held.offer("a0/7", batch(7))
+    time.sleep(0.25)  # no sampling for max_delay: the learner stalled
+    assert [q for q, _, _ in held.release()] == ["a0/7"]
+
+
 def td3(**kw) -> DDPGConfig:
     return DDPGConfig(
         hidden=32,
