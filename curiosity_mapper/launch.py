@@ -12,6 +12,7 @@ router. Ctrl-C or a failing role stops everything in the same order.
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -207,7 +208,8 @@ class Launcher:
                 file=sys.stderr,
                 flush=True,
             )
-        self._spawn("slam", cli_argv("slam", *net, "--service-id", "slam0", *r.slam_arg))
+        slam = cli_argv("slam", *net, "--service-id", "slam0", "--threads", str(slam_threads()))
+        self._spawn("slam", [*slam, *r.slam_arg])
         learner = cli_argv(
             "learner", *net, "--out", str(self.out), "--seed", str(r.seed), *r.learner_arg
         )
@@ -311,6 +313,15 @@ class Launcher:
         out["out"] = str(self.out)
         out["curves"] = str(self.out / "curves.png")
         return out
+
+
+def slam_threads() -> int:
+    """The SLAM service's share of this machine's cores in a local run: the
+    learner keeps one, the filter half of the rest, at least one. Measured
+    on two cores (bench train, 2 actors, RBPF): the filter on both threads
+    took 51 ms CPU per env step and the run made 19.8 env steps/s; on one,
+    37.5 ms and 24.3/s (its parallel kernels only contended with the learner)."""
+    return max(1, (len(os.sched_getaffinity(0)) - 1) // 2)
 
 
 def _share(total: int, parts: int, i: int) -> int:

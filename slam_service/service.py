@@ -33,6 +33,10 @@ log = logging.getLogger("slam")
 
 def serve(cfg: SlamServiceConfig, zopts: ZenohOptions, stop: threading.Event | None = None) -> None:
     stop = stop or threading.Event()
+    if cfg.threads > 0:
+        import numba
+
+        numba.set_num_threads(min(cfg.threads, numba.config.NUMBA_NUM_THREADS))
     table = SessionTable(cfg)
     inbox = QueryInbox(maxsize=1024)
     warm_up(cfg)

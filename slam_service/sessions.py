@@ -30,6 +30,11 @@ class SlamServiceConfig:
     max_cells: int = param(1_000_000, "largest map (cells) a session may ask for")
     status_every: float = param(2.0, "seconds between status messages (telemetry)")
     trajectory: int = param(5000, "pose estimates kept per session for map snapshots")
+    threads: int = param(
+        0,
+        "threads the filter's particle kernels use (0: one per core; train --local gives "
+        "it what the learner leaves, 1 on two cores)",
+    )
     rbpf: RbpfConfig = field(default_factory=RbpfConfig)
 
 
