@@ -1,4 +1,4 @@
-"""``bench env|slam|learner|transport|serve``: throughput figures, measured in one run."""
+"""``bench env|slam|learner|transport|serve|train``: throughput figures, measured in one run."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from curiosity_mapper.common.errors import ConfigError
 def add_commands(sub) -> None:
     p = sub.add_parser("bench", help="throughput figures, measured in one run")
     which = p.add_subparsers(
-        dest="bench", required=True, metavar="{env,slam,learner,transport,serve}"
+        dest="bench", required=True, metavar="{env,slam,learner,transport,serve,train}"
     )
     env = which.add_parser(
         "env", help="simulation + LiDAR (+ known-pose mapping) steps/s, one core"
@@ -24,6 +24,48 @@ def add_commands(sub) -> None:
     env.set_defaults(handler=_run_bench_env)
     _add_bench_slam(which)
     _add_bench_learner_transport(which)
+    _add_bench_train(which)
+
+
+def _add_bench_train(which) -> None:
+    p = which.add_parser(
+        "train",
+        help="train --local throughput for N actors, RBPF and known poses: CPU per role, "
+        "limiter waits, component capacities, bottleneck ratio",
+    )
+    p.add_argument("--actors", default="1,2,4", help="comma list of actor counts")
+    p.add_argument("--poses", default="rbpf,truth", help="comma list: rbpf (SLAM service), truth")
+    p.add_argument(
+        "--steps-per-actor", type=int, default=1600, help="env steps of each actor per run"
+    )
+    p.add_argument("--min-size", type=int, default=300, help="the learner's replay minimum")
+    p.add_argument("--json", action="store_true", help="one JSON object per configuration")
+    p.set_defaults(handler=_run_bench_train)
+
+
+def _run_bench_train(args) -> None:
+    import json
+
+    from curiosity_mapper.bench.train import bench_train
+
+    actors = _int_list(args.actors, "bench train: --actors")
+    poses = tuple(p.strip() for p in args.poses.split(","))
+    if not poses or not set(poses) <= {"rbpf", "truth"}:
+        raise ConfigError(f"bench train: --poses {args.poses!r}: use rbpf and/or truth")
+    if args.min_size < 1 or args.steps_per_actor < args.min_size + 1000:
+        raise ConfigError(
+            "bench train: need --min-size >= 1 and --steps-per-actor >= --min-size + 1000 "
+            "(the steady window starts after the replay's minimum and ends 640 steps early)"
+        )
+
+    def show(result: dict) -> None:
+        if args.json:
+            print(json.dumps(result), flush=True)
+        else:
+            emit(result, False)
+            print()
+
+    bench_train(actors, poses, args.steps_per_actor, args.min_size, log=log, on_result=show)
 
 
 def _add_bench_slam(which) -> None:
@@ -92,12 +134,7 @@ def _run_bench_learner(args) -> None:
 
     if args.updates < 1 or args.rounds < 1 or args.threads < 1:
         raise ConfigError("bench learner: --updates, --rounds and --threads must be >= 1")
-    try:
-        batches = tuple(int(b) for b in args.batch_sizes.split(","))
-    except ValueError:
-        raise ConfigError(f"bench learner: --batch-sizes {args.batch_sizes!r}: not integers")
-    if not batches or min(batches) < 1:
-        raise ConfigError("bench learner: --batch-sizes must be >= 1")
+    batches = _int_list(args.batch_sizes, "bench learner: --batch-sizes")
     result = bench_learner(
         args.updates, args.rounds, args.threads, log=log, batches=batches, device=args.device
     )
@@ -129,3 +166,14 @@ def _run_bench_env(args) -> None:
         raise ConfigError("bench env: --steps must be >= 1")
     print(f"[bench env] {args.steps} steps on {args.world} ...", file=sys.stderr)
     emit(bench_env(args.world, args.steps, args.seed), args.json)
+
+
+def _int_list(text: str, what: str) -> tuple[int, ...]:
+    """A comma list of integers >= 1, or a ConfigError naming the flag."""
+    try:
+        values = tuple(int(v) for v in text.split(","))
+    except ValueError:
+        raise ConfigError(f"{what} {text!r}: not a comma list of integers") from None
+    if min(values) < 1:
+        raise ConfigError(f"{what} {text!r}: every value must be >= 1")
+    return values
