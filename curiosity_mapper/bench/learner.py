@@ -90,9 +90,7 @@ def _compare(batch: int, updates: int, rounds: int, threads: int, device: str, l
         torch_threads=threads,
         device=device,
         ddpg=DDPGConfig(batch_size=batch),
-        replay=ReplayConfig(
-            capacity=100_000, min_size=1000, samples_per_insert=0.0, persist=False
-        ),
+        replay=ReplayConfig(capacity=100_000, min_size=1000, samples_per_insert=0.0, persist=False),
     )
     learner = Learner(cfg, EnvironmentSpec(80))
     _fill(learner, 50_000, rng)
