@@ -32,7 +32,7 @@ from curiosity_mapper.actors.rewards import (
     VisitCounts,
     make_reward,
 )
-from curiosity_mapper.common.catalog import resolve_world
+from curiosity_mapper.common.catalog import is_pool, resolve_world
 from curiosity_mapper.common.config import param
 from curiosity_mapper.common.errors import ConfigError
 from curiosity_mapper.common.interfaces import PoseEstimate, PoseSource, PoseSourceLost
@@ -49,7 +49,11 @@ POSE_LIMIT = 100.0  # |x|, |y| bound declared for the pose estimate, metres
 class EnvConfig:
     """The exploration task."""
 
-    world: str = param("env1", "env1|env2|env3, procedural[:SEED] or a map_server YAML path")
+    world: str = param(
+        "env1",
+        "env1|env2|env3, procedural[:SEED], flat:SEED, flat:train (a new training flat "
+        "every episode) or a map_server YAML path",
+    )
     start: str = param(
         "fixed",
         "fixed (start 0) or random (one of the world's starts)",
@@ -106,7 +110,10 @@ class ApartmentExploreEnv(gym.Env):
         self.cfg = cfg
         self.render_mode = render_mode
         lidar = cfg.sim.lidar
-        self.world: World = resolve_world(cfg.world)
+        # A pool (flat:train) is drawn from again at every reset, with the
+        # env's own seeded generator; the first draw only sizes the simulator.
+        self._pool = is_pool(cfg.world)
+        self.world: World = resolve_world(cfg.world, np.random.default_rng(0))
         self.sim = Simulator(self.world, cfg.sim)
         if pose_source is None:
             if cfg.pose_source != "truth":
@@ -179,8 +186,8 @@ class ApartmentExploreEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         options = options or {}
-        if "world" in options:
-            world = resolve_world(options["world"], self.np_random)
+        if "world" in options or self._pool:
+            world = resolve_world(options.get("world", self.cfg.world), self.np_random)
             if world is not self.world:
                 self.world = world
                 self.sim.world = world

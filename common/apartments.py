@@ -42,6 +42,8 @@ class Plan:
     rooms: dict[str, tuple[float, float, float, float]]
     doors: list[tuple[float, float, float, float]] = field(default_factory=list)
     starts: list[tuple[float, float, float]] = field(default_factory=list)
+    # Solid rectangles put back after carving (furniture-like obstacles).
+    obstacles: list[tuple[float, float, float, float]] = field(default_factory=list)
 
     def room_centre(self, room: str) -> tuple[float, float]:
         x0, y0, x1, y1 = self.rooms[room]
@@ -54,16 +56,18 @@ class Plan:
         cols, rows = round(width / resolution), round(height / resolution)
         cells = np.full((rows, cols), OCCUPIED, dtype=np.int8)
 
-        def carve(rect: tuple[float, float, float, float]) -> None:
+        def carve(rect: tuple[float, float, float, float], value: int = FREE) -> None:
             x0, y0, x1, y1 = rect
             c0, c1 = round((x0 + MARGIN) / resolution), round((x1 + MARGIN) / resolution)
             r0, r1 = round((y0 + MARGIN) / resolution), round((y1 + MARGIN) / resolution)
-            cells[r0:r1, c0:c1] = FREE
+            cells[r0:r1, c0:c1] = value
 
         for rect in self.rooms.values():
             carve(rect)
         for rect in self.doors:
             carve(rect)
+        for rect in self.obstacles:
+            carve(rect, OCCUPIED)
         world = World(
             name=self.name,
             cells=cells,
@@ -269,7 +273,11 @@ def _rect_area(r: tuple[float, float, float, float]) -> float:
 def _transpose(plan: Plan) -> Plan:
     swap = lambda r: (r[1], r[0], r[3], r[2])  # noqa: E731
     return Plan(
-        plan.name, {k: swap(r) for k, r in plan.rooms.items()}, [swap(d) for d in plan.doors]
+        plan.name,
+        {k: swap(r) for k, r in plan.rooms.items()},
+        [swap(d) for d in plan.doors],
+        [(p[1], p[0], np.pi / 2 - p[2]) for p in plan.starts],
+        [swap(o) for o in plan.obstacles],
     )
 
 
@@ -281,12 +289,132 @@ def plan_floor_area(plan: Plan) -> float:
 
 def _with_any_start(plan: Plan) -> Plan:
     name = next(iter(plan.rooms))
-    return Plan(plan.name, plan.rooms, plan.doors, [(*plan.room_centre(name), 0.0)])
+    return Plan(plan.name, plan.rooms, plan.doors, [(*plan.room_centre(name), 0.0)], plan.obstacles)
 
 
 def generate_apartment(seed: int, area_range: tuple[float, float] = (50.0, 90.0)) -> World:
     """A procedural apartment as a :class:`World` (deterministic in ``seed``)."""
     return generate_plan(seed, area_range).rasterize()
+
+
+def _overlaps(a, b, pad: float = 0.0) -> bool:
+    return a[0] - pad < b[2] and b[0] - pad < a[2] and a[1] - pad < b[3] and b[1] - pad < a[3]
+
+
+def _furniture(rng, room, doors, count: int) -> list[tuple[float, float, float, float]]:
+    """Up to ``count`` boxes standing against the room's walls, clear of its
+    doors (0.6 m) and of its centre (where a start may be)."""
+    x0, y0, x1, y1 = room
+    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+    centre = (cx - 0.55, cy - 0.55, cx + 0.55, cy + 0.55)
+    boxes: list[tuple[float, float, float, float]] = []
+    for _ in range(4 * count):
+        if len(boxes) == count:
+            break
+        w, d = rng.uniform(0.4, 1.2), rng.uniform(0.35, 0.7)
+        side = int(rng.integers(4))
+        if side < 2:  # against the bottom (0) or top (1) wall
+            if x1 - x0 < w + 0.2:
+                continue
+            bx = rng.uniform(x0, x1 - w)
+            box = (bx, y0, bx + w, y0 + d) if side == 0 else (bx, y1 - d, bx + w, y1)
+        else:  # against the left (2) or right (3) wall
+            if y1 - y0 < w + 0.2:
+                continue
+            by = rng.uniform(y0, y1 - w)
+            box = (x0, by, x0 + d, by + w) if side == 2 else (x1 - d, by, x1, by + w)
+        box = tuple(_q(v) for v in box)
+        if _overlaps(box, centre) or any(_overlaps(box, o, 0.6) for o in doors):
+            continue
+        if any(_overlaps(box, b, 0.5) for b in boxes):
+            continue
+        boxes.append(box)
+    return boxes
+
+
+def generate_flat_plan(seed: int, max_tries: int = 100) -> Plan:
+    """The wider distribution of issue 17 (``flat:SEED``), as real flats go.
+
+    - 40-110 m2, 2-4 rooms on each side of a hallway 1.0-1.6 m wide that
+      runs either way;
+    - open plans: a room on one side opens onto the hallway over most of its
+      length (the two together are an L or a wide hall);
+    - rooms reached through other rooms: a room's only door may lead to its
+      neighbour instead of the hallway;
+    - door widths 0.8-1.0 m, anywhere along the wall;
+    - furniture-like boxes against the walls of some rooms.
+
+    Every free cell is reachable from every other; starts are the centres of
+    the biggest rooms (up to four), with random headings.
+    """
+    rng = np.random.default_rng([17, seed])
+    target = rng.uniform(40.0, 110.0)
+    for _ in range(max_tries):
+        corridor = _q(rng.uniform(1.0, 1.6))
+        aspect = rng.uniform(1.0, 1.8)
+        n_low, n_high = int(rng.integers(2, 5)), int(rng.integers(2, 5))
+        width = _q(np.sqrt(target * 1.04 * aspect))
+        height = _q(target * 1.04 / width)
+        depth_low = _q((height - corridor - 2 * WALL) * rng.uniform(0.35, 0.65))
+        depth_high = _q(height - corridor - 2 * WALL - depth_low)
+        minimum = 1.5
+        if min(depth_low, depth_high) < 1.8 or width < max(n_low, n_high) * (minimum + WALL):
+            continue
+        y_c0 = depth_low + WALL
+        y_c1 = _q(y_c0 + corridor)
+        y_h0 = y_c1 + WALL
+        rooms: dict[str, tuple[float, float, float, float]] = {"hallway": (0.0, y_c0, width, y_c1)}
+        doors: list[tuple[float, float, float, float]] = []
+        open_room = (
+            ("low" if rng.random() < 0.5 else "high", int(rng.integers(2)))
+            if rng.random() < 0.35
+            else None
+        )
+        for row, n, (ry0, ry1) in (
+            ("low", n_low, (0.0, depth_low)),
+            ("high", n_high, (y_h0, _q(y_h0 + depth_high))),
+        ):
+            edges = _split(rng, width, n, minimum)
+            wall_y = ry1 if row == "low" else y_c1
+            for i in range(n):
+                x0, x1 = edges[2 * i], edges[2 * i + 1]
+                rooms[f"{row}{i}"] = (x0, ry0, x1, ry1)
+                if open_room == (row, i):  # the wall to the hallway mostly gone
+                    doors.append(hdoor(_q(x0 + 0.3), wall_y, _q(x1 - x0 - 0.6)))
+                    continue
+                door = _q(rng.uniform(0.8, 1.0))
+                through = i > 0 and rng.random() < 0.25  # reached through room i - 1
+                if through or (i > 0 and rng.random() < 0.25):
+                    if ry1 - ry0 < door + 0.3:
+                        continue
+                    dy = _q(rng.uniform(ry0 + 0.15, ry1 - door - 0.15))
+                    doors.append(vdoor(edges[2 * i - 1], dy, door))
+                if not through:
+                    if x1 - x0 < door + 0.3:
+                        continue
+                    dx = _q(rng.uniform(x0 + 0.15, x1 - door - 0.15))
+                    doors.append(hdoor(dx, wall_y, door))
+        plan = Plan(f"flat:{seed}", rooms, doors)
+        for name, room in rooms.items():
+            if name != "hallway" and rng.random() < 0.6:
+                plan.obstacles += _furniture(rng, room, doors, int(rng.integers(1, 4)))
+        world = _with_any_start(plan).rasterize()
+        free_cells = int((world.cells == FREE).sum())
+        if int(world.reachable(0).sum()) != free_cells:
+            continue
+        biggest = sorted(
+            (r for r in plan.rooms if r != "hallway"), key=lambda r: -_rect_area(plan.rooms[r])
+        )[:4]
+        plan.starts = [(*plan.room_centre(r), float(rng.uniform(-np.pi, np.pi))) for r in biggest]
+        if rng.random() < 0.5:
+            plan = _transpose(plan)
+        return plan
+    raise ConfigError(f"could not generate a flat for seed {seed}")
+
+
+def generate_flat(seed: int) -> World:
+    """``flat:SEED`` as a :class:`World` (deterministic in ``seed``)."""
+    return generate_flat_plan(seed).rasterize()
 
 
 def build_builtin(out_dir: Path = BUILTIN_DIR) -> list[Path]:

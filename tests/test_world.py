@@ -175,3 +175,57 @@ def test_procedural_apartments_are_seeded_and_in_range():
     assert resolve_world("procedural:3").floor_area() == generate_apartment(3).floor_area()
     with pytest.raises(ValueError):
         generate_plan(0, (80.0, 20.0))
+
+
+def test_flats_are_seeded_varied_and_every_cell_reachable():
+    from curiosity_mapper.common.apartments import generate_flat, generate_flat_plan
+
+    assert np.array_equal(generate_flat(5).cells, generate_flat(5).cells)
+    areas, furnished, open_plans, widths = [], 0, 0, set()
+    for seed in range(40):
+        plan = generate_flat_plan(seed)
+        world = plan.rasterize()
+        assert world.reachable().sum() == (world.cells == FREE).sum(), seed
+        assert 1 <= len(world.starts) <= 4 and world.name == f"flat:{seed}"
+        areas.append(world.floor_area())
+        furnished += bool(plan.obstacles)
+        for d in plan.doors:
+            span = max(d[2] - d[0], d[3] - d[1])
+            widths.add(round(span, 2))
+            open_plans += span > 1.2
+    assert min(areas) >= 30 and max(areas) <= 125 and max(areas) - min(areas) > 40
+    assert furnished >= 10 and open_plans >= 3
+    assert {w for w in widths if w <= 1.0} >= {0.8, 0.9, 1.0}  # doors of 0.8-1.0 m
+
+
+def test_flat_seed_splits_are_disjoint_and_expand_for_evaluation():
+    from curiosity_mapper.common.catalog import SPLITS, expand_worlds, is_pool, split_of
+
+    test, val = set(SPLITS["test"]), set(SPLITS["validation"])
+    assert not test & val and split_of(0) == "test" and split_of(150) == "validation"
+    assert split_of(5000) == "train" and split_of(500) == "none"
+    assert expand_worlds("env2, flat:validation:3") == ["env2", "flat:100", "flat:101", "flat:102"]
+    assert len(expand_worlds("flat:test")) == 100
+    with pytest.raises(WorldError, match="1..100"):
+        expand_worlds("flat:test:0")
+    with pytest.raises(WorldError, match="flat:SEED"):
+        resolve_world("flat:tests")
+    assert is_pool("flat:train") and not is_pool("flat:3")
+    rng = np.random.default_rng(0)
+    drawn = {resolve_world("flat:train", rng).name for _ in range(5)}
+    assert len(drawn) == 5 and all(split_of(int(n.split(":")[1])) == "train" for n in drawn)
+
+
+def test_an_env_on_the_training_pool_draws_a_new_flat_every_episode():
+    import curiosity_mapper.actors  # noqa: F401
+    from curiosity_mapper.actors.env import ApartmentExploreEnv
+
+    env = ApartmentExploreEnv(world="flat:train", start="random")
+    names = []
+    for seed in (1, 2, 1):
+        env.reset(seed=seed)
+        names.append(env.world.name)
+        assert env.sim.world is env.world
+    assert names[0] != names[1] and names[0] == names[2]  # seeded: the same draw again
+    env.reset(options={"world": "env1"})
+    assert env.world.name == "env1"
