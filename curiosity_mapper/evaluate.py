@@ -118,8 +118,13 @@ def evaluate(
     env_cfg: EnvConfig | None = None,
     seed: int = 0,
     log=print,
+    poses: str = "rbpf",
 ) -> dict:
-    base = replace(env_cfg or EnvConfig(completeness_goal=EVAL_GOAL), pose_source="rbpf")
+    """``poses``: ``rbpf`` (the test protocol) or ``truth`` (known poses: the
+    cheap validation of model selection)."""
+    if poses not in ("rbpf", "truth"):
+        raise ConfigError(f"poses must be rbpf or truth, got {poses!r}")
+    base = replace(env_cfg or EnvConfig(completeness_goal=EVAL_GOAL), pose_source=poses)
     if starts < 1 or runs < 1:
         raise ConfigError("--starts and --runs must be >= 1")
     # A policy file is loaded once; its env gets the observation the policy was
@@ -168,6 +173,7 @@ def evaluate(
         "per_world": per_world,
         "starts": starts,
         "runs_per_start": runs,
+        "poses": poses,
     }
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)

@@ -20,7 +20,7 @@ from curiosity_mapper.common.codec import CodecError, decode, encode, error_payl
 from curiosity_mapper.common.config import param, to_dict
 from curiosity_mapper.common.errors import ConfigError, SpecMismatch
 from curiosity_mapper.common.files import atomic_write_text
-from curiosity_mapper.common.policy import policy_meta
+from curiosity_mapper.common.policy import policy_meta, save_policy
 from curiosity_mapper.common.runs import run_on_record
 from curiosity_mapper.common.spec import EnvironmentSpec
 from curiosity_mapper.learner.checkpoint import load_latest, save_checkpoint
@@ -51,6 +51,11 @@ class LearnerConfig:
     publish_every: int = param(50, "updates between published weight versions")
     checkpoint_every: int = param(1000, "updates between checkpoints")
     checkpoint_keep: int = param(3, "checkpoints kept")
+    policy_every: int = param(
+        0,
+        "also keep an actor-only policy file OUT/policies/policy_<updates>.pt every N updates, "
+        "never rotated (for a validation curve and model selection; 0: off)",
+    )
     status_every: float = param(2.0, "seconds between metrics rows / status messages")
     torch_threads: int = param(1, "threads torch may use for updates")
     max_updates: int = param(0, "stop after this many updates (0: run until stopped)")
@@ -208,6 +213,13 @@ class Learner:
         )
         return self.last_checkpoint
 
+    def save_policy_snapshot(self) -> Path:
+        """The actor alone at this update count, with its observation layout."""
+        meta = {**self.meta(), "policy_version": self.version, "updates": self.ddpg.updates}
+        path = self.out / "policies" / f"policy_{self.ddpg.updates:08d}.pt"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        return save_policy(path, self.ddpg.actor, meta)
+
     def _replay_state(self) -> dict | None:
         """The replay's part of a checkpoint: its files flushed, its cursor."""
         if not self.replay.persistent:
@@ -283,6 +295,8 @@ class Learner:
         if u % self.cfg.checkpoint_every == 0:
             self.checkpoint()
             self.write_curves()
+        if self.cfg.policy_every and u % self.cfg.policy_every == 0:
+            self.save_policy_snapshot()
         if u % self.cfg.publish_every == 0:
             self.version += 1
             return True

@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 from curiosity_mapper.cli.base import emit, log
+from curiosity_mapper.common.catalog import expand_worlds
 from curiosity_mapper.common.config import add_arguments, from_namespace
 from curiosity_mapper.common.errors import ConfigError
 
@@ -13,6 +14,7 @@ from curiosity_mapper.common.errors import ConfigError
 def add_commands(sub) -> None:
     _add_demo(sub)
     _add_evaluate(sub)
+    _add_validate(sub)
     _add_probe(sub)
 
 
@@ -38,10 +40,20 @@ def _run_demo(args) -> None:
 def _add_evaluate(sub) -> None:
     p = sub.add_parser("evaluate", help="the paper's test protocol: K starts x R runs per world")
     p.add_argument("--policy", required=True, help="a policy file / checkpoint, frontier, random")
-    p.add_argument("--world", default="env2,env3", help="comma-separated worlds")
+    p.add_argument(
+        "--world",
+        default="env2,env3",
+        help="comma-separated worlds; flat:validation[:N] / flat:test[:N] expand to N flats",
+    )
     p.add_argument("--starts", type=int, default=4, help="the first K starts of each world")
     p.add_argument("--runs", type=int, default=3, help="runs per start")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--poses",
+        default="rbpf",
+        choices=["rbpf", "truth"],
+        help="the RBPF in the loop (the test protocol) or known poses",
+    )
     p.add_argument("--max-actions", type=int, default=500)
     p.add_argument(
         "--completeness-goal",
@@ -63,19 +75,60 @@ def _run_evaluate(args) -> None:
     from curiosity_mapper.actors.env import EnvConfig
     from curiosity_mapper.evaluate import evaluate, markdown_table, policy_label
 
-    worlds = [w for w in args.world.split(",") if w]
+    worlds = expand_worlds(args.world)
     if not worlds:
         raise ConfigError("--world needs at least one world")
     if not 0 < args.completeness_goal <= 1 or args.max_actions < 1:
         raise ConfigError("--completeness-goal must be in (0, 1], --max-actions >= 1")
     env_cfg = EnvConfig(max_actions=args.max_actions, completeness_goal=args.completeness_goal)
     doc = evaluate(
-        args.policy, worlds, args.starts, args.runs, args.out, env_cfg, args.seed, log=log
+        args.policy,
+        worlds,
+        args.starts,
+        args.runs,
+        args.out,
+        env_cfg,
+        args.seed,
+        log=log,
+        poses=args.poses,
     )
     if args.json:
         print(json.dumps(doc), flush=True)
     else:
         print(markdown_table({policy_label(args.policy): doc}), end="")
+
+
+def _add_validate(sub) -> None:
+    p = sub.add_parser(
+        "validate",
+        help="a validation curve over a run's policy snapshots (--policy-every), the best selected",
+    )
+    p.add_argument("--run", type=Path, required=True, help="the training run folder")
+    p.add_argument(
+        "--world", default="flat:validation:20", help="validation worlds (never the test ones)"
+    )
+    p.add_argument("--starts", type=int, default=1, help="the first K starts of each world")
+    p.add_argument("--poses", default="truth", choices=["rbpf", "truth"])
+    p.add_argument(
+        "--crash-weight",
+        type=float,
+        default=0.5,
+        help="score = mean completeness - this x crash rate",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object last")
+    p.set_defaults(handler=_run_validate)
+
+
+def _run_validate(args) -> None:
+    from curiosity_mapper.validate import validate
+
+    if args.starts < 1 or args.crash_weight < 0:
+        raise ConfigError("validate: --starts must be >= 1 and --crash-weight >= 0")
+    doc = validate(args.run, args.world, args.starts, args.poses, args.crash_weight, log=log)
+    summary = {k: doc[k] for k in ("selected", "worlds", "starts", "poses", "picture")}
+    summary["snapshots"] = len(doc["snapshots"])
+    summary["best"] = next(e for e in doc["snapshots"] if e["policy"] == doc["selected"])
+    emit(summary, args.json)
 
 
 def _add_probe(sub) -> None:
