@@ -43,6 +43,13 @@ class HeldAcks:
         self.learner, self.max_delay = learner, max_delay
         self.items: list[tuple[float, str, object, object]] = []  # (since, actor, query, msg)
         self._samples, self._progress = learner.limiter.samples, time.monotonic()
+        # The samples count at the last full pass, and whether anything else
+        # changed since (a batch offered or served): without either, no held
+        # batch can have become free, and release() returns at once. (The
+        # full pass every 5 ms cost the learner a third of its CPU, measured
+        # with two known-pose actors held back: 26 updates/s against 41.)
+        self._passed_at: int | None = None
+        self.changed = True
 
     def stalled(self, now: float) -> bool:
         """True when the learner has sampled nothing for ``max_delay`` s."""
@@ -63,6 +70,7 @@ class HeldAcks:
         if self.learner.ingest.is_resend(msg):
             return False  # only its ack is repeated: order does not matter
         actor = msg["actor"]
+        self.changed = True
         waiting = any(a == actor for _, a, _, _ in self.items)
         if not waiting and (self._allowed() or not self.learner.ingest.may_pace(msg)):
             return False
@@ -71,9 +79,15 @@ class HeldAcks:
 
     def release(self, force: bool = False) -> list:
         """Serve every held batch that may go now: [(query, ok, reply)]."""
-        out, blocked, keep = [], set(), []
+        if not self.items:
+            return []
         now = time.monotonic()
         stalled = self.stalled(now)
+        samples = self.learner.limiter.samples
+        if not (force or stalled or self.changed or samples != self._passed_at):
+            return []
+        self._passed_at, self.changed = samples, False
+        out, blocked, keep = [], set(), []
         for since, actor, query, msg in self.items:
             go = actor not in blocked and (
                 force
@@ -120,6 +134,7 @@ def serve(cfg: LearnerConfig, zopts: ZenohOptions, stop: threading.Event | None 
                     answer(query, False, error)
                 elif not held.offer(query, msg):
                     answer(query, *learner.ingest.serve(msg))
+                    held.changed = True  # e.g. a leaving actor's held batches go now
             del query
 
     with open_session(zopts) as session:
