@@ -242,6 +242,25 @@ def learner_capacity(log, updates: int = 150) -> tuple[float, float]:
     return best, best / per_step
 
 
+def beside_busy_cores(measure, log):
+    """``measure()`` again while a pure-Python spin runs on each other core:
+    what a component gets when its neighbours are busy. (On this project's
+    2-vCPU machine the learner alone made 34-44 updates/s and 26-27 beside
+    one spinning process: the vCPUs share a physical core's units.)"""
+    import subprocess
+    import sys
+
+    others = max(len(os.sched_getaffinity(0)) - 1, 0)
+    spins = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(others)]
+    try:
+        time.sleep(0.5)
+        return measure()
+    finally:
+        for p in spins:
+            p.kill()
+            p.wait()
+
+
 def actor_capacity(log, steps: int = 600) -> float:
     """Env steps/s of one actor alone (known poses, the env's map, the
     policy network's inference and exploration noise), one core."""
@@ -287,6 +306,14 @@ def bench_train(
     _, learner_steps = learner_capacity(log)
     actor_steps = actor_capacity(log)
     slam_steps = slam_capacity(log) if "rbpf" in poses else None
+    quiet = lambda _m: None  # noqa: E731
+    shared_learner = beside_busy_cores(lambda: learner_capacity(quiet)[1], log)
+    shared_slam = beside_busy_cores(lambda: slam_capacity(quiet), log) if slam_steps else None
+    log(
+        f"[bench train] beside busy cores: learner {shared_learner:.1f}"
+        + (f", SLAM {shared_slam:.1f}" if shared_slam else "")
+        + " env steps/s"
+    )
     cores = len(os.sched_getaffinity(0))
     results = []
     for pose in poses:
@@ -295,6 +322,9 @@ def bench_train(
             capacity = {"learner": round(learner_steps, 1), "actors": round(n * actor_steps, 1)}
             if pose == "rbpf":
                 capacity["slam"] = round(slam_steps, 1)
+            shared = {"learner": round(shared_learner, 1), "actors": capacity["actors"]}
+            if pose == "rbpf":
+                shared["slam"] = round(shared_slam, 1)
             slowest = min(capacity, key=capacity.get)
             per_step = sum(r["cpu_ms_per_env_step"].values()) / 1000
             core_bound = cores / per_step if per_step > 0 else float("inf")
@@ -303,6 +333,12 @@ def bench_train(
                     "capacity": capacity,
                     "slowest_component": slowest,
                     "bottleneck_ratio": round(r["env_steps_per_s"] / capacity[slowest], 3),
+                    # The same with each component measured beside busy cores,
+                    # as it runs in a system that fills them.
+                    "capacity_shared": shared,
+                    "bottleneck_ratio_shared": round(
+                        r["env_steps_per_s"] / min(shared.values()), 3
+                    ),
                     "cores": cores,
                     "core_bound_steps_per_s": round(core_bound, 1),
                     "bound_ratio": round(
