@@ -52,9 +52,11 @@ class DDPG:
             critic_params += list(self.critic2.parameters())
         # One fused kernel per parameter for Adam (measured: the optimiser step
         # took a third of an update on the CPU as the for-each-op default).
-        fused = self.device.type in ("cpu", "cuda")
-        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr, fused=fused)
-        self.critic_opt = torch.optim.Adam(critic_params, lr=cfg.critic_lr, fused=fused)
+        self.fused = self.device.type in ("cpu", "cuda")
+        self.actor_opt = torch.optim.Adam(
+            self.actor.parameters(), lr=cfg.actor_lr, fused=self.fused
+        )
+        self.critic_opt = torch.optim.Adam(critic_params, lr=cfg.critic_lr, fused=self.fused)
         self._online = list(self.actor.parameters()) + list(self.critic.parameters())
         self._targets = list(self.actor_target.parameters()) + list(self.critic_target.parameters())
         if self.critic2 is not None:
@@ -160,10 +162,9 @@ class DDPG:
             self.critic2.load_state_dict(state["critic2"])
             self.critic2_target.load_state_dict(state["critic2_target"])
         self.critic_opt.load_state_dict(state["critic_opt"])
-        fused = self.device.type in ("cpu", "cuda")
         for opt in (self.actor_opt, self.critic_opt):
             for group in opt.param_groups:  # a checkpoint of the unfused kind keeps its state
-                group["fused"], group["foreach"] = fused, None
+                group["fused"], group["foreach"] = self.fused, None
         self.updates = int(state["updates"])
 
     def actor_weights(self) -> dict[str, np.ndarray]:
