@@ -103,3 +103,21 @@ def test_the_fast_update_matches_the_textbook_one(twin):
         for p, q in zip(mine.param_groups[0]["params"], ref.param_groups[0]["params"], strict=True):
             torch.testing.assert_close(mine.state[p]["exp_avg_sq"], ref.state[q]["exp_avg_sq"])
     assert agent.critic.first.weight.grad is not None  # the critic still learned
+
+
+def test_a_checkpoint_of_the_unfused_optimiser_resumes_fused():
+    """Checkpoints written before the optimiser was fused load and train on."""
+    cfg = DDPGConfig(hidden=16, layers=3, batch_size=8)
+    old = DDPG(cfg, OBS, np.ones(OBS, np.float32))
+    old.actor_opt = torch.optim.Adam(old.actor.parameters(), lr=cfg.actor_lr, foreach=False)
+    old.critic_opt = torch.optim.Adam(old.critic.parameters(), lr=cfg.critic_lr, foreach=False)
+    b = Batch(
+        torch.randn(8, OBS), torch.rand(8, 2), torch.randn(8), torch.randn(8, OBS), torch.zeros(8)
+    )
+    old.update(b)
+    new = DDPG(cfg, OBS, np.ones(OBS, np.float32))
+    new.load_state_dict(old.state_dict())
+    assert all(g["fused"] for g in new.actor_opt.param_groups + new.critic_opt.param_groups)
+    before = new.actor.head.weight.detach().clone()
+    new.update(b)
+    assert not torch.equal(before, new.actor.head.weight) and new.updates == 2
