@@ -46,6 +46,22 @@ def _squared_distance_1d(f, out, v, z):
 
 
 @nb.njit(cache=True, nogil=True)
+def _transform_columns(d2):
+    """:func:`_squared_distance_1d` down every column of ``d2``, in place."""
+    hp, wp = d2.shape
+    f = np.empty(hp)
+    col = np.empty(hp)
+    v = np.empty(hp, dtype=np.int64)
+    z = np.empty(hp + 1)
+    for x in range(wp):
+        for y in range(hp):
+            f[y] = d2[y, x]
+        _squared_distance_1d(f, col, v, z)
+        for y in range(hp):
+            d2[y, x] = col[y]
+
+
+@nb.njit(cache=True, nogil=True)
 def wall_distance(solid, res, max_cells):
     """Metres from each cell centre to the nearest solid cell centre, capped at
     ``max_cells * res`` (0 on solid cells; beyond the border counts as solid).
@@ -62,23 +78,8 @@ def wall_distance(solid, res, max_cells):
         for x in range(wp):
             inside = 0 < y < hp - 1 and 0 < x < wp - 1
             d2[y, x] = big if inside and not solid[y - 1, x - 1] else 0.0
-    n = max(hp, wp)
-    f = np.empty(n)
-    col = np.empty(n)
-    v = np.empty(n, dtype=np.int64)
-    z = np.empty(n + 1)
-    for x in range(wp):
-        for y in range(hp):
-            f[y] = d2[y, x]
-        _squared_distance_1d(f[:hp], col[:hp], v, z)
-        for y in range(hp):
-            d2[y, x] = col[y]
-    for y in range(hp):
-        for x in range(wp):
-            f[x] = d2[y, x]
-        _squared_distance_1d(f[:wp], col[:wp], v, z)
-        for x in range(wp):
-            d2[y, x] = col[x]
+    _transform_columns(d2)
+    _transform_columns(d2.T)  # the rows: the same pass over the transposed view
     out = np.empty((h, w))
     for y in range(h):
         for x in range(w):

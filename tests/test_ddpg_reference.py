@@ -51,22 +51,24 @@ def reference_update(nets, opts, b: Batch, cfg: DDPGConfig, step: int) -> None:
                 tp.copy_(tp + cfg.tau * (p - tp))
 
 
+def _networks(agent: DDPG) -> list:
+    """Online networks, then their targets (critic2 and its target None without twins)."""
+    return [
+        agent.actor,
+        agent.critic,
+        agent.critic2,
+        agent.actor_target,
+        agent.critic_target,
+        agent.critic2_target,
+    ]
+
+
 @pytest.mark.parametrize("twin", [False, True])
 def test_the_fast_update_matches_the_textbook_one(twin):
     cfg = DDPGConfig(hidden=48, layers=3, batch_size=32, twin_critics=twin, policy_delay=1 + twin)
     scale = np.linspace(0.5, 4.0, OBS).astype(np.float32)
     agent = DDPG(cfg, OBS, scale, seed=3)
-    nets = [
-        copy.deepcopy(m)
-        for m in (
-            agent.actor,
-            agent.critic,
-            agent.critic2,
-            agent.actor_target,
-            agent.critic_target,
-            agent.critic2_target,
-        )
-    ]
+    nets = [copy.deepcopy(m) for m in _networks(agent)]
     critic_params = list(nets[1].parameters()) + (list(nets[2].parameters()) if twin else [])
     opts = (
         torch.optim.Adam(nets[0].parameters(), lr=cfg.actor_lr, foreach=False),
@@ -84,14 +86,7 @@ def test_the_fast_update_matches_the_textbook_one(twin):
         )
         agent.update(b)
         reference_update(nets, opts, b, cfg, step)
-    ours = [
-        agent.actor,
-        agent.critic,
-        agent.critic2,
-        agent.actor_target,
-        agent.critic_target,
-        agent.critic2_target,
-    ]
+    ours = _networks(agent)
     for k, (mine, ref) in enumerate(zip(ours, nets, strict=True)):
         if ref is None:
             assert mine is None

@@ -203,6 +203,26 @@ def test_metrics_csv_keeps_every_name(tmp_path):
     assert [r["value"] for r in rows if r["name"] == "losses/critic"] == ["1.5"]
 
 
+def _four_transitions(ingest, actor, seq):
+    """A parsed batch of four zero transitions from ``actor`` (incarnation = id)."""
+    from curiosity_mapper.common.codec import encode
+
+    obs = np.zeros((4, 87), np.float32)
+    payload = encode(
+        "transitions",
+        actor=actor,
+        incarnation=actor,
+        seq=seq,
+        policy_version=0,
+        obs=obs,
+        action=np.zeros((4, 2)),
+        reward=np.zeros(4),
+        next_obs=obs,
+        terminated=np.zeros(4),
+    )
+    return ingest.parse(payload)[0]
+
+
 def test_held_acks_never_block_the_others():
     """The rate limiter holds one actor's batches (in order); a leaving actor's
     flush and a resend go through at once; held ones go after max_delay."""
@@ -217,22 +237,9 @@ def test_held_acks_never_block_the_others():
         replay=replay, ingest=Ingest(replay, 87), limiter=RateLimiter(64.0, 0, 0, max_lead=1)
     )
     held = HeldAcks(learner, max_delay=0.3)
-    obs = np.zeros((4, 87), np.float32)
 
     def batch(actor, seq):
-        payload = encode(
-            "transitions",
-            actor=actor,
-            incarnation=actor,
-            seq=seq,
-            policy_version=0,
-            obs=obs,
-            action=np.zeros((4, 2)),
-            reward=np.zeros(4),
-            next_obs=obs,
-            terminated=np.zeros(4),
-        )
-        return learner.ingest.parse(payload)[0]
+        return _four_transitions(learner.ingest, actor, seq)
 
     assert not held.offer("a0/0", batch("a0", 0))  # nothing leads yet: served now
     learner.ingest.serve(batch("a0", 0))
@@ -255,7 +262,6 @@ def test_held_acks_wait_for_the_lead_while_the_learner_samples():
     releases what it held."""
     from types import SimpleNamespace
 
-    from curiosity_mapper.common.codec import encode
     from curiosity_mapper.learner.ingest import Ingest
     from curiosity_mapper.learner.service import HeldAcks
 
@@ -263,22 +269,9 @@ def test_held_acks_wait_for_the_lead_while_the_learner_samples():
     limiter = RateLimiter(4.0, 0, 0, max_lead=8)
     learner = SimpleNamespace(replay=replay, ingest=Ingest(replay, 87), limiter=limiter)
     held = HeldAcks(learner, max_delay=0.2)
-    obs = np.zeros((4, 87), np.float32)
 
     def batch(seq):
-        payload = encode(
-            "transitions",
-            actor="a0",
-            incarnation="a0",
-            seq=seq,
-            policy_version=0,
-            obs=obs,
-            action=np.zeros((4, 2)),
-            reward=np.zeros(4),
-            next_obs=obs,
-            terminated=np.zeros(4),
-        )
-        return learner.ingest.parse(payload)[0]
+        return _four_transitions(learner.ingest, "a0", seq)
 
     for seq in range(3):  # 12 in: the lead (12 - 0 / 4) is past 8
         learner.ingest.serve(batch(seq))
