@@ -5,8 +5,11 @@ theta), the previous action (2 raw policy outputs), the remaining map fraction
 1 - zeta and the fraction of actions left; with ``novelty_sectors`` N > 0, N
 more values: the distance to the nearest remembered novel position in each of
 N sectors around the robot (the memory the curiosity reward pays against;
-see :meth:`NoveltyBuffer.sectors`). Action: the policy's raw outputs, a
-sigmoid in [0, 1] (forward speed) and a tanh in [-1, 1] (turn rate).
+see :meth:`NoveltyBuffer.sectors`); with ``frontier_sectors`` F > 0, F more:
+the free-path length to the nearest frontier in each of F sectors (where the
+unexplored map lies; :mod:`~curiosity_mapper.actors.map_sectors`). Action:
+the policy's raw outputs, a sigmoid in [0, 1] (forward speed) and a tanh in
+[-1, 1] (turn rate).
 An episode ends (terminated) at completeness >= 0.93 or a crash, and is
 truncated after 500 actions.
 
@@ -18,11 +21,12 @@ and termination see only what that source estimates.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import gymnasium as gym
 import numpy as np
 
+from curiosity_mapper.actors.map_sectors import FrontierSectors
 from curiosity_mapper.actors.pose_sources import GroundTruthPoseSource
 from curiosity_mapper.actors.rewards import (
     CuriosityReward,
@@ -76,6 +80,14 @@ class EnvConfig:
         "around the robot (0: the paper's Eq. 8 only)",
     )
     novelty_cap: float = param(5.0, "novelty sectors: distances are divided by this, capped at 1")
+    frontier_sectors: int = param(
+        0,
+        "observation += free-path length to the nearest frontier in N sectors around the "
+        "robot, from a map the env integrates at the pose estimate (0: off)",
+    )
+    frontier_cap: float = param(
+        10.0, "frontier sectors: path lengths are divided by this (metres), capped at 1"
+    )
     sim: SimConfig = field(default_factory=SimConfig)
     rewards: RewardConfig = field(default_factory=RewardConfig)
 
@@ -83,7 +95,14 @@ class EnvConfig:
 def environment_spec(cfg: EnvConfig) -> EnvironmentSpec:
     """The observation and action spec an env with this config gives."""
     lidar = cfg.sim.lidar
-    return EnvironmentSpec(lidar.beams, cfg.novelty_sectors, lidar.max_range)
+    return EnvironmentSpec(lidar.beams, cfg.novelty_sectors, lidar.max_range, cfg.frontier_sectors)
+
+
+def config_for_spec(cfg: EnvConfig, spec: EnvironmentSpec) -> EnvConfig:
+    """``cfg`` with the optional observation parts a policy was trained on."""
+    return replace(
+        cfg, novelty_sectors=spec.novelty_sectors, frontier_sectors=spec.frontier_sectors
+    )
 
 
 class ApartmentExploreEnv(gym.Env):
@@ -128,6 +147,13 @@ class ApartmentExploreEnv(gym.Env):
             self.pose_source = pose_source(self.sim)
         if cfg.novelty_sectors < 0 or cfg.novelty_cap <= 0:
             raise ConfigError("need novelty_sectors >= 0 and novelty_cap > 0")
+        if cfg.frontier_sectors < 0 or cfg.frontier_cap <= 0:
+            raise ConfigError("need frontier_sectors >= 0 and frontier_cap > 0")
+        self.frontiers = (
+            FrontierSectors(cfg.frontier_sectors, cfg.frontier_cap)
+            if cfg.frontier_sectors
+            else None
+        )
         self.reward_fn = make_reward(cfg.reward, cfg.rewards)
         # Across episodes (never reset): the optional lifelong exploration bonus.
         self.visits = (
@@ -154,7 +180,7 @@ class ApartmentExploreEnv(gym.Env):
                 [-POSE_LIMIT, -POSE_LIMIT, -np.pi],
                 [0.0, -1.0],
                 [0.0, 0.0],
-                np.zeros(sectors),
+                np.zeros(sectors + cfg.frontier_sectors),
             ]
         ).astype(np.float32)
         high = np.concatenate(
@@ -163,7 +189,7 @@ class ApartmentExploreEnv(gym.Env):
                 [POSE_LIMIT, POSE_LIMIT, np.pi],
                 [1, 1],
                 [1, 1],
-                np.ones(sectors),
+                np.ones(sectors + cfg.frontier_sectors),
             ]
         ).astype(np.float32)
         self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
@@ -220,6 +246,8 @@ class ApartmentExploreEnv(gym.Env):
         if self._own_places:
             self.places.clear(np.random.default_rng(self.np_random.integers(2**63)))
             self.places.add(est.pose)
+        if self.frontiers is not None:
+            self.frontiers.reset(self.world, self.start_index)
         return self._observe(est), self._info(est, crashed=False, collided=False)
 
     def step(self, action):
@@ -339,6 +367,10 @@ class ApartmentExploreEnv(gym.Env):
         if self.cfg.novelty_sectors:
             o[at["novelty_sectors"]] = self.places.sectors(
                 est.pose, self.cfg.novelty_sectors, self.cfg.novelty_cap
+            )
+        if self.frontiers is not None:
+            o[at["frontier_sectors"]] = self.frontiers.observe(
+                est.pose, self.sim.ranges, self.sim.offsets, self.cfg.sim.lidar.max_range
             )
         return o.copy()
 

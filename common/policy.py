@@ -97,6 +97,7 @@ def policy_meta(spec: EnvironmentSpec, hidden: int, layers: int) -> dict:
         "obs_scale": spec.scale().tolist(),
         "beams": spec.beams,
         "novelty_sectors": spec.novelty_sectors,
+        "frontier_sectors": spec.frontier_sectors,
         "spec": spec.to_dict(),
         "observation_layout": spec.layout(),
         "action": spec.action(),

@@ -22,12 +22,13 @@ from pathlib import Path
 
 import numpy as np
 
-from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig
+from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig, config_for_spec
 from curiosity_mapper.actors.frontier import explorer_for
 from curiosity_mapper.actors.policies import RandomPolicy
 from curiosity_mapper.common.catalog import resolve_world
 from curiosity_mapper.common.errors import ConfigError
 from curiosity_mapper.common.policy import greedy_action, load_policy
+from curiosity_mapper.common.spec import EnvironmentSpec
 from curiosity_mapper.wiring import make_env
 
 BUILTIN_POLICIES = ("frontier", "random")
@@ -131,7 +132,7 @@ def evaluate(
     # trained on (older files: the paper's Eq. 8).
     greedy = _Greedy(spec) if spec not in BUILTIN_POLICIES and Path(spec).is_file() else None
     if greedy is not None:
-        base = replace(base, novelty_sectors=int(greedy.meta.get("novelty_sectors", 0)))
+        base = config_for_spec(base, EnvironmentSpec.from_meta(greedy.meta))
     names = [resolve_world(w).name for w in worlds]  # results and pictures go by name
     if len(set(names)) < len(names):
         twice = sorted({n for n in names if names.count(n) > 1})

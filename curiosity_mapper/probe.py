@@ -16,9 +16,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from curiosity_mapper.actors.env import EnvConfig
+from curiosity_mapper.actors.env import EnvConfig, config_for_spec
 from curiosity_mapper.common.errors import ConfigError
 from curiosity_mapper.common.policy import Actor, load_policy
+from curiosity_mapper.common.spec import EnvironmentSpec
 from curiosity_mapper.learner.networks import Critic
 from curiosity_mapper.wiring import make_env
 
@@ -51,12 +52,9 @@ def probe(
     max_actions: int = 500,
 ) -> dict:
     actor, critics, meta = _nets(Path(checkpoint))
-    cfg = replace(
-        EnvConfig(),
-        world=world,
-        pose_source="rbpf",
-        max_actions=max_actions,
-        novelty_sectors=int(meta.get("novelty_sectors", 0)),
+    cfg = config_for_spec(
+        replace(EnvConfig(), world=world, pose_source="rbpf", max_actions=max_actions),
+        EnvironmentSpec.from_meta(meta),
     )
     env = make_env(cfg)
     obs, info = env.reset(seed=seed, options={"start": start})

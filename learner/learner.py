@@ -47,6 +47,7 @@ class LearnerConfig:
         "the checkpoint's on --resume; actors with another spec are refused)",
     )
     novelty_sectors: int = param(0, "novelty sectors in the observation (with --beams)")
+    frontier_sectors: int = param(0, "frontier sectors in the observation (with --beams)")
     max_range: float = param(10.0, "LiDAR range of the observation (with --beams)")
     publish_every: int = param(50, "updates between published weight versions")
     checkpoint_every: int = param(1000, "updates between checkpoints")
@@ -105,7 +106,9 @@ class Learner:
         self.ingest: Ingest | None = None
         self._lock = threading.Lock()
         if spec is None and cfg.beams > 0:
-            spec = EnvironmentSpec(cfg.beams, cfg.novelty_sectors, cfg.max_range)
+            spec = EnvironmentSpec(
+                cfg.beams, cfg.novelty_sectors, cfg.max_range, cfg.frontier_sectors
+            )
         found = None
         if cfg.resume:
             found = load_latest(self.out)

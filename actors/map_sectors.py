@@ -1,0 +1,249 @@
+"""Frontier sectors: where the unexplored map lies, as the policy sees it.
+
+The paper's state (Eq. 8) holds the scan and the pose but nothing about which
+parts of the apartment are still unseen, so a policy trained on one flat can
+only learn *that* flat's route (``results/ANALYSIS.md``). Planners that map
+unknown flats read that from the map: frontier exploration walks to the
+nearest boundary between known free space and unknown space, and the learned
+explorers that generalise (ARiADNE, Chen et al. 2019) feed the map itself to
+the network. This observation is the compact middle: for each of N sectors
+around the robot's heading, the length of the shortest free path from the
+robot to a frontier that lies in that sector.
+
+- The map is the env's own, integrated at the *estimated* pose with the
+  scan (ground truth with known poses, the RBPF's estimate with SLAM), so the
+  observation is computed the same way in training and at test time, and
+  nothing extra crosses the wire.
+- Search cells: blocks of ``block`` x ``block`` map cells (0.2 m). A block is
+  known when any of its cells was seen, free when known and none of its
+  cells is above ``free_threshold`` (hits / visits; the frontier explorer's
+  0.25). On the map cells themselves, the unseen wedges between two beams of
+  one scan (4.5 deg apart: wider than a 0.05 m cell beyond 0.6 m) would be
+  frontiers all around the robot; blocks close them out to 2.5 m.
+- Frontier: an unknown block with a free 4-neighbour, in an 8-connected
+  group at least ``min_frontier_size`` long (explore_lite's 0.5 m).
+- Path length: a breadth-first search over free 8-neighbours from the robot's
+  block, one block per step, so a frontier behind a wall is as far as the way
+  round it (diagonals count one block: up to 29 % short).
+- Sector of a frontier cell: its bearing from the robot, relative to the
+  heading, counter-clockwise from straight ahead, ``2 pi / N`` wide, sector 0
+  centred on straight ahead.
+- Value: path length / ``cap`` metres, capped at 1; 1 also means "no
+  frontier reachable in this sector".
+
+:func:`frontier_sectors` is the numba kernel; :func:`frontier_sectors_reference`
+its plain-Python twin (the tests hold them equal).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numba as nb
+import numpy as np
+
+from curiosity_mapper.actors.frontier import label_frontiers, label_frontiers_reference
+from curiosity_mapper.common.occupancy import OccupancyGrid
+from curiosity_mapper.common.world import World
+
+FREE_THRESHOLD = 0.25  # hits / visits at or below which a seen cell is free
+MIN_FRONTIER_SIZE = 0.5  # metres of frontier below which a group is ignored
+BLOCK = 4  # map cells per side of a search cell (0.2 m on the 0.05 m maps)
+
+
+@nb.njit(cache=True, nogil=True)
+def frontier_cells(hits, visits, free_threshold, block):
+    """(free, frontier) masks on cells of ``block`` x ``block`` map cells: a
+    block is known when any of its cells is seen, free when known with no
+    cell above ``free_threshold`` (hits / visits); frontier = unknown with a
+    free 4-neighbour."""
+    h, w = visits.shape
+    bh, bw = (h + block - 1) // block, (w + block - 1) // block
+    known = np.zeros((bh, bw), dtype=np.bool_)
+    solid = np.zeros((bh, bw), dtype=np.bool_)
+    for y in range(h):
+        for x in range(w):
+            v = visits[y, x]
+            if v > 0:
+                known[y // block, x // block] = True
+                if hits[y, x] > free_threshold * v:
+                    solid[y // block, x // block] = True
+    free = known & ~solid
+    frontier = np.zeros((bh, bw), dtype=np.bool_)
+    for y in range(bh):
+        for x in range(bw):
+            if known[y, x]:
+                continue
+            if (
+                (y > 0 and free[y - 1, x])
+                or (y + 1 < bh and free[y + 1, x])
+                or (x > 0 and free[y, x - 1])
+                or (x + 1 < bw and free[y, x + 1])
+            ):
+                frontier[y, x] = True
+    return free, frontier
+
+
+@nb.njit(cache=True, nogil=True)
+def sector_distances(free, frontier, cy, cx, rx, ry, theta, res, ox, oy, out):
+    """Breadth-first search over free 8-neighbours from cell (cy, cx); each
+    frontier cell reached (one step beyond a free cell) lowers its sector's
+    entry of ``out`` (metres, +inf where none) to its path length. (rx, ry):
+    the robot's position, theta its heading; (ox, oy): the grid's origin."""
+    h, w = free.shape
+    n = out.shape[0]
+    out[:] = np.inf
+    if cy < 0 or cx < 0 or cy >= h or cx >= w:
+        return
+    steps = np.full((h, w), -1, dtype=np.int32)
+    queue = np.empty(h * w, dtype=np.int64)
+    steps[cy, cx] = 0
+    queue[0] = cy * w + cx
+    head, tail = 0, 1
+    width = 2.0 * math.pi / n
+    while head < tail:
+        cell = queue[head]
+        head += 1
+        y, x = cell // w, cell % w
+        s = steps[y, x] + 1
+        for dy in range(-1, 2):
+            for dx in range(-1, 2):
+                ny, nx = y + dy, x + dx
+                if (dy == 0 and dx == 0) or ny < 0 or nx < 0 or ny >= h or nx >= w:
+                    continue
+                if steps[ny, nx] >= 0:
+                    continue
+                if frontier[ny, nx]:
+                    steps[ny, nx] = s  # reached; not expanded (it is unknown)
+                    px = ox + (nx + 0.5) * res - rx
+                    py = oy + (ny + 0.5) * res - ry
+                    bearing = math.atan2(py, px) - theta + 0.5 * width
+                    k = int(math.floor((bearing % (2.0 * math.pi)) / width)) % n
+                    d = s * res
+                    if d < out[k]:
+                        out[k] = d
+                elif free[ny, nx]:
+                    steps[ny, nx] = s
+                    queue[tail] = ny * w + nx
+                    tail += 1
+
+
+def _large_groups(frontier: np.ndarray, min_cells: int, label) -> np.ndarray:
+    """``frontier`` without the 8-connected groups of fewer than ``min_cells``."""
+    labels, count = label(frontier)
+    if count == 0:
+        return frontier
+    sizes = np.bincount(labels[labels >= 0], minlength=count)
+    return frontier & (labels >= 0) & (sizes[np.maximum(labels, 0)] >= min_cells)
+
+
+def frontier_sectors(
+    grid: OccupancyGrid,
+    pose: np.ndarray,
+    n: int,
+    cap: float,
+    free_threshold: float = FREE_THRESHOLD,
+    min_frontier_size: float = MIN_FRONTIER_SIZE,
+    block: int = BLOCK,
+) -> np.ndarray:
+    """The N sector values in [0, 1] for ``pose`` on ``grid`` (module docstring)."""
+    free, frontier = frontier_cells(grid.hits, grid.visits, free_threshold, block)
+    res = grid.resolution * block
+    frontier = _large_groups(frontier, _min_cells(min_frontier_size, res), label_frontiers)
+    out = np.empty(n, dtype=np.float64)
+    cx, cy = _cell(grid.origin, res, pose)
+    ox, oy = grid.origin
+    sector_distances(
+        free, frontier, cy, cx, float(pose[0]), float(pose[1]), float(pose[2]),
+        res, ox, oy, out,
+    )  # fmt: skip
+    return np.minimum(out / cap, 1.0).astype(np.float32)
+
+
+def frontier_sectors_reference(
+    grid: OccupancyGrid,
+    pose: np.ndarray,
+    n: int,
+    cap: float,
+    free_threshold: float = FREE_THRESHOLD,
+    min_frontier_size: float = MIN_FRONTIER_SIZE,
+    block: int = BLOCK,
+) -> np.ndarray:
+    """Plain twin of :func:`frontier_sectors`."""
+    visits = grid.visits
+    fh, fw = visits.shape
+    h, w = -(-fh // block), -(-fw // block)
+    seen = np.zeros((h * block, w * block), dtype=bool)
+    above = np.zeros_like(seen)
+    seen[:fh, :fw] = visits > 0
+    above[:fh, :fw] = seen[:fh, :fw] & (grid.hits > free_threshold * visits)
+    known = seen.reshape(h, block, w, block).any(axis=(1, 3))
+    free = known & ~above.reshape(h, block, w, block).any(axis=(1, 3))
+    frontier = np.zeros((h, w), dtype=bool)
+    for y, x in zip(*np.nonzero(~known), strict=True):
+        for ny, nx in ((y - 1, x), (y + 1, x), (y, x - 1), (y, x + 1)):
+            if 0 <= ny < h and 0 <= nx < w and free[ny, nx]:
+                frontier[y, x] = True
+    res = grid.resolution * block
+    frontier = _large_groups(
+        frontier, _min_cells(min_frontier_size, res), label_frontiers_reference
+    )
+    best = [math.inf] * n
+    cx, cy = _cell(grid.origin, res, pose)
+    if 0 <= cy < h and 0 <= cx < w:
+        width = 2 * math.pi / n
+        steps = {(cy, cx): 0}
+        queue = deque([(cy, cx)])
+        while queue:
+            y, x = queue.popleft()
+            for dy in (-1, 0, 1):
+                for dx in (-1, 0, 1):
+                    ny, nx = y + dy, x + dx
+                    if (dy, dx) == (0, 0) or not (0 <= ny < h and 0 <= nx < w):
+                        continue
+                    if (ny, nx) in steps or not (frontier[ny, nx] or free[ny, nx]):
+                        continue
+                    steps[ny, nx] = steps[y, x] + 1
+                    if frontier[ny, nx]:
+                        px = grid.origin[0] + (nx + 0.5) * res - pose[0]
+                        py = grid.origin[1] + (ny + 0.5) * res - pose[1]
+                        bearing = (math.atan2(py, px) - pose[2] + width / 2) % (2 * math.pi)
+                        k = int(bearing // width) % n
+                        best[k] = min(best[k], steps[ny, nx] * res)
+                    else:
+                        queue.append((ny, nx))
+    return np.minimum(np.array(best) / cap, 1.0).astype(np.float32)
+
+
+def _cell(origin: tuple[float, float], res: float, pose: np.ndarray) -> tuple[int, int]:
+    return (
+        int(math.floor((pose[0] - origin[0]) / res)),
+        int(math.floor((pose[1] - origin[1]) / res)),
+    )
+
+
+def _min_cells(size: float, res: float) -> int:
+    return max(1, int(round(size / res)))
+
+
+class FrontierSectors:
+    """The env's own map for the frontier sectors, integrated at the estimate."""
+
+    def __init__(self, n: int, cap: float) -> None:
+        self.n, self.cap = n, cap
+        self.grid: OccupancyGrid | None = None
+        self._key: tuple | None = None
+
+    def reset(self, world: World, start_index: int) -> None:
+        key = (id(world), start_index)
+        if self.grid is None or self._key != key:
+            self.grid = OccupancyGrid.for_world(world, start_index)
+            self._key = key
+        else:
+            self.grid.reset()
+
+    def observe(self, pose, ranges, offsets, max_range: float) -> np.ndarray:
+        """Integrate one scan at ``pose``, then the sector values there."""
+        self.grid.integrate(pose, ranges, offsets, max_range, max_range)
+        return frontier_sectors(self.grid, pose, self.n, self.cap)

@@ -1,0 +1,114 @@
+"""Frontier sectors: the numba kernel against its plain twin on real episodes,
+the geometry on hand-made maps, and the observation a policy file carries."""
+
+import numpy as np
+import pytest
+
+from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig, config_for_spec
+from curiosity_mapper.actors.map_sectors import frontier_sectors, frontier_sectors_reference
+from curiosity_mapper.common.occupancy import OccupancyGrid
+from curiosity_mapper.common.policy import Actor, load_policy, policy_meta, save_policy
+from curiosity_mapper.common.spec import EnvironmentSpec
+
+RES = 0.05
+
+
+def grid_from(cells: np.ndarray) -> OccupancyGrid:
+    """A map from a picture: '.' free, '#' wall, ' ' unknown (row 0 = y 0)."""
+    grid = OccupancyGrid(cells.shape, RES, (0.0, 0.0))
+    grid.visits[cells != " "] = 4
+    grid.hits[cells == "#"] = 4
+    return grid
+
+
+def room(h: int, w: int) -> np.ndarray:
+    cells = np.full((h, w), ".", dtype="<U1")
+    cells[0, :] = cells[-1, :] = cells[:, 0] = cells[:, -1] = "#"
+    return cells
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_kernel_equals_its_twin_along_real_episodes(seed):
+    env = ApartmentExploreEnv(EnvConfig(world="flat:train", start="random", frontier_sectors=8))
+    env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    checked = 0
+    for step in range(120):
+        _, _, term, trunc, _ = env.step(np.array([rng.uniform(0.2, 1.0), rng.uniform(-1, 1)]))
+        if step % 10 == 0 or term or trunc:
+            grid, pose = env.frontiers.grid, env._estimate.pose
+            for n in (4, 8, 12):
+                fast = frontier_sectors(grid, pose, n, 10.0)
+                assert np.array_equal(fast, frontier_sectors_reference(grid, pose, n, 10.0))
+            checked += 1
+        if term or trunc:
+            break
+    assert checked >= 2
+
+
+def test_an_opening_is_seen_in_the_sector_it_lies_in_relative_to_the_heading():
+    cells = room(80, 80)  # 4 m x 4 m, walls all round
+    cells[40:48, -1] = " "  # a 0.4 m gap in the east wall: unknown beyond
+    cells = np.concatenate([cells, np.full((80, 20), " ")], axis=1)
+    grid = grid_from(cells)
+    pose = np.array([1.0, 2.2, 0.0])  # west of centre, facing east
+    east = frontier_sectors(grid, pose, 8, 10.0)
+    assert east[0] < 1.0 and np.all(east[1:] == 1.0)  # straight ahead, nowhere else
+    # The gap is ~3 m away along free space (0.2 m search cells).
+    assert 2.6 <= east[0] * 10.0 <= 3.4
+    north = frontier_sectors(grid, np.array([1.0, 2.2, np.pi / 2]), 8, 10.0)
+    assert north[6] == east[0] and np.all(np.delete(north, 6) == 1.0)  # now on the right
+    assert np.array_equal(
+        north, frontier_sectors_reference(grid, pose + [0, 0, np.pi / 2], 8, 10.0)
+    )
+
+
+def test_a_frontier_behind_a_wall_is_as_far_as_the_way_round():
+    cells = room(60, 120)
+    cells[:, 60] = "#"  # a wall across the room ...
+    cells[50:58, 60] = "."  # ... with a door at its north end
+    cells[10:30, -1] = " "  # an opening beyond the wall, to the south-east
+    cells = np.concatenate([cells, np.full((60, 20), " ")], axis=1)
+    grid = grid_from(cells)
+    pose = np.array([2.5, 0.5, 0.0])
+    (ahead,) = frontier_sectors(grid, pose, 1, 20.0) * 20.0
+    cells[:, 60] = "."  # no wall at all
+    (straight,) = frontier_sectors(grid_from(cells), pose, 1, 20.0) * 20.0
+    assert 3.0 <= straight <= 3.7 and ahead > straight + 1.5  # round by the door
+    cells[:, 60] = "#"
+    cells[50:58, 60] = "#"  # close the door: nothing reachable
+    assert frontier_sectors(grid_from(cells), pose, 4, 20.0).tolist() == [1.0] * 4
+
+
+def test_small_groups_do_not_count_and_a_cap_bounds_the_values():
+    cells = room(80, 80)
+    cells[30, 30] = " "  # one unseen speck inside the room
+    grid = grid_from(cells)
+    assert frontier_sectors(grid, np.array([2.0, 2.0, 0.0]), 8, 10.0).tolist() == [1.0] * 8
+    cells[20:60, -1] = " "  # a 2 m opening 1.9 m away, the cap at 1 m
+    cells = np.concatenate([cells, np.full((80, 20), " ")], axis=1)
+    values = frontier_sectors(grid_from(cells), np.array([2.0, 2.0, 0.0]), 8, 1.0)
+    assert values.tolist() == [1.0] * 8 and values.dtype == np.float32
+
+
+def test_the_observation_carries_the_sectors_and_a_policy_file_brings_them_back(tmp_path):
+    env = ApartmentExploreEnv(EnvConfig(frontier_sectors=6, novelty_sectors=4))
+    spec = env.environment_spec
+    assert spec == EnvironmentSpec(80, 4, 10.0, 6) and spec.obs_dim == 97
+    obs, _ = env.reset(seed=0)
+    at = spec.slices()
+    assert [s["name"] for s in spec.layout()][-2:] == ["novelty_sectors", "frontier_sectors"]
+    assert obs.shape == env.observation_space.shape == (97,)
+    assert np.all((obs[at["frontier_sectors"]] > 0) & (obs[at["frontier_sectors"]] <= 1))
+    assert obs[at["frontier_sectors"]].min() < 1.0  # a fresh map has frontiers all round
+    assert EnvironmentSpec.from_dict(spec.to_dict()) == spec
+    path = save_policy(tmp_path / "p.pt", Actor(97, 8, 2, spec.scale()), policy_meta(spec, 8, 2))
+    _, meta = load_policy(path)
+    back = config_for_spec(EnvConfig(), EnvironmentSpec.from_meta(meta))
+    assert (back.frontier_sectors, back.novelty_sectors) == (6, 4)
+    # Every observation a reset gives starts from an empty map of the new flat.
+    first = obs[at["frontier_sectors"]].copy()
+    for _ in range(30):
+        env.step(np.array([0.5, 0.3]))
+    again, _ = env.reset(seed=0)
+    assert np.array_equal(again[at["frontier_sectors"]], first)
