@@ -42,8 +42,10 @@ from curiosity_mapper.common.errors import RunFailed, SpecMismatch
 from curiosity_mapper.common.files import atomic_write_text
 from curiosity_mapper.common.interfaces import PoseSource, TransitionSink, WeightSource
 from curiosity_mapper.common.policy import LocalPolicy
+from curiosity_mapper.common.presence import claim
 from curiosity_mapper.common.process import run_role
-from curiosity_mapper.common.transport import ZenohOptions, open_session
+from curiosity_mapper.common.signing import WeightsVerifier
+from curiosity_mapper.common.transport import ZenohOptions, access_hint, open_session
 
 log = logging.getLogger("actor")
 
@@ -70,6 +72,11 @@ class ActorConfig:
         "acks back up to its max_ack_delay)",
     )
     weights_timeout: float = param(120.0, "seconds to wait for the learner's first weights")
+    verify_key: str = param(
+        "",
+        "load only weights signed by the learner's key (its Ed25519 public key, PEM)",
+        metavar="PEM",
+    )
     status_every: float = param(2.0, "seconds between status messages")
     torch_threads: int = param(1, "threads for the local policy")
     report: str = param("", "write the final report (JSON: episodes, env_steps, ...) here on exit")
@@ -299,9 +306,10 @@ def run(
     ns = zopts.namespace
     spec = environment_spec(cfg.env)
     with open_session(zopts) as session:
-        token = session.liveliness().declare_token(keys.alive(ns, "actor", cfg.actor_id))
+        token, incarnation = claim(session, ns, "actor", cfg.actor_id)
         telemetry = ZenohTelemetry(session, ns, cfg.actor_id)
-        receiver = WeightReceiver(session, ns, spec)
+        verifier = WeightsVerifier(cfg.verify_key) if cfg.verify_key else None
+        receiver = WeightReceiver(session, ns, spec, verifier)
         log.info(
             "actor %s up (pid %d, namespace %s); waiting for weights", cfg.actor_id, os.getpid(), ns
         )
@@ -317,6 +325,7 @@ def run(
                 ack_timeout=cfg.ack_timeout,
                 give_up=stop,
                 spec=spec.to_dict(),
+                incarnation=incarnation,
             )
             loop = ActorLoop(
                 cfg,
@@ -328,13 +337,23 @@ def run(
                 stop,
                 _slam_info(cfg, env.pose_source),
             )
-            result = loop.run()
+            try:
+                result = loop.run()
+            except RunFailed as exc:
+                raise RunFailed(str(exc) + access_hint(zopts, _weights_flows(ns))) from exc
             if cfg.report:
                 atomic_write_text(cfg.report, json.dumps(result))
             return result
         finally:
             receiver.close()
             token.undeclare()
+
+
+def _weights_flows(ns: str) -> list[tuple[str, str]]:
+    return [
+        ("query", keys.learner_weights_query(ns)),
+        ("declare_subscriber", keys.learner_weights(ns)),
+    ]
 
 
 def _slam_info(cfg: ActorConfig, pose_source) -> dict:

@@ -43,6 +43,7 @@ class BatchBuilder:
         batch_size: int,
         first_seq: int = 0,
         spec: dict | None = None,
+        incarnation: str | None = None,
     ) -> None:
         self.actor_id, self.batch_size, self.spec = actor_id, batch_size, spec
         self._obs = np.zeros((batch_size, obs_dim), np.float32)
@@ -55,7 +56,7 @@ class BatchBuilder:
         self._version = 0
         self._episodes: list[dict] = []
         self.seq = first_seq
-        self.incarnation = uuid.uuid4().hex[:16]
+        self.incarnation = incarnation or uuid.uuid4().hex[:16]
 
     def add(self, obs, action, reward, next_obs, terminated, policy_version, episode_end) -> bool:
         """Append one step; True when the batch is full."""
@@ -181,12 +182,13 @@ class TransitionSender(BatchedSink):
         first_seq: int = 0,
         give_up: threading.Event | None = None,
         spec: dict | None = None,
+        incarnation: str | None = None,
     ) -> None:
         self.session, self.actor_id = session, actor_id
         self.key = keys.learner_ingest(namespace)
         self.batch_size, self.max_queued, self.window = batch_size, max_queued, window
         self.ack_timeout = ack_timeout
-        self.batches = BatchBuilder(actor_id, obs_dim, batch_size, first_seq, spec)
+        self.batches = BatchBuilder(actor_id, obs_dim, batch_size, first_seq, spec, incarnation)
         self.incarnation = self.batches.incarnation
         self.stats = SinkStats()
         self._said_leaving = False

@@ -22,6 +22,7 @@ from curiosity_mapper.common.codec import CodecError, decode, encode, unpack_wei
 from curiosity_mapper.common.errors import SpecMismatch
 from curiosity_mapper.common.interfaces import WeightSource
 from curiosity_mapper.common.policy import LocalPolicy
+from curiosity_mapper.common.signing import BadSignature, WeightsVerifier
 from curiosity_mapper.common.spec import EnvironmentSpec
 
 log = logging.getLogger("weights")
@@ -34,9 +35,14 @@ class WeightReceiver(WeightSource):
     refusal as :class:`SpecMismatch` instead of waiting out its timeout."""
 
     def __init__(
-        self, session: zenoh.Session, namespace: str, spec: EnvironmentSpec | None = None
+        self,
+        session: zenoh.Session,
+        namespace: str,
+        spec: EnvironmentSpec | None = None,
+        verifier: WeightsVerifier | None = None,
     ) -> None:
         self.session, self.ns, self.spec = session, namespace, spec
+        self.verifier = verifier  # None: weights are not signed in this run
         self.sub = session.declare_subscriber(
             keys.learner_weights(namespace), zenoh.handlers.RingChannel(1)
         )
@@ -51,7 +57,9 @@ class WeightReceiver(WeightSource):
         while time.monotonic() < deadline:
             key = keys.learner_weights_query(self.ns)
             for reply in self.session.get(key, payload=query, timeout=2.0):
-                if reply.ok is not None and self._apply(reply.ok.payload, policy):
+                if reply.ok is not None and self._apply(
+                    reply.ok.payload, policy, reply.ok.attachment
+                ):
                     return True
                 if reply.ok is None and self.spec is not None:
                     self._refused(reply.err.payload)
@@ -71,9 +79,20 @@ class WeightReceiver(WeightSource):
             sample = self.sub.try_recv()
         except zenoh.ZError:
             return False
-        return sample is not None and self._apply(sample.payload, policy)
+        return sample is not None and self._apply(sample.payload, policy, sample.attachment)
 
-    def _apply(self, payload, policy: LocalPolicy) -> bool:
+    def _apply(self, payload, policy: LocalPolicy, attachment=None) -> bool:
+        if self.verifier is not None:
+            try:
+                self.verifier.verify(
+                    self.ns,
+                    payload.to_bytes(),
+                    attachment.to_bytes() if attachment is not None else None,
+                )
+            except BadSignature as exc:
+                self.rejected += 1
+                log.error("weights refused: %s", exc)
+                return False
         try:
             msg = decode(payload, expect="weights")
             state = unpack_weights(msg["flat"], msg["spec"])

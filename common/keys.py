@@ -2,7 +2,8 @@
 
 Nothing else in the code spells a key by hand. Layout::
 
-    <ns>/alive/<role>/<id>          liveliness tokens (role: slam, learner, actor, ...)
+    <ns>/alive/<role>/<id>/<inc>    liveliness tokens (role: slam, learner, actor, ...;
+                                    inc: the process's incarnation, common/presence.py)
     <ns>/slam/<service_id>/rpc      SLAM service queryable (request/reply)
     <ns>/slam/<service_id>/status   SLAM service telemetry (may drop)
     <ns>/learner/ingest             learner queryable: transition batches in, acks out
@@ -34,26 +35,41 @@ def check_namespace(namespace: str) -> str:
     return namespace
 
 
+class _Wildcard(str):
+    """The one id that is not an id: ``ANY`` stands for every process of a role
+    in the patterns the ACL (common/acl.py) is built from. A user's ``"*"`` is
+    a plain str and is refused like any other bad id."""
+
+
+ANY = _Wildcard("*")
+
+
 def check_id(value: str, what: str = "id") -> str:
+    if isinstance(value, _Wildcard):
+        return value
     if not _SEGMENT.match(value or ""):
         raise ConfigError(f"bad {what} '{value}': use letters, digits, '_', '-', '.'")
     return value
 
 
-def alive(ns: str, role: str, ident: str) -> str:
+def alive(ns: str, role: str, ident: str, incarnation: str) -> str:
+    """The liveliness token of one process (``incarnation``) holding ``ident``."""
     if role not in ROLES:
         raise ConfigError(f"unknown role '{role}'")
-    return f"{ns}/alive/{role}/{check_id(ident)}"
+    return f"{ns}/alive/{role}/{check_id(ident)}/{check_id(incarnation, 'incarnation')}"
 
 
-def alive_pattern(ns: str, role: str = "*") -> str:
-    return f"{ns}/alive/{role}/*"
+def alive_pattern(ns: str, role: str = "*", ident: str = "*") -> str:
+    """Every token of a role (or of one id of it)."""
+    return f"{ns}/alive/{role}/{ident}/*"
 
 
-def parse_alive(key: str) -> tuple[str, str]:
-    """(role, id) of a liveliness key."""
-    parts = str(key).split("/")
-    return parts[-2], parts[-1]
+def parse_alive(ns: str, key: str) -> tuple[str, str, str]:
+    """(role, id, incarnation) of a liveliness key under ``ns``."""
+    rest = str(key)[len(ns) + 1 :].split("/")
+    if len(rest) != 4 or rest[0] != "alive" or not str(key).startswith(ns + "/"):
+        raise ConfigError(f"not a liveliness key of namespace {ns}: {key}")
+    return rest[1], rest[2], rest[3]
 
 
 def slam_rpc(ns: str, service_id: str) -> str:

@@ -83,6 +83,33 @@ def zenoh_config(opts: ZenohOptions) -> zenoh.Config:
     return conf
 
 
+def login_name(opts: ZenohOptions) -> str:
+    """The user this session logs in as (``--zenoh-config``'s usrpwd), or ''."""
+    if not opts.config_file:
+        return ""
+    try:
+        user = json.loads(
+            zenoh.Config.from_file(opts.config_file).get_json("transport/auth/usrpwd/user")
+        )
+    except (zenoh.ZError, ValueError):
+        return ""
+    return user if isinstance(user, str) else ""
+
+
+def access_hint(opts: ZenohOptions, flows: list[tuple[str, str]]) -> str:
+    """For a wait that ended with nothing: the flows (message kind, key) that
+    a router's access control may have refused this login, or '' when the
+    session logs in as nobody."""
+    user = login_name(opts)
+    if not user:
+        return ""
+    said = "; ".join(f"{kind} on {key}" for kind, key in flows)
+    return (
+        f" (or the router's access control refuses login '{user}' one of: {said}; "
+        "`curiosity-mapper acl` writes the rules each role needs)"
+    )
+
+
 def open_session(opts: ZenohOptions) -> zenoh.Session:
     """Open a session (inside the process that uses it: zenoh does not survive fork).
     With --connect in client mode this waits until the endpoint answers."""
@@ -145,9 +172,10 @@ class QueryInbox:
         return self.queue.qsize()
 
 
-def answer(query, ok: bool, reply: bytes) -> None:
-    """Reply to a query: the payload on success, an error reply otherwise."""
+def answer(query, ok: bool, reply: bytes, attachment: bytes | None = None) -> None:
+    """Reply to a query: the payload (and ``attachment``) on success, an error
+    reply otherwise."""
     if ok:
-        query.reply(query.key_expr, reply)
+        query.reply(query.key_expr, reply, attachment=attachment)
     else:
         query.reply_err(reply)

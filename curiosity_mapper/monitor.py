@@ -28,7 +28,7 @@ import numpy as np
 from curiosity_mapper.common import keys
 from curiosity_mapper.common.codec import CodecError, decode, encode
 from curiosity_mapper.common.config import param
-from curiosity_mapper.common.errors import RunFailed
+from curiosity_mapper.common.errors import ConfigError, RunFailed
 
 TELEMETRY_ROLES = ("actor", "learner", "slam")  # roles that publish status messages
 
@@ -50,14 +50,24 @@ class RunView:
         self.status: dict[tuple[str, str], tuple[float, dict]] = {}
         self.episodes: dict[str, dict] = {}  # actor id -> newest episode message
         self.episodes_seen: dict[str, int] = {}
+        self._tokens: dict[tuple[str, str], set[str]] = {}
         self.undecodable = 0
         self.last_error = ""
 
     # -- input ------------------------------------------------------------------
 
     def on_alive(self, key: str, present: bool) -> None:
-        role, ident = keys.parse_alive(key)
-        self.alive[(role, ident)] = present
+        """A token came or went: an id is alive while any process holds it
+        (a restarted one's token may come before the old one's goes)."""
+        try:
+            role, ident, incarnation = keys.parse_alive(self.ns, key)
+        except ConfigError as exc:  # a token of an older version, or not ours
+            self.undecodable += 1
+            self.last_error = str(exc)
+            return
+        held = self._tokens.setdefault((role, ident), set())
+        (held.add if present else held.discard)(incarnation)
+        self.alive[(role, ident)] = bool(held)
 
     def on_sample(self, key: str, payload: bytes) -> None:
         try:

@@ -11,7 +11,7 @@ import os
 import threading
 from dataclasses import replace
 
-from curiosity_mapper.common import keys
+from curiosity_mapper.common.presence import claim
 from curiosity_mapper.common.process import run_role
 from curiosity_mapper.common.transport import ZenohOptions, open_session
 
@@ -29,7 +29,7 @@ CLOSE_TIMEOUT_S = 15.0
 
 def _route(zopts: ZenohOptions, stop: threading.Event) -> None:
     session = open_session(replace(zopts, mode="router"))
-    token = session.liveliness().declare_token(keys.alive(zopts.namespace, "router", "router"))
+    token, _ = claim(session, zopts.namespace, "router", "router")
     log.info("router up (pid %d) listening on %s", os.getpid(), ", ".join(zopts.listen))
     stop.wait()
     token.undeclare()

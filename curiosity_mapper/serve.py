@@ -55,6 +55,9 @@ class ServeConfig:
     max_batch: int = param(1024, "most observations in one request")
     max_body: int = param(4_000_000, "largest HTTP request body, bytes")
     weights_timeout: float = param(60.0, "--follow: wait this long for the first weights, s")
+    verify_key: str = param(
+        "", "--follow: load only weights signed by the learner's key (PEM)", metavar="PEM"
+    )
     threads: int = param(1, "torch threads for inference")
 
     def __post_init__(self) -> None:
@@ -265,8 +268,10 @@ def _initial(cfg: ServeConfig, session, namespace: str):
         ), None
     from curiosity_mapper.actors.weights import WeightReceiver
     from curiosity_mapper.common.policy import LocalPolicy
+    from curiosity_mapper.common.signing import WeightsVerifier
 
-    receiver = WeightReceiver(session, namespace)
+    verifier = WeightsVerifier(cfg.verify_key) if cfg.verify_key else None
+    receiver = WeightReceiver(session, namespace, verifier=verifier)
     policy = LocalPolicy()
     if not receiver.fetch(policy, cfg.weights_timeout):
         receiver.close()
@@ -287,16 +292,15 @@ def _initial(cfg: ServeConfig, session, namespace: str):
 
 def serve(cfg: ServeConfig, zopts, stop: threading.Event, ready=None) -> dict:
     """Serve until ``stop``; ``ready(info)`` is called once both interfaces are up."""
+    from curiosity_mapper.common.presence import claim
     from curiosity_mapper.common.transport import open_session
 
     torch.set_num_threads(cfg.threads)
     with open_session(zopts) as session:
+        token, _ = claim(session, zopts.namespace, "serve", cfg.server_id)  # before serving
         server, follow = _initial(cfg, session, zopts.namespace)
         queryable = session.declare_queryable(
             keys.serve_act(zopts.namespace, cfg.server_id), lambda q: on_zenoh_query(server, q)
-        )
-        token = session.liveliness().declare_token(
-            keys.alive(zopts.namespace, "serve", cfg.server_id)
         )
         httpd = None
         if cfg.http_port >= 0:

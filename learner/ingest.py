@@ -57,11 +57,15 @@ class Ingest:
         n_step: int = 1,
         gamma: float = 0.99,
         spec: EnvironmentSpec | None = None,
+        is_live=None,
     ) -> None:
         self.replay, self.obs_dim, self.spec = replay, obs_dim, spec
         self.n_step, self.gamma = n_step, gamma
         self.current_version = current_version
         self.stats = IngestStats()
+        # Whether (actor id, incarnation) is a live process (the learner
+        # service watches the actors' liveliness tokens; alone: unknown).
+        self.is_live = is_live or (lambda actor, incarnation: False)
         self.episodes: list[dict] = []  # drained by the learner loop
         self._lock = threading.Lock()
 
@@ -167,6 +171,13 @@ class Ingest:
         with self._lock:
             ledger = self.stats.actors[actor]
             if msg["incarnation"] != ledger.incarnation:
+                held = ledger.incarnation
+                if held and ledger.leaving != held and self.is_live(actor, held):
+                    raise ValueError(
+                        f"actor id '{actor}' is held by another live process (incarnation "
+                        f"{held}); this batch comes from incarnation {msg['incarnation']}: "
+                        "two processes run under one --id, give each its own"
+                    )
                 # A new process under this id (restarted actor): its numbering restarts,
                 # and the old process's waiting steps bootstrap from where it stopped.
                 self._flush_window(ledger)

@@ -39,6 +39,12 @@ class LearnerConfig:
 
     out: str = param("runs/train", "run folder: checkpoints, metrics, curves")
     resume: bool = param(False, "continue from the newest checkpoint in --out")
+    sign_key: str = param(
+        "",
+        "sign every weights message with this Ed25519 private key (PEM; actors and serve "
+        "check it with --verify-key; `curiosity-mapper signing-key` makes a pair)",
+        metavar="PEM",
+    )
     device: str = param("cpu", "torch device", choices=["cpu", "cuda", "auto"])
     seed: int = param(0, "torch and replay seed")
     beams: int = param(
@@ -104,6 +110,9 @@ class Learner:
         self.ddpg: DDPG | None = None
         self.replay: ReplayBuffer | None = None
         self.ingest: Ingest | None = None
+        # Whether (actor id, incarnation) is a live process: the service sets
+        # it from the actors' liveliness tokens (alone: unknown, never live).
+        self.is_live = lambda actor, incarnation: False
         self._lock = threading.Lock()
         if spec is None and cfg.beams > 0:
             spec = EnvironmentSpec(
@@ -142,6 +151,7 @@ class Learner:
             cfg.ddpg.n_step,
             cfg.ddpg.gamma,
             spec=spec,
+            is_live=lambda actor, incarnation: self.is_live(actor, incarnation),
         )
         self.spec = spec  # last: the update loop starts once this is set
 

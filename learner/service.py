@@ -18,7 +18,9 @@ import time
 
 from curiosity_mapper.common import keys
 from curiosity_mapper.common.codec import encode
+from curiosity_mapper.common.presence import LiveIncarnations, claim
 from curiosity_mapper.common.process import run_role
+from curiosity_mapper.common.signing import WeightsSigner
 from curiosity_mapper.common.transport import QueryInbox, ZenohOptions, answer, open_session
 from curiosity_mapper.learner.learner import Learner, LearnerConfig
 
@@ -111,6 +113,13 @@ def serve(cfg: LearnerConfig, zopts: ZenohOptions, stop: threading.Event | None 
     ns = zopts.namespace
     inbox = QueryInbox(maxsize=4096)  # a dropped query: the actor gets no answer, sends again
     held = HeldAcks(learner, cfg.replay.max_ack_delay)
+    signer = WeightsSigner(cfg.sign_key) if cfg.sign_key else None
+
+    def sign(payload: bytes) -> bytes | None:
+        return signer.sign(ns, payload) if signer is not None else None
+
+    def signed(payload: bytes) -> tuple[bytes, dict]:
+        return payload, {"attachment": sign(payload)}
 
     def ingestion() -> None:
         # Backpressure without head-of-line blocking: a batch whose ack the
@@ -127,7 +136,8 @@ def serve(cfg: LearnerConfig, zopts: ZenohOptions, stop: threading.Event | None 
             kind, query, payload = taken
             del taken
             if kind == "weights":
-                answer(query, *learner.weights_reply(payload))
+                ok, reply = learner.weights_reply(payload)
+                answer(query, ok, reply, sign(reply) if ok else None)
             else:
                 msg, error = learner.parse_ingest(payload)
                 if msg is None:
@@ -140,6 +150,9 @@ def serve(cfg: LearnerConfig, zopts: ZenohOptions, stop: threading.Event | None 
     with open_session(zopts) as session:
         import zenoh
 
+        token, _ = claim(session, ns, "learner", "learner")  # one learner per namespace
+        live = LiveIncarnations(session, ns, "actor")
+        learner.is_live = live.holds
         ingest_q = session.declare_queryable(keys.learner_ingest(ns), inbox.callback("ingest"))
         weights_q = session.declare_queryable(
             keys.learner_weights_query(ns), inbox.callback("weights")
@@ -152,7 +165,6 @@ def serve(cfg: LearnerConfig, zopts: ZenohOptions, stop: threading.Event | None 
         status_pub = session.declare_publisher(
             keys.learner_status(ns), congestion_control=zenoh.CongestionControl.DROP
         )
-        token = session.liveliness().declare_token(keys.alive(ns, "learner", "learner"))
         worker = threading.Thread(target=ingestion, name="ingestion", daemon=True)
         worker.start()
         log.info(
@@ -163,11 +175,13 @@ def serve(cfg: LearnerConfig, zopts: ZenohOptions, stop: threading.Event | None 
             learner.out,
         )
         if learner.ready:
-            weights_pub.put(learner.weights_payload())
+            payload, extra = signed(learner.weights_payload())
+            weights_pub.put(payload, **extra)
         last_status, last_updates = time.monotonic(), 0
         while not stop.is_set():
             if learner.train_step(wait=0.05):
-                weights_pub.put(learner.weights_payload())
+                payload, extra = signed(learner.weights_payload())
+                weights_pub.put(payload, **extra)
             if learner.done():
                 break
             learner.record_episodes()
@@ -194,6 +208,7 @@ def serve(cfg: LearnerConfig, zopts: ZenohOptions, stop: threading.Event | None 
         worker.join(timeout=10)
         summary = learner.finish()
         token.undeclare()
+        live.close()
         for entity in (ingest_q, weights_q, weights_pub, status_pub):
             entity.undeclare()
         learner.close()

@@ -48,7 +48,7 @@ def live_services(session: zenoh.Session, namespace: str, timeout: float = 2.0) 
     found = []
     for reply in session.liveliness().get(keys.alive_pattern(namespace, "slam"), timeout=timeout):
         if reply.ok is not None:
-            found.append(keys.parse_alive(reply.ok.key_expr)[1])
+            found.append(keys.parse_alive(namespace, str(reply.ok.key_expr))[1])
     return sorted(set(found))
 
 

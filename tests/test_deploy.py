@@ -35,34 +35,39 @@ def test_every_config_loads(name):
 
 
 def test_acl_keeps_intruders_watchers_and_other_runs_out():
+    # (each role's own rules: tests/test_acl.py)
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     got = []
     with zenoh.open(config(DEPLOY / "router-auth.json5", "router", endpoint)):
         learner = zenoh.open(
             config(endpoint=endpoint, user="learner", password="change-me-learner")
         )
-        sub = learner.declare_subscriber(
-            "lab1/learner/status", lambda s: got.append(s.payload.to_bytes())
-        )
         actor = zenoh.open(config(endpoint=endpoint, user="actor", password="change-me-actor"))
         monitor = zenoh.open(
             config(endpoint=endpoint, user="monitor", password="change-me-monitor")
+        )
+        watcher = zenoh.open(  # another session: a put reaches its own session's subscribers
+            config(endpoint=endpoint, user="monitor", password="change-me-monitor")
+        )
+        sub = watcher.declare_subscriber(
+            "lab1/actor/*/status", lambda s: got.append(s.payload.to_bytes())
         )
         time.sleep(0.5)
         with pytest.raises(zenoh.ZError):  # no credentials: the router refuses the session
             zenoh.open(config(endpoint=endpoint))
         with pytest.raises(zenoh.ZError):  # wrong password
             zenoh.open(config(endpoint=endpoint, user="actor", password="guess"))
-        monitor.put("lab1/learner/status", b"monitor")  # watchers may not publish
-        actor.put("lab2/learner/status", b"other run")  # nor may anyone outside lab1/**
-        actor.put("lab1/learner/status", b"actor")
+        monitor.put("lab1/actor/a0/status", b"monitor")  # watchers may not publish
+        learner.put("lab1/actor/a0/status", b"learner")  # nor speak for an actor
+        actor.put("lab2/actor/a0/status", b"other run")  # nor may anyone outside lab1
+        actor.put("lab1/actor/a0/status", b"actor")
         deadline = time.monotonic() + 5
         while not got and time.monotonic() < deadline:
             time.sleep(0.05)
         time.sleep(0.5)
         assert got == [b"actor"]
         sub.undeclare()
-        for s in (learner, actor, monitor):
+        for s in (learner, actor, monitor, watcher):
             s.close()
 
 

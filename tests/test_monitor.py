@@ -36,7 +36,7 @@ def test_view_flags_silent_and_gone_roles():
         ("learner", "learner"),
         ("slam", "slam0"),
     ):
-        view.on_alive(f"ns/alive/{role}/{ident}", True)
+        view.on_alive(f"ns/alive/{role}/{ident}/1-host-1", True)
     view.on_sample("ns/actor/a0/status", status("actor", "a0", steps=10, steps_per_s=5.0))
     view.on_sample("ns/actor/a1/status", status("actor", "a1", steps=3, steps_per_s=1.0))
     learner = status(
@@ -60,7 +60,9 @@ def test_view_flags_silent_and_gone_roles():
     clock.t += 3.0
     view.on_sample("ns/actor/a1/status", status("actor", "a1", steps=9, steps_per_s=2.0))
     clock.t += 3.0
-    view.on_alive("ns/alive/actor/a1", False)
+    view.on_alive("ns/alive/actor/a0/2-host-2", True)  # a0 restarted, its old token
+    view.on_alive("ns/alive/actor/a0/1-host-1", False)  # leaves after the new one came
+    view.on_alive("ns/alive/actor/a1/1-host-1", False)
     doc = view.snapshot()
     assert doc["actors"]["a0"]["state"] == "silent"  # alive, but 6 s without telemetry
     assert doc["actors"]["a1"]["state"] == "gone" and doc["actors"]["a1"]["steps"] == 9
@@ -183,7 +185,7 @@ def test_dashboard_renders_every_section():
 
     clock = Clock()
     view = RunView("ns", clock=clock)
-    view.on_alive("ns/alive/actor/a0", True)
+    view.on_alive("ns/alive/actor/a0/1-host-1", True)
     view.on_sample(
         "ns/actor/a0/status", status("actor", "a0", steps=10, steps_per_s=5.0, policy_lag=1)
     )

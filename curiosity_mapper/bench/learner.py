@@ -211,7 +211,7 @@ def bench_transport(transitions: int = 200_000, batch_size: int = 256, log=print
         with open_session(ZenohOptions(connect=[endpoint], namespace=ns)) as session:
             deadline = time.monotonic() + 120
             while not list(
-                session.liveliness().get(keys.alive(ns, "learner", "learner"), timeout=1.0)
+                session.liveliness().get(keys.alive_pattern(ns, "learner"), timeout=1.0)
             ):
                 if time.monotonic() > deadline:
                     raise RunFailed("bench transport: the learner did not come up")

@@ -15,6 +15,65 @@ from curiosity_mapper.common.errors import ConfigError
 def add_commands(sub) -> None:
     _add_worlds(sub)
     _add_monitor(sub)
+    _add_acl(sub)
+    _add_signing_key(sub)
+
+
+# -- acl ------------------------------------------------------------------------
+
+
+def _add_acl(sub) -> None:
+    p = sub.add_parser(
+        "acl",
+        help="write a run's router config: logins and least-privilege rules per role",
+    )
+    p.add_argument("--namespace", required=True, help="the run's namespace (key prefix)")
+    p.add_argument(
+        "--credentials",
+        required=True,
+        help="user:password per line, one login per role (the router reads it at start)",
+    )
+    p.add_argument("--router-user", default="router")
+    p.add_argument("--router-password", default="change-me-router")
+    p.add_argument("--out", type=Path, default=None, help="file to write (default: stdout)")
+    p.set_defaults(handler=_run_acl)
+
+
+def _add_signing_key(sub) -> None:
+    p = sub.add_parser(
+        "signing-key",
+        help="make the Ed25519 pair the learner signs weights with (--sign-key / --verify-key)",
+    )
+    p.add_argument("--out", type=Path, required=True, help="folder for the two PEM files")
+    p.set_defaults(handler=_run_signing_key)
+
+
+def _run_signing_key(args) -> None:
+    from curiosity_mapper.common.signing import generate
+
+    try:
+        private, public = generate(args.out)
+    except OSError as exc:
+        raise ConfigError(f"cannot write keys to {args.out}: {exc.strerror}") from exc
+    print(f"learner --sign-key {private}\nactor/serve --verify-key {public}")
+
+
+def _run_acl(args) -> None:
+    from curiosity_mapper.common import acl
+    from curiosity_mapper.common.files import atomic_write_text
+
+    cfg = acl.router_config(
+        args.namespace, args.credentials, args.router_user, args.router_password
+    )
+    text = acl.render(cfg, args.namespace, args.credentials)
+    if args.out is None:
+        print(text, end="")
+        return
+    try:
+        atomic_write_text(args.out, text)
+    except OSError as exc:
+        raise ConfigError(f"cannot write {args.out}: {exc.strerror}") from exc
+    print(args.out)
 
 
 def _add_worlds(sub) -> None:
