@@ -16,6 +16,19 @@ Interfaces (the contract):
   ``{"action": [v, w], "policy_version": n}`` (``"actions"`` for a batch);
   ``GET /health``; ``GET /info`` (observation layout, action bounds, version,
   checkpoint). Bad input gets a 4xx with ``{"error": reason}``.
+
+Under load (issue 20), requests from every client, HTTP and Zenoh, go into
+one queue; one inference thread takes whatever is waiting (up to
+``--max-batch`` observations; ``--batch-window`` ms more for stragglers,
+default 0: only what is already there) and answers all of them with one
+forward pass, as SEED RL's central inference and Triton's dynamic batcher do.
+Every forward pass takes a multiple of :data:`BLOCK` rows (zero padded): a
+matrix product of fewer rows takes other MKL kernels and differs in the last
+bits (3.9e-7 on the shipped policy, one row against many), while from 16 rows
+on every row's answer is the same whatever the batch (tests/test_serve.py),
+so an answer never depends on the requests it shared a pass with. A full
+queue (``--max-queue``) answers 503 with ``Retry-After`` (Zenoh: an error
+reply), never a reset; the HTTP listen backlog is :data:`BACKLOG`.
 """
 
 from __future__ import annotations
@@ -24,8 +37,10 @@ import copy
 import json
 import logging
 import math
+import queue
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
@@ -42,6 +57,10 @@ from curiosity_mapper.common.spec import EnvironmentSpec
 
 log = logging.getLogger("serve")
 
+BLOCK = 16  # rows per matrix product: an answer never depends on its companions
+BACKLOG = 1024  # HTTP listen backlog (the stdlib's 5 reset connections under a burst)
+ANSWER_TIMEOUT_S = 30.0
+
 
 @dataclass
 class ServeConfig:
@@ -52,7 +71,13 @@ class ServeConfig:
     server_id: str = param("policy0", "this server's id (Zenoh key <ns>/serve/<id>/act)")
     http_host: str = param("127.0.0.1", "HTTP address to bind (0.0.0.0: every interface)")
     http_port: int = param(8080, "HTTP port (0: pick a free one; -1: no HTTP)")
-    max_batch: int = param(1024, "most observations in one request")
+    max_batch: int = param(1024, "most observations in one forward pass (and so in one request)")
+    batch_window: float = param(
+        0.0,
+        "ms the inference loop waits for more requests once one is there (0: it takes only "
+        "what is already waiting)",
+    )
+    max_queue: int = param(1024, "requests waiting for inference before new ones get 503")
     max_body: int = param(4_000_000, "largest HTTP request body, bytes")
     weights_timeout: float = param(60.0, "--follow: wait this long for the first weights, s")
     verify_key: str = param(
@@ -63,8 +88,10 @@ class ServeConfig:
     def __post_init__(self) -> None:
         if bool(self.checkpoint) == bool(self.follow):
             raise ConfigError("give exactly one of --checkpoint PATH or --follow")
-        if self.max_batch < 1 or self.max_body < 1 or self.threads < 1:
-            raise ConfigError("--max-batch, --max-body and --threads must be >= 1")
+        if self.max_batch < 1 or self.max_body < 1 or self.threads < 1 or self.max_queue < 1:
+            raise ConfigError("--max-batch, --max-body, --max-queue and --threads must be >= 1")
+        if not self.batch_window >= 0:
+            raise ConfigError("--batch-window must be >= 0 ms")
         keys.check_id(self.server_id, "server id")
 
 
@@ -74,6 +101,13 @@ class BadRequest(ValueError):
     def __init__(self, reason: str, status: int = 400) -> None:
         super().__init__(reason)
         self.status = status
+
+
+class Overloaded(BadRequest):
+    """The inference queue is full: try again shortly (HTTP 503)."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason, 503)
 
 
 @dataclass(frozen=True)
@@ -93,6 +127,8 @@ class PolicyServer:
         self.started = time.monotonic()
         self.requests = 0
         self.rejected = 0
+        self.forwards = 0  # forward passes: requests / forwards is the mean batch
+        self.rows = 0
         self._count = threading.Lock()
 
     def swap(self, actor: Actor, version: int) -> None:
@@ -127,11 +163,19 @@ class PolicyServer:
         return obs.astype(np.float32)
 
     @torch.no_grad()
-    def act(self, obs: np.ndarray) -> tuple[np.ndarray, int]:
-        served = self.current  # read once: one version answers the whole request
-        actions = served.actor(torch.from_numpy(obs)).numpy()
+    def act(self, obs: np.ndarray, requests: int = 1) -> tuple[np.ndarray, int]:
+        """Actions for ``obs`` (the rows of ``requests`` requests) from one
+        forward pass of one version, zero-padded to a multiple of :data:`BLOCK`
+        rows."""
+        served = self.current  # read once: one version answers the whole batch
+        n = obs.shape[0]
+        padded = np.zeros((-(-n // BLOCK) * BLOCK, obs.shape[1]), np.float32)
+        padded[:n] = obs
+        actions = served.actor(torch.from_numpy(padded)).numpy()[:n]
         with self._count:
-            self.requests += 1
+            self.requests += requests
+            self.forwards += 1
+            self.rows += n
         return actions, served.version
 
     def refused(self) -> None:
@@ -145,6 +189,8 @@ class PolicyServer:
             "uptime_s": round(time.monotonic() - self.started, 1),
             "requests": self.requests,
             "rejected": self.rejected,
+            "forwards": self.forwards,
+            "rows": self.rows,
         }
 
     def info(self) -> dict:
@@ -161,10 +207,112 @@ class PolicyServer:
         }
 
 
+# -- batching -------------------------------------------------------------------
+
+Done = Callable[[np.ndarray, int], None]  # (actions, policy version)
+
+
+class Batcher:
+    """One queue for every client, one inference thread (module docstring)."""
+
+    def __init__(
+        self, server: PolicyServer, max_rows: int, window_ms: float = 0.0, max_queue: int = 1024
+    ) -> None:
+        self.server, self.max_rows, self.window = server, max_rows, window_ms / 1000.0
+        self._queue: queue.Queue[tuple[np.ndarray, Done] | None] = queue.Queue(max_queue)
+        self._carry: tuple[np.ndarray, Done] | None = None  # did not fit the last batch
+        self._thread = threading.Thread(target=self._run, name="inference", daemon=True)
+        self._thread.start()
+
+    def submit(self, obs: np.ndarray, done: Done) -> None:
+        """Queue ``obs`` (one request's rows); ``done`` is called from the
+        inference thread. :class:`Overloaded` when the queue is full."""
+        try:
+            self._queue.put_nowait((obs, done))
+        except queue.Full:
+            self.server.refused()
+            raise Overloaded(
+                f"{self._queue.maxsize} requests are waiting for inference: retry shortly"
+            ) from None
+
+    def act(self, obs: np.ndarray, timeout: float = ANSWER_TIMEOUT_S) -> tuple[np.ndarray, int]:
+        """Submit and wait: the answer of the pass this request joined."""
+        answered = threading.Event()
+        out: list = []
+
+        def done(actions: np.ndarray, version: int) -> None:
+            out.append((actions, version))
+            answered.set()
+
+        self.submit(obs, done)
+        if not answered.wait(timeout):
+            raise Overloaded(f"no answer within {timeout:.0f} s: the server is overloaded")
+        return out[0]
+
+    def _take(self) -> list[tuple[np.ndarray, Done]] | None:
+        first = self._carry or self._queue.get()
+        self._carry = None
+        if first is None:
+            return None
+        batch, rows = [first], len(first[0])
+        deadline = time.monotonic() + self.window
+        while rows < self.max_rows:
+            try:
+                wait = deadline - time.monotonic()
+                item = self._queue.get(timeout=wait) if wait > 0 else self._queue.get_nowait()
+            except queue.Empty:
+                break
+            if item is None:
+                self._queue.put(None)  # close() after this batch
+                break
+            if rows + len(item[0]) > self.max_rows:
+                self._carry = item
+                break
+            batch.append(item)
+            rows += len(item[0])
+        return batch
+
+    def _run(self) -> None:
+        while True:
+            batch = self._take()
+            if batch is None:
+                return
+            self._answer(batch)
+            # Nothing of an answered request may outlive its answer: a Zenoh
+            # query ends (its final reply) only when its last reference goes.
+            batch.clear()
+            del batch
+
+    def _answer(self, batch: list[tuple[np.ndarray, Done]]) -> None:
+        obs = batch[0][0] if len(batch) == 1 else np.concatenate([b[0] for b in batch])
+        try:
+            actions, version = self.server.act(obs, requests=len(batch))
+        except Exception:  # a bad pass must not stop the loop; each waiter times out
+            log.exception("inference failed for a batch of %d requests", len(batch))
+            return
+        start = 0
+        for rows, done in batch:
+            done(actions[start : start + len(rows)], version)
+            start += len(rows)
+
+    def close(self) -> None:
+        self._queue.put(None)
+        self._thread.join(timeout=5)
+
+
 # -- HTTP ---------------------------------------------------------------------
 
 
-def make_http_server(server: PolicyServer, host: str, port: int, max_body: int):
+class _Server(ThreadingHTTPServer):
+    request_queue_size = BACKLOG
+    daemon_threads = True
+
+
+def make_http_server(
+    server: PolicyServer, host: str, port: int, max_body: int, batcher: Batcher | None = None
+):
+    infer = batcher.act if batcher is not None else server.act
+
     class Handler(BaseHTTPRequestHandler):
         protocol_version = "HTTP/1.1"  # keep-alive: a robot loop reuses one connection
         # Headers and body are two writes: with Nagle on, the second waits for
@@ -174,17 +322,19 @@ def make_http_server(server: PolicyServer, host: str, port: int, max_body: int):
         def log_message(self, fmt, *args) -> None:
             log.debug("%s " + fmt, self.client_address[0], *args)
 
-        def _send(self, status: int, doc: dict) -> None:
+        def _send(self, status: int, doc: dict, headers: dict | None = None) -> None:
             body = json.dumps(doc).encode()
             self.send_response(status)
             self.send_header("Content-Type", "application/json")
             self.send_header("Content-Length", str(len(body)))
+            for name, value in (headers or {}).items():
+                self.send_header(name, value)
             self.end_headers()
             self.wfile.write(body)
 
-        def _refuse(self, status: int, reason: str) -> None:
+        def _refuse(self, status: int, reason: str, headers: dict | None = None) -> None:
             server.refused()
-            self._send(status, {"error": reason})
+            self._send(status, {"error": reason}, headers)
 
         def do_GET(self) -> None:
             if self.path == "/health":
@@ -220,7 +370,11 @@ def make_http_server(server: PolicyServer, host: str, port: int, max_body: int):
             except BadRequest as exc:
                 self._refuse(exc.status, str(exc))
                 return
-            actions, version = server.act(obs)
+            try:
+                actions, version = infer(obs)
+            except Overloaded as exc:
+                self._refuse(503, str(exc), {"Retry-After": "1"})
+                return
             if batched:
                 self._send(200, {"actions": actions.tolist(), "policy_version": version})
             else:
@@ -231,15 +385,15 @@ def make_http_server(server: PolicyServer, host: str, port: int, max_body: int):
 
         do_DELETE = do_PATCH = do_PUT
 
-    httpd = ThreadingHTTPServer((host, port), Handler)
-    httpd.daemon_threads = True
-    return httpd
+    return _Server((host, port), Handler)
 
 
 # -- Zenoh --------------------------------------------------------------------
 
 
-def on_zenoh_query(server: PolicyServer, query) -> None:
+def on_zenoh_query(server: PolicyServer, query, batcher: Batcher | None = None) -> None:
+    """Answer one act query; with a batcher, from the inference thread (the
+    query is held until then, never blocking Zenoh's callback thread)."""
     payload = query.payload.to_bytes() if query.payload is not None else b""
     try:
         msg = decode(payload, expect="act")
@@ -248,14 +402,23 @@ def on_zenoh_query(server: PolicyServer, query) -> None:
         server.refused()
         query.reply_err(error_payload(str(exc)))
         return
-    actions, version = server.act(obs)
-    query.reply(query.key_expr, encode("act.reply", actions=actions, policy_version=version))
+
+    def reply(actions: np.ndarray, version: int) -> None:
+        query.reply(query.key_expr, encode("act.reply", actions=actions, policy_version=version))
+
+    if batcher is None:
+        reply(*server.act(obs))
+        return
+    try:
+        batcher.submit(obs, reply)
+    except Overloaded as exc:
+        query.reply_err(error_payload(str(exc)))
 
 
 # -- the process ----------------------------------------------------------------
 
 
-def _initial(cfg: ServeConfig, session, namespace: str):
+def _initial(cfg: ServeConfig, session, namespace: str, hint: str = ""):
     """(server, follow): ``follow`` is (receiver, local policy) with --follow, else None."""
     if cfg.checkpoint:
         actor, meta = load_policy(cfg.checkpoint)
@@ -275,7 +438,9 @@ def _initial(cfg: ServeConfig, session, namespace: str):
     policy = LocalPolicy()
     if not receiver.fetch(policy, cfg.weights_timeout):
         receiver.close()
-        raise RunFailed(f"--follow: no weights from a learner within {cfg.weights_timeout:.0f} s")
+        raise RunFailed(
+            f"--follow: no weights from a learner within {cfg.weights_timeout:.0f} s{hint}"
+        )
     first = policy.actor.body[0]
     meta = {
         "obs_dim": first.in_features,
@@ -293,18 +458,24 @@ def _initial(cfg: ServeConfig, session, namespace: str):
 def serve(cfg: ServeConfig, zopts, stop: threading.Event, ready=None) -> dict:
     """Serve until ``stop``; ``ready(info)`` is called once both interfaces are up."""
     from curiosity_mapper.common.presence import claim
-    from curiosity_mapper.common.transport import open_session
+    from curiosity_mapper.common.transport import access_hint, open_session
 
     torch.set_num_threads(cfg.threads)
     with open_session(zopts) as session:
         token, _ = claim(session, zopts.namespace, "serve", cfg.server_id)  # before serving
-        server, follow = _initial(cfg, session, zopts.namespace)
+        flows = [
+            ("query", keys.learner_weights_query(zopts.namespace)),
+            ("declare_subscriber", keys.learner_weights(zopts.namespace)),
+        ]
+        server, follow = _initial(cfg, session, zopts.namespace, access_hint(zopts, flows))
+        batcher = Batcher(server, cfg.max_batch, cfg.batch_window, cfg.max_queue)
         queryable = session.declare_queryable(
-            keys.serve_act(zopts.namespace, cfg.server_id), lambda q: on_zenoh_query(server, q)
+            keys.serve_act(zopts.namespace, cfg.server_id),
+            lambda q: on_zenoh_query(server, q, batcher),
         )
         httpd = None
         if cfg.http_port >= 0:
-            httpd = make_http_server(server, cfg.http_host, cfg.http_port, cfg.max_body)
+            httpd = make_http_server(server, cfg.http_host, cfg.http_port, cfg.max_body, batcher)
             threading.Thread(target=httpd.serve_forever, daemon=True, name="http").start()
         port = httpd.server_address[1] if httpd else None
         up = {
@@ -336,6 +507,7 @@ def serve(cfg: ServeConfig, zopts, stop: threading.Event, ready=None) -> dict:
             follow[0].close()
         token.undeclare()
         queryable.undeclare()
+        batcher.close()
     return {**up, "requests": server.requests, "rejected": server.rejected}
 
 

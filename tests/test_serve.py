@@ -4,6 +4,7 @@ import http.client
 import json
 import socket
 import subprocess
+import threading
 import time
 
 import numpy as np
@@ -230,3 +231,101 @@ def test_serve_refuses_a_missing_file_and_an_ambiguous_source():
         timeout=60,
     )
     assert run.returncode != 0 and "exactly one of --checkpoint PATH or --follow" in run.stderr
+
+
+# -- under load (issue 20): in-process server, real HTTP sockets ------------------
+
+
+@pytest.fixture
+def batched():
+    from curiosity_mapper.serve import Batcher, PolicyServer, make_http_server
+
+    actor, meta = load_policy(POLICY)
+    server = PolicyServer(actor.eval(), meta, 7, "test", max_batch=1024)
+    batcher = Batcher(server, 1024)
+    httpd = make_http_server(server, "127.0.0.1", 0, 4_000_000, batcher)
+    thread = threading.Thread(target=httpd.serve_forever, daemon=True)
+    thread.start()
+    yield server, batcher, httpd.server_address[1]
+    httpd.shutdown()
+    httpd.server_close()
+    batcher.close()
+
+
+def test_an_answer_is_the_same_alone_or_batched_with_others(batched):
+    server, batcher, _ = batched
+    rows = np.stack([observation(s) for s in range(64)])
+    alone = [batcher.act(rows[i : i + 1])[0] for i in range(64)]
+    assert server.forwards == 64
+    answers = [None] * 64
+    gate = threading.Barrier(64)
+
+    def client(i):
+        gate.wait()
+        answers[i] = batcher.act(rows[i : i + 1])[0]
+
+    threads = [threading.Thread(target=client, args=(i,)) for i in range(64)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert server.forwards < 64 + 64  # they shared passes ...
+    assert all(np.array_equal(a, b) for a, b in zip(alone, answers, strict=True))  # bit for bit
+    mixed = batcher.act(rows[:5])[0]  # one request of several rows: the same again
+    assert np.array_equal(mixed, np.concatenate(alone[:5]))
+    np.testing.assert_allclose(mixed, expected(server.current.actor, rows[:5]), atol=1e-6)
+
+
+def test_a_burst_of_connections_queues_instead_of_resetting(batched):
+    _, _, port = batched
+    body = json.dumps({"observation": observation(1).tolist()}).encode()
+    request = (
+        f"POST /act HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+        f"Content-Length: {len(body)}\r\n\r\n"
+    ).encode() + body
+    t0 = time.monotonic()
+    socks = [socket.create_connection(("127.0.0.1", port), timeout=30) for _ in range(300)]
+    # The kernel completes them all at once (a backlog of 5 took SYN retries: 44 s here).
+    assert time.monotonic() - t0 < 3.0
+    for s in socks:  # every connection open before any is served: the backlog holds them
+        s.sendall(request)
+    statuses = []
+    for s in socks:
+        statuses.append(s.makefile("rb").readline().split()[1])
+        s.close()
+    assert statuses == [b"200"] * 300
+
+
+def test_a_full_queue_answers_503_with_retry_after():
+    from curiosity_mapper.serve import Batcher, Overloaded, PolicyServer, make_http_server
+
+    actor, meta = load_policy(POLICY)
+    release = threading.Event()
+
+    class Slow(PolicyServer):
+        def act(self, obs, requests=1):
+            release.wait(10)  # the inference thread is busy while the queue fills
+            return super().act(obs, requests)
+
+    server = Slow(actor.eval(), meta, 1, "test", max_batch=1)
+    batcher = Batcher(server, max_rows=1, max_queue=2)
+    httpd = make_http_server(server, "127.0.0.1", 0, 4_000_000, batcher)
+    threading.Thread(target=httpd.serve_forever, daemon=True).start()
+    try:
+        row = observation(2)[None]
+        for _ in range(3):  # one in the pass, two waiting
+            batcher.submit(row, lambda a, v: None)
+            time.sleep(0.05)
+        with pytest.raises(Overloaded):
+            batcher.submit(row, lambda a, v: None)
+        conn = http.client.HTTPConnection("127.0.0.1", httpd.server_address[1], timeout=10)
+        conn.request("POST", "/act", json.dumps({"observation": row[0].tolist()}))
+        reply = conn.getresponse()
+        assert reply.status == 503 and reply.getheader("Retry-After") == "1"
+        assert "retry" in json.loads(reply.read())["error"]
+        release.set()
+    finally:
+        release.set()
+        httpd.shutdown()
+        httpd.server_close()
+        batcher.close()

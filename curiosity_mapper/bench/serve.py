@@ -1,4 +1,5 @@
-"""``bench serve``: latency of one action request, over HTTP and over Zenoh.
+"""``bench serve``: latency of one action request, over HTTP and over Zenoh;
+with ``--connections``, throughput and latency under N concurrent clients.
 
 A real ``serve`` process (its own OS process, loopback only) serves the
 policy file; this process sends ``requests`` sequential requests through each
@@ -41,7 +42,7 @@ def _observations(n: int, seed: int = 0) -> np.ndarray:
     return np.asarray(out, dtype=np.float32)
 
 
-def start_server(checkpoint: str, port: int, namespace: str, timeout: float = 60.0):
+def start_server(checkpoint: str, port: int, namespace: str, timeout: float = 60.0, extra=()):
     """A serve process on loopback; returns (process, its 'up' line)."""
     cmd = [
         sys.executable,
@@ -56,6 +57,7 @@ def start_server(checkpoint: str, port: int, namespace: str, timeout: float = 60
         f"tcp/127.0.0.1:{port}",
         "--namespace",
         namespace,
+        *extra,
     ]
     proc = subprocess.Popen(
         cmd,
@@ -147,3 +149,134 @@ def bench_serve(checkpoint: str, requests: int = 2000, batch: int = 1, log=print
         "max_abs_diff_vs_checkpoint": err,
         "server_exit_code": proc.returncode,
     }
+
+
+# -- under load (issue 20) -------------------------------------------------------
+
+
+async def _http_client(port: int, body: bytes, stop_at: float, lat: list, errors: list) -> None:
+    """One keep-alive connection sending POST /act back to back until
+    ``stop_at``; a reset or a non-200 answer counts as an error (then it
+    connects again)."""
+    import asyncio
+
+    head = (
+        f"POST /act HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
+        f"Content-Length: {len(body)}\r\n\r\n"
+    ).encode()
+    request = head + body
+    reader = writer = None
+    while time.perf_counter() < stop_at:
+        try:
+            if writer is None:
+                reader, writer = await asyncio.open_connection("127.0.0.1", port)
+            t0 = time.perf_counter()
+            writer.write(request)
+            status_line = await reader.readline()
+            length = 0
+            while (line := await reader.readline()) not in (b"\r\n", b""):
+                if line.lower().startswith(b"content-length:"):
+                    length = int(line.split(b":")[1])
+            await reader.readexactly(length)
+            if not status_line.startswith(b"HTTP/1.1 200"):
+                errors.append(status_line.decode(errors="replace").strip() or "closed")
+                continue
+            lat.append(1000 * (time.perf_counter() - t0))
+        except (OSError, asyncio.IncompleteReadError, ValueError) as exc:
+            errors.append(type(exc).__name__)
+            if writer is not None:
+                writer.close()
+            reader = writer = None
+    if writer is not None:
+        writer.close()
+
+
+def _health(port: int) -> dict:
+    conn = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
+    conn.request("GET", "/health")
+    doc = json.loads(conn.getresponse().read())
+    conn.close()
+    return doc
+
+
+def _point(interface: str, n: int, seconds: float, lat: list, errors: list, before, after):
+    done = after["requests"] - before["requests"]
+    forwards = max(after["forwards"] - before["forwards"], 1)
+    p50, p99 = _percentiles(lat) if lat else (None, None)
+    return {
+        "interface": interface,
+        "connections": n,
+        "seconds": seconds,
+        "requests": len(lat),
+        "requests_per_s": round(len(lat) / seconds, 1),
+        "p50_ms": p50,
+        "p99_ms": p99,
+        "errors": len(errors),
+        "error_kinds": sorted(set(errors))[:5],
+        "mean_batch": round(done / forwards, 2),
+    }
+
+
+def bench_serve_load(
+    checkpoint: str, connections: list[int], seconds: float = 10.0, log=print, extra=()
+) -> list[dict]:
+    """Closed-loop load, N concurrent clients per point, for HTTP (one asyncio
+    loop, N keep-alive connections) and Zenoh (N threads, one ``get`` at a
+    time each) against one ``serve`` process: one record per point."""
+    import asyncio
+    import threading
+
+    obs = _observations(64)
+    body = json.dumps({"observation": obs[0].tolist()}).encode()
+    port = free_tcp_port()
+    ns = f"benchload{port}"
+    proc, up = start_server(checkpoint, port, ns, extra=extra)
+    http_port = up["http_port"]
+    log(f"[bench serve] server pid {proc.pid}: http port {http_port}, key {up['key']}")
+    out = []
+    try:
+        for n in connections:
+            lat, errors = [], []
+            before = _health(http_port)
+            stop_at = time.perf_counter() + seconds
+
+            async def clients(n=n, lat=lat, errors=errors, stop_at=stop_at):
+                await asyncio.gather(
+                    *(_http_client(http_port, body, stop_at, lat, errors) for _ in range(n))
+                )
+
+            asyncio.run(clients())
+            out.append(_point("http", n, seconds, lat, errors, before, _health(http_port)))
+            log(f"[bench serve] {json.dumps(out[-1])}")
+        zopts = ZenohOptions(mode="client", connect=[f"tcp/127.0.0.1:{port}"], namespace=ns)
+        with open_session(zopts) as session:
+            key = keys.serve_act(ns, up["server_id"])
+            payload = encode("act", observation=obs[:1])
+            for n in connections:
+                lat, errors = [], []
+                before = _health(http_port)
+                stop_at = time.perf_counter() + seconds
+
+                def client(lat=lat, errors=errors, stop_at=stop_at):
+                    while time.perf_counter() < stop_at:
+                        t0 = time.perf_counter()
+                        replies = list(session.get(key, payload=payload, timeout=10.0))
+                        if len(replies) == 1 and replies[0].ok is not None:
+                            lat.append(1000 * (time.perf_counter() - t0))
+                        else:
+                            errors.append("error reply" if replies else "no reply")
+
+                threads = [threading.Thread(target=client) for _ in range(n)]
+                for t in threads:
+                    t.start()
+                for t in threads:
+                    t.join()
+                out.append(_point("zenoh", n, seconds, lat, errors, before, _health(http_port)))
+                log(f"[bench serve] {json.dumps(out[-1])}")
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+    return out

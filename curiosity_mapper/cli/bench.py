@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
@@ -125,6 +126,19 @@ def _add_bench_learner_transport(which) -> None:
     sv.add_argument("--checkpoint", default="results/policies/curiosity_env1.pt")
     sv.add_argument("--requests", type=int, default=2000, help="requests per interface")
     sv.add_argument("--batch", type=int, default=1, help="observations per request")
+    sv.add_argument(
+        "--connections",
+        default="",
+        help="under load instead: N concurrent clients per point, e.g. 1,16,128,256 "
+        "(one JSON line per point and interface)",
+    )
+    sv.add_argument("--seconds", type=float, default=10.0, help="--connections: per point")
+    sv.add_argument(
+        "--server-arg",
+        action="append",
+        default=[],
+        help="--connections: an extra serve flag, e.g. --server-arg=--batch-window=1",
+    )
     sv.add_argument("--json", action="store_true", help="print one JSON object last")
     sv.set_defaults(handler=_run_bench_serve)
 
@@ -156,6 +170,26 @@ def _run_bench_serve(args) -> None:
         raise ConfigError("bench serve: --requests must be >= 10 and --batch >= 1")
     if not Path(args.checkpoint).is_file():
         raise ConfigError(f"bench serve: no such policy file: {args.checkpoint}")
+    if args.connections:
+        from curiosity_mapper.bench.serve import bench_serve_load
+
+        points = _int_list(args.connections, "bench serve: --connections")
+        if not args.seconds > 0:
+            raise ConfigError("bench serve: --seconds must be > 0")
+        records = bench_serve_load(
+            args.checkpoint, list(points), args.seconds, log=log, extra=args.server_arg
+        )
+        for record in records:
+            if args.json:
+                print(json.dumps(record), flush=True)
+            else:
+                print(
+                    f"{record['interface']:<6} {record['connections']:>4} connections: "
+                    f"{record['requests_per_s']:>8} req/s  p50 {record['p50_ms']} ms  "
+                    f"p99 {record['p99_ms']} ms  errors {record['errors']}  "
+                    f"mean batch {record['mean_batch']}"
+                )
+        return
     emit(bench_serve(args.checkpoint, args.requests, args.batch, log=log), args.json)
 
 
