@@ -33,6 +33,7 @@ import torch
 from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig, environment_spec
 from curiosity_mapper.actors.guide import GuideConfig, frontier_guide
 from curiosity_mapper.actors.noise import NoiseConfig, make_exploration
+from curiosity_mapper.actors.recording import EpisodeRecorder
 from curiosity_mapper.actors.sender import TransitionSender
 from curiosity_mapper.actors.weights import WeightReceiver
 from curiosity_mapper.common import keys
@@ -80,6 +81,9 @@ class ActorConfig:
     status_every: float = param(2.0, "seconds between status messages")
     torch_threads: int = param(1, "threads for the local policy")
     report: str = param("", "write the final report (JSON: episodes, env_steps, ...) here on exit")
+    record: str = param(
+        "", "write every episode as an MCAP file into this folder (Foxglove)", metavar="DIR"
+    )
     noise: NoiseConfig = field(default_factory=NoiseConfig)
     guide: GuideConfig = field(default_factory=GuideConfig)
     env: EnvConfig = field(default_factory=EnvConfig)
@@ -138,6 +142,7 @@ class ActorLoop:
         self.telemetry = telemetry or Telemetry()
         self.stop = stop or threading.Event()
         self.slam_info = slam_info or {"mode": cfg.slam}
+        self.recorder = EpisodeRecorder(cfg.record, label=cfg.actor_id) if cfg.record else None
         self.rng = np.random.default_rng(cfg.seed)
         self.explore = make_exploration(cfg.noise, self.rng)
         self.guide = (
@@ -184,6 +189,8 @@ class ActorLoop:
         if self.obs is None:
             seed = int(self.rng.integers(2**31)) if self.episodes == 0 else None
             self.obs, self.info = self.env.reset(seed=seed)
+            if self.recorder is not None:
+                self.recorder.start(self.env)
             self.explore.reset(self.policy.actor, self.policy.version)
             if self.guide is not None:
                 self.guide.reset(self.info["completeness"], self.policy.version)
@@ -199,6 +206,10 @@ class ActorLoop:
         if self.guide is not None:
             self.guide.observe(self.info["completeness"])
         done = terminated or truncated
+        if self.recorder is not None:
+            self.recorder.step(self.env, action, reward, self.info)
+            if done:
+                self.recorder.finish(self.env)
         self.sink.add(
             self.obs, action, reward, next_obs, terminated, self.policy.version, episode_end=done
         )
@@ -266,6 +277,8 @@ class ActorLoop:
     def close(self, flush_timeout: float = 30.0) -> dict:
         """Flush the sink, close the env, send the last status: the final report."""
         flushed = self.sink.close(timeout=flush_timeout)
+        if self.recorder is not None:  # an episode cut by the budget: its file as far as it got
+            self.recorder.close()
         self.env.close()
         self.telemetry.status(self.status())
         result = {

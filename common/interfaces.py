@@ -57,6 +57,10 @@ class PoseSource(abc.ABC):
     def map(self) -> OccupancyGrid:
         """The current map (the best particle's, for a particle filter)."""
 
+    def particles(self) -> np.ndarray | None:
+        """The filter's particle poses (N, 3), where this source has them here."""
+        return None
+
     def close(self) -> None:
         """Release whatever the source holds (sessions, processes)."""
 

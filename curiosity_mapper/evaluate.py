@@ -25,6 +25,7 @@ import numpy as np
 from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig, config_for_spec
 from curiosity_mapper.actors.frontier import explorer_for
 from curiosity_mapper.actors.policies import RandomPolicy
+from curiosity_mapper.actors.recording import EpisodeRecorder
 from curiosity_mapper.common.catalog import resolve_world
 from curiosity_mapper.common.errors import ConfigError
 from curiosity_mapper.common.policy import greedy_action, load_policy
@@ -72,9 +73,12 @@ def policy_label(spec: str) -> str:
     return spec if spec in BUILTIN_POLICIES else Path(spec).stem
 
 
-def run_episode(env: ApartmentExploreEnv, policy, start: int, seed: int) -> dict:
+def run_episode(env: ApartmentExploreEnv, policy, start: int, seed: int, recorder=None) -> dict:
+    """One episode; ``recorder`` (an :class:`EpisodeRecorder`) writes it as MCAP."""
     obs, info = env.reset(seed=seed, options={"start": start})
     policy.reset()
+    if recorder is not None:
+        recorder.start(env)
     done, think = False, []
     while not done:
         t0 = time.perf_counter()
@@ -82,8 +86,12 @@ def run_episode(env: ApartmentExploreEnv, policy, start: int, seed: int) -> dict
         think.append(time.perf_counter() - t0)
         if policy.finished:
             break
-        obs, _, terminated, truncated, info = env.step(action)
+        obs, reward, terminated, truncated, info = env.step(action)
         done = terminated or truncated
+        if recorder is not None:
+            recorder.step(env, action, reward, info, getattr(policy, "goal_xy", None))
+    if recorder is not None:
+        recorder.finish(env)
     completeness = info.get("final_completeness")
     if completeness is None:  # stopped by the policy, not by the env
         completeness = env.map_completeness()
@@ -120,9 +128,11 @@ def evaluate(
     seed: int = 0,
     log=print,
     poses: str = "rbpf",
+    record: Path | None = None,
 ) -> dict:
     """``poses``: ``rbpf`` (the test protocol) or ``truth`` (known poses: the
-    cheap validation of model selection)."""
+    cheap validation of model selection); ``record``: a folder for one MCAP
+    file per episode."""
     if poses not in ("rbpf", "truth"):
         raise ConfigError(f"poses must be rbpf or truth, got {poses!r}")
     base = replace(env_cfg or EnvConfig(completeness_goal=EVAL_GOAL), pose_source=poses)
@@ -142,6 +152,7 @@ def evaluate(
         )
     all_runs, per_world = [], {}
     label = policy_label(spec)
+    recorder = EpisodeRecorder(record, label=label) if record is not None else None
     for world in worlds:
         env = make_env(replace(base, world=world))
         if starts > len(env.world.starts):
@@ -150,8 +161,10 @@ def evaluate(
         world_runs = []
         for k in range(starts):
             for r in range(runs):
-                episode = run_episode(env, policy, k, seed + 1000 * k + r)
+                episode = run_episode(env, policy, k, seed + 1000 * k + r, recorder)
                 result = {"world": env.world.name, **episode, "run": r}
+                if recorder is not None and recorder.files and not recorder.failed:
+                    result["recording"] = str(recorder.files[-1])
                 if out is not None:
                     picture = out / f"{label}_{env.world.name}_start{k}_run{r}.png"
                     env.save_png(picture, f"{label} on {env.world.name}, start {k}, run {r}")

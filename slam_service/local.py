@@ -32,6 +32,9 @@ class RbpfPoseSource(PoseSource):
     def map(self) -> OccupancyGrid:
         return self.filter.best_map()
 
+    def particles(self):
+        return self.filter.poses.copy()
+
 
 def _estimate(u: SlamUpdate) -> PoseEstimate:
     return PoseEstimate(u.pose, u.completeness, u.entropy, u.processed, u.neff, u.seconds)

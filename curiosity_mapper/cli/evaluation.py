@@ -25,6 +25,9 @@ def _add_demo(sub) -> None:
     p.add_argument("--policy", choices=["wander", "random"], default="wander")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=Path("runs/demo"), help="folder for the picture")
+    p.add_argument(
+        "--record", type=Path, default=None, metavar="FILE", help="the episode as an MCAP file"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object last")
     add_arguments(p, EnvConfig)
     p.set_defaults(handler=_run_demo)
@@ -34,7 +37,8 @@ def _run_demo(args) -> None:
     from curiosity_mapper.actors.demo import run_demo
     from curiosity_mapper.actors.env import EnvConfig
 
-    emit(run_demo(from_namespace(EnvConfig, args), args.policy, args.seed, args.out), args.json)
+    cfg = from_namespace(EnvConfig, args)
+    emit(run_demo(cfg, args.policy, args.seed, args.out, args.record), args.json)
 
 
 def _add_evaluate(sub) -> None:
@@ -67,6 +71,13 @@ def _add_evaluate(sub) -> None:
         default=Path("runs/evaluate"),
         help="pictures, <policy>.json and <policy>.md",
     )
+    p.add_argument(
+        "--record",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="one MCAP file per episode (scan, tf, map, particles, ...; open in Foxglove)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object last")
     p.set_defaults(handler=_run_evaluate)
 
@@ -91,6 +102,7 @@ def _run_evaluate(args) -> None:
         args.seed,
         log=log,
         poses=args.poses,
+        record=args.record,
     )
     if args.json:
         print(json.dumps(doc), flush=True)
