@@ -307,3 +307,53 @@ class EpisodeRecorder:
     def _map(self, env, t: float) -> None:
         grid = env.pose_source.map()
         self._log("/map", _grid(occupancy_cells(grid), grid.resolution, grid.origin, _stamp(t)), t)
+
+
+def layout() -> str:
+    """The Foxglove layout for these topics (``deploy/foxglove/layout.json``):
+    a 3D panel (map, scan, particles, true pose, novelty, goal; fixed frame
+    ``map``) beside plots of completeness and the action."""
+    import foxglove.layouts as fl
+
+    topics = {
+        "/map": fl.BaseRendererGridTopicSettings(
+            visible=True, color_mode="gradient", min_value=-1, max_value=100
+        ),
+        "/world": fl.BaseRendererGridTopicSettings(visible=False),
+        "/scan": fl.BaseRendererLaserScanTopicSettings(visible=True, point_size=4),
+        "/particles": fl.BaseRendererPosesTopicSettings(visible=True, type="arrow"),
+        "/ground_truth": fl.BaseRendererPoseTopicSettings(visible=True, type="arrow"),
+        "/novelty": fl.BaseRendererSceneUpdateTopicSettings(visible=True),
+        "/goal": fl.BaseRendererPoseTopicSettings(visible=True, type="axis"),
+    }
+    scene = fl.ThreeDeePanel(
+        title="map, scan, particles, path",
+        config=fl.ThreeDeeConfig(topics=topics, fixed_frame="map", follow_tf="base_link"),
+    )
+    plots = fl.SplitContainer(
+        direction="column",
+        items=[
+            fl.SplitItem(
+                content=fl.PlotPanel(
+                    title="completeness",
+                    config=fl.PlotConfig(paths=[fl.PlotSeries(value="/step.completeness")]),
+                )
+            ),
+            fl.SplitItem(
+                content=fl.PlotPanel(
+                    title="action",
+                    config=fl.PlotConfig(
+                        paths=[
+                            fl.PlotSeries(value="/step.action_v", label="v"),
+                            fl.PlotSeries(value="/step.action_w", label="w"),
+                        ]
+                    ),
+                )
+            ),
+        ],
+    )
+    content = fl.SplitContainer(
+        direction="row",
+        items=[fl.SplitItem(proportion=2, content=scene), fl.SplitItem(content=plots)],
+    )
+    return json.dumps(json.loads(fl.Layout(content=content).to_json()), indent=1) + "\n"

@@ -133,3 +133,15 @@ def test_recording_costs_little(tmp_path):
     size = (tmp_path / "episode_env2_0001.mcap").stat().st_size
     print(json.dumps({"steps_per_s": rates, "bytes": size}))
     assert size < 2_000_000 and rates["on"] > 0.3 * rates["off"]
+
+
+def test_the_shipped_foxglove_layout_is_the_generators_and_names_recorded_topics():
+    from curiosity_mapper.actors.recording import layout
+
+    with open("deploy/foxglove/layout.json") as fh:
+        shipped = fh.read()
+    assert shipped == layout()
+    doc = json.loads(shipped)
+    scene = doc["content"]["items"][0]["content"]
+    assert scene["panelType"] == "ThreeDee" and scene["config"]["fixedFrame"] == "map"
+    assert set(scene["config"]["topics"]) <= set(SCHEMAS)
