@@ -79,6 +79,9 @@ class ActorConfig:
         metavar="PEM",
     )
     status_every: float = param(2.0, "seconds between status messages")
+    state_every: int = param(
+        5, "env steps between live-state messages (poses, scan) for monitor --foxglove; 0: none"
+    )
     torch_threads: int = param(1, "threads for the local policy")
     report: str = param("", "write the final report (JSON: episodes, env_steps, ...) here on exit")
     record: str = param(
@@ -99,6 +102,9 @@ class Telemetry:
     def episode(self, summary: dict) -> None:
         pass
 
+    def state(self, fields: dict) -> None:
+        pass
+
 
 class ZenohTelemetry(Telemetry):
     def __init__(self, session, ns: str, actor_id: str) -> None:
@@ -112,12 +118,18 @@ class ZenohTelemetry(Telemetry):
         self.episode_pub = session.declare_publisher(
             keys.actor_episode(ns, actor_id), congestion_control=drop
         )
+        self.state_pub = session.declare_publisher(
+            keys.actor_state(ns, actor_id), congestion_control=drop
+        )
 
     def status(self, stats: dict) -> None:
         self.status_pub.put(encode("status", role="actor", id=self.actor_id, stats=stats))
 
     def episode(self, summary: dict) -> None:
         self.episode_pub.put(encode("episode", **summary))
+
+    def state(self, fields: dict) -> None:
+        self.state_pub.put(encode("state", actor=self.actor_id, **fields))
 
 
 class ActorLoop:
@@ -206,6 +218,18 @@ class ActorLoop:
         if self.guide is not None:
             self.guide.observe(self.info["completeness"])
         done = terminated or truncated
+        if self.cfg.state_every and self.steps % self.cfg.state_every == 0:
+            self.telemetry.state(
+                {
+                    "actions": int(self.info["actions"]),
+                    "episode": self.episodes + 1,
+                    "world": str(self.info["world"]),
+                    "pose_estimate": self.info["pose_estimate"],
+                    "pose": self.info["pose"],
+                    "ranges": self.env.sim.ranges,
+                    "completeness": float(self.info["completeness"]),
+                }
+            )
         if self.recorder is not None:
             self.recorder.step(self.env, action, reward, self.info)
             if done:

@@ -81,7 +81,7 @@ def _stamp(seconds: float):
     return Timestamp(sec, int(round((seconds - sec) * 1e9)))
 
 
-def _pose(x: float, y: float, theta: float):
+def pose_message(x: float, y: float, theta: float):
     from foxglove.messages import Pose, Quaternion, Vector3
 
     return Pose(
@@ -90,14 +90,14 @@ def _pose(x: float, y: float, theta: float):
     )
 
 
-def _grid(cells: np.ndarray, resolution: float, origin, stamp, frame: str = "map"):
+def grid_message(cells: np.ndarray, resolution: float, origin, stamp, frame: str = "map"):
     from foxglove.messages import Grid, PackedElementField, PackedElementFieldNumericType, Vector2
 
     h, w = cells.shape
     return Grid(
         timestamp=stamp,
         frame_id=frame,
-        pose=_pose(origin[0], origin[1], 0.0),
+        pose=pose_message(origin[0], origin[1], 0.0),
         column_count=w,
         cell_size=Vector2(x=resolution, y=resolution),
         row_stride=w,
@@ -201,7 +201,7 @@ class EpisodeRecorder:
         }
         world = env.world
         plan = world.cells.astype(np.int8)  # the map_server convention already
-        self._log("/world", _grid(plan, world.resolution, world.origin, _stamp(0.0)), 0.0)
+        self._log("/world", grid_message(plan, world.resolution, world.origin, _stamp(0.0)), 0.0)
         self._state(env, 0.0)
         self._map(env, 0.0)
 
@@ -211,7 +211,7 @@ class EpisodeRecorder:
         if goal is not None:
             from foxglove.messages import PoseInFrame
 
-            msg = PoseInFrame(timestamp=_stamp(t), frame_id="map", pose=_pose(*goal, 0.0))
+            msg = PoseInFrame(timestamp=_stamp(t), frame_id="map", pose=pose_message(*goal, 0.0))
             self._log("/goal", msg, t)
         self._ch["/step"].log(
             {
@@ -261,7 +261,7 @@ class EpisodeRecorder:
             LaserScan(
                 timestamp=stamp,
                 frame_id="base_link",
-                pose=_pose(0.0, 0.0, 0.0),
+                pose=pose_message(0.0, 0.0, 0.0),
                 start_angle=0.0,
                 end_angle=2 * math.pi * (beams - 1) / beams,
                 ranges=[float(r) for r in env.sim.ranges],
@@ -289,24 +289,28 @@ class EpisodeRecorder:
         )
         truth = env.sim.pose
         self._log(
-            "/ground_truth", PoseInFrame(timestamp=stamp, frame_id="map", pose=_pose(*truth)), t
+            "/ground_truth",
+            PoseInFrame(timestamp=stamp, frame_id="map", pose=pose_message(*truth)),
+            t,
         )
         particles = env.pose_source.particles()
         if particles is not None:
-            poses = [_pose(*p) for p in particles]
+            poses = [pose_message(*p) for p in particles]
             self._log("/particles", PosesInFrame(timestamp=stamp, frame_id="map", poses=poses), t)
         points = env.novelty_points()
         if points is not None:
             size = Vector3(x=0.2, y=0.2, z=0.2)
             color = Color(r=1.0, g=0.6, b=0.0, a=0.9)
-            spheres = [SpherePrimitive(pose=_pose(p[0], p[1], 0.0), size=size, color=color)
+            spheres = [SpherePrimitive(pose=pose_message(p[0], p[1], 0.0), size=size, color=color)
                        for p in points]  # fmt: skip
             entity = SceneEntity(timestamp=stamp, frame_id="map", id="novelty", spheres=spheres)
             self._log("/novelty", SceneUpdate(entities=[entity]), t)
 
     def _map(self, env, t: float) -> None:
         grid = env.pose_source.map()
-        self._log("/map", _grid(occupancy_cells(grid), grid.resolution, grid.origin, _stamp(t)), t)
+        self._log(
+            "/map", grid_message(occupancy_cells(grid), grid.resolution, grid.origin, _stamp(t)), t
+        )
 
 
 def layout() -> str:

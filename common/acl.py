@@ -65,7 +65,7 @@ def role_grants(ns: str) -> dict[str, Grants]:
     keys.check_namespace(ns)
     any_id = keys.ANY  # every process of a role logs in as that role
     alive_all = f"{ns}/alive/**"
-    telemetry = tuple(keys.telemetry_keys(ns))
+    telemetry = tuple(keys.live_keys(ns))
     weights = keys.learner_weights(ns)
     return {
         "learner": Grants(
@@ -75,7 +75,11 @@ def role_grants(ns: str) -> dict[str, Grants]:
             watch=(alive_all,),
         ),
         "actor": Grants(
-            publish=(keys.actor_status(ns, any_id), keys.actor_episode(ns, any_id)),
+            publish=(
+                keys.actor_status(ns, any_id),
+                keys.actor_episode(ns, any_id),
+                keys.actor_state(ns, any_id),
+            ),
             subscribe=(weights,),
             query=(
                 keys.learner_ingest(ns),

@@ -216,6 +216,17 @@ SCHEMAS: dict[str, dict[str, Field]] = {
         "guided_actions": scalar("int", optional=True),  # actions a training guide chose
     },
     "status": {"role": scalar("str"), "id": scalar("str"), "stats": scalar("map")},
+    # An actor's robot now, for live views (every --state-every steps; may drop).
+    "state": {
+        "actor": scalar("str"),
+        "actions": scalar("int"),  # of the current episode
+        "episode": scalar("int"),
+        "world": scalar("str"),
+        "pose_estimate": array("f", 3, cast="float64"),
+        "pose": array("f", 3, cast="float64"),  # the true pose
+        "ranges": array("f", None, cast="float32"),
+        "completeness": scalar("float"),
+    },
     "ok": {"detail": scalar("str", optional=True)},
     "error": {"reason": scalar("str", max_len=2000)},
 }

@@ -12,6 +12,7 @@ Nothing else in the code spells a key by hand. Layout::
     <ns>/learner/status             learner telemetry (may drop)
     <ns>/actor/<id>/episode         one summary per finished episode (telemetry)
     <ns>/actor/<id>/status          actor telemetry (may drop)
+    <ns>/actor/<id>/state           the robot now: poses and scan, for live views (may drop)
     <ns>/serve/<id>/act             policy server queryable: observations in, actions out
 """
 
@@ -104,6 +105,10 @@ def actor_status(ns: str, actor_id: str) -> str:
     return f"{ns}/actor/{check_id(actor_id, 'actor id')}/status"
 
 
+def actor_state(ns: str, actor_id: str) -> str:
+    return f"{ns}/actor/{check_id(actor_id, 'actor id')}/state"
+
+
 def serve_act(ns: str, server_id: str) -> str:
     return f"{ns}/serve/{check_id(server_id, 'server id')}/act"
 
@@ -111,6 +116,12 @@ def serve_act(ns: str, server_id: str) -> str:
 def telemetry_pattern(ns: str) -> str:
     """Everything under a namespace (``monitor --raw`` default)."""
     return f"{ns}/**"
+
+
+def live_keys(ns: str) -> list[str]:
+    """What the live view (``monitor --foxglove``) subscribes to: the
+    telemetry and every actor's state."""
+    return [*telemetry_keys(ns), f"{ns}/actor/*/state"]
 
 
 def telemetry_keys(ns: str) -> list[str]:

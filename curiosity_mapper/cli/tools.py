@@ -180,6 +180,16 @@ def _add_monitor(sub) -> None:
         help="print decoded messages on KEYEXPR (default: <ns>/**)",
     )
     mode.add_argument("--map", metavar="ACTOR", help="save ACTOR's current SLAM map (--out)")
+    mode.add_argument(
+        "--foxglove",
+        action="store_true",
+        help="a live Foxglove WebSocket server fed from the run (ws://HOST:PORT)",
+    )
+    p.add_argument("--port", type=int, default=8765, help="--foxglove: WebSocket port")
+    p.add_argument("--host", default="127.0.0.1", help="--foxglove: address to bind")
+    p.add_argument(
+        "--map-every", type=float, default=2.0, help="--foxglove: seconds between SLAM maps"
+    )
     p.add_argument("--out", type=Path, default=None, help="--map: the PNG to write")
     p.add_argument("--limit", type=int, default=0, help="--raw: stop after N messages")
     p.add_argument("--json", action="store_true", help="print one JSON object last")
@@ -197,7 +207,13 @@ def _run_monitor(args) -> None:
     zopts = options_from_args(args)
     if cfg.wait <= 0 or cfg.refresh <= 0 or cfg.silent_after <= 0:
         raise ConfigError("monitor: --wait, --refresh and --silent-after must be > 0")
-    if args.map is not None:
+    if args.foxglove:
+        from curiosity_mapper.live import serve_foxglove
+
+        if not 0 <= args.port <= 65535 or args.map_every <= 0:
+            raise ConfigError("monitor --foxglove: --port in 0-65535, --map-every > 0")
+        run_role(lambda stop: serve_foxglove(zopts, args.host, args.port, args.map_every, stop))
+    elif args.map is not None:
         out = args.out or Path(f"runs/monitor/{args.map}_map.png")
         emit(monitor.save_map(zopts, cfg, args.map, out), args.json)
     elif args.raw is not None:
