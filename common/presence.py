@@ -2,8 +2,10 @@
 
 Every process is an *incarnation* of its id: ``<start ms>-<host>-<pid>``,
 which orders incarnations by start time and says where each one runs. A
-process declares ``<ns>/alive/<role>/<id>/<incarnation>`` only after it
-found no other token under its id, and looks once more after a short settle:
+process looks for another token under its id before it serves anything
+(:func:`ensure_free`), declares ``<ns>/alive/<role>/<id>/<incarnation>`` once
+it serves (so a token still means "answers"; :func:`claim`), and looks once
+more after a short settle:
 two processes started at the same moment both see both tokens then, and the
 younger one (later start, then the larger incarnation) gives way. So the
 second of two processes started with the same ``--id`` refuses to start
@@ -60,13 +62,21 @@ def holders(session, ns: str, role: str, ident: str, timeout: float = 2.0) -> li
     return sorted(found, key=_order)
 
 
-def claim(session, ns: str, role: str, ident: str, incarnation: str | None = None):
-    """Declare this process's token for ``role``/``ident``: (token,
-    incarnation), or :class:`IdTaken` naming the live holder."""
-    incarnation = incarnation or new_incarnation()
+def ensure_free(session, ns: str, role: str, ident: str) -> None:
+    """:class:`IdTaken` naming the live holder of ``role``/``ident``, if any.
+    A role calls it before it serves anything, and :func:`claim` once it
+    serves: a token then means the process answers."""
     live = holders(session, ns, role, ident)
     if live:
         raise IdTaken(_taken(ns, role, ident, live[0]))
+
+
+def claim(session, ns: str, role: str, ident: str, incarnation: str | None = None):
+    """Declare this process's token for ``role``/``ident``: (token,
+    incarnation), or :class:`IdTaken` naming the live holder (the older of
+    two that started at the same moment keeps the id)."""
+    incarnation = incarnation or new_incarnation()
+    ensure_free(session, ns, role, ident)
     token = session.liveliness().declare_token(keys.alive(ns, role, ident, incarnation))
     time.sleep(SETTLE_S)
     older = [i for i in holders(session, ns, role, ident) if _order(i) < _order(incarnation)]

@@ -457,12 +457,12 @@ def _initial(cfg: ServeConfig, session, namespace: str, hint: str = ""):
 
 def serve(cfg: ServeConfig, zopts, stop: threading.Event, ready=None) -> dict:
     """Serve until ``stop``; ``ready(info)`` is called once both interfaces are up."""
-    from curiosity_mapper.common.presence import claim
+    from curiosity_mapper.common.presence import claim, ensure_free
     from curiosity_mapper.common.transport import access_hint, open_session
 
     torch.set_num_threads(cfg.threads)
     with open_session(zopts) as session:
-        token, _ = claim(session, zopts.namespace, "serve", cfg.server_id)  # before serving
+        ensure_free(session, zopts.namespace, "serve", cfg.server_id)  # before serving
         flows = [
             ("query", keys.learner_weights_query(zopts.namespace)),
             ("declare_subscriber", keys.learner_weights(zopts.namespace)),
@@ -473,6 +473,7 @@ def serve(cfg: ServeConfig, zopts, stop: threading.Event, ready=None) -> dict:
             keys.serve_act(zopts.namespace, cfg.server_id),
             lambda q: on_zenoh_query(server, q, batcher),
         )
+        token, _ = claim(session, zopts.namespace, "serve", cfg.server_id)  # once it serves
         httpd = None
         if cfg.http_port >= 0:
             httpd = make_http_server(server, cfg.http_host, cfg.http_port, cfg.max_body, batcher)

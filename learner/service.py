@@ -18,7 +18,7 @@ import time
 
 from curiosity_mapper.common import keys
 from curiosity_mapper.common.codec import encode
-from curiosity_mapper.common.presence import LiveIncarnations, claim
+from curiosity_mapper.common.presence import LiveIncarnations, claim, ensure_free
 from curiosity_mapper.common.process import run_role
 from curiosity_mapper.common.signing import WeightsSigner
 from curiosity_mapper.common.transport import QueryInbox, ZenohOptions, answer, open_session
@@ -150,7 +150,7 @@ def serve(cfg: LearnerConfig, zopts: ZenohOptions, stop: threading.Event | None 
     with open_session(zopts) as session:
         import zenoh
 
-        token, _ = claim(session, ns, "learner", "learner")  # one learner per namespace
+        ensure_free(session, ns, "learner", "learner")  # one learner per namespace
         live = LiveIncarnations(session, ns, "actor")
         learner.is_live = live.holds
         ingest_q = session.declare_queryable(keys.learner_ingest(ns), inbox.callback("ingest"))
@@ -165,6 +165,9 @@ def serve(cfg: LearnerConfig, zopts: ZenohOptions, stop: threading.Event | None 
         status_pub = session.declare_publisher(
             keys.learner_status(ns), congestion_control=zenoh.CongestionControl.DROP
         )
+        # The token once it serves (queries wait in the inbox until the
+        # worker starts; a learner that loses the claim answers none).
+        token, _ = claim(session, ns, "learner", "learner")
         worker = threading.Thread(target=ingestion, name="ingestion", daemon=True)
         worker.start()
         log.info(

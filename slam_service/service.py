@@ -24,7 +24,7 @@ import zenoh
 
 from curiosity_mapper.common import keys
 from curiosity_mapper.common.codec import encode
-from curiosity_mapper.common.presence import claim
+from curiosity_mapper.common.presence import claim, ensure_free
 from curiosity_mapper.common.process import run_role
 from curiosity_mapper.common.transport import QueryInbox, ZenohOptions, answer, open_session
 from curiosity_mapper.slam_service.sessions import SessionTable, SlamServiceConfig
@@ -43,8 +43,9 @@ def serve(cfg: SlamServiceConfig, zopts: ZenohOptions, stop: threading.Event | N
     warm_up(cfg)
     with open_session(zopts) as session:
         ns = zopts.namespace
-        token, _ = claim(session, ns, "slam", cfg.service_id)  # before serving its rpc
+        ensure_free(session, ns, "slam", cfg.service_id)  # before serving its rpc
         queryable = session.declare_queryable(keys.slam_rpc(ns, cfg.service_id), inbox.callback())
+        token, _ = claim(session, ns, "slam", cfg.service_id)
         status_pub = session.declare_publisher(
             keys.slam_status(ns, cfg.service_id), congestion_control=zenoh.CongestionControl.DROP
         )

@@ -231,8 +231,8 @@ def test_a_run_through_the_authenticated_router_loses_nothing(tmp_path):
                 "--out",
                 str(tmp_path / "learner"),
                 "--ddpg.hidden=32",
-                "--replay.min-size=50",
-                "--publish-every=5",
+                "--replay.min-size=32",
+                "--publish-every=2",
                 "--no-tensorboard",
                 "--status-every=0.5",
                 "--sign-key",
@@ -252,7 +252,7 @@ def test_a_run_through_the_authenticated_router_loses_nothing(tmp_path):
                 "--batch-size",
                 "16",
                 "--max-steps",
-                "160",
+                "320",
                 "--report",
                 str(reports[i]),
                 "--verify-key",
@@ -265,8 +265,8 @@ def test_a_run_through_the_authenticated_router_loses_nothing(tmp_path):
             a.wait(timeout=300)
             assert a.returncode == 0, a.stderr.read()[-2000:]
         done = [json.loads(r.read_text()) for r in reports]
-        assert [d["env_steps"] for d in done] == [160, 160]
-        assert [d["acked_transitions"] for d in done] == [160, 160] and all(
+        assert [d["env_steps"] for d in done] == [320, 320]
+        assert [d["acked_transitions"] for d in done] == [320, 320] and all(
             d["policy_version"] > 0 for d in done
         )
         monitor = ZenohOptions(mode="client", connect=[endpoint], namespace=NS)
@@ -280,7 +280,7 @@ def test_a_run_through_the_authenticated_router_loses_nothing(tmp_path):
         learner.send_signal(signal.SIGINT)
         learner.wait(timeout=120)
         summary = json.loads((tmp_path / "learner" / "summary.json").read_text())
-        assert summary["per_actor_transitions"] == {"a0": 160, "a1": 160}
+        assert summary["per_actor_transitions"] == {"a0": 320, "a1": 320}
         assert (summary["rejected"], summary["gaps"], summary["duplicates"]) == (0, 0, 0)
     finally:
         stop_all(procs)

@@ -112,7 +112,12 @@ def test_a_serial_run_trains_counts_everything_and_repeats_for_a_seed(tmp_path):
     assert first["learner_updates"] > 0 and first["policy_version"] > 0
     assert min(first["per_actor_policy_version"].values()) > 0  # weights reached both
     assert first["rejected"] == first["gaps"] == 0 and first["episodes"] >= 4
-    assert first["observation_spec"] == {"beams": 80, "novelty_sectors": 0, "max_range": 10.0}
+    assert first["observation_spec"] == {
+        "beams": 80,
+        "novelty_sectors": 0,
+        "max_range": 10.0,
+        "frontier_sectors": 0,
+    }
     again = train_serial(tiny_run(tmp_path / "b", steps=160, seed=3))
     assert _trace(tmp_path / "a") == _trace(tmp_path / "b")
     assert again["learner_updates"] == first["learner_updates"]
