@@ -109,6 +109,34 @@ def grid_message(cells: np.ndarray, resolution: float, origin, stamp, frame: str
     )
 
 
+def scan_message(ranges, frame: str, stamp=None):
+    """A LaserScan of our 360-degree scanner (beam 0 straight ahead, CCW)."""
+    from foxglove.messages import LaserScan
+
+    n = len(ranges)
+    return LaserScan(
+        timestamp=stamp,
+        frame_id=frame,
+        pose=pose_message(0.0, 0.0, 0.0),
+        start_angle=0.0,
+        end_angle=2 * math.pi * (n - 1) / n,
+        ranges=[float(r) for r in ranges],
+    )
+
+
+def transform_message(parent: str, child: str, x: float, y: float, th: float, stamp=None):
+    """A planar FrameTransform ``parent -> child``."""
+    from foxglove.messages import FrameTransform, Quaternion, Vector3
+
+    return FrameTransform(
+        timestamp=stamp,
+        parent_frame_id=parent,
+        child_frame_id=child,
+        translation=Vector3(x=float(x), y=float(y), z=0.0),
+        rotation=Quaternion(x=0.0, y=0.0, z=math.sin(th / 2), w=math.cos(th / 2)),
+    )
+
+
 def _compose_inverse(a: np.ndarray, b: np.ndarray) -> tuple[float, float, float]:
     """a * b^-1 for 2-D poses (x, y, theta): map->odom from map->base, odom->base."""
     th = a[2] - b[2]
@@ -242,12 +270,9 @@ class EpisodeRecorder:
     def _state(self, env, t: float) -> None:
         from foxglove.messages import (
             Color,
-            FrameTransform,
             FrameTransforms,
-            LaserScan,
             PoseInFrame,
             PosesInFrame,
-            Quaternion,
             SceneEntity,
             SceneUpdate,
             SpherePrimitive,
@@ -255,35 +280,16 @@ class EpisodeRecorder:
         )
 
         stamp = _stamp(t)
-        beams = len(env.sim.ranges)
-        self._log(
-            "/scan",
-            LaserScan(
-                timestamp=stamp,
-                frame_id="base_link",
-                pose=pose_message(0.0, 0.0, 0.0),
-                start_angle=0.0,
-                end_angle=2 * math.pi * (beams - 1) / beams,
-                ranges=[float(r) for r in env.sim.ranges],
-            ),
-            t,
-        )
+        self._log("/scan", scan_message(env.sim.ranges, "base_link", stamp), t)
         est, odom = np.asarray(env.estimates[-1]), np.asarray(env.sim.odom)
         mo = _compose_inverse(est, odom)
-
-        def transform(parent, child, x, y, th):
-            return FrameTransform(
-                timestamp=stamp,
-                parent_frame_id=parent,
-                child_frame_id=child,
-                translation=Vector3(x=float(x), y=float(y), z=0.0),
-                rotation=Quaternion(x=0.0, y=0.0, z=math.sin(th / 2), w=math.cos(th / 2)),
-            )
-
         self._log(
             "/tf",
             FrameTransforms(
-                transforms=[transform("map", "odom", *mo), transform("odom", "base_link", *odom)]
+                transforms=[
+                    transform_message("map", "odom", *mo, stamp),
+                    transform_message("odom", "base_link", *odom, stamp),
+                ]
             ),
             t,
         )

@@ -21,14 +21,19 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import socket
 import threading
 import time
 
 import numpy as np
 
-from curiosity_mapper.actors.recording import grid_message, occupancy_cells, pose_message
+from curiosity_mapper.actors.recording import (
+    grid_message,
+    occupancy_cells,
+    pose_message,
+    scan_message,
+    transform_message,
+)
 from curiosity_mapper.common import keys
 from curiosity_mapper.common.codec import CodecError, decode, encode
 from curiosity_mapper.common.errors import ConfigError
@@ -95,13 +100,9 @@ class LiveView:
 
     def _state(self, msg) -> None:
         from foxglove.messages import (
-            FrameTransform,
             FrameTransforms,
-            LaserScan,
             PoseInFrame,
             PosesInFrame,
-            Quaternion,
-            Vector3,
         )
 
         actor = msg["actor"]
@@ -109,27 +110,9 @@ class LiveView:
         base = f"{actor}/base_link"
         x, y, th = (float(v) for v in est)
         self._channel(f"/{actor}/tf", "FrameTransforms").log(
-            FrameTransforms(
-                transforms=[
-                    FrameTransform(
-                        parent_frame_id="map",
-                        child_frame_id=base,
-                        translation=Vector3(x=x, y=y, z=0.0),
-                        rotation=Quaternion(x=0.0, y=0.0, z=math.sin(th / 2), w=math.cos(th / 2)),
-                    )
-                ]
-            )
+            FrameTransforms(transforms=[transform_message("map", base, x, y, th)])
         )
-        n = len(ranges)
-        self._channel(f"/{actor}/scan", "LaserScan").log(
-            LaserScan(
-                frame_id=base,
-                pose=pose_message(0.0, 0.0, 0.0),
-                start_angle=0.0,
-                end_angle=2 * math.pi * (n - 1) / n,
-                ranges=[float(r) for r in ranges],
-            )
-        )
+        self._channel(f"/{actor}/scan", "LaserScan").log(scan_message(ranges, base))
         self._channel(f"/{actor}/pose", "PoseInFrame").log(
             PoseInFrame(frame_id="map", pose=pose_message(x, y, th))
         )

@@ -74,6 +74,14 @@ def start_server(checkpoint: str, port: int, namespace: str, timeout: float = 60
     return proc, json.loads(line)
 
 
+def _stop(proc) -> None:
+    proc.terminate()
+    try:
+        proc.wait(timeout=20)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+
+
 def _percentiles(ms: list[float]) -> tuple[float, float]:
     return round(float(np.percentile(ms, 50)), 3), round(float(np.percentile(ms, 99)), 3)
 
@@ -122,11 +130,7 @@ def bench_serve(checkpoint: str, requests: int = 2000, batch: int = 1, log=print
             f"p99 {np.percentile(zenoh_ms, 99):.2f} ms"
         )
     finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        _stop(proc)
     with torch.no_grad():
         err = max(
             float(
@@ -274,9 +278,5 @@ def bench_serve_load(
                 out.append(_point("zenoh", n, seconds, lat, errors, before, _health(http_port)))
                 log(f"[bench serve] {json.dumps(out[-1])}")
     finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        _stop(proc)
     return out
