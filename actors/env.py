@@ -149,6 +149,15 @@ class ApartmentExploreEnv(gym.Env):
             raise ConfigError("need novelty_sectors >= 0 and novelty_cap > 0")
         if cfg.frontier_sectors < 0 or cfg.frontier_cap <= 0:
             raise ConfigError("need frontier_sectors >= 0 and frontier_cap > 0")
+        if cfg.rewards.clearance_penalty < 0 or (
+            cfg.rewards.clearance_penalty > 0
+            and cfg.rewards.clearance_distance <= cfg.crash_distance
+        ):
+            raise ConfigError(
+                "the clearance penalty needs a value >= 0 and --rewards.clearance-distance "
+                f"above the crash distance ({cfg.crash_distance:g} m), got "
+                f"{cfg.rewards.clearance_penalty:g} and {cfg.rewards.clearance_distance:g} m"
+            )
         self.frontiers = (
             FrontierSectors(cfg.frontier_sectors, cfg.frontier_cap)
             if cfg.frontier_sectors
@@ -352,6 +361,7 @@ class ApartmentExploreEnv(gym.Env):
             map_cells=self._footprint_cells,
             completed=est.completeness >= self.cfg.completeness_goal,
             crashed=crashed,
+            crash_distance=self.cfg.crash_distance,
         )
 
     def _observe(self, est: PoseEstimate) -> np.ndarray:

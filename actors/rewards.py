@@ -36,6 +36,13 @@ class RewardConfig:
         "all its episodes",
     )
     visit_cell: float = param(0.5, "visit bonus: cell size, m")
+    clearance_penalty: float = param(
+        0.0,
+        "not in the paper (0: off): paid (as a cost) every non-terminal step in which the "
+        "nearest reading is inside clearance_distance, this much at the crash distance and "
+        "falling linearly to 0 at clearance_distance",
+    )
+    clearance_distance: float = param(0.4, "clearance penalty: no cost beyond this reading, m")
 
 
 @dataclass
@@ -51,6 +58,7 @@ class RewardContext:
     map_cells: int  # footprint cells the map should reach (normalises entropy)
     completed: bool
     crashed: bool
+    crash_distance: float = 0.2  # the env's z_min (the clearance penalty's full-cost line)
 
 
 class NoveltyBuffer:
@@ -161,7 +169,23 @@ class Reward(abc.ABC):
             return self.cfg.completed_bonus
         if ctx.crashed:
             return self.cfg.crash_penalty
-        return self.shaping(ctx)
+        return self.shaping(ctx) - self.clearance_cost(ctx)
+
+    def clearance_cost(self, ctx: RewardContext) -> float:
+        """The optional proximity cost, the same for every reward.
+
+        A crash is a sparse event: its penalty reaches the critic only through
+        the few transitions that end in one, and once most of a flat is seen a
+        crash costs the agent little it expected to earn (issue 17). A cost
+        that grows as the nearest reading closes on the crash distance is
+        dense: every step near a wall says which way is safer, as the
+        proximity terms of learned collision avoidance do (Long et al. 2018).
+        """
+        span = self.cfg.clearance_distance - ctx.crash_distance
+        if self.cfg.clearance_penalty <= 0 or span <= 0:
+            return 0.0
+        closeness = (self.cfg.clearance_distance - float(np.min(ctx.ranges))) / span
+        return self.cfg.clearance_penalty * float(np.clip(closeness, 0.0, 1.0))
 
     @abc.abstractmethod
     def shaping(self, ctx: RewardContext) -> float:

@@ -206,3 +206,51 @@ def test_env_visit_bonus_is_lifelong_additive_and_off_by_default():
         # spinning on the spot: one cell, its count carried over from episode to episode
         n = 30 * episode + np.arange(1, 31)
         np.testing.assert_allclose([s[4]["visit_bonus"] for s in steps], 0.5 / np.sqrt(n))
+
+
+@pytest.mark.parametrize("cls", [SparseReward, OracleReward, InfoGainReward, CuriosityReward])
+def test_clearance_penalty_grows_towards_the_crash_line_for_every_reward(cls):
+    cfg = RewardConfig(clearance_penalty=2.0, clearance_distance=0.4)
+
+    def paid(min_range):
+        reward = cls(cfg)
+        reward.reset(ctx(), np.random.default_rng(0))
+        plain = cls(RewardConfig())
+        plain.reset(ctx(), np.random.default_rng(0))
+        at = ctx(completeness=0.4, prev_c=0.4, entropy=1000.0, min_range=min_range)
+        return reward(at) - plain(at)
+
+    assert paid(0.5) == 0.0 and paid(0.4) == 0.0  # outside the band: nothing
+    assert paid(0.3) == pytest.approx(-1.0)  # half way to the 0.2 m crash line
+    assert paid(0.2001) == pytest.approx(-2.0, abs=1e-2)
+    assert paid(0.35) > paid(0.3) > paid(0.25)  # monotone
+    # the terminal cases are not touched by it
+    reward = cls(cfg)
+    reward.reset(ctx(), np.random.default_rng(0))
+    assert reward(ctx(crashed=True, min_range=0.1)) == cfg.crash_penalty
+
+
+def test_clearance_penalty_off_by_default():
+    reward = SparseReward(RewardConfig())
+    assert reward(ctx(min_range=0.21)) == 0.0
+
+
+def test_env_pays_the_clearance_penalty_and_refuses_a_band_below_the_crash_line():
+    from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig
+    from curiosity_mapper.common.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="clearance"):
+        ApartmentExploreEnv(
+            EnvConfig(rewards=RewardConfig(clearance_penalty=1.0, clearance_distance=0.1))
+        )
+    env = ApartmentExploreEnv(
+        EnvConfig(reward="sparse", rewards=RewardConfig(clearance_penalty=1.0, clearance_distance=0.6))
+    )
+    env.reset(seed=3)
+    for _ in range(200):  # full speed ahead: into the nearest wall
+        _, reward, terminated, _, info = env.step(np.array([1.0, 0.0], dtype=np.float32))
+        nearest = float(env.sim.ranges.min())
+        if terminated:
+            break
+        assert reward == pytest.approx(-max(0.0, (0.6 - nearest) / 0.4))
+    assert info["crashed"]
