@@ -244,7 +244,9 @@ def test_env_pays_the_clearance_penalty_and_refuses_a_band_below_the_crash_line(
             EnvConfig(rewards=RewardConfig(clearance_penalty=1.0, clearance_distance=0.1))
         )
     env = ApartmentExploreEnv(
-        EnvConfig(reward="sparse", rewards=RewardConfig(clearance_penalty=1.0, clearance_distance=0.6))
+        EnvConfig(
+            reward="sparse", rewards=RewardConfig(clearance_penalty=1.0, clearance_distance=0.6)
+        )
     )
     env.reset(seed=3)
     for _ in range(200):  # full speed ahead: into the nearest wall
