@@ -26,6 +26,7 @@ from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig, config_f
 from curiosity_mapper.actors.frontier import explorer_for
 from curiosity_mapper.actors.policies import RandomPolicy
 from curiosity_mapper.actors.recording import EpisodeRecorder
+from curiosity_mapper.actors.safety import CollisionMonitor
 from curiosity_mapper.common.catalog import resolve_world
 from curiosity_mapper.common.errors import ConfigError
 from curiosity_mapper.common.policy import greedy_action, load_policy
@@ -73,16 +74,23 @@ def policy_label(spec: str) -> str:
     return spec if spec in BUILTIN_POLICIES else Path(spec).stem
 
 
-def run_episode(env: ApartmentExploreEnv, policy, start: int, seed: int, recorder=None) -> dict:
-    """One episode; ``recorder`` (an :class:`EpisodeRecorder`) writes it as MCAP."""
+def run_episode(
+    env: ApartmentExploreEnv, policy, start: int, seed: int, recorder=None, monitor=None
+) -> dict:
+    """One episode; ``recorder`` (an :class:`EpisodeRecorder`) writes it as MCAP;
+    ``monitor`` (a :class:`CollisionMonitor`) filters every action."""
     obs, info = env.reset(seed=seed, options={"start": start})
     policy.reset()
+    if monitor is not None:
+        monitor.reset()
     if recorder is not None:
         recorder.start(env)
     done, think = False, []
     while not done:
         t0 = time.perf_counter()
         action = policy(obs)
+        if monitor is not None:
+            action = monitor(env.sim.ranges, action)
         think.append(time.perf_counter() - t0)
         if policy.finished:
             break
@@ -95,7 +103,7 @@ def run_episode(env: ApartmentExploreEnv, policy, start: int, seed: int, recorde
     completeness = info.get("final_completeness")
     if completeness is None:  # stopped by the policy, not by the env
         completeness = env.map_completeness()
-    return {
+    out = {
         "start": start,
         "completeness": round(float(completeness), 4),
         "length_m": round(float(info["trajectory_length"]), 3),
@@ -103,6 +111,9 @@ def run_episode(env: ApartmentExploreEnv, policy, start: int, seed: int, recorde
         "crashed": bool(info["crashed"]),
         "decision_ms": round(1000 * float(np.mean(think)), 3),
     }
+    if monitor is not None:
+        out["safety_interventions"] = monitor.interventions
+    return out
 
 
 def _stats(runs: list[dict]) -> dict:
@@ -129,12 +140,17 @@ def evaluate(
     log=print,
     poses: str = "rbpf",
     record: Path | None = None,
+    safety: float = 0.0,
 ) -> dict:
     """``poses``: ``rbpf`` (the test protocol) or ``truth`` (known poses: the
     cheap validation of model selection); ``record``: a folder for one MCAP
-    file per episode."""
+    file per episode; ``safety`` > 0: a collision monitor keeping that many
+    metres between the robot's centre and the scan (its own row: the label
+    gets ``+safety``)."""
     if poses not in ("rbpf", "truth"):
         raise ConfigError(f"poses must be rbpf or truth, got {poses!r}")
+    if safety < 0:
+        raise ConfigError(f"--safety must be >= 0 metres (0: off), got {safety:g}")
     base = replace(env_cfg or EnvConfig(completeness_goal=EVAL_GOAL), pose_source=poses)
     if starts < 1 or runs < 1:
         raise ConfigError("--starts and --runs must be >= 1")
@@ -151,17 +167,24 @@ def evaluate(
             f"(from {', '.join(worlds)}); give each map its own name"
         )
     all_runs, per_world = [], {}
-    label = policy_label(spec)
+    label = policy_label(spec) + ("+safety" if safety > 0 else "")
     recorder = EpisodeRecorder(record, label=label) if record is not None else None
     for world in worlds:
         env = make_env(replace(base, world=world))
         if starts > len(env.world.starts):
             raise ConfigError(f"{world} has {len(env.world.starts)} starts, asked for {starts}")
         policy = greedy or make_policy(spec, env, seed)
+        monitor = (
+            CollisionMonitor(
+                env.sim.offsets, env.cfg.sim.robot, env.cfg.sim.lidar.max_range, safety
+            )
+            if safety > 0
+            else None
+        )
         world_runs = []
         for k in range(starts):
             for r in range(runs):
-                episode = run_episode(env, policy, k, seed + 1000 * k + r, recorder)
+                episode = run_episode(env, policy, k, seed + 1000 * k + r, recorder, monitor)
                 result = {"world": env.world.name, **episode, "run": r}
                 if recorder is not None and recorder.files and not recorder.failed:
                     result["recording"] = str(recorder.files[-1])
@@ -189,6 +212,9 @@ def evaluate(
         "runs_per_start": runs,
         "poses": poses,
     }
+    if safety > 0:
+        doc["safety_keep_m"] = safety
+        doc["safety_interventions"] = int(sum(r["safety_interventions"] for r in all_runs))
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         (out / f"{label}.json").write_text(json.dumps(doc, indent=1))

@@ -78,6 +78,15 @@ def _add_evaluate(sub) -> None:
         metavar="DIR",
         help="one MCAP file per episode (scan, tf, map, particles, ...; open in Foxglove)",
     )
+    p.add_argument(
+        "--safety",
+        type=float,
+        default=0.0,
+        metavar="M",
+        help="a collision monitor between policy and robot: slow down so that the next "
+        "action's arc keeps M metres from every scan point (0: off, the policy alone; its "
+        "rows are labelled <policy>+safety)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object last")
     p.set_defaults(handler=_run_evaluate)
 
@@ -103,11 +112,13 @@ def _run_evaluate(args) -> None:
         log=log,
         poses=args.poses,
         record=args.record,
+        safety=args.safety,
     )
     if args.json:
         print(json.dumps(doc), flush=True)
     else:
-        print(markdown_table({policy_label(args.policy): doc}), end="")
+        label = policy_label(args.policy) + ("+safety" if args.safety > 0 else "")
+        print(markdown_table({label: doc}), end="")
 
 
 def _add_validate(sub) -> None:

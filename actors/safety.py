@@ -1,0 +1,83 @@
+"""An optional collision monitor between a policy and the robot (issue 17, item 5).
+
+As a navigation stack's collision monitor does, it looks at the latest scan
+and the commanded velocity and slows the robot so that the motion it is about
+to make stays clear of what the LiDAR sees. Here: the unicycle arc of one
+control period is predicted for the commanded (v, w) and for smaller forward
+speeds, and the fastest one whose sampled poses all keep ``keep`` metres
+between the robot's centre and every scan point is sent. The turn rate is
+never changed: a disk can always turn in place. A robot already closer than
+``keep`` may still move where that brings it no closer.
+
+It is off in every figure that measures what a policy learned; its rows are
+labelled as such.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from curiosity_mapper.common.errors import ConfigError
+from curiosity_mapper.common.robot import RobotConfig
+
+SPEED_SCALES = (1.0, 0.75, 0.5, 0.25, 0.0)  # tried fastest first; 0 always passes
+
+
+class CollisionMonitor:
+    """Caps the forward part of raw policy actions against the latest scan."""
+
+    def __init__(
+        self,
+        offsets: np.ndarray,
+        robot: RobotConfig,
+        max_range: float,
+        keep: float = 0.3,
+        samples: int = 5,
+    ) -> None:
+        if not keep > 0 or samples < 1:
+            raise ConfigError(
+                f"collision monitor needs keep > 0 and samples >= 1, got {keep}, {samples}"
+            )
+        self.cos, self.sin = np.cos(offsets), np.sin(offsets)
+        self.robot, self.max_range, self.keep = robot, max_range, keep
+        self.times = robot.control_period * np.arange(1, samples + 1) / samples
+        self.interventions = 0
+
+    def reset(self) -> None:
+        self.interventions = 0
+
+    def arc(self, v: float, w: float) -> np.ndarray:
+        """(samples, 2) centre positions in the robot's frame along the arc."""
+        t = self.times
+        if abs(w) < 1e-9:
+            return np.stack([v * t, np.zeros_like(t)], axis=1)
+        return np.stack([v / w * np.sin(w * t), v / w * (1.0 - np.cos(w * t))], axis=1)
+
+    def clearance(self, ranges: np.ndarray, centres: np.ndarray) -> float:
+        """Smallest distance from any of ``centres`` to a scan point (inf: none)."""
+        hit = ranges < self.max_range
+        if not hit.any():
+            return float("inf")
+        px, py = ranges[hit] * self.cos[hit], ranges[hit] * self.sin[hit]
+        dx = px[None, :] - centres[:, 0:1]
+        dy = py[None, :] - centres[:, 1:2]
+        return float(np.sqrt(dx * dx + dy * dy).min())
+
+    def __call__(self, ranges: np.ndarray, action: np.ndarray) -> np.ndarray:
+        """The raw action to send: ``action`` with its speed cut where needed."""
+        action = np.asarray(action, dtype=np.float32).reshape(2)
+        a0 = float(np.clip(action[0], 0.0, 1.0))
+        w = float(np.clip(action[1], -1.0, 1.0)) * self.robot.w_max
+        now = self.clearance(ranges, np.zeros((1, 2)))
+        need = min(self.keep, now)  # already too close: just do not get closer
+        for scale in SPEED_SCALES:
+            if a0 * scale == 0.0:
+                break
+            v = a0 * scale * self.robot.v_max
+            if self.clearance(ranges, self.arc(v, w)) >= need:
+                if scale < 1.0:
+                    self.interventions += 1
+                return np.array([a0 * scale, action[1]], dtype=np.float32)
+        if a0 > 0.0:
+            self.interventions += 1
+        return np.array([0.0, action[1]], dtype=np.float32)
