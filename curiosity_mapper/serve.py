@@ -11,7 +11,8 @@ Interfaces (the contract):
 - Zenoh queryable ``<ns>/serve/<id>/act``: an ``act`` message (observations,
   one row each) in, an ``act.reply`` (actions, policy version) or an error
   reply saying why out.
-- HTTP (stdlib ``ThreadingHTTPServer``, HTTP/1.1 keep-alive): ``POST /act`` with
+- HTTP (:mod:`serve_http`: aiohttp by default, ``--http-server stdlib`` for the
+  standard library's; HTTP/1.1 keep-alive): ``POST /act`` with
   ``{"observation": [...]}`` (or a list of observations for a batch) ->
   ``{"action": [v, w], "policy_version": n}`` (``"actions"`` for a batch);
   ``GET /health``; ``GET /info`` (observation layout, action bounds, version,
@@ -28,7 +29,7 @@ bits (3.9e-7 on the shipped policy, one row against many), while from 16 rows
 on every row's answer is the same whatever the batch (tests/test_serve.py),
 so an answer never depends on the requests it shared a pass with. A full
 queue (``--max-queue``) answers 503 with ``Retry-After`` (Zenoh: an error
-reply), never a reset; the HTTP listen backlog is :data:`BACKLOG`.
+reply), never a reset; the HTTP listen backlog is 1024.
 """
 
 from __future__ import annotations
@@ -36,13 +37,11 @@ from __future__ import annotations
 import copy
 import json
 import logging
-import math
 import queue
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 
 import numpy as np
@@ -58,7 +57,6 @@ from curiosity_mapper.common.spec import EnvironmentSpec
 log = logging.getLogger("serve")
 
 BLOCK = 16  # rows per matrix product: an answer never depends on its companions
-BACKLOG = 1024  # HTTP listen backlog (the stdlib's 5 reset connections under a burst)
 ANSWER_TIMEOUT_S = 30.0
 
 
@@ -71,6 +69,11 @@ class ServeConfig:
     server_id: str = param("policy0", "this server's id (Zenoh key <ns>/serve/<id>/act)")
     http_host: str = param("127.0.0.1", "HTTP address to bind (0.0.0.0: every interface)")
     http_port: int = param(8080, "HTTP port (0: pick a free one; -1: no HTTP)")
+    http_server: str = param(
+        "aiohttp",
+        "aiohttp (one event loop, C parser) or stdlib (a thread per connection); bench serve "
+        "measures both",
+    )
     max_batch: int = param(1024, "most observations in one forward pass (and so in one request)")
     batch_window: float = param(
         0.0,
@@ -92,6 +95,8 @@ class ServeConfig:
             raise ConfigError("--max-batch, --max-body, --max-queue and --threads must be >= 1")
         if not self.batch_window >= 0:
             raise ConfigError("--batch-window must be >= 0 ms")
+        if self.http_server not in ("aiohttp", "stdlib"):
+            raise ConfigError(f"--http-server must be aiohttp or stdlib, got {self.http_server!r}")
         keys.check_id(self.server_id, "server id")
 
 
@@ -300,94 +305,6 @@ class Batcher:
         self._thread.join(timeout=5)
 
 
-# -- HTTP ---------------------------------------------------------------------
-
-
-class _Server(ThreadingHTTPServer):
-    request_queue_size = BACKLOG
-    daemon_threads = True
-
-
-def make_http_server(
-    server: PolicyServer, host: str, port: int, max_body: int, batcher: Batcher | None = None
-):
-    infer = batcher.act if batcher is not None else server.act
-
-    class Handler(BaseHTTPRequestHandler):
-        protocol_version = "HTTP/1.1"  # keep-alive: a robot loop reuses one connection
-        # Headers and body are two writes: with Nagle on, the second waits for
-        # the keep-alive client's delayed ACK, 40 ms per request.
-        disable_nagle_algorithm = True
-
-        def log_message(self, fmt, *args) -> None:
-            log.debug("%s " + fmt, self.client_address[0], *args)
-
-        def _send(self, status: int, doc: dict, headers: dict | None = None) -> None:
-            body = json.dumps(doc).encode()
-            self.send_response(status)
-            self.send_header("Content-Type", "application/json")
-            self.send_header("Content-Length", str(len(body)))
-            for name, value in (headers or {}).items():
-                self.send_header(name, value)
-            self.end_headers()
-            self.wfile.write(body)
-
-        def _refuse(self, status: int, reason: str, headers: dict | None = None) -> None:
-            server.refused()
-            self._send(status, {"error": reason}, headers)
-
-        def do_GET(self) -> None:
-            if self.path == "/health":
-                self._send(200, server.health())
-            elif self.path == "/info":
-                self._send(200, server.info())
-            else:
-                self._refuse(404, f"no such endpoint: GET {self.path} (try /act, /health, /info)")
-
-        def do_POST(self) -> None:
-            if self.path != "/act":
-                self._refuse(404, f"no such endpoint: POST {self.path} (POST /act)")
-                return
-            length = self.headers.get("Content-Length")
-            if length is None or not length.isdigit():
-                self._refuse(411, "a Content-Length header is required")
-                return
-            if int(length) > max_body:
-                self.close_connection = True  # the unread body would poison the connection
-                self._refuse(413, f"body of {length} bytes exceeds {max_body}")
-                return
-            raw = self.rfile.read(int(length))
-            try:
-                doc = json.loads(raw, parse_constant=lambda c: math.nan)
-            except (ValueError, UnicodeDecodeError) as exc:
-                self._refuse(400, f"body is not JSON: {exc}")
-                return
-            if not isinstance(doc, dict) or "observation" not in doc:
-                self._refuse(400, 'expected a JSON object {"observation": [...]}')
-                return
-            try:
-                obs, batched = server.observations(doc["observation"])
-            except BadRequest as exc:
-                self._refuse(exc.status, str(exc))
-                return
-            try:
-                actions, version = infer(obs)
-            except Overloaded as exc:
-                self._refuse(503, str(exc), {"Retry-After": "1"})
-                return
-            if batched:
-                self._send(200, {"actions": actions.tolist(), "policy_version": version})
-            else:
-                self._send(200, {"action": actions[0].tolist(), "policy_version": version})
-
-        def do_PUT(self) -> None:
-            self._refuse(405, "method not allowed (POST /act, GET /health, GET /info)")
-
-        do_DELETE = do_PATCH = do_PUT
-
-    return _Server((host, port), Handler)
-
-
 # -- Zenoh --------------------------------------------------------------------
 
 
@@ -476,7 +393,11 @@ def serve(cfg: ServeConfig, zopts, stop: threading.Event, ready=None) -> dict:
         token, _ = claim(session, zopts.namespace, "serve", cfg.server_id)  # once it serves
         httpd = None
         if cfg.http_port >= 0:
-            httpd = make_http_server(server, cfg.http_host, cfg.http_port, cfg.max_body, batcher)
+            from curiosity_mapper.serve_http import make_http_server
+
+            httpd = make_http_server(
+                server, cfg.http_host, cfg.http_port, cfg.max_body, batcher, cfg.http_server
+            )
             threading.Thread(target=httpd.serve_forever, daemon=True, name="http").start()
         port = httpd.server_address[1] if httpd else None
         up = {

@@ -21,11 +21,11 @@ from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port, open_
 POLICY = "results/policies/curiosity_env1.pt"
 
 
-@pytest.fixture(scope="module")
-def server():
+@pytest.fixture(scope="module", params=["aiohttp", "stdlib"])
+def server(request):
     port = free_tcp_port()
     ns = f"serve{port}"
-    proc, up = start_server(POLICY, port, ns)
+    proc, up = start_server(POLICY, port, ns, extra=["--http-server", request.param])
     actor, meta = load_policy(POLICY)
     zopts = ZenohOptions(mode="client", connect=[f"tcp/127.0.0.1:{port}"], namespace=ns)
     with open_session(zopts) as session:
@@ -236,14 +236,15 @@ def test_serve_refuses_a_missing_file_and_an_ambiguous_source():
 # -- under load (issue 20): in-process server, real HTTP sockets ------------------
 
 
-@pytest.fixture
-def batched():
-    from curiosity_mapper.serve import Batcher, PolicyServer, make_http_server
+@pytest.fixture(params=["aiohttp", "stdlib"])
+def batched(request):
+    from curiosity_mapper.serve import Batcher, PolicyServer
+    from curiosity_mapper.serve_http import make_http_server
 
     actor, meta = load_policy(POLICY)
     server = PolicyServer(actor.eval(), meta, 7, "test", max_batch=1024)
     batcher = Batcher(server, 1024)
-    httpd = make_http_server(server, "127.0.0.1", 0, 4_000_000, batcher)
+    httpd = make_http_server(server, "127.0.0.1", 0, 4_000_000, batcher, request.param)
     thread = threading.Thread(target=httpd.serve_forever, daemon=True)
     thread.start()
     yield server, batcher, httpd.server_address[1]
@@ -296,8 +297,10 @@ def test_a_burst_of_connections_queues_instead_of_resetting(batched):
     assert statuses == [b"200"] * 300
 
 
-def test_a_full_queue_answers_503_with_retry_after():
-    from curiosity_mapper.serve import Batcher, Overloaded, PolicyServer, make_http_server
+@pytest.mark.parametrize("kind", ["aiohttp", "stdlib"])
+def test_a_full_queue_answers_503_with_retry_after(kind):
+    from curiosity_mapper.serve import Batcher, Overloaded, PolicyServer
+    from curiosity_mapper.serve_http import make_http_server
 
     actor, meta = load_policy(POLICY)
     release = threading.Event()
@@ -309,7 +312,7 @@ def test_a_full_queue_answers_503_with_retry_after():
 
     server = Slow(actor.eval(), meta, 1, "test", max_batch=1)
     batcher = Batcher(server, max_rows=1, max_queue=2)
-    httpd = make_http_server(server, "127.0.0.1", 0, 4_000_000, batcher)
+    httpd = make_http_server(server, "127.0.0.1", 0, 4_000_000, batcher, kind)
     threading.Thread(target=httpd.serve_forever, daemon=True).start()
     try:
         row = observation(2)[None]
@@ -329,3 +332,65 @@ def test_a_full_queue_answers_503_with_retry_after():
         httpd.shutdown()
         httpd.server_close()
         batcher.close()
+
+
+WRK_SAMPLE = """Running 2s test @ http://127.0.0.1:18081/act
+  1 threads and 4 connections
+  Thread Stats   Avg      Stdev     Max   +/- Stdev
+    Latency    40.69ms   12.36ms  83.64ms   71.07%
+    Req/Sec    97.95     24.16   141.00     70.00%
+  Latency Distribution
+     50%  839.00us
+     75%   48.45ms
+     90%   55.18ms
+     99%    1.21s
+  196 requests in 2.00s, 42.11KB read
+  Socket errors: connect 0, read 3, write 0, timeout 2
+  Non-2xx or 3xx responses: 4
+Requests/sec:     97.84
+Transfer/sec:     21.02KB
+"""
+
+
+def test_wrk_output_is_read_in_milliseconds_with_every_error_counted():
+    from curiosity_mapper.bench.serve import parse_wrk
+
+    got = parse_wrk(WRK_SAMPLE)
+    assert got["p50_ms"] == 0.839 and got["p99_ms"] == 1210.0
+    assert got["requests"] == 196 and got["requests_per_s"] == 97.84
+    assert got["errors"] == 3 + 2 + 4
+    assert got["error_kinds"] == ["socket read", "socket timeout", "non-2xx"]
+    clean = WRK_SAMPLE.replace("  Socket errors: connect 0, read 3, write 0, timeout 2\n", "")
+    assert parse_wrk(clean.replace("  Non-2xx or 3xx responses: 4\n", ""))["errors"] == 0
+
+
+@pytest.mark.parametrize("kind", ["aiohttp", "stdlib"])
+def test_bench_serve_under_load_reports_one_line_per_point(kind):
+    out = subprocess.run(
+        cli_argv(
+            "bench",
+            "serve",
+            "--connections",
+            "1,8",
+            "--seconds",
+            "1",
+            "--load-generator",
+            "python",
+            f"--server-arg=--http-server={kind}",
+            "--json",
+        ),
+        capture_output=True,
+        text=True,
+        timeout=240,
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    records = [json.loads(line) for line in out.stdout.splitlines() if line.startswith("{")]
+    assert [(r["interface"], r["connections"]) for r in records] == [
+        ("http", 1),
+        ("http", 8),
+        ("zenoh", 1),
+        ("zenoh", 8),
+    ]
+    for r in records:
+        assert r["requests"] > 0 and r["errors"] == 0 and r["mean_batch"] >= 1.0
+    assert records[0]["http_server"] == kind and records[0]["load_generator"] == "python"

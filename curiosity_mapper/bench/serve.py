@@ -195,6 +195,82 @@ async def _http_client(port: int, body: bytes, stop_at: float, lat: list, errors
         writer.close()
 
 
+_WRK_UNITS = {"us": 1e-3, "ms": 1.0, "s": 1000.0, "m": 60_000.0}
+
+
+def _wrk_ms(text: str) -> float:
+    """wrk's '1.23ms' / '850.00us' / '1.02s' as milliseconds."""
+    for unit in ("us", "ms", "s", "m"):
+        if text.endswith(unit):
+            return float(text[: -len(unit)]) * _WRK_UNITS[unit]
+    raise ValueError(f"not a wrk latency: {text!r}")
+
+
+def parse_wrk(out: str) -> dict:
+    """requests, requests/s, p50, p99 and errors from ``wrk --latency`` output."""
+    import re
+
+    found = {}
+    for name, pattern in (("p50", r"^\s+50%\s+(\S+)"), ("p99", r"^\s+99%\s+(\S+)")):
+        m = re.search(pattern, out, re.M)
+        if m is None:
+            raise RunFailed(f"wrk printed no {name} latency:\n{out[-1500:]}")
+        found[name] = round(_wrk_ms(m.group(1)), 3)
+    m = re.search(r"^\s+(\d+) requests in", out, re.M)
+    rate = re.search(r"^Requests/sec:\s+([\d.]+)", out, re.M)
+    if m is None or rate is None:
+        raise RunFailed(f"wrk printed no request count:\n{out[-1500:]}")
+    errors, kinds = 0, []
+    sock = re.search(r"Socket errors: connect (\d+), read (\d+), write (\d+), timeout (\d+)", out)
+    if sock:
+        for kind, n in zip(("connect", "read", "write", "timeout"), sock.groups(), strict=True):
+            if int(n):
+                errors += int(n)
+                kinds.append(f"socket {kind}")
+    non2xx = re.search(r"Non-2xx or 3xx responses: (\d+)", out)
+    if non2xx:
+        errors += int(non2xx.group(1))
+        kinds.append("non-2xx")
+    return {
+        "requests": int(m.group(1)),
+        "requests_per_s": float(rate.group(1)),
+        "p50_ms": found["p50"],
+        "p99_ms": found["p99"],
+        "errors": errors,
+        "error_kinds": kinds,
+    }
+
+
+def _wrk_point(port: int, body: bytes, n: int, seconds: float, script_dir) -> dict:
+    """One point with wrk (a load generator none of us wrote): n connections
+    over min(n, 2) threads, the same POST /act with one observation."""
+    from pathlib import Path
+
+    body_file = Path(script_dir) / "body.json"
+    body_file.write_bytes(body)
+    script = Path(script_dir) / "post.lua"
+    script.write_text(
+        'wrk.method = "POST"\nwrk.headers["Content-Type"] = "application/json"\n'
+        f'local f = io.open("{body_file}", "rb")\nwrk.body = f:read("*a")\nf:close()\n'
+    )
+    cmd = [
+        "wrk",
+        f"-t{min(n, 2)}",
+        f"-c{n}",
+        f"-d{seconds:g}s",
+        "--latency",
+        "--timeout",
+        "10s",
+        "-s",
+        str(script),
+        f"http://127.0.0.1:{port}/act",
+    ]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=seconds + 60)
+    if done.returncode != 0:
+        raise RunFailed(f"wrk failed ({done.returncode}): {done.stderr[-1500:]}")
+    return parse_wrk(done.stdout)
+
+
 def _health(port: int) -> dict:
     conn = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
     conn.request("GET", "/health")
@@ -221,14 +297,35 @@ def _point(interface: str, n: int, seconds: float, lat: list, errors: list, befo
     }
 
 
+def load_generator(name: str) -> str:
+    """``auto``: wrk where it is installed, else the built-in asyncio client."""
+    import shutil
+
+    if name == "auto":
+        return "wrk" if shutil.which("wrk") else "python"
+    if name == "wrk" and not shutil.which("wrk"):
+        raise RunFailed("--load-generator wrk: no wrk on PATH (apt install wrk)")
+    if name not in ("wrk", "python"):
+        raise RunFailed(f"unknown load generator {name!r} (auto, wrk, python)")
+    return name
+
+
 def bench_serve_load(
-    checkpoint: str, connections: list[int], seconds: float = 10.0, log=print, extra=()
+    checkpoint: str,
+    connections: list[int],
+    seconds: float = 10.0,
+    log=print,
+    extra=(),
+    generator: str = "auto",
 ) -> list[dict]:
-    """Closed-loop load, N concurrent clients per point, for HTTP (one asyncio
-    loop, N keep-alive connections) and Zenoh (N threads, one ``get`` at a
-    time each) against one ``serve`` process: one record per point."""
+    """Closed-loop load, N concurrent clients per point, for HTTP (wrk, or one
+    asyncio loop with N keep-alive connections) and Zenoh (N threads, one
+    ``get`` at a time each) against one ``serve`` process: one record per point."""
     import asyncio
+    import tempfile
     import threading
+
+    generator = load_generator(generator)
 
     obs = _observations(64)
     body = json.dumps({"observation": obs[0].tolist()}).encode()
@@ -238,8 +335,28 @@ def bench_serve_load(
     http_port = up["http_port"]
     log(f"[bench serve] server pid {proc.pid}: http port {http_port}, key {up['key']}")
     out = []
+    http_server = _server_kind(extra)
+    scratch = tempfile.TemporaryDirectory(prefix="bench-serve-")
     try:
         for n in connections:
+            if generator == "wrk":
+                before = _health(http_port)
+                point = _wrk_point(http_port, body, n, seconds, scratch.name)
+                after = _health(http_port)
+                forwards = max(after["forwards"] - before["forwards"], 1)
+                out.append(
+                    {
+                        "interface": "http",
+                        "connections": n,
+                        "seconds": seconds,
+                        **point,
+                        "mean_batch": round((after["requests"] - before["requests"]) / forwards, 2),
+                        "load_generator": "wrk",
+                        "http_server": http_server,
+                    }
+                )
+                log(f"[bench serve] {json.dumps(out[-1])}")
+                continue
             lat, errors = [], []
             before = _health(http_port)
             stop_at = time.perf_counter() + seconds
@@ -250,7 +367,8 @@ def bench_serve_load(
                 )
 
             asyncio.run(clients())
-            out.append(_point("http", n, seconds, lat, errors, before, _health(http_port)))
+            point = _point("http", n, seconds, lat, errors, before, _health(http_port))
+            out.append({**point, "load_generator": "python", "http_server": http_server})
             log(f"[bench serve] {json.dumps(out[-1])}")
         zopts = ZenohOptions(mode="client", connect=[f"tcp/127.0.0.1:{port}"], namespace=ns)
         with open_session(zopts) as session:
@@ -275,8 +393,23 @@ def bench_serve_load(
                     t.start()
                 for t in threads:
                     t.join()
-                out.append(_point("zenoh", n, seconds, lat, errors, before, _health(http_port)))
+                point = _point("zenoh", n, seconds, lat, errors, before, _health(http_port))
+                out.append({**point, "load_generator": "python threads"})
                 log(f"[bench serve] {json.dumps(out[-1])}")
     finally:
         _stop(proc)
+        scratch.cleanup()
     return out
+
+
+def _server_kind(extra) -> str:
+    """The --http-server the serve process was given (its default otherwise)."""
+    from curiosity_mapper.serve import ServeConfig
+
+    args = list(extra)
+    for i, arg in enumerate(args):
+        if arg.startswith("--http-server="):
+            return arg.split("=", 1)[1]
+        if arg == "--http-server" and i + 1 < len(args):
+            return args[i + 1]
+    return ServeConfig.__dataclass_fields__["http_server"].default

@@ -139,6 +139,13 @@ def _add_bench_learner_transport(which) -> None:
         default=[],
         help="--connections: an extra serve flag, e.g. --server-arg=--batch-window=1",
     )
+    sv.add_argument(
+        "--load-generator",
+        default="auto",
+        choices=["auto", "wrk", "python"],
+        help="--connections, HTTP: wrk (C, none of ours), the built-in asyncio client, or "
+        "auto (wrk where installed)",
+    )
     sv.add_argument("--json", action="store_true", help="print one JSON object last")
     sv.set_defaults(handler=_run_bench_serve)
 
@@ -177,7 +184,12 @@ def _run_bench_serve(args) -> None:
         if not args.seconds > 0:
             raise ConfigError("bench serve: --seconds must be > 0")
         records = bench_serve_load(
-            args.checkpoint, list(points), args.seconds, log=log, extra=args.server_arg
+            args.checkpoint,
+            list(points),
+            args.seconds,
+            log=log,
+            extra=args.server_arg,
+            generator=args.load_generator,
         )
         for record in records:
             if args.json:

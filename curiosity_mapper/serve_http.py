@@ -1,0 +1,256 @@
+"""The policy server's HTTP interface: one request logic, two servers.
+
+:class:`HttpApi` decides every answer (``POST /act``, ``GET /health``,
+``GET /info``, JSON errors with a reason). Two servers carry it:
+
+- ``aiohttp`` (the default): one asyncio event loop on one thread, aiohttp's
+  C parser; a request waiting for its inference pass is a future, not a
+  thread, so hundreds of open connections cost no more threads than one.
+- ``stdlib``: ``ThreadingHTTPServer``, one thread per connection, no
+  dependency beyond Python. Measured against the other by ``bench serve``.
+
+Both have the listen backlog :data:`BACKLOG` and answer a full inference
+queue with 503 and ``Retry-After``, never a reset.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import logging
+import math
+import socket
+import threading
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+
+import numpy as np
+
+from curiosity_mapper.serve import (
+    ANSWER_TIMEOUT_S,
+    BadRequest,
+    Batcher,
+    Overloaded,
+    PolicyServer,
+)
+
+log = logging.getLogger("serve")
+
+BACKLOG = 1024  # HTTP listen backlog (the stdlib's 5 reset connections under a burst)
+SERVERS = ("aiohttp", "stdlib")
+
+Answer = tuple[int, dict, dict]  # status, JSON document, extra headers
+
+
+class HttpApi:
+    """Every HTTP answer, whatever server carries it."""
+
+    def __init__(self, server: PolicyServer, max_body: int) -> None:
+        self.server, self.max_body = server, max_body
+
+    def refuse(self, status: int, reason: str, headers: dict | None = None) -> Answer:
+        self.server.refused()
+        return status, {"error": reason}, headers or {}
+
+    def before_body(self, method: str, path: str, length: str | None) -> Answer | None:
+        """The answer decided by the request line and headers alone (every
+        GET, every refusal), or None: a ``POST /act`` whose body is to be read."""
+        if method == "GET":
+            if path == "/health":
+                return 200, self.server.health(), {}
+            if path == "/info":
+                return 200, self.server.info(), {}
+            return self.refuse(404, f"no such endpoint: GET {path} (try /act, /health, /info)")
+        if method != "POST":
+            return self.refuse(405, "method not allowed (POST /act, GET /health, GET /info)")
+        if path != "/act":
+            return self.refuse(404, f"no such endpoint: POST {path} (POST /act)")
+        if length is None or not length.isdigit():
+            return self.refuse(411, "a Content-Length header is required")
+        if int(length) > self.max_body:
+            return self.refuse(413, f"body of {length} bytes exceeds {self.max_body}")
+        return None
+
+    def parse(self, raw: bytes) -> tuple[np.ndarray, bool]:
+        """(rows, batched) from a body, or :class:`BadRequest` saying why."""
+        try:
+            doc = json.loads(raw, parse_constant=lambda c: math.nan)
+        except (ValueError, UnicodeDecodeError) as exc:
+            raise BadRequest(f"body is not JSON: {exc}") from None
+        if not isinstance(doc, dict) or "observation" not in doc:
+            raise BadRequest('expected a JSON object {"observation": [...]}')
+        return self.server.observations(doc["observation"])
+
+    @staticmethod
+    def answer(actions: np.ndarray, version: int, batched: bool) -> Answer:
+        if batched:
+            return 200, {"actions": actions.tolist(), "policy_version": version}, {}
+        return 200, {"action": actions[0].tolist(), "policy_version": version}, {}
+
+    def act_sync(self, raw: bytes, infer) -> Answer:
+        try:
+            obs, batched = self.parse(raw)
+            return self.answer(*infer(obs), batched)
+        except Overloaded as exc:
+            return self.refuse(503, str(exc), {"Retry-After": "1"})
+        except BadRequest as exc:
+            return self.refuse(exc.status, str(exc))
+
+
+# -- the stdlib server ---------------------------------------------------------------
+
+
+class _ThreadingServer(ThreadingHTTPServer):
+    request_queue_size = BACKLOG
+    daemon_threads = True
+
+
+def _stdlib_server(api: HttpApi, host: str, port: int, batcher: Batcher | None):
+    infer = batcher.act if batcher is not None else api.server.act
+
+    class Handler(BaseHTTPRequestHandler):
+        protocol_version = "HTTP/1.1"  # keep-alive: a robot loop reuses one connection
+        # Headers and body are two writes: with Nagle on, the second waits for
+        # the keep-alive client's delayed ACK, 40 ms per request.
+        disable_nagle_algorithm = True
+
+        def log_message(self, fmt, *args) -> None:
+            log.debug("%s " + fmt, self.client_address[0], *args)
+
+        def _send(self, answer: Answer) -> None:
+            status, doc, headers = answer
+            body = json.dumps(doc).encode()
+            self.send_response(status)
+            self.send_header("Content-Type", "application/json")
+            self.send_header("Content-Length", str(len(body)))
+            for name, value in headers.items():
+                self.send_header(name, value)
+            self.end_headers()
+            self.wfile.write(body)
+
+        def _handle(self) -> None:
+            length = self.headers.get("Content-Length")
+            early = api.before_body(self.command, self.path, length)
+            if early is not None:
+                if early[0] == 413:
+                    self.close_connection = True  # the unread body would poison it
+                self._send(early)
+                return
+            self._send(api.act_sync(self.rfile.read(int(length)), infer))
+
+        do_GET = do_POST = do_PUT = do_DELETE = do_PATCH = _handle
+
+    return _ThreadingServer((host, port), Handler)
+
+
+# -- the aiohttp server --------------------------------------------------------------
+
+
+class AioHttpServer:
+    """aiohttp on its own event loop thread, with the stdlib server's methods
+    (``serve_forever``, ``shutdown``, ``server_close``, ``server_address``)."""
+
+    def __init__(self, api: HttpApi, host: str, port: int, batcher: Batcher | None) -> None:
+        from aiohttp import web
+
+        self.api, self.batcher = api, batcher
+        self._sock = socket.create_server((host, port), backlog=BACKLOG, reuse_port=False)
+        self.server_address = self._sock.getsockname()[:2]
+        self._loop = asyncio.new_event_loop()
+        self._stopped = threading.Event()
+        self._stop: asyncio.Event | None = None
+        app = web.Application(client_max_size=api.max_body + 1)
+        app.router.add_route("*", "/{path:.*}", self._handle)
+        # lingering_time 0: a refused body is not drained (the stdlib server closes too)
+        self._runner = web.AppRunner(app, access_log=None, handle_signals=False, lingering_time=0.0)
+
+    def _reply(self, answer: Answer):
+        from aiohttp import web
+
+        status, doc, headers = answer
+        return web.Response(
+            status=status,
+            body=json.dumps(doc).encode(),
+            content_type="application/json",
+            headers=headers,
+        )
+
+    async def _handle(self, request):
+        early = self.api.before_body(
+            request.method, request.path, request.headers.get("Content-Length")
+        )
+        if early is not None:
+            response = self._reply(early)
+            if early[0] == 413:
+                response.force_close()  # answered from the headers; the body is never read
+            return response
+        raw = await request.read()
+        if self.batcher is None:
+            return self._reply(self.api.act_sync(raw, self.api.server.act))
+        try:
+            obs, batched = self.api.parse(raw)
+            future = self._loop.create_future()
+
+            def done(actions: np.ndarray, version: int) -> None:  # the inference thread
+                self._loop.call_soon_threadsafe(_resolve, future, (actions, version))
+
+            self.batcher.submit(obs, done)
+            try:
+                actions, version = await asyncio.wait_for(future, ANSWER_TIMEOUT_S)
+            except TimeoutError:
+                raise Overloaded(
+                    f"no answer within {ANSWER_TIMEOUT_S:.0f} s: the server is overloaded"
+                ) from None
+            return self._reply(self.api.answer(actions, version, batched))
+        except Overloaded as exc:
+            return self._reply(self.api.refuse(503, str(exc), {"Retry-After": "1"}))
+        except BadRequest as exc:
+            return self._reply(self.api.refuse(exc.status, str(exc)))
+
+    def serve_forever(self) -> None:
+        from aiohttp import web
+
+        asyncio.set_event_loop(self._loop)
+
+        async def main() -> None:
+            self._stop = asyncio.Event()
+            await self._runner.setup()
+            await web.SockSite(self._runner, self._sock).start()
+            await self._stop.wait()
+            await self._runner.cleanup()
+
+        try:
+            self._loop.run_until_complete(main())
+        finally:
+            self._stopped.set()
+
+    def shutdown(self) -> None:
+        if self._stop is not None:
+            self._loop.call_soon_threadsafe(self._stop.set)
+            self._stopped.wait(10)
+
+    def server_close(self) -> None:
+        self._sock.close()
+        if self._stopped.is_set():
+            self._loop.close()
+
+
+def _resolve(future: asyncio.Future, value) -> None:
+    if not future.done():  # a request that timed out no longer waits
+        future.set_result(value)
+
+
+def make_http_server(
+    server: PolicyServer,
+    host: str,
+    port: int,
+    max_body: int,
+    batcher: Batcher | None = None,
+    kind: str = "aiohttp",
+):
+    """An HTTP server (not yet serving: run ``serve_forever`` on a thread)."""
+    api = HttpApi(server, max_body)
+    if kind == "aiohttp":
+        return AioHttpServer(api, host, port, batcher)
+    if kind == "stdlib":
+        return _stdlib_server(api, host, port, batcher)
+    raise ValueError(f"unknown HTTP server {kind!r} (choose from {', '.join(SERVERS)})")
