@@ -323,6 +323,7 @@ def bench_serve_load(
     ``get`` at a time each) against one ``serve`` process: one record per point."""
     import asyncio
     import tempfile
+    import threading
 
     generator = load_generator(generator)
 
@@ -378,54 +379,27 @@ def bench_serve_load(
                 before = _health(http_port)
                 stop_at = time.perf_counter() + seconds
 
-                _zenoh_closed_loop(session, key, payload, n, stop_at, lat, errors)
+                def client(lat=lat, errors=errors, stop_at=stop_at):
+                    while time.perf_counter() < stop_at:
+                        t0 = time.perf_counter()
+                        replies = list(session.get(key, payload=payload, timeout=10.0))
+                        if len(replies) == 1 and replies[0].ok is not None:
+                            lat.append(1000 * (time.perf_counter() - t0))
+                        else:
+                            errors.append("error reply" if replies else "no reply")
+
+                threads = [threading.Thread(target=client) for _ in range(n)]
+                for t in threads:
+                    t.start()
+                for t in threads:
+                    t.join()
                 point = _point("zenoh", n, seconds, lat, errors, before, _health(http_port))
-                out.append({**point, "load_generator": "zenoh callbacks"})
+                out.append({**point, "load_generator": "python threads"})
                 log(f"[bench serve] {json.dumps(out[-1])}")
     finally:
         _stop(proc)
         scratch.cleanup()
     return out
-
-
-def _zenoh_closed_loop(session, key, payload, n, stop_at, lat, errors) -> None:
-    """N queries outstanding at all times until ``stop_at``: each one's end
-    (Zenoh's drop callback) puts its client back on a queue, and one thread
-    sends that client's next query. (N threads each blocked in ``get`` made
-    the load generator, not the server, the thing measured: 128 Python
-    threads contending for the GIL on the same two cores.)"""
-    import queue
-
-    import zenoh
-
-    ready: queue.SimpleQueue[tuple[float, list]] = queue.SimpleQueue()  # (seconds, replies)
-
-    def send() -> None:
-        t0, got = time.perf_counter(), []
-
-        def on_reply(reply) -> None:
-            got.append(reply.ok is not None)
-
-        def on_done() -> None:  # timed here, not after the hop to the sending thread
-            ready.put((time.perf_counter() - t0, got))
-
-        session.get(
-            key, payload=payload, timeout=10.0, handler=zenoh.handlers.Callback(on_reply, on_done)
-        )
-
-    for _ in range(n):
-        send()
-    outstanding = n
-    while outstanding:
-        took, got = ready.get()
-        outstanding -= 1
-        if got == [True]:
-            lat.append(1000 * took)
-        else:
-            errors.append("error reply" if got else "no reply")
-        if time.perf_counter() < stop_at:
-            send()
-            outstanding += 1
 
 
 def _server_kind(extra) -> str:
