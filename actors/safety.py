@@ -53,14 +53,18 @@ class CollisionMonitor:
             return np.stack([v * t, np.zeros_like(t)], axis=1)
         return np.stack([v / w * np.sin(w * t), v / w * (1.0 - np.cos(w * t))], axis=1)
 
-    def clearance(self, ranges: np.ndarray, centres: np.ndarray) -> float:
-        """Smallest distance from any of ``centres`` to a scan point (inf: none)."""
+    def points(self, ranges: np.ndarray) -> np.ndarray:
+        """(2, hits) scan points in the robot's frame (beams with a return)."""
         hit = ranges < self.max_range
-        if not hit.any():
+        return np.stack([ranges[hit] * self.cos[hit], ranges[hit] * self.sin[hit]])
+
+    @staticmethod
+    def clearance(points: np.ndarray, centres: np.ndarray) -> float:
+        """Smallest distance from any of ``centres`` to a scan point (inf: none)."""
+        if points.shape[1] == 0:
             return float("inf")
-        px, py = ranges[hit] * self.cos[hit], ranges[hit] * self.sin[hit]
-        dx = px[None, :] - centres[:, 0:1]
-        dy = py[None, :] - centres[:, 1:2]
+        dx = points[0][None, :] - centres[:, 0:1]
+        dy = points[1][None, :] - centres[:, 1:2]
         return float(np.sqrt(dx * dx + dy * dy).min())
 
     def __call__(self, ranges: np.ndarray, action: np.ndarray) -> np.ndarray:
@@ -68,13 +72,14 @@ class CollisionMonitor:
         action = np.asarray(action, dtype=np.float32).reshape(2)
         a0 = float(np.clip(action[0], 0.0, 1.0))
         w = float(np.clip(action[1], -1.0, 1.0)) * self.robot.w_max
-        now = self.clearance(ranges, np.zeros((1, 2)))
+        points = self.points(ranges)  # once per action, for every candidate speed
+        now = self.clearance(points, np.zeros((1, 2)))
         need = min(self.keep, now)  # already too close: just do not get closer
         for scale in SPEED_SCALES:
             if a0 * scale == 0.0:
                 break
             v = a0 * scale * self.robot.v_max
-            if self.clearance(ranges, self.arc(v, w)) >= need:
+            if self.clearance(points, self.arc(v, w)) >= need:
                 if scale < 1.0:
                     self.interventions += 1
                 return np.array([a0 * scale, action[1]], dtype=np.float32)

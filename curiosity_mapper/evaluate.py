@@ -70,8 +70,10 @@ def make_policy(spec: str, env: ApartmentExploreEnv, seed: int):
     return _Greedy(spec)
 
 
-def policy_label(spec: str) -> str:
-    return spec if spec in BUILTIN_POLICIES else Path(spec).stem
+def policy_label(spec: str, safety: float = 0.0) -> str:
+    """The row name: the policy, with ``+safety`` when a collision monitor drives."""
+    label = spec if spec in BUILTIN_POLICIES else Path(spec).stem
+    return label + ("+safety" if safety > 0 else "")
 
 
 def run_episode(
@@ -167,7 +169,7 @@ def evaluate(
             f"(from {', '.join(worlds)}); give each map its own name"
         )
     all_runs, per_world = [], {}
-    label = policy_label(spec) + ("+safety" if safety > 0 else "")
+    label = policy_label(spec, safety)
     recorder = EpisodeRecorder(record, label=label) if record is not None else None
     for world in worlds:
         env = make_env(replace(base, world=world))

@@ -58,6 +58,7 @@ log = logging.getLogger("serve")
 
 BLOCK = 16  # rows per matrix product: an answer never depends on its companions
 ANSWER_TIMEOUT_S = 30.0
+HTTP_SERVERS = ("aiohttp", "stdlib")  # serve_http.make_http_server's kinds
 
 
 @dataclass
@@ -95,8 +96,10 @@ class ServeConfig:
             raise ConfigError("--max-batch, --max-body, --max-queue and --threads must be >= 1")
         if not self.batch_window >= 0:
             raise ConfigError("--batch-window must be >= 0 ms")
-        if self.http_server not in ("aiohttp", "stdlib"):
-            raise ConfigError(f"--http-server must be aiohttp or stdlib, got {self.http_server!r}")
+        if self.http_server not in HTTP_SERVERS:
+            raise ConfigError(
+                f"--http-server must be one of {', '.join(HTTP_SERVERS)}, got {self.http_server!r}"
+            )
         keys.check_id(self.server_id, "server id")
 
 
@@ -113,6 +116,11 @@ class Overloaded(BadRequest):
 
     def __init__(self, reason: str) -> None:
         super().__init__(reason, 503)
+
+    @classmethod
+    def no_answer(cls, timeout: float) -> Overloaded:
+        """A request whose inference pass did not come within ``timeout`` s."""
+        return cls(f"no answer within {timeout:.0f} s: the server is overloaded")
 
 
 @dataclass(frozen=True)
@@ -251,7 +259,7 @@ class Batcher:
 
         self.submit(obs, done)
         if not answered.wait(timeout):
-            raise Overloaded(f"no answer within {timeout:.0f} s: the server is overloaded")
+            raise Overloaded.no_answer(timeout)
         return out[0]
 
     def _take(self) -> list[tuple[np.ndarray, Done]] | None:
@@ -406,6 +414,7 @@ def serve(cfg: ServeConfig, zopts, stop: threading.Event, ready=None) -> dict:
             "policy_version": server.current.version,
             "source": server.source,
             "key": keys.serve_act(zopts.namespace, cfg.server_id),
+            "http_server": cfg.http_server if httpd else None,
         }
         log.info(
             "serving %s (version %d) on %s%s",

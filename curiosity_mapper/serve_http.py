@@ -24,9 +24,11 @@ import threading
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import numpy as np
+from aiohttp import web
 
 from curiosity_mapper.serve import (
     ANSWER_TIMEOUT_S,
+    HTTP_SERVERS,
     BadRequest,
     Batcher,
     Overloaded,
@@ -36,7 +38,6 @@ from curiosity_mapper.serve import (
 log = logging.getLogger("serve")
 
 BACKLOG = 1024  # HTTP listen backlog (the stdlib's 5 reset connections under a burst)
-SERVERS = ("aiohttp", "stdlib")
 
 Answer = tuple[int, dict, dict]  # status, JSON document, extra headers
 
@@ -50,6 +51,12 @@ class HttpApi:
     def refuse(self, status: int, reason: str, headers: dict | None = None) -> Answer:
         self.server.refused()
         return status, {"error": reason}, headers or {}
+
+    def refusal(self, exc: BadRequest) -> Answer:
+        """The answer to a refused request (503 + Retry-After when overloaded)."""
+        if isinstance(exc, Overloaded):
+            return self.refuse(503, str(exc), {"Retry-After": "1"})
+        return self.refuse(exc.status, str(exc))
 
     def before_body(self, method: str, path: str, length: str | None) -> Answer | None:
         """The answer decided by the request line and headers alone (every
@@ -90,10 +97,8 @@ class HttpApi:
         try:
             obs, batched = self.parse(raw)
             return self.answer(*infer(obs), batched)
-        except Overloaded as exc:
-            return self.refuse(503, str(exc), {"Retry-After": "1"})
         except BadRequest as exc:
-            return self.refuse(exc.status, str(exc))
+            return self.refusal(exc)
 
 
 # -- the stdlib server ---------------------------------------------------------------
@@ -150,8 +155,6 @@ class AioHttpServer:
     (``serve_forever``, ``shutdown``, ``server_close``, ``server_address``)."""
 
     def __init__(self, api: HttpApi, host: str, port: int, batcher: Batcher | None) -> None:
-        from aiohttp import web
-
         self.api, self.batcher = api, batcher
         self._sock = socket.create_server((host, port), backlog=BACKLOG, reuse_port=False)
         self.server_address = self._sock.getsockname()[:2]
@@ -163,9 +166,8 @@ class AioHttpServer:
         # lingering_time 0: a refused body is not drained (the stdlib server closes too)
         self._runner = web.AppRunner(app, access_log=None, handle_signals=False, lingering_time=0.0)
 
-    def _reply(self, answer: Answer):
-        from aiohttp import web
-
+    @staticmethod
+    def _reply(answer: Answer) -> web.Response:
         status, doc, headers = answer
         return web.Response(
             status=status,
@@ -197,18 +199,12 @@ class AioHttpServer:
             try:
                 actions, version = await asyncio.wait_for(future, ANSWER_TIMEOUT_S)
             except TimeoutError:
-                raise Overloaded(
-                    f"no answer within {ANSWER_TIMEOUT_S:.0f} s: the server is overloaded"
-                ) from None
+                raise Overloaded.no_answer(ANSWER_TIMEOUT_S) from None
             return self._reply(self.api.answer(actions, version, batched))
-        except Overloaded as exc:
-            return self._reply(self.api.refuse(503, str(exc), {"Retry-After": "1"}))
         except BadRequest as exc:
-            return self._reply(self.api.refuse(exc.status, str(exc)))
+            return self._reply(self.api.refusal(exc))
 
     def serve_forever(self) -> None:
-        from aiohttp import web
-
         asyncio.set_event_loop(self._loop)
 
         async def main() -> None:
@@ -253,4 +249,4 @@ def make_http_server(
         return AioHttpServer(api, host, port, batcher)
     if kind == "stdlib":
         return _stdlib_server(api, host, port, batcher)
-    raise ValueError(f"unknown HTTP server {kind!r} (choose from {', '.join(SERVERS)})")
+    raise ValueError(f"unknown HTTP server {kind!r} (choose from {', '.join(HTTP_SERVERS)})")

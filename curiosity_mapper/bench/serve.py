@@ -279,9 +279,13 @@ def _health(port: int) -> dict:
     return doc
 
 
-def _point(interface: str, n: int, seconds: float, lat: list, errors: list, before, after):
-    done = after["requests"] - before["requests"]
+def _mean_batch(before: dict, after: dict) -> float:
+    """Requests per forward pass between two /health answers."""
     forwards = max(after["forwards"] - before["forwards"], 1)
+    return round((after["requests"] - before["requests"]) / forwards, 2)
+
+
+def _point(interface: str, n: int, seconds: float, lat: list, errors: list, before, after):
     p50, p99 = _percentiles(lat) if lat else (None, None)
     return {
         "interface": interface,
@@ -293,7 +297,7 @@ def _point(interface: str, n: int, seconds: float, lat: list, errors: list, befo
         "p99_ms": p99,
         "errors": len(errors),
         "error_kinds": sorted(set(errors))[:5],
-        "mean_batch": round(done / forwards, 2),
+        "mean_batch": _mean_batch(before, after),
     }
 
 
@@ -335,22 +339,20 @@ def bench_serve_load(
     http_port = up["http_port"]
     log(f"[bench serve] server pid {proc.pid}: http port {http_port}, key {up['key']}")
     out = []
-    http_server = _server_kind(extra)
+    http_server = up["http_server"]
     scratch = tempfile.TemporaryDirectory(prefix="bench-serve-")
     try:
         for n in connections:
             if generator == "wrk":
                 before = _health(http_port)
                 point = _wrk_point(http_port, body, n, seconds, scratch.name)
-                after = _health(http_port)
-                forwards = max(after["forwards"] - before["forwards"], 1)
                 out.append(
                     {
                         "interface": "http",
                         "connections": n,
                         "seconds": seconds,
                         **point,
-                        "mean_batch": round((after["requests"] - before["requests"]) / forwards, 2),
+                        "mean_batch": _mean_batch(before, _health(http_port)),
                         "load_generator": "wrk",
                         "http_server": http_server,
                     }
@@ -400,16 +402,3 @@ def bench_serve_load(
         _stop(proc)
         scratch.cleanup()
     return out
-
-
-def _server_kind(extra) -> str:
-    """The --http-server the serve process was given (its default otherwise)."""
-    from curiosity_mapper.serve import ServeConfig
-
-    args = list(extra)
-    for i, arg in enumerate(args):
-        if arg.startswith("--http-server="):
-            return arg.split("=", 1)[1]
-        if arg == "--http-server" and i + 1 < len(args):
-            return args[i + 1]
-    return ServeConfig.__dataclass_fields__["http_server"].default

@@ -117,8 +117,7 @@ def _run_evaluate(args) -> None:
     if args.json:
         print(json.dumps(doc), flush=True)
     else:
-        label = policy_label(args.policy) + ("+safety" if args.safety > 0 else "")
-        print(markdown_table({label: doc}), end="")
+        print(markdown_table({policy_label(args.policy, args.safety): doc}), end="")
 
 
 def _add_validate(sub) -> None:
