@@ -7,7 +7,10 @@ more values: the distance to the nearest remembered novel position in each of
 N sectors around the robot (the memory the curiosity reward pays against;
 see :meth:`NoveltyBuffer.sectors`); with ``frontier_sectors`` F > 0, F more:
 the free-path length to the nearest frontier in each of F sectors (where the
-unexplored map lies; :mod:`~curiosity_mapper.actors.map_sectors`). Action:
+unexplored map lies; :mod:`~curiosity_mapper.actors.map_sectors`); with
+``frontier_field`` G > 0, G more: the slope of the path cost to the nearest
+frontier in G directions (which way is downhill to it;
+:mod:`~curiosity_mapper.actors.frontier_field`). Action:
 the policy's raw outputs, a sigmoid in [0, 1] (forward speed) and a tanh in
 [-1, 1] (turn rate).
 An episode ends (terminated) at completeness >= 0.93 or a crash, and is
@@ -26,7 +29,7 @@ from dataclasses import dataclass, field, replace
 import gymnasium as gym
 import numpy as np
 
-from curiosity_mapper.actors.map_sectors import FrontierSectors
+from curiosity_mapper.actors.map_sectors import FrontierMap
 from curiosity_mapper.actors.pose_sources import GroundTruthPoseSource
 from curiosity_mapper.actors.rewards import (
     CuriosityReward,
@@ -88,6 +91,11 @@ class EnvConfig:
     frontier_cap: float = param(
         10.0, "frontier sectors: path lengths are divided by this (metres), capped at 1"
     )
+    frontier_field: int = param(
+        0,
+        "observation += slope of the path cost to the nearest frontier in N directions "
+        "around the robot, -1 downhill .. +1 uphill or blocked, on the same map (0: off)",
+    )
     sim: SimConfig = field(default_factory=SimConfig)
     rewards: RewardConfig = field(default_factory=RewardConfig)
 
@@ -95,13 +103,22 @@ class EnvConfig:
 def environment_spec(cfg: EnvConfig) -> EnvironmentSpec:
     """The observation and action spec an env with this config gives."""
     lidar = cfg.sim.lidar
-    return EnvironmentSpec(lidar.beams, cfg.novelty_sectors, lidar.max_range, cfg.frontier_sectors)
+    return EnvironmentSpec(
+        lidar.beams,
+        cfg.novelty_sectors,
+        lidar.max_range,
+        cfg.frontier_sectors,
+        cfg.frontier_field,
+    )
 
 
 def config_for_spec(cfg: EnvConfig, spec: EnvironmentSpec) -> EnvConfig:
     """``cfg`` with the optional observation parts a policy was trained on."""
     return replace(
-        cfg, novelty_sectors=spec.novelty_sectors, frontier_sectors=spec.frontier_sectors
+        cfg,
+        novelty_sectors=spec.novelty_sectors,
+        frontier_sectors=spec.frontier_sectors,
+        frontier_field=spec.frontier_field,
     )
 
 
@@ -149,6 +166,8 @@ class ApartmentExploreEnv(gym.Env):
             raise ConfigError("need novelty_sectors >= 0 and novelty_cap > 0")
         if cfg.frontier_sectors < 0 or cfg.frontier_cap <= 0:
             raise ConfigError("need frontier_sectors >= 0 and frontier_cap > 0")
+        if cfg.frontier_field < 0:
+            raise ConfigError(f"need frontier_field >= 0, got {cfg.frontier_field}")
         if cfg.rewards.clearance_penalty < 0 or (
             cfg.rewards.clearance_penalty > 0
             and cfg.rewards.clearance_distance <= cfg.crash_distance
@@ -159,8 +178,8 @@ class ApartmentExploreEnv(gym.Env):
                 f"{cfg.rewards.clearance_penalty:g} and {cfg.rewards.clearance_distance:g} m"
             )
         self.frontiers = (
-            FrontierSectors(cfg.frontier_sectors, cfg.frontier_cap)
-            if cfg.frontier_sectors
+            FrontierMap(cfg.frontier_sectors, cfg.frontier_cap, cfg.frontier_field)
+            if cfg.frontier_sectors or cfg.frontier_field
             else None
         )
         self.reward_fn = make_reward(cfg.reward, cfg.rewards)
@@ -190,6 +209,7 @@ class ApartmentExploreEnv(gym.Env):
                 [0.0, -1.0],
                 [0.0, 0.0],
                 np.zeros(sectors + cfg.frontier_sectors),
+                np.full(cfg.frontier_field, -1.0),
             ]
         ).astype(np.float32)
         high = np.concatenate(
@@ -198,7 +218,7 @@ class ApartmentExploreEnv(gym.Env):
                 [POSE_LIMIT, POSE_LIMIT, np.pi],
                 [1, 1],
                 [1, 1],
-                np.ones(sectors + cfg.frontier_sectors),
+                np.ones(sectors + cfg.frontier_sectors + cfg.frontier_field),
             ]
         ).astype(np.float32)
         self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
@@ -379,9 +399,13 @@ class ApartmentExploreEnv(gym.Env):
                 est.pose, self.cfg.novelty_sectors, self.cfg.novelty_cap
             )
         if self.frontiers is not None:
-            o[at["frontier_sectors"]] = self.frontiers.observe(
+            sectors, slopes = self.frontiers.observe(
                 est.pose, self.sim.ranges, self.sim.offsets, self.cfg.sim.lidar.max_range
             )
+            if self.cfg.frontier_sectors:
+                o[at["frontier_sectors"]] = sectors
+            if self.cfg.frontier_field:
+                o[at["frontier_field"]] = slopes
         return o.copy()
 
     def _info(self, est: PoseEstimate, crashed: bool, collided: bool) -> dict:

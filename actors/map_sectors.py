@@ -44,6 +44,7 @@ import numba as nb
 import numpy as np
 
 from curiosity_mapper.actors.frontier import label_frontiers, label_frontiers_reference
+from curiosity_mapper.actors.frontier_field import frontier_field
 from curiosity_mapper.common.occupancy import OccupancyGrid
 from curiosity_mapper.common.world import World
 
@@ -54,10 +55,10 @@ BLOCK = 4  # map cells per side of a search cell (0.2 m on the 0.05 m maps)
 
 @nb.njit(cache=True, nogil=True)
 def frontier_cells(hits, visits, free_threshold, block):
-    """(free, frontier) masks on cells of ``block`` x ``block`` map cells: a
-    block is known when any of its cells is seen, free when known with no
-    cell above ``free_threshold`` (hits / visits); frontier = unknown with a
-    free 4-neighbour."""
+    """(free, frontier, solid) masks on cells of ``block`` x ``block`` map
+    cells: a block is known when any of its cells is seen, free when known
+    with no cell above ``free_threshold`` (hits / visits), solid when known
+    and not free; frontier = unknown with a free 4-neighbour."""
     h, w = visits.shape
     bh, bw = (h + block - 1) // block, (w + block - 1) // block
     known = np.zeros((bh, bw), dtype=np.bool_)
@@ -82,7 +83,7 @@ def frontier_cells(hits, visits, free_threshold, block):
                 or (x + 1 < bw and free[y, x + 1])
             ):
                 frontier[y, x] = True
-    return free, frontier
+    return free, frontier, solid
 
 
 @nb.njit(cache=True, nogil=True)
@@ -148,10 +149,16 @@ def frontier_sectors(
     block: int = BLOCK,
 ) -> np.ndarray:
     """The N sector values in [0, 1] for ``pose`` on ``grid`` (module docstring)."""
-    free, frontier = frontier_cells(grid.hits, grid.visits, free_threshold, block)
+    free, frontier, _ = frontier_cells(grid.hits, grid.visits, free_threshold, block)
     res = grid.resolution * block
     frontier = _large_groups(frontier, _min_cells(min_frontier_size, res), label_frontiers)
+    return _sectors(free, frontier, grid, pose, n, cap, res)
+
+
+def _sectors(free, frontier, grid, pose, n, cap, res) -> np.ndarray:
     out = np.empty(n, dtype=np.float64)
+    if n == 0:
+        return out.astype(np.float32)
     cx, cy = _cell(grid.origin, res, pose)
     ox, oy = grid.origin
     sector_distances(
@@ -159,6 +166,33 @@ def frontier_sectors(
         res, ox, oy, out,
     )  # fmt: skip
     return np.minimum(out / cap, 1.0).astype(np.float32)
+
+
+def block_masks_reference(
+    grid: OccupancyGrid, free_threshold: float, min_frontier_size: float, block: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Plain twin of :func:`frontier_cells` followed by the group-size filter:
+    (free, frontier, solid) on ``block`` x ``block`` cells."""
+    visits = grid.visits
+    fh, fw = visits.shape
+    h, w = -(-fh // block), -(-fw // block)
+    seen = np.zeros((h * block, w * block), dtype=bool)
+    above = np.zeros_like(seen)
+    seen[:fh, :fw] = visits > 0
+    above[:fh, :fw] = seen[:fh, :fw] & (grid.hits > free_threshold * visits)
+    known = seen.reshape(h, block, w, block).any(axis=(1, 3))
+    solid = known & above.reshape(h, block, w, block).any(axis=(1, 3))
+    free = known & ~solid
+    frontier = np.zeros((h, w), dtype=bool)
+    for y, x in zip(*np.nonzero(~known), strict=True):
+        for ny, nx in ((y - 1, x), (y + 1, x), (y, x - 1), (y, x + 1)):
+            if 0 <= ny < h and 0 <= nx < w and free[ny, nx]:
+                frontier[y, x] = True
+    res = grid.resolution * block
+    frontier = _large_groups(
+        frontier, _min_cells(min_frontier_size, res), label_frontiers_reference
+    )
+    return free, frontier, solid
 
 
 def frontier_sectors_reference(
@@ -171,24 +205,9 @@ def frontier_sectors_reference(
     block: int = BLOCK,
 ) -> np.ndarray:
     """Plain twin of :func:`frontier_sectors`."""
-    visits = grid.visits
-    fh, fw = visits.shape
-    h, w = -(-fh // block), -(-fw // block)
-    seen = np.zeros((h * block, w * block), dtype=bool)
-    above = np.zeros_like(seen)
-    seen[:fh, :fw] = visits > 0
-    above[:fh, :fw] = seen[:fh, :fw] & (grid.hits > free_threshold * visits)
-    known = seen.reshape(h, block, w, block).any(axis=(1, 3))
-    free = known & ~above.reshape(h, block, w, block).any(axis=(1, 3))
-    frontier = np.zeros((h, w), dtype=bool)
-    for y, x in zip(*np.nonzero(~known), strict=True):
-        for ny, nx in ((y - 1, x), (y + 1, x), (y, x - 1), (y, x + 1)):
-            if 0 <= ny < h and 0 <= nx < w and free[ny, nx]:
-                frontier[y, x] = True
+    free, frontier, _ = block_masks_reference(grid, free_threshold, min_frontier_size, block)
+    h, w = free.shape
     res = grid.resolution * block
-    frontier = _large_groups(
-        frontier, _min_cells(min_frontier_size, res), label_frontiers_reference
-    )
     best = [math.inf] * n
     cx, cy = _cell(grid.origin, res, pose)
     if 0 <= cy < h and 0 <= cx < w:
@@ -227,11 +246,13 @@ def _min_cells(size: float, res: float) -> int:
     return max(1, int(round(size / res)))
 
 
-class FrontierSectors:
-    """The env's own map for the frontier sectors, integrated at the estimate."""
+class FrontierMap:
+    """The env's own map for the frontier sectors and the frontier field
+    (:mod:`~curiosity_mapper.actors.frontier_field`), integrated at the
+    estimate; one set of block masks serves both."""
 
-    def __init__(self, n: int, cap: float) -> None:
-        self.n, self.cap = n, cap
+    def __init__(self, sectors: int, cap: float, field: int = 0) -> None:
+        self.n, self.cap, self.field = sectors, cap, field
         self.grid: OccupancyGrid | None = None
         self._key: tuple | None = None
 
@@ -243,7 +264,17 @@ class FrontierSectors:
         else:
             self.grid.reset()
 
-    def observe(self, pose, ranges, offsets, max_range: float) -> np.ndarray:
-        """Integrate one scan at ``pose``, then the sector values there."""
-        self.grid.integrate(pose, ranges, offsets, max_range, max_range)
-        return frontier_sectors(self.grid, pose, self.n, self.cap)
+    def observe(self, pose, ranges, offsets, max_range: float) -> tuple[np.ndarray, np.ndarray]:
+        """Integrate one scan at ``pose``, then (sector values, field values) there."""
+        grid = self.grid
+        grid.integrate(pose, ranges, offsets, max_range, max_range)
+        free, frontier, solid = frontier_cells(grid.hits, grid.visits, FREE_THRESHOLD, BLOCK)
+        res = grid.resolution * BLOCK
+        frontier = _large_groups(frontier, _min_cells(MIN_FRONTIER_SIZE, res), label_frontiers)
+        sectors = _sectors(free, frontier, grid, pose, self.n, self.cap, res)
+        field = (
+            frontier_field(free, frontier, solid, pose, self.field, res, grid.origin)
+            if self.field
+            else np.zeros(0, np.float32)
+        )
+        return sectors, field

@@ -98,6 +98,7 @@ def policy_meta(spec: EnvironmentSpec, hidden: int, layers: int) -> dict:
         "beams": spec.beams,
         "novelty_sectors": spec.novelty_sectors,
         "frontier_sectors": spec.frontier_sectors,
+        "frontier_field": spec.frontier_field,
         "spec": spec.to_dict(),
         "observation_layout": spec.layout(),
         "action": spec.action(),

@@ -6,10 +6,10 @@ files and the serving endpoint carry it: a policy can never be fed an
 observation laid out differently from the one it was trained on without a
 message that says how the two differ.
 
-Observation (the paper's Eq. 8, plus optional novelty and frontier sectors):
-``ranges[beams], pose_estimate[3], previous_action[2],
-remaining_map_fraction[1], actions_left_fraction[1], novelty_sectors[S],
-frontier_sectors[F]``.
+Observation (the paper's Eq. 8, plus optional novelty and frontier sectors
+and the frontier field): ``ranges[beams], pose_estimate[3],
+previous_action[2], remaining_map_fraction[1], actions_left_fraction[1],
+novelty_sectors[S], frontier_sectors[F], frontier_field[G]``.
 Action: two raw outputs, a sigmoid (fraction of v_max) and a tanh (fraction
 of w_max).
 """
@@ -44,12 +44,14 @@ class EnvironmentSpec:
     novelty_sectors: int = 0
     max_range: float = 10.0
     frontier_sectors: int = 0
+    frontier_field: int = 0
 
     def __post_init__(self) -> None:
         if (
             self.beams < 1
             or self.novelty_sectors < 0
             or self.frontier_sectors < 0
+            or self.frontier_field < 0
             or not self.max_range > 0
         ):
             raise SpecMismatch(f"not a valid observation spec: {self.to_dict()}")
@@ -61,6 +63,7 @@ class EnvironmentSpec:
             + sum(size for _, size in _FIXED)
             + self.novelty_sectors
             + self.frontier_sectors
+            + self.frontier_field
         )
 
     def layout(self) -> list[dict]:
@@ -69,6 +72,7 @@ class EnvironmentSpec:
         optional = (
             ("novelty_sectors", self.novelty_sectors),
             ("frontier_sectors", self.frontier_sectors),
+            ("frontier_field", self.frontier_field),
         )
         for name, size in (*_FIXED, *optional):
             if size:
@@ -85,13 +89,14 @@ class EnvironmentSpec:
 
         Ranges are divided by 3 m, not by the 10 m maximum: the difference
         that decides a crash (0.2 m vs 0.5 m to a wall) is then 0.1 of input,
-        not 0.03. The novelty and frontier sectors are already in [0, 1]."""
+        not 0.03. The novelty and frontier sectors are already in [0, 1], the
+        frontier field in [-1, 1]."""
         return np.concatenate(
             [
                 np.full(self.beams, RANGE_SCALE),
                 [POSE_SCALE, POSE_SCALE, np.pi],
                 np.ones(4),
-                np.ones(self.novelty_sectors + self.frontier_sectors),
+                np.ones(self.novelty_sectors + self.frontier_sectors + self.frontier_field),
             ]
         ).astype(np.float32)
 
@@ -110,6 +115,7 @@ class EnvironmentSpec:
                 int(data.get("novelty_sectors", 0)),
                 float(data.get("max_range", 10.0)),
                 int(data.get("frontier_sectors", 0)),
+                int(data.get("frontier_field", 0)),
             )
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             raise SpecMismatch(f"not an observation spec: {data!r} ({exc})") from exc
@@ -127,7 +133,8 @@ class EnvironmentSpec:
     def describe(self) -> str:
         return (
             f"{self.obs_dim} values ({self.beams} beams, {self.novelty_sectors} novelty "
-            f"sectors, {self.frontier_sectors} frontier sectors, range {self.max_range:g} m)"
+            f"sectors, {self.frontier_sectors} frontier sectors, {self.frontier_field} field "
+            f"directions, range {self.max_range:g} m)"
         )
 
     def check(self, other: EnvironmentSpec, mine: str, theirs: str) -> None:
@@ -136,5 +143,5 @@ class EnvironmentSpec:
             raise SpecMismatch(
                 f"{mine} takes observations of {self.describe()}, {theirs} gives "
                 f"{other.describe()}: start both with the same --sim.lidar.beams, "
-                "--novelty-sectors, --frontier-sectors and --sim.lidar.max-range"
+                "--novelty-sectors, --frontier-sectors, --frontier-field and --sim.lidar.max-range"
             )

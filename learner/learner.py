@@ -54,6 +54,7 @@ class LearnerConfig:
     )
     novelty_sectors: int = param(0, "novelty sectors in the observation (with --beams)")
     frontier_sectors: int = param(0, "frontier sectors in the observation (with --beams)")
+    frontier_field: int = param(0, "frontier field directions in the observation (with --beams)")
     max_range: float = param(10.0, "LiDAR range of the observation (with --beams)")
     publish_every: int = param(50, "updates between published weight versions")
     checkpoint_every: int = param(1000, "updates between checkpoints")
@@ -116,7 +117,11 @@ class Learner:
         self._lock = threading.Lock()
         if spec is None and cfg.beams > 0:
             spec = EnvironmentSpec(
-                cfg.beams, cfg.novelty_sectors, cfg.max_range, cfg.frontier_sectors
+                cfg.beams,
+                cfg.novelty_sectors,
+                cfg.max_range,
+                cfg.frontier_sectors,
+                cfg.frontier_field,
             )
         found = None
         if cfg.resume:

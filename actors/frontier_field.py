@@ -1,0 +1,216 @@
+"""Frontier field: which way is downhill to the unexplored map.
+
+The frontier sectors (:mod:`~curiosity_mapper.actors.map_sectors`) say how far
+the nearest frontier is in each bearing, but a bearing is not a way to drive:
+a frontier behind a wall lies in the wall's sector, and the way to it starts
+through a door in another one. A frontier explorer reads the way from a
+distance field over the map (the navigation function of explore_lite's
+global planner). This observation hands the policy the local slope of such a
+field, the part a reactive controller can use:
+
+- Field: the cost of the cheapest path over free search blocks (0.2 m, the
+  sectors' blocks) from each block to the nearest frontier block (Dijkstra
+  from every frontier at once, 8-connected, diagonals cost sqrt 2 and may
+  not cut a corner of a block that is neither free nor frontier). Entering a
+  free block that touches a solid one costs ``wall_cost`` times as much, so
+  the cheapest way keeps off walls and goes through the middle of a door,
+  as a costmap's inflation makes a planner's path do.
+- Value for each of G directions around the heading (counter-clockwise from
+  straight ahead, ``2 pi / G`` apart): the field at the block ``probe``
+  metres away in that direction, minus the field at the robot's block, over
+  ``probe``, clipped to [-1, 1]. About -1 is straight downhill (towards the
+  nearest frontier along the way to it), +1 uphill, and +1 also where the
+  probe is not free or nothing is reachable (a wall, unknown space with no
+  frontier, a map with no frontier left).
+- Same map as the sectors: the env's own, integrated at the *estimated* pose,
+  so training and test compute it alike.
+
+:func:`field_probes` (over :func:`distance_field`) is the numba kernel;
+:func:`field_probes_reference` its plain-Python twin (the tests hold them
+equal).
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+
+import numba as nb
+import numpy as np
+
+SQRT2 = math.sqrt(2.0)
+WALL_COST = 3.0  # cost factor of entering a free block next to a solid one
+PROBE = 0.4  # metres from the robot at which the field is read
+
+
+@nb.njit(cache=True, nogil=True)
+def distance_field(free, frontier, solid, wall_cost, dist):
+    """Fill ``dist`` (blocks; +inf unreachable) with the cheapest path cost
+    from each block to the nearest frontier block (module docstring)."""
+    h, w = free.shape
+    near = np.zeros((h, w), dtype=np.bool_)
+    for y in range(h):
+        for x in range(w):
+            if not free[y, x]:
+                continue
+            for dy in range(-1, 2):
+                for dx in range(-1, 2):
+                    ny, nx = y + dy, x + dx
+                    if 0 <= ny < h and 0 <= nx < w and solid[ny, nx]:
+                        near[y, x] = True
+    dist[:, :] = np.inf
+    heap = [(0.0, np.int64(0))]
+    heap.pop()
+    for y in range(h):
+        for x in range(w):
+            if frontier[y, x]:
+                dist[y, x] = 0.0
+                heap.append((0.0, np.int64(y * w + x)))
+    heapq.heapify(heap)
+    while len(heap) > 0:
+        d, cell = heapq.heappop(heap)
+        y, x = cell // w, cell % w
+        if d > dist[y, x]:
+            continue
+        for dy in range(-1, 2):
+            for dx in range(-1, 2):
+                ny, nx = y + dy, x + dx
+                if (dy == 0 and dx == 0) or ny < 0 or nx < 0 or ny >= h or nx >= w:
+                    continue
+                if not free[ny, nx]:
+                    continue
+                step = 1.0
+                if dy != 0 and dx != 0:
+                    if not (free[y + dy, x] or frontier[y + dy, x]):
+                        continue
+                    if not (free[y, x + dx] or frontier[y, x + dx]):
+                        continue
+                    step = SQRT2
+                if near[ny, nx]:
+                    step *= wall_cost
+                nd = d + step
+                if nd < dist[ny, nx]:
+                    dist[ny, nx] = nd
+                    heapq.heappush(heap, (nd, np.int64(ny * w + nx)))
+
+
+@nb.njit(cache=True, nogil=True)
+def field_probes(dist, rx, ry, theta, res, ox, oy, probe, out):
+    """The G slopes of ``dist`` around (rx, ry) facing ``theta`` into ``out``."""
+    h, w = dist.shape
+    g = out.shape[0]
+    cx = int(math.floor((rx - ox) / res))
+    cy = int(math.floor((ry - oy) / res))
+    here = np.inf
+    if 0 <= cy < h and 0 <= cx < w:
+        here = dist[cy, cx]
+        if not here < np.inf:  # robot's block not free (touching a wall): its best neighbour
+            for dy in range(-1, 2):
+                for dx in range(-1, 2):
+                    ny, nx = cy + dy, cx + dx
+                    if (dy == 0 and dx == 0) or ny < 0 or nx < 0 or ny >= h or nx >= w:
+                        continue
+                    step = SQRT2 if dy != 0 and dx != 0 else 1.0
+                    if dist[ny, nx] + step < here:
+                        here = dist[ny, nx] + step
+    for k in range(g):
+        out[k] = 1.0
+        if not here < np.inf:
+            continue
+        a = theta + 2.0 * math.pi * k / g
+        px = int(math.floor((rx + probe * math.cos(a) - ox) / res))
+        py = int(math.floor((ry + probe * math.sin(a) - oy) / res))
+        if px < 0 or py < 0 or py >= h or px >= w or not dist[py, px] < np.inf:
+            continue
+        out[k] = min(1.0, max(-1.0, (dist[py, px] - here) * res / probe))
+
+
+def frontier_field(
+    free: np.ndarray,
+    frontier: np.ndarray,
+    solid: np.ndarray,
+    pose: np.ndarray,
+    g: int,
+    res: float,
+    origin: tuple[float, float],
+    probe: float = PROBE,
+    wall_cost: float = WALL_COST,
+) -> np.ndarray:
+    """The G field values in [-1, 1] for ``pose`` on block masks of ``res`` metres."""
+    dist = np.empty(free.shape, dtype=np.float64)
+    distance_field(free, frontier, solid, wall_cost, dist)
+    out = np.empty(g, dtype=np.float64)
+    ox, oy = origin
+    field_probes(dist, float(pose[0]), float(pose[1]), float(pose[2]), res, ox, oy, probe, out)
+    return out.astype(np.float32)
+
+
+def frontier_field_reference(
+    free: np.ndarray,
+    frontier: np.ndarray,
+    solid: np.ndarray,
+    pose: np.ndarray,
+    g: int,
+    res: float,
+    origin: tuple[float, float],
+    probe: float = PROBE,
+    wall_cost: float = WALL_COST,
+) -> np.ndarray:
+    """Plain twin of :func:`frontier_field`."""
+    h, w = free.shape
+
+    def inside(y: int, x: int) -> bool:
+        return 0 <= y < h and 0 <= x < w
+
+    around = [(dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if (dy, dx) != (0, 0)]
+    near = {
+        (y, x)
+        for y, x in zip(*np.nonzero(free), strict=True)
+        if any(inside(y + dy, x + dx) and solid[y + dy, x + dx] for dy, dx in around)
+    }
+    dist = {(int(y), int(x)): 0.0 for y, x in zip(*np.nonzero(frontier), strict=True)}
+    heap = [(0.0, y * w + x) for y, x in dist]
+    heapq.heapify(heap)
+    while heap:
+        d, cell = heapq.heappop(heap)
+        y, x = divmod(cell, w)
+        if d > dist[y, x]:
+            continue
+        for dy, dx in around:
+            ny, nx = y + dy, x + dx
+            if not inside(ny, nx) or not free[ny, nx]:
+                continue
+            step = 1.0
+            if dy and dx:
+                passable = (free[y + dy, x] or frontier[y + dy, x]) and (
+                    free[y, x + dx] or frontier[y, x + dx]
+                )
+                if not passable:
+                    continue
+                step = SQRT2
+            if (ny, nx) in near:
+                step *= wall_cost
+            if d + step < dist.get((ny, nx), math.inf):
+                dist[ny, nx] = d + step
+                heapq.heappush(heap, (d + step, ny * w + nx))
+
+    def at(y: int, x: int) -> float:
+        return dist.get((y, x), math.inf) if inside(y, x) else math.inf
+
+    cx = math.floor((pose[0] - origin[0]) / res)
+    cy = math.floor((pose[1] - origin[1]) / res)
+    here = at(cy, cx)
+    if inside(cy, cx) and here == math.inf:
+        for dy, dx in around:
+            here = min(here, at(cy + dy, cx + dx) + (SQRT2 if dy and dx else 1.0))
+    out = []
+    for k in range(g):
+        a = pose[2] + 2.0 * math.pi * k / g
+        px = math.floor((pose[0] + probe * math.cos(a) - origin[0]) / res)
+        py = math.floor((pose[1] + probe * math.sin(a) - origin[1]) / res)
+        there = at(py, px)
+        if here == math.inf or there == math.inf:
+            out.append(1.0)
+        else:
+            out.append(min(1.0, max(-1.0, (there - here) * res / probe)))
+    return np.array(out, dtype=np.float32)
