@@ -1,11 +1,18 @@
-"""Frontier sectors: the numba kernel against its plain twin on real episodes,
-the geometry on hand-made maps, and the observation a policy file carries."""
+"""Frontier sectors and the frontier field: the numba kernels against their
+plain twins on real episodes, the geometry on hand-made maps, and the
+observation a policy file carries."""
 
 import numpy as np
 import pytest
 
 from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig, config_for_spec
-from curiosity_mapper.actors.map_sectors import frontier_sectors, frontier_sectors_reference
+from curiosity_mapper.actors.frontier_field import frontier_field, frontier_field_reference
+from curiosity_mapper.actors.map_sectors import (
+    block_masks_reference,
+    frontier_sectors,
+    frontier_sectors_reference,
+)
+from curiosity_mapper.common.errors import SpecMismatch
 from curiosity_mapper.common.occupancy import OccupancyGrid
 from curiosity_mapper.common.policy import Actor, load_policy, policy_meta, save_policy
 from curiosity_mapper.common.spec import EnvironmentSpec
@@ -112,3 +119,79 @@ def test_the_observation_carries_the_sectors_and_a_policy_file_brings_them_back(
         env.step(np.array([0.5, 0.3]))
     again, _ = env.reset(seed=0)
     assert np.array_equal(again[at["frontier_sectors"]], first)
+
+
+def field_of(grid: OccupancyGrid, pose: np.ndarray, g: int, twin: bool = False) -> np.ndarray:
+    free, frontier, solid = block_masks_reference(grid, 0.25, 0.5, 4)
+    fn = frontier_field_reference if twin else frontier_field
+    return fn(free, frontier, solid, pose, g, RES * 4, grid.origin)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_field_kernel_equals_its_twin_along_real_episodes(seed):
+    env = ApartmentExploreEnv(EnvConfig(world="flat:train", start="random", frontier_field=8))
+    env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    checked = 0
+    for step in range(120):
+        obs, _, term, trunc, _ = env.step(np.array([rng.uniform(0.2, 1.0), rng.uniform(-1, 1)]))
+        if step % 10 == 0 or term or trunc:
+            grid, pose = env.frontiers.grid, env._estimate.pose
+            for g in (4, 8, 16):
+                fast = field_of(grid, pose, g)
+                assert np.array_equal(fast, field_of(grid, pose, g, twin=True))
+            # The env's own masks (numba) give what the plain masks give.
+            assert np.array_equal(obs[env.environment_spec.slices()["frontier_field"]], fast[::2])
+            checked += 1
+        if term or trunc:
+            break
+    assert checked >= 2
+
+
+def test_the_field_points_round_a_wall_through_the_door_not_at_the_frontier():
+    cells = room(60, 120)
+    cells[:, 60] = "#"  # a wall across the room ...
+    cells[44:56, 60] = "."  # ... with a 0.6 m door at its north end
+    cells[10:30, -1] = " "  # an opening beyond the wall, to the south-east
+    cells = np.concatenate([cells, np.full((60, 20), " ")], axis=1)
+    grid = grid_from(cells)
+    pose = np.array([2.5, 0.8, 0.0])  # south of the door's line, facing the wall
+    values = field_of(grid, pose, 8)
+    # The frontier's bearing is east (straight ahead), behind the wall; the
+    # way to it starts north (left: direction 2 of 8), towards the door.
+    assert np.argmin(values) in (1, 2) and values.min() < -0.5
+    assert values[0] > values[2] and values[6] > 0  # not into the wall, not away south
+    assert np.array_equal(values, field_of(grid, pose, 8, twin=True))
+    # Past the door, downhill turns south-east, towards the opening.
+    east = field_of(grid, np.array([4.0, 2.5, 0.0]), 8)
+    assert np.argmin(east) in (6, 7, 0) and east.min() < -0.5
+
+
+def test_the_cheap_way_keeps_off_walls_and_a_closed_map_is_uphill_everywhere():
+    cells = room(80, 80)
+    cells[60:76, -1] = " "  # an opening in the east wall near the north corner
+    cells = np.concatenate([cells, np.full((80, 20), " ")], axis=1)
+    grid = grid_from(cells)
+    # Hugging the north wall, facing east: the path along the wall costs more
+    # than one a block further in, so south-east is steeper than east.
+    hug = field_of(grid, np.array([2.0, 3.7, 0.0]), 8)
+    assert hug[7] < hug[0] < 1.0
+    cells[60:76, 80] = "#"
+    closed = field_of(grid_from(cells[:, :81]), np.array([2.0, 2.0, 0.0]), 8)
+    assert closed.tolist() == [1.0] * 8  # no frontier left: nothing downhill
+
+
+def test_the_field_is_laid_out_last_and_a_policy_file_brings_it_back(tmp_path):
+    env = ApartmentExploreEnv(EnvConfig(frontier_sectors=4, frontier_field=8))
+    spec = env.environment_spec
+    assert spec == EnvironmentSpec(80, 0, 10.0, 4, 8) and spec.obs_dim == 99
+    assert [s["name"] for s in spec.layout()][-2:] == ["frontier_sectors", "frontier_field"]
+    obs, _ = env.reset(seed=0)
+    field = obs[spec.slices()["frontier_field"]]
+    assert env.observation_space.contains(obs) and field.min() < 0  # a way out downhill
+    path = save_policy(tmp_path / "p.pt", Actor(99, 8, 2, spec.scale()), policy_meta(spec, 8, 2))
+    _, meta = load_policy(path)
+    assert meta["frontier_field"] == 8
+    assert config_for_spec(EnvConfig(), EnvironmentSpec.from_meta(meta)).frontier_field == 8
+    with pytest.raises(SpecMismatch, match="field directions"):
+        spec.check(EnvironmentSpec(80, 0, 10.0, 4), "the policy", "the env")
