@@ -39,7 +39,9 @@ class HeldAcks:
     at 183 env steps/s against a learner at 16 updates/s, a replay ratio a
     tenth of the configured one). Batches of one actor stay in order:
     while one of its batches is held, its later ones queue behind it. Leaving
-    actors and resends are never held (see :meth:`Ingest.may_pace`)."""
+    actors and resends of inserted batches are never held (see
+    :meth:`Ingest.may_pace`); a resend of a batch still held takes the place
+    of the query its actor gave up on."""
 
     def __init__(self, learner: Learner, max_delay: float) -> None:
         self.learner, self.max_delay = learner, max_delay
@@ -52,6 +54,7 @@ class HeldAcks:
         # with two known-pose actors held back: 26 updates/s against 41.)
         self._passed_at: int | None = None
         self.changed = True
+        self.requeried = 0  # held batches sent again by their actor (one copy kept)
 
     def stalled(self, now: float) -> bool:
         """True when the learner has sampled nothing for ``max_delay`` s."""
@@ -73,6 +76,14 @@ class HeldAcks:
             return False  # only its ack is repeated: order does not matter
         actor = msg["actor"]
         self.changed = True
+        for i, (since, a, _, m) in enumerate(self.items):
+            if a == actor and (m["incarnation"], m["seq"]) == (msg["incarnation"], msg["seq"]):
+                # The actor's ack timeout ran out while this batch was held, and
+                # it sent the batch again: answer the live query, keep one copy
+                # (holding both made the second a duplicate, ~1,650 a run).
+                self.items[i] = (since, a, query, m)
+                self.requeried += 1
+                return True
         waiting = any(a == actor for _, a, _, _ in self.items)
         if not waiting and (self._allowed() or not self.learner.ingest.may_pace(msg)):
             return False
@@ -194,6 +205,7 @@ def serve(cfg: LearnerConfig, zopts: ZenohOptions, stop: threading.Event | None 
                 rate = (updates - last_updates) / (now - last_status)
                 st = learner.status(rate)
                 st["dropped_requests"] = inbox.dropped
+                st["held_requeried"] = held.requeried
                 if learner.ready:
                     learner.metrics.scalars(
                         updates,
@@ -210,6 +222,7 @@ def serve(cfg: LearnerConfig, zopts: ZenohOptions, stop: threading.Event | None 
         stop.set()
         worker.join(timeout=10)
         summary = learner.finish()
+        summary["held_requeried"] = held.requeried
         token.undeclare()
         live.close()
         for entity in (ingest_q, weights_q, weights_pub, status_pub):

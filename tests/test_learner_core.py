@@ -256,6 +256,34 @@ def test_held_acks_never_block_the_others():
     assert not held and replay.inserted == 16
 
 
+def test_a_resend_of_a_held_batch_replaces_its_query_and_is_inserted_once():
+    """The actor's ack timeout can run out while its batch is held: the resend
+    takes the held copy's place, its query gets the ack, nothing is a duplicate."""
+    from types import SimpleNamespace
+
+    from curiosity_mapper.common.codec import decode
+    from curiosity_mapper.learner.ingest import Ingest
+    from curiosity_mapper.learner.service import HeldAcks
+
+    replay = ReplayBuffer(10_000, 87)
+    learner = SimpleNamespace(
+        replay=replay, ingest=Ingest(replay, 87), limiter=RateLimiter(64.0, 0, 0, max_lead=1)
+    )
+    held = HeldAcks(learner, max_delay=0.2)
+    learner.ingest.serve(_four_transitions(learner.ingest, "a0", 0))
+    assert held.offer("a0/1", _four_transitions(learner.ingest, "a0", 1))
+    assert held.offer("a0/2", _four_transitions(learner.ingest, "a0", 2))
+    assert held.offer("a0/1 again", _four_transitions(learner.ingest, "a0", 1))
+    assert held.offer("a0/2 again", _four_transitions(learner.ingest, "a0", 2))
+    assert len(held.items) == 2 and held.requeried == 2
+    time.sleep(0.25)
+    released = held.release()
+    assert [q for q, _, _ in released] == ["a0/1 again", "a0/2 again"]
+    assert all(ok and not decode(r)["duplicate"] for _, ok, r in released)
+    ledger = learner.ingest.stats.actors["a0"]
+    assert ledger.duplicates == 0 and replay.inserted == 12
+
+
 def test_held_acks_wait_for_the_lead_while_the_learner_samples():
     """No cap on a wait while the learner makes progress: a fast actor stays
     paced at the learner's rate; once the learner stops sampling, the cap
