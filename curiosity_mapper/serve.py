@@ -23,11 +23,12 @@ one queue; one inference thread takes whatever is waiting (up to
 ``--max-batch`` observations; ``--batch-window`` ms more for stragglers,
 default 0: only what is already there) and answers all of them with one
 forward pass, as SEED RL's central inference and Triton's dynamic batcher do.
-Every forward pass takes a multiple of :data:`BLOCK` rows (zero padded): a
-matrix product of fewer rows takes other MKL kernels and differs in the last
-bits (3.9e-7 on the shipped policy, one row against many), while from 16 rows
-on every row's answer is the same whatever the batch (tests/test_serve.py),
-so an answer never depends on the requests it shared a pass with. A full
+The pass is :mod:`~curiosity_mapper.common.rowwise`'s kernel, which computes
+every row on its own in a fixed order: an answer never depends on the
+requests it shared a pass with (bit for bit, tests/test_serve.py), and it is
+within 1e-6 of torch's network. (Torch's matrix product takes other MKL
+kernels for other row counts, 3.9e-7 apart; padding every pass to 16 rows
+made it batch-independent but cost a 16-row product for one client.) A full
 queue (``--max-queue``) answers 503 with ``Retry-After`` (Zenoh: an error
 reply), never a reset; the HTTP listen backlog is 1024.
 """
@@ -52,11 +53,11 @@ from curiosity_mapper.common.codec import CodecError, decode, encode, error_payl
 from curiosity_mapper.common.config import param
 from curiosity_mapper.common.errors import ConfigError, RunFailed
 from curiosity_mapper.common.policy import Actor, load_policy
+from curiosity_mapper.common.rowwise import RowwiseActor
 from curiosity_mapper.common.spec import EnvironmentSpec
 
 log = logging.getLogger("serve")
 
-BLOCK = 16  # rows per matrix product: an answer never depends on its companions
 ANSWER_TIMEOUT_S = 30.0
 HTTP_SERVERS = ("aiohttp", "stdlib")  # serve_http.make_http_server's kinds
 
@@ -87,7 +88,9 @@ class ServeConfig:
     verify_key: str = param(
         "", "--follow: load only weights signed by the learner's key (PEM)", metavar="PEM"
     )
-    threads: int = param(1, "torch threads for inference")
+    threads: int = param(
+        1, "torch threads (loading only: inference runs the one-thread row-wise kernel)"
+    )
 
     def __post_init__(self) -> None:
         if bool(self.checkpoint) == bool(self.follow):
@@ -127,6 +130,7 @@ class Overloaded(BadRequest):
 class Served:
     actor: Actor
     version: int
+    rows: RowwiseActor  # the same weights, laid out for the row-wise kernel
 
 
 class PolicyServer:
@@ -136,7 +140,7 @@ class PolicyServer:
         self.meta, self.source, self.max_batch = meta, source, max_batch
         self.spec = EnvironmentSpec.from_meta(meta)
         self.obs_dim = self.spec.obs_dim
-        self.current = Served(actor, version)
+        self.current = Served(actor, version, RowwiseActor(actor))
         self.started = time.monotonic()
         self.requests = 0
         self.rejected = 0
@@ -146,7 +150,7 @@ class PolicyServer:
 
     def swap(self, actor: Actor, version: int) -> None:
         actor.eval()
-        self.current = Served(actor, version)  # one assignment: atomic for readers
+        self.current = Served(actor, version, RowwiseActor(actor))  # one assignment: atomic
 
     def observations(self, value) -> tuple[np.ndarray, bool]:
         """(rows, batched) from JSON-ish input, or BadRequest saying why."""
@@ -175,16 +179,12 @@ class PolicyServer:
             raise BadRequest(f"observation {row} has a NaN or infinite value at index {col}")
         return obs.astype(np.float32)
 
-    @torch.no_grad()
     def act(self, obs: np.ndarray, requests: int = 1) -> tuple[np.ndarray, int]:
         """Actions for ``obs`` (the rows of ``requests`` requests) from one
-        forward pass of one version, zero-padded to a multiple of :data:`BLOCK`
-        rows."""
+        row-wise pass of one version."""
         served = self.current  # read once: one version answers the whole batch
         n = obs.shape[0]
-        padded = np.zeros((-(-n // BLOCK) * BLOCK, obs.shape[1]), np.float32)
-        padded[:n] = obs
-        actions = served.actor(torch.from_numpy(padded)).numpy()[:n]
+        actions = served.rows.act(obs)
         with self._count:
             self.requests += requests
             self.forwards += 1
