@@ -38,9 +38,9 @@ from __future__ import annotations
 import copy
 import json
 import logging
-import queue
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -226,27 +226,52 @@ Done = Callable[[np.ndarray, int], None]  # (actions, policy version)
 
 
 class Batcher:
-    """One queue for every client, one inference thread (module docstring)."""
+    """One queue for every client, one pass at a time (module docstring).
+
+    A request that finds no pass running and nobody waiting runs its pass in
+    its own thread: a lone client pays its forward pass and no hand-off (two
+    thread wake-ups, 0.6 ms p50 on this machine). Otherwise it joins the
+    queue, and the inference thread answers whatever waits with one pass as
+    soon as the running one ends, so nobody overtakes a queued request. With
+    a batch window every request waits for company, so none runs alone."""
 
     def __init__(
         self, server: PolicyServer, max_rows: int, window_ms: float = 0.0, max_queue: int = 1024
     ) -> None:
         self.server, self.max_rows, self.window = server, max_rows, window_ms / 1000.0
-        self._queue: queue.Queue[tuple[np.ndarray, Done] | None] = queue.Queue(max_queue)
-        self._carry: tuple[np.ndarray, Done] | None = None  # did not fit the last batch
+        self.max_queue = max_queue
+        self.inline = 0  # passes run by the requesting thread itself
+        self._queue: deque[tuple[np.ndarray, Done]] = deque()
+        self._cv = threading.Condition()
+        self._busy = False  # a pass is running (inline or on the inference thread)
+        self._closed = False
         self._thread = threading.Thread(target=self._run, name="inference", daemon=True)
         self._thread.start()
 
     def submit(self, obs: np.ndarray, done: Done) -> None:
-        """Queue ``obs`` (one request's rows); ``done`` is called from the
-        inference thread. :class:`Overloaded` when the queue is full."""
+        """Answer ``obs`` (one request's rows) through ``done``: at once in this
+        thread when nothing else runs or waits, else from the inference
+        thread. :class:`Overloaded` when the queue is full."""
+        with self._cv:
+            alone = not self._busy and not self._queue and self.window == 0 and not self._closed
+            if alone:
+                self._busy = True
+            elif len(self._queue) >= self.max_queue:
+                self.server.refused()
+                raise Overloaded(
+                    f"{self.max_queue} requests are waiting for inference: retry shortly"
+                )
+            else:
+                self._queue.append((obs, done))
+                self._cv.notify_all()
+                return
         try:
-            self._queue.put_nowait((obs, done))
-        except queue.Full:
-            self.server.refused()
-            raise Overloaded(
-                f"{self._queue.maxsize} requests are waiting for inference: retry shortly"
-            ) from None
+            self.inline += 1
+            self._answer([(obs, done)])
+        finally:
+            with self._cv:
+                self._busy = False
+                self._cv.notify_all()
 
     def act(self, obs: np.ndarray, timeout: float = ANSWER_TIMEOUT_S) -> tuple[np.ndarray, int]:
         """Submit and wait: the answer of the pass this request joined."""
@@ -263,34 +288,42 @@ class Batcher:
         return out[0]
 
     def _take(self) -> list[tuple[np.ndarray, Done]] | None:
-        first = self._carry or self._queue.get()
-        self._carry = None
-        if first is None:
-            return None
-        batch, rows = [first], len(first[0])
-        deadline = time.monotonic() + self.window
-        while rows < self.max_rows:
-            try:
-                wait = deadline - time.monotonic()
-                item = self._queue.get(timeout=wait) if wait > 0 else self._queue.get_nowait()
-            except queue.Empty:
-                break
-            if item is None:
-                self._queue.put(None)  # close() after this batch
-                break
-            if rows + len(item[0]) > self.max_rows:
-                self._carry = item
-                break
-            batch.append(item)
-            rows += len(item[0])
-        return batch
+        """The next batch (marks a pass running), or None once closed and empty."""
+        with self._cv:
+            while (self._busy or not self._queue) and not (self._closed and not self._busy):
+                self._cv.wait()
+            if not self._queue:
+                return None
+            self._busy = True
+            batch, rows = [], 0
+            deadline = time.monotonic() + self.window
+            while rows < self.max_rows:
+                if not self._queue:
+                    wait = deadline - time.monotonic()
+                    if wait <= 0 or self._closed:
+                        break
+                    self._cv.wait(wait)  # the window: stragglers join this pass
+                    continue
+                if batch and rows + len(self._queue[0][0]) > self.max_rows:
+                    break  # the next pass takes it
+                item = self._queue.popleft()
+                batch.append(item)
+                rows += len(item[0])
+            return batch
 
     def _run(self) -> None:
         while True:
             batch = self._take()
             if batch is None:
                 return
-            self._answer(batch)
+            try:
+                self._answer(batch)
+            except Exception:  # a bad pass must not stop the loop; each waiter times out
+                log.exception("inference failed for a batch of %d requests", len(batch))
+            finally:
+                with self._cv:
+                    self._busy = False
+                    self._cv.notify_all()
             # Nothing of an answered request may outlive its answer: a Zenoh
             # query ends (its final reply) only when its last reference goes.
             batch.clear()
@@ -298,18 +331,17 @@ class Batcher:
 
     def _answer(self, batch: list[tuple[np.ndarray, Done]]) -> None:
         obs = batch[0][0] if len(batch) == 1 else np.concatenate([b[0] for b in batch])
-        try:
-            actions, version = self.server.act(obs, requests=len(batch))
-        except Exception:  # a bad pass must not stop the loop; each waiter times out
-            log.exception("inference failed for a batch of %d requests", len(batch))
-            return
+        actions, version = self.server.act(obs, requests=len(batch))
         start = 0
         for rows, done in batch:
             done(actions[start : start + len(rows)], version)
             start += len(rows)
 
     def close(self) -> None:
-        self._queue.put(None)
+        """Answer what waits, then stop the inference thread."""
+        with self._cv:
+            self._closed = True
+            self._cv.notify_all()
         self._thread.join(timeout=5)
 
 

@@ -257,7 +257,7 @@ def test_an_answer_is_the_same_alone_or_batched_with_others(batched):
     server, batcher, _ = batched
     rows = np.stack([observation(s) for s in range(64)])
     alone = [batcher.act(rows[i : i + 1])[0] for i in range(64)]
-    assert server.forwards == 64
+    assert server.forwards == 64 and batcher.inline == 64  # one at a time: no hand-off
     answers = [None] * 64
     gate = threading.Barrier(64)
 
@@ -275,6 +275,26 @@ def test_an_answer_is_the_same_alone_or_batched_with_others(batched):
     mixed = batcher.act(rows[:5])[0]  # one request of several rows: the same again
     assert np.array_equal(mixed, np.concatenate(alone[:5]))
     np.testing.assert_allclose(mixed, expected(server.current.actor, rows[:5]), atol=1e-6)
+
+
+def test_a_batch_window_gathers_stragglers_into_one_pass():
+    from curiosity_mapper.serve import Batcher, PolicyServer
+
+    actor, meta = load_policy(POLICY)
+    server = PolicyServer(actor.eval(), meta, 3, "test", max_batch=64)
+    batcher = Batcher(server, 64, window_ms=300.0)
+    answers = []
+    try:
+        for s in range(3):  # 3 requests 20 ms apart: inside one 300 ms window
+            batcher.submit(observation(s)[None], lambda a, v: answers.append((a, v)))
+            time.sleep(0.02)
+        deadline = time.monotonic() + 5
+        while len(answers) < 3 and time.monotonic() < deadline:
+            time.sleep(0.01)
+    finally:
+        batcher.close()
+    assert len(answers) == 3 and server.forwards == 1 and batcher.inline == 0
+    assert all(v == 3 for _, v in answers)
 
 
 def test_a_burst_of_connections_queues_instead_of_resetting(batched):
@@ -316,9 +336,12 @@ def test_a_full_queue_answers_503_with_retry_after(kind):
     threading.Thread(target=httpd.serve_forever, daemon=True).start()
     try:
         row = observation(2)[None]
-        for _ in range(3):  # one in the pass, two waiting
-            batcher.submit(row, lambda a, v: None)
+        # The first runs its pass in its own thread (nothing else runs), the
+        # next two wait for it.
+        threading.Thread(target=batcher.submit, args=(row, lambda a, v: None)).start()
+        for _ in range(2):
             time.sleep(0.05)
+            batcher.submit(row, lambda a, v: None)
         with pytest.raises(Overloaded):
             batcher.submit(row, lambda a, v: None)
         conn = http.client.HTTPConnection("127.0.0.1", httpd.server_address[1], timeout=10)
