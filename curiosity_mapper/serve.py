@@ -349,8 +349,9 @@ class Batcher:
 
 
 def on_zenoh_query(server: PolicyServer, query, batcher: Batcher | None = None) -> None:
-    """Answer one act query; with a batcher, from the inference thread (the
-    query is held until then, never blocking Zenoh's callback thread)."""
+    """Answer one act query; with a batcher, in this callback when nothing
+    else runs or waits (one row-wise pass, ~0.04 ms), else from the inference
+    thread (the query is held until then; the callback returns at once)."""
     payload = query.payload.to_bytes() if query.payload is not None else b""
     try:
         msg = decode(payload, expect="act")
