@@ -158,6 +158,7 @@ def frontier_field_reference(
 ) -> np.ndarray:
     """Plain twin of :func:`frontier_field`."""
     h, w = free.shape
+    pose = [float(v) for v in pose]  # the kernel takes doubles whatever the input
 
     def inside(y: int, x: int) -> bool:
         return 0 <= y < h and 0 <= x < w

@@ -149,10 +149,22 @@ def frontier_sectors(
     block: int = BLOCK,
 ) -> np.ndarray:
     """The N sector values in [0, 1] for ``pose`` on ``grid`` (module docstring)."""
-    free, frontier, _ = frontier_cells(grid.hits, grid.visits, free_threshold, block)
+    free, frontier, _ = block_masks(grid, free_threshold, min_frontier_size, block)
+    return _sectors(free, frontier, grid, pose, n, cap, grid.resolution * block)
+
+
+def block_masks(
+    grid: OccupancyGrid,
+    free_threshold: float = FREE_THRESHOLD,
+    min_frontier_size: float = MIN_FRONTIER_SIZE,
+    block: int = BLOCK,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(free, frontier, solid) search blocks of ``grid``, frontier groups below
+    ``min_frontier_size`` dropped: what the sectors and the field search."""
+    free, frontier, solid = frontier_cells(grid.hits, grid.visits, free_threshold, block)
     res = grid.resolution * block
     frontier = _large_groups(frontier, _min_cells(min_frontier_size, res), label_frontiers)
-    return _sectors(free, frontier, grid, pose, n, cap, res)
+    return free, frontier, solid
 
 
 def _sectors(free, frontier, grid, pose, n, cap, res) -> np.ndarray:
@@ -268,9 +280,8 @@ class FrontierMap:
         """Integrate one scan at ``pose``, then (sector values, field values) there."""
         grid = self.grid
         grid.integrate(pose, ranges, offsets, max_range, max_range)
-        free, frontier, solid = frontier_cells(grid.hits, grid.visits, FREE_THRESHOLD, BLOCK)
+        free, frontier, solid = block_masks(grid)
         res = grid.resolution * BLOCK
-        frontier = _large_groups(frontier, _min_cells(MIN_FRONTIER_SIZE, res), label_frontiers)
         sectors = _sectors(free, frontier, grid, pose, self.n, self.cap, res)
         field = (
             frontier_field(free, frontier, solid, pose, self.field, res, grid.origin)

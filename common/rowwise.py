@@ -14,15 +14,15 @@ on its own, in a fixed order, with no reduction across rows:
   vectorising does not change a result;
 - inputs that are exactly 0 (about half of them after a ReLU) are skipped,
   the same way for every row;
+- rows share each read of a weight row in tiles of 8, which changes no
+  row's order of summation;
 - ReLU between layers, then the sigmoid (forward speed) and tanh (turn
   rate) of the two outputs in double precision.
 
 It answers within 1e-6 of torch's :class:`~curiosity_mapper.common.policy.Actor`
 (float32, another summation order) and is bit-identical across batch sizes
 by construction; :func:`forward_rows_reference` is its plain twin (numpy
-float32 arrays, the same order; the tests hold them equal). Measured on
-this project's 2-vCPU machine (the 3 x 512 actor): 0.15 ms for one row
-against torch's 1.9 ms, under load.
+float32 arrays, the same order; the tests hold them equal).
 """
 
 from __future__ import annotations
@@ -32,28 +32,43 @@ import math
 import numba as nb
 import numpy as np
 
+TILE = 8  # rows that share one pass over each weight row (the order within a row is fixed)
+
 
 @nb.njit(cache=True, nogil=True)
 def forward_rows(obs, scale, weights, biases, out):
-    """``out[r] = (sigmoid, tanh)`` of the network for each row of ``obs``."""
+    """``out[r] = (sigmoid, tanh)`` of the network for each row of ``obs``.
+
+    Rows go through in tiles of :data:`TILE`, so each weight row is read once
+    per tile rather than once per row; within a row the sums run in input
+    order whatever the tile, so the tiling changes no bit."""
     layers = len(weights)
-    for r in range(obs.shape[0]):
-        h = obs[r] / scale
+    n = obs.shape[0]
+    for t in range(0, n, TILE):
+        rows = min(TILE, n - t)
+        h = np.empty((rows, obs.shape[1]), np.float32)
+        for r in range(rows):
+            h[r] = obs[t + r] / scale
         for k in range(layers):
             w = weights[k]
-            y = biases[k].copy()
+            y = np.empty((rows, w.shape[1]), np.float32)
+            for r in range(rows):
+                y[r] = biases[k]
             for i in range(w.shape[0]):
-                xi = h[i]
-                if xi != 0.0:
-                    for j in range(w.shape[1]):
-                        y[j] += xi * w[i, j]
+                for r in range(rows):
+                    xi = h[r, i]
+                    if xi != 0.0:
+                        for j in range(w.shape[1]):
+                            y[r, j] += xi * w[i, j]
             if k < layers - 1:
-                for j in range(y.shape[0]):
-                    if y[j] < 0.0:
-                        y[j] = 0.0
+                for r in range(rows):
+                    for j in range(y.shape[1]):
+                        if y[r, j] < 0.0:
+                            y[r, j] = 0.0
             h = y
-        out[r, 0] = 1.0 / (1.0 + math.exp(-np.float64(h[0])))
-        out[r, 1] = math.tanh(np.float64(h[1]))
+        for r in range(rows):
+            out[t + r, 0] = 1.0 / (1.0 + math.exp(-np.float64(h[r, 0])))
+            out[t + r, 1] = math.tanh(np.float64(h[r, 1]))
 
 
 def forward_rows_reference(obs, scale, weights, biases) -> np.ndarray:

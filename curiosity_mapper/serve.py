@@ -83,6 +83,11 @@ class ServeConfig:
         "what is already waiting)",
     )
     max_queue: int = param(1024, "requests waiting for inference before new ones get 503")
+    inline_rows: int = param(
+        16,
+        "a request of at most this many rows that finds nothing running or waiting runs its "
+        "pass in its own thread, without a hand-off (0: every request goes through the queue)",
+    )
     max_body: int = param(4_000_000, "largest HTTP request body, bytes")
     weights_timeout: float = param(60.0, "--follow: wait this long for the first weights, s")
     verify_key: str = param(
@@ -97,6 +102,8 @@ class ServeConfig:
             raise ConfigError("give exactly one of --checkpoint PATH or --follow")
         if self.max_batch < 1 or self.max_body < 1 or self.threads < 1 or self.max_queue < 1:
             raise ConfigError("--max-batch, --max-body, --max-queue and --threads must be >= 1")
+        if self.inline_rows < 0:
+            raise ConfigError(f"--inline-rows must be >= 0, got {self.inline_rows}")
         if not self.batch_window >= 0:
             raise ConfigError("--batch-window must be >= 0 ms")
         if self.http_server not in HTTP_SERVERS:
@@ -112,6 +119,13 @@ class BadRequest(ValueError):
     def __init__(self, reason: str, status: int = 400) -> None:
         super().__init__(reason)
         self.status = status
+
+
+class InferenceFailed(BadRequest):
+    """The forward pass itself raised (HTTP 500); the server goes on serving."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason, 500)
 
 
 class Overloaded(BadRequest):
@@ -141,6 +155,7 @@ class PolicyServer:
         self.spec = EnvironmentSpec.from_meta(meta)
         self.obs_dim = self.spec.obs_dim
         self.current = Served(actor, version, RowwiseActor(actor))
+        self.current.rows.act(np.zeros((1, self.obs_dim), np.float32))  # compile it now
         self.started = time.monotonic()
         self.requests = 0
         self.rejected = 0
@@ -228,18 +243,27 @@ Done = Callable[[np.ndarray, int], None]  # (actions, policy version)
 class Batcher:
     """One queue for every client, one pass at a time (module docstring).
 
-    A request that finds no pass running and nobody waiting runs its pass in
-    its own thread: a lone client pays its forward pass and no hand-off (two
-    thread wake-ups, 0.6 ms p50 on this machine). Otherwise it joins the
+    A request of at most ``inline_rows`` rows that finds no pass running and
+    nobody waiting runs its pass in its own thread: a lone client pays its
+    forward pass and no hand-off (two thread wake-ups, 0.6 ms p50 on this
+    machine); a large request never blocks its caller (an event loop, a
+    Zenoh callback) for long. Otherwise it joins the
     queue, and the inference thread answers whatever waits with one pass as
     soon as the running one ends, so nobody overtakes a queued request. With
     a batch window every request waits for company, so none runs alone."""
 
     def __init__(
-        self, server: PolicyServer, max_rows: int, window_ms: float = 0.0, max_queue: int = 1024
+        self,
+        server: PolicyServer,
+        max_rows: int,
+        window_ms: float = 0.0,
+        max_queue: int = 1024,
+        inline_rows: int = 16,
     ) -> None:
         self.server, self.max_rows, self.window = server, max_rows, window_ms / 1000.0
         self.max_queue = max_queue
+        # No shortcut with a batch window: every request waits for company.
+        self.inline_rows = inline_rows if window_ms == 0 else 0
         self.inline = 0  # passes run by the requesting thread itself
         self._queue: deque[tuple[np.ndarray, Done]] = deque()
         self._cv = threading.Condition()
@@ -253,8 +277,9 @@ class Batcher:
         thread when nothing else runs or waits, else from the inference
         thread. :class:`Overloaded` when the queue is full."""
         with self._cv:
-            alone = not self._busy and not self._queue and self.window == 0 and not self._closed
-            if alone:
+            if self._closed:
+                raise Overloaded("the server is shutting down: retry on another")
+            if len(obs) <= self.inline_rows and not self._busy and not self._queue:
                 self._busy = True
             elif len(self._queue) >= self.max_queue:
                 self.server.refused()
@@ -268,6 +293,9 @@ class Batcher:
         try:
             self.inline += 1
             self._answer([(obs, done)])
+        except Exception as exc:  # the caller answers with an error, the server goes on
+            log.exception("inference failed for a request of %d rows", len(obs))
+            raise InferenceFailed(f"inference failed: {exc}") from exc
         finally:
             with self._cv:
                 self._busy = False
@@ -334,7 +362,10 @@ class Batcher:
         actions, version = self.server.act(obs, requests=len(batch))
         start = 0
         for rows, done in batch:
-            done(actions[start : start + len(rows)], version)
+            try:
+                done(actions[start : start + len(rows)], version)
+            except Exception:  # one client's reply failing must not starve the others
+                log.exception("answering one request of a batch of %d failed", len(batch))
             start += len(rows)
 
     def close(self) -> None:
@@ -349,9 +380,10 @@ class Batcher:
 
 
 def on_zenoh_query(server: PolicyServer, query, batcher: Batcher | None = None) -> None:
-    """Answer one act query; with a batcher, in this callback when nothing
-    else runs or waits (one row-wise pass, ~0.04 ms), else from the inference
-    thread (the query is held until then; the callback returns at once)."""
+    """Answer one act query; with a batcher, in this callback when the query
+    is small and nothing else runs or waits (one row-wise pass, ~0.05 ms a
+    row), else from the inference thread (the query is held until then; the
+    callback returns at once)."""
     payload = query.payload.to_bytes() if query.payload is not None else b""
     try:
         msg = decode(payload, expect="act")
@@ -369,7 +401,7 @@ def on_zenoh_query(server: PolicyServer, query, batcher: Batcher | None = None) 
         return
     try:
         batcher.submit(obs, reply)
-    except Overloaded as exc:
+    except BadRequest as exc:  # full, shutting down, or the pass failed
         query.reply_err(error_payload(str(exc)))
 
 
@@ -426,7 +458,7 @@ def serve(cfg: ServeConfig, zopts, stop: threading.Event, ready=None) -> dict:
             ("declare_subscriber", keys.learner_weights(zopts.namespace)),
         ]
         server, follow = _initial(cfg, session, zopts.namespace, access_hint(zopts, flows))
-        batcher = Batcher(server, cfg.max_batch, cfg.batch_window, cfg.max_queue)
+        batcher = Batcher(server, cfg.max_batch, cfg.batch_window, cfg.max_queue, cfg.inline_rows)
         queryable = session.declare_queryable(
             keys.serve_act(zopts.namespace, cfg.server_id),
             lambda q: on_zenoh_query(server, q, batcher),

@@ -44,6 +44,8 @@ def test_the_kernel_equals_its_twin_along_real_episodes(seed):
         _, _, term, trunc, _ = env.step(np.array([rng.uniform(0.2, 1.0), rng.uniform(-1, 1)]))
         if step % 10 == 0 or term or trunc:
             grid, pose = env.frontiers.grid, env._estimate.pose
+            seen = env._obs[env.environment_spec.slices()["frontier_sectors"]]
+            assert np.array_equal(seen, frontier_sectors(grid, pose, 8, 10.0))  # the env's own
             for n in (4, 8, 12):
                 fast = frontier_sectors(grid, pose, n, 10.0)
                 assert np.array_equal(fast, frontier_sectors_reference(grid, pose, n, 10.0))

@@ -259,18 +259,29 @@ def test_an_answer_is_the_same_alone_or_batched_with_others(batched):
     alone = [batcher.act(rows[i : i + 1])[0] for i in range(64)]
     assert server.forwards == 64 and batcher.inline == 64  # one at a time: no hand-off
     answers = [None] * 64
-    gate = threading.Barrier(64)
+    # A pass that is still answering holds the others back: all 64 queue.
+    answering, release = threading.Event(), threading.Event()
+
+    def held(actions, version):
+        answering.set()
+        release.wait(10)
+
+    threading.Thread(target=batcher.submit, args=(rows[:1], held)).start()
+    assert answering.wait(10)
 
     def client(i):
-        gate.wait()
         answers[i] = batcher.act(rows[i : i + 1])[0]
 
     threads = [threading.Thread(target=client, args=(i,)) for i in range(64)]
     for t in threads:
         t.start()
+    deadline = time.monotonic() + 10
+    while len(batcher._queue) < 64 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    release.set()
     for t in threads:
         t.join()
-    assert server.forwards < 64 + 64  # they shared passes ...
+    assert server.forwards == 64 + 1 + 1  # ... then shared one pass
     assert all(np.array_equal(a, b) for a, b in zip(alone, answers, strict=True))  # bit for bit
     mixed = batcher.act(rows[:5])[0]  # one request of several rows: the same again
     assert np.array_equal(mixed, np.concatenate(alone[:5]))
