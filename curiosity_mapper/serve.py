@@ -83,11 +83,6 @@ class ServeConfig:
         "what is already waiting)",
     )
     max_queue: int = param(1024, "requests waiting for inference before new ones get 503")
-    inline_rows: int = param(
-        16,
-        "a request of at most this many rows that finds nothing running or waiting runs its "
-        "pass in its own thread, without a hand-off (0: every request goes through the queue)",
-    )
     max_body: int = param(4_000_000, "largest HTTP request body, bytes")
     weights_timeout: float = param(60.0, "--follow: wait this long for the first weights, s")
     verify_key: str = param(
@@ -102,8 +97,6 @@ class ServeConfig:
             raise ConfigError("give exactly one of --checkpoint PATH or --follow")
         if self.max_batch < 1 or self.max_body < 1 or self.threads < 1 or self.max_queue < 1:
             raise ConfigError("--max-batch, --max-body, --max-queue and --threads must be >= 1")
-        if self.inline_rows < 0:
-            raise ConfigError(f"--inline-rows must be >= 0, got {self.inline_rows}")
         if not self.batch_window >= 0:
             raise ConfigError("--batch-window must be >= 0 ms")
         if self.http_server not in HTTP_SERVERS:
@@ -119,13 +112,6 @@ class BadRequest(ValueError):
     def __init__(self, reason: str, status: int = 400) -> None:
         super().__init__(reason)
         self.status = status
-
-
-class InferenceFailed(BadRequest):
-    """The forward pass itself raised (HTTP 500); the server goes on serving."""
-
-    def __init__(self, reason: str) -> None:
-        super().__init__(reason, 500)
 
 
 class Overloaded(BadRequest):
@@ -241,16 +227,14 @@ Done = Callable[[np.ndarray, int], None]  # (actions, policy version)
 
 
 class Batcher:
-    """One queue for every client, one pass at a time (module docstring).
+    """One queue for every client, one inference thread (module docstring).
 
-    A request of at most ``inline_rows`` rows that finds no pass running and
-    nobody waiting runs its pass in its own thread: a lone client pays its
-    forward pass and no hand-off (two thread wake-ups, 0.6 ms p50 on this
-    machine); a large request never blocks its caller (an event loop, a
-    Zenoh callback) for long. Otherwise it joins the
-    queue, and the inference thread answers whatever waits with one pass as
-    soon as the running one ends, so nobody overtakes a queued request. With
-    a batch window every request waits for company, so none runs alone."""
+    Tried and dropped: letting a request that finds the queue empty run its
+    pass in its own thread. It saved the hand-off for one client, but the
+    serial fronts (aiohttp's loop, Zenoh's callback thread) then always
+    found the queue empty and never batched: at 128 connections 1,101
+    against 1,815 req/s (HTTP, aiohttp) and 1,733 against 3,197 (Zenoh), one
+    sitting, and no better for one client (p99 2.53 against 1.64 ms)."""
 
     def __init__(
         self,
@@ -258,48 +242,29 @@ class Batcher:
         max_rows: int,
         window_ms: float = 0.0,
         max_queue: int = 1024,
-        inline_rows: int = 16,
     ) -> None:
         self.server, self.max_rows, self.window = server, max_rows, window_ms / 1000.0
         self.max_queue = max_queue
-        # No shortcut with a batch window: every request waits for company.
-        self.inline_rows = inline_rows if window_ms == 0 else 0
-        self.inline = 0  # passes run by the requesting thread itself
         self._queue: deque[tuple[np.ndarray, Done]] = deque()
         self._cv = threading.Condition()
-        self._busy = False  # a pass is running (inline or on the inference thread)
         self._closed = False
         self._thread = threading.Thread(target=self._run, name="inference", daemon=True)
         self._thread.start()
 
     def submit(self, obs: np.ndarray, done: Done) -> None:
-        """Answer ``obs`` (one request's rows) through ``done``: at once in this
-        thread when nothing else runs or waits, else from the inference
-        thread. :class:`Overloaded` when the queue is full."""
+        """Queue ``obs`` (one request's rows); ``done`` is called from the
+        inference thread. :class:`Overloaded` when the queue is full or the
+        server is shutting down."""
         with self._cv:
             if self._closed:
                 raise Overloaded("the server is shutting down: retry on another")
-            if len(obs) <= self.inline_rows and not self._busy and not self._queue:
-                self._busy = True
-            elif len(self._queue) >= self.max_queue:
+            if len(self._queue) >= self.max_queue:
                 self.server.refused()
                 raise Overloaded(
                     f"{self.max_queue} requests are waiting for inference: retry shortly"
                 )
-            else:
-                self._queue.append((obs, done))
-                self._cv.notify_all()
-                return
-        try:
-            self.inline += 1
-            self._answer([(obs, done)])
-        except Exception as exc:  # the caller answers with an error, the server goes on
-            log.exception("inference failed for a request of %d rows", len(obs))
-            raise InferenceFailed(f"inference failed: {exc}") from exc
-        finally:
-            with self._cv:
-                self._busy = False
-                self._cv.notify_all()
+            self._queue.append((obs, done))
+            self._cv.notify_all()
 
     def act(self, obs: np.ndarray, timeout: float = ANSWER_TIMEOUT_S) -> tuple[np.ndarray, int]:
         """Submit and wait: the answer of the pass this request joined."""
@@ -316,13 +281,12 @@ class Batcher:
         return out[0]
 
     def _take(self) -> list[tuple[np.ndarray, Done]] | None:
-        """The next batch (marks a pass running), or None once closed and empty."""
+        """The next batch, or None once closed and empty."""
         with self._cv:
-            while (self._busy or not self._queue) and not (self._closed and not self._busy):
+            while not self._queue and not self._closed:
                 self._cv.wait()
             if not self._queue:
                 return None
-            self._busy = True
             batch, rows = [], 0
             deadline = time.monotonic() + self.window
             while rows < self.max_rows:
@@ -348,10 +312,6 @@ class Batcher:
                 self._answer(batch)
             except Exception:  # a bad pass must not stop the loop; each waiter times out
                 log.exception("inference failed for a batch of %d requests", len(batch))
-            finally:
-                with self._cv:
-                    self._busy = False
-                    self._cv.notify_all()
             # Nothing of an answered request may outlive its answer: a Zenoh
             # query ends (its final reply) only when its last reference goes.
             batch.clear()
@@ -380,10 +340,8 @@ class Batcher:
 
 
 def on_zenoh_query(server: PolicyServer, query, batcher: Batcher | None = None) -> None:
-    """Answer one act query; with a batcher, in this callback when the query
-    is small and nothing else runs or waits (one row-wise pass, ~0.05 ms a
-    row), else from the inference thread (the query is held until then; the
-    callback returns at once)."""
+    """Answer one act query; with a batcher, from the inference thread (the
+    query is held until then, never blocking Zenoh's callback thread)."""
     payload = query.payload.to_bytes() if query.payload is not None else b""
     try:
         msg = decode(payload, expect="act")
@@ -401,7 +359,7 @@ def on_zenoh_query(server: PolicyServer, query, batcher: Batcher | None = None) 
         return
     try:
         batcher.submit(obs, reply)
-    except BadRequest as exc:  # full, shutting down, or the pass failed
+    except Overloaded as exc:  # full, or shutting down
         query.reply_err(error_payload(str(exc)))
 
 
@@ -458,7 +416,7 @@ def serve(cfg: ServeConfig, zopts, stop: threading.Event, ready=None) -> dict:
             ("declare_subscriber", keys.learner_weights(zopts.namespace)),
         ]
         server, follow = _initial(cfg, session, zopts.namespace, access_hint(zopts, flows))
-        batcher = Batcher(server, cfg.max_batch, cfg.batch_window, cfg.max_queue, cfg.inline_rows)
+        batcher = Batcher(server, cfg.max_batch, cfg.batch_window, cfg.max_queue)
         queryable = session.declare_queryable(
             keys.serve_act(zopts.namespace, cfg.server_id),
             lambda q: on_zenoh_query(server, q, batcher),

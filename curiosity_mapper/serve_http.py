@@ -161,7 +161,6 @@ class AioHttpServer:
         self._loop = asyncio.new_event_loop()
         self._stopped = threading.Event()
         self._stop: asyncio.Event | None = None
-        self._loop_thread: int | None = None
         app = web.Application(client_max_size=api.max_body + 1)
         app.router.add_route("*", "/{path:.*}", self._handle)
         # lingering_time 0: a refused body is not drained (the stdlib server closes too)
@@ -193,26 +192,20 @@ class AioHttpServer:
             obs, batched = self.api.parse(raw)
             future = self._loop.create_future()
 
-            def done(actions: np.ndarray, version: int) -> None:
-                if threading.get_ident() == self._loop_thread:  # answered inline
-                    future.set_result((actions, version))
-                else:  # by the inference thread
-                    self._loop.call_soon_threadsafe(_resolve, future, (actions, version))
+            def done(actions: np.ndarray, version: int) -> None:  # the inference thread
+                self._loop.call_soon_threadsafe(_resolve, future, (actions, version))
 
             self.batcher.submit(obs, done)
-            if not future.done():
-                try:
-                    await asyncio.wait_for(future, ANSWER_TIMEOUT_S)
-                except TimeoutError:
-                    raise Overloaded.no_answer(ANSWER_TIMEOUT_S) from None
-            actions, version = future.result()
+            try:
+                actions, version = await asyncio.wait_for(future, ANSWER_TIMEOUT_S)
+            except TimeoutError:
+                raise Overloaded.no_answer(ANSWER_TIMEOUT_S) from None
             return self._reply(self.api.answer(actions, version, batched))
         except BadRequest as exc:
             return self._reply(self.api.refusal(exc))
 
     def serve_forever(self) -> None:
         asyncio.set_event_loop(self._loop)
-        self._loop_thread = threading.get_ident()
 
         async def main() -> None:
             self._stop = asyncio.Event()

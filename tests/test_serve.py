@@ -257,7 +257,7 @@ def test_an_answer_is_the_same_alone_or_batched_with_others(batched):
     server, batcher, _ = batched
     rows = np.stack([observation(s) for s in range(64)])
     alone = [batcher.act(rows[i : i + 1])[0] for i in range(64)]
-    assert server.forwards == 64 and batcher.inline == 64  # one at a time: no hand-off
+    assert server.forwards == 64
     answers = [None] * 64
     # A pass that is still answering holds the others back: all 64 queue.
     answering, release = threading.Event(), threading.Event()
@@ -304,7 +304,7 @@ def test_a_batch_window_gathers_stragglers_into_one_pass():
             time.sleep(0.01)
     finally:
         batcher.close()
-    assert len(answers) == 3 and server.forwards == 1 and batcher.inline == 0
+    assert len(answers) == 3 and server.forwards == 1
     assert all(v == 3 for _, v in answers)
 
 
@@ -347,12 +347,9 @@ def test_a_full_queue_answers_503_with_retry_after(kind):
     threading.Thread(target=httpd.serve_forever, daemon=True).start()
     try:
         row = observation(2)[None]
-        # The first runs its pass in its own thread (nothing else runs), the
-        # next two wait for it.
-        threading.Thread(target=batcher.submit, args=(row, lambda a, v: None)).start()
-        for _ in range(2):
-            time.sleep(0.05)
+        for _ in range(3):  # one in the pass, two waiting
             batcher.submit(row, lambda a, v: None)
+            time.sleep(0.05)
         with pytest.raises(Overloaded):
             batcher.submit(row, lambda a, v: None)
         conn = http.client.HTTPConnection("127.0.0.1", httpd.server_address[1], timeout=10)
