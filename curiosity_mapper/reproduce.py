@@ -412,6 +412,10 @@ def write_results(
     if procedural:
         lines += ["## Generalisation: procedural apartments", ""]
         lines.append(table_fn({k: _pooled(v) for k, v in procedural.items()}))
+    general = plan.out / "general" / "README.md"  # issue 17's runs, curated by hand
+    if general.is_file():
+        lines += ["", "## Generalisation: training across apartments", ""]
+        lines.append(general.read_text().replace("](run", "](general/run"))
     text = "\n".join(lines) + "\n"
     (plan.out / "RESULTS.md").write_text(text)
     return text

@@ -310,3 +310,19 @@ def test_evaluate_refuses_two_worlds_of_one_name(tmp_path):
         )
     with pytest.raises(ValueError, match="more than one world is named flat"):
         evaluate("random", [str(a), str(b)], 1, 1, None)
+
+
+def test_results_carry_the_hand_kept_generalisation_summary(tmp_path):
+    """``reproduce`` rewrites RESULTS.md; issue 17's summary (results/general/
+    README.md) comes along, its links made relative to RESULTS.md."""
+    from curiosity_mapper.reproduce import Plan, write_results
+
+    plan = Plan(out=tmp_path, variants=["sparse"], start_modes=["fixed"])
+    text = write_results(plan, {}, {}, {}, lambda results: "| table |")
+    assert "training across apartments" not in text
+    (tmp_path / "general").mkdir()
+    (tmp_path / "general" / "README.md").write_text("Run [4](run4/README.md): 91 %.\n")
+    text = write_results(plan, {}, {}, {}, lambda results: "| table |")
+    assert "## Generalisation: training across apartments" in text
+    assert "Run [4](general/run4/README.md): 91 %." in text
+    assert (tmp_path / "RESULTS.md").read_text() == text
