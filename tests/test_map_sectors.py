@@ -34,25 +34,32 @@ def room(h: int, w: int) -> np.ndarray:
     return cells
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_the_kernel_equals_its_twin_along_real_episodes(seed):
-    env = ApartmentExploreEnv(EnvConfig(world="flat:train", start="random", frontier_sectors=8))
+def checkpoints(seed: int, **observation):
+    """(env, last observation) every 10 random actions of one training-flat
+    episode, and at its end; at least two."""
+    env = ApartmentExploreEnv(EnvConfig(world="flat:train", start="random", **observation))
     env.reset(seed=seed)
     rng = np.random.default_rng(seed)
     checked = 0
     for step in range(120):
-        _, _, term, trunc, _ = env.step(np.array([rng.uniform(0.2, 1.0), rng.uniform(-1, 1)]))
+        obs, _, term, trunc, _ = env.step(np.array([rng.uniform(0.2, 1.0), rng.uniform(-1, 1)]))
         if step % 10 == 0 or term or trunc:
-            grid, pose = env.frontiers.grid, env._estimate.pose
-            seen = env._obs[env.environment_spec.slices()["frontier_sectors"]]
-            assert np.array_equal(seen, frontier_sectors(grid, pose, 8, 10.0))  # the env's own
-            for n in (4, 8, 12):
-                fast = frontier_sectors(grid, pose, n, 10.0)
-                assert np.array_equal(fast, frontier_sectors_reference(grid, pose, n, 10.0))
+            yield env, obs
             checked += 1
         if term or trunc:
             break
     assert checked >= 2
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_kernel_equals_its_twin_along_real_episodes(seed):
+    for env, obs in checkpoints(seed, frontier_sectors=8):
+        grid, pose = env.frontiers.grid, env._estimate.pose
+        seen = obs[env.environment_spec.slices()["frontier_sectors"]]
+        assert np.array_equal(seen, frontier_sectors(grid, pose, 8, 10.0))  # the env's own
+        for n in (4, 8, 12):
+            fast = frontier_sectors(grid, pose, n, 10.0)
+            assert np.array_equal(fast, frontier_sectors_reference(grid, pose, n, 10.0))
 
 
 def test_an_opening_is_seen_in_the_sector_it_lies_in_relative_to_the_heading():
@@ -131,23 +138,13 @@ def field_of(grid: OccupancyGrid, pose: np.ndarray, g: int, twin: bool = False) 
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_the_field_kernel_equals_its_twin_along_real_episodes(seed):
-    env = ApartmentExploreEnv(EnvConfig(world="flat:train", start="random", frontier_field=8))
-    env.reset(seed=seed)
-    rng = np.random.default_rng(seed)
-    checked = 0
-    for step in range(120):
-        obs, _, term, trunc, _ = env.step(np.array([rng.uniform(0.2, 1.0), rng.uniform(-1, 1)]))
-        if step % 10 == 0 or term or trunc:
-            grid, pose = env.frontiers.grid, env._estimate.pose
-            for g in (4, 8, 16):
-                fast = field_of(grid, pose, g)
-                assert np.array_equal(fast, field_of(grid, pose, g, twin=True))
-            # The env's own masks (numba) give what the plain masks give.
-            assert np.array_equal(obs[env.environment_spec.slices()["frontier_field"]], fast[::2])
-            checked += 1
-        if term or trunc:
-            break
-    assert checked >= 2
+    for env, obs in checkpoints(seed, frontier_field=8):
+        grid, pose = env.frontiers.grid, env._estimate.pose
+        for g in (4, 8, 16):
+            fast = field_of(grid, pose, g)
+            assert np.array_equal(fast, field_of(grid, pose, g, twin=True))
+        # The env's own masks (numba) give what the plain masks give.
+        assert np.array_equal(obs[env.environment_spec.slices()["frontier_field"]], fast[::2])
 
 
 def test_the_field_points_round_a_wall_through_the_door_not_at_the_frontier():
