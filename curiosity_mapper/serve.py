@@ -59,7 +59,7 @@ from curiosity_mapper.common.spec import EnvironmentSpec
 log = logging.getLogger("serve")
 
 ANSWER_TIMEOUT_S = 30.0
-HTTP_SERVERS = ("aiohttp", "stdlib")  # serve_http.make_http_server's kinds
+HTTP_SERVERS = ("aiohttp", "uvicorn", "stdlib")  # serve_http.make_http_server's kinds
 
 
 @dataclass
@@ -73,8 +73,8 @@ class ServeConfig:
     http_port: int = param(8080, "HTTP port (0: pick a free one; -1: no HTTP)")
     http_server: str = param(
         "aiohttp",
-        "aiohttp (one event loop, C parser) or stdlib (a thread per connection); bench serve "
-        "measures both",
+        "aiohttp (one event loop, C parser), uvicorn (httptools on uvloop, a bare ASGI "
+        "callable) or stdlib (a thread per connection); bench serve measures each",
     )
     max_batch: int = param(1024, "most observations in one forward pass (and so in one request)")
     batch_window: float = param(

@@ -1,13 +1,17 @@
-"""The policy server's HTTP interface: one request logic, two servers.
+"""The policy server's HTTP interface: one request logic, three servers.
 
 :class:`HttpApi` decides every answer (``POST /act``, ``GET /health``,
-``GET /info``, JSON errors with a reason). Two servers carry it:
+``GET /info``, JSON errors with a reason). Three servers carry it, each
+measured against the others by ``bench serve``:
 
-- ``aiohttp`` (the default): one asyncio event loop on one thread, aiohttp's
-  C parser; a request waiting for its inference pass is a future, not a
-  thread, so hundreds of open connections cost no more threads than one.
+- ``aiohttp``: one asyncio event loop on one thread, aiohttp's C parser; a
+  request waiting for its inference pass is a future, not a thread, so
+  hundreds of open connections cost no more threads than one.
+- ``uvicorn``: the same model with less Python per request: uvicorn's
+  httptools protocol on a uvloop event loop, and a bare ASGI callable (no
+  framework) in front of :class:`HttpApi`.
 - ``stdlib``: ``ThreadingHTTPServer``, one thread per connection, no
-  dependency beyond Python. Measured against the other by ``bench serve``.
+  dependency beyond Python.
 
 Both have the listen backlog :data:`BACKLOG` and answer a full inference
 queue with 503 and ``Retry-After``, never a reset.
@@ -100,6 +104,28 @@ class HttpApi:
         except BadRequest as exc:
             return self.refusal(exc)
 
+    async def act_async(self, raw: bytes, batcher: Batcher | None) -> Answer:
+        """``POST /act`` on an event loop: the request waits for its batch as a
+        future, resolved from the inference thread."""
+        if batcher is None:
+            return self.act_sync(raw, self.server.act)
+        loop = asyncio.get_running_loop()
+        try:
+            obs, batched = self.parse(raw)
+            future = loop.create_future()
+
+            def done(actions: np.ndarray, version: int) -> None:  # the inference thread
+                loop.call_soon_threadsafe(_resolve, future, (actions, version))
+
+            batcher.submit(obs, done)
+            try:
+                actions, version = await asyncio.wait_for(future, ANSWER_TIMEOUT_S)
+            except TimeoutError:
+                raise Overloaded.no_answer(ANSWER_TIMEOUT_S) from None
+            return self.answer(actions, version, batched)
+        except BadRequest as exc:
+            return self.refusal(exc)
+
 
 # -- the stdlib server ---------------------------------------------------------------
 
@@ -185,24 +211,7 @@ class AioHttpServer:
             if early[0] == 413:
                 response.force_close()  # answered from the headers; the body is never read
             return response
-        raw = await request.read()
-        if self.batcher is None:
-            return self._reply(self.api.act_sync(raw, self.api.server.act))
-        try:
-            obs, batched = self.api.parse(raw)
-            future = self._loop.create_future()
-
-            def done(actions: np.ndarray, version: int) -> None:  # the inference thread
-                self._loop.call_soon_threadsafe(_resolve, future, (actions, version))
-
-            self.batcher.submit(obs, done)
-            try:
-                actions, version = await asyncio.wait_for(future, ANSWER_TIMEOUT_S)
-            except TimeoutError:
-                raise Overloaded.no_answer(ANSWER_TIMEOUT_S) from None
-            return self._reply(self.api.answer(actions, version, batched))
-        except BadRequest as exc:
-            return self._reply(self.api.refusal(exc))
+        return self._reply(await self.api.act_async(await request.read(), self.batcher))
 
     def serve_forever(self) -> None:
         asyncio.set_event_loop(self._loop)
@@ -230,6 +239,85 @@ class AioHttpServer:
             self._loop.close()
 
 
+# -- the uvicorn server --------------------------------------------------------------
+
+
+class UvicornServer:
+    """uvicorn (httptools, uvloop) on its own thread, with the stdlib server's
+    methods, serving a bare ASGI callable."""
+
+    KEEP_ALIVE_S = 75.0  # uvicorn's 5 s default would drop a robot that pauses
+
+    def __init__(self, api: HttpApi, host: str, port: int, batcher: Batcher | None) -> None:
+        import uvicorn
+
+        self.api, self.batcher = api, batcher
+        self._sock = socket.create_server((host, port), backlog=BACKLOG, reuse_port=False)
+        self.server_address = self._sock.getsockname()[:2]
+        config = uvicorn.Config(
+            self._asgi,
+            http="httptools",
+            loop="none",  # serve_forever runs it on its own loop
+            interface="asgi3",
+            lifespan="off",
+            proxy_headers=False,  # no X-Forwarded-* rewriting: a bare server
+            access_log=False,
+            log_config=None,
+            backlog=BACKLOG,
+            timeout_keep_alive=self.KEEP_ALIVE_S,
+        )
+        self._server = uvicorn.Server(config)
+        self._stopped = threading.Event()
+
+    async def _asgi(self, scope, receive, send) -> None:
+        length = None
+        for name, value in scope["headers"]:
+            if name == b"content-length":
+                length = value.decode("latin-1")
+        answer = self.api.before_body(scope["method"], scope["path"], length)
+        close = answer is not None and answer[0] == 413  # the body is never read
+        if answer is None:
+            raw, more = b"", True
+            while more:
+                message = await receive()
+                if message["type"] == "http.disconnect":
+                    return
+                raw += message.get("body", b"")
+                more = message.get("more_body", False)
+            answer = await self.api.act_async(raw, self.batcher)
+        status, doc, extra = answer
+        body = json.dumps(doc).encode()
+        headers = [
+            (b"content-type", b"application/json"),
+            (b"content-length", str(len(body)).encode()),  # else uvicorn sends it chunked
+        ]
+        headers += [(k.lower().encode(), str(v).encode()) for k, v in extra.items()]
+        if close:
+            headers.append((b"connection", b"close"))
+        await send({"type": "http.response.start", "status": status, "headers": headers})
+        await send({"type": "http.response.body", "body": body})
+
+    def serve_forever(self) -> None:
+        try:
+            import uvloop
+
+            loop = uvloop.new_event_loop()
+        except ImportError:  # no uvloop on this platform: asyncio's own loop
+            loop = asyncio.new_event_loop()
+        try:
+            loop.run_until_complete(self._server.serve(sockets=[self._sock]))
+        finally:
+            loop.close()
+            self._stopped.set()
+
+    def shutdown(self) -> None:
+        self._server.should_exit = True
+        self._stopped.wait(10)
+
+    def server_close(self) -> None:
+        self._sock.close()
+
+
 def _resolve(future: asyncio.Future, value) -> None:
     if not future.done():  # a request that timed out no longer waits
         future.set_result(value)
@@ -247,6 +335,8 @@ def make_http_server(
     api = HttpApi(server, max_body)
     if kind == "aiohttp":
         return AioHttpServer(api, host, port, batcher)
+    if kind == "uvicorn":
+        return UvicornServer(api, host, port, batcher)
     if kind == "stdlib":
         return _stdlib_server(api, host, port, batcher)
     raise ValueError(f"unknown HTTP server {kind!r} (choose from {', '.join(HTTP_SERVERS)})")

@@ -21,7 +21,7 @@ from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port, open_
 POLICY = "results/policies/curiosity_env1.pt"
 
 
-@pytest.fixture(scope="module", params=["aiohttp", "stdlib"])
+@pytest.fixture(scope="module", params=["aiohttp", "uvicorn", "stdlib"])
 def server(request):
     port = free_tcp_port()
     ns = f"serve{port}"
@@ -236,7 +236,7 @@ def test_serve_refuses_a_missing_file_and_an_ambiguous_source():
 # -- under load (issue 20): in-process server, real HTTP sockets ------------------
 
 
-@pytest.fixture(params=["aiohttp", "stdlib"])
+@pytest.fixture(params=["aiohttp", "uvicorn", "stdlib"])
 def batched(request):
     from curiosity_mapper.serve import Batcher, PolicyServer
     from curiosity_mapper.serve_http import make_http_server
@@ -328,7 +328,7 @@ def test_a_burst_of_connections_queues_instead_of_resetting(batched):
     assert statuses == [b"200"] * 300
 
 
-@pytest.mark.parametrize("kind", ["aiohttp", "stdlib"])
+@pytest.mark.parametrize("kind", ["aiohttp", "uvicorn", "stdlib"])
 def test_a_full_queue_answers_503_with_retry_after(kind):
     from curiosity_mapper.serve import Batcher, Overloaded, PolicyServer
     from curiosity_mapper.serve_http import make_http_server
@@ -395,7 +395,7 @@ def test_wrk_output_is_read_in_milliseconds_with_every_error_counted():
     assert parse_wrk(clean.replace("  Non-2xx or 3xx responses: 4\n", ""))["errors"] == 0
 
 
-@pytest.mark.parametrize("kind", ["aiohttp", "stdlib"])
+@pytest.mark.parametrize("kind", ["aiohttp", "uvicorn", "stdlib"])
 def test_bench_serve_under_load_reports_one_line_per_point(kind):
     out = subprocess.run(
         cli_argv(
