@@ -36,6 +36,7 @@ reply), never a reset; the HTTP listen backlog is 1024.
 from __future__ import annotations
 
 import copy
+import gc
 import json
 import logging
 import threading
@@ -446,6 +447,12 @@ def serve(cfg: ServeConfig, zopts, stop: threading.Event, ready=None) -> dict:
             up["key"],
             f" and http://{cfg.http_host}:{port}" if httpd else "",
         )
+        # Everything loaded so far (torch, numba, the networks: ~270k objects)
+        # lives as long as the process. Frozen, the collector's full passes no
+        # longer walk it: one took 144 ms under load, every request then in
+        # flight waiting behind it; 3 ms once frozen (measured, 128 connections).
+        gc.collect()
+        gc.freeze()
         if ready is not None:
             ready(up)
         while not stop.wait(0.2):

@@ -260,6 +260,7 @@ class UvicornServer:
             loop="none",  # serve_forever runs it on its own loop
             interface="asgi3",
             lifespan="off",
+            ws="none",  # HTTP only: an upgrade request is not handed to the callable
             proxy_headers=False,  # no X-Forwarded-* rewriting: a bare server
             access_log=False,
             log_config=None,
