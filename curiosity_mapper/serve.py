@@ -168,7 +168,11 @@ class PolicyServer:
                 raise BadRequest(f"observation {i} has {got} values, expected {self.obs_dim}")
             if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in row):
                 raise BadRequest(f"observation {i} holds something that is not a number")
-        return self.check(np.asarray(rows, dtype=np.float64)), batched
+        try:
+            obs = np.asarray(rows, dtype=np.float64)
+        except OverflowError:  # a JSON integer beyond a double's range
+            raise BadRequest("an observation holds a number too large for a double") from None
+        return self.check(obs), batched
 
     def check(self, obs: np.ndarray) -> np.ndarray:
         if obs.ndim != 2 or obs.shape[1] != self.obs_dim or obs.shape[0] < 1:

@@ -13,7 +13,7 @@ measured against the others by ``bench serve``:
 - ``stdlib``: ``ThreadingHTTPServer``, one thread per connection, no
   dependency beyond Python.
 
-Both have the listen backlog :data:`BACKLOG` and answer a full inference
+All three have the listen backlog :data:`BACKLOG` and answer a full inference
 queue with 503 and ``Retry-After``, never a reset.
 """
 
@@ -85,7 +85,7 @@ class HttpApi:
         """(rows, batched) from a body, or :class:`BadRequest` saying why."""
         try:
             doc = json.loads(raw, parse_constant=lambda c: math.nan)
-        except (ValueError, UnicodeDecodeError) as exc:
+        except (ValueError, UnicodeDecodeError, RecursionError) as exc:  # also [[[[... nested deep
             raise BadRequest(f"body is not JSON: {exc}") from None
         if not isinstance(doc, dict) or "observation" not in doc:
             raise BadRequest('expected a JSON object {"observation": [...]}')
@@ -120,7 +120,7 @@ class HttpApi:
             batcher.submit(obs, done)
             try:
                 actions, version = await asyncio.wait_for(future, ANSWER_TIMEOUT_S)
-            except TimeoutError:
+            except asyncio.TimeoutError:  # not the builtin TimeoutError before Python 3.11
                 raise Overloaded.no_answer(ANSWER_TIMEOUT_S) from None
             return self.answer(actions, version, batched)
         except BadRequest as exc:
@@ -266,6 +266,7 @@ class UvicornServer:
             log_config=None,
             backlog=BACKLOG,
             timeout_keep_alive=self.KEEP_ALIVE_S,
+            timeout_graceful_shutdown=5,  # a client stalled mid-body must not hold shutdown
         )
         self._server = uvicorn.Server(config)
         self._stopped = threading.Event()

@@ -89,6 +89,8 @@ def test_health_and_info(server):
         (json.dumps({"observation": [[0.5] * 87] * 1025}), 413, "exceeds 1024"),
         (json.dumps({"observation": ["a"] * 87}), 400, "not a number"),
         (json.dumps({"observation": []}), 400, "non-empty"),
+        ('{"observation": [1' + "0" * 400 + ", 1.0" * 86 + "]}", 400, "too large"),
+        ('{"observation": ' + "[" * 100_000 + "]" * 100_000 + "}", 400, "not JSON"),
     ],
 )
 def test_http_refuses_bad_input_and_keeps_serving(server, body, status, reason):
