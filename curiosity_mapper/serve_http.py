@@ -81,6 +81,12 @@ class HttpApi:
             return self.refuse(413, f"body of {length} bytes exceeds {self.max_body}")
         return None
 
+    @staticmethod
+    def closes(answer: Answer) -> bool:
+        """Whether an answer decided from the headers ends the connection: a
+        refused body (413) is never read, and would poison the next request."""
+        return answer[0] == 413
+
     def parse(self, raw: bytes) -> tuple[np.ndarray, bool]:
         """(rows, batched) from a body, or :class:`BadRequest` saying why."""
         try:
@@ -162,8 +168,8 @@ def _stdlib_server(api: HttpApi, host: str, port: int, batcher: Batcher | None):
             length = self.headers.get("Content-Length")
             early = api.before_body(self.command, self.path, length)
             if early is not None:
-                if early[0] == 413:
-                    self.close_connection = True  # the unread body would poison it
+                if api.closes(early):
+                    self.close_connection = True
                 self._send(early)
                 return
             self._send(api.act_sync(self.rfile.read(int(length)), infer))
@@ -182,7 +188,7 @@ class AioHttpServer:
 
     def __init__(self, api: HttpApi, host: str, port: int, batcher: Batcher | None) -> None:
         self.api, self.batcher = api, batcher
-        self._sock = socket.create_server((host, port), backlog=BACKLOG, reuse_port=False)
+        self._sock = _listen(host, port)
         self.server_address = self._sock.getsockname()[:2]
         self._loop = asyncio.new_event_loop()
         self._stopped = threading.Event()
@@ -208,8 +214,8 @@ class AioHttpServer:
         )
         if early is not None:
             response = self._reply(early)
-            if early[0] == 413:
-                response.force_close()  # answered from the headers; the body is never read
+            if self.api.closes(early):
+                response.force_close()
             return response
         return self._reply(await self.api.act_async(await request.read(), self.batcher))
 
@@ -252,7 +258,7 @@ class UvicornServer:
         import uvicorn
 
         self.api, self.batcher = api, batcher
-        self._sock = socket.create_server((host, port), backlog=BACKLOG, reuse_port=False)
+        self._sock = _listen(host, port)
         self.server_address = self._sock.getsockname()[:2]
         config = uvicorn.Config(
             self._asgi,
@@ -277,16 +283,16 @@ class UvicornServer:
             if name == b"content-length":
                 length = value.decode("latin-1")
         answer = self.api.before_body(scope["method"], scope["path"], length)
-        close = answer is not None and answer[0] == 413  # the body is never read
+        close = answer is not None and self.api.closes(answer)
         if answer is None:
-            raw, more = b"", True
+            chunks, more = [], True
             while more:
                 message = await receive()
                 if message["type"] == "http.disconnect":
                     return
-                raw += message.get("body", b"")
+                chunks.append(message.get("body", b""))
                 more = message.get("more_body", False)
-            answer = await self.api.act_async(raw, self.batcher)
+            answer = await self.api.act_async(b"".join(chunks), self.batcher)
         status, doc, extra = answer
         body = json.dumps(doc).encode()
         headers = [
@@ -318,6 +324,11 @@ class UvicornServer:
 
     def server_close(self) -> None:
         self._sock.close()
+
+
+def _listen(host: str, port: int) -> socket.socket:
+    """The event-loop servers' listening socket, with the backlog of all three."""
+    return socket.create_server((host, port), backlog=BACKLOG, reuse_port=False)
 
 
 def _resolve(future: asyncio.Future, value) -> None:
