@@ -92,10 +92,18 @@ def test_killed_actor_rejoins_and_other_namespaces_stay_apart(tmp_path):
         first.send_signal(signal.SIGKILL)  # no flush, no goodbye
         first.wait()
         before = snapshot(ep, a)["learner"]["replay_size"]
-        time.sleep(2)
-        doc = snapshot(ep, a)
-        assert doc["learner"]["state"] == "ok"  # the learner goes on without it
-        assert "a0" not in doc["alive"].get("actor", [])  # its token went with the process
+        # The learner goes on without it, and the actor's token went with the
+        # process. Both are watched for with a deadline, not sampled once after
+        # a sleep: on a loaded CI runner one 2 s listening window once saw no
+        # learner status at all ('silent'), where the test passes alone.
+        wait_for(
+            lambda: (
+                (d := snapshot(ep, a))["learner"]["state"] == "ok"
+                and "a0" not in d["alive"].get("actor", [])
+            ),
+            timeout=60,
+        )
+        assert procs[1].poll() is None  # run A's learner never stopped
         procs.append(actor(net_a, "a0", "--seed", "5"))  # a new process, the same id
         doc = wait_for(
             lambda: (
