@@ -117,3 +117,31 @@ def test_user_errors_get_a_message_and_no_traceback(tmp_path):
         proc = cli(*argv, check=False)
         assert proc.returncode == 2, (argv, proc.stderr)
         assert says in proc.stderr and "Traceback" not in proc.stderr, (argv, proc.stderr)
+
+
+def test_a_command_builds_only_its_own_flags_and_imports():
+    """``monitor`` and ``router`` start without torch or numba (the other
+    commands' configs import them); ``actor`` still gets its whole parser."""
+    probe = (
+        "import sys\n"
+        "from curiosity_mapper.cli import main\n"
+        "try:\n"
+        "    main(sys.argv[1:])\n"
+        "except SystemExit:\n"
+        "    pass\n"
+        "print(sorted(m for m in ('torch', 'numba') if m in sys.modules))\n"
+    )
+
+    def heavy(*args):
+        proc = subprocess.run(
+            [cli_argv()[0], "-c", probe, *args], capture_output=True, text=True, timeout=120
+        )
+        return proc.stdout.strip().splitlines()[-1], proc.stdout
+
+    for light in (["monitor", "--help"], ["router", "--help"], ["worlds", "list"], ["--help"]):
+        assert heavy(*light)[0] == "[]", light
+    loaded, text = heavy("actor", "--help")
+    assert loaded == "['numba', 'torch']" and "--max-actions" in text and "--id" in text
+    # a bad flag of a lazily built command is still an argparse error naming it
+    bad = cli("monitor", "--no-such-flag", check=False)
+    assert bad.returncode == 2 and "--no-such-flag" in bad.stderr

@@ -16,24 +16,32 @@ import os
 import sys
 
 from curiosity_mapper.cli import bench, evaluation, roles, tools, train
+from curiosity_mapper.cli.base import Commands
 from curiosity_mapper.common.errors import CuriosityMapperError
 
 TRACEBACK_ENV = "CURIOSITY_MAPPER_TRACEBACK"
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """Every subcommand by name and help; the arguments of ``command`` only
+    (None: of every command)."""
     parser = argparse.ArgumentParser(
         prog="curiosity-mapper",
         description="Curiosity-driven RL exploration of unknown apartments with RBPF SLAM.",
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    commands = Commands(sub, command)
     for group in (evaluation, bench, roles, train, tools):
-        group.add_commands(sub)
+        group.add_commands(commands)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    # The first word that is not an option names the command ("" for none:
+    # the top-level help and its error list names only).
+    command = next((a for a in argv if not a.startswith("-")), "")
+    args = build_parser(command).parse_args(argv)
     where = f"curiosity-mapper {args.command}"
     try:
         args.handler(args)

@@ -25,6 +25,21 @@ def emit(result: dict, as_json: bool) -> None:
             print(f"{key:<{width}}  {value}")
 
 
+class Commands:
+    """The console script's subcommands, each registered by name and help with
+    the function that adds its arguments. Only the command being run gets
+    its arguments built: those functions import the configs, and with them
+    torch or numba (seconds), which ``monitor`` or ``router`` never need."""
+
+    def __init__(self, sub, selected: str | None) -> None:
+        self.sub, self.selected = sub, selected
+
+    def add(self, name: str, help: str, adder) -> None:
+        p = self.sub.add_parser(name, help=help)
+        if self.selected is None or self.selected == name:
+            adder(p)
+
+
 def log(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 

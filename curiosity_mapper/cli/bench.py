@@ -10,8 +10,11 @@ from curiosity_mapper.cli.base import emit, log
 from curiosity_mapper.common.errors import ConfigError
 
 
-def add_commands(sub) -> None:
-    p = sub.add_parser("bench", help="throughput figures, measured in one run")
+def add_commands(commands) -> None:
+    commands.add("bench", "throughput figures, measured in one run", _add_bench)
+
+
+def _add_bench(p) -> None:
     which = p.add_subparsers(
         dest="bench", required=True, metavar="{env,slam,learner,transport,serve,train}"
     )

@@ -11,17 +11,22 @@ from curiosity_mapper.common.config import add_arguments, from_namespace
 from curiosity_mapper.common.errors import ConfigError
 
 
-def add_commands(sub) -> None:
-    _add_demo(sub)
-    _add_evaluate(sub)
-    _add_validate(sub)
-    _add_probe(sub)
+def add_commands(commands) -> None:
+    commands.add("demo", "run one episode with a hand-written policy and save a picture", _add_demo)
+    commands.add(
+        "evaluate", "the paper's test protocol: K starts x R runs per world", _add_evaluate
+    )
+    commands.add(
+        "validate",
+        "a validation curve over a run's policy snapshots (--policy-every), the best selected",
+        _add_validate,
+    )
+    commands.add("probe", "a checkpoint's critic Q against the return it predicts", _add_probe)
 
 
-def _add_demo(sub) -> None:
+def _add_demo(p) -> None:
     from curiosity_mapper.actors.env import EnvConfig
 
-    p = sub.add_parser("demo", help="run one episode with a hand-written policy and save a picture")
     p.add_argument("--policy", choices=["wander", "random"], default="wander")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=Path("runs/demo"), help="folder for the picture")
@@ -41,8 +46,7 @@ def _run_demo(args) -> None:
     emit(run_demo(cfg, args.policy, args.seed, args.out, args.record), args.json)
 
 
-def _add_evaluate(sub) -> None:
-    p = sub.add_parser("evaluate", help="the paper's test protocol: K starts x R runs per world")
+def _add_evaluate(p) -> None:
     p.add_argument("--policy", required=True, help="a policy file / checkpoint, frontier, random")
     p.add_argument(
         "--world",
@@ -120,11 +124,7 @@ def _run_evaluate(args) -> None:
         print(markdown_table({policy_label(args.policy, args.safety): doc}), end="")
 
 
-def _add_validate(sub) -> None:
-    p = sub.add_parser(
-        "validate",
-        help="a validation curve over a run's policy snapshots (--policy-every), the best selected",
-    )
+def _add_validate(p) -> None:
     p.add_argument("--run", type=Path, required=True, help="the training run folder")
     p.add_argument(
         "--world", default="flat:validation:20", help="validation worlds (never the test ones)"
@@ -153,8 +153,7 @@ def _run_validate(args) -> None:
     emit(summary, args.json)
 
 
-def _add_probe(sub) -> None:
-    p = sub.add_parser("probe", help="a checkpoint's critic Q against the return it predicts")
+def _add_probe(p) -> None:
     p.add_argument("--checkpoint", required=True, help="a training checkpoint (ckpt_*.pt)")
     p.add_argument("--world", default="env1")
     p.add_argument("--start", type=int, default=0)

@@ -13,31 +13,46 @@ from curiosity_mapper.common.transport import add_zenoh_arguments, options_from_
 ACTOR_FLAGS = {"flatten": ("env",)}
 
 
-def add_commands(sub) -> None:
-    p = sub.add_parser("router", help="a Zenoh router (python, router mode) for multi-host runs")
-    add_zenoh_arguments(p)
-    p.set_defaults(handler=_run_router)
+def add_commands(commands) -> None:
+    def role(add, handler):
+        def adder(p: argparse.ArgumentParser) -> None:
+            add(p)
+            p.set_defaults(handler=handler)
 
-    p = sub.add_parser("slam", help="run the RBPF SLAM service (one process, many sessions)")
-    add_slam_arguments(p)
-    p.set_defaults(handler=_run_slam)
+        return adder
 
-    p = sub.add_parser("learner", help="the DDPG learner process (replay, updates, weights)")
-    add_learner_arguments(p)
-    p.set_defaults(handler=_run_learner)
-
-    p = sub.add_parser(
-        "actor", help="one actor process: a simulated apartment streaming experience"
+    commands.add(
+        "router",
+        "a Zenoh router (python, router mode) for multi-host runs",
+        role(add_zenoh_arguments, _run_router),
     )
-    add_actor_arguments(p)
-    p.set_defaults(handler=_run_actor)
+    commands.add(
+        "slam",
+        "run the RBPF SLAM service (one process, many sessions)",
+        role(add_slam_arguments, _run_slam),
+    )
+    commands.add(
+        "learner",
+        "the DDPG learner process (replay, updates, weights)",
+        role(add_learner_arguments, _run_learner),
+    )
+    commands.add(
+        "actor",
+        "one actor process: a simulated apartment streaming experience",
+        role(add_actor_arguments, _run_actor),
+    )
+    commands.add(
+        "serve",
+        "serve a policy over Zenoh and HTTP (POST /act)",
+        role(add_serve_arguments, _run_serve),
+    )
 
+
+def add_serve_arguments(p: argparse.ArgumentParser) -> None:
     from curiosity_mapper.serve import ServeConfig
 
-    p = sub.add_parser("serve", help="serve a policy over Zenoh and HTTP (POST /act)")
     add_zenoh_arguments(p)
     add_arguments(p, ServeConfig)
-    p.set_defaults(handler=_run_serve)
 
 
 def add_slam_arguments(p: argparse.ArgumentParser) -> None:

@@ -12,21 +12,25 @@ from curiosity_mapper.common.errors import ConfigError
 # -- worlds -------------------------------------------------------------------
 
 
-def add_commands(sub) -> None:
-    _add_worlds(sub)
-    _add_monitor(sub)
-    _add_acl(sub)
-    _add_signing_key(sub)
+def add_commands(commands) -> None:
+    commands.add("worlds", "list, picture, build or generate apartment worlds", _add_worlds)
+    commands.add(
+        "monitor", "watch a run: live dashboard, --once --json, --raw, --map", _add_monitor
+    )
+    commands.add(
+        "acl", "write a run's router config: logins and least-privilege rules per role", _add_acl
+    )
+    commands.add(
+        "signing-key",
+        "make the Ed25519 pair the learner signs weights with (--sign-key / --verify-key)",
+        _add_signing_key,
+    )
 
 
 # -- acl ------------------------------------------------------------------------
 
 
-def _add_acl(sub) -> None:
-    p = sub.add_parser(
-        "acl",
-        help="write a run's router config: logins and least-privilege rules per role",
-    )
+def _add_acl(p) -> None:
     p.add_argument("--namespace", required=True, help="the run's namespace (key prefix)")
     p.add_argument(
         "--credentials",
@@ -39,11 +43,7 @@ def _add_acl(sub) -> None:
     p.set_defaults(handler=_run_acl)
 
 
-def _add_signing_key(sub) -> None:
-    p = sub.add_parser(
-        "signing-key",
-        help="make the Ed25519 pair the learner signs weights with (--sign-key / --verify-key)",
-    )
+def _add_signing_key(p) -> None:
     p.add_argument("--out", type=Path, required=True, help="folder for the two PEM files")
     p.set_defaults(handler=_run_signing_key)
 
@@ -76,8 +76,7 @@ def _run_acl(args) -> None:
     print(args.out)
 
 
-def _add_worlds(sub) -> None:
-    p = sub.add_parser("worlds", help="list, picture, build or generate apartment worlds")
+def _add_worlds(p) -> None:
     which = p.add_subparsers(dest="worlds", required=True, metavar="{list,show,build,generate}")
     ls = which.add_parser("list", help="built-in worlds with floor area and starts")
     ls.add_argument("--json", action="store_true")
@@ -162,11 +161,10 @@ def _run_worlds_generate(args) -> None:
 # -- monitor ------------------------------------------------------------------
 
 
-def _add_monitor(sub) -> None:
+def _add_monitor(p) -> None:
     from curiosity_mapper.common.transport import add_zenoh_arguments
     from curiosity_mapper.monitor import MonitorConfig
 
-    p = sub.add_parser("monitor", help="watch a run: live dashboard, --once --json, --raw, --map")
     add_zenoh_arguments(p)
     mode = p.add_mutually_exclusive_group()
     mode.add_argument(

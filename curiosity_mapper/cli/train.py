@@ -8,11 +8,16 @@ from curiosity_mapper.common.config import add_arguments, from_namespace
 from curiosity_mapper.common.errors import RunFailed
 
 
-def add_commands(sub) -> None:
-    from curiosity_mapper.launch import LocalRun
-    from curiosity_mapper.reproduce import Plan
+def add_commands(commands) -> None:
+    commands.add("train", "train: SLAM service, learner and actors on this machine", _add_train)
+    commands.add(
+        "reproduce", "the paper's protocol: train variants, evaluate, RESULTS.md", _add_reproduce
+    )
 
-    p = sub.add_parser("train", help="train: SLAM service, learner and actors on this machine")
+
+def _add_train(p) -> None:
+    from curiosity_mapper.launch import LocalRun
+
     mode = p.add_mutually_exclusive_group(required=True)
     mode.add_argument(
         "--local", action="store_true", help="every role its own process, over Zenoh on loopback"
@@ -26,9 +31,10 @@ def add_commands(sub) -> None:
     add_json(p)
     p.set_defaults(handler=_run_train)
 
-    p = sub.add_parser(
-        "reproduce", help="the paper's protocol: train variants, evaluate, RESULTS.md"
-    )
+
+def _add_reproduce(p) -> None:
+    from curiosity_mapper.reproduce import Plan
+
     add_arguments(p, Plan)
     add_json(p)
     p.set_defaults(handler=_run_reproduce)
