@@ -174,7 +174,9 @@ class ActorLoop:
         """Load the learner's current weights (or raise: none came, or they do
         not take this env's observation)."""
         cfg = self.cfg
-        if not self.weights.fetch(self.policy, cfg.weights_timeout):
+        if not self.weights.fetch(self.policy, cfg.weights_timeout, self.stop):
+            if self.stop.is_set():
+                return  # asked to stop while waiting: no step runs, nothing failed
             raise RunFailed(
                 f"actor {cfg.actor_id}: no weights from a learner within "
                 f"{cfg.weights_timeout:.0f} s"

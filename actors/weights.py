@@ -49,12 +49,17 @@ class WeightReceiver(WeightSource):
         self.rejected = 0
         self.newest_seen = -1
 
-    def fetch(self, policy: LocalPolicy, timeout: float) -> bool:
-        """Ask the learner for its weights, retrying until ``timeout``."""
+    def fetch(
+        self, policy: LocalPolicy, timeout: float, stop: threading.Event | None = None
+    ) -> bool:
+        """Ask the learner for its weights, retrying until ``timeout`` or a
+        stop (a process told to stop while it waits for a learner stops now,
+        not when the wait runs out)."""
+        stop = stop or threading.Event()
         fields = {"obs_spec": self.spec.to_dict()} if self.spec is not None else {}
         query = encode("weights.query", **fields)
         deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
+        while time.monotonic() < deadline and not stop.is_set():
             key = keys.learner_weights_query(self.ns)
             for reply in self.session.get(key, payload=query, timeout=2.0):
                 if reply.ok is not None and self._apply(
@@ -63,7 +68,7 @@ class WeightReceiver(WeightSource):
                     return True
                 if reply.ok is None and self.spec is not None:
                     self._refused(reply.err.payload)
-            time.sleep(0.2)
+            stop.wait(0.2)
         return False
 
     def _refused(self, payload) -> None:
@@ -161,14 +166,16 @@ class NewestWeights(WeightSource):
             self._newest = (version, updates, {k: np.array(v) for k, v in state.items()}, obs_spec)
             self.newest_seen = max(self.newest_seen, version)
 
-    def fetch(self, policy: LocalPolicy, timeout: float) -> bool:
+    def fetch(
+        self, policy: LocalPolicy, timeout: float, stop: threading.Event | None = None
+    ) -> bool:
         """Wait for the first weights; :class:`SpecMismatch` when they are for
         another observation."""
+        stop = stop or threading.Event()
         deadline = time.monotonic() + timeout
         while not self._take(policy, strict=True):
-            if time.monotonic() >= deadline:
+            if time.monotonic() >= deadline or stop.wait(0.01):
                 return False
-            time.sleep(0.01)
         return True
 
     def poll(self, policy: LocalPolicy) -> bool:

@@ -8,6 +8,7 @@ knows which one it got.
 from __future__ import annotations
 
 import abc
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -132,8 +133,9 @@ class WeightSource(abc.ABC):
     obs_spec: dict | None = None  # the observation spec of the weights loaded last, if known
 
     @abc.abstractmethod
-    def fetch(self, policy: Policy, timeout: float) -> bool:
-        """Load the current weights, waiting up to ``timeout`` seconds."""
+    def fetch(self, policy: Policy, timeout: float, stop: threading.Event | None = None) -> bool:
+        """Load the current weights, waiting up to ``timeout`` seconds or
+        until ``stop`` is set; False when none came."""
 
     @abc.abstractmethod
     def poll(self, policy: Policy) -> bool:

@@ -1,6 +1,7 @@
 """The system as a user runs it: separate processes over real Zenoh on loopback."""
 
 import json
+import signal
 import subprocess
 import threading
 import time
@@ -291,6 +292,35 @@ def test_actor_waits_for_a_learner_and_says_so(tmp_path):
         timeout=120,
     )
     assert proc.returncode != 0 and "no weights from a learner" in proc.stderr
+
+
+def test_an_actor_waiting_for_a_learner_stops_when_told(tmp_path):
+    """SIGINT while it waits for the first weights ends the actor now, cleanly,
+    not when its 120 s wait runs out."""
+    port = free_tcp_port()
+    proc = subprocess.Popen(
+        cli_argv(
+            "actor",
+            "--listen",
+            f"tcp/127.0.0.1:{port}",
+            "--namespace",
+            f"waiting{port}",
+            "--weights-timeout",
+            "120",
+            "--slam",
+            "truth",
+        ),
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    for line in proc.stderr:
+        if "waiting for weights" in line:
+            break
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(timeout=30) == 0
+    assert time.monotonic() - t0 < 15
+    assert "'env_steps': 0" in proc.stderr.read()
 
 
 def test_weights_reach_a_subscriber_newest_only():
