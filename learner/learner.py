@@ -31,6 +31,7 @@ from curiosity_mapper.learner.metrics import Metrics, plot_curves
 from curiosity_mapper.learner.replay import RateLimiter, ReplayBuffer
 
 log = logging.getLogger("learner")
+CURVES_EVERY_S = 60.0  # curves.png is for people: a redraw a minute is plenty
 
 
 @dataclass
@@ -101,6 +102,8 @@ class Learner:
         self.version = 0
         self.metrics = Metrics(self.out, tensorboard=cfg.tensorboard)
         self.last_checkpoint: Path | None = None
+        self._curves: threading.Thread | None = None  # the redraw in flight, if any
+        self._curves_at = float("-inf")
         self.last_losses: dict[str, float] = {}
         self.inserted_before = 0  # transitions received by earlier runs (resume)
         self._weights_cache: tuple[int, bytes] | None = None
@@ -401,15 +404,40 @@ class Learner:
             self.ingest.flush()  # steps still waiting for their n-step return
             self.record_episodes()
             self.checkpoint()
-            self.write_curves()
+            self.write_curves(wait=True)
         summary = self.summary()
         atomic_write_text(self.out / "summary.json", json.dumps(summary, indent=2))
         return summary
 
-    def write_curves(self) -> None:
-        rows = self.metrics.episodes.rows
-        if rows:
-            plot_curves(rows, self.out / "curves.png", f"{len(rows)} episodes")
+    def write_curves(self, wait: bool = False) -> None:
+        """Redraw ``curves.png``. A redraw costs 0.8 s (2.4 s the first time,
+        matplotlib's import): drawn in the training loop it held back updates,
+        weights and the status messages (a monitor window of 2 s saw none).
+        So it is drawn on a thread, one at a time, at most once per
+        ``CURVES_EVERY_S``; ``wait``: now, here, after any in flight (the end)."""
+        rows = list(self.metrics.episodes.rows)
+        if not rows:
+            return
+        path, title = self.out / "curves.png", f"{len(rows)} episodes"
+        busy = self._curves is not None and self._curves.is_alive()
+        if wait:
+            if busy:
+                self._curves.join()
+            plot_curves(rows, path, title)
+            return
+        now = time.monotonic()
+        if busy or now - self._curves_at < CURVES_EVERY_S:
+            return
+        self._curves_at = now
+
+        def draw() -> None:
+            try:
+                plot_curves(rows, path, title)
+            except Exception as exc:  # a picture must never end a run
+                log.warning("curves.png not drawn: %s", exc)
+
+        self._curves = threading.Thread(target=draw, name="curves", daemon=True)
+        self._curves.start()
 
     def close(self) -> None:
         self.metrics.close()

@@ -136,17 +136,17 @@ def moving_average(x: np.ndarray, window: int) -> np.ndarray:
 
 
 def plot_curves(rows: list[dict], path: Path, title: str = "", window: int = 20) -> Path:
-    """Completeness and actions per episode in arrival order (Figure 4 a/b)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    """Completeness and actions per episode in arrival order (Figure 4 a/b).
+    A Figure of its own, not pyplot's global state: the learner draws it on a
+    thread beside its training loop."""
+    from matplotlib.figure import Figure
 
     comp = np.array([r["completeness"] for r in rows])
     acts = np.array([r["actions"] for r in rows])
     guided = np.array([int(r.get("guided_actions") or 0) > 0 for r in rows], bool)
     x = np.arange(1, len(rows) + 1)
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4), dpi=100)
+    fig = Figure(figsize=(11, 4), dpi=100)
+    axes = fig.subplots(1, 2)
     for ax, y, label in (
         (axes[0], 100 * comp, "map completeness [%]"),
         (axes[1], acts, "actions per episode"),
@@ -171,5 +171,4 @@ def plot_curves(rows: list[dict], path: Path, title: str = "", window: int = 20)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
-    plt.close(fig)
     return path

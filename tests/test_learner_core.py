@@ -446,3 +446,32 @@ def test_a_fresh_local_run_sets_an_old_one_aside(tmp_path):
     assert not (tmp_path / "episodes.csv").exists() and (tmp_path / "logs").is_dir()
     Launcher(LocalRun(out=tmp_path, episodes=1))  # nothing of a run left: nothing moves
     assert len(list((tmp_path / "previous").iterdir())) == 1
+
+
+def test_curves_are_drawn_beside_the_training_loop_at_most_once_a_minute(tmp_path):
+    from curiosity_mapper.learner.config import ReplayConfig
+    from curiosity_mapper.learner.learner import Learner, LearnerConfig
+
+    learner = Learner(
+        LearnerConfig(
+            out=str(tmp_path),
+            tensorboard=False,
+            ddpg=DDPGConfig(hidden=16),
+            replay=ReplayConfig(capacity=1000),
+        ),
+        EnvironmentSpec(80),
+    )
+    for k in range(3):
+        learner.metrics.episode(0, _episode(k))
+    picture = tmp_path / "curves.png"
+    learner.write_curves()  # the cadence's call: a thread draws, the loop goes on
+    drawing = learner._curves
+    assert drawing is not None and drawing.name == "curves"
+    learner.write_curves()  # within the minute: no second redraw
+    assert learner._curves is drawing
+    drawing.join(timeout=60)
+    assert picture.is_file()
+    picture.unlink()
+    learner.write_curves(wait=True)  # the end of a run: drawn before it returns
+    assert picture.is_file()
+    learner.close()
