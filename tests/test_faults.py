@@ -91,7 +91,9 @@ def test_killed_actor_rejoins_and_other_namespaces_stay_apart(tmp_path):
         wait_for(lambda: received(a, "a0") and received(a, "a0")["replay_size"] > 200)
         first.send_signal(signal.SIGKILL)  # no flush, no goodbye
         first.wait()
-        before = snapshot(ep, a)["learner"]["replay_size"]
+        before = wait_for(
+            lambda: [v] if (v := (snapshot(ep, a)["learner"] or {}).get("replay_size")) else None
+        )[0]
         # The learner goes on without it, and the actor's token went with the
         # process. Both are watched for with a deadline, not sampled once after
         # a sleep: on a loaded CI runner one 2 s listening window once saw no

@@ -197,6 +197,19 @@ def monitor(hosts, host, ep, ns):
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def learner_field(hosts, ep, ns, name):
+    """A field of the learner's status, from the first snapshot that holds
+    one (a window under load may catch no status: its fields are None)."""
+    value = wait_for(
+        lambda: (
+            [v]
+            if (v := (monitor(hosts, "router", ep, ns)["learner"] or {}).get(name)) is not None
+            else None
+        )
+    )
+    return value[0]
+
+
 def test_faults_across_hosts(hosts, tmp_path):
     """kill -9 of an actor and its rejoin, the learner stopped and resumed, the
     SLAM service killed and restarted, a 10 s cut: the run goes on each time."""
@@ -281,7 +294,7 @@ def test_faults_across_hosts(hosts, tmp_path):
             )
         )
         # 2. the learner stopped (SIGTERM: checkpoint) and resumed
-        before = monitor(hosts, "router", ep, ns)["learner"]["policy_version"]
+        before = learner_field(hosts, ep, ns, "policy_version")
         procs["learner"].terminate()
         assert procs["learner"].wait(timeout=120) == 0
         procs["learner"] = run("learner", "learner2", *learner_args, "--resume")
@@ -312,7 +325,7 @@ def test_faults_across_hosts(hosts, tmp_path):
             )
         )
         # 4. the actors' link cut for 10 s; afterwards the learner goes on updating
-        updates = monitor(hosts, "router", ep, ns)["learner"]["updates"]
+        updates = learner_field(hosts, ep, ns, "updates")
         hosts.cut("actors")
         time.sleep(10)
         hosts.restore("actors")
