@@ -371,8 +371,9 @@ def on_zenoh_query(server: PolicyServer, query, batcher: Batcher | None = None) 
 # -- the process ----------------------------------------------------------------
 
 
-def _initial(cfg: ServeConfig, session, namespace: str, hint: str = ""):
-    """(server, follow): ``follow`` is (receiver, local policy) with --follow, else None."""
+def _initial(cfg: ServeConfig, session, namespace: str, hint: str = "", stop=None):
+    """(server, follow): ``follow`` is (receiver, local policy) with --follow, else
+    None; (None, None) when ``stop`` came before a learner's first weights."""
     if cfg.checkpoint:
         actor, meta = load_policy(cfg.checkpoint)
         return PolicyServer(
@@ -389,8 +390,11 @@ def _initial(cfg: ServeConfig, session, namespace: str, hint: str = ""):
     verifier = WeightsVerifier(cfg.verify_key) if cfg.verify_key else None
     receiver = WeightReceiver(session, namespace, verifier=verifier)
     policy = LocalPolicy()
-    if not receiver.fetch(policy, cfg.weights_timeout):
+    log.info("--follow: waiting up to %.0f s for a learner's weights", cfg.weights_timeout)
+    if not receiver.fetch(policy, cfg.weights_timeout, stop):
         receiver.close()
+        if stop is not None and stop.is_set():
+            return None, None
         raise RunFailed(
             f"--follow: no weights from a learner within {cfg.weights_timeout:.0f} s{hint}"
         )
@@ -420,7 +424,9 @@ def serve(cfg: ServeConfig, zopts, stop: threading.Event, ready=None) -> dict:
             ("query", keys.learner_weights_query(zopts.namespace)),
             ("declare_subscriber", keys.learner_weights(zopts.namespace)),
         ]
-        server, follow = _initial(cfg, session, zopts.namespace, access_hint(zopts, flows))
+        server, follow = _initial(cfg, session, zopts.namespace, access_hint(zopts, flows), stop)
+        if server is None:  # told to stop while it waited for a learner
+            return {"server_id": cfg.server_id, "requests": 0, "rejected": 0}
         batcher = Batcher(server, cfg.max_batch, cfg.batch_window, cfg.max_queue)
         queryable = session.declare_queryable(
             keys.serve_act(zopts.namespace, cfg.server_id),

@@ -2,6 +2,7 @@
 
 import http.client
 import json
+import signal
 import socket
 import subprocess
 import threading
@@ -164,6 +165,33 @@ def _weights(version, seed):
     return actor.eval(), encode(
         "weights", version=version, updates=10 * version, flat=flat, spec=spec
     )
+
+
+def test_follow_without_a_learner_stops_when_told():
+    """SIGINT while --follow waits for a learner ends the server now, cleanly."""
+    port = free_tcp_port()
+    proc = subprocess.Popen(
+        cli_argv(
+            "serve",
+            "--follow",
+            "--http-port",
+            "-1",
+            "--listen",
+            f"tcp/127.0.0.1:{port}",
+            "--namespace",
+            f"nolearner{port}",
+        ),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    for line in proc.stderr:
+        if "for a learner's weights" in line:
+            break
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(timeout=30) == 0
+    assert time.monotonic() - t0 < 15
 
 
 def test_follow_swaps_to_the_newest_learner_weights(tmp_path):
