@@ -415,20 +415,19 @@ class Learner:
         weights and the status messages (a monitor window of 2 s saw none).
         So it is drawn on a thread, one at a time, at most once per
         ``CURVES_EVERY_S``; ``wait``: now, here, after any in flight (the end)."""
-        rows = list(self.metrics.episodes.rows)
-        if not rows:
+        if not self.metrics.episodes.rows:
             return
-        path, title = self.out / "curves.png", f"{len(rows)} episodes"
         busy = self._curves is not None and self._curves.is_alive()
+        if not wait and (busy or time.monotonic() - self._curves_at < CURVES_EVERY_S):
+            return  # the cadence's usual case: nothing copied, nothing drawn
+        rows = list(self.metrics.episodes.rows)  # the thread draws what was logged now
+        path, title = self.out / "curves.png", f"{len(rows)} episodes"
         if wait:
             if busy:
                 self._curves.join()
             plot_curves(rows, path, title)
             return
-        now = time.monotonic()
-        if busy or now - self._curves_at < CURVES_EVERY_S:
-            return
-        self._curves_at = now
+        self._curves_at = time.monotonic()
 
         def draw() -> None:
             try:

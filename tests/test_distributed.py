@@ -294,33 +294,36 @@ def test_actor_waits_for_a_learner_and_says_so(tmp_path):
     assert proc.returncode != 0 and "no weights from a learner" in proc.stderr
 
 
-def test_an_actor_waiting_for_a_learner_stops_when_told(tmp_path):
-    """SIGINT while it waits for the first weights ends the actor now, cleanly,
-    not when its 120 s wait runs out."""
-    port = free_tcp_port()
-    proc = subprocess.Popen(
-        cli_argv(
-            "actor",
-            "--listen",
-            f"tcp/127.0.0.1:{port}",
-            "--namespace",
-            f"waiting{port}",
-            "--weights-timeout",
-            "120",
-            "--slam",
-            "truth",
-        ),
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+def interrupted_while_waiting(argv, waiting: str) -> str:
+    """Start ``argv``, SIGINT it once its log says ``waiting``; it must exit 0
+    well inside its wait. Returns the rest of its log."""
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     for line in proc.stderr:
-        if "waiting for weights" in line:
+        if waiting in line:
             break
     t0 = time.monotonic()
     proc.send_signal(signal.SIGINT)
     assert proc.wait(timeout=30) == 0
     assert time.monotonic() - t0 < 15
-    assert "'env_steps': 0" in proc.stderr.read()
+    return proc.stderr.read()
+
+
+def test_an_actor_waiting_for_a_learner_stops_when_told(tmp_path):
+    """SIGINT while it waits for the first weights ends the actor now, cleanly,
+    not when its 120 s wait runs out."""
+    port = free_tcp_port()
+    argv = cli_argv(
+        "actor",
+        "--listen",
+        f"tcp/127.0.0.1:{port}",
+        "--namespace",
+        f"waiting{port}",
+        "--weights-timeout",
+        "120",
+        "--slam",
+        "truth",
+    )
+    assert "'env_steps': 0" in interrupted_while_waiting(argv, "waiting for weights")
 
 
 def test_weights_reach_a_subscriber_newest_only():

@@ -60,6 +60,12 @@ def wait_for(check, timeout=180):
     raise AssertionError("condition not met in time")
 
 
+def first_value(read, timeout=180):
+    """``read()``'s first value that is not None: a status field, from the first
+    snapshot that holds one (a window under load may catch no status)."""
+    return wait_for(lambda: [v] if (v := read()) is not None else None, timeout)[0]
+
+
 @pytest.mark.slow
 def test_killed_actor_rejoins_and_other_namespaces_stay_apart(tmp_path):
     port = free_tcp_port()
@@ -91,9 +97,7 @@ def test_killed_actor_rejoins_and_other_namespaces_stay_apart(tmp_path):
         wait_for(lambda: received(a, "a0") and received(a, "a0")["replay_size"] > 200)
         first.send_signal(signal.SIGKILL)  # no flush, no goodbye
         first.wait()
-        before = wait_for(
-            lambda: [v] if (v := (snapshot(ep, a)["learner"] or {}).get("replay_size")) else None
-        )[0]
+        before = first_value(lambda: (snapshot(ep, a)["learner"] or {}).get("replay_size"))
         # The learner goes on without it, and the actor's token went with the
         # process. Both are watched for with a deadline, not sampled once after
         # a sleep: on a loaded CI runner one 2 s listening window once saw no

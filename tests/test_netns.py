@@ -15,7 +15,7 @@ import uuid
 import pytest
 
 from curiosity_mapper.cli.base import cli_argv
-from tests.test_faults import wait_for
+from tests.test_faults import first_value, wait_for
 
 pytestmark = [
     pytest.mark.slow,
@@ -198,16 +198,8 @@ def monitor(hosts, host, ep, ns):
 
 
 def learner_field(hosts, ep, ns, name):
-    """A field of the learner's status, from the first snapshot that holds
-    one (a window under load may catch no status: its fields are None)."""
-    value = wait_for(
-        lambda: (
-            [v]
-            if (v := (monitor(hosts, "router", ep, ns)["learner"] or {}).get(name)) is not None
-            else None
-        )
-    )
-    return value[0]
+    """A field of the learner's status, from the first snapshot that holds one."""
+    return first_value(lambda: (monitor(hosts, "router", ep, ns)["learner"] or {}).get(name))
 
 
 def test_faults_across_hosts(hosts, tmp_path):

@@ -2,7 +2,6 @@
 
 import http.client
 import json
-import signal
 import socket
 import subprocess
 import threading
@@ -169,29 +168,20 @@ def _weights(version, seed):
 
 def test_follow_without_a_learner_stops_when_told():
     """SIGINT while --follow waits for a learner ends the server now, cleanly."""
+    from tests.test_distributed import interrupted_while_waiting
+
     port = free_tcp_port()
-    proc = subprocess.Popen(
-        cli_argv(
-            "serve",
-            "--follow",
-            "--http-port",
-            "-1",
-            "--listen",
-            f"tcp/127.0.0.1:{port}",
-            "--namespace",
-            f"nolearner{port}",
-        ),
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
+    argv = cli_argv(
+        "serve",
+        "--follow",
+        "--http-port",
+        "-1",
+        "--listen",
+        f"tcp/127.0.0.1:{port}",
+        "--namespace",
+        f"nolearner{port}",
     )
-    for line in proc.stderr:
-        if "for a learner's weights" in line:
-            break
-    t0 = time.monotonic()
-    proc.send_signal(signal.SIGINT)
-    assert proc.wait(timeout=30) == 0
-    assert time.monotonic() - t0 < 15
+    interrupted_while_waiting(argv, "for a learner's weights")
 
 
 def test_follow_swaps_to_the_newest_learner_weights(tmp_path):
