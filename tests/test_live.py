@@ -22,9 +22,23 @@ from tests.test_distributed import SMALL
 WANTED = {"/actor0/scan", "/actor0/path", "/actor0/map", "/learner/status", "/episodes"}
 
 
+UNKNOWN = "Unknown channel ID: "
+
+
+async def subscribe(ws, sub: int, channel_id: int) -> None:
+    msg = {"op": "subscribe", "subscriptions": [{"id": sub, "channelId": channel_id}]}
+    await ws.send(json.dumps(msg))
+
+
 async def watch(url: str, deadline: float) -> tuple[dict, dict]:
-    """Advertised channels by topic, and one decoded message per wanted topic."""
-    channels, got, subscribed = {}, {}, {}
+    """Advertised channels by topic, and one decoded message per wanted topic.
+
+    foxglove-sdk 0.30.3 can answer a subscribe sent right after an advertise
+    with the status "Unknown channel ID: N" and drop it (seen here about once
+    in eight runs, on any channel); the same subscribe 0.2 s later holds. So,
+    as a client must, this one subscribes again to a channel it was
+    advertised, at most 5 times."""
+    channels, got, subscribed, retries = {}, {}, {}, 0
     async with websockets.connect(url, subprotocols=["foxglove.sdk.v1"]) as ws:
         while time.monotonic() < deadline and set(got) < WANTED:
             try:
@@ -39,14 +53,14 @@ async def watch(url: str, deadline: float) -> tuple[dict, dict]:
                         if ch["topic"] in WANTED and ch["topic"] not in subscribed.values():
                             sub = len(subscribed) + 1
                             subscribed[sub] = ch["topic"]
-                            await ws.send(
-                                json.dumps(
-                                    {
-                                        "op": "subscribe",
-                                        "subscriptions": [{"id": sub, "channelId": ch["id"]}],
-                                    }
-                                )
-                            )
+                            await subscribe(ws, sub, ch["id"])
+                elif msg.get("op") == "status" and msg.get("message", "").startswith(UNKNOWN):
+                    channel_id = int(msg["message"][len(UNKNOWN) :])
+                    mine = [s for s, t in subscribed.items() if channels[t]["id"] == channel_id]
+                    assert mine and retries < 5, msg  # a channel it advertised, and not forever
+                    retries += 1
+                    await asyncio.sleep(0.2)
+                    await subscribe(ws, mine[0], channel_id)
                 continue
             opcode, sub = frame[0], struct.unpack_from("<I", frame, 1)[0]
             if opcode != 1 or sub not in subscribed:
