@@ -17,6 +17,7 @@ from curiosity_mapper.common.files import atomic_write, atomic_write_text
 from curiosity_mapper.common.runs import CHECKPOINTS, PATTERN
 
 log = logging.getLogger("checkpoint")
+PUBLISHED = "published_version.json"
 
 
 def checkpoint_dir(out: Path) -> Path:
@@ -33,6 +34,23 @@ def save_checkpoint(out: Path, updates: int, state: dict, config: dict, keep: in
     for old in sorted(folder.glob(PATTERN))[:-keep]:
         old.unlink(missing_ok=True)
     return path
+
+
+def save_published(out: Path, version: int) -> None:
+    """Record, before it goes out, the newest policy version this run has
+    published (or answered a weights query with). A checkpoint lags its
+    learner, so after a kill the one resumed from can hold an older version
+    than the actors already run; the resumed learner numbers its weights past
+    this mark, and a version never names two sets of weights."""
+    atomic_write_text(checkpoint_dir(out) / PUBLISHED, json.dumps({"version": int(version)}))
+
+
+def load_published(out: Path) -> int:
+    """The newest version :func:`save_published` recorded (0: none, or unreadable)."""
+    try:
+        return int(json.loads((checkpoint_dir(out) / PUBLISHED).read_text())["version"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return 0
 
 
 def checkpoint_episodes(out: Path) -> int | None:

@@ -23,7 +23,12 @@ from curiosity_mapper.common.files import atomic_write_text
 from curiosity_mapper.common.policy import policy_meta, save_policy
 from curiosity_mapper.common.runs import run_on_record
 from curiosity_mapper.common.spec import EnvironmentSpec
-from curiosity_mapper.learner.checkpoint import load_latest, save_checkpoint
+from curiosity_mapper.learner.checkpoint import (
+    load_latest,
+    load_published,
+    save_checkpoint,
+    save_published,
+)
 from curiosity_mapper.learner.config import DDPGConfig, ReplayConfig
 from curiosity_mapper.learner.ddpg import DDPG
 from curiosity_mapper.learner.ingest import Ingest, ledger_state
@@ -272,7 +277,18 @@ class Learner:
         lost = self.metrics.episodes.truncate(c["episodes"], self.out / "episodes.lost.csv")
         if lost:
             log.warning("%d episodes logged after %s moved to episodes.lost.csv", lost, path.name)
-        log.info("resumed from %s: %d updates, policy version %d", path, c["updates"], c["version"])
+        # The checkpoint's weights are none that went out under a number
+        # (versions are cut after checkpoints, and any published after this
+        # one are lost with the kill): they take the next unused number.
+        published = load_published(self.out)
+        if published > self.version:
+            log.warning(
+                "policy versions %d..%d went out after %s; their weights are lost",
+                self.version + 1, published, path.name,
+            )  # fmt: skip
+        self.version = max(self.version, published) + 1
+        save_published(self.out, self.version)
+        log.info("resumed from %s: %d updates, policy version %d", path, c["updates"], self.version)
 
     def weights_payload(self) -> bytes:
         if self._weights_cache is None or self._weights_cache[0] != self.version:
@@ -320,6 +336,7 @@ class Learner:
             self.save_policy_snapshot()
         if u % self.cfg.publish_every == 0:
             self.version += 1
+            save_published(self.out, self.version)
             return True
         return False
 

@@ -475,3 +475,43 @@ def test_curves_are_drawn_beside_the_training_loop_at_most_once_a_minute(tmp_pat
     learner.write_curves(wait=True)  # the end of a run: drawn before it returns
     assert picture.is_file()
     learner.close()
+
+
+def test_a_resumed_learner_never_reuses_a_published_version(tmp_path):
+    """A kill between a checkpoint and the versions cut after it: the learner
+    resumed from that checkpoint numbers its weights past every version that
+    went out, so a version never names two sets of weights."""
+    from curiosity_mapper.bench.learner import _fill
+    from curiosity_mapper.learner.checkpoint import load_published
+    from curiosity_mapper.learner.config import ReplayConfig
+    from curiosity_mapper.learner.learner import Learner, LearnerConfig
+
+    def cfg(resume: bool) -> LearnerConfig:
+        return LearnerConfig(
+            out=str(tmp_path),
+            tensorboard=False,
+            resume=resume,
+            publish_every=2,
+            checkpoint_every=10,
+            ddpg=DDPGConfig(hidden=16),
+            replay=ReplayConfig(capacity=1000, min_size=64, samples_per_insert=0.0),
+        )
+
+    first = Learner(cfg(False), EnvironmentSpec(80))
+    _fill(first, 500, np.random.default_rng(0))
+    published = []
+    while first.ddpg.updates < 16:  # a checkpoint at 10 (version 4), versions 5-8 after it
+        if first.train_step(wait=0.0):
+            published.append(first.version)
+            first.weights_payload()  # what an actor's weights query gets
+    first.metrics.close()  # then kill -9: nothing after the checkpoint is saved
+    assert published == [1, 2, 3, 4, 5, 6, 7, 8] and load_published(tmp_path) == 8
+    assert load_latest(tmp_path)[0]["counters"]["version"] == 4
+
+    again = Learner(cfg(True))
+    assert again.ddpg.updates == 10 and again.version == 9  # past 8, not 4 again
+    assert load_published(tmp_path) == 9  # a second kill now cannot hand out 9 twice
+    again.metrics.close()
+    third = Learner(cfg(True))  # killed again before a new version or checkpoint
+    assert third.version == 10
+    third.metrics.close()
