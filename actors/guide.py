@@ -31,6 +31,7 @@ actions the guide chose, so the curve says which episodes were the policy's.
 
 from __future__ import annotations
 
+import logging
 from collections import deque
 from dataclasses import dataclass
 
@@ -39,7 +40,9 @@ import numpy as np
 from curiosity_mapper.actors.frontier import explorer_for
 from curiosity_mapper.common.config import param
 from curiosity_mapper.common.errors import ConfigError
+from curiosity_mapper.common.interfaces import PoseSourceLost
 
+log = logging.getLogger("guide")
 GUIDE_KINDS = ("none", "frontier")
 
 
@@ -86,6 +89,7 @@ class Guide:
         self.driving = False
         self.actions = 0  # guided actions in this episode
         self.handovers = 0  # hand-overs in this episode
+        self.lost = 0  # episodes whose map went out of reach while the guide drove
         self._history: deque[float] = deque(maxlen=cfg.patience + 1)
         self._since = 0
         self._taken_at = 0.0
@@ -111,7 +115,17 @@ class Guide:
         """The explorer's action while it drives, else None (the policy acts)."""
         if not self.driving:
             return None
-        action = self.explorer(obs)
+        try:
+            action = self.explorer(obs)
+        except PoseSourceLost as exc:
+            # The map it plans on is out of reach (a SLAM service cut off or
+            # restarted: the netns fault test killed an actor this way). The
+            # policy drives for the rest of the episode; the env's next pose
+            # update ends the episode if the session itself is gone.
+            log.warning("guide: %s; the policy drives until the next episode", exc)
+            self.driving = self.armed = False
+            self.lost += 1
+            return None
         if self.explorer.finished:  # nothing left to explore: the policy's, for good
             self.driving = self.armed = False  # (no replanning on every later stall)
             return None

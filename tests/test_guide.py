@@ -180,3 +180,30 @@ def test_episode_log_records_guided_actions_and_reads_older_files(tmp_path):
     assert [r["guided_actions"] for r in rows] == [0, 0]
     assert [r["episode"] for r in rows] == [1, 2]
     assert plot_curves(rows + [{**row, "guided_actions": 4}], tmp_path / "c.png").is_file()
+
+
+def test_a_map_out_of_reach_hands_the_wheels_back_instead_of_killing_the_actor():
+    """The netns fault test's actor died this way: its SLAM link was cut while
+    the guide drove, and the frontier explorer's map request raised."""
+    from curiosity_mapper.actors.frontier import FrontierExplorer
+    from curiosity_mapper.slam_service.client import SlamSessionLost
+
+    def unreachable_map():
+        raise SlamSessionLost("SLAM service 's0' did not answer slam.map within 30.0 s")
+
+    env = ApartmentExploreEnv(world="env1")
+    obs, _ = env.reset(seed=0)
+    cfg = GuideConfig(kind="frontier", patience=2, min_gain=0.01)
+    guide = Guide(cfg, FrontierExplorer(unreachable_map), np.random.default_rng(0))
+    assert guide.reset(0.2, 0)
+    for _ in range(2):  # stalled: the guide takes over
+        assert guide.act(obs) is None
+        guide.observe(0.2)
+    assert guide.driving
+    assert guide.act(obs) is None  # no map: the policy acts, nothing raised
+    assert not guide.driving and not guide.armed and guide.lost == 1
+    for _ in range(5):  # and it stays the policy's for the rest of the episode
+        guide.observe(0.2)
+        assert guide.act(obs) is None
+    assert guide.reset(0.2, 0) and guide.lost == 1  # the next episode may be guided again
+    env.close()
