@@ -60,6 +60,13 @@ def wait_for(check, timeout=180):
     raise AssertionError("condition not met in time")
 
 
+def learner_value(doc: dict, name: str, missing=None):
+    """A field of the learner in a monitor snapshot; ``missing`` when this
+    window caught no learner status (or no learner at all)."""
+    value = (doc["learner"] or {}).get(name)
+    return missing if value is None else value
+
+
 def first_value(read, timeout=180):
     """``read()``'s first value that is not None: a status field, from the first
     snapshot that holds one (a window under load may catch no status)."""
@@ -97,14 +104,14 @@ def test_killed_actor_rejoins_and_other_namespaces_stay_apart(tmp_path):
         wait_for(lambda: received(a, "a0") and received(a, "a0")["replay_size"] > 200)
         first.send_signal(signal.SIGKILL)  # no flush, no goodbye
         first.wait()
-        before = first_value(lambda: (snapshot(ep, a)["learner"] or {}).get("replay_size"))
+        before = first_value(lambda: learner_value(snapshot(ep, a), "replay_size"))
         # The learner goes on without it, and the actor's token went with the
         # process. Both are watched for with a deadline, not sampled once after
         # a sleep: on a loaded CI runner one 2 s listening window once saw no
         # learner status at all ('silent'), where the test passes alone.
         wait_for(
             lambda: (
-                (d := snapshot(ep, a))["learner"]["state"] == "ok"
+                learner_value(d := snapshot(ep, a), "state") == "ok"
                 and "a0" not in d["alive"].get("actor", [])
             ),
             timeout=60,
@@ -114,13 +121,15 @@ def test_killed_actor_rejoins_and_other_namespaces_stay_apart(tmp_path):
         doc = wait_for(
             lambda: (
                 (d := snapshot(ep, a))["actors"].get("a0", {}).get("state") == "ok"
-                and d["learner"]["replay_size"] > before + 200
+                and learner_value(d, "replay_size", 0) > before + 200
                 and d
             )
         )
         assert doc["learner"]["gaps"] == 0 and doc["learner"]["rejected"] == 0
         # run B shares the router but never saw run A's actor or its data
-        other = snapshot(ep, b)
+        other = wait_for(
+            lambda: d if learner_value(d := snapshot(ep, b), "replay_size") is not None else None
+        )
         assert other["learner"]["replay_size"] == 0 and other["learner"]["actors_seen"] == []
         assert other["actors"] == {} and set(other["alive"]) == {"learner"}
     finally:

@@ -15,7 +15,7 @@ import uuid
 import pytest
 
 from curiosity_mapper.cli.base import cli_argv
-from tests.test_faults import first_value, wait_for
+from tests.test_faults import first_value, learner_value, wait_for
 
 pytestmark = [
     pytest.mark.slow,
@@ -199,7 +199,7 @@ def monitor(hosts, host, ep, ns):
 
 def learner_field(hosts, ep, ns, name):
     """A field of the learner's status, from the first snapshot that holds one."""
-    return first_value(lambda: (monitor(hosts, "router", ep, ns)["learner"] or {}).get(name))
+    return first_value(lambda: learner_value(monitor(hosts, "router", ep, ns), name))
 
 
 def test_faults_across_hosts(hosts, tmp_path):
@@ -292,9 +292,8 @@ def test_faults_across_hosts(hosts, tmp_path):
         procs["learner"] = run("learner", "learner2", *learner_args, "--resume")
         lr = wait_for(
             lambda: (
-                (d := monitor(hosts, "router", ep, ns))["learner"]
-                and d["learner"]["state"] == "ok"
-                and d["learner"]["policy_version"] > before
+                learner_value(d := monitor(hosts, "router", ep, ns), "state") == "ok"
+                and learner_value(d, "policy_version", -1) > before
                 and d["learner"]
             )
         )
@@ -321,7 +320,9 @@ def test_faults_across_hosts(hosts, tmp_path):
         hosts.cut("actors")
         time.sleep(10)
         hosts.restore("actors")
-        wait_for(lambda: monitor(hosts, "router", ep, ns)["learner"]["updates"] > updates + 50)
+        wait_for(
+            lambda: learner_value(monitor(hosts, "router", ep, ns), "updates", 0) > updates + 50
+        )
         for aid in ("a0", "a1"):
             assert procs[aid].poll() is None, (tmp_path / f"{aid}.log").read_text()[-2000:]
         procs["a0"].terminate()
