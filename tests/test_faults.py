@@ -128,7 +128,7 @@ def test_killed_actor_rejoins_and_other_namespaces_stay_apart(tmp_path):
         assert doc["learner"]["gaps"] == 0 and doc["learner"]["rejected"] == 0
         # run B shares the router but never saw run A's actor or its data
         other = wait_for(
-            lambda: d if learner_value(d := snapshot(ep, b), "replay_size") is not None else None
+            lambda: learner_value(d := snapshot(ep, b), "replay_size") is not None and d
         )
         assert other["learner"]["replay_size"] == 0 and other["learner"]["actors_seen"] == []
         assert other["actors"] == {} and set(other["alive"]) == {"learner"}
