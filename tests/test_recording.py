@@ -14,6 +14,7 @@ from curiosity_mapper.actors.env import EnvConfig
 from curiosity_mapper.actors.frontier import explorer_for
 from curiosity_mapper.actors.recording import EpisodeRecorder, occupancy_cells
 from curiosity_mapper.common.errors import ConfigError
+from curiosity_mapper.common.interfaces import PoseSourceLost
 from curiosity_mapper.evaluate import run_episode
 from curiosity_mapper.wiring import make_env
 
@@ -119,6 +120,52 @@ def test_an_unwritable_folder_is_refused_and_a_failing_recording_never_stops_an_
     (tmp_path / "rec").rmdir()  # the folder goes away before the first file
     episode = run_episode(env, explorer_for(env), 0, 0, recorder)
     assert episode["actions"] == 20 and recorder.failed and recorder.files == []
+
+
+class CutMap:
+    """The env's own pose source, whose map requests fail while ``cut`` holds
+    the request's number: a SLAM link cut off for a while, as in the fault tests."""
+
+    def __init__(self, inner, cut):
+        self.inner, self.cut, self.requests = inner, cut, 0
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    def map(self):
+        self.requests += 1
+        if self.requests in self.cut:
+            raise PoseSourceLost("did not answer slam.map (cut off in the test)")
+        return self.inner.map()
+
+
+class Spin:
+    """Turns on the spot: a driver that never asks for the map itself."""
+
+    finished = False
+
+    def reset(self):
+        pass
+
+    def __call__(self, obs):
+        return np.array([0.0, 0.5], np.float32)
+
+
+def test_a_map_out_of_reach_skips_that_message_and_the_recording_goes_on(tmp_path):
+    env = make_env(EnvConfig(world="env1", pose_source="truth", max_actions=30))
+    recorder = EpisodeRecorder(tmp_path, label="cut", map_every=5)
+    env.pose_source = CutMap(env.pose_source, cut={2, 3})  # the maps at actions 5 and 10
+    episode = run_episode(env, Spin(), 0, 0, recorder)
+    n = episode["actions"]
+    assert n == 30 and not recorder.failed and recorder.skipped == 2
+    _, messages = read(recorder.files[0])
+    maps = [(t, m) for topic, t, m in messages if topic == "/map"]
+    assert [t for t, _ in maps] == [int(a * 0.5 * 1e9) for a in (0, 15, 20, 25, 30, 30)]
+    assert sum(1 for topic, _, _ in messages if topic == "/step") == n  # nothing else lost
+    final = occupancy_cells(env.pose_source.map())
+    cells = np.frombuffer(maps[-1][1].data, dtype=np.int8).reshape(final.shape)
+    assert np.array_equal(cells, final)
+    env.close()
 
 
 def test_recording_costs_little(tmp_path):
