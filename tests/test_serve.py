@@ -445,3 +445,37 @@ def test_bench_serve_under_load_reports_one_line_per_point(kind):
     for r in records:
         assert r["requests"] > 0 and r["errors"] == 0 and r["mean_batch"] >= 1.0
     assert records[0]["http_server"] == kind and records[0]["load_generator"] == "python"
+
+
+GENERAL = "results/policies/curiosity_general.pt"
+
+
+def test_the_shipped_general_explorer_is_served_with_its_layout():
+    """Issue 17's file: actor only, 103 values (Eq. 8 + 8 frontier sectors + 8
+    field directions), answered over HTTP as its own network answers."""
+    assert set(torch.load(GENERAL, map_location="cpu", weights_only=False)) == {
+        "format",
+        "actor",
+        "meta",
+    }  # no critic, no optimiser: what a robot needs and no more
+    actor, meta = load_policy(GENERAL)
+    assert meta["obs_dim"] == 103
+    assert (meta["spec"]["frontier_sectors"], meta["spec"]["frontier_field"]) == (8, 8)
+    port = free_tcp_port()
+    proc, up = start_server(GENERAL, port, f"serve{port}")
+    try:
+        status, doc = http_call(up, "GET", "/info")
+        assert status == 200 and doc["observation_size"] == 103
+        assert doc["observation_spec"] == meta["spec"]
+        assert [s["name"] for s in doc["observation_layout"]] == [
+            s["name"] for s in meta["observation_layout"]
+        ]
+        obs = np.random.default_rng(3).uniform(-1, 1, 103).astype(np.float32)
+        status, doc = http_call(up, "POST", "/act", json.dumps({"observation": obs.tolist()}))
+        assert status == 200
+        np.testing.assert_allclose(doc["action"], expected(actor, obs)[0], atol=1e-6)
+        status, doc = http_call(up, "POST", "/act", json.dumps({"observation": obs[:87].tolist()}))
+        assert status == 400  # the paper's 87 values are not this policy's observation
+    finally:
+        proc.terminate()
+        assert proc.wait(timeout=20) == 0

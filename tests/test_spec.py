@@ -96,3 +96,23 @@ def test_a_bad_spec_is_refused_with_a_reason():
     for bad in ({"beams": 0}, {"novelty_sectors": 3}, "eighty", None):
         with pytest.raises(SpecMismatch, match="spec"):
             EnvironmentSpec.from_dict(bad)
+
+
+def test_evaluate_takes_the_shipped_general_explorer_and_builds_its_observation():
+    """The file says its layout; evaluate builds that env (sectors and field on)
+    without being told, RBPF in the loop."""
+    from curiosity_mapper.actors.env import EnvConfig
+    from curiosity_mapper.evaluate import evaluate
+
+    result = evaluate(
+        "results/policies/curiosity_general.pt",
+        ["env3"],
+        1,
+        1,
+        None,
+        EnvConfig(max_actions=8),
+        log=lambda _m: None,
+    )
+    (run,) = result["runs"]
+    assert run["actions"] == 8 and not run["crashed"] and 0.0 < run["completeness"] < 1.0
+    assert result["poses"] == "rbpf"
