@@ -164,7 +164,7 @@ class EpisodeRecorder:
         self.label, self.map_every = label, max(1, map_every)
         self.files: list[Path] = []
         self.failed = ""
-        self.skipped = 0  # map / particle messages lost to an unreachable pose source
+        self.skipped = 0  # map messages lost to an unreachable pose source
         self._writer = None
         self._episode = 0
 
@@ -301,7 +301,7 @@ class EpisodeRecorder:
             PoseInFrame(timestamp=stamp, frame_id="map", pose=pose_message(*truth)),
             t,
         )
-        particles = self._ask(env.pose_source.particles)
+        particles = env.pose_source.particles()
         if particles is not None:
             poses = [pose_message(*p) for p in particles]
             self._log("/particles", PosesInFrame(timestamp=stamp, frame_id="map", poses=poses), t)
@@ -314,20 +314,12 @@ class EpisodeRecorder:
             entity = SceneEntity(timestamp=stamp, frame_id="map", id="novelty", spheres=spheres)
             self._log("/novelty", SceneUpdate(entities=[entity]), t)
 
-    def _ask(self, request):
-        """A pose source's answer, or None while it is out of reach (a SLAM
-        service cut off or restarting): that message is skipped and the
-        recording goes on, as the episode does until the env ends it."""
-        try:
-            return request()
-        except PoseSourceLost as exc:
-            self.skipped += 1
-            log.warning("recording: %s; message skipped", exc)
-            return None
-
     def _map(self, env, t: float) -> None:
-        grid = self._ask(env.pose_source.map)
-        if grid is None:
+        try:
+            grid = env.pose_source.map()
+        except PoseSourceLost as exc:  # a SLAM service cut off or restarting: skip
+            self.skipped += 1  # this map, record on (the env decides the episode)
+            log.warning("recording: %s; map skipped", exc)
             return
         self._log(
             "/map", grid_message(occupancy_cells(grid), grid.resolution, grid.origin, _stamp(t)), t

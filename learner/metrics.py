@@ -147,6 +147,9 @@ def plot_curves(rows: list[dict], path: Path, title: str = "", window: int = 20)
     x = np.arange(1, len(rows) + 1)
     fig = Figure(figsize=(11, 4), dpi=100)
     axes = fig.subplots(1, 2)
+    # The paper's training goal: the learner does not know the actors' own
+    # (--completeness-goal), so the line says which one it is.
+    axes[0].axhline(93, color="#d62728", ls="--", lw=1, label="the paper's goal, 93 %")
     for ax, y, label in (
         (axes[0], 100 * comp, "map completeness [%]"),
         (axes[1], acts, "actions per episode"),
@@ -166,10 +169,6 @@ def plot_curves(rows: list[dict], path: Path, title: str = "", window: int = 20)
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    # The paper's training goal: the learner does not know the actors' own
-    # (--completeness-goal), so the line says which one it is.
-    axes[0].axhline(93, color="#d62728", ls="--", lw=1, label="the paper's goal, 93 %")
-    axes[0].legend(fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -19,6 +19,7 @@ from curiosity_mapper.common.policy import load_policy
 from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port, open_session
 
 POLICY = "results/policies/curiosity_env1.pt"
+GENERAL = "results/policies/curiosity_general.pt"  # issue 17's shipped explorer
 
 
 @pytest.fixture(scope="module", params=["aiohttp", "uvicorn", "stdlib"])
@@ -445,9 +446,6 @@ def test_bench_serve_under_load_reports_one_line_per_point(kind):
     for r in records:
         assert r["requests"] > 0 and r["errors"] == 0 and r["mean_batch"] >= 1.0
     assert records[0]["http_server"] == kind and records[0]["load_generator"] == "python"
-
-
-GENERAL = "results/policies/curiosity_general.pt"
 
 
 def test_the_shipped_general_explorer_is_served_with_its_layout():
