@@ -14,7 +14,10 @@ frontier in G directions (which way is downhill to it;
 the policy's raw outputs, a sigmoid in [0, 1] (forward speed) and a tanh in
 [-1, 1] (turn rate).
 An episode ends (terminated) at completeness >= 0.93 or a crash, and is
-truncated after 500 actions.
+truncated after 500 actions. With ``rewards.frontier_potential`` > 0 the
+reward also carries a potential-based shaping term towards the nearest
+frontier (:class:`~curiosity_mapper.actors.rewards.FrontierPotential`, on the
+same map), reported in ``info["frontier_potential"]``.
 
 Pose and map come from a :class:`~common.interfaces.PoseSource`: ground truth
 with known-pose mapping by default, the RBPF when one is plugged in. Rewards
@@ -33,6 +36,7 @@ from curiosity_mapper.actors.map_sectors import FrontierMap
 from curiosity_mapper.actors.pose_sources import GroundTruthPoseSource
 from curiosity_mapper.actors.rewards import (
     CuriosityReward,
+    FrontierPotential,
     NoveltyBuffer,
     RewardConfig,
     RewardContext,
@@ -177,9 +181,16 @@ class ApartmentExploreEnv(gym.Env):
                 f"above the crash distance ({cfg.crash_distance:g} m), got "
                 f"{cfg.rewards.clearance_penalty:g} and {cfg.rewards.clearance_distance:g} m"
             )
+        shaping = cfg.rewards.frontier_potential
+        # Built first: it checks the potential's values before they are used.
+        self.potential = (
+            FrontierPotential(shaping, cfg.rewards.potential_cap, cfg.rewards.potential_gamma)
+            if shaping
+            else None
+        )
         self.frontiers = (
-            FrontierMap(cfg.frontier_sectors, cfg.frontier_cap, cfg.frontier_field)
-            if cfg.frontier_sectors or cfg.frontier_field
+            FrontierMap(cfg.frontier_sectors, cfg.frontier_cap, cfg.frontier_field, bool(shaping))
+            if cfg.frontier_sectors or cfg.frontier_field or shaping
             else None
         )
         self.reward_fn = make_reward(cfg.reward, cfg.rewards)
@@ -277,7 +288,10 @@ class ApartmentExploreEnv(gym.Env):
             self.places.add(est.pose)
         if self.frontiers is not None:
             self.frontiers.reset(self.world, self.start_index)
-        return self._observe(est), self._info(est, crashed=False, collided=False)
+        obs = self._observe(est)
+        if self.potential is not None:
+            self.potential.reset(self.frontiers.cost)
+        return obs, self._info(est, crashed=False, collided=False)
 
     def step(self, action):
         if self._estimate is None:
@@ -312,7 +326,11 @@ class ApartmentExploreEnv(gym.Env):
             )
         terminated = ctx.completed or crashed
         truncated = not terminated and (self.actions >= self.cfg.max_actions or bool(lost))
+        obs = self._observe(est)
         info = self._info(est, crashed, collided)
+        if self.potential is not None:
+            info["frontier_potential"] = self.potential(self.frontiers.cost, terminated)
+            reward += info["frontier_potential"]
         if lost:
             info["pose_source_lost"] = lost
         if self.visits is not None:
@@ -325,7 +343,7 @@ class ApartmentExploreEnv(gym.Env):
                 info["final_completeness"] = self.map_completeness()
             except PoseSourceLost:
                 info["final_completeness"] = float(est.completeness)
-        return self._observe(est), reward, terminated, truncated, info
+        return obs, reward, terminated, truncated, info
 
     def render(self):
         if self.render_mode != "rgb_array":

@@ -95,16 +95,17 @@ def distance_field(free, frontier, solid, wall_cost, dist):
 
 
 @nb.njit(cache=True, nogil=True)
-def field_probes(dist, rx, ry, theta, res, ox, oy, probe, out):
-    """The G slopes of ``dist`` around (rx, ry) facing ``theta`` into ``out``."""
+def cost_here(dist, rx, ry, res, ox, oy):
+    """``dist`` at the block holding (rx, ry), in blocks; where that block is
+    not free (the robot touches a wall), its cheapest neighbour's plus the
+    step to it; +inf off the map or where nothing is reachable."""
     h, w = dist.shape
-    g = out.shape[0]
     cx = int(math.floor((rx - ox) / res))
     cy = int(math.floor((ry - oy) / res))
     here = np.inf
     if 0 <= cy < h and 0 <= cx < w:
         here = dist[cy, cx]
-        if not here < np.inf:  # robot's block not free (touching a wall): its best neighbour
+        if not here < np.inf:
             for dy in range(-1, 2):
                 for dx in range(-1, 2):
                     ny, nx = cy + dy, cx + dx
@@ -113,6 +114,15 @@ def field_probes(dist, rx, ry, theta, res, ox, oy, probe, out):
                     step = SQRT2 if dy != 0 and dx != 0 else 1.0
                     if dist[ny, nx] + step < here:
                         here = dist[ny, nx] + step
+    return here
+
+
+@nb.njit(cache=True, nogil=True)
+def field_probes(dist, rx, ry, theta, res, ox, oy, probe, out):
+    """The G slopes of ``dist`` around (rx, ry) facing ``theta`` into ``out``."""
+    h, w = dist.shape
+    g = out.shape[0]
+    here = cost_here(dist, rx, ry, res, ox, oy)
     for k in range(g):
         out[k] = 1.0
         if not here < np.inf:
@@ -123,6 +133,41 @@ def field_probes(dist, rx, ry, theta, res, ox, oy, probe, out):
         if px < 0 or py < 0 or py >= h or px >= w or not dist[py, px] < np.inf:
             continue
         out[k] = min(1.0, max(-1.0, (dist[py, px] - here) * res / probe))
+
+
+class FrontierDistance:
+    """One distance field over one set of block masks, read two ways: the
+    G slopes around a pose (the observation) and the path cost from the pose
+    to the nearest frontier (the shaping potential of
+    :class:`~curiosity_mapper.actors.rewards.FrontierPotential`)."""
+
+    def __init__(
+        self,
+        free: np.ndarray,
+        frontier: np.ndarray,
+        solid: np.ndarray,
+        res: float,
+        origin: tuple[float, float],
+        wall_cost: float = WALL_COST,
+    ) -> None:
+        self.res, self.origin = res, origin
+        self.dist = np.empty(free.shape, dtype=np.float64)
+        distance_field(free, frontier, solid, wall_cost, self.dist)
+
+    def slopes(self, pose: np.ndarray, g: int, probe: float = PROBE) -> np.ndarray:
+        """The G field values in [-1, 1] around ``pose`` (module docstring)."""
+        out = np.empty(g, dtype=np.float64)
+        ox, oy = self.origin
+        x, y, theta = (float(v) for v in pose[:3])
+        field_probes(self.dist, x, y, theta, self.res, ox, oy, probe, out)
+        return out.astype(np.float32)
+
+    def cost(self, pose: np.ndarray) -> float:
+        """Path cost from ``pose`` to the nearest frontier, metres (a block next
+        to a wall counts ``wall_cost`` times its length); +inf: none reachable."""
+        ox, oy = self.origin
+        here = cost_here(self.dist, float(pose[0]), float(pose[1]), self.res, ox, oy)
+        return float(here * self.res)
 
 
 def frontier_field(
@@ -137,12 +182,20 @@ def frontier_field(
     wall_cost: float = WALL_COST,
 ) -> np.ndarray:
     """The G field values in [-1, 1] for ``pose`` on block masks of ``res`` metres."""
-    dist = np.empty(free.shape, dtype=np.float64)
-    distance_field(free, frontier, solid, wall_cost, dist)
-    out = np.empty(g, dtype=np.float64)
-    ox, oy = origin
-    field_probes(dist, float(pose[0]), float(pose[1]), float(pose[2]), res, ox, oy, probe, out)
-    return out.astype(np.float32)
+    return FrontierDistance(free, frontier, solid, res, origin, wall_cost).slopes(pose, g, probe)
+
+
+def frontier_cost(
+    free: np.ndarray,
+    frontier: np.ndarray,
+    solid: np.ndarray,
+    pose: np.ndarray,
+    res: float,
+    origin: tuple[float, float],
+    wall_cost: float = WALL_COST,
+) -> float:
+    """Path cost in metres from ``pose`` to the nearest frontier (+inf: none)."""
+    return FrontierDistance(free, frontier, solid, res, origin, wall_cost).cost(pose)
 
 
 def frontier_field_reference(
@@ -157,6 +210,24 @@ def frontier_field_reference(
     wall_cost: float = WALL_COST,
 ) -> np.ndarray:
     """Plain twin of :func:`frontier_field`."""
+    return _reference(free, frontier, solid, pose, g, res, origin, probe, wall_cost)[0]
+
+
+def frontier_cost_reference(
+    free: np.ndarray,
+    frontier: np.ndarray,
+    solid: np.ndarray,
+    pose: np.ndarray,
+    res: float,
+    origin: tuple[float, float],
+    wall_cost: float = WALL_COST,
+) -> float:
+    """Plain twin of :func:`frontier_cost`."""
+    return _reference(free, frontier, solid, pose, 0, res, origin, PROBE, wall_cost)[1]
+
+
+def _reference(free, frontier, solid, pose, g, res, origin, probe, wall_cost):
+    """(the G slopes, the path cost in metres at ``pose``), in plain Python."""
     h, w = free.shape
     pose = [float(v) for v in pose]  # the kernel takes doubles whatever the input
 
@@ -214,4 +285,4 @@ def frontier_field_reference(
             out.append(1.0)
         else:
             out.append(min(1.0, max(-1.0, (there - here) * res / probe)))
-    return np.array(out, dtype=np.float32)
+    return np.array(out, dtype=np.float32), float(here * res)

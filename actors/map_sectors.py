@@ -44,7 +44,7 @@ import numba as nb
 import numpy as np
 
 from curiosity_mapper.actors.frontier import label_frontiers, label_frontiers_reference
-from curiosity_mapper.actors.frontier_field import frontier_field
+from curiosity_mapper.actors.frontier_field import FrontierDistance
 from curiosity_mapper.common.occupancy import OccupancyGrid
 from curiosity_mapper.common.world import World
 
@@ -261,12 +261,15 @@ def _min_cells(size: float, res: float) -> int:
 class FrontierMap:
     """The env's own map for the frontier sectors and the frontier field
     (:mod:`~curiosity_mapper.actors.frontier_field`), integrated at the
-    estimate; one set of block masks serves both."""
+    estimate; one set of block masks serves both. With ``cost`` it also keeps
+    :attr:`cost`, the path cost from the last observed pose to the nearest
+    frontier (metres, +inf: none reachable), the frontier potential's input."""
 
-    def __init__(self, sectors: int, cap: float, field: int = 0) -> None:
-        self.n, self.cap, self.field = sectors, cap, field
+    def __init__(self, sectors: int, cap: float, field: int = 0, cost: bool = False) -> None:
+        self.n, self.cap, self.field, self.want_cost = sectors, cap, field, cost
         self.grid: OccupancyGrid | None = None
         self._key: tuple | None = None
+        self.cost = math.inf
 
     def reset(self, world: World, start_index: int) -> None:
         key = (id(world), start_index)
@@ -275,6 +278,7 @@ class FrontierMap:
             self._key = key
         else:
             self.grid.reset()
+        self.cost = math.inf
 
     def observe(self, pose, ranges, offsets, max_range: float) -> tuple[np.ndarray, np.ndarray]:
         """Integrate one scan at ``pose``, then (sector values, field values) there."""
@@ -283,9 +287,11 @@ class FrontierMap:
         free, frontier, solid = block_masks(grid)
         res = grid.resolution * BLOCK
         sectors = _sectors(free, frontier, grid, pose, self.n, self.cap, res)
-        field = (
-            frontier_field(free, frontier, solid, pose, self.field, res, grid.origin)
-            if self.field
-            else np.zeros(0, np.float32)
-        )
+        field = np.zeros(0, np.float32)
+        if self.field or self.want_cost:
+            distance = FrontierDistance(free, frontier, solid, res, grid.origin)
+            if self.field:
+                field = distance.slopes(pose, self.field)
+            if self.want_cost:
+                self.cost = distance.cost(pose)
         return sectors, field

@@ -6,12 +6,18 @@ import numpy as np
 import pytest
 
 from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig, config_for_spec
-from curiosity_mapper.actors.frontier_field import frontier_field, frontier_field_reference
+from curiosity_mapper.actors.frontier_field import (
+    frontier_cost,
+    frontier_cost_reference,
+    frontier_field,
+    frontier_field_reference,
+)
 from curiosity_mapper.actors.map_sectors import (
     block_masks_reference,
     frontier_sectors,
     frontier_sectors_reference,
 )
+from curiosity_mapper.actors.rewards import RewardConfig
 from curiosity_mapper.common.errors import SpecMismatch
 from curiosity_mapper.common.occupancy import OccupancyGrid
 from curiosity_mapper.common.policy import Actor, load_policy, policy_meta, save_policy
@@ -138,13 +144,23 @@ def field_of(grid: OccupancyGrid, pose: np.ndarray, g: int, twin: bool = False) 
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_the_field_kernel_equals_its_twin_along_real_episodes(seed):
-    for env, obs in checkpoints(seed, frontier_field=8):
+    shaped = RewardConfig(frontier_potential=0.5)  # the path cost is kept for the potential
+    for env, obs in checkpoints(seed, frontier_field=8, rewards=shaped):
         grid, pose = env.frontiers.grid, env._estimate.pose
         for g in (4, 8, 16):
             fast = field_of(grid, pose, g)
             assert np.array_equal(fast, field_of(grid, pose, g, twin=True))
         # The env's own masks (numba) give what the plain masks give.
         assert np.array_equal(obs[env.environment_spec.slices()["frontier_field"]], fast[::2])
+        cost = cost_of(grid, pose)
+        assert cost == cost_of(grid, pose, twin=True) and env.frontiers.cost == cost
+        assert 0.0 <= cost < np.inf  # a map being explored has a frontier in reach
+
+
+def cost_of(grid: OccupancyGrid, pose: np.ndarray, twin: bool = False) -> float:
+    free, frontier, solid = block_masks_reference(grid, 0.25, 0.5, 4)
+    fn = frontier_cost_reference if twin else frontier_cost
+    return fn(free, frontier, solid, pose, RES * 4, grid.origin)
 
 
 def test_the_field_points_round_a_wall_through_the_door_not_at_the_frontier():
@@ -164,6 +180,25 @@ def test_the_field_points_round_a_wall_through_the_door_not_at_the_frontier():
     # Past the door, downhill turns south-east, towards the opening.
     east = field_of(grid, np.array([4.0, 2.5, 0.0]), 8)
     assert np.argmin(east) in (6, 7, 0) and east.min() < -0.5
+
+
+def test_the_path_cost_goes_round_the_wall_and_falls_on_the_way_through_the_door():
+    cells = room(60, 120)
+    cells[:, 60] = "#"
+    cells[44:56, 60] = "."  # the 0.6 m door at the north end of the wall
+    cells[10:30, -1] = " "  # the frontier: an opening beyond the wall, south-east
+    cells = np.concatenate([cells, np.full((60, 20), " ")], axis=1)
+    grid = grid_from(cells)
+    far = cost_of(grid, np.array([2.5, 0.8, 0.0]))
+    # The straight line to the opening is 3.5 m, the way through the door
+    # about 4.9 m (plus the blocks along walls, at 3 times their length).
+    assert 4.9 < far < 7.0
+    at_door = cost_of(grid, np.array([3.1, 2.5, 0.0]))
+    beyond = cost_of(grid, np.array([4.5, 1.5, 0.0]))
+    assert far > at_door > beyond > 0.0
+    assert far == cost_of(grid, np.array([2.5, 0.8, 0.0]), twin=True)
+    cells[10:30, 119] = "#"  # close the opening, drop what lies beyond: no frontier
+    assert cost_of(grid_from(cells[:, :120]), np.array([2.5, 0.8, 0.0])) == np.inf
 
 
 def test_the_cheap_way_keeps_off_walls_and_a_closed_map_is_uphill_everywhere():
