@@ -26,6 +26,7 @@ and termination see only what that source estimates.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
@@ -241,6 +242,9 @@ class ApartmentExploreEnv(gym.Env):
         self._obs = np.zeros(self.environment_spec.obs_dim, dtype=np.float32)
         self._prev_action = np.zeros(2, dtype=np.float32)
         self._estimate: PoseEstimate | None = None
+        # Milliseconds the last observation's optional parts took (0 with the
+        # paper's Eq. 8 alone); kept out of ``info``, which must be deterministic.
+        self.features_ms = 0.0
         self.start_index = 0
         self.actions = 0
         self.length = 0.0
@@ -412,6 +416,7 @@ class ApartmentExploreEnv(gym.Env):
         o[at["actions_left_fraction"]] = (
             self.cfg.max_actions - self.actions
         ) / self.cfg.max_actions
+        t0 = time.perf_counter()
         if self.cfg.novelty_sectors:
             o[at["novelty_sectors"]] = self.places.sectors(
                 est.pose, self.cfg.novelty_sectors, self.cfg.novelty_cap
@@ -424,6 +429,8 @@ class ApartmentExploreEnv(gym.Env):
                 o[at["frontier_sectors"]] = sectors
             if self.cfg.frontier_field:
                 o[at["frontier_field"]] = slopes
+        # Part of a learned policy's decision that the policy call excludes.
+        self.features_ms = 1000 * (time.perf_counter() - t0)
         return o.copy()
 
     def _info(self, est: PoseEstimate, crashed: bool, collided: bool) -> dict:

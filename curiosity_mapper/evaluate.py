@@ -87,7 +87,7 @@ def run_episode(
         monitor.reset()
     if recorder is not None:
         recorder.start(env)
-    done, think = False, []
+    done, think, features = False, [], [env.features_ms]
     while not done:
         t0 = time.perf_counter()
         action = policy(obs)
@@ -98,6 +98,8 @@ def run_episode(
             break
         obs, reward, terminated, truncated, info = env.step(action)
         done = terminated or truncated
+        if not done:  # an observation the policy decides on
+            features.append(env.features_ms)
         if recorder is not None:
             recorder.step(env, action, reward, info, getattr(policy, "goal_xy", None))
     if recorder is not None:
@@ -112,6 +114,7 @@ def run_episode(
         "actions": int(info["actions"]),
         "crashed": bool(info["crashed"]),
         "decision_ms": round(1000 * float(np.mean(think)), 3),
+        "features_ms": round(float(np.mean(features)), 3),
     }
     if monitor is not None:
         out["safety_interventions"] = monitor.interventions
@@ -128,6 +131,7 @@ def _stats(runs: list[dict]) -> dict:
         "length_std": round(float(length.std()), 3),
         "crashes": int(sum(r["crashed"] for r in runs)),
         "decision_ms_mean": round(float(np.mean([r["decision_ms"] for r in runs])), 3),
+        "features_ms_mean": round(float(np.mean([r.get("features_ms", 0.0) for r in runs])), 3),
     }
 
 
@@ -200,6 +204,11 @@ def evaluate(
                     f"{100 * result['completeness']:.1f} %, {result['length_m']:.1f} m, "
                     f"{result['actions']} actions{' (crash)' if result['crashed'] else ''}, "
                     f"{result['decision_ms']:.2f} ms/decision"
+                    + (
+                        f" + {result['features_ms']:.2f} ms features"
+                        if result["features_ms"]
+                        else ""
+                    )
                 )
         env.close()
         per_world[env.world.name] = _stats(world_runs)

@@ -116,3 +116,8 @@ def test_evaluate_takes_the_shipped_general_explorer_and_builds_its_observation(
     (run,) = result["runs"]
     assert run["actions"] == 8 and not run["crashed"] and 0.0 < run["completeness"] < 1.0
     assert result["poses"] == "rbpf"
+    # The observation's features (frontier map, sectors, field) are timed
+    # apart from the policy call; the paper's 87 values alone cost nothing there.
+    assert run["features_ms"] > 0 and result["features_ms_mean"] == run["features_ms"]
+    plain = evaluate("random", ["env3"], 1, 1, None, EnvConfig(max_actions=8), log=lambda _m: None)
+    assert plain["runs"][0]["features_ms"] == 0.0 or plain["runs"][0]["features_ms"] < 0.01
