@@ -8,8 +8,9 @@ by default (the transfer to the RBPF is measured on the selected one
 afterwards), and writes:
 
 - ``RUN/validation.json``: per snapshot, its updates, mean completeness,
-  crashes and the per-run results (kept: a second call only evaluates the
-  snapshots that are new, so it can follow a run in flight);
+  crashes, runs ended by the action limit (``at_limit``) and the per-run
+  results (kept: a second call only evaluates the snapshots that are new, so
+  it can follow a run in flight);
 - ``RUN/validation.png``: completeness and crash rate over updates;
 - ``RUN/selected.pt``: a copy of the snapshot with the best score, the mean
   completeness minus ``crash_weight`` x the crash rate.
@@ -80,6 +81,7 @@ def validate(
             str(snap), worlds, starts, 1, None, env_cfg, seed, log=lambda _m: None, poses=poses
         )
         n = len(result["runs"])
+        limit = env_cfg.max_actions
         entries[snap.name] = {
             "policy": snap.name,
             "updates": int(snap.stem.split("_")[1]),
@@ -87,12 +89,21 @@ def validate(
             "completeness_std": result["completeness_std"],
             "crashes": result["crashes"],
             "crash_rate": round(result["crashes"] / n, 4),
+            # Runs that neither finished nor crashed: stalls, in issue 17's terms.
+            "at_limit": sum(
+                1 for r in result["runs"] if not r["crashed"] and r["actions"] >= limit
+            ),
             "runs": n,
+            "per_run": [
+                {k: r[k] for k in ("world", "completeness", "crashed", "actions", "length_m")}
+                for r in result["runs"]
+            ],
         }
         e = entries[snap.name]
         log(
             f"[validate] {i + 1}/{len(snapshots)} {snap.name}: completeness "
-            f"{100 * e['completeness_mean']:.1f} %, {e['crashes']}/{n} crashes"
+            f"{100 * e['completeness_mean']:.1f} %, {e['crashes']}/{n} crashes, "
+            f"{e['at_limit']} at the action limit"
         )
         doc["snapshots"] = sorted(entries.values(), key=lambda e: e["updates"])
         atomic_write_text(path, json.dumps(doc, indent=1))  # progress survives a stop

@@ -49,6 +49,15 @@ def test_validate_scores_every_snapshot_once_and_copies_the_best(run_with_snapsh
         key=lambda e: (e["completeness_mean"] - 0.5 * e["crash_rate"], e["updates"]),
     )
     assert doc["selected"] == best["policy"]
+    for e in doc["snapshots"]:  # each run kept, its figures those of the mean
+        rows = e["per_run"]
+        assert [r["world"] for r in rows] == ["flat:100", "flat:101"]
+        assert np.mean([r["completeness"] for r in rows]) == pytest.approx(
+            e["completeness_mean"], abs=1e-4
+        )
+        assert sum(r["crashed"] for r in rows) == e["crashes"]
+        ends = [r["actions"] >= 500 and not r["crashed"] for r in rows]
+        assert e["at_limit"] == sum(ends)
     assert (run_with_snapshots / "selected.pt").read_bytes() == (
         run_with_snapshots / "policies" / best["policy"]
     ).read_bytes()
