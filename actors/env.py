@@ -183,7 +183,7 @@ class ApartmentExploreEnv(gym.Env):
                 f"{cfg.rewards.clearance_penalty:g} and {cfg.rewards.clearance_distance:g} m"
             )
         shaping = cfg.rewards.frontier_potential
-        # Built first: it checks the potential's values before they are used.
+        # The potential reads the path cost the env's frontier map keeps.
         self.potential = (
             FrontierPotential(shaping, cfg.rewards.potential_cap, cfg.rewards.potential_gamma)
             if shaping

@@ -185,19 +185,6 @@ def frontier_field(
     return FrontierDistance(free, frontier, solid, res, origin, wall_cost).slopes(pose, g, probe)
 
 
-def frontier_cost(
-    free: np.ndarray,
-    frontier: np.ndarray,
-    solid: np.ndarray,
-    pose: np.ndarray,
-    res: float,
-    origin: tuple[float, float],
-    wall_cost: float = WALL_COST,
-) -> float:
-    """Path cost in metres from ``pose`` to the nearest frontier (+inf: none)."""
-    return FrontierDistance(free, frontier, solid, res, origin, wall_cost).cost(pose)
-
-
 def frontier_field_reference(
     free: np.ndarray,
     frontier: np.ndarray,
@@ -210,24 +197,17 @@ def frontier_field_reference(
     wall_cost: float = WALL_COST,
 ) -> np.ndarray:
     """Plain twin of :func:`frontier_field`."""
-    return _reference(free, frontier, solid, pose, g, res, origin, probe, wall_cost)[0]
+    slopes, _ = field_and_cost_reference(
+        free, frontier, solid, pose, g, res, origin, probe, wall_cost
+    )
+    return slopes
 
 
-def frontier_cost_reference(
-    free: np.ndarray,
-    frontier: np.ndarray,
-    solid: np.ndarray,
-    pose: np.ndarray,
-    res: float,
-    origin: tuple[float, float],
-    wall_cost: float = WALL_COST,
-) -> float:
-    """Plain twin of :func:`frontier_cost`."""
-    return _reference(free, frontier, solid, pose, 0, res, origin, PROBE, wall_cost)[1]
-
-
-def _reference(free, frontier, solid, pose, g, res, origin, probe, wall_cost):
-    """(the G slopes, the path cost in metres at ``pose``), in plain Python."""
+def field_and_cost_reference(
+    free, frontier, solid, pose, g, res, origin, probe=PROBE, wall_cost=WALL_COST
+):
+    """Plain twin of :class:`FrontierDistance`: (the G slopes, the path cost
+    in metres) at ``pose``."""
     h, w = free.shape
     pose = [float(v) for v in pose]  # the kernel takes doubles whatever the input
 

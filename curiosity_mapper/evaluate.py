@@ -121,6 +121,12 @@ def run_episode(
     return out
 
 
+def at_limit(runs: list[dict], max_actions: int) -> int:
+    """Runs that neither finished nor crashed before the action limit: the
+    stalls, in issue 17's terms."""
+    return sum(1 for r in runs if not r["crashed"] and r["actions"] >= max_actions)
+
+
 def _stats(runs: list[dict]) -> dict:
     c = np.array([r["completeness"] for r in runs])
     length = np.array([r["length_m"] for r in runs])

@@ -51,7 +51,7 @@ def validate(
     log=print,
 ) -> dict:
     from curiosity_mapper.actors.env import EnvConfig
-    from curiosity_mapper.evaluate import EVAL_GOAL, evaluate
+    from curiosity_mapper.evaluate import EVAL_GOAL, at_limit, evaluate
 
     run = Path(run)
     snapshots = sorted((run / "policies").glob("policy_*.pt"))
@@ -81,7 +81,6 @@ def validate(
             str(snap), worlds, starts, 1, None, env_cfg, seed, log=lambda _m: None, poses=poses
         )
         n = len(result["runs"])
-        limit = env_cfg.max_actions
         entries[snap.name] = {
             "policy": snap.name,
             "updates": int(snap.stem.split("_")[1]),
@@ -89,10 +88,7 @@ def validate(
             "completeness_std": result["completeness_std"],
             "crashes": result["crashes"],
             "crash_rate": round(result["crashes"] / n, 4),
-            # Runs that neither finished nor crashed: stalls, in issue 17's terms.
-            "at_limit": sum(
-                1 for r in result["runs"] if not r["crashed"] and r["actions"] >= limit
-            ),
+            "at_limit": at_limit(result["runs"], env_cfg.max_actions),
             "runs": n,
             "per_run": [
                 {k: r[k] for k in ("world", "completeness", "crashed", "actions", "length_m")}

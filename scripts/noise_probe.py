@@ -19,7 +19,7 @@ import numpy as np
 from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig, config_for_spec
 from curiosity_mapper.common.policy import load_policy
 from curiosity_mapper.common.spec import EnvironmentSpec
-from curiosity_mapper.evaluate import EVAL_GOAL, make_policy, run_episode
+from curiosity_mapper.evaluate import EVAL_GOAL, at_limit, make_policy, run_episode
 from curiosity_mapper.validate import _check_validation_only
 
 
@@ -59,7 +59,6 @@ def main() -> None:
             policy = NoisyPolicy(policy, args.sigma, np.random.default_rng(args.first + i))
         rows.append(run_episode(env, policy, 0, 0))
         env.close()
-    limit = cfg.max_actions
     print(
         json.dumps(
             {
@@ -68,7 +67,7 @@ def main() -> None:
                 "worlds": f"{worlds[0]}..{worlds[-1]}",
                 "completeness_mean": round(float(np.mean([r["completeness"] for r in rows])), 4),
                 "crashes": sum(r["crashed"] for r in rows),
-                "at_limit": sum(1 for r in rows if not r["crashed"] and r["actions"] >= limit),
+                "at_limit": at_limit(rows, cfg.max_actions),
                 "runs": len(rows),
             }
         )

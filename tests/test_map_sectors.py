@@ -7,8 +7,8 @@ import pytest
 
 from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig, config_for_spec
 from curiosity_mapper.actors.frontier_field import (
-    frontier_cost,
-    frontier_cost_reference,
+    FrontierDistance,
+    field_and_cost_reference,
     frontier_field,
     frontier_field_reference,
 )
@@ -159,8 +159,9 @@ def test_the_field_kernel_equals_its_twin_along_real_episodes(seed):
 
 def cost_of(grid: OccupancyGrid, pose: np.ndarray, twin: bool = False) -> float:
     free, frontier, solid = block_masks_reference(grid, 0.25, 0.5, 4)
-    fn = frontier_cost_reference if twin else frontier_cost
-    return fn(free, frontier, solid, pose, RES * 4, grid.origin)
+    if twin:
+        return field_and_cost_reference(free, frontier, solid, pose, 0, RES * 4, grid.origin)[1]
+    return FrontierDistance(free, frontier, solid, RES * 4, grid.origin).cost(pose)
 
 
 def test_the_field_points_round_a_wall_through_the_door_not_at_the_frontier():
