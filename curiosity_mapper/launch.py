@@ -46,7 +46,11 @@ class LocalRun:
     namespace: str = param("", "key prefix (empty: local<port>)")
     port: int = param(0, "the router's loopback port (0: a free one)")
     resume: bool = param(False, "the learner continues the run in --out")
-    seed: int = param(0, "seed of the learner and (x1000 + i) of actor i")
+    seed: int = param(
+        0,
+        "seed of the learner and (x1000 + i) of actor i; a resumed run's k-th sitting adds "
+        "k x 1e6 to the actors' seeds, so it draws new flats, starts and noise",
+    )
     learner_arg: list[str] = param(
         [],
         "extra flag for the learner, e.g. --learner-arg=--ddpg.n-step=5",
@@ -77,13 +81,31 @@ def actor_quota(run: LocalRun, i: int) -> list[str]:
     return ["--max-steps", str(_share(run.steps, run.actors, i))]
 
 
-def actor_argv(run: LocalRun, i: int) -> list[str]:
-    """Actor i's own flags (the network's aside), the same for every launcher."""
+SITTING_STRIDE = 1_000_000  # actor seeds of a run's k-th sitting: seed x 1000 + i + k x this
+
+
+def sitting(run: LocalRun) -> int:
+    """How many launches of this run came before this one: 0 for a new run,
+    the lines of ``launches.jsonl`` for a resumed one."""
+    path = Path(run.out) / "launches.jsonl"
+    if not run.resume or not path.is_file():
+        return 0
+    return sum(1 for line in path.read_text().splitlines() if line.strip())
+
+
+def actor_argv(run: LocalRun, i: int, sitting: int = 0) -> list[str]:
+    """Actor i's own flags (the network's aside), the same for every launcher.
+
+    An actor's seed picks its training flats (``flat:train``), starts and
+    exploration noise. A resumed run's actors would otherwise draw the very
+    sequence of the first sitting again (issue 17's run 9: its second sitting
+    replayed 446 of the first sitting's 506 flats, in order), so sitting k
+    of a run gets seeds of its own."""
     return [
         "--id",
         f"actor{i}",
         "--seed",
-        str(run.seed * 1000 + i),
+        str(run.seed * 1000 + i + SITTING_STRIDE * sitting),
         "--world",
         run.world,
         "--start",
@@ -216,11 +238,12 @@ class Launcher:
         if r.resume:
             learner.append("--resume")
         self._spawn("learner", learner)
+        k = sitting(r)
         for i in range(r.actors):
             path = self.logs / f"actor{i}.report.json"
             path.unlink(missing_ok=True)  # an earlier launch's report must not count
             report = ["--report", str(path)]
-            self._spawn(f"actor{i}", cli_argv("actor", *net, *report, *actor_argv(r, i)))
+            self._spawn(f"actor{i}", cli_argv("actor", *net, *report, *actor_argv(r, i, k)))
         self._record()
 
     def _progress(self, st: dict, t0: float) -> None:

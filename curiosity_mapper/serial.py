@@ -28,15 +28,15 @@ from curiosity_mapper.actors.weights import NewestWeights
 from curiosity_mapper.cli.roles import parse_role
 from curiosity_mapper.common.policy import LocalPolicy
 from curiosity_mapper.common.runs import run_on_record, set_aside
-from curiosity_mapper.launch import LocalRun, actor_argv, check_run, summarize
+from curiosity_mapper.launch import LocalRun, actor_argv, check_run, sitting, summarize
 from curiosity_mapper.learner.learner import Learner
 from curiosity_mapper.wiring import in_process_pose_source
 
 
 def _build_actors(run: LocalRun, out: queue.Queue, weights: NewestWeights):
-    loops = []
+    loops, k = [], sitting(run)
     for i in range(run.actors):
-        cfg, _ = parse_role("actor", actor_argv(run, i))
+        cfg, _ = parse_role("actor", actor_argv(run, i, k))
         kind = "rbpf" if cfg.slam == "remote" else cfg.slam
         env = ApartmentExploreEnv(cfg.env, pose_source=in_process_pose_source(kind))
         spec = env.environment_spec

@@ -18,7 +18,7 @@ from curiosity_mapper.common.codec import decode
 from curiosity_mapper.common.errors import ConfigError, SpecMismatch
 from curiosity_mapper.common.policy import Actor, LocalPolicy
 from curiosity_mapper.common.runs import read_episodes
-from curiosity_mapper.launch import LocalRun
+from curiosity_mapper.launch import LocalRun, actor_argv, sitting
 from curiosity_mapper.serial import SerialRun, train_serial
 
 TINY = [
@@ -141,6 +141,22 @@ def test_a_serial_run_resumes_from_its_checkpoint(tmp_path):
     with pytest.raises(ConfigError, match="unrecognized arguments: --out-of-band"):
         SerialRun(bad)  # refused before the run folder is touched
     assert not (tmp_path / "previous").exists() and len(read_episodes(tmp_path)) == 6
+
+
+def test_a_resumed_run_draws_new_training_flats(tmp_path):
+    # Each sitting's actors get seeds of their own: with the first sitting's
+    # seeds a resumed run replays its flats, starts and noise in order.
+    run = {"world": "flat:train", "start": "random"}
+    train_serial(tiny_run(tmp_path, episodes=2, **run))
+    train_serial(tiny_run(tmp_path, episodes=2, resume=True, **run))
+    rows = read_episodes(tmp_path)
+    first = {r["world"] for r in rows[:2]}
+    second = {r["world"] for r in rows[2:]}
+    assert len(rows) == 4 and len(first) == len(second) == 2 and not first & second
+    again = LocalRun(out=tmp_path, actors=2, episodes=1, resume=True)
+    assert sitting(again) == 2 and sitting(LocalRun(out=tmp_path, actors=2, episodes=1)) == 0
+    seeds = [actor_argv(again, i, k)[3] for k in (0, 1) for i in (0, 1)]
+    assert seeds == ["0", "1", "1000000", "1000001"]
 
 
 def test_train_serial_from_the_command_line_has_the_local_keys(tmp_path):
