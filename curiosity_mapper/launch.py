@@ -93,19 +93,19 @@ def sitting(run: LocalRun) -> int:
     return sum(1 for line in path.read_text().splitlines() if line.strip())
 
 
-def actor_argv(run: LocalRun, i: int, sitting: int = 0) -> list[str]:
+def actor_argv(run: LocalRun, i: int, k: int = 0) -> list[str]:
     """Actor i's own flags (the network's aside), the same for every launcher.
 
     An actor's seed picks its training flats (``flat:train``), starts and
     exploration noise. A resumed run's actors would otherwise draw the very
     sequence of the first sitting again (issue 17's run 9: its second sitting
-    replayed 446 of the first sitting's 506 flats, in order), so sitting k
-    of a run gets seeds of its own."""
+    replayed 446 of the first sitting's 506 flats, in order), so sitting ``k``
+    of a run (:func:`sitting`) gets seeds of its own."""
     return [
         "--id",
         f"actor{i}",
         "--seed",
-        str(run.seed * 1000 + i + SITTING_STRIDE * sitting),
+        str(run.seed * 1000 + i + SITTING_STRIDE * k),
         "--world",
         run.world,
         "--start",
