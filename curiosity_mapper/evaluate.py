@@ -121,6 +121,14 @@ def run_episode(
     return out
 
 
+def eval_config_for(policy_file: str) -> tuple[EnvConfig, EnvironmentSpec]:
+    """The evaluation env (the 99 % goal) with the observation ``policy_file``
+    was trained on, and that observation's spec."""
+    _, meta = load_policy(policy_file)
+    spec = EnvironmentSpec.from_meta(meta)
+    return config_for_spec(EnvConfig(completeness_goal=EVAL_GOAL), spec), spec
+
+
 def at_limit(runs: list[dict], max_actions: int) -> int:
     """Runs that neither finished nor crashed before the action limit: the
     stalls, in issue 17's terms."""

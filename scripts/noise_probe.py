@@ -16,10 +16,8 @@ import json
 
 import numpy as np
 
-from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig, config_for_spec
-from curiosity_mapper.common.policy import load_policy
-from curiosity_mapper.common.spec import EnvironmentSpec
-from curiosity_mapper.evaluate import EVAL_GOAL, at_limit, make_policy, run_episode
+from curiosity_mapper.actors.env import ApartmentExploreEnv
+from curiosity_mapper.evaluate import at_limit, eval_config_for, make_policy, run_episode
 from curiosity_mapper.validate import _check_validation_only
 
 
@@ -49,8 +47,7 @@ def main() -> None:
     args = ap.parse_args()
     worlds = [f"flat:{i}" for i in range(args.first, args.first + args.count)]
     _check_validation_only(worlds)
-    _, meta = load_policy(args.policy)
-    cfg = config_for_spec(EnvConfig(completeness_goal=EVAL_GOAL), EnvironmentSpec.from_meta(meta))
+    cfg, _ = eval_config_for(args.policy)
     rows = []
     for i, world in enumerate(worlds):
         env = ApartmentExploreEnv(cfg, world=world)

@@ -27,11 +27,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig, config_for_spec  # noqa: E402
+from curiosity_mapper.actors.env import ApartmentExploreEnv  # noqa: E402
 from curiosity_mapper.common.errors import ConfigError  # noqa: E402
-from curiosity_mapper.common.policy import load_policy  # noqa: E402
-from curiosity_mapper.common.spec import EnvironmentSpec  # noqa: E402
-from curiosity_mapper.evaluate import EVAL_GOAL, make_policy  # noqa: E402
+from curiosity_mapper.evaluate import eval_config_for, make_policy  # noqa: E402
 from curiosity_mapper.validate import _check_validation_only  # noqa: E402
 
 COLUMNS = (
@@ -45,23 +43,21 @@ def trace(
 ) -> tuple[list[dict], float]:
     """The episode's rows (``COLUMNS``), one per action, and its final completeness."""
     _check_validation_only([world])
-    _, meta = load_policy(policy_file)
-    spec = EnvironmentSpec.from_meta(meta)
+    cfg, spec = eval_config_for(policy_file)
     if not spec.frontier_field:
         raise ConfigError(f"{policy_file}: its observation has no frontier field to trace")
-    cfg = config_for_spec(EnvConfig(completeness_goal=EVAL_GOAL), spec)
     if max_actions is not None:
         cfg = replace(cfg, max_actions=max_actions)
     env = ApartmentExploreEnv(cfg, world=world)
     env.frontiers.want_cost = True  # the cost is read, not paid: the reward is unchanged
     policy = make_policy(policy_file, env, 0)
-    obs, _ = env.reset(seed=0, options={"start": start})
+    obs, info = env.reset(seed=0, options={"start": start})
     policy.reset()
-    g = spec.frontier_field
+    g, field_at = spec.frontier_field, spec.slices()["frontier_field"]
     rows, done, reward = [], False, 0.0
     while not done:
         action = np.asarray(policy(obs), dtype=np.float32)
-        field = obs[-g:]  # the field is the observation's last block (env docstring)
+        field = obs[field_at]
         k = int(np.argmin(field))
         pose = env.sim.pose
         rows.append(
@@ -76,11 +72,11 @@ def trace(
                 "v": round(float(action[0]), 3),
                 "w": round(float(action[1]), 3),
                 "min_range": round(float(env.sim.ranges.min()), 3),
-                "completeness": round(env.map_completeness(), 4),
+                "completeness": round(float(info["completeness"]), 4),
                 "reward": round(reward, 3),
             }
         )
-        obs, reward, terminated, truncated, _ = env.step(action)
+        obs, reward, terminated, truncated, info = env.step(action)
         done = terminated or truncated
     final = env.map_completeness()
     env.close()
