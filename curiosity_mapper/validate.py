@@ -27,7 +27,7 @@ from curiosity_mapper.common.errors import ConfigError
 from curiosity_mapper.common.files import atomic_write_text
 
 
-def _check_validation_only(worlds: list[str]) -> None:
+def check_validation_only(worlds: list[str]) -> None:
     """Model selection must not see the flats the figures are reported on."""
     for w in worlds:
         kind, _, tail = w.partition(":")
@@ -61,7 +61,7 @@ def validate(
             "(train with --learner-arg=--policy-every=N)"
         )
     worlds = expand_worlds(world)
-    _check_validation_only(worlds)
+    check_validation_only(worlds)
     path = run / "validation.json"
     doc = json.loads(path.read_text()) if path.is_file() else {}
     if doc and (doc.get("worlds"), doc.get("starts"), doc.get("poses")) != (

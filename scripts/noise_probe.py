@@ -18,7 +18,7 @@ import numpy as np
 
 from curiosity_mapper.actors.env import ApartmentExploreEnv
 from curiosity_mapper.evaluate import at_limit, eval_config_for, make_policy, run_episode
-from curiosity_mapper.validate import _check_validation_only
+from curiosity_mapper.validate import check_validation_only
 
 
 class NoisyPolicy:
@@ -46,7 +46,7 @@ def main() -> None:
     ap.add_argument("--count", type=int, default=30)
     args = ap.parse_args()
     worlds = [f"flat:{i}" for i in range(args.first, args.first + args.count)]
-    _check_validation_only(worlds)
+    check_validation_only(worlds)
     cfg, _ = eval_config_for(args.policy)
     rows = []
     for i, world in enumerate(worlds):

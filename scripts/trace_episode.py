@@ -30,7 +30,7 @@ import numpy as np  # noqa: E402
 from curiosity_mapper.actors.env import ApartmentExploreEnv  # noqa: E402
 from curiosity_mapper.common.errors import ConfigError  # noqa: E402
 from curiosity_mapper.evaluate import eval_config_for, make_policy  # noqa: E402
-from curiosity_mapper.validate import _check_validation_only  # noqa: E402
+from curiosity_mapper.validate import check_validation_only  # noqa: E402
 
 COLUMNS = (
     "action", "x", "y", "theta_deg", "cost_m", "downhill_deg", "downhill_slope",
@@ -42,7 +42,7 @@ def trace(
     policy_file: str, world: str, start: int = 0, max_actions: int | None = None
 ) -> tuple[list[dict], float]:
     """The episode's rows (``COLUMNS``), one per action, and its final completeness."""
-    _check_validation_only([world])
+    check_validation_only([world])
     cfg, spec = eval_config_for(policy_file)
     if not spec.frontier_field:
         raise ConfigError(f"{policy_file}: its observation has no frontier field to trace")
