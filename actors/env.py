@@ -17,7 +17,10 @@ An episode ends (terminated) at completeness >= 0.93 or a crash, and is
 truncated after 500 actions. With ``rewards.frontier_potential`` > 0 the
 reward also carries a potential-based shaping term towards the nearest
 frontier (:class:`~curiosity_mapper.actors.rewards.FrontierPotential`, on the
-same map), reported in ``info["frontier_potential"]``.
+same map), reported in ``info["frontier_potential"]``. With ``explored_stop``
+N > 0 an episode also ends (terminated, ``info["explored"]``) once that map has
+had no reachable frontier for N actions in a row: the robot's own "nothing
+left to explore", the rule a frontier explorer stops by.
 
 Pose and map come from a :class:`~common.interfaces.PoseSource`: ground truth
 with known-pose mapping by default, the RBPF when one is plugged in. Rewards
@@ -26,6 +29,7 @@ and termination see only what that source estimates.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -100,6 +104,11 @@ class EnvConfig:
         0,
         "observation += slope of the path cost to the nearest frontier in N directions "
         "around the robot, -1 downhill .. +1 uphill or blocked, on the same map (0: off)",
+    )
+    explored_stop: int = param(
+        0,
+        "end the episode once the env's frontier map (at the pose estimate) has had no "
+        "reachable frontier for N actions in a row (0: off)",
     )
     sim: SimConfig = field(default_factory=SimConfig)
     rewards: RewardConfig = field(default_factory=RewardConfig)
@@ -189,11 +198,15 @@ class ApartmentExploreEnv(gym.Env):
             if shaping
             else None
         )
+        if cfg.explored_stop < 0:
+            raise ConfigError(f"explored_stop must be >= 0 actions, got {cfg.explored_stop}")
+        want_cost = bool(shaping) or cfg.explored_stop > 0
         self.frontiers = (
-            FrontierMap(cfg.frontier_sectors, cfg.frontier_cap, cfg.frontier_field, bool(shaping))
-            if cfg.frontier_sectors or cfg.frontier_field or shaping
+            FrontierMap(cfg.frontier_sectors, cfg.frontier_cap, cfg.frontier_field, want_cost)
+            if cfg.frontier_sectors or cfg.frontier_field or want_cost
             else None
         )
+        self._unreachable = 0  # actions in a row without a reachable frontier
         self.reward_fn = make_reward(cfg.reward, cfg.rewards)
         # Across episodes (never reset): the optional lifelong exploration bonus.
         self.visits = (
@@ -282,7 +295,7 @@ class ApartmentExploreEnv(gym.Env):
             self.world, self.start_index, start_pose.copy(), self.sim.odom.copy(), self.sim.ranges
         )
         self._estimate = est
-        self.actions, self.length = 0, 0.0
+        self.actions, self.length, self._unreachable = 0, 0.0, 0
         self._prev_action[:] = 0.0
         self.trajectory = [self.sim.pose.copy()]
         self.estimates = [est.pose.copy()]
@@ -329,9 +342,16 @@ class ApartmentExploreEnv(gym.Env):
                 est.pose, float(self.sim.ranges.min()), self.cfg.rewards.wall_clearance
             )
         terminated = ctx.completed or crashed
+        obs = self._observe(est)  # updates the frontier map and its cost
+        explored = False
+        if self.cfg.explored_stop:
+            self._unreachable = self._unreachable + 1 if math.isinf(self.frontiers.cost) else 0
+            explored = not terminated and self._unreachable >= self.cfg.explored_stop
+            terminated = terminated or explored
         truncated = not terminated and (self.actions >= self.cfg.max_actions or bool(lost))
-        obs = self._observe(est)
         info = self._info(est, crashed, collided)
+        if self.cfg.explored_stop:
+            info["explored"] = explored
         if self.potential is not None:
             info["frontier_potential"] = self.potential(self.frontiers.cost, terminated)
             reward += info["frontier_potential"]

@@ -3,7 +3,9 @@
 For each world, K starts x R runs, with the RBPF in the loop (in-process, the
 same filter the service runs): the policy acts on the env's observation, the
 episode ends as in training (completeness goal on the SLAM estimate, a crash,
-or the action budget) or when a frontier explorer has no frontier left.
+or the action budget) or when a frontier explorer has no frontier left; with
+``--explored-stop N`` (its own row, ``+stop``) also when the env's frontier map
+has had no reachable frontier for N actions, for any policy.
 Reported per run: the map's true completeness (the SLAM map aligned with the
 world's footprint), trajectory length, actions, crash, and the compute per
 decision; then mean +- std per world, a markdown table like the paper's
@@ -70,10 +72,11 @@ def make_policy(spec: str, env: ApartmentExploreEnv, seed: int):
     return _Greedy(spec)
 
 
-def policy_label(spec: str, safety: float = 0.0) -> str:
-    """The row name: the policy, with ``+safety`` when a collision monitor drives."""
+def policy_label(spec: str, safety: float = 0.0, explored_stop: int = 0) -> str:
+    """The row name: the policy, with ``+safety`` when a collision monitor drives
+    and ``+stop`` when runs also end at the env's "nothing left to explore"."""
     label = spec if spec in BUILTIN_POLICIES else Path(spec).stem
-    return label + ("+safety" if safety > 0 else "")
+    return label + ("+safety" if safety > 0 else "") + ("+stop" if explored_stop > 0 else "")
 
 
 def run_episode(
@@ -118,6 +121,8 @@ def run_episode(
     }
     if monitor is not None:
         out["safety_interventions"] = monitor.interventions
+    if env.cfg.explored_stop:
+        out["explored"] = bool(info.get("explored", False))
     return out
 
 
@@ -187,7 +192,7 @@ def evaluate(
             f"(from {', '.join(worlds)}); give each map its own name"
         )
     all_runs, per_world = [], {}
-    label = policy_label(spec, safety)
+    label = policy_label(spec, safety, base.explored_stop)
     recorder = EpisodeRecorder(record, label=label) if record is not None else None
     for world in worlds:
         env = make_env(replace(base, world=world))
@@ -240,6 +245,9 @@ def evaluate(
     if safety > 0:
         doc["safety_keep_m"] = safety
         doc["safety_interventions"] = int(sum(r["safety_interventions"] for r in all_runs))
+    if base.explored_stop:
+        doc["explored_stop"] = base.explored_stop
+        doc["explored"] = int(sum(r["explored"] for r in all_runs))
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         (out / f"{label}.json").write_text(json.dumps(doc, indent=1))

@@ -1,6 +1,7 @@
 """Mean validation curves of several issue-17 runs (one folder per run, sN/validation.json
-per seed), completeness and crashes against learner updates, in one picture; only the
-snapshots every seed of a run reached.
+per seed): completeness, crashes and runs at the action limit (the stalls) against learner
+updates, in one picture; only the snapshots every seed of a run reached. A run whose
+files predate the ``at_limit`` field has no stall curve.
 
     python scripts/compare_validation.py results/general/run2 results/general/run3 \
         --label "run 2" --label "run 3" --out results/general/run3/validation_vs_run2.png
@@ -18,8 +19,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 
-def curve(run: Path) -> dict[int, tuple[float, int, int]]:
-    """updates -> (mean completeness %, crashes, runs) over the seeds that reached it."""
+def curve(run: Path) -> dict[int, tuple[float, int, int, int | None]]:
+    """updates -> (mean completeness %, crashes, runs, runs at the action limit or None)
+    over the seeds that reached it."""
     per: dict[int, list[dict]] = {}
     for path in sorted(run.glob("s*/validation.json")):
         for snap in json.loads(path.read_text())["snapshots"]:
@@ -29,6 +31,7 @@ def curve(run: Path) -> dict[int, tuple[float, int, int]]:
             100 * sum(s["completeness_mean"] for s in snaps) / len(snaps),
             sum(s["crashes"] for s in snaps),
             sum(s["runs"] for s in snaps),
+            sum(s["at_limit"] for s in snaps) if all("at_limit" in s for s in snaps) else None,
         )
         for u, snaps in sorted(per.items())
     }
@@ -41,7 +44,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args()
     labels = args.label + [str(r) for r in args.runs[len(args.label) :]]
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
+    fig, (top, bottom, stalls) = plt.subplots(3, 1, figsize=(7, 7.5), sharex=True)
     for run, label in zip(args.runs, labels, strict=True):
         c = curve(run)
         if not c:
@@ -51,12 +54,17 @@ def main() -> None:
         xs = [u / 1000 for u in c]
         top.plot(xs, [v[0] for v in c.values()], "o-", label=label)
         bottom.plot(xs, [100 * v[1] / v[2] for v in c.values()], "s--", label=label)
-        print(label, {u: (round(v[0], 1), f"{v[1]}/{v[2]}") for u, v in c.items()})
+        pairs = zip(xs, c.values(), strict=True)
+        limit = [(x, 100 * v[3] / v[2]) for x, v in pairs if v[3] is not None]
+        if limit:
+            stalls.plot(*zip(*limit, strict=True), "^:", label=label)
+        print(label, {u: (round(v[0], 1), f"{v[1]}/{v[2]}", v[3]) for u, v in c.items()})
     top.set_ylabel("completeness % (mean of seeds)")
     bottom.set_ylabel("validation runs that crash %")
-    bottom.set_xlabel("learner updates (k)")
-    top.set_ylim(0, 100)
-    bottom.set_ylim(0, 100)
+    stalls.set_ylabel("runs at the action limit %")
+    stalls.set_xlabel("learner updates (k)")
+    for ax in (top, bottom, stalls):
+        ax.set_ylim(0, 100)
     top.legend()
     top.set_title("validation flats, known poses")
     fig.tight_layout()

@@ -169,3 +169,42 @@ def test_novelty_sectors_extend_the_observation_with_the_curiosity_memory(reward
     assert env.places.size >= 2  # it remembered where it went
     with pytest.raises(ValueError):
         ApartmentExploreEnv(novelty_sectors=-1)
+
+
+def test_explored_stop_ends_the_episode_after_n_actions_without_a_reachable_frontier():
+    """With ``explored_stop`` N the episode ends (terminated, ``info["explored"]``)
+    exactly when the env's frontier map has had no reachable frontier for the
+    last N actions; off (0) nothing changes."""
+    import math
+
+    from conftest import box_world
+
+    # A closed 5 x 4 m room seen whole from its middle: nothing is left to
+    # explore from the first scan on, so spinning in place ends at action N.
+    env = ApartmentExploreEnv(world=box_world(100, 80), explored_stop=5, completeness_goal=1.0)
+    env.reset(seed=0)
+    for t in range(1, 6):
+        _, _, term, trunc, info = env.step(np.array([0.0, 1.0]))
+        assert math.isinf(env.frontiers.cost)
+        assert info["explored"] == term == (t == 5) and not trunc and not info["crashed"]
+    off = ApartmentExploreEnv(world=box_world(100, 80), completeness_goal=1.0, max_actions=8)
+    off.reset(seed=0)
+    for _ in range(7):
+        _, _, term, trunc, info = off.step(np.array([0.0, 1.0]))
+        assert not (term or trunc) and "explored" not in info
+    # In a flat the counter follows the cost: explored iff the last N costs were inf.
+    n = 3
+    flat = ApartmentExploreEnv(world="flat:101", explored_stop=n, completeness_goal=1.0)
+    obs, _ = flat.reset(seed=2)
+    policy, costs = WanderPolicy(seed=4), []
+    for _ in range(300):
+        obs, _, term, trunc, info = flat.step(policy(obs))
+        costs.append(flat.frontiers.cost)
+        recent = costs[-n:]
+        want = len(recent) == n and all(math.isinf(c) for c in recent) and not info["crashed"]
+        assert info["explored"] == want
+        if term or trunc:
+            break
+    assert any(math.isfinite(c) for c in costs)  # a flat has frontiers to reach at first
+    with pytest.raises(ValueError, match="explored_stop"):
+        ApartmentExploreEnv(explored_stop=-1)

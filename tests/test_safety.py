@@ -96,3 +96,16 @@ def test_evaluate_reports_the_monitor_as_its_own_row(tmp_path):
     assert "safety_interventions" in doc["runs"][0]
     with pytest.raises(ConfigError, match="safety"):
         evaluate("random", ["env1"], 1, 1, None, cfg, poses="truth", safety=-1.0)
+
+
+def test_evaluate_reports_the_explored_stop_as_its_own_row(tmp_path):
+    """``--explored-stop`` is a protocol option, not the policy: its rows are
+    ``+stop`` and every run says whether the rule ended it."""
+    from curiosity_mapper.evaluate import evaluate
+
+    cfg = EnvConfig(max_actions=40, completeness_goal=0.99, explored_stop=10)
+    doc = evaluate("random", ["env1"], 1, 1, tmp_path, cfg, poses="truth")
+    assert (tmp_path / "random+stop.json").is_file()
+    assert doc["explored_stop"] == 10 and doc["explored"] == sum(r["explored"] for r in doc["runs"])
+    plain = evaluate("random", ["env1"], 1, 1, None, EnvConfig(max_actions=40), poses="truth")
+    assert "explored" not in plain["runs"][0] and "explored_stop" not in plain

@@ -91,6 +91,15 @@ def _add_evaluate(p) -> None:
         "action's arc keeps M metres from every scan point (0: off, the policy alone; its "
         "rows are labelled <policy>+safety)",
     )
+    p.add_argument(
+        "--explored-stop",
+        type=int,
+        default=0,
+        metavar="N",
+        help="also end a run once the env's frontier map (at the pose estimate) has had no "
+        "reachable frontier for N actions in a row, whatever the policy (0: off, the test "
+        "protocol; its rows are labelled <policy>+stop)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object last")
     p.set_defaults(handler=_run_evaluate)
 
@@ -104,7 +113,13 @@ def _run_evaluate(args) -> None:
         raise ConfigError("--world needs at least one world")
     if not 0 < args.completeness_goal <= 1 or args.max_actions < 1:
         raise ConfigError("--completeness-goal must be in (0, 1], --max-actions >= 1")
-    env_cfg = EnvConfig(max_actions=args.max_actions, completeness_goal=args.completeness_goal)
+    if args.explored_stop < 0:
+        raise ConfigError(f"--explored-stop must be >= 0 actions, got {args.explored_stop}")
+    env_cfg = EnvConfig(
+        max_actions=args.max_actions,
+        completeness_goal=args.completeness_goal,
+        explored_stop=args.explored_stop,
+    )
     doc = evaluate(
         args.policy,
         worlds,
@@ -121,7 +136,8 @@ def _run_evaluate(args) -> None:
     if args.json:
         print(json.dumps(doc), flush=True)
     else:
-        print(markdown_table({policy_label(args.policy, args.safety): doc}), end="")
+        label = policy_label(args.policy, args.safety, args.explored_stop)
+        print(markdown_table({label: doc}), end="")
 
 
 def _add_validate(p) -> None:
