@@ -289,10 +289,19 @@ class ApartmentExploreEnv(gym.Env):
         start_pose = self.world.starts[self.start_index]
         self._footprint_cells = self.world.footprint_cells(self.start_index)  # once, not per step
         # One child generator for the simulator's noise, drawn from np_random.
-        sim_rng = np.random.default_rng(self.np_random.integers(2**63))
+        episode_seed = int(self.np_random.integers(2**63))
+        sim_rng = np.random.default_rng(episode_seed)
         self.sim.reset(start_pose, sim_rng)
+        # The SLAM noise follows the episode's seed too (not the episodes before
+        # it), so that one run of an evaluation replays alone.
+        slam_seed = int(np.random.default_rng([episode_seed, 1]).integers(2**62))
         est = self.pose_source.reset(
-            self.world, self.start_index, start_pose.copy(), self.sim.odom.copy(), self.sim.ranges
+            self.world,
+            self.start_index,
+            start_pose.copy(),
+            self.sim.odom.copy(),
+            self.sim.ranges,
+            seed=slam_seed,
         )
         self._estimate = est
         self.actions, self.length, self._unreachable = 0, 0.0, 0

@@ -20,7 +20,7 @@ class GroundTruthPoseSource(PoseSource):
         self.grid: OccupancyGrid | None = None
         self._key: tuple | None = None
 
-    def reset(self, world, start_index, initial_pose, odometry, ranges) -> PoseEstimate:
+    def reset(self, world, start_index, initial_pose, odometry, ranges, seed=None) -> PoseEstimate:
         key = (id(world), start_index)
         if self.grid is None or self._key != key:
             self.grid = OccupancyGrid.for_world(

@@ -45,10 +45,13 @@ class PoseSource(abc.ABC):
         initial_pose: np.ndarray,
         odometry: np.ndarray,
         ranges: np.ndarray,
+        seed: int | None = None,
     ) -> PoseEstimate:
         """Start a new episode at ``initial_pose`` (the map frame's origin pose)
         with the first odometry reading and scan. A SLAM source uses only the
-        world's grid geometry and footprint size, never its cells."""
+        world's grid geometry and footprint size, never its cells. ``seed``
+        fixes a stochastic source's noise for this episode alone (None: a
+        stream of the source's own, which depends on the episodes before)."""
 
     @abc.abstractmethod
     def update(self, odometry: np.ndarray, ranges: np.ndarray) -> PoseEstimate:

@@ -120,7 +120,7 @@ class RemoteSlamPoseSource(PoseSource):
             services = live_services(self.session, self.namespace)
         return pick_service(self.actor_id, services)
 
-    def reset(self, world, start_index, initial_pose, odometry, ranges) -> PoseEstimate:
+    def reset(self, world, start_index, initial_pose, odometry, ranges, seed=None) -> PoseEstimate:
         spec = map_spec_for(world, self.map_margin, start_index)
         self._episode += 1
         fields = dict(
@@ -132,7 +132,7 @@ class RemoteSlamPoseSource(PoseSource):
             resolution=spec.resolution,
             origin=np.array(spec.origin),
             complete_cells=spec.complete_cells,
-            seed=self._episode,
+            seed=self._episode if seed is None else seed,
         )
         deadline = time.monotonic() + self.reopen_timeout
         while True:

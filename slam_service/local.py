@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from curiosity_mapper.common.interfaces import PoseEstimate, PoseSource
 from curiosity_mapper.common.occupancy import OccupancyGrid
 from curiosity_mapper.slam_service.rbpf import RBPF, RbpfConfig, SlamUpdate, map_spec_for
@@ -17,13 +19,18 @@ class RbpfPoseSource(PoseSource):
         self.filter: RBPF | None = None
         self._episode = 0
 
-    def reset(self, world, start_index, initial_pose, odometry, ranges) -> PoseEstimate:
+    def reset(self, world, start_index, initial_pose, odometry, ranges, seed=None) -> PoseEstimate:
         spec = map_spec_for(world, self.map_margin, start_index)
         self._episode += 1
+        if seed is None:
+            seed = self.seed + self._episode
         if self.filter is None or self.filter.spec.shape != spec.shape:
-            self.filter = RBPF(self.cfg, spec, seed=self.seed + self._episode)
+            self.filter = RBPF(self.cfg, spec, seed=seed)
         else:
+            # A reused filter draws this episode's noise afresh, as the
+            # service does on a session's reset.
             self.filter.spec = spec
+            self.filter.rng = np.random.default_rng(seed)
         return _estimate(self.filter.start(initial_pose, odometry, ranges))
 
     def update(self, odometry, ranges) -> PoseEstimate:

@@ -238,3 +238,25 @@ def test_filter_does_not_diverge_on_a_recorded_training_episode():
         spread.append(float(np.hypot(*(f.poses[:, :2] - d["truth"][t][:2]).T).max()))
     assert worst < 0.3
     assert np.median(spread) < 0.5  # no particle cloud of metres
+
+
+def test_an_rbpf_episode_replays_alone_whatever_ran_before_it():
+    """The in-process filter draws each episode's noise from the env's seed
+    for it (as the service does on a reset), so that one run of an
+    evaluation (seed + 1000 k + r) replays alone, not only after the same
+    episodes; before, the filter's stream ran on across episodes."""
+    from curiosity_mapper.wiring import make_env
+
+    def episode(env, seed: int, actions: int) -> np.ndarray:
+        env.reset(seed=seed, options={"start": 0})
+        poses = []
+        for _ in range(actions):
+            *_, info = env.step(np.array([0.6, 0.4], np.float32))
+            poses.append(info["pose_estimate"])
+        return np.array(poses)
+
+    alone = episode(make_env(pose_source="rbpf"), 7, 25)
+    env = make_env(pose_source="rbpf")
+    episode(env, 3, 11)  # another episode first, of another length
+    np.testing.assert_array_equal(episode(env, 7, 25), alone)
+    assert not np.array_equal(episode(env, 8, 25), alone)  # the seed still matters
