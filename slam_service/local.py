@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from curiosity_mapper.common.interfaces import PoseEstimate, PoseSource
 from curiosity_mapper.common.occupancy import OccupancyGrid
 from curiosity_mapper.slam_service.rbpf import RBPF, RbpfConfig, SlamUpdate, map_spec_for
@@ -25,13 +23,11 @@ class RbpfPoseSource(PoseSource):
         if seed is None:
             seed = self.seed + self._episode
         if self.filter is None or self.filter.spec.shape != spec.shape:
-            self.filter = RBPF(self.cfg, spec, seed=seed)
+            self.filter = RBPF(self.cfg, spec)
         else:
-            # A reused filter draws this episode's noise afresh, as the
-            # service does on a session's reset.
             self.filter.spec = spec
-            self.filter.rng = np.random.default_rng(seed)
-        return _estimate(self.filter.start(initial_pose, odometry, ranges))
+        # A reused filter draws this episode's noise afresh, as a service session does.
+        return _estimate(self.filter.start(initial_pose, odometry, ranges, seed=seed))
 
     def update(self, odometry, ranges) -> PoseEstimate:
         return _estimate(self.filter.update(odometry, ranges))

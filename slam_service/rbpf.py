@@ -138,10 +138,18 @@ class RBPF(CellViews):
     # -- lifecycle ------------------------------------------------------------
 
     def start(
-        self, initial_pose: np.ndarray, odometry: np.ndarray, ranges: np.ndarray
+        self,
+        initial_pose: np.ndarray,
+        odometry: np.ndarray,
+        ranges: np.ndarray,
+        seed: int | None = None,
     ) -> SlamUpdate:
-        """Reset to a fresh map; the first scan is registered at the initial pose."""
+        """Reset to a fresh map; the first scan is registered at the initial pose.
+        ``seed``: this session's noise is drawn afresh from it (None: the
+        filter's stream runs on from the sessions before)."""
         t0 = time.perf_counter()
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
         self.counts.fill(0)
         self.sums.fill(0)
         self.field.fill(np.nan)

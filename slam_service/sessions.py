@@ -107,15 +107,16 @@ class SessionTable:
                     f"service {self.cfg.service_id} is full ({self.cfg.max_sessions} sessions)"
                 )
             session = Session(
-                RBPF(self.cfg.rbpf, spec, seed=msg.get("seed", 0)),
+                RBPF(self.cfg.rbpf, spec),
                 self.clock(),
                 deque(maxlen=self.cfg.trajectory),
             )
             self.sessions[name] = session
         else:
             session.filter.spec = spec
-            session.filter.rng = np.random.default_rng(msg.get("seed", 0))
-        result = session.filter.start(msg["initial_pose"], msg["odometry"], msg["ranges"])
+        result = session.filter.start(
+            msg["initial_pose"], msg["odometry"], msg["ranges"], seed=msg.get("seed", 0)
+        )
         session.seq, session.last_used = -1, self.clock()
         session.trajectory.clear()
         session.trajectory.append(result.pose)
