@@ -232,6 +232,10 @@ def test_a_run_through_the_authenticated_router_loses_nothing(tmp_path):
                 str(tmp_path / "learner"),
                 "--ddpg.hidden=32",
                 "--replay.min-size=32",
+                # backpressure paces the actors to the learner's updates: a
+                # known-pose actor can otherwise run its 320 steps before the
+                # learner's first update under a loaded CI (it did once)
+                "--replay.max-insert-lead=16",
                 "--publish-every=2",
                 "--no-tensorboard",
                 "--status-every=0.5",
@@ -251,6 +255,8 @@ def test_a_run_through_the_authenticated_router_loses_nothing(tmp_path):
                 "remote" if i == 0 else "truth",
                 "--batch-size",
                 "16",
+                "--max-queued",
+                "2",
                 "--max-steps",
                 "320",
                 "--report",
