@@ -182,6 +182,11 @@ class ApartmentExploreEnv(gym.Env):
             raise ConfigError("need frontier_sectors >= 0 and frontier_cap > 0")
         if cfg.frontier_field < 0:
             raise ConfigError(f"need frontier_field >= 0, got {cfg.frontier_field}")
+        if cfg.rewards.clearance_speed_power < 0:
+            raise ConfigError(
+                "--rewards.clearance-speed-power needs a value >= 0, got "
+                f"{cfg.rewards.clearance_speed_power:g}"
+            )
         if cfg.rewards.clearance_penalty < 0 or (
             cfg.rewards.clearance_penalty > 0
             and cfg.rewards.clearance_distance <= cfg.crash_distance
@@ -342,7 +347,7 @@ class ApartmentExploreEnv(gym.Env):
         self.trajectory.append(self.sim.pose.copy())
         self.estimates.append(est.pose.copy())
         crashed = collided or float(self.sim.ranges.min()) <= self.cfg.crash_distance
-        ctx = self._context(est, previous, crashed)
+        ctx = self._context(est, previous, crashed, speed=float(action[0]))
         reward = float(self.reward_fn(ctx))
         bonus = self.visits.visit(est.pose) if self.visits is not None and not crashed else 0.0
         reward += bonus
@@ -421,7 +426,9 @@ class ApartmentExploreEnv(gym.Env):
             f"completeness {100 * (est.completeness if est else 0):.1f} %",
         )
 
-    def _context(self, est: PoseEstimate, previous: PoseEstimate, crashed: bool) -> RewardContext:
+    def _context(
+        self, est: PoseEstimate, previous: PoseEstimate, crashed: bool, speed: float = 0.0
+    ) -> RewardContext:
         return RewardContext(
             pose=est.pose,
             ranges=self.sim.ranges,
@@ -433,6 +440,7 @@ class ApartmentExploreEnv(gym.Env):
             completed=est.completeness >= self.cfg.completeness_goal,
             crashed=crashed,
             crash_distance=self.cfg.crash_distance,
+            speed=speed,
         )
 
     def _observe(self, est: PoseEstimate) -> np.ndarray:
