@@ -182,10 +182,13 @@ class ApartmentExploreEnv(gym.Env):
             raise ConfigError("need frontier_sectors >= 0 and frontier_cap > 0")
         if cfg.frontier_field < 0:
             raise ConfigError(f"need frontier_field >= 0, got {cfg.frontier_field}")
-        if cfg.rewards.clearance_speed_power < 0:
+        if cfg.rewards.clearance_speed_power < 0 or (
+            cfg.rewards.clearance_speed_power > 0 and cfg.rewards.clearance_penalty <= 0
+        ):
             raise ConfigError(
-                "--rewards.clearance-speed-power needs a value >= 0, got "
-                f"{cfg.rewards.clearance_speed_power:g}"
+                "--rewards.clearance-speed-power weights the clearance penalty: it needs a "
+                "value >= 0 and, when above 0, --rewards.clearance-penalty above 0; got "
+                f"{cfg.rewards.clearance_speed_power:g} and {cfg.rewards.clearance_penalty:g}"
             )
         if cfg.rewards.clearance_penalty < 0 or (
             cfg.rewards.clearance_penalty > 0

@@ -259,6 +259,8 @@ def test_env_weights_the_clearance_penalty_by_the_commanded_speed():
 
     with pytest.raises(ConfigError, match="speed-power"):
         ApartmentExploreEnv(EnvConfig(rewards=RewardConfig(clearance_speed_power=-1.0)))
+    with pytest.raises(ConfigError, match="clearance-penalty above 0"):  # it would weight nothing
+        ApartmentExploreEnv(EnvConfig(rewards=RewardConfig(clearance_speed_power=2.0)))
     rewards = RewardConfig(clearance_penalty=1.0, clearance_distance=0.6, clearance_speed_power=2.0)
     env = ApartmentExploreEnv(EnvConfig(reward="sparse", rewards=rewards))
     env.reset(seed=3)
