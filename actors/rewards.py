@@ -255,7 +255,7 @@ class Reward(abc.ABC):
         closeness = (self.cfg.clearance_distance - float(np.min(ctx.ranges))) / span
         cost = self.cfg.clearance_penalty * float(np.clip(closeness, 0.0, 1.0))
         if self.cfg.clearance_speed_power > 0:
-            cost *= float(np.clip(ctx.speed, 0.0, 1.0)) ** self.cfg.clearance_speed_power
+            cost *= min(max(ctx.speed, 0.0), 1.0) ** self.cfg.clearance_speed_power
         return cost
 
     @abc.abstractmethod

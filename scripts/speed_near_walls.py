@@ -22,30 +22,47 @@ import numpy as np
 
 from curiosity_mapper.actors.env import ApartmentExploreEnv
 from curiosity_mapper.common.errors import ConfigError
-from curiosity_mapper.evaluate import eval_config_for, make_policy
+from curiosity_mapper.evaluate import eval_config_for, make_policy, run_episode
 from curiosity_mapper.validate import check_validation_only
 
 EDGES = (0.2, 0.3, 0.4, 0.5, 0.7, np.inf)  # nearest reading, m
 
 
+class _Logged:
+    """A policy that notes the nearest reading and its v for every decision."""
+
+    def __init__(self, policy, env: ApartmentExploreEnv) -> None:
+        self.policy, self.env = policy, env
+        self.near: list[float] = []
+        self.v: list[float] = []
+
+    @property
+    def finished(self) -> bool:
+        return self.policy.finished
+
+    def reset(self) -> None:
+        self.policy.reset()
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        action = self.policy(obs)
+        self.near.append(float(self.env.sim.ranges.min()))
+        self.v.append(min(max(float(action[0]), 0.0), 1.0))
+        return action
+
+
 def speeds(policy_file: str, worlds: list[str]) -> tuple[np.ndarray, np.ndarray]:
-    """(nearest reading, commanded v / v_max) of every step the policy chose."""
+    """(nearest reading, commanded v / v_max) of every step the policy chose,
+    in evaluate's own episodes (start 0, seed 0)."""
     check_validation_only(worlds)
     cfg, _ = eval_config_for(policy_file)
     near, v = [], []
     for world in worlds:
         env = ApartmentExploreEnv(cfg, world=world)
-        policy = make_policy(policy_file, env, 0)
-        obs, _ = env.reset(seed=0, options={"start": 0})
-        policy.reset()
-        done = False
-        while not done:
-            action = np.asarray(policy(obs), dtype=np.float32)
-            near.append(float(env.sim.ranges.min()))
-            v.append(float(np.clip(action[0], 0.0, 1.0)))
-            obs, _, terminated, truncated, _ = env.step(action)
-            done = terminated or truncated
+        logged = _Logged(make_policy(policy_file, env, 0), env)
+        run_episode(env, logged, start=0, seed=0)
         env.close()
+        near += logged.near
+        v += logged.v
     return np.array(near), np.array(v)
 
 
