@@ -105,6 +105,11 @@ class EnvConfig:
         "observation += slope of the path cost to the nearest frontier in N directions "
         "around the robot, -1 downhill .. +1 uphill or blocked, on the same map (0: off)",
     )
+    frontier_field_margin: int = param(
+        1,
+        "frontier field: the wall cost (3 x next to a wall) tapers to 1 over this many "
+        "0.2 m rings of blocks round a wall (1: only the blocks touching one)",
+    )
     explored_stop: int = param(
         0,
         "end the episode once the env's frontier map (at the pose estimate) has had no "
@@ -123,6 +128,7 @@ def environment_spec(cfg: EnvConfig) -> EnvironmentSpec:
         lidar.max_range,
         cfg.frontier_sectors,
         cfg.frontier_field,
+        cfg.frontier_field_margin,
     )
 
 
@@ -133,6 +139,7 @@ def config_for_spec(cfg: EnvConfig, spec: EnvironmentSpec) -> EnvConfig:
         novelty_sectors=spec.novelty_sectors,
         frontier_sectors=spec.frontier_sectors,
         frontier_field=spec.frontier_field,
+        frontier_field_margin=spec.frontier_field_margin,
     )
 
 
@@ -182,6 +189,10 @@ class ApartmentExploreEnv(gym.Env):
             raise ConfigError("need frontier_sectors >= 0 and frontier_cap > 0")
         if cfg.frontier_field < 0:
             raise ConfigError(f"need frontier_field >= 0, got {cfg.frontier_field}")
+        if cfg.frontier_field_margin < 1:
+            raise ConfigError(
+                f"--frontier-field-margin is >= 1 block, got {cfg.frontier_field_margin}"
+            )
         if cfg.rewards.clearance_speed_power < 0 or (
             cfg.rewards.clearance_speed_power > 0 and cfg.rewards.clearance_penalty <= 0
         ):
@@ -210,7 +221,13 @@ class ApartmentExploreEnv(gym.Env):
             raise ConfigError(f"explored_stop must be >= 0 actions, got {cfg.explored_stop}")
         want_cost = bool(shaping) or cfg.explored_stop > 0
         self.frontiers = (
-            FrontierMap(cfg.frontier_sectors, cfg.frontier_cap, cfg.frontier_field, want_cost)
+            FrontierMap(
+                cfg.frontier_sectors,
+                cfg.frontier_cap,
+                cfg.frontier_field,
+                want_cost,
+                cfg.frontier_field_margin,
+            )
             if cfg.frontier_sectors or cfg.frontier_field or want_cost
             else None
         )

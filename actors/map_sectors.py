@@ -265,8 +265,11 @@ class FrontierMap:
     :attr:`cost`, the path cost from the last observed pose to the nearest
     frontier (metres, +inf: none reachable), the frontier potential's input."""
 
-    def __init__(self, sectors: int, cap: float, field: int = 0, cost: bool = False) -> None:
+    def __init__(
+        self, sectors: int, cap: float, field: int = 0, cost: bool = False, margin: int = 1
+    ) -> None:
         self.n, self.cap, self.field, self.want_cost = sectors, cap, field, cost
+        self.margin = margin  # the field's wall margin, blocks
         self.grid: OccupancyGrid | None = None
         self._key: tuple | None = None
         self.cost = math.inf
@@ -289,7 +292,7 @@ class FrontierMap:
         sectors = _sectors(free, frontier, grid, pose, self.n, self.cap, res)
         field = np.zeros(0, np.float32)
         if self.field or self.want_cost:
-            distance = FrontierDistance(free, frontier, solid, res, grid.origin)
+            distance = FrontierDistance(free, frontier, solid, res, grid.origin, margin=self.margin)
             if self.field:
                 field = distance.slopes(pose, self.field)
             if self.want_cost:

@@ -9,7 +9,9 @@ message that says how the two differ.
 Observation (the paper's Eq. 8, plus optional novelty and frontier sectors
 and the frontier field): ``ranges[beams], pose_estimate[3],
 previous_action[2], remaining_map_fraction[1], actions_left_fraction[1],
-novelty_sectors[S], frontier_sectors[F], frontier_field[G]``.
+novelty_sectors[S], frontier_sectors[F], frontier_field[G]``. The spec also
+names how the field is computed where that can differ between two policies
+of one layout (``frontier_field_margin``, the wall cost's reach in blocks).
 Action: two raw outputs, a sigmoid (fraction of v_max) and a tanh (fraction
 of w_max).
 """
@@ -45,6 +47,7 @@ class EnvironmentSpec:
     max_range: float = 10.0
     frontier_sectors: int = 0
     frontier_field: int = 0
+    frontier_field_margin: int = 1
 
     def __post_init__(self) -> None:
         if (
@@ -52,6 +55,7 @@ class EnvironmentSpec:
             or self.novelty_sectors < 0
             or self.frontier_sectors < 0
             or self.frontier_field < 0
+            or self.frontier_field_margin < 1
             or not self.max_range > 0
         ):
             raise SpecMismatch(f"not a valid observation spec: {self.to_dict()}")
@@ -116,6 +120,7 @@ class EnvironmentSpec:
                 float(data.get("max_range", 10.0)),
                 int(data.get("frontier_sectors", 0)),
                 int(data.get("frontier_field", 0)),
+                int(data.get("frontier_field_margin", 1)),
             )
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             raise SpecMismatch(f"not an observation spec: {data!r} ({exc})") from exc
@@ -131,10 +136,12 @@ class EnvironmentSpec:
         return cls(beams, sectors)
 
     def describe(self) -> str:
+        margin = self.frontier_field_margin
         return (
             f"{self.obs_dim} values ({self.beams} beams, {self.novelty_sectors} novelty "
             f"sectors, {self.frontier_sectors} frontier sectors, {self.frontier_field} field "
-            f"directions, range {self.max_range:g} m)"
+            f"directions{f' with a {margin}-block wall margin' if margin != 1 else ''}, "
+            f"range {self.max_range:g} m)"
         )
 
     def check(self, other: EnvironmentSpec, mine: str, theirs: str) -> None:
@@ -143,5 +150,6 @@ class EnvironmentSpec:
             raise SpecMismatch(
                 f"{mine} takes observations of {self.describe()}, {theirs} gives "
                 f"{other.describe()}: start both with the same --sim.lidar.beams, "
-                "--novelty-sectors, --frontier-sectors, --frontier-field and --sim.lidar.max-range"
+                "--novelty-sectors, --frontier-sectors, --frontier-field, "
+                "--frontier-field-margin and --sim.lidar.max-range"
             )

@@ -61,6 +61,7 @@ class LearnerConfig:
     novelty_sectors: int = param(0, "novelty sectors in the observation (with --beams)")
     frontier_sectors: int = param(0, "frontier sectors in the observation (with --beams)")
     frontier_field: int = param(0, "frontier field directions in the observation (with --beams)")
+    frontier_field_margin: int = param(1, "the frontier field's wall margin, blocks (with --beams)")
     max_range: float = param(10.0, "LiDAR range of the observation (with --beams)")
     publish_every: int = param(50, "updates between published weight versions")
     checkpoint_every: int = param(1000, "updates between checkpoints")
@@ -130,6 +131,7 @@ class Learner:
                 cfg.max_range,
                 cfg.frontier_sectors,
                 cfg.frontier_field,
+                cfg.frontier_field_margin,
             )
         found = None
         if cfg.resume:
