@@ -3,21 +3,64 @@ turn SIGINT/SIGTERM into a stop event its loop watches."""
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import os
 import signal
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import TypeVar
 
 T = TypeVar("T")
 
 LOG_FORMAT = "%(asctime)s %(name)s[%(process)d] %(message)s"
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+@contextlib.contextmanager
+def signals_set(stop: threading.Event, signals=STOP_SIGNALS) -> Iterator[None]:
+    """While inside, each of ``signals`` sets ``stop``; the previous handlers
+    come back on the way out.
+
+    The handler does not call ``stop.set()`` itself. Python runs a signal
+    handler in the main thread between two bytecodes, and the main thread of
+    every role spends its life in ``stop.wait(...)``. When the signal lands
+    while that wait holds the event's lock (on its way in or out),
+    ``set()`` asks for the same lock in the same thread and the process
+    hangs for good (measured: 1 in 15-40 SIGINTs to ``serve --follow``
+    waiting for a learner, on a loaded host). So the handler only writes a
+    byte to a pipe, which takes no lock, and a thread that reads the pipe
+    sets the event."""
+    read_fd, write_fd = os.pipe()
+    os.set_blocking(write_fd, False)
+
+    def relay() -> None:
+        with contextlib.suppress(OSError):
+            while os.read(read_fd, 64):  # b"": the write end closed on the way out
+                stop.set()
+
+    def on_signal(*_) -> None:
+        with contextlib.suppress(OSError):  # a full pipe has a wake-up in it already
+            os.write(write_fd, b"\0")
+
+    thread = threading.Thread(target=relay, daemon=True, name="signals")
+    thread.start()
+    previous = {sig: signal.getsignal(sig) for sig in signals}
+    for sig in signals:
+        signal.signal(sig, on_signal)
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        os.close(write_fd)
+        thread.join(timeout=5.0)
+        os.close(read_fd)
 
 
 def run_role(body: Callable[[threading.Event], T]) -> T:
     """Run ``body(stop)`` until it returns; signals set ``stop``."""
     logging.basicConfig(level=logging.INFO, format=LOG_FORMAT)
     stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    return body(stop)
+    with signals_set(stop):
+        return body(stop)

@@ -26,6 +26,7 @@ from curiosity_mapper.common import keys
 from curiosity_mapper.common.codec import CodecError, decode
 from curiosity_mapper.common.config import param
 from curiosity_mapper.common.errors import ConfigError
+from curiosity_mapper.common.process import signals_set
 from curiosity_mapper.common.runs import run_on_record, set_aside
 from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port, open_session
 
@@ -354,16 +355,13 @@ def _share(total: int, parts: int, i: int) -> int:
 
 def train_local(run: LocalRun) -> dict:
     launcher = Launcher(run)
-    previous = signal.getsignal(signal.SIGINT)
-    signal.signal(signal.SIGINT, lambda *_: launcher.stop.set())
-    signal.signal(signal.SIGTERM, lambda *_: launcher.stop.set())
-    try:
-        launcher.start()
-        reason = launcher.wait()
-        print(f"[train] stopping: {reason}", file=sys.stderr)
-    finally:
-        launcher.shutdown()
-        signal.signal(signal.SIGINT, previous)
+    with signals_set(launcher.stop):
+        try:
+            launcher.start()
+            reason = launcher.wait()
+            print(f"[train] stopping: {reason}", file=sys.stderr)
+        finally:
+            launcher.shutdown()
     result = launcher.summary()
     result["stop_reason"] = reason
     return result

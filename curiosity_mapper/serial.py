@@ -27,6 +27,7 @@ from curiosity_mapper.actors.sender import QueueTransitionSink
 from curiosity_mapper.actors.weights import NewestWeights
 from curiosity_mapper.cli.roles import parse_role
 from curiosity_mapper.common.policy import LocalPolicy
+from curiosity_mapper.common.process import signals_set
 from curiosity_mapper.common.runs import run_on_record, set_aside
 from curiosity_mapper.launch import LocalRun, actor_argv, check_run, sitting, summarize
 from curiosity_mapper.learner.learner import Learner
@@ -151,12 +152,8 @@ class SerialRun:
 
 def train_serial(run: LocalRun) -> dict:
     serial = SerialRun(run)
-    previous = signal.getsignal(signal.SIGINT)
-    signal.signal(signal.SIGINT, lambda *_: serial.stop.set())
-    try:
+    with signals_set(serial.stop, (signal.SIGINT,)):
         reason = serial.run_all()
-    finally:
-        signal.signal(signal.SIGINT, previous)
     result = serial.summary(reason)
     with open(run.out / "launches.jsonl", "a") as fh:
         fh.write(

@@ -1,0 +1,53 @@
+"""The roles' signal handling: SIGINT or SIGTERM sets the stop event even
+when it lands while the main thread holds that event's lock, and the
+previous handlers come back afterwards."""
+
+import signal
+import subprocess
+import sys
+import textwrap
+import threading
+
+from curiosity_mapper.common.process import signals_set
+
+# The race, made certain: the signal lands while the main thread holds the
+# event's lock, as ``stop.wait()`` does on its way in and out. A handler that
+# called ``stop.set()`` itself would wait for that lock forever.
+RACE = textwrap.dedent(
+    """
+    import signal, threading
+    from curiosity_mapper.common.process import signals_set
+
+    stop = threading.Event()
+    with signals_set(stop):
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            stop.clear()
+            with stop._cond:
+                signal.raise_signal(sig)
+            print(sig.name, stop.wait(10.0), flush=True)
+    """
+)
+
+
+def test_a_signal_that_lands_while_the_stop_event_is_locked_still_stops():
+    proc = subprocess.run([sys.executable, "-c", RACE], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["SIGINT", "True", "SIGTERM", "True"]
+
+
+def test_the_previous_handlers_come_back_and_nothing_is_left_running():
+    def mine(*_):
+        return None
+
+    before = signal.signal(signal.SIGINT, mine)
+    try:
+        stop = threading.Event()
+        threads = threading.active_count()
+        with signals_set(stop, (signal.SIGINT,)):
+            assert signal.getsignal(signal.SIGINT) is not mine
+            signal.raise_signal(signal.SIGINT)
+            assert stop.wait(10.0)
+        assert signal.getsignal(signal.SIGINT) is mine
+        assert threading.active_count() == threads  # the relay thread ended
+    finally:
+        signal.signal(signal.SIGINT, before)
