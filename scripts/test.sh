@@ -7,4 +7,7 @@ source "$ROOT/scripts/bootstrap.sh"
 cd "$ROOT"
 ruff check .
 ruff format --check .
-exec python -m pytest "$@"
+# Two workers (PYTEST_WORKERS; 0 runs in this process): most of the suite's wall
+# time is end-to-end tests waiting on the processes they started. loadscope keeps
+# a module's tests, and its module fixtures, on one worker.
+exec python -m pytest -n "${PYTEST_WORKERS:-2}" --dist loadscope "$@"

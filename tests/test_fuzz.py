@@ -15,6 +15,15 @@ from curiosity_mapper.common import keys
 from curiosity_mapper.common.codec import SCHEMA_VERSION, decode, encode
 from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port, open_session
 from curiosity_mapper.monitor import MonitorConfig, watch_once
+from tests.test_faults import wait_for
+
+
+def watch_until(zopts, check, timeout=120):
+    """The first 1 s monitor window for which ``check(doc)`` holds: a window
+    under load may catch no status, or one sent before the last request."""
+    return wait_for(
+        lambda: (d := watch_once(zopts, MonitorConfig(wait=1.0))) and check(d) and d, timeout
+    )
 
 
 def garbage(rng: np.random.Generator, i: int) -> bytes:
@@ -144,8 +153,15 @@ def test_ten_thousand_bad_payloads_change_nothing(tmp_path):
             assert decode(reply.ok.payload, expect="weights")["obs_spec"]["beams"] == 80
             assert learner.poll() is None and slam.poll() is None and router.poll() is None
             assert errors == 7500  # every request on the two queryables got an error reply
-        doc = watch_once(zopts, MonitorConfig(wait=3.0))
-        # i % 4 in (0, 2) went to the learner's ingest, i % 4 == 1 to the SLAM service
+        # i % 4 in (0, 2) went to the learner's ingest, i % 4 == 1 to the SLAM service;
+        # wait for the statuses that count them all (a later one never counts fewer)
+        doc = watch_until(
+            zopts,
+            lambda d: (
+                (d["learner"] or {}).get("rejected", 0) >= 5000
+                and d["slam"].get("f0", {}).get("rejected", 0) >= 2500
+            ),
+        )
         assert doc["learner"]["rejected"] == 5000 and doc["learner"]["replay_size"] == 0
         assert doc["slam"]["f0"]["rejected"] == 2500 and doc["slam"]["f0"]["sessions"] == 0
         assert doc["telemetry_undecodable"] == 0  # the monitor's own view since it joined
@@ -227,14 +243,12 @@ def test_bad_weights_and_bad_action_requests_change_nothing(tmp_path):
                 )
             )
             assert refused == 500 and good.ok is not None
-            time.sleep(2)
-            doc = watch_once(zopts, MonitorConfig(wait=2.0))
-            a0 = doc["actors"]["a0"]
             # the ring keeps only the newest sample between steps: some garbage is read
+            doc = watch_until(zopts, lambda d: d["actors"].get("a0", {}).get("weights_rejected"))
+            a0 = doc["actors"]["a0"]
             assert a0["state"] == "ok" and a0["weights_rejected"] >= 1
-            steps = a0["steps"]
-            time.sleep(2)
-            assert watch_once(zopts, MonitorConfig(wait=2.0))["actors"]["a0"]["steps"] > steps
+            steps = a0["steps"]  # and the actor goes on stepping
+            watch_until(zopts, lambda d: d["actors"].get("a0", {}).get("steps", 0) > steps, 60)
             assert all(p.poll() is None for p in procs)
     finally:
         for p in reversed(procs):
