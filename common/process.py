@@ -17,10 +17,9 @@ LOG_FORMAT = "%(asctime)s %(name)s[%(process)d] %(message)s"
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
-@contextlib.contextmanager
-def signals_set(stop: threading.Event, signals=STOP_SIGNALS) -> Iterator[None]:
-    """While inside, each of ``signals`` sets ``stop``; the previous handlers
-    come back on the way out.
+def stop_on_signals(stop: threading.Event, signals=STOP_SIGNALS) -> Callable[[], None]:
+    """Make each of ``signals`` set ``stop``; returns a function that puts the
+    previous handlers back.
 
     The handler does not call ``stop.set()`` itself. Python runs a signal
     handler in the main thread between two bytecodes, and the main thread of
@@ -36,7 +35,7 @@ def signals_set(stop: threading.Event, signals=STOP_SIGNALS) -> Iterator[None]:
 
     def relay() -> None:
         with contextlib.suppress(OSError):
-            while os.read(read_fd, 64):  # b"": the write end closed on the way out
+            while os.read(read_fd, 64):  # b"": the write end closed by restore()
                 stop.set()
 
     def on_signal(*_) -> None:
@@ -48,19 +47,34 @@ def signals_set(stop: threading.Event, signals=STOP_SIGNALS) -> Iterator[None]:
     previous = {sig: signal.getsignal(sig) for sig in signals}
     for sig in signals:
         signal.signal(sig, on_signal)
-    try:
-        yield
-    finally:
+
+    def restore() -> None:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
         os.close(write_fd)
         thread.join(timeout=5.0)
         os.close(read_fd)
 
+    return restore
+
+
+@contextlib.contextmanager
+def signals_set(stop: threading.Event, signals=STOP_SIGNALS) -> Iterator[None]:
+    """While inside, each of ``signals`` sets ``stop`` (:func:`stop_on_signals`);
+    the previous handlers come back on the way out."""
+    restore = stop_on_signals(stop, signals)
+    try:
+        yield
+    finally:
+        restore()
+
 
 def run_role(body: Callable[[threading.Event], T]) -> T:
-    """Run ``body(stop)`` until it returns; signals set ``stop``."""
+    """Run ``body(stop)`` until it returns; signals set ``stop``. The handlers
+    stay for the life of the process: a SIGTERM that reaches a role after its
+    body returned (a launcher shutting everything down) must not kill it
+    mid-exit."""
     logging.basicConfig(level=logging.INFO, format=LOG_FORMAT)
     stop = threading.Event()
-    with signals_set(stop):
-        return body(stop)
+    stop_on_signals(stop)
+    return body(stop)

@@ -51,3 +51,22 @@ def test_the_previous_handlers_come_back_and_nothing_is_left_running():
         assert threading.active_count() == threads  # the relay thread ended
     finally:
         signal.signal(signal.SIGINT, before)
+
+
+def test_a_role_survives_a_late_sigterm_after_its_body_returned():
+    """A launcher's shutdown may reach a role that is already on its way
+    out: the signal must not kill it with -15 instead of a clean exit."""
+    script = textwrap.dedent(
+        """
+        import signal
+        from curiosity_mapper.common.process import run_role
+
+        print(run_role(lambda stop: "done"), flush=True)
+        signal.raise_signal(signal.SIGTERM)
+        print("still here", flush=True)
+        """
+    )
+    argv = [sys.executable, "-c", script]
+    proc = subprocess.run(argv, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split("\n")[:2] == ["done", "still here"]
