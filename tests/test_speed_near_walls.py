@@ -2,26 +2,18 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from curiosity_mapper.common.errors import ConfigError
 from curiosity_mapper.evaluate import eval_config_for, make_policy, run_episode
+from tests.script_module import ROOT, load_script
 
-ROOT = Path(__file__).resolve().parents[1]
 POLICY = str(ROOT / "results" / "policies" / "curiosity_general.pt")
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location(
-        "speed_near_walls", ROOT / "scripts" / "speed_near_walls.py"
-    )
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("speed_near_walls")
 
 
 def test_speeds_are_evaluates_episode_and_refuse_test_worlds():

@@ -2,25 +2,18 @@
 
 from __future__ import annotations
 
-import importlib.util
 import math
-from pathlib import Path
 
 import pytest
 
 from curiosity_mapper.common.errors import ConfigError
+from tests.script_module import ROOT, load_script
 
-ROOT = Path(__file__).resolve().parents[1]
 POLICY = ROOT / "results" / "policies" / "curiosity_general.pt"
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location(
-        "trace_episode", ROOT / "scripts" / "trace_episode.py"
-    )
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("trace_episode")
 
 
 def test_trace_rows_follow_the_episode():
