@@ -10,7 +10,9 @@ the free-path length to the nearest frontier in each of F sectors (where the
 unexplored map lies; :mod:`~curiosity_mapper.actors.map_sectors`); with
 ``frontier_field`` G > 0, G more: the slope of the path cost to the nearest
 frontier in G directions (which way is downhill to it;
-:mod:`~curiosity_mapper.actors.frontier_field`). Action:
+:mod:`~curiosity_mapper.actors.frontier_field`); with ``map_crop`` K > 0,
+K x K more: that map around the robot in its own frame
+(:mod:`~curiosity_mapper.actors.map_crop`). Action:
 the policy's raw outputs, a sigmoid in [0, 1] (forward speed) and a tanh in
 [-1, 1] (turn rate).
 An episode ends (terminated) at completeness >= 0.93 or a crash, and is
@@ -110,6 +112,12 @@ class EnvConfig:
         "frontier field: the wall cost (3 x next to a wall) tapers to 1 over this many "
         "0.2 m rings of blocks round a wall (1: only the blocks touching one)",
     )
+    map_crop: int = param(
+        0,
+        "observation += a K x K crop of that map around the robot, turned with its heading: "
+        "1 solid, -1 free, 0 unknown (0: off)",
+    )
+    map_crop_cell: float = param(0.1, "map crop: side of one of its squares, metres")
     explored_stop: int = param(
         0,
         "end the episode once the env's frontier map (at the pose estimate) has had no "
@@ -129,6 +137,8 @@ def environment_spec(cfg: EnvConfig) -> EnvironmentSpec:
         cfg.frontier_sectors,
         cfg.frontier_field,
         cfg.frontier_field_margin,
+        cfg.map_crop,
+        cfg.map_crop_cell,
     )
 
 
@@ -140,6 +150,8 @@ def config_for_spec(cfg: EnvConfig, spec: EnvironmentSpec) -> EnvConfig:
         frontier_sectors=spec.frontier_sectors,
         frontier_field=spec.frontier_field,
         frontier_field_margin=spec.frontier_field_margin,
+        map_crop=spec.map_crop,
+        map_crop_cell=spec.map_crop_cell,
     )
 
 
@@ -187,6 +199,11 @@ class ApartmentExploreEnv(gym.Env):
             raise ConfigError("need novelty_sectors >= 0 and novelty_cap > 0")
         if cfg.frontier_sectors < 0 or cfg.frontier_cap <= 0:
             raise ConfigError("need frontier_sectors >= 0 and frontier_cap > 0")
+        if cfg.map_crop < 0 or not cfg.map_crop_cell > 0:
+            raise ConfigError(
+                f"--map-crop takes K >= 0 squares a side and --map-crop-cell a side above 0 m, "
+                f"got {cfg.map_crop} and {cfg.map_crop_cell:g}"
+            )
         if cfg.frontier_field < 0:
             raise ConfigError(f"need frontier_field >= 0, got {cfg.frontier_field}")
         if cfg.frontier_field_margin < 1:
@@ -227,8 +244,10 @@ class ApartmentExploreEnv(gym.Env):
                 cfg.frontier_field,
                 want_cost,
                 cfg.frontier_field_margin,
+                cfg.map_crop,
+                cfg.map_crop_cell,
             )
-            if cfg.frontier_sectors or cfg.frontier_field or want_cost
+            if cfg.frontier_sectors or cfg.frontier_field or want_cost or cfg.map_crop
             else None
         )
         self._unreachable = 0  # actions in a row without a reachable frontier
@@ -259,7 +278,7 @@ class ApartmentExploreEnv(gym.Env):
                 [0.0, -1.0],
                 [0.0, 0.0],
                 np.zeros(sectors + cfg.frontier_sectors),
-                np.full(cfg.frontier_field, -1.0),
+                np.full(cfg.frontier_field + cfg.map_crop**2, -1.0),
             ]
         ).astype(np.float32)
         high = np.concatenate(
@@ -268,7 +287,7 @@ class ApartmentExploreEnv(gym.Env):
                 [POSE_LIMIT, POSE_LIMIT, np.pi],
                 [1, 1],
                 [1, 1],
-                np.ones(sectors + cfg.frontier_sectors + cfg.frontier_field),
+                np.ones(sectors + cfg.frontier_sectors + cfg.frontier_field + cfg.map_crop**2),
             ]
         ).astype(np.float32)
         self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
@@ -479,13 +498,15 @@ class ApartmentExploreEnv(gym.Env):
                 est.pose, self.cfg.novelty_sectors, self.cfg.novelty_cap
             )
         if self.frontiers is not None:
-            sectors, slopes = self.frontiers.observe(
+            sectors, slopes, crop = self.frontiers.observe(
                 est.pose, self.sim.ranges, self.sim.offsets, self.cfg.sim.lidar.max_range
             )
             if self.cfg.frontier_sectors:
                 o[at["frontier_sectors"]] = sectors
             if self.cfg.frontier_field:
                 o[at["frontier_field"]] = slopes
+            if self.cfg.map_crop:
+                o[at["map_crop"]] = crop
         # Part of a learned policy's decision that the policy call excludes.
         self.features_ms = 1000 * (time.perf_counter() - t0)
         return o.copy()

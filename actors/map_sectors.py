@@ -45,6 +45,7 @@ import numpy as np
 
 from curiosity_mapper.actors.frontier import label_frontiers, label_frontiers_reference
 from curiosity_mapper.actors.frontier_field import FrontierDistance
+from curiosity_mapper.actors.map_crop import MapCrop
 from curiosity_mapper.common.occupancy import OccupancyGrid
 from curiosity_mapper.common.world import World
 
@@ -259,17 +260,27 @@ def _min_cells(size: float, res: float) -> int:
 
 
 class FrontierMap:
-    """The env's own map for the frontier sectors and the frontier field
-    (:mod:`~curiosity_mapper.actors.frontier_field`), integrated at the
-    estimate; one set of block masks serves both. With ``cost`` it also keeps
-    :attr:`cost`, the path cost from the last observed pose to the nearest
-    frontier (metres, +inf: none reachable), the frontier potential's input."""
+    """The env's own map for the frontier sectors, the frontier field
+    (:mod:`~curiosity_mapper.actors.frontier_field`) and the egocentric crop
+    (:mod:`~curiosity_mapper.actors.map_crop`), integrated at the estimate; one
+    set of block masks serves the sectors and the field. With ``cost`` it also
+    keeps :attr:`cost`, the path cost from the last observed pose to the
+    nearest frontier (metres, +inf: none reachable), the frontier potential's
+    input."""
 
     def __init__(
-        self, sectors: int, cap: float, field: int = 0, cost: bool = False, margin: int = 1
+        self,
+        sectors: int,
+        cap: float,
+        field: int = 0,
+        cost: bool = False,
+        margin: int = 1,
+        crop: int = 0,
+        crop_cell: float = 0.1,
     ) -> None:
         self.n, self.cap, self.field, self.want_cost = sectors, cap, field, cost
         self.margin = margin  # the field's wall margin, blocks
+        self.crop = MapCrop(crop, crop_cell, FREE_THRESHOLD) if crop else None
         self.grid: OccupancyGrid | None = None
         self._key: tuple | None = None
         self.cost = math.inf
@@ -283,18 +294,25 @@ class FrontierMap:
             self.grid.reset()
         self.cost = math.inf
 
-    def observe(self, pose, ranges, offsets, max_range: float) -> tuple[np.ndarray, np.ndarray]:
-        """Integrate one scan at ``pose``, then (sector values, field values) there."""
+    def observe(
+        self, pose, ranges, offsets, max_range: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Integrate one scan at ``pose``, then (sector values, field values,
+        crop values) there (each empty when off)."""
         grid = self.grid
         grid.integrate(pose, ranges, offsets, max_range, max_range)
+        none = np.zeros(0, np.float32)
+        crop = self.crop(grid, pose) if self.crop is not None else none
+        if not (self.n or self.field or self.want_cost):
+            return none, none, crop
         free, frontier, solid = block_masks(grid)
         res = grid.resolution * BLOCK
         sectors = _sectors(free, frontier, grid, pose, self.n, self.cap, res)
-        field = np.zeros(0, np.float32)
+        field = none
         if self.field or self.want_cost:
             distance = FrontierDistance(free, frontier, solid, res, grid.origin, margin=self.margin)
             if self.field:
                 field = distance.slopes(pose, self.field)
             if self.want_cost:
                 self.cost = distance.cost(pose)
-        return sectors, field
+        return sectors, field, crop

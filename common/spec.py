@@ -9,9 +9,11 @@ message that says how the two differ.
 Observation (the paper's Eq. 8, plus optional novelty and frontier sectors
 and the frontier field): ``ranges[beams], pose_estimate[3],
 previous_action[2], remaining_map_fraction[1], actions_left_fraction[1],
-novelty_sectors[S], frontier_sectors[F], frontier_field[G]``. The spec also
-names how the field is computed where that can differ between two policies
-of one layout (``frontier_field_margin``, the wall cost's reach in blocks).
+novelty_sectors[S], frontier_sectors[F], frontier_field[G], map_crop[K x K]``
+(the crop row by row: rows along the heading, back to front). The spec also
+names how the field and the crop are computed where that can differ between
+two policies of one layout (``frontier_field_margin``, the wall cost's reach
+in blocks; ``map_crop_cell``, the crop's square in metres).
 Action: two raw outputs, a sigmoid (fraction of v_max) and a tanh (fraction
 of w_max).
 """
@@ -48,6 +50,8 @@ class EnvironmentSpec:
     frontier_sectors: int = 0
     frontier_field: int = 0
     frontier_field_margin: int = 1
+    map_crop: int = 0
+    map_crop_cell: float = 0.1
 
     def __post_init__(self) -> None:
         if (
@@ -56,6 +60,8 @@ class EnvironmentSpec:
             or self.frontier_sectors < 0
             or self.frontier_field < 0
             or self.frontier_field_margin < 1
+            or self.map_crop < 0
+            or not self.map_crop_cell > 0
             or not self.max_range > 0
         ):
             raise SpecMismatch(f"not a valid observation spec: {self.to_dict()}")
@@ -68,6 +74,7 @@ class EnvironmentSpec:
             + self.novelty_sectors
             + self.frontier_sectors
             + self.frontier_field
+            + self.map_crop**2
         )
 
     def layout(self) -> list[dict]:
@@ -77,6 +84,7 @@ class EnvironmentSpec:
             ("novelty_sectors", self.novelty_sectors),
             ("frontier_sectors", self.frontier_sectors),
             ("frontier_field", self.frontier_field),
+            ("map_crop", self.map_crop**2),
         )
         for name, size in (*_FIXED, *optional):
             if size:
@@ -94,13 +102,18 @@ class EnvironmentSpec:
         Ranges are divided by 3 m, not by the 10 m maximum: the difference
         that decides a crash (0.2 m vs 0.5 m to a wall) is then 0.1 of input,
         not 0.03. The novelty and frontier sectors are already in [0, 1], the
-        frontier field in [-1, 1]."""
+        frontier field and the crop in [-1, 1]."""
         return np.concatenate(
             [
                 np.full(self.beams, RANGE_SCALE),
                 [POSE_SCALE, POSE_SCALE, np.pi],
                 np.ones(4),
-                np.ones(self.novelty_sectors + self.frontier_sectors + self.frontier_field),
+                np.ones(
+                    self.novelty_sectors
+                    + self.frontier_sectors
+                    + self.frontier_field
+                    + self.map_crop**2
+                ),
             ]
         ).astype(np.float32)
 
@@ -121,6 +134,8 @@ class EnvironmentSpec:
                 int(data.get("frontier_sectors", 0)),
                 int(data.get("frontier_field", 0)),
                 int(data.get("frontier_field_margin", 1)),
+                int(data.get("map_crop", 0)),
+                float(data.get("map_crop_cell", 0.1)),
             )
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             raise SpecMismatch(f"not an observation spec: {data!r} ({exc})") from exc
@@ -136,12 +151,13 @@ class EnvironmentSpec:
         return cls(beams, sectors)
 
     def describe(self) -> str:
-        margin = self.frontier_field_margin
+        margin, k = self.frontier_field_margin, self.map_crop
+        crop = f", a {k} x {k} map crop of {self.map_crop_cell:g} m squares" if k else ""
         return (
             f"{self.obs_dim} values ({self.beams} beams, {self.novelty_sectors} novelty "
             f"sectors, {self.frontier_sectors} frontier sectors, {self.frontier_field} field "
-            f"directions{f' with a {margin}-block wall margin' if margin != 1 else ''}, "
-            f"range {self.max_range:g} m)"
+            f"directions{f' with a {margin}-block wall margin' if margin != 1 else ''}"
+            f"{crop}, range {self.max_range:g} m)"
         )
 
     def check(self, other: EnvironmentSpec, mine: str, theirs: str) -> None:
@@ -151,5 +167,5 @@ class EnvironmentSpec:
                 f"{mine} takes observations of {self.describe()}, {theirs} gives "
                 f"{other.describe()}: start both with the same --sim.lidar.beams, "
                 "--novelty-sectors, --frontier-sectors, --frontier-field, "
-                "--frontier-field-margin and --sim.lidar.max-range"
+                "--frontier-field-margin, --map-crop, --map-crop-cell and --sim.lidar.max-range"
             )
