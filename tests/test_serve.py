@@ -449,26 +449,28 @@ def test_bench_serve_under_load_reports_one_line_per_point(kind):
 
 
 def test_the_shipped_general_explorer_is_served_with_its_layout():
-    """Issue 17's file: actor only, 103 values (Eq. 8 + 8 frontier sectors + 8
-    field directions), answered over HTTP as its own network answers."""
+    """Issue 17's file: actor only, 328 values (Eq. 8 + 8 frontier sectors + 8
+    field directions + a 15 x 15 map crop), answered over HTTP as its own
+    network answers."""
     assert set(torch.load(GENERAL, map_location="cpu", weights_only=False)) == {
         "format",
         "actor",
         "meta",
     }  # no critic, no optimiser: what a robot needs and no more
     actor, meta = load_policy(GENERAL)
-    assert meta["obs_dim"] == 103
+    assert meta["obs_dim"] == 328
     assert (meta["spec"]["frontier_sectors"], meta["spec"]["frontier_field"]) == (8, 8)
+    assert (meta["spec"]["map_crop"], meta["spec"]["map_crop_cell"]) == (15, 0.1)
     port = free_tcp_port()
     proc, up = start_server(GENERAL, port, f"serve{port}")
     try:
         status, doc = http_call(up, "GET", "/info")
-        assert status == 200 and doc["observation_size"] == 103
+        assert status == 200 and doc["observation_size"] == 328
         assert doc["observation_spec"] == meta["spec"]
         assert [s["name"] for s in doc["observation_layout"]] == [
             s["name"] for s in meta["observation_layout"]
         ]
-        obs = np.random.default_rng(3).uniform(-1, 1, 103).astype(np.float32)
+        obs = np.random.default_rng(3).uniform(-1, 1, 328).astype(np.float32)
         status, doc = http_call(up, "POST", "/act", json.dumps({"observation": obs.tolist()}))
         assert status == 200
         np.testing.assert_allclose(doc["action"], expected(actor, obs)[0], atol=1e-6)
