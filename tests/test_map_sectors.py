@@ -23,16 +23,7 @@ from curiosity_mapper.common.errors import ConfigError, SpecMismatch
 from curiosity_mapper.common.occupancy import OccupancyGrid
 from curiosity_mapper.common.policy import Actor, load_policy, policy_meta, save_policy
 from curiosity_mapper.common.spec import EnvironmentSpec
-
-RES = 0.05
-
-
-def grid_from(cells: np.ndarray) -> OccupancyGrid:
-    """A map from a picture: '.' free, '#' wall, ' ' unknown (row 0 = y 0)."""
-    grid = OccupancyGrid(cells.shape, RES, (0.0, 0.0))
-    grid.visits[cells != " "] = 4
-    grid.hits[cells == "#"] = 4
-    return grid
+from tests.grids import RES, grid_from
 
 
 def room(h: int, w: int) -> np.ndarray:
