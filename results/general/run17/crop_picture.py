@@ -18,6 +18,7 @@ import numpy as np  # noqa: E402
 
 from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig  # noqa: E402
 from curiosity_mapper.actors.frontier import explorer_for  # noqa: E402
+from curiosity_mapper.actors.map_sectors import FREE_THRESHOLD  # noqa: E402
 
 K, CELL = 15, 0.1
 world, out = sys.argv[1], sys.argv[2]
@@ -31,7 +32,7 @@ for step in range(400):
 crop = obs[env.environment_spec.slices()["map_crop"]].reshape(K, K)
 grid, pose = env.frontiers.grid, env._estimate.pose
 known = grid.visits > 0
-occupied = known & (grid.hits > 0.25 * grid.visits)
+occupied = known & (grid.hits > FREE_THRESHOLD * grid.visits)  # the crop's own rule
 picture = np.where(occupied, 0.0, np.where(known, 1.0, 0.6))
 fig, (left, right) = plt.subplots(1, 2, figsize=(10, 5), dpi=100)
 h, w = picture.shape
