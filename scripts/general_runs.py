@@ -4,6 +4,8 @@
         --band 10-50 --band 60-100 --band 100-100
     python scripts/general_runs.py epstats results/general/run17 results/general/run11
     python scripts/general_runs.py score results/general/run17/finalists/run17_s1.json
+    python scripts/general_runs.py paths results/general/run18/oracle results/general/run17 \
+        --frontier results/general/run18/path_budget_run17_s1.json
 
 - ``valsum``: validation sums over the seeds of each run (sN/validation.json)
   in bands of learner updates (k), then per snapshot the first run against
@@ -12,7 +14,11 @@
   episodes, crash, stop (ended early, neither crashed nor at 99 %) and limit
   shares, mean completeness; the first run against the second;
 - ``score``: evaluate JSON files as completeness, crashes, score (completeness
-  - 0.5 x crash rate, the shipping rule's) and path.
+  - 0.5 x crash rate, the shipping rule's) and path;
+- ``paths``: per snapshot and seed, validation completeness, crashes, runs at
+  the limit and the path as a multiple of frontier's on the same flats (the
+  sum of metres over the sum of frontier's, from a ``scripts/path_budget.py``
+  JSON made on those flats).
 """
 
 from __future__ import annotations
@@ -111,6 +117,24 @@ def score(paths: list[Path]) -> None:
         )
 
 
+def paths(runs: list[Path], frontier: Path) -> None:
+    ref = {r["world"]: r["frontier_m"] for r in json.loads(frontier.read_text())["rows"]}
+    for run in runs:
+        for updates, seeds in sorted(snapshots(run).items()):
+            for seed, e in sorted(seeds.items()):
+                missing = sorted({r["world"] for r in e["per_run"]} - set(ref))
+                if missing:
+                    raise SystemExit(f"{frontier} has no frontier path for {', '.join(missing)}")
+                metres = sum(r["length_m"] for r in e["per_run"])
+                base = sum(ref[r["world"]] for r in e["per_run"])
+                print(
+                    f"{run.name} s{seed} {updates // 1000:>4}k: "
+                    f"{100 * e['completeness_mean']:5.1f} %, {e['crashes']:>2} crashes, "
+                    f"{e.get('at_limit', 0):>2} at the limit /{e['runs']}, "
+                    f"path {metres / base:.2f} x frontier's"
+                )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     sub = ap.add_subparsers(dest="what", required=True)
@@ -122,11 +146,16 @@ def main() -> None:
     e.add_argument("against", type=Path)
     s = sub.add_parser("score", help="finalist scores of evaluate JSON files")
     s.add_argument("files", nargs="+", type=Path)
+    p = sub.add_parser("paths", help="validation paths as multiples of frontier's")
+    p.add_argument("runs", nargs="+", type=Path)
+    p.add_argument("--frontier", type=Path, required=True, help="a path_budget.py JSON")
     args = ap.parse_args()
     if args.what == "valsum":
         valsum(args.runs, args.band or ["10-50", "60-110", "120-130"])
     elif args.what == "epstats":
         epstats(args.run, args.against)
+    elif args.what == "paths":
+        paths(args.runs, args.frontier)
     else:
         score(args.files)
 
