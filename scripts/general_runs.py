@@ -5,7 +5,7 @@
     python scripts/general_runs.py epstats results/general/run17 results/general/run11
     python scripts/general_runs.py score results/general/run17/finalists/run17_s1.json
     python scripts/general_runs.py paths results/general/run18/oracle results/general/run17 \
-        --frontier results/general/run18/path_budget_run17_s1.json
+        --frontier results/general/run17/path_budget_run17_s1.json
 
 - ``valsum``: validation sums over the seeds of each run (sN/validation.json)
   in bands of learner updates (k), then per snapshot the first run against
