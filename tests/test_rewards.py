@@ -61,6 +61,24 @@ def test_oracle_pays_completeness_gain():
     assert r(ctx(completeness=0.52, prev_c=0.50)) == pytest.approx(2.0)
 
 
+@pytest.mark.parametrize("cls", [SparseReward, InfoGainReward, CuriosityReward])
+def test_gain_mix_adds_the_completeness_gain_to_any_reward(cls):
+    plain, mixed = cls(RewardConfig()), cls(RewardConfig(gain_mix=50.0))
+    for r in (plain, mixed):
+        r.reset(ctx(0.0, 0.0), np.random.default_rng(0))
+    # 3 m away: novel for curiosity, so its own term is paid as well
+    step = ctx(3.0, 0.0, completeness=0.53, prev_c=0.50)
+    assert mixed(step) == pytest.approx(plain(step) + 1.5)  # 50 x 0.03
+    assert mixed(ctx(completed=True)) == plain(ctx(completed=True))  # terminals unchanged
+    assert mixed(ctx(crashed=True)) == plain(ctx(crashed=True))
+
+
+def test_gain_mix_is_off_by_default_and_refuses_a_cost():
+    assert RewardConfig().gain_mix == 0.0
+    with pytest.raises(ConfigError, match="gain-mix"):
+        CuriosityReward(RewardConfig(gain_mix=-1.0))
+
+
 def test_infogain_pays_the_entropy_drop_per_footprint_bit():
     r = InfoGainReward(RewardConfig(info_scale=100.0))
     assert r(ctx(entropy=900.0, prev_h=1000.0)) == pytest.approx(10.0)  # 100 bits of 1000
