@@ -100,8 +100,18 @@ def split(policy: dict, frontier: dict, stop: int, max_actions: int) -> dict:
 
 
 def summary(rows: list[dict]) -> dict:
+    """The ratios are sums of metres over frontier's sums on the same flats.
+
+    ``ended_x_frontier`` is the path of the runs that ended before the action
+    limit without a crash, and ``limit_share_of_excess`` the part of all the
+    metres beyond frontier's that the runs at the limit drove (the stalls
+    against the route).
+    """
     f = np.array([r["frontier_m"] for r in rows])
     reached = [r for r in rows if r["at_frontier_m"] is not None]
+    ended = [r for r in rows if not r["at_limit"] and not r["crashed"]]
+    limit = [r for r in rows if r["at_limit"]]
+    excess = sum(r["final_m"] - r["frontier_m"] for r in rows)
 
     def ratio(key: str, subset: list[dict]) -> float:
         return round(
@@ -117,8 +127,14 @@ def summary(rows: list[dict]) -> dict:
         "reached_frontier_completeness": len(reached),
         "at_frontier_x_frontier": ratio("at_frontier_m", reached) if reached else None,
         "final_x_frontier_where_reached": ratio("final_m", reached) if reached else None,
+        "ended_x_frontier": ratio("final_m", ended) if ended else None,
+        "limit_share_of_excess": (
+            round(sum(r["final_m"] - r["frontier_m"] for r in limit) / excess, 3)
+            if excess > 0
+            else None
+        ),
         "crashes": sum(r["crashed"] for r in rows),
-        "at_limit": sum(r["at_limit"] for r in rows),
+        "at_limit": len(limit),
         "completeness_mean": round(float(np.mean([r["final_completeness"] for r in rows])), 4),
         "frontier_completeness_mean": round(
             float(np.mean([r["frontier_completeness"] for r in rows])), 4
@@ -226,7 +242,8 @@ def main() -> None:
         f"frontier's completeness ({doc['reached_frontier_completeness']} flats) "
         f"{doc['at_frontier_x_frontier']} x then, {doc['final_x_frontier_where_reached']} x at "
         f"the end; +stop {doc['stop_x_frontier']:.2f} x; {doc['crashes']} crashes, "
-        f"{doc['at_limit']} at the limit -> {out / name}.json / .png"
+        f"{doc['at_limit']} at the limit, their metres {doc['limit_share_of_excess']} of the "
+        f"excess; ended before it {doc['ended_x_frontier']} x -> {out / name}.json / .png"
     )
 
 

@@ -59,6 +59,16 @@ def test_summary_ratios_are_sums_over_flats():
     assert s["at_frontier_x_frontier"] == pytest.approx(1.1)
     assert s["final_x_frontier_where_reached"] == pytest.approx(1.5)
     assert (s["crashes"], s["at_limit"]) == (1, 1)
+    assert s["ended_x_frontier"] is None  # one stalled, one crashed: none ended
+    assert s["limit_share_of_excess"] == pytest.approx(1.0)  # all 5 m over are the stall's
+    rows.append(
+        {"frontier_m": 20.0, "final_m": 25.0, "stop_m": 25.0, "at_frontier_m": 24.0,
+         "crashed": False, "at_limit": False, "final_completeness": 0.99,
+         "frontier_completeness": 0.99}
+    )  # fmt: skip
+    s = mod.summary(rows)
+    assert s["ended_x_frontier"] == pytest.approx(1.25)
+    assert s["limit_share_of_excess"] == pytest.approx(0.5)  # 5 of the 10 m over
 
 
 def test_trace_is_the_episode_the_env_ran():
