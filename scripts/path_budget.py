@@ -9,7 +9,15 @@ can be split:
   when it never did): the part of the excess that is the route itself;
 - ``stop``: where ``--explored-stop N`` would have ended the run (N actions
   in a row without a reachable frontier in the env's own map): the part that
-  is driving on once nothing is left to reach.
+  is driving on once nothing is left to reach;
+- ``left``: what the policy's map has left to reach when its run ends, by the
+  env's frontier field (the frontier the observation and the stop read,
+  on 0.2 m blocks) and by the frontier explorer's own planner on the same
+  map (0.05 m cells, paths kept 0.35 m from walls): ``both`` (a frontier
+  both can reach: for a run at the limit, a stall of the policy), ``field``
+  (only the field's: a gap the robot cannot pass), ``explorer`` (only the
+  explorer's: a frontier the observation does not show) or ``none`` (nothing
+  reachable is left, and the 99 % goal is out of reach).
 
     python scripts/path_budget.py results/policies/curiosity_general.pt --out /tmp/pb
 
@@ -35,6 +43,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig  # noqa: E402
+from curiosity_mapper.actors.frontier import explorer_for  # noqa: E402
 from curiosity_mapper.common.catalog import expand_worlds  # noqa: E402
 from curiosity_mapper.common.errors import ConfigError  # noqa: E402
 from curiosity_mapper.evaluate import EVAL_GOAL, eval_config_for, make_policy  # noqa: E402
@@ -67,8 +76,21 @@ def trace(cfg: EnvConfig, policy_spec: str, world: str) -> dict:
             )
         )
     final = env.map_completeness()
+    left = what_is_left(env)
     env.close()
-    return {"steps": steps, "completeness": final, "crashed": bool(info["crashed"])}
+    return {"steps": steps, "completeness": final, "crashed": bool(info["crashed"]), "left": left}
+
+
+def what_is_left(env: ApartmentExploreEnv) -> str:
+    """``both`` / ``field`` / ``explorer`` / ``none``: who can still reach a
+    frontier from the robot's pose on the env's map (module docstring)."""
+    if env.frontiers is None or not env.frontiers.want_cost:
+        raise ConfigError("what_is_left needs an env that keeps the frontier cost (explored_stop)")
+    field = math.isfinite(env.frontiers.cost)
+    reachable, _ = explorer_for(env).frontiers(env.pose_source.map(), env.sim.pose)
+    return {(True, True): "both", (True, False): "field", (False, True): "explorer"}.get(
+        (field, bool(reachable)), "none"
+    )
 
 
 def split(policy: dict, frontier: dict, stop: int, max_actions: int) -> dict:
@@ -96,6 +118,7 @@ def split(policy: dict, frontier: dict, stop: int, max_actions: int) -> dict:
         "stop_m": round(steps[stop_at][0], 3) if steps else 0.0,
         "stop_completeness": round(steps[stop_at][1], 4) if steps else 0.0,
         "stopped": stop_at < len(steps) - 1,
+        "left": policy.get("left"),
     }
 
 
@@ -135,6 +158,9 @@ def summary(rows: list[dict]) -> dict:
         ),
         "crashes": sum(r["crashed"] for r in rows),
         "at_limit": len(limit),
+        "at_limit_left": {
+            k: sum(r.get("left") == k for r in limit) for k in ("both", "field", "explorer", "none")
+        },
         "completeness_mean": round(float(np.mean([r["final_completeness"] for r in rows])), 4),
         "frontier_completeness_mean": round(
             float(np.mean([r["frontier_completeness"] for r in rows])), 4
@@ -242,8 +268,9 @@ def main() -> None:
         f"frontier's completeness ({doc['reached_frontier_completeness']} flats) "
         f"{doc['at_frontier_x_frontier']} x then, {doc['final_x_frontier_where_reached']} x at "
         f"the end; +stop {doc['stop_x_frontier']:.2f} x; {doc['crashes']} crashes, "
-        f"{doc['at_limit']} at the limit, their metres {doc['limit_share_of_excess']} of the "
-        f"excess; ended before it {doc['ended_x_frontier']} x -> {out / name}.json / .png"
+        f"{doc['at_limit']} at the limit (left to reach at the end: {doc['at_limit_left']}), "
+        f"their metres {doc['limit_share_of_excess']} of the excess; ended before it "
+        f"{doc['ended_x_frontier']} x -> {out / name}.json / .png"
     )
 
 

@@ -69,6 +69,9 @@ def test_summary_ratios_are_sums_over_flats():
     s = mod.summary(rows)
     assert s["ended_x_frontier"] == pytest.approx(1.25)
     assert s["limit_share_of_excess"] == pytest.approx(0.5)  # 5 of the 10 m over
+    assert s["at_limit_left"] == {"both": 0, "field": 0, "explorer": 0, "none": 0}  # unprobed
+    rows[0]["left"] = "field"
+    assert mod.summary(rows)["at_limit_left"]["field"] == 1  # only runs at the limit count
 
 
 def test_trace_is_the_episode_the_env_ran():
@@ -81,6 +84,31 @@ def test_trace_is_the_episode_the_env_ran():
     assert metres == sorted(metres) and metres[-1] > 0
     assert all(0 <= s[1] <= 1 for s in steps) and out["completeness"] >= steps[-1][1] - 1e-9
     assert steps[0][2]  # at the start there is a frontier to reach
+    assert out["left"] == "both"  # 20 actions in, both see the rest of the flat
+
+
+def test_what_is_left_reads_the_field_and_the_explorer_on_one_map():
+    mod = _script()
+    env = mod.ApartmentExploreEnv(
+        mod.EnvConfig(pose_source="truth", frontier_field=8, explored_stop=mod.NEVER),
+        world="flat:100",
+    )
+    env.reset(seed=0, options={"start": 0})
+    assert mod.what_is_left(env) == "both"
+    # Everything mapped as free: no frontier is left for either of them.
+    env.pose_source.map().hits[:] = 0
+    env.pose_source.map().visits[:] = 1
+    env.frontiers.cost = float("inf")
+    assert mod.what_is_left(env) == "none"
+    # The field alone still reports one (the gap case).
+    env.frontiers.cost = 2.0
+    assert mod.what_is_left(env) == "field"
+    env.close()
+    blind = mod.ApartmentExploreEnv(mod.EnvConfig(pose_source="truth", frontier_field=8))
+    blind.reset(seed=0)
+    with pytest.raises(ConfigError, match="frontier cost"):
+        mod.what_is_left(blind)  # without the stop the env keeps no cost to read
+    blind.close()
 
 
 def test_budget_refuses_a_test_world_and_a_bad_stop():
