@@ -158,9 +158,12 @@ def summary(rows: list[dict]) -> dict:
         ),
         "crashes": sum(r["crashed"] for r in rows),
         "at_limit": len(limit),
-        "at_limit_left": {
-            k: sum(r.get("left") == k for r in limit) for k in ("both", "field", "explorer", "none")
-        },
+        # None where the rows predate the probe (no "left" to count)
+        "at_limit_left": (
+            {k: sum(r["left"] == k for r in limit) for k in ("both", "field", "explorer", "none")}
+            if all(r.get("left") for r in limit)
+            else None
+        ),
         "completeness_mean": round(float(np.mean([r["final_completeness"] for r in rows])), 4),
         "frontier_completeness_mean": round(
             float(np.mean([r["frontier_completeness"] for r in rows])), 4

@@ -69,9 +69,10 @@ def test_summary_ratios_are_sums_over_flats():
     s = mod.summary(rows)
     assert s["ended_x_frontier"] == pytest.approx(1.25)
     assert s["limit_share_of_excess"] == pytest.approx(0.5)  # 5 of the 10 m over
-    assert s["at_limit_left"] == {"both": 0, "field": 0, "explorer": 0, "none": 0}  # unprobed
-    rows[0]["left"] = "field"
-    assert mod.summary(rows)["at_limit_left"]["field"] == 1  # only runs at the limit count
+    assert s["at_limit_left"] is None  # rows from before the probe: nothing to count
+    for row, left in zip(rows, ("field", "both", "both"), strict=True):
+        row["left"] = left
+    assert mod.summary(rows)["at_limit_left"] == {"both": 0, "field": 1, "explorer": 0, "none": 0}
 
 
 def test_trace_is_the_episode_the_env_ran():
