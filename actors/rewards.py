@@ -82,6 +82,11 @@ class RewardContext:
     crash_distance: float = 0.2  # the env's z_min (the clearance penalty's full-cost line)
     speed: float = 0.0  # the step's commanded linear speed, a fraction of v_max (action 0)
 
+    @property
+    def completeness_gain(self) -> float:
+        """zeta_t - zeta_{t-1}: what the oracle reward and the map-gain term pay for."""
+        return self.completeness - self.previous_completeness
+
 
 class NoveltyBuffer:
     """A bounded set of novel positions (Eq. 10): novel = >= k from all kept ones."""
@@ -250,9 +255,7 @@ class Reward(abc.ABC):
         up. Paying both asks the critic for the map soon and still for the
         places the gain no longer pays for.
         """
-        if self.cfg.gain_mix <= 0:
-            return 0.0
-        return self.cfg.gain_mix * (ctx.completeness - ctx.previous_completeness)
+        return self.cfg.gain_mix * ctx.completeness_gain
 
     def clearance_cost(self, ctx: RewardContext) -> float:
         """The optional proximity cost, the same for every reward.
@@ -301,7 +304,7 @@ class OracleReward(Reward):
     name = "oracle"
 
     def shaping(self, ctx: RewardContext) -> float:
-        return self.cfg.gain_scale * (ctx.completeness - ctx.previous_completeness)
+        return self.cfg.gain_scale * ctx.completeness_gain
 
 
 class InfoGainReward(Reward):
