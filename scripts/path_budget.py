@@ -54,9 +54,10 @@ from curiosity_mapper.validate import check_validation_only  # noqa: E402
 NEVER = 10**9
 
 
-def trace(cfg: EnvConfig, policy_spec: str, world: str) -> dict:
+def trace(cfg: EnvConfig, policy_spec: str, world: str, probe: bool = True) -> dict:
     """One evaluation episode from start 0: per action (metres driven,
-    completeness, whether the env's map had a reachable frontier)."""
+    completeness, whether the env's map had a reachable frontier), and with
+    ``probe`` what the map has left to reach at its end (:func:`what_is_left`)."""
     env = ApartmentExploreEnv(replace(cfg, pose_source="truth", explored_stop=NEVER), world=world)
     policy = make_policy(policy_spec, env, 0)
     obs, info = env.reset(seed=0, options={"start": 0})
@@ -76,7 +77,7 @@ def trace(cfg: EnvConfig, policy_spec: str, world: str) -> dict:
             )
         )
     final = env.map_completeness()
-    left = what_is_left(env)
+    left = what_is_left(env) if probe else None  # frontier's own runs need no probe
     env.close()
     return {"steps": steps, "completeness": final, "crashed": bool(info["crashed"]), "left": left}
 
@@ -181,7 +182,7 @@ def budget(policy_file: str, world: str, stop: int = 30, log=print) -> tuple[dic
     f_cfg = EnvConfig(completeness_goal=EVAL_GOAL)
     rows, traces = [], {}
     for w in worlds:
-        p, f = trace(cfg, policy_file, w), trace(f_cfg, "frontier", w)
+        p, f = trace(cfg, policy_file, w), trace(f_cfg, "frontier", w, probe=False)
         row = {"world": w, **split(p, f, stop, cfg.max_actions)}
         rows.append(row)
         traces[w] = (p["steps"], f["steps"])
