@@ -112,6 +112,12 @@ class EnvConfig:
         "frontier field: the wall cost (3 x next to a wall) tapers to 1 over this many "
         "0.2 m rings of blocks round a wall (1: only the blocks touching one)",
     )
+    frontier_clearance: float = param(
+        0.0,
+        "frontier sectors, field and cost search only the blocks whose centre keeps this "
+        "many metres from every wall cell (the crash distance: gaps the robot cannot pass "
+        "are closed), 0: every free block",
+    )
     map_crop: int = param(
         0,
         "observation += a K x K crop of that map around the robot, turned with its heading: "
@@ -139,6 +145,7 @@ def environment_spec(cfg: EnvConfig) -> EnvironmentSpec:
         cfg.frontier_field_margin,
         cfg.map_crop,
         cfg.map_crop_cell,
+        cfg.frontier_clearance,
     )
 
 
@@ -152,6 +159,7 @@ def config_for_spec(cfg: EnvConfig, spec: EnvironmentSpec) -> EnvConfig:
         frontier_field_margin=spec.frontier_field_margin,
         map_crop=spec.map_crop,
         map_crop_cell=spec.map_crop_cell,
+        frontier_clearance=spec.frontier_clearance,
     )
 
 
@@ -206,6 +214,10 @@ class ApartmentExploreEnv(gym.Env):
             )
         if cfg.frontier_field < 0:
             raise ConfigError(f"need frontier_field >= 0, got {cfg.frontier_field}")
+        if not cfg.frontier_clearance >= 0:
+            raise ConfigError(
+                f"--frontier-clearance is >= 0 metres, got {cfg.frontier_clearance:g}"
+            )
         if cfg.frontier_field_margin < 1:
             raise ConfigError(
                 f"--frontier-field-margin is >= 1 block, got {cfg.frontier_field_margin}"
@@ -246,6 +258,7 @@ class ApartmentExploreEnv(gym.Env):
                 cfg.frontier_field_margin,
                 cfg.map_crop,
                 cfg.map_crop_cell,
+                cfg.frontier_clearance,
             )
             if cfg.frontier_sectors or cfg.frontier_field or want_cost or cfg.map_crop
             else None

@@ -28,8 +28,10 @@ field, the part a reactive controller can use:
   nearest frontier along the way to it), +1 uphill, and +1 also where the
   probe is not free or nothing is reachable (a wall, unknown space with no
   frontier, a map with no frontier left).
-- Same map as the sectors: the env's own, integrated at the *estimated* pose,
-  so training and test compute it alike.
+- Same map and blocks as the sectors: the env's own, integrated at the
+  *estimated* pose, so training and test compute it alike; "free" blocks are
+  the ones the sectors search (with a clearance, only the passable ones:
+  :func:`~curiosity_mapper.actors.map_sectors.passable_blocks`).
 
 :func:`field_probes` (over :func:`distance_field`) is the numba kernel;
 :func:`field_probes_reference` its plain-Python twin (the tests hold them

@@ -22,8 +22,15 @@ robot to a frontier that lies in that sector.
   frontiers all around the robot; blocks close them out to 2.5 m.
 - Frontier: an unknown block with a free 4-neighbour, in an 8-connected
   group at least ``min_frontier_size`` long (explore_lite's 0.5 m).
-- Path length: a breadth-first search over free 8-neighbours from the robot's
-  block, one block per step, so a frontier behind a wall is as far as the way
+- Clearance (off by default): with ``clearance`` C > 0 metres, a free block
+  is passable only when its centre keeps C from the centre of every solid
+  map cell (:func:`clear_blocks`), so a gap the robot cannot drive through
+  without coming closer than C to a wall (C = the crash distance) is closed
+  to the searches, as a costmap's inflation closes it to a planner. Blocks
+  are 0.2 m apart, so a gap of 2 C + 0.25 m or more always stays open (a
+  0.8 m door at C = 0.25 m); narrower ones may close.
+- Path length: a breadth-first search over free (passable) 8-neighbours from
+  the robot's block, one block per step, so a frontier behind a wall is as far as the way
   round it (diagonals count one block: up to 29 % short).
 - Sector of a frontier cell: its bearing from the robot, relative to the
   heading, counter-clockwise from straight ahead, ``2 pi / N`` wide, sector 0
@@ -31,8 +38,9 @@ robot to a frontier that lies in that sector.
 - Value: path length / ``cap`` metres, capped at 1; 1 also means "no
   frontier reachable in this sector".
 
-:func:`frontier_sectors` is the numba kernel; :func:`frontier_sectors_reference`
-its plain-Python twin (the tests hold them equal).
+:func:`frontier_sectors` and :func:`clear_blocks` are the numba kernels;
+:func:`frontier_sectors_reference` and :func:`clear_blocks_reference` their
+plain-Python twins (the tests hold them equal).
 """
 
 from __future__ import annotations
@@ -85,6 +93,37 @@ def frontier_cells(hits, visits, free_threshold, block):
             ):
                 frontier[y, x] = True
     return free, frontier, solid
+
+
+@nb.njit(cache=True, nogil=True)
+def clear_blocks(free, hits, visits, free_threshold, block, res, clearance):
+    """Which ``free`` blocks (of ``block`` x ``block`` cells of ``res`` m) have
+    their centre at least ``clearance`` metres from the centre of every solid
+    cell (seen, hits above ``free_threshold`` x visits)."""
+    h, w = visits.shape
+    bh, bw = free.shape
+    reach = (clearance / res) ** 2  # squared, in cells
+    r = int(clearance / res) + 2
+    clear = np.zeros((bh, bw), dtype=np.bool_)
+    for by in range(bh):
+        for bx in range(bw):
+            if not free[by, bx]:
+                continue
+            yc, xc = by * block + 0.5 * block, bx * block + 0.5 * block
+            ok = True
+            y0, x0 = max(0, int(yc) - r), max(0, int(xc) - r)
+            for y in range(y0, min(h, int(yc) + r + 1)):
+                for x in range(x0, min(w, int(xc) + r + 1)):
+                    v = visits[y, x]
+                    if v > 0 and hits[y, x] > free_threshold * v:
+                        dy, dx = y + 0.5 - yc, x + 0.5 - xc
+                        if dy * dy + dx * dx < reach:
+                            ok = False
+                            break
+                if not ok:
+                    break
+            clear[by, bx] = ok
+    return clear
 
 
 @nb.njit(cache=True, nogil=True)
@@ -148,9 +187,11 @@ def frontier_sectors(
     free_threshold: float = FREE_THRESHOLD,
     min_frontier_size: float = MIN_FRONTIER_SIZE,
     block: int = BLOCK,
+    clearance: float = 0.0,
 ) -> np.ndarray:
     """The N sector values in [0, 1] for ``pose`` on ``grid`` (module docstring)."""
     free, frontier, _ = block_masks(grid, free_threshold, min_frontier_size, block)
+    free = passable_blocks(grid, free, clearance, free_threshold, block)
     return _sectors(free, frontier, grid, pose, n, cap, grid.resolution * block)
 
 
@@ -166,6 +207,22 @@ def block_masks(
     res = grid.resolution * block
     frontier = _large_groups(frontier, _min_cells(min_frontier_size, res), label_frontiers)
     return free, frontier, solid
+
+
+def passable_blocks(
+    grid: OccupancyGrid,
+    free: np.ndarray,
+    clearance: float,
+    free_threshold: float = FREE_THRESHOLD,
+    block: int = BLOCK,
+) -> np.ndarray:
+    """``free`` without the blocks closer than ``clearance`` metres to a solid
+    cell (module docstring); ``free`` itself when ``clearance`` is 0."""
+    if clearance <= 0:
+        return free
+    return clear_blocks(
+        free, grid.hits, grid.visits, free_threshold, block, grid.resolution, clearance
+    )
 
 
 def _sectors(free, frontier, grid, pose, n, cap, res) -> np.ndarray:
@@ -208,6 +265,20 @@ def block_masks_reference(
     return free, frontier, solid
 
 
+def clear_blocks_reference(
+    free: np.ndarray, grid: OccupancyGrid, free_threshold: float, block: int, clearance: float
+) -> np.ndarray:
+    """Plain twin of :func:`clear_blocks`."""
+    solid = np.argwhere((grid.visits > 0) & (grid.hits > free_threshold * grid.visits))
+    centres = solid + 0.5  # (row, column) of each solid cell's centre, in cells
+    reach = (clearance / grid.resolution) ** 2
+    clear = np.zeros_like(free)
+    for by, bx in zip(*np.nonzero(free), strict=True):
+        mid = np.array([by * block + 0.5 * block, bx * block + 0.5 * block])
+        clear[by, bx] = not (((centres - mid) ** 2).sum(axis=1) < reach).any()
+    return clear
+
+
 def frontier_sectors_reference(
     grid: OccupancyGrid,
     pose: np.ndarray,
@@ -216,9 +287,12 @@ def frontier_sectors_reference(
     free_threshold: float = FREE_THRESHOLD,
     min_frontier_size: float = MIN_FRONTIER_SIZE,
     block: int = BLOCK,
+    clearance: float = 0.0,
 ) -> np.ndarray:
     """Plain twin of :func:`frontier_sectors`."""
     free, frontier, _ = block_masks_reference(grid, free_threshold, min_frontier_size, block)
+    if clearance > 0:
+        free = clear_blocks_reference(free, grid, free_threshold, block, clearance)
     h, w = free.shape
     res = grid.resolution * block
     best = [math.inf] * n
@@ -263,7 +337,8 @@ class FrontierMap:
     """The env's own map for the frontier sectors, the frontier field
     (:mod:`~curiosity_mapper.actors.frontier_field`) and the egocentric crop
     (:mod:`~curiosity_mapper.actors.map_crop`), integrated at the estimate; one
-    set of block masks serves the sectors and the field. With ``cost`` it also
+    set of block masks serves the sectors and the field (with ``clearance``
+    above 0, both search only the passable blocks). With ``cost`` it also
     keeps :attr:`cost`, the path cost from the last observed pose to the
     nearest frontier (metres, +inf: none reachable), the frontier potential's
     input."""
@@ -277,9 +352,11 @@ class FrontierMap:
         margin: int = 1,
         crop: int = 0,
         crop_cell: float = 0.1,
+        clearance: float = 0.0,
     ) -> None:
         self.n, self.cap, self.field, self.want_cost = sectors, cap, field, cost
         self.margin = margin  # the field's wall margin, blocks
+        self.clearance = clearance  # metres a passable block keeps from walls (0: off)
         self.crop = MapCrop(crop, crop_cell, FREE_THRESHOLD) if crop else None
         self.grid: OccupancyGrid | None = None
         self._key: tuple | None = None
@@ -306,6 +383,7 @@ class FrontierMap:
         if not (self.n or self.field or self.want_cost):
             return none, none, crop
         free, frontier, solid = block_masks(grid)
+        free = passable_blocks(grid, free, self.clearance)
         res = grid.resolution * BLOCK
         sectors = _sectors(free, frontier, grid, pose, self.n, self.cap, res)
         field = none

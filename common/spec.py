@@ -13,7 +13,9 @@ novelty_sectors[S], frontier_sectors[F], frontier_field[G], map_crop[K x K]``
 (the crop row by row: rows along the heading, back to front). The spec also
 names how the field and the crop are computed where that can differ between
 two policies of one layout (``frontier_field_margin``, the wall cost's reach
-in blocks; ``map_crop_cell``, the crop's square in metres).
+in blocks; ``map_crop_cell``, the crop's square in metres;
+``frontier_clearance``, how far from walls a block the sectors and the field
+search must keep, metres, 0 for none).
 Action: two raw outputs, a sigmoid (fraction of v_max) and a tanh (fraction
 of w_max).
 """
@@ -52,6 +54,7 @@ class EnvironmentSpec:
     frontier_field_margin: int = 1
     map_crop: int = 0
     map_crop_cell: float = 0.1
+    frontier_clearance: float = 0.0
 
     def __post_init__(self) -> None:
         if (
@@ -63,6 +66,7 @@ class EnvironmentSpec:
             or self.map_crop < 0
             or not self.map_crop_cell > 0
             or not self.max_range > 0
+            or not self.frontier_clearance >= 0
         ):
             raise SpecMismatch(f"not a valid observation spec: {self.to_dict()}")
 
@@ -136,6 +140,7 @@ class EnvironmentSpec:
                 int(data.get("frontier_field_margin", 1)),
                 int(data.get("map_crop", 0)),
                 float(data.get("map_crop_cell", 0.1)),
+                float(data.get("frontier_clearance", 0.0)),
             )
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             raise SpecMismatch(f"not an observation spec: {data!r} ({exc})") from exc
@@ -153,11 +158,13 @@ class EnvironmentSpec:
     def describe(self) -> str:
         margin, k = self.frontier_field_margin, self.map_crop
         crop = f", a {k} x {k} map crop of {self.map_crop_cell:g} m squares" if k else ""
+        c = self.frontier_clearance
+        clear = f", frontier searches {c:g} m off walls" if c else ""
         return (
             f"{self.obs_dim} values ({self.beams} beams, {self.novelty_sectors} novelty "
             f"sectors, {self.frontier_sectors} frontier sectors, {self.frontier_field} field "
             f"directions{f' with a {margin}-block wall margin' if margin != 1 else ''}"
-            f"{crop}, range {self.max_range:g} m)"
+            f"{crop}{clear}, range {self.max_range:g} m)"
         )
 
     def check(self, other: EnvironmentSpec, mine: str, theirs: str) -> None:
@@ -167,5 +174,6 @@ class EnvironmentSpec:
                 f"{mine} takes observations of {self.describe()}, {theirs} gives "
                 f"{other.describe()}: start both with the same --sim.lidar.beams, "
                 "--novelty-sectors, --frontier-sectors, --frontier-field, "
-                "--frontier-field-margin, --map-crop, --map-crop-cell and --sim.lidar.max-range"
+                "--frontier-field-margin, --frontier-clearance, --map-crop, --map-crop-cell and "
+                "--sim.lidar.max-range"
             )

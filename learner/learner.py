@@ -64,6 +64,9 @@ class LearnerConfig:
     frontier_field_margin: int = param(1, "the frontier field's wall margin, blocks (with --beams)")
     map_crop: int = param(0, "map crop squares a side in the observation (with --beams)")
     map_crop_cell: float = param(0.1, "map crop square side, metres (with --beams)")
+    frontier_clearance: float = param(
+        0.0, "the frontier searches' clearance from walls, metres (with --beams)"
+    )
     max_range: float = param(10.0, "LiDAR range of the observation (with --beams)")
     publish_every: int = param(50, "updates between published weight versions")
     checkpoint_every: int = param(1000, "updates between checkpoints")
@@ -136,6 +139,7 @@ class Learner:
                 cfg.frontier_field_margin,
                 cfg.map_crop,
                 cfg.map_crop_cell,
+                cfg.frontier_clearance,
             )
         found = None
         if cfg.resume:

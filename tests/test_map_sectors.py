@@ -14,9 +14,12 @@ from curiosity_mapper.actors.frontier_field import (
     wall_factors,
 )
 from curiosity_mapper.actors.map_sectors import (
+    block_masks,
     block_masks_reference,
+    clear_blocks_reference,
     frontier_sectors,
     frontier_sectors_reference,
+    passable_blocks,
 )
 from curiosity_mapper.actors.rewards import RewardConfig
 from curiosity_mapper.common.errors import ConfigError, SpecMismatch
@@ -269,3 +272,77 @@ def test_the_field_is_laid_out_last_and_a_policy_file_brings_it_back(tmp_path):
     assert config_for_spec(EnvConfig(), EnvironmentSpec.from_meta(meta)).frontier_field == 8
     with pytest.raises(SpecMismatch, match="field directions"):
         spec.check(EnvironmentSpec(80, 0, 10.0, 4), "the policy", "the env")
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_clearance_kernel_equals_its_twin_along_real_episodes(seed):
+    closed = 0
+    for env, obs in checkpoints(seed, frontier_sectors=8, frontier_clearance=0.25):
+        grid, pose = env.frontiers.grid, env._estimate.pose
+        free, _, _ = block_masks(grid)
+        for clearance in (0.15, 0.25, 0.4):
+            fast = passable_blocks(grid, free, clearance)
+            assert np.array_equal(fast, clear_blocks_reference(free, grid, 0.25, 4, clearance))
+            assert not (fast & ~free).any()  # only free blocks can be passable
+        closed += int((free & ~passable_blocks(grid, free, 0.25)).sum())
+        seen = obs[env.environment_spec.slices()["frontier_sectors"]]
+        fast = frontier_sectors(grid, pose, 8, 10.0, clearance=0.25)
+        assert np.array_equal(seen, fast)  # the env searches the passable blocks
+        assert np.array_equal(fast, frontier_sectors_reference(grid, pose, 8, 10.0, clearance=0.25))
+    assert closed > 0  # the walls of a real flat close some blocks
+
+
+def gap_room(gap_cells: int) -> np.ndarray:
+    """A 3 x 6 m room cut by a wall at x = 3 m with a ``gap_cells`` gap in its
+    middle, and an opening in the east wall beyond it (the frontier)."""
+    cells = room(60, 120)
+    cells[:, 60] = "#"
+    lo = 30 - gap_cells // 2
+    cells[lo : lo + gap_cells, 60] = "."
+    cells[20:40, -1] = " "
+    return np.concatenate([cells, np.full((60, 20), " ")], axis=1)
+
+
+def clear_cost(cells: np.ndarray, pose, clearance: float) -> float:
+    grid = grid_from(cells)
+    free, frontier, solid = block_masks(grid)
+    reach = passable_blocks(grid, free, clearance)
+    return FrontierDistance(reach, frontier, solid, RES * 4, grid.origin).cost(np.asarray(pose))
+
+
+def test_a_clearance_closes_a_gap_the_robot_cannot_pass_and_keeps_a_door_open():
+    west = [1.5, 1.5, 0.0]  # west of the wall; the frontier lies east of it
+    narrow, door = gap_room(8), gap_room(16)  # a 0.4 m gap, a 0.8 m door
+    # Without a clearance the 0.4 m gap is a way (the robot's disk is 0.3 m
+    # and the crash line 0.25 m from its centre); with 0.25 m it is closed.
+    assert clear_cost(narrow, west, 0.0) < np.inf
+    assert clear_cost(narrow, west, 0.25) == np.inf
+    # The door stays open, and the way through it costs about as much.
+    off, on = clear_cost(door, west, 0.0), clear_cost(door, west, 0.25)
+    assert on < np.inf and abs(on - off) < 1.0
+    # A robot standing 0.26 m from a wall (its block closed) still reads a cost.
+    assert clear_cost(door, [1.5, 0.31, 0.0], 0.25) < np.inf
+    # The sectors search the same blocks: nothing is reachable through the gap.
+    grid = grid_from(narrow)
+    assert frontier_sectors(grid, np.array(west), 8, 10.0, clearance=0.25).tolist() == [1.0] * 8
+    assert frontier_sectors(grid, np.array(west), 8, 10.0).min() < 1.0
+
+
+def test_the_clearance_travels_in_the_spec_and_a_policy_file(tmp_path):
+    env = ApartmentExploreEnv(EnvConfig(frontier_field=8, frontier_clearance=0.25))
+    spec = env.environment_spec
+    assert spec.frontier_clearance == 0.25 and spec.obs_dim == 95  # the layout is the same
+    assert env.frontiers.clearance == 0.25
+    path = save_policy(tmp_path / "p.pt", Actor(95, 8, 2, spec.scale()), policy_meta(spec, 8, 2))
+    _, meta = load_policy(path)
+    cfg = config_for_spec(EnvConfig(), EnvironmentSpec.from_meta(meta))
+    assert cfg.frontier_clearance == 0.25
+    with pytest.raises(SpecMismatch, match="0.25 m off walls"):
+        EnvironmentSpec(80, frontier_field=8).check(spec, "the policy", "the env")
+    # A file written before the clearance existed reads as none.
+    old = {k: v for k, v in spec.to_dict().items() if k != "frontier_clearance"}
+    assert EnvironmentSpec.from_dict(old).frontier_clearance == 0.0
+    with pytest.raises(ConfigError, match="clearance"):
+        ApartmentExploreEnv(EnvConfig(frontier_field=8, frontier_clearance=-0.1))
+    with pytest.raises(SpecMismatch):
+        EnvironmentSpec(80, frontier_clearance=-0.1)
