@@ -99,9 +99,23 @@ def frontier_cells(hits, visits, free_threshold, block):
 def clear_blocks(free, hits, visits, free_threshold, block, res, clearance):
     """Which ``free`` blocks (of ``block`` x ``block`` cells of ``res`` m) have
     their centre at least ``clearance`` metres from the centre of every solid
-    cell (seen, hits above ``free_threshold`` x visits)."""
+    cell (seen, hits above ``free_threshold`` x visits).
+
+    A summed-area table of the solid cells answers most blocks at once: a
+    block whose search window holds no solid cell is clear, and only the
+    blocks near walls check their window cell by cell."""
     h, w = visits.shape
     bh, bw = free.shape
+    solid = np.zeros((h, w), dtype=np.bool_)
+    table = np.zeros((h + 1, w + 1), dtype=np.int32)
+    for y in range(h):
+        run = 0
+        for x in range(w):
+            v = visits[y, x]
+            if v > 0 and hits[y, x] > free_threshold * v:
+                solid[y, x] = True
+                run += 1
+            table[y + 1, x + 1] = table[y, x + 1] + run
     reach = (clearance / res) ** 2  # squared, in cells
     r = int(clearance / res) + 2
     clear = np.zeros((bh, bw), dtype=np.bool_)
@@ -110,12 +124,15 @@ def clear_blocks(free, hits, visits, free_threshold, block, res, clearance):
             if not free[by, bx]:
                 continue
             yc, xc = by * block + 0.5 * block, bx * block + 0.5 * block
-            ok = True
             y0, x0 = max(0, int(yc) - r), max(0, int(xc) - r)
-            for y in range(y0, min(h, int(yc) + r + 1)):
-                for x in range(x0, min(w, int(xc) + r + 1)):
-                    v = visits[y, x]
-                    if v > 0 and hits[y, x] > free_threshold * v:
+            y1, x1 = min(h, int(yc) + r + 1), min(w, int(xc) + r + 1)
+            if table[y1, x1] - table[y0, x1] - table[y1, x0] + table[y0, x0] == 0:
+                clear[by, bx] = True
+                continue
+            ok = True
+            for y in range(y0, y1):
+                for x in range(x0, x1):
+                    if solid[y, x]:
                         dy, dx = y + 0.5 - yc, x + 0.5 - xc
                         if dy * dy + dx * dx < reach:
                             ok = False
