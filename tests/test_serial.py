@@ -121,6 +121,7 @@ def test_a_serial_run_trains_counts_everything_and_repeats_for_a_seed(tmp_path):
         "frontier_field_margin": 1,
         "map_crop": 0,
         "map_crop_cell": 0.1,
+        "frontier_clearance": 0.0,
     }
     again = train_serial(tiny_run(tmp_path / "b", steps=160, seed=3))
     assert _trace(tmp_path / "a") == _trace(tmp_path / "b")
