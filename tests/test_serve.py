@@ -16,10 +16,12 @@ from curiosity_mapper.cli.base import cli_argv
 from curiosity_mapper.common import keys
 from curiosity_mapper.common.codec import decode, encode, pack_weights
 from curiosity_mapper.common.policy import load_policy
+from curiosity_mapper.common.spec import EnvironmentSpec
 from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port, open_session
 
 POLICY = "results/policies/curiosity_env1.pt"
 GENERAL = "results/policies/curiosity_general.pt"  # issue 17's shipped explorer
+ORACLE_GENERAL = "results/policies/oracle_general.pt"  # run 21: the oracle reward, clearance 0.25
 
 
 @pytest.fixture(scope="module", params=["aiohttp", "uvicorn", "stdlib"])
@@ -448,21 +450,23 @@ def test_bench_serve_under_load_reports_one_line_per_point(kind):
     assert records[0]["http_server"] == kind and records[0]["load_generator"] == "python"
 
 
-def test_the_shipped_general_explorer_is_served_with_its_layout():
-    """Issue 17's file: actor only, 328 values (Eq. 8 + 8 frontier sectors + 8
-    field directions + a 15 x 15 map crop), answered over HTTP as its own
-    network answers."""
-    assert set(torch.load(GENERAL, map_location="cpu", weights_only=False)) == {
+@pytest.mark.parametrize("path, clearance", [(GENERAL, 0.0), (ORACLE_GENERAL, 0.25)])
+def test_the_shipped_general_explorers_are_served_with_their_layout(path, clearance):
+    """Issue 17's files: actor only, 328 values (Eq. 8 + 8 frontier sectors + 8
+    field directions + a 15 x 15 map crop), the frontier clearance they were
+    trained with in the spec, answered over HTTP as their own network answers."""
+    assert set(torch.load(path, map_location="cpu", weights_only=False)) == {
         "format",
         "actor",
         "meta",
     }  # no critic, no optimiser: what a robot needs and no more
-    actor, meta = load_policy(GENERAL)
+    actor, meta = load_policy(path)
     assert meta["obs_dim"] == 328
     assert (meta["spec"]["frontier_sectors"], meta["spec"]["frontier_field"]) == (8, 8)
     assert (meta["spec"]["map_crop"], meta["spec"]["map_crop_cell"]) == (15, 0.1)
+    assert EnvironmentSpec.from_meta(meta).frontier_clearance == clearance
     port = free_tcp_port()
-    proc, up = start_server(GENERAL, port, f"serve{port}")
+    proc, up = start_server(path, port, f"serve{port}")
     try:
         status, doc = http_call(up, "GET", "/info")
         assert status == 200 and doc["observation_size"] == 328
