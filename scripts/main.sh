@@ -3,7 +3,9 @@
 # whole system (router, SLAM service, learner and two actors as processes over
 # Zenoh on loopback), an evaluation of what it learned on the unseen env2 (the
 # RBPF in the loop), a demo episode picture, and the shipped general explorer
-# (results/policies/curiosity_general.pt) on env3, a flat it never trained on.
+# (results/policies/curiosity_general.pt) and the oracle-reward explorer that meets
+# issue 17's targets (results/policies/oracle_general.pt), each on env3, a flat
+# they never trained on.
 # Extra arguments go to train.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -20,10 +22,12 @@ mv runs/quickstart.train.json runs/quickstart/train.json
 curiosity-mapper evaluate --policy "$checkpoint" --world env2 --starts 1 --runs 1 \
     --max-actions 150 --out runs/quickstart/eval --json
 curiosity-mapper demo --world env1 --out runs/quickstart --json
-# The shipped explorer trained across procedural flats (issue 17), on env3, a flat it
-# never saw, with the RBPF in the loop.
+# The shipped explorers trained across procedural flats (issue 17), on env3, a flat
+# they never saw, with the RBPF in the loop.
 curiosity-mapper evaluate --policy results/policies/curiosity_general.pt --world env3 \
+    --starts 1 --runs 1 --out runs/quickstart/general --json
+curiosity-mapper evaluate --policy results/policies/oracle_general.pt --world env3 \
     --starts 1 --runs 1 --out runs/quickstart/general --json
 echo "pictures: runs/quickstart/curves.png (training curves), runs/quickstart/eval/ (the" \
     "learned policy on env2), runs/quickstart/demo_env1.png, runs/quickstart/general/ (the" \
-    "shipped general explorer on env3)" >&2
+    "shipped general explorers on env3)" >&2
