@@ -24,10 +24,10 @@ curiosity-mapper evaluate --policy "$checkpoint" --world env2 --starts 1 --runs 
 curiosity-mapper demo --world env1 --out runs/quickstart --json
 # The shipped explorers trained across procedural flats (issue 17), on env3, a flat
 # they never saw, with the RBPF in the loop.
-curiosity-mapper evaluate --policy results/policies/curiosity_general.pt --world env3 \
-    --starts 1 --runs 1 --out runs/quickstart/general --json
-curiosity-mapper evaluate --policy results/policies/oracle_general.pt --world env3 \
-    --starts 1 --runs 1 --out runs/quickstart/general --json
+for explorer in curiosity_general oracle_general; do
+  curiosity-mapper evaluate --policy "results/policies/$explorer.pt" --world env3 \
+      --starts 1 --runs 1 --out runs/quickstart/general --json
+done
 echo "pictures: runs/quickstart/curves.png (training curves), runs/quickstart/eval/ (the" \
     "learned policy on env2), runs/quickstart/demo_env1.png, runs/quickstart/general/ (the" \
     "shipped general explorers on env3)" >&2
