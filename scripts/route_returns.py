@@ -11,7 +11,7 @@ what that reward asks for, not a failure to learn it, and no amount of
 training on it would shorten the path.
 
     python scripts/route_returns.py results/policies/curiosity_general.pt \\
-        results/policies/oracle_general.pt --out /tmp/rr
+        run21_s1=results/general/run21/s1/selected_policy.pt --out /tmp/rr
 
 Per route: metres, actions, completeness, crash, and per reward the
 undiscounted sum and the return discounted by the learner's gamma (0.99).
@@ -123,6 +123,37 @@ def summary(rows: list[dict], names: list[str]) -> dict:
     return out
 
 
+def length_sensitivity(rows: list[dict], names: list[str]) -> dict:
+    """Per reward, over every (flat, policy) pair: how the route's return
+    beyond frontier's goes with its length over frontier's (the correlation,
+    and the least-squares slope per 1 x of frontier's length). A reward that
+    asks for the short way pays less as the route grows: a negative slope."""
+    out = {}
+    ratio = np.array(
+        [
+            r[n]["length_m"] / max(r["frontier"]["length_m"], 1e-9)
+            for r in rows
+            for n in names
+            if n != "frontier"
+        ]
+    )
+    for k in REWARDS:
+        diff = np.array(
+            [
+                r[n]["return"][k] - r["frontier"]["return"][k]
+                for r in rows
+                for n in names
+                if n != "frontier"
+            ]
+        )
+        ok = len(diff) > 2 and diff.std() > 0 and ratio.std() > 0
+        out[k] = {
+            "correlation": round(float(np.corrcoef(ratio, diff)[0, 1]), 3) if ok else None,
+            "slope_per_x": round(float(np.polyfit(ratio, diff, 1)[0]), 3) if ok else None,
+        }
+    return out
+
+
 def draw(doc: dict, path: Path) -> None:
     names = list(doc["summary"])
     rewards = list(REWARDS)
@@ -156,15 +187,24 @@ def draw(doc: dict, path: Path) -> None:
     plt.close(fig)
 
 
+def finish(doc: dict) -> dict:
+    """The summaries of a document's rows (also for rows read back)."""
+    names = [k for k in doc["rows"][0] if k != "world"]
+    doc["summary"] = summary(doc["rows"], names)
+    doc["length_sensitivity"] = length_sensitivity(doc["rows"], names)
+    return doc
+
+
 def route_returns(policies: list[str], world: str, log=print) -> dict:
     worlds = expand_worlds(world)
     check_validation_only(worlds)
     gamma = DDPGConfig().gamma
     cfgs = {"frontier": (EnvConfig(completeness_goal=EVAL_GOAL), "frontier")}
-    for p in policies:
-        name = Path(p).stem
+    for item in policies:
+        name, _, p = item.rpartition("=")
+        name = name or Path(p).stem
         if name in cfgs:
-            raise ConfigError(f"two explorers are named {name}; rename one file")
+            raise ConfigError(f"two explorers are named {name}; name them (NAME=FILE)")
         cfgs[name] = (eval_config_for(p)[0], p)
     rows = []
     for w in worlds:
@@ -181,25 +221,35 @@ def route_returns(policies: list[str], world: str, log=print) -> dict:
                 for n in cfgs
             )
         )
-    return {
+    doc = {
         "world": world,
         "gamma": gamma,
         "policies": policies,
         "rewards": RewardConfig().__dict__,
         "rows": rows,
-        "summary": summary(rows, list(cfgs)),
     }
+    return finish(doc)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("policies", nargs="+", help="policy files (frontier is always driven)")
+    ap.add_argument(
+        "policies", nargs="*", help="policy files, or NAME=FILE (frontier is always driven)"
+    )
+    ap.add_argument(
+        "--rows", help="an earlier route_returns.json: summarise and draw its rows again"
+    )
     ap.add_argument("--world", default="flat:validation:30", help="validation flats only")
     ap.add_argument("--out", default=".", help="folder for the JSON and the picture")
     args = ap.parse_args()
     try:
-        doc = route_returns(args.policies, args.world)
-    except ConfigError as e:
+        if args.rows:
+            doc = finish(json.loads(Path(args.rows).read_text()))
+        elif args.policies:
+            doc = route_returns(args.policies, args.world)
+        else:
+            raise ConfigError("name one or more policy files, or --rows FILE")
+    except (ConfigError, OSError, ValueError, KeyError, IndexError) as e:
         sys.exit(f"route_returns: {e}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -213,6 +263,8 @@ def main() -> None:
             f"{s['crashes']} crashes, {s['novel_positions_mean']:.1f} novel positions; "
             f"returns {ret}" + (f"; above frontier's on {above} flats" if above else "")
         )
+    for k, v in doc["length_sensitivity"].items():
+        print(f"{k}: return beyond frontier's against route length: {v}")
     print(f"-> {out / 'route_returns.json'} / .png")
 
 

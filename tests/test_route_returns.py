@@ -94,3 +94,22 @@ def test_refuses_test_worlds_and_two_files_of_one_name(tmp_path):
 
 def _script():
     return load_script("route_returns")
+
+
+def test_length_sensitivity_is_the_slope_of_return_over_route_length():
+    mod = _script()
+
+    def run(length, ret):
+        r = {k: ret for k in ("curiosity", "sparse", "oracle", "infogain")}
+        return {"length_m": length, "completeness": 0.99, "crashed": False,
+                "novel_positions": 3, "return": r, "sum": r}  # fmt: skip
+
+    # Every metre over frontier's 10 m costs 0.5 of return: slope -5 per 1 x.
+    rows = [{"world": f"flat:{i}", "frontier": run(10, 20.0), "p": run(10 + i, 20.0 - 0.5 * i)}
+            for i in range(1, 6)]  # fmt: skip
+    doc = mod.finish({"rows": rows})
+    assert doc["length_sensitivity"]["oracle"]["slope_per_x"] == pytest.approx(-5.0)
+    assert doc["length_sensitivity"]["oracle"]["correlation"] == pytest.approx(-1.0)
+    assert doc["summary"]["p"]["return_above_frontier"]["curiosity"] == 0
+    flat = [{"world": "a", "frontier": run(10, 5.0), "p": run(12, 5.0)}] * 3
+    assert mod.finish({"rows": flat})["length_sensitivity"]["curiosity"]["slope_per_x"] is None
