@@ -147,9 +147,13 @@ def length_sensitivity(rows: list[dict], names: list[str]) -> dict:
             ]
         )
         ok = len(diff) > 2 and diff.std() > 0 and ratio.std() > 0
+        slope = float(np.polyfit(ratio, diff, 1)[0]) if ok else None
+        base = float(np.mean([r["frontier"]["return"][k] for r in rows]))
         out[k] = {
             "correlation": round(float(np.corrcoef(ratio, diff)[0, 1]), 3) if ok else None,
-            "slope_per_x": round(float(np.polyfit(ratio, diff, 1)[0]), 3) if ok else None,
+            "slope_per_x": None if slope is None else round(slope, 3),
+            # the slope as a share of frontier route's mean return
+            "slope_share": None if slope is None or base == 0 else round(slope / abs(base), 3),
         }
     return out
 

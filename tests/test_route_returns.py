@@ -110,6 +110,7 @@ def test_length_sensitivity_is_the_slope_of_return_over_route_length():
     doc = mod.finish({"rows": rows})
     assert doc["length_sensitivity"]["oracle"]["slope_per_x"] == pytest.approx(-5.0)
     assert doc["length_sensitivity"]["oracle"]["correlation"] == pytest.approx(-1.0)
+    assert doc["length_sensitivity"]["oracle"]["slope_share"] == pytest.approx(-0.25)
     assert doc["summary"]["p"]["return_above_frontier"]["curiosity"] == 0
     flat = [{"world": "a", "frontier": run(10, 5.0), "p": run(12, 5.0)}] * 3
     assert mod.finish({"rows": flat})["length_sensitivity"]["curiosity"]["slope_per_x"] is None
