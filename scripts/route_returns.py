@@ -37,7 +37,12 @@ from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig  # noqa: 
 from curiosity_mapper.actors.rewards import REWARDS, RewardConfig, make_reward  # noqa: E402
 from curiosity_mapper.common.catalog import expand_worlds  # noqa: E402
 from curiosity_mapper.common.errors import ConfigError  # noqa: E402
-from curiosity_mapper.evaluate import EVAL_GOAL, eval_config_for, make_policy  # noqa: E402
+from curiosity_mapper.evaluate import (  # noqa: E402
+    EVAL_GOAL,
+    eval_config_for,
+    make_policy,
+    run_episode,
+)
 from curiosity_mapper.learner.config import DDPGConfig  # noqa: E402
 from curiosity_mapper.validate import check_validation_only  # noqa: E402
 
@@ -74,21 +79,12 @@ def drive(cfg: EnvConfig, spec: str, world: str, gamma: float) -> dict:
     """One run from start 0 with every reward tapped."""
     env = ApartmentExploreEnv(replace(cfg, pose_source="truth", explored_stop=0), world=world)
     tap = env.reward_fn = RewardTap(env.reward_fn, env.cfg.rewards)
-    policy = make_policy(spec, env, 0)
-    obs, info = env.reset(seed=0, options={"start": 0})
-    policy.reset()
-    done = False
-    while not done:
-        action = policy(obs)
-        if policy.finished:  # the frontier explorer has nothing left
-            break
-        obs, _, terminated, truncated, info = env.step(action)
-        done = terminated or truncated
+    run = run_episode(env, make_policy(spec, env, 0), start=0, seed=0)  # evaluate's episode
     out = {
-        "length_m": round(float(env.length), 3),
-        "actions": int(env.actions),
-        "completeness": round(env.map_completeness(), 4),
-        "crashed": bool(info.get("crashed", False)),
+        "length_m": run["length_m"],
+        "actions": run["actions"],
+        "completeness": run["completeness"],
+        "crashed": run["crashed"],
         # the curiosity reward pays at novel positions only (Eq. 10)
         "novel_positions": int(sum(p > 0 for p in tap.paid["curiosity"][: env.actions])),
         "sum": {k: round(float(np.sum(v)), 3) for k, v in tap.paid.items()},
