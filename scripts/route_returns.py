@@ -119,29 +119,25 @@ def summary(rows: list[dict], names: list[str]) -> dict:
     return out
 
 
+def against_frontier(rows: list[dict], name: str, reward: str) -> tuple[np.ndarray, np.ndarray]:
+    """Per flat: ``name``'s route length over frontier's, and its return under
+    ``reward`` beyond frontier route's."""
+    ratio = np.array([r[name]["length_m"] / max(r["frontier"]["length_m"], 1e-9) for r in rows])
+    diff = np.array([r[name]["return"][reward] - r["frontier"]["return"][reward] for r in rows])
+    return ratio, diff
+
+
 def length_sensitivity(rows: list[dict], names: list[str]) -> dict:
     """Per reward, over every (flat, policy) pair: how the route's return
     beyond frontier's goes with its length over frontier's (the correlation,
     and the least-squares slope per 1 x of frontier's length). A reward that
     asks for the short way pays less as the route grows: a negative slope."""
     out = {}
-    ratio = np.array(
-        [
-            r[n]["length_m"] / max(r["frontier"]["length_m"], 1e-9)
-            for r in rows
-            for n in names
-            if n != "frontier"
-        ]
-    )
+    policies = [n for n in names if n != "frontier"]
     for k in REWARDS:
-        diff = np.array(
-            [
-                r[n]["return"][k] - r["frontier"]["return"][k]
-                for r in rows
-                for n in names
-                if n != "frontier"
-            ]
-        )
+        pairs = [against_frontier(rows, n, k) for n in policies]
+        ratio = np.concatenate([p[0] for p in pairs])
+        diff = np.concatenate([p[1] for p in pairs])
         ok = len(diff) > 2 and diff.std() > 0 and ratio.std() > 0
         slope = float(np.polyfit(ratio, diff, 1)[0]) if ok else None
         base = float(np.mean([r["frontier"]["return"][k] for r in rows]))
@@ -170,11 +166,7 @@ def draw(doc: dict, path: Path) -> None:
     for n in names:
         if n == "frontier":
             continue
-        x = [r["frontier"]["length_m"] for r in doc["rows"]]
-        y = [
-            r[n]["return"]["curiosity"] - r["frontier"]["return"]["curiosity"] for r in doc["rows"]
-        ]
-        ratio = [r[n]["length_m"] / max(f, 1e-9) for r, f in zip(doc["rows"], x, strict=True)]
+        ratio, y = against_frontier(doc["rows"], n, "curiosity")
         b.scatter(ratio, y, s=20, label=n)
     b.axhline(0, color="grey", lw=0.8)
     b.axvline(1.2, color="grey", lw=0.8, ls="--")
