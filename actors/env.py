@@ -222,23 +222,6 @@ class ApartmentExploreEnv(gym.Env):
             raise ConfigError(
                 f"--frontier-field-margin is >= 1 block, got {cfg.frontier_field_margin}"
             )
-        if cfg.rewards.clearance_speed_power < 0 or (
-            cfg.rewards.clearance_speed_power > 0 and cfg.rewards.clearance_penalty <= 0
-        ):
-            raise ConfigError(
-                "--rewards.clearance-speed-power weights the clearance penalty: it needs a "
-                "value >= 0 and, when above 0, --rewards.clearance-penalty above 0; got "
-                f"{cfg.rewards.clearance_speed_power:g} and {cfg.rewards.clearance_penalty:g}"
-            )
-        if cfg.rewards.clearance_penalty < 0 or (
-            cfg.rewards.clearance_penalty > 0
-            and cfg.rewards.clearance_distance <= cfg.crash_distance
-        ):
-            raise ConfigError(
-                "the clearance penalty needs a value >= 0 and --rewards.clearance-distance "
-                f"above the crash distance ({cfg.crash_distance:g} m), got "
-                f"{cfg.rewards.clearance_penalty:g} and {cfg.rewards.clearance_distance:g} m"
-            )
         shaping = cfg.rewards.frontier_potential
         # The potential reads the path cost the env's frontier map keeps.
         self.potential = (
@@ -399,7 +382,7 @@ class ApartmentExploreEnv(gym.Env):
         self.trajectory.append(self.sim.pose.copy())
         self.estimates.append(est.pose.copy())
         crashed = collided or float(self.sim.ranges.min()) <= self.cfg.crash_distance
-        ctx = self._context(est, previous, crashed, speed=float(action[0]))
+        ctx = self._context(est, previous, crashed)
         reward = float(self.reward_fn(ctx))
         bonus = self.visits.visit(est.pose) if self.visits is not None and not crashed else 0.0
         reward += bonus
@@ -478,9 +461,7 @@ class ApartmentExploreEnv(gym.Env):
             f"completeness {100 * (est.completeness if est else 0):.1f} %",
         )
 
-    def _context(
-        self, est: PoseEstimate, previous: PoseEstimate, crashed: bool, speed: float = 0.0
-    ) -> RewardContext:
+    def _context(self, est: PoseEstimate, previous: PoseEstimate, crashed: bool) -> RewardContext:
         return RewardContext(
             pose=est.pose,
             ranges=self.sim.ranges,
@@ -491,8 +472,6 @@ class ApartmentExploreEnv(gym.Env):
             map_cells=self._footprint_cells,
             completed=est.completeness >= self.cfg.completeness_goal,
             crashed=crashed,
-            crash_distance=self.cfg.crash_distance,
-            speed=speed,
         )
 
     def _observe(self, est: PoseEstimate) -> np.ndarray:

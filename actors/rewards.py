@@ -41,18 +41,6 @@ class RewardConfig:
         "all its episodes",
     )
     visit_cell: float = param(0.5, "visit bonus: cell size, m")
-    clearance_penalty: float = param(
-        0.0,
-        "not in the paper (0: off): paid (as a cost) every non-terminal step in which the "
-        "nearest reading is inside clearance_distance, this much at the crash distance and "
-        "falling linearly to 0 at clearance_distance",
-    )
-    clearance_distance: float = param(0.4, "clearance penalty: no cost beyond this reading, m")
-    clearance_speed_power: float = param(
-        0.0,
-        "clearance penalty: times (commanded v / v_max) ** this (0: off, the cost of being "
-        "near; 2: the kinetic energy an impact would carry, so slowing down near walls pays)",
-    )
     frontier_potential: float = param(
         0.0,
         "not in the paper (0: off): potential-based shaping, reward per metre the path to "
@@ -79,8 +67,6 @@ class RewardContext:
     map_cells: int  # footprint cells the map should reach (normalises entropy)
     completed: bool
     crashed: bool
-    crash_distance: float = 0.2  # the env's z_min (the clearance penalty's full-cost line)
-    speed: float = 0.0  # the step's commanded linear speed, a fraction of v_max (action 0)
 
     @property
     def completeness_gain(self) -> float:
@@ -241,7 +227,7 @@ class Reward(abc.ABC):
             return self.cfg.completed_bonus
         if ctx.crashed:
             return self.cfg.crash_penalty
-        return self.shaping(ctx) + self.map_gain(ctx) - self.clearance_cost(ctx)
+        return self.shaping(ctx) + self.map_gain(ctx)
 
     def map_gain(self, ctx: RewardContext) -> float:
         """The optional map-gain term, the same for every reward.
@@ -256,33 +242,6 @@ class Reward(abc.ABC):
         places the gain no longer pays for.
         """
         return self.cfg.gain_mix * ctx.completeness_gain
-
-    def clearance_cost(self, ctx: RewardContext) -> float:
-        """The optional proximity cost, the same for every reward.
-
-        A crash is a sparse event: its penalty reaches the critic only through
-        the few transitions that end in one, and once most of a flat is seen a
-        crash costs the agent little it expected to earn (issue 17). A cost
-        that grows as the nearest reading closes on the crash distance is
-        dense: every step near a wall says which way is safer, as the
-        proximity terms of learned collision avoidance do (Long et al. 2018).
-
-        Weighted by speed ** p, it is a cost on moving fast near walls rather
-        than on being there: a disk robot turning on the spot cannot hit one.
-        With p = 1 a passage costs the same at any speed (fewer steps, each
-        dearer); p = 2 makes the cost per metre grow with speed, so slowing
-        down through a narrow door pays, which is what a collision monitor
-        enforces from outside (issue 17: most flat crashes are door jambs
-        taken at speed).
-        """
-        span = self.cfg.clearance_distance - ctx.crash_distance
-        if self.cfg.clearance_penalty <= 0 or span <= 0:
-            return 0.0
-        closeness = (self.cfg.clearance_distance - float(np.min(ctx.ranges))) / span
-        cost = self.cfg.clearance_penalty * float(np.clip(closeness, 0.0, 1.0))
-        if self.cfg.clearance_speed_power > 0:
-            cost *= min(max(ctx.speed, 0.0), 1.0) ** self.cfg.clearance_speed_power
-        return cost
 
     @abc.abstractmethod
     def shaping(self, ctx: RewardContext) -> float:

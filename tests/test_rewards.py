@@ -26,7 +26,6 @@ def ctx(
     crashed=False,
     completed=False,
     min_range=2.0,
-    speed=0.0,
 ):
     return RewardContext(
         pose=np.array([x, y, 0.0]),
@@ -38,7 +37,6 @@ def ctx(
         map_cells=1000,
         completed=completed,
         crashed=crashed,
-        speed=speed,
     )
 
 
@@ -228,95 +226,6 @@ def test_env_visit_bonus_is_lifelong_additive_and_off_by_default():
         # spinning on the spot: one cell, its count carried over from episode to episode
         n = 30 * episode + np.arange(1, 31)
         np.testing.assert_allclose([s[4]["visit_bonus"] for s in steps], 0.5 / np.sqrt(n))
-
-
-@pytest.mark.parametrize("cls", [SparseReward, OracleReward, InfoGainReward, CuriosityReward])
-def test_clearance_penalty_grows_towards_the_crash_line_for_every_reward(cls):
-    cfg = RewardConfig(clearance_penalty=2.0, clearance_distance=0.4)
-
-    def paid(min_range):
-        reward = cls(cfg)
-        reward.reset(ctx(), np.random.default_rng(0))
-        plain = cls(RewardConfig())
-        plain.reset(ctx(), np.random.default_rng(0))
-        at = ctx(completeness=0.4, prev_c=0.4, entropy=1000.0, min_range=min_range)
-        return reward(at) - plain(at)
-
-    assert paid(0.5) == 0.0 and paid(0.4) == 0.0  # outside the band: nothing
-    assert paid(0.3) == pytest.approx(-1.0)  # half way to the 0.2 m crash line
-    assert paid(0.2001) == pytest.approx(-2.0, abs=1e-2)
-    assert paid(0.35) > paid(0.3) > paid(0.25)  # monotone
-    # the terminal cases are not touched by it
-    reward = cls(cfg)
-    reward.reset(ctx(), np.random.default_rng(0))
-    assert reward(ctx(crashed=True, min_range=0.1)) == cfg.crash_penalty
-
-
-def test_clearance_penalty_off_by_default():
-    reward = SparseReward(RewardConfig())
-    assert reward(ctx(min_range=0.21)) == 0.0
-
-
-def test_a_speed_weighted_clearance_penalty_costs_moving_fast_near_walls_not_being_there():
-    cfg = RewardConfig(clearance_penalty=2.0, clearance_distance=0.4, clearance_speed_power=2.0)
-    reward = SparseReward(cfg)
-    assert reward(ctx(min_range=0.3, speed=0.0)) == 0.0  # turning on the spot is free
-    assert reward(ctx(min_range=0.3, speed=1.0)) == pytest.approx(-1.0)  # the unweighted cost
-    assert reward(ctx(min_range=0.3, speed=0.5)) == pytest.approx(-0.25)  # (1/2) ** 2
-    assert reward(ctx(min_range=0.5, speed=1.0)) == 0.0  # beyond the band: nothing at any speed
-    # With p = 2 the cost per metre (per step / step length) grows with speed.
-    per_metre = [-reward(ctx(min_range=0.3, speed=v)) / v for v in (0.25, 0.5, 1.0)]
-    assert per_metre == sorted(per_metre) and per_metre[0] < per_metre[-1]
-    # p = 0 (the default) is the plain penalty, whatever the speed.
-    plain = SparseReward(RewardConfig(clearance_penalty=2.0, clearance_distance=0.4))
-    assert plain(ctx(min_range=0.3, speed=0.0)) == pytest.approx(-1.0)
-
-
-def test_env_weights_the_clearance_penalty_by_the_commanded_speed():
-    from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig
-
-    with pytest.raises(ConfigError, match="speed-power"):
-        ApartmentExploreEnv(EnvConfig(rewards=RewardConfig(clearance_speed_power=-1.0)))
-    with pytest.raises(ConfigError, match="clearance-penalty above 0"):  # it would weight nothing
-        ApartmentExploreEnv(EnvConfig(rewards=RewardConfig(clearance_speed_power=2.0)))
-    rewards = RewardConfig(clearance_penalty=1.0, clearance_distance=0.6, clearance_speed_power=2.0)
-    env = ApartmentExploreEnv(EnvConfig(reward="sparse", rewards=rewards))
-    env.reset(seed=3)
-    paid = []
-    for t in range(400):  # 0.6 v_max into the nearest wall, standing still every other step
-        speed = 0.6 if t % 2 == 0 else 0.0
-        _, reward, terminated, _, info = env.step(np.array([speed, 0.0], dtype=np.float32))
-        if terminated:
-            break
-        closeness = max(0.0, (0.6 - float(env.sim.ranges.min())) / 0.4)
-        assert reward == pytest.approx(-closeness * speed**2, abs=1e-6)
-        paid.append((speed, reward))
-    assert info["crashed"]
-    assert any(r < 0 for v, r in paid if v > 0)  # it came near the wall and paid there
-    assert all(r == 0 for v, r in paid if v == 0)  # standing still near it cost nothing
-
-
-def test_env_pays_the_clearance_penalty_and_refuses_a_band_below_the_crash_line():
-    from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig
-    from curiosity_mapper.common.errors import ConfigError
-
-    with pytest.raises(ConfigError, match="clearance"):
-        ApartmentExploreEnv(
-            EnvConfig(rewards=RewardConfig(clearance_penalty=1.0, clearance_distance=0.1))
-        )
-    env = ApartmentExploreEnv(
-        EnvConfig(
-            reward="sparse", rewards=RewardConfig(clearance_penalty=1.0, clearance_distance=0.6)
-        )
-    )
-    env.reset(seed=3)
-    for _ in range(200):  # full speed ahead: into the nearest wall
-        _, reward, terminated, _, info = env.step(np.array([1.0, 0.0], dtype=np.float32))
-        nearest = float(env.sim.ranges.min())
-        if terminated:
-            break
-        assert reward == pytest.approx(-max(0.0, (0.6 - nearest) / 0.4))
-    assert info["crashed"]
 
 
 def test_the_frontier_potential_telescopes_and_is_zero_at_the_end():
