@@ -47,7 +47,6 @@ from curiosity_mapper.actors.rewards import (
     NoveltyBuffer,
     RewardConfig,
     RewardContext,
-    VisitCounts,
     make_reward,
 )
 from curiosity_mapper.common.catalog import is_pool, resolve_world
@@ -248,12 +247,6 @@ class ApartmentExploreEnv(gym.Env):
         )
         self._unreachable = 0  # actions in a row without a reachable frontier
         self.reward_fn = make_reward(cfg.reward, cfg.rewards)
-        # Across episodes (never reset): the optional lifelong exploration bonus.
-        self.visits = (
-            VisitCounts(cfg.rewards.visit_cell, cfg.rewards.visit_bonus)
-            if cfg.rewards.visit_bonus > 0
-            else None
-        )
         # The memory of novel positions the sectors read: the curiosity reward's
         # own buffer, or (only when sectors are asked for) one the env keeps by
         # the same rule for the other rewards, so they see the same observation.
@@ -384,8 +377,6 @@ class ApartmentExploreEnv(gym.Env):
         crashed = collided or float(self.sim.ranges.min()) <= self.cfg.crash_distance
         ctx = self._context(est, previous, crashed)
         reward = float(self.reward_fn(ctx))
-        bonus = self.visits.visit(est.pose) if self.visits is not None and not crashed else 0.0
-        reward += bonus
         if self._own_places:
             self.places.offer(
                 est.pose, float(self.sim.ranges.min()), self.cfg.rewards.wall_clearance
@@ -406,8 +397,6 @@ class ApartmentExploreEnv(gym.Env):
             reward += info["frontier_potential"]
         if lost:
             info["pose_source_lost"] = lost
-        if self.visits is not None:
-            info["visit_bonus"] = bonus
         if terminated or truncated:
             # The contract's completeness of the final map, measured against the
             # world's footprint (equal to the estimate with known poses); the

@@ -34,13 +34,6 @@ class RewardConfig:
         "added to any reward's shaping (curiosity + a map-gain term; 100 = oracle's scale)",
     )
     info_scale: float = param(100.0, "infogain: reward per unit of entropy drop / footprint bits")
-    visit_bonus: float = param(
-        0.0,
-        "lifelong exploration bonus (not in the paper; 0: off): + this / sqrt(visits) every "
-        "step, visits = how often this actor's pose estimate was in the current cell, over "
-        "all its episodes",
-    )
-    visit_cell: float = param(0.5, "visit bonus: cell size, m")
     frontier_potential: float = param(
         0.0,
         "not in the paper (0: off): potential-based shaping, reward per metre the path to "
@@ -134,36 +127,6 @@ class NoveltyBuffer:
         slot = self.size if self.size < self.capacity else int(self.rng.integers(self.capacity))
         self._points[slot] = np.asarray(xy)[:2]
         self.size = min(self.size + 1, self.capacity)
-
-
-class VisitCounts:
-    """Lifelong visit counts of an actor's estimated positions on a square grid.
-
-    The curiosity reward is episodic: its buffer starts empty every episode, so
-    nothing tells the agent which places it has never seen in any episode, and a
-    route that ends in a room whose novelty is used up is a fixed point no
-    exploration noise has to leave (issue 4). A count-based bonus beta /
-    sqrt(N(cell)) (Strehl & Littman's MBIE-EB; Tang et al. 2017 for deep RL) pays
-    for the rarely visited cells across episodes, so the edge of what training has
-    seen pulls the agent on. It fades as counts grow: where everything has been
-    visited often, the reward is the paper's again.
-    """
-
-    def __init__(self, cell: float, beta: float) -> None:
-        if cell <= 0 or beta < 0:
-            raise ConfigError(f"visit bonus needs cell > 0 and beta >= 0, got {cell}, {beta}")
-        self.cell, self.beta = cell, beta
-        self.counts: dict[tuple[int, int], int] = {}
-
-    def key(self, xy: np.ndarray) -> tuple[int, int]:
-        return int(np.floor(xy[0] / self.cell)), int(np.floor(xy[1] / self.cell))
-
-    def visit(self, xy: np.ndarray) -> float:
-        """Count a visit to ``xy``'s cell and return the bonus for it."""
-        k = self.key(xy)
-        n = self.counts.get(k, 0) + 1
-        self.counts[k] = n
-        return self.beta / np.sqrt(n)
 
 
 class FrontierPotential:

@@ -5,7 +5,6 @@ from gymnasium.utils.env_checker import check_env
 
 from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig
 from curiosity_mapper.actors.policies import WanderPolicy
-from curiosity_mapper.actors.rewards import RewardConfig
 from curiosity_mapper.wiring import ENV_ID
 
 
@@ -46,10 +45,8 @@ def test_truncated_after_max_actions_not_terminated():
     assert not terminated and truncated and info["actions"] == 20
 
 
-@pytest.mark.parametrize("visit_bonus", [0.0, 0.5])
-def test_crash_terminates_with_the_penalty(visit_bonus):
-    # with the visit bonus on, a crash is not sweetened
-    env = ApartmentExploreEnv(EnvConfig(rewards=RewardConfig(visit_bonus=visit_bonus)))
+def test_crash_terminates_with_the_penalty():
+    env = ApartmentExploreEnv(EnvConfig())
     env.reset(seed=0)
     for _ in range(100):
         _, reward, terminated, truncated, info = env.step(

@@ -10,7 +10,6 @@ from curiosity_mapper.actors.rewards import (
     RewardConfig,
     RewardContext,
     SparseReward,
-    VisitCounts,
     make_reward,
 )
 from curiosity_mapper.common.errors import ConfigError
@@ -187,45 +186,6 @@ def test_novelty_sectors_name_the_nearest_remembered_position_per_direction():
         np.testing.assert_allclose(
             buf.sectors(pose, count, 4.0), _sectors_twin(pts, pose, count, 4.0), atol=1e-6
         )
-
-
-def test_visit_counts_pay_beta_over_root_visits_per_cell():
-    visits = VisitCounts(cell=0.5, beta=0.2)
-    assert visits.visit(np.array([0.1, 0.1])) == pytest.approx(0.2)
-    assert visits.visit(np.array([0.4, 0.3])) == pytest.approx(0.2 / np.sqrt(2))  # same cell
-    assert visits.visit(np.array([0.6, 0.1])) == pytest.approx(0.2)  # the next cell
-    assert visits.visit(np.array([-0.1, 0.1])) == pytest.approx(0.2)  # negative side: its own
-    for _ in range(7):
-        last = visits.visit(np.array([0.2, 0.2]))
-    assert last == pytest.approx(0.2 / 3)  # the 9th visit
-    assert visits.counts == {(0, 0): 9, (1, 0): 1, (-1, 0): 1}
-    with pytest.raises(ValueError, match="visit bonus"):
-        VisitCounts(cell=0.0, beta=0.1)
-
-
-def test_env_visit_bonus_is_lifelong_additive_and_off_by_default():
-    from dataclasses import replace
-
-    from curiosity_mapper.actors.env import ApartmentExploreEnv
-
-    def spin(env, steps):
-        return [env.step(np.array([0.0, 0.3])) for _ in range(steps)]
-
-    plain = ApartmentExploreEnv(max_actions=30)
-    plain.reset(seed=0)
-    base = spin(plain, 30)
-    assert plain.visits is None and "visit_bonus" not in base[-1][4]
-
-    cfg = plain.cfg
-    env = ApartmentExploreEnv(replace(cfg, rewards=replace(cfg.rewards, visit_bonus=0.5)))
-    for episode in range(2):
-        env.reset(seed=0)
-        steps = spin(env, 30)
-        for (_, r0, *_), (_, r, _, _, info) in zip(base, steps, strict=True):
-            assert r == pytest.approx(r0 + info["visit_bonus"])  # the paper's reward + bonus
-        # spinning on the spot: one cell, its count carried over from episode to episode
-        n = 30 * episode + np.arange(1, 31)
-        np.testing.assert_allclose([s[4]["visit_bonus"] for s in steps], 0.5 / np.sqrt(n))
 
 
 def test_the_frontier_potential_telescopes_and_is_zero_at_the_end():
