@@ -20,4 +20,17 @@ In the repository the roles keep their top-level folders (``common/``,
 under this package.
 """
 
+import gymnasium
+
 __version__ = "0.2.0"
+
+ENV_ID = "curiosity_mapper/ApartmentExplore-v0"
+"""The Gymnasium id of the exploration env; ``gymnasium.make`` takes EnvConfig
+fields as keyword arguments, and ``symmetric_actions=True`` for a [-1, 1]
+action box (see :func:`curiosity_mapper.wiring.make_env`)."""
+
+# Registered by name: the env, and the torch and numba it needs, load on the
+# first make, not on this import. Gymnasium's module-prefixed id
+# ("curiosity_mapper:curiosity_mapper/ApartmentExplore-v0") imports this module.
+if ENV_ID not in gymnasium.registry:
+    gymnasium.register(id=ENV_ID, entry_point="curiosity_mapper.wiring:make_env")

@@ -12,14 +12,15 @@ from collections.abc import Callable
 from dataclasses import replace
 
 import gymnasium
+import numpy as np
 
+from curiosity_mapper import ENV_ID as ENV_ID  # re-exported: the Gymnasium id
 from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig
 from curiosity_mapper.common.errors import ConfigError
 from curiosity_mapper.common.interfaces import PoseSource
 from curiosity_mapper.common.sim import Simulator
 
 IN_PROCESS = ("truth", "rbpf")
-ENV_ID = "curiosity_mapper/ApartmentExplore-v0"
 
 
 def in_process_pose_source(kind: str) -> Callable[[Simulator], PoseSource] | None:
@@ -34,13 +35,27 @@ def in_process_pose_source(kind: str) -> Callable[[Simulator], PoseSource] | Non
 
 
 def make_env(
-    cfg: EnvConfig | None = None, render_mode: str | None = None, **overrides
-) -> ApartmentExploreEnv:
+    cfg: EnvConfig | None = None,
+    render_mode: str | None = None,
+    symmetric_actions: bool = False,
+    **overrides,
+) -> gymnasium.Env:
     """An env whose ``pose_source`` name (truth or rbpf) is wired in; also the
-    Gymnasium entry point of :data:`ENV_ID`."""
+    Gymnasium entry point of :data:`ENV_ID`.
+
+    The env's action is the policy's raw outputs, forward speed in [0, 1] and
+    turn rate in [-1, 1]. ``symmetric_actions=True`` wraps it in a [-1, 1] box
+    for both (speed = (a + 1) / 2), the box Stable-Baselines3 expects.
+    """
     cfg = replace(cfg or EnvConfig(), **overrides)
     source = in_process_pose_source(cfg.pose_source)
-    return ApartmentExploreEnv(cfg, render_mode=render_mode, pose_source=source)
+    env = ApartmentExploreEnv(cfg, render_mode=render_mode, pose_source=source)
+    if not symmetric_actions:
+        return env
+    # float32 bounds: float64 ones make Gymnasium warn that it lowered their precision.
+    return gymnasium.wrappers.RescaleAction(
+        env, np.full(2, -1.0, np.float32), np.ones(2, np.float32)
+    )
 
 
 def remote_pose_source(session, namespace: str, client_id: str, service: str = ""):
@@ -58,7 +73,3 @@ def actor_pose_source(session, namespace: str, cfg):
     if cfg.slam == "remote":
         return remote_pose_source(session, namespace, cfg.actor_id, cfg.slam_service)
     return in_process_pose_source(cfg.slam)
-
-
-if ENV_ID not in gymnasium.registry:
-    gymnasium.register(id=ENV_ID, entry_point="curiosity_mapper.wiring:make_env")
