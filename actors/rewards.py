@@ -28,11 +28,6 @@ class RewardConfig:
     novelty_capacity: int = param(50, "novelty buffer size M; when full a random entry is dropped")
     wall_clearance: float = param(0.5, "no novel positions with a LiDAR reading below this, m")
     gain_scale: float = param(100.0, "oracle: reward per unit of completeness gain (100 = per %)")
-    gain_mix: float = param(
-        0.0,
-        "not in the paper (0: off): + this x completeness gain on every non-terminal step, "
-        "added to any reward's shaping (curiosity + a map-gain term; 100 = oracle's scale)",
-    )
     info_scale: float = param(100.0, "infogain: reward per unit of entropy drop / footprint bits")
     frontier_potential: float = param(
         0.0,
@@ -63,7 +58,7 @@ class RewardContext:
 
     @property
     def completeness_gain(self) -> float:
-        """zeta_t - zeta_{t-1}: what the oracle reward and the map-gain term pay for."""
+        """zeta_t - zeta_{t-1}: what the oracle reward pays for."""
         return self.completeness - self.previous_completeness
 
 
@@ -178,8 +173,6 @@ class Reward(abc.ABC):
     name = "base"
 
     def __init__(self, cfg: RewardConfig) -> None:
-        if cfg.gain_mix < 0:
-            raise ConfigError(f"--rewards.gain-mix is a reward, >= 0; got {cfg.gain_mix:g}")
         self.cfg = cfg
 
     def reset(self, ctx: RewardContext, rng: np.random.Generator) -> None:
@@ -190,21 +183,7 @@ class Reward(abc.ABC):
             return self.cfg.completed_bonus
         if ctx.crashed:
             return self.cfg.crash_penalty
-        return self.shaping(ctx) + self.map_gain(ctx)
-
-    def map_gain(self, ctx: RewardContext) -> float:
-        """The optional map-gain term, the same for every reward.
-
-        The curiosity reward pays for places the robot reaches, not for what it
-        sees: a room is worth driving into, although its door already showed
-        most of it. Frontier exploration maps rooms from their doors, and on
-        the validation flats the oracle reward's route to frontier's
-        completeness was 1.20 x frontier's where curiosity's was 1.31-1.47 x
-        (issue 17, run 18), but the oracle stalled more once the gain was used
-        up. Paying both asks the critic for the map soon and still for the
-        places the gain no longer pays for.
-        """
-        return self.cfg.gain_mix * ctx.completeness_gain
+        return self.shaping(ctx)
 
     @abc.abstractmethod
     def shaping(self, ctx: RewardContext) -> float:
