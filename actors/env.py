@@ -16,11 +16,8 @@ K x K more: that map around the robot in its own frame
 the policy's raw outputs, a sigmoid in [0, 1] (forward speed) and a tanh in
 [-1, 1] (turn rate).
 An episode ends (terminated) at completeness >= 0.93 or a crash, and is
-truncated after 500 actions. With ``rewards.frontier_potential`` > 0 the
-reward also carries a potential-based shaping term towards the nearest
-frontier (:class:`~curiosity_mapper.actors.rewards.FrontierPotential`, on the
-same map), reported in ``info["frontier_potential"]``. With ``explored_stop``
-N > 0 an episode also ends (terminated, ``info["explored"]``) once that map has
+truncated after 500 actions. With ``explored_stop`` N > 0 an episode also
+ends (terminated, ``info["explored"]``) once that map has
 had no reachable frontier for N actions in a row: the robot's own "nothing
 left to explore", the rule a frontier explorer stops by.
 
@@ -43,7 +40,6 @@ from curiosity_mapper.actors.map_sectors import FrontierMap
 from curiosity_mapper.actors.pose_sources import GroundTruthPoseSource
 from curiosity_mapper.actors.rewards import (
     CuriosityReward,
-    FrontierPotential,
     NoveltyBuffer,
     RewardConfig,
     RewardContext,
@@ -221,16 +217,9 @@ class ApartmentExploreEnv(gym.Env):
             raise ConfigError(
                 f"--frontier-field-margin is >= 1 block, got {cfg.frontier_field_margin}"
             )
-        shaping = cfg.rewards.frontier_potential
-        # The potential reads the path cost the env's frontier map keeps.
-        self.potential = (
-            FrontierPotential(shaping, cfg.rewards.potential_cap, cfg.rewards.potential_gamma)
-            if shaping
-            else None
-        )
         if cfg.explored_stop < 0:
             raise ConfigError(f"explored_stop must be >= 0 actions, got {cfg.explored_stop}")
-        want_cost = bool(shaping) or cfg.explored_stop > 0
+        want_cost = cfg.explored_stop > 0  # the stop reads the path cost to a frontier
         self.frontiers = (
             FrontierMap(
                 cfg.frontier_sectors,
@@ -348,8 +337,6 @@ class ApartmentExploreEnv(gym.Env):
         if self.frontiers is not None:
             self.frontiers.reset(self.world, self.start_index)
         obs = self._observe(est)
-        if self.potential is not None:
-            self.potential.reset(self.frontiers.cost)
         return obs, self._info(est, crashed=False, collided=False)
 
     def step(self, action):
@@ -392,9 +379,6 @@ class ApartmentExploreEnv(gym.Env):
         info = self._info(est, crashed, collided)
         if self.cfg.explored_stop:
             info["explored"] = explored
-        if self.potential is not None:
-            info["frontier_potential"] = self.potential(self.frontiers.cost, terminated)
-            reward += info["frontier_potential"]
         if lost:
             info["pose_source_lost"] = lost
         if terminated or truncated:

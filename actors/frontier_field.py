@@ -160,8 +160,7 @@ def field_probes(dist, rx, ry, theta, res, ox, oy, probe, out):
 class FrontierDistance:
     """One distance field over one set of block masks, read two ways: the
     G slopes around a pose (the observation) and the path cost from the pose
-    to the nearest frontier (the shaping potential of
-    :class:`~curiosity_mapper.actors.rewards.FrontierPotential`)."""
+    to the nearest frontier (what the env's explored stop reads)."""
 
     def __init__(
         self,

@@ -357,7 +357,7 @@ class FrontierMap:
     set of block masks serves the sectors and the field (with ``clearance``
     above 0, both search only the passable blocks). With ``cost`` it also
     keeps :attr:`cost`, the path cost from the last observed pose to the
-    nearest frontier (metres, +inf: none reachable), the frontier potential's
+    nearest frontier (metres, +inf: none reachable), the explored stop's
     input."""
 
     def __init__(

@@ -29,17 +29,6 @@ class RewardConfig:
     wall_clearance: float = param(0.5, "no novel positions with a LiDAR reading below this, m")
     gain_scale: float = param(100.0, "oracle: reward per unit of completeness gain (100 = per %)")
     info_scale: float = param(100.0, "infogain: reward per unit of entropy drop / footprint bits")
-    frontier_potential: float = param(
-        0.0,
-        "not in the paper (0: off): potential-based shaping, reward per metre the path to "
-        "the nearest frontier shortens (gamma * phi' - phi, phi = this * (cap - path cost))",
-    )
-    potential_cap: float = param(
-        10.0, "frontier potential: path costs are capped here, m (the frontier sectors' cap)"
-    )
-    potential_gamma: float = param(
-        0.99, "frontier potential: the discount of its difference; set it to the learner's gamma"
-    )
 
 
 @dataclass
@@ -122,49 +111,6 @@ class NoveltyBuffer:
         slot = self.size if self.size < self.capacity else int(self.rng.integers(self.capacity))
         self._points[slot] = np.asarray(xy)[:2]
         self.size = min(self.size + 1, self.capacity)
-
-
-class FrontierPotential:
-    """Potential-based shaping towards the nearest frontier (Ng, Harada &
-    Russell 1999): F = gamma * phi(s') - phi(s), phi(s) = beta * (cap -
-    min(path cost, cap)), phi = 0 at a terminal state.
-
-    Why (issue 17, run 7): once a room is mapped the curiosity reward pays
-    nothing until the robot is k metres past every novel position, and the
-    learned explorers stall, circling a mapped room while the only frontier
-    lies down a corridor. The path cost to the nearest frontier (the field the
-    observation already reads slopes of) falls along the way out, so this term
-    pays for every metre of it. A difference of potentials, with phi = 0 at
-    every terminal state and the learner's discount, adds the same
-    gamma-discounted sum to every route between two states, so the optimal
-    policy of the task is unchanged (Ng et al.'s theorem); what changes is
-    how soon the critic hears about the way out. Where no frontier is
-    reachable (a closed map, the robot off the known map) the cost is the cap:
-    phi = 0.
-    """
-
-    def __init__(self, beta: float, cap: float, gamma: float) -> None:
-        if beta < 0 or cap <= 0 or not 0 < gamma <= 1:
-            raise ConfigError(
-                "frontier potential needs a value >= 0, a cap > 0 and 0 < gamma <= 1, got "
-                f"{beta:g}, {cap:g} m, {gamma:g}"
-            )
-        self.beta, self.cap, self.gamma = beta, cap, gamma
-        self.phi = 0.0
-
-    def potential(self, cost: float) -> float:
-        return self.beta * (self.cap - min(cost, self.cap))
-
-    def reset(self, cost: float) -> None:
-        """A new episode starts where the path cost is ``cost`` metres."""
-        self.phi = self.potential(cost)
-
-    def __call__(self, cost: float, terminal: bool) -> float:
-        """The shaping term of a step that ended ``cost`` metres from a frontier."""
-        phi = 0.0 if terminal else self.potential(cost)
-        term = self.gamma * phi - self.phi
-        self.phi = phi
-        return term
 
 
 class Reward(abc.ABC):

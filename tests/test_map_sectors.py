@@ -21,7 +21,6 @@ from curiosity_mapper.actors.map_sectors import (
     frontier_sectors_reference,
     passable_blocks,
 )
-from curiosity_mapper.actors.rewards import RewardConfig
 from curiosity_mapper.common.errors import ConfigError, SpecMismatch
 from curiosity_mapper.common.occupancy import OccupancyGrid
 from curiosity_mapper.common.policy import Actor, load_policy, policy_meta, save_policy
@@ -141,8 +140,8 @@ def field_of(
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_the_field_kernel_equals_its_twin_along_real_episodes(seed):
-    shaped = RewardConfig(frontier_potential=0.5)  # the path cost is kept for the potential
-    for env, obs in checkpoints(seed, frontier_field=8, rewards=shaped):
+    # The explored stop keeps the path cost; 500 actions never pass in this episode.
+    for env, obs in checkpoints(seed, frontier_field=8, explored_stop=500):
         grid, pose = env.frontiers.grid, env._estimate.pose
         for g in (4, 8, 16):
             fast = field_of(grid, pose, g)

@@ -3,7 +3,6 @@ import pytest
 
 from curiosity_mapper.actors.rewards import (
     CuriosityReward,
-    FrontierPotential,
     InfoGainReward,
     NoveltyBuffer,
     OracleReward,
@@ -12,7 +11,6 @@ from curiosity_mapper.actors.rewards import (
     SparseReward,
     make_reward,
 )
-from curiosity_mapper.common.errors import ConfigError
 
 
 def ctx(
@@ -99,50 +97,3 @@ def test_novelty_sectors_name_the_nearest_remembered_position_per_direction():
         np.testing.assert_allclose(
             buf.sectors(pose, count, 4.0), _sectors_twin(pts, pose, count, 4.0), atol=1e-6
         )
-
-
-def test_the_frontier_potential_telescopes_and_is_zero_at_the_end():
-    potential = FrontierPotential(0.5, 20.0, 0.9)
-    costs = [12.0, 11.0, 30.0, 8.0, np.inf, 3.0]  # 30 and inf: beyond the cap
-    potential.reset(costs[0])
-    terms = [potential(c, terminal=False) for c in costs[1:]]
-    assert terms[0] == pytest.approx(0.9 * 0.5 * 9.0 - 0.5 * 8.0)  # a metre closer
-    assert terms[1] == pytest.approx(0.0 - 0.5 * 9.0)  # no frontier within the cap
-    # The discounted sum over a route is gamma^T phi_T - phi_0, whatever the route.
-    paid = sum(0.9**t * f for t, f in enumerate(terms))
-    assert paid == pytest.approx(0.9 ** len(terms) * 0.5 * 17.0 - 0.5 * 8.0)
-    # A terminal step has phi' = 0: the episode gives back what it was lent.
-    assert potential(1.0, terminal=True) == pytest.approx(-0.5 * 17.0)
-    for bad in ((-0.1, 20.0, 0.99), (0.5, 0.0, 0.99), (0.5, 20.0, 0.0), (0.5, 20.0, 1.5)):
-        with pytest.raises(ConfigError, match="frontier potential"):
-            FrontierPotential(*bad)
-
-
-def test_env_pays_the_frontier_potential_on_top_of_the_reward_it_shapes():
-    from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig
-
-    def episode(rewards: RewardConfig):
-        env = ApartmentExploreEnv(EnvConfig(world="flat:train", start="random", rewards=rewards))
-        env.reset(seed=3)
-        rng = np.random.default_rng(3)
-        steps = []
-        for _ in range(150):  # a wander of 30 steps that ends in a crash
-            out = env.step(np.array([rng.uniform(0.2, 0.6), rng.uniform(-0.8, 0.8)]))
-            steps.append(out)
-            if out[2] or out[3]:
-                break
-        return env, steps
-
-    plain_env, plain = episode(RewardConfig())
-    env, shaped = episode(RewardConfig(frontier_potential=0.5, potential_gamma=0.99))
-    assert "frontier_potential" not in plain[0][4]
-    assert len(plain) == len(shaped) >= 20  # the same episode: shaping changes rewards only
-    terms = [info["frontier_potential"] for *_, info in shaped]
-    for (_, r0, *_), (_, r, _, _, info) in zip(plain, shaped, strict=True):
-        assert r == pytest.approx(r0 + info["frontier_potential"])
-    assert any(f > 0 for f in terms)  # driving about brings a frontier closer at times
-    assert sum(abs(f) for f in terms) > 0.1
-    # phi >= 0 everywhere and the last phi is the env's own cost (0 when terminal).
-    last = shaped[-1]
-    expected = 0.0 if last[2] else env.potential.potential(env.frontiers.cost)
-    assert env.potential.phi == pytest.approx(expected)
