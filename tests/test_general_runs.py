@@ -1,4 +1,4 @@
-"""scripts/general_runs.py paths: validation paths against frontier's."""
+"""experiments/general_runs.py paths: validation paths against frontier's."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""scripts/path_budget.py: a policy's path split against frontier's."""
+"""experiments/path_budget.py: a policy's path split against frontier's."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""scripts/route_returns.py: what each reward pays for a route."""
+"""experiments/route_returns.py: what each reward pays for a route."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""scripts/speed_near_walls.py: one logged step per decision of evaluate's episode."""
+"""experiments/speed_near_walls.py: one logged step per decision of evaluate's episode."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""scripts/trace_episode.py: the traced rows are the episode the env ran."""
+"""experiments/trace_episode.py: the traced rows are the episode the env ran."""
 
 from __future__ import annotations
 
