@@ -11,7 +11,7 @@ what that reward asks for, not a failure to learn it, and no amount of
 training on it would shorten the path.
 
     python experiments/route_returns.py results/policies/curiosity_general.pt \\
-        run21_s1=results/general/run21/s1/selected_policy.pt --out /tmp/rr
+        oracle=results/policies/oracle_general.pt --out /tmp/rr
 
 Per route: metres, actions, completeness, crash, and per reward the
 undiscounted sum and the return discounted by the learner's gamma (0.99).
