@@ -1,11 +1,11 @@
 """``curiosity-mapper probe``: the critic's Q against the return it predicts.
 
 One greedy episode of a training checkpoint's actor (the RBPF in the loop, in
-process); at every action the critic's Q(s, mu(s)) (with twin critics, the
-smaller, as in the TD target) and the discounted return the episode really
-paid from there on. Where they part is where the value function is wrong: it
-is how issue 4 found the critic predicting Q 7-12 over hundreds of actions of
-circling whose true return is 0.
+process); at every action the critic's Q(s, mu(s)) (a checkpoint of the
+twin-critic runs: the smaller, as its TD target took) and the discounted
+return the episode really paid from there on. Where they part is where the
+value function is wrong: it is how the env1 runs found the critic predicting
+Q 7-12 over hundreds of actions of circling whose true return is 0.
 """
 
 from __future__ import annotations

@@ -24,14 +24,6 @@ class DDPGConfig:
         "TD targets from n-step returns, assembled by the learner from each actor's "
         "stream (1: the paper's one-step DDPG; with 5 the critic's Q follows the returns paid)",
     )
-    twin_critics: bool = param(
-        False, "TD3's clipped double Q: two critics, the TD target takes the smaller (off: DDPG)"
-    )
-    target_noise: float = param(
-        0.0, "TD3's target smoothing: std of the noise on the target action (0: off)"
-    )
-    target_noise_clip: float = param(0.5, "target smoothing noise is clipped to +- this")
-    policy_delay: int = param(1, "actor and target updates every N critic updates (TD3: 2)")
     preactivation_penalty: float = param(
         1e-2,
         "actor loss += this x mean squared pre-activation: keeps the sigmoid/tanh heads "
@@ -43,8 +35,6 @@ class DDPGConfig:
             raise ConfigError(f"ddpg: need hidden >= 1, layers >= 2, batch_size >= 1 in {self}")
         if self.n_step < 1 or self.n_step > 100:
             raise ConfigError(f"ddpg: need 1 <= n_step <= 100 in {self}")
-        if self.policy_delay < 1 or self.target_noise < 0 or self.target_noise_clip < 0:
-            raise ConfigError(f"ddpg: need policy_delay >= 1 and target noise >= 0 in {self}")
         if not (0 < self.tau <= 1 and 0 <= self.gamma <= 1):
             raise ConfigError(f"ddpg: need 0 < tau <= 1 and 0 <= gamma <= 1 in {self}")
 

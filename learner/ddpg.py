@@ -41,46 +41,25 @@ class DDPG:
         self.critic = Critic(obs_dim, cfg.hidden, cfg.layers, obs_scale).to(self.device)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
-        # TD3 (Fujimoto et al. 2018), each part optional: a second critic whose
-        # smaller target value curbs DDPG's overestimation, noise on the target
-        # action, and delayed actor / target updates.
-        self.critic2 = self.critic2_target = None
-        critic_params = list(self.critic.parameters())
-        if cfg.twin_critics:
-            self.critic2 = Critic(obs_dim, cfg.hidden, cfg.layers, obs_scale).to(self.device)
-            self.critic2_target = copy.deepcopy(self.critic2).requires_grad_(False)
-            critic_params += list(self.critic2.parameters())
         # One fused kernel per parameter for Adam (measured: the optimiser step
         # took a third of an update on the CPU as the for-each-op default).
         self.fused = self.device.type in ("cpu", "cuda")
         self.actor_opt = torch.optim.Adam(
             self.actor.parameters(), lr=cfg.actor_lr, fused=self.fused
         )
-        self.critic_opt = torch.optim.Adam(critic_params, lr=cfg.critic_lr, fused=self.fused)
+        self.critic_opt = torch.optim.Adam(
+            self.critic.parameters(), lr=cfg.critic_lr, fused=self.fused
+        )
         self._online = list(self.actor.parameters()) + list(self.critic.parameters())
         self._targets = list(self.actor_target.parameters()) + list(self.critic_target.parameters())
-        if self.critic2 is not None:
-            self._online += list(self.critic2.parameters())
-            self._targets += list(self.critic2_target.parameters())
-        self.low = torch.tensor([0.0, -1.0], device=self.device)
-        self.high = torch.tensor([1.0, 1.0], device=self.device)
         self.updates = 0
 
     def target_value(self, b: Batch) -> torch.Tensor:
         """r + gamma (1 - terminated) Q'(s', mu'(s')) (Eq. 2), gamma^k for a k-step
-        transition (r its discounted k-step return); with TD3's parts on, mu' gets
-        clipped noise and Q' is the smaller of the two target critics."""
+        transition (r its discounted k-step return)."""
         cfg = self.cfg
         with torch.no_grad():
-            next_action = self.actor_target(b.next_obs)
-            if cfg.target_noise > 0:
-                noise = (torch.randn_like(next_action) * cfg.target_noise).clamp(
-                    -cfg.target_noise_clip, cfg.target_noise_clip
-                )
-                next_action = torch.max(torch.min(next_action + noise, self.high), self.low)
-            next_q = self.critic_target(b.next_obs, next_action)
-            if self.critic2_target is not None:
-                next_q = torch.min(next_q, self.critic2_target(b.next_obs, next_action))
+            next_q = self.critic_target(b.next_obs, self.actor_target(b.next_obs))
             discount = cfg.gamma if b.discount is None else b.discount
             return b.reward + discount * (1.0 - b.terminated) * next_q
 
@@ -90,17 +69,10 @@ class DDPG:
         target = self.target_value(b)
         q = self.critic(b.obs, b.action)
         critic_loss = F.mse_loss(q, target)
-        if self.critic2 is not None:
-            critic_loss = critic_loss + F.mse_loss(self.critic2(b.obs, b.action), target)
         self.critic_opt.zero_grad(set_to_none=True)
         critic_loss.backward()
         self.critic_opt.step()
         self.updates += 1
-        if self.updates % cfg.policy_delay:
-            return {
-                "losses/critic": float(critic_loss.detach()),
-                "values/q_mean": float(q.detach().mean()),
-            }
         # Actor: deterministic policy gradient (Eq. 1), plus a small pull of the
         # pre-activations toward 0. Without it the paper's actor learning rate
         # (1e-3, ten times the critic's) drives the sigmoid/tanh heads into
@@ -140,27 +112,20 @@ class DDPG:
             "actor_opt": self.actor_opt.state_dict(),
             "critic_opt": self.critic_opt.state_dict(),
             "updates": self.updates,
-            **(
-                {
-                    "critic2": self.critic2.state_dict(),
-                    "critic2_target": self.critic2_target.state_dict(),
-                }
-                if self.critic2 is not None
-                else {}
-            ),
         }
 
     def load_state_dict(self, state: dict) -> None:
+        if "critic2" in state:  # written with TD3's twin critics, an option since removed
+            raise ConfigError(
+                "checkpoint has twin critics (TD3's clipped double Q), which this version no "
+                "longer trains (docs/log/removed-options.md): start a new run from it or use "
+                "a version that had --ddpg.twin-critics"
+            )
         self.actor.load_state_dict(state["actor"])
         self.critic.load_state_dict(state["critic"])
         self.actor_target.load_state_dict(state["actor_target"])
         self.critic_target.load_state_dict(state["critic_target"])
         self.actor_opt.load_state_dict(state["actor_opt"])
-        if self.critic2 is not None:
-            if "critic2" not in state:
-                raise ConfigError("checkpoint has one critic; this learner has twin_critics on")
-            self.critic2.load_state_dict(state["critic2"])
-            self.critic2_target.load_state_dict(state["critic2_target"])
         self.critic_opt.load_state_dict(state["critic_opt"])
         for opt in (self.actor_opt, self.critic_opt):
             for group in opt.param_groups:  # a checkpoint of the unfused kind keeps its state

@@ -1,16 +1,15 @@
 """The learner's fast update computes the same thing as a textbook one.
 
-The reference below is DDPG (and TD3's twin critic / policy delay) written
-the plain way: per-tensor Adam, autograd over every parameter, one lerp per
-target tensor. The learner's update (fused Adam, no critic weight gradients
-in the actor step, one multi-tensor lerp) must leave every network, target
-and optimiser moment where the reference does.
+The reference below is DDPG written the plain way: per-tensor Adam, autograd
+over every parameter, one lerp per target tensor. The learner's update (fused
+Adam, no critic weight gradients in the actor step, one multi-tensor lerp)
+must leave every network, target and optimiser moment where the reference
+does.
 """
 
 import copy
 
 import numpy as np
-import pytest
 import torch
 import torch.nn.functional as F
 
@@ -20,62 +19,43 @@ from curiosity_mapper.learner.ddpg import DDPG, Batch
 OBS = 87
 
 
-def reference_update(nets, opts, b: Batch, cfg: DDPGConfig, step: int) -> None:
-    actor, critic, critic2, actor_t, critic_t, critic2_t = nets
+def reference_update(nets, opts, b: Batch, cfg: DDPGConfig) -> None:
+    actor, critic, actor_t, critic_t = nets
     actor_opt, critic_opt = opts
     with torch.no_grad():
-        next_a = actor_t(b.next_obs)
-        next_q = critic_t(b.next_obs, next_a)
-        if critic2 is not None:
-            next_q = torch.min(next_q, critic2_t(b.next_obs, next_a))
+        next_q = critic_t(b.next_obs, actor_t(b.next_obs))
         target = b.reward + b.discount * (1 - b.terminated) * next_q
     loss = F.mse_loss(critic(b.obs, b.action), target)
-    if critic2 is not None:
-        loss = loss + F.mse_loss(critic2(b.obs, b.action), target)
     critic_opt.zero_grad()
     loss.backward()
     critic_opt.step()
-    if step % cfg.policy_delay:
-        return
     z = actor.pre_activation(b.obs)
     actor_loss = -critic(b.obs, actor.squash(z)).mean()
     actor_opt.zero_grad()
     (actor_loss + cfg.preactivation_penalty * z.pow(2).mean()).backward()
     actor_opt.step()
     with torch.no_grad():
-        pairs = [(actor, actor_t), (critic, critic_t)]
-        if critic2 is not None:
-            pairs.append((critic2, critic2_t))
-        for net, tgt in pairs:
+        for net, tgt in ((actor, actor_t), (critic, critic_t)):
             for p, tp in zip(net.parameters(), tgt.parameters(), strict=True):
                 tp.copy_(tp + cfg.tau * (p - tp))
 
 
 def _networks(agent: DDPG) -> list:
-    """Online networks, then their targets (critic2 and its target None without twins)."""
-    return [
-        agent.actor,
-        agent.critic,
-        agent.critic2,
-        agent.actor_target,
-        agent.critic_target,
-        agent.critic2_target,
-    ]
+    """Online networks, then their targets."""
+    return [agent.actor, agent.critic, agent.actor_target, agent.critic_target]
 
 
-@pytest.mark.parametrize("twin", [False, True])
-def test_the_fast_update_matches_the_textbook_one(twin):
-    cfg = DDPGConfig(hidden=48, layers=3, batch_size=32, twin_critics=twin, policy_delay=1 + twin)
+def test_the_fast_update_matches_the_textbook_one():
+    cfg = DDPGConfig(hidden=48, layers=3, batch_size=32)
     scale = np.linspace(0.5, 4.0, OBS).astype(np.float32)
     agent = DDPG(cfg, OBS, scale, seed=3)
     nets = [copy.deepcopy(m) for m in _networks(agent)]
-    critic_params = list(nets[1].parameters()) + (list(nets[2].parameters()) if twin else [])
     opts = (
         torch.optim.Adam(nets[0].parameters(), lr=cfg.actor_lr, foreach=False),
-        torch.optim.Adam(critic_params, lr=cfg.critic_lr, foreach=False),
+        torch.optim.Adam(nets[1].parameters(), lr=cfg.critic_lr, foreach=False),
     )
     gen = torch.Generator().manual_seed(0)
-    for step in range(1, 13):
+    for _ in range(12):
         b = Batch(
             torch.randn(32, OBS, generator=gen) * 3,
             torch.rand(32, 2, generator=gen),
@@ -85,15 +65,12 @@ def test_the_fast_update_matches_the_textbook_one(twin):
             torch.full((32,), cfg.gamma**3),
         )
         agent.update(b)
-        reference_update(nets, opts, b, cfg, step)
+        reference_update(nets, opts, b, cfg)
     ours = _networks(agent)
     for k, (mine, ref) in enumerate(zip(ours, nets, strict=True)):
-        if ref is None:
-            assert mine is None
-            continue
         for (name, p), q in zip(mine.named_parameters(), ref.parameters(), strict=True):
             torch.testing.assert_close(p, q, rtol=1e-4, atol=1e-6, msg=name)
-            assert p.requires_grad == (k < 3)  # the actor step froze the critic only for itself
+            assert p.requires_grad == (k < 2)  # the actor step froze the critic only for itself
     for mine, ref in zip((agent.actor_opt, agent.critic_opt), opts, strict=True):
         for p, q in zip(mine.param_groups[0]["params"], ref.param_groups[0]["params"], strict=True):
             torch.testing.assert_close(mine.state[p]["exp_avg_sq"], ref.state[q]["exp_avg_sq"])

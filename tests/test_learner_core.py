@@ -317,66 +317,11 @@ def test_held_acks_wait_for_the_lead_while_the_learner_samples():
     assert [q for q, _, _ in held.release()] == ["a0/7"]
 
 
-def td3(**kw) -> DDPGConfig:
-    return DDPGConfig(
-        hidden=32,
-        layers=3,
-        batch_size=16,
-        twin_critics=True,
-        target_noise=0.2,
-        policy_delay=2,
-        **kw,
-    )
-
-
-def test_td3_target_is_the_smaller_critic_on_a_smoothed_clipped_action():
-    agent = DDPG(td3(target_noise_clip=0.3), OBS, np.ones(OBS, np.float32))
-    b = Batch(
-        torch.randn(16, OBS),
-        torch.rand(16, 2),
-        torch.randn(16),
-        torch.randn(16, OBS),
-        (torch.rand(16) < 0.3).float(),
-    )
-    torch.manual_seed(7)
-    got = agent.target_value(b)
-    torch.manual_seed(7)  # the same noise draw, by hand
-    with torch.no_grad():
-        a = agent.actor_target(b.next_obs)
-        a = a + (torch.randn_like(a) * 0.2).clamp(-0.3, 0.3)
-        a = torch.stack([a[:, 0].clamp(0, 1), a[:, 1].clamp(-1, 1)], 1)
-        q = torch.min(agent.critic_target(b.next_obs, a), agent.critic2_target(b.next_obs, a))
-        want = b.reward + 0.99 * (1 - b.terminated) * q
-    torch.testing.assert_close(got, want)
-
-
-def test_td3_delays_the_actor_and_learns_the_one_step_problem(tmp_path):
-    torch.manual_seed(0)
-    agent = DDPG(td3(actor_lr=1e-4, critic_lr=1e-3), OBS, np.ones(OBS, np.float32))
-    rng = np.random.default_rng(0)
-
-    def batch():
-        obs = torch.from_numpy(rng.normal(scale=0.1, size=(64, OBS)).astype(np.float32))
-        act = torch.from_numpy(
-            np.stack([rng.random(64), rng.uniform(-1, 1, 64)], 1).astype(np.float32)
-        )
-        return Batch(obs, act, -((act[:, 0] - 0.8) ** 2) - act[:, 1] ** 2, obs, torch.ones(64))
-
-    before = [p.clone() for p in agent.actor.parameters()]
-    assert "losses/actor" not in agent.update(batch())  # update 1: critics only
-    assert all(torch.equal(p, q) for p, q in zip(agent.actor.parameters(), before, strict=True))
-    assert "losses/actor" in agent.update(batch())  # update 2: the actor too
-    for _ in range(1500):
-        agent.update(batch())
-    a = agent.actor(torch.from_numpy(rng.normal(scale=0.1, size=(32, OBS)).astype(np.float32)))
-    a = a.detach()
-    assert abs(float(a[:, 0].mean()) - 0.8) < 0.1 and float(a[:, 1].abs().mean()) < 0.15
-    twin = DDPG(td3(), OBS, np.ones(OBS, np.float32))
-    twin.load_state_dict(agent.state_dict())  # both critics travel with a checkpoint
-    for p, q in zip(twin.critic2.parameters(), agent.critic2.parameters(), strict=True):
-        assert torch.equal(p, q)
-    with pytest.raises(ValueError, match="one critic"):
-        twin.load_state_dict(DDPG(small(), OBS, np.ones(OBS, np.float32)).state_dict())
+def test_a_twin_critic_checkpoint_is_refused_with_the_reason():
+    state = DDPG(small(), OBS, np.ones(OBS, np.float32)).state_dict()
+    state["critic2"] = state["critic"]  # what the removed TD3 option wrote
+    with pytest.raises(ValueError, match="twin critics"):
+        DDPG(small(), OBS, np.ones(OBS, np.float32)).load_state_dict(state)
 
 
 def _episode(k: int) -> dict:

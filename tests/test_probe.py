@@ -8,20 +8,19 @@ from curiosity_mapper.learner.learner import Learner, LearnerConfig
 from curiosity_mapper.probe import probe
 
 
-@pytest.mark.parametrize("twin", [False, True])
-def test_probe_pairs_q_with_the_realised_discounted_return(tmp_path, twin):
+def test_probe_pairs_q_with_the_realised_discounted_return(tmp_path):
     learner = Learner(
         LearnerConfig(
             out=str(tmp_path),
             tensorboard=False,
-            ddpg=DDPGConfig(hidden=16, twin_critics=twin),
+            ddpg=DDPGConfig(hidden=16),
             replay=ReplayConfig(capacity=1000),
         ),
         EnvironmentSpec(80),
     )
     ckpt = learner.checkpoint()
     doc = probe(ckpt, "env1", start=1, every=1, max_actions=30)
-    assert doc["critics"] == (2 if twin else 1) and doc["start"] == 1
+    assert doc["critics"] == 1 and doc["start"] == 1
     steps = doc["steps"]
     assert len(steps) == doc["actions"] <= 30
     for now, nxt in zip(steps, steps[1:], strict=False):  # G_t = r_t + gamma G_{t+1}
