@@ -102,11 +102,6 @@ class EnvConfig:
         "observation += slope of the path cost to the nearest frontier in N directions "
         "around the robot, -1 downhill .. +1 uphill or blocked, on the same map (0: off)",
     )
-    frontier_field_margin: int = param(
-        1,
-        "frontier field: the wall cost (3 x next to a wall) tapers to 1 over this many "
-        "0.2 m rings of blocks round a wall (1: only the blocks touching one)",
-    )
     frontier_clearance: float = param(
         0.0,
         "frontier sectors, field and cost search only the blocks whose centre keeps this "
@@ -133,14 +128,13 @@ def environment_spec(cfg: EnvConfig) -> EnvironmentSpec:
     lidar = cfg.sim.lidar
     return EnvironmentSpec(
         lidar.beams,
-        cfg.novelty_sectors,
-        lidar.max_range,
-        cfg.frontier_sectors,
-        cfg.frontier_field,
-        cfg.frontier_field_margin,
-        cfg.map_crop,
-        cfg.map_crop_cell,
-        cfg.frontier_clearance,
+        novelty_sectors=cfg.novelty_sectors,
+        max_range=lidar.max_range,
+        frontier_sectors=cfg.frontier_sectors,
+        frontier_field=cfg.frontier_field,
+        map_crop=cfg.map_crop,
+        map_crop_cell=cfg.map_crop_cell,
+        frontier_clearance=cfg.frontier_clearance,
     )
 
 
@@ -151,7 +145,6 @@ def config_for_spec(cfg: EnvConfig, spec: EnvironmentSpec) -> EnvConfig:
         novelty_sectors=spec.novelty_sectors,
         frontier_sectors=spec.frontier_sectors,
         frontier_field=spec.frontier_field,
-        frontier_field_margin=spec.frontier_field_margin,
         map_crop=spec.map_crop,
         map_crop_cell=spec.map_crop_cell,
         frontier_clearance=spec.frontier_clearance,
@@ -213,10 +206,6 @@ class ApartmentExploreEnv(gym.Env):
             raise ConfigError(
                 f"--frontier-clearance is >= 0 metres, got {cfg.frontier_clearance:g}"
             )
-        if cfg.frontier_field_margin < 1:
-            raise ConfigError(
-                f"--frontier-field-margin is >= 1 block, got {cfg.frontier_field_margin}"
-            )
         if cfg.explored_stop < 0:
             raise ConfigError(f"explored_stop must be >= 0 actions, got {cfg.explored_stop}")
         want_cost = cfg.explored_stop > 0  # the stop reads the path cost to a frontier
@@ -226,7 +215,6 @@ class ApartmentExploreEnv(gym.Env):
                 cfg.frontier_cap,
                 cfg.frontier_field,
                 want_cost,
-                cfg.frontier_field_margin,
                 cfg.map_crop,
                 cfg.map_crop_cell,
                 cfg.frontier_clearance,

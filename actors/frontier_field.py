@@ -14,13 +14,9 @@ field, the part a reactive controller can use:
   not cut a corner of a block that is neither free nor frontier). Entering a
   free block that touches a solid one costs ``wall_cost`` times as much, so
   the cheapest way keeps off walls and goes through the middle of a door,
-  as a costmap's inflation makes a planner's path do. With a ``margin`` of M
-  blocks the extra cost tapers over M rings instead of one, as a costmap's
-  inflation radius does: a free block d <= M blocks from the nearest solid
-  one (Chebyshev) costs ``1 + (wall_cost - 1) (M - d + 1) / M`` times its
-  length (M = 1, the default: only the blocks touching a wall cost more,
-  ``wall_cost`` times). A wider margin bends the way round a door jamb or a
-  wall end out to M blocks from it.
+  as a costmap's inflation makes a planner's path do. Only the blocks
+  touching a wall cost more: a wider margin also costs the middle of a
+  narrow door, and it crashed more (``docs/log/removed-options.md``).
 - Value for each of G directions around the heading (counter-clockwise from
   straight ahead, ``2 pi / G`` apart): the field at the block ``probe``
   metres away in that direction, minus the field at the robot's block, over
@@ -46,42 +42,35 @@ import math
 import numba as nb
 import numpy as np
 
-from curiosity_mapper.common.errors import ConfigError
-
 SQRT2 = math.sqrt(2.0)
 WALL_COST = 3.0  # cost factor of entering a free block next to a solid one
 PROBE = 0.4  # metres from the robot at which the field is read
-MARGIN = 1  # rings of blocks round a solid one over which the wall cost tapers
 
 
 @nb.njit(cache=True, nogil=True)
-def wall_factors(free, solid, wall_cost, margin):
-    """The cost factor of entering each block: ``1 + (wall_cost - 1)
-    (margin - d + 1) / margin`` for a free block d <= margin blocks
-    (Chebyshev) from the nearest solid one, 1 elsewhere."""
+def wall_factors(free, solid, wall_cost):
+    """The cost factor of entering each block: ``wall_cost`` for a free block
+    with a solid one among its 8 neighbours, 1 elsewhere."""
     h, w = free.shape
     factor = np.ones((h, w), dtype=np.float64)
     for y in range(h):
         for x in range(w):
             if not free[y, x]:
                 continue
-            d = margin + 1
-            for dy in range(-margin, margin + 1):
-                for dx in range(-margin, margin + 1):
+            for dy in range(-1, 2):
+                for dx in range(-1, 2):
                     ny, nx = y + dy, x + dx
                     if 0 <= ny < h and 0 <= nx < w and solid[ny, nx]:
-                        d = min(d, max(abs(dy), abs(dx)))
-            if d <= margin:
-                factor[y, x] = 1.0 + (wall_cost - 1.0) * (margin - d + 1) / margin
+                        factor[y, x] = wall_cost
     return factor
 
 
 @nb.njit(cache=True, nogil=True)
-def distance_field(free, frontier, solid, wall_cost, margin, dist):
+def distance_field(free, frontier, solid, wall_cost, dist):
     """Fill ``dist`` (blocks; +inf unreachable) with the cheapest path cost
     from each block to the nearest frontier block (module docstring)."""
     h, w = free.shape
-    factor = wall_factors(free, solid, wall_cost, margin)
+    factor = wall_factors(free, solid, wall_cost)
     dist[:, :] = np.inf
     heap = [(0.0, np.int64(0))]
     heap.pop()
@@ -170,13 +159,10 @@ class FrontierDistance:
         res: float,
         origin: tuple[float, float],
         wall_cost: float = WALL_COST,
-        margin: int = MARGIN,
     ) -> None:
-        if margin < 1:
-            raise ConfigError(f"the frontier field's wall margin is >= 1 block, got {margin}")
         self.res, self.origin = res, origin
         self.dist = np.empty(free.shape, dtype=np.float64)
-        distance_field(free, frontier, solid, wall_cost, int(margin), self.dist)
+        distance_field(free, frontier, solid, wall_cost, self.dist)
 
     def slopes(self, pose: np.ndarray, g: int, probe: float = PROBE) -> np.ndarray:
         """The G field values in [-1, 1] around ``pose`` (module docstring)."""
@@ -204,10 +190,9 @@ def frontier_field(
     origin: tuple[float, float],
     probe: float = PROBE,
     wall_cost: float = WALL_COST,
-    margin: int = MARGIN,
 ) -> np.ndarray:
     """The G field values in [-1, 1] for ``pose`` on block masks of ``res`` metres."""
-    distance = FrontierDistance(free, frontier, solid, res, origin, wall_cost, margin)
+    distance = FrontierDistance(free, frontier, solid, res, origin, wall_cost)
     return distance.slopes(pose, g, probe)
 
 
@@ -221,17 +206,16 @@ def frontier_field_reference(
     origin: tuple[float, float],
     probe: float = PROBE,
     wall_cost: float = WALL_COST,
-    margin: int = MARGIN,
 ) -> np.ndarray:
     """Plain twin of :func:`frontier_field`."""
     slopes, _ = field_and_cost_reference(
-        free, frontier, solid, pose, g, res, origin, probe, wall_cost, margin
+        free, frontier, solid, pose, g, res, origin, probe, wall_cost
     )
     return slopes
 
 
 def field_and_cost_reference(
-    free, frontier, solid, pose, g, res, origin, probe=PROBE, wall_cost=WALL_COST, margin=MARGIN
+    free, frontier, solid, pose, g, res, origin, probe=PROBE, wall_cost=WALL_COST
 ):
     """Plain twin of :class:`FrontierDistance`: (the G slopes, the path cost
     in metres) at ``pose``."""
@@ -242,12 +226,10 @@ def field_and_cost_reference(
         return 0 <= y < h and 0 <= x < w
 
     around = [(dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if (dy, dx) != (0, 0)]
-    factor = {}  # free blocks within the margin of a solid one: the ring they lie in
+    factor = {}  # free blocks touching a solid one
     for y, x in zip(*np.nonzero(free), strict=True):
-        for d in range(1, margin + 1):
-            if solid[max(0, y - d) : y + d + 1, max(0, x - d) : x + d + 1].any():
-                factor[y, x] = 1.0 + (wall_cost - 1.0) * (margin - d + 1) / margin
-                break
+        if solid[max(0, y - 1) : y + 2, max(0, x - 1) : x + 2].any():
+            factor[y, x] = wall_cost
     dist = {(int(y), int(x)): 0.0 for y, x in zip(*np.nonzero(frontier), strict=True)}
     heap = [(0.0, y * w + x) for y, x in dist]
     heapq.heapify(heap)

@@ -366,13 +366,11 @@ class FrontierMap:
         cap: float,
         field: int = 0,
         cost: bool = False,
-        margin: int = 1,
         crop: int = 0,
         crop_cell: float = 0.1,
         clearance: float = 0.0,
     ) -> None:
         self.n, self.cap, self.field, self.want_cost = sectors, cap, field, cost
-        self.margin = margin  # the field's wall margin, blocks
         self.clearance = clearance  # metres a passable block keeps from walls (0: off)
         self.crop = MapCrop(crop, crop_cell, FREE_THRESHOLD) if crop else None
         self.grid: OccupancyGrid | None = None
@@ -405,7 +403,7 @@ class FrontierMap:
         sectors = _sectors(free, frontier, grid, pose, self.n, self.cap, res)
         field = none
         if self.field or self.want_cost:
-            distance = FrontierDistance(free, frontier, solid, res, grid.origin, margin=self.margin)
+            distance = FrontierDistance(free, frontier, solid, res, grid.origin)
             if self.field:
                 field = distance.slopes(pose, self.field)
             if self.want_cost:

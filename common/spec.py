@@ -12,10 +12,14 @@ previous_action[2], remaining_map_fraction[1], actions_left_fraction[1],
 novelty_sectors[S], frontier_sectors[F], frontier_field[G], map_crop[K x K]``
 (the crop row by row: rows along the heading, back to front). The spec also
 names how the field and the crop are computed where that can differ between
-two policies of one layout (``frontier_field_margin``, the wall cost's reach
-in blocks; ``map_crop_cell``, the crop's square in metres;
+two policies of one layout (``map_crop_cell``, the crop's square in metres;
 ``frontier_clearance``, how far from walls a block the sectors and the field
 search must keep, metres, 0 for none).
+
+``frontier_field_margin`` stays in the spec, and in the files it is written
+to, at its one value 1 (the blocks touching a wall cost more): the option to
+widen it was removed (``docs/log/removed-options.md``), and a file trained
+with a wider margin is refused with that reason.
 Action: two raw outputs, a sigmoid (fraction of v_max) and a tanh (fraction
 of w_max).
 """
@@ -51,18 +55,23 @@ class EnvironmentSpec:
     max_range: float = 10.0
     frontier_sectors: int = 0
     frontier_field: int = 0
-    frontier_field_margin: int = 1
+    frontier_field_margin: int = 1  # fixed (module docstring)
     map_crop: int = 0
     map_crop_cell: float = 0.1
     frontier_clearance: float = 0.0
 
     def __post_init__(self) -> None:
+        if self.frontier_field_margin != 1:
+            raise SpecMismatch(
+                f"this observation's frontier field has a {self.frontier_field_margin}-block "
+                "wall margin, an option this version no longer has (only 1; "
+                "docs/log/removed-options.md): use a version that had --frontier-field-margin"
+            )
         if (
             self.beams < 1
             or self.novelty_sectors < 0
             or self.frontier_sectors < 0
             or self.frontier_field < 0
-            or self.frontier_field_margin < 1
             or self.map_crop < 0
             or not self.map_crop_cell > 0
             or not self.max_range > 0
@@ -156,15 +165,14 @@ class EnvironmentSpec:
         return cls(beams, sectors)
 
     def describe(self) -> str:
-        margin, k = self.frontier_field_margin, self.map_crop
+        k = self.map_crop
         crop = f", a {k} x {k} map crop of {self.map_crop_cell:g} m squares" if k else ""
         c = self.frontier_clearance
         clear = f", frontier searches {c:g} m off walls" if c else ""
         return (
             f"{self.obs_dim} values ({self.beams} beams, {self.novelty_sectors} novelty "
             f"sectors, {self.frontier_sectors} frontier sectors, {self.frontier_field} field "
-            f"directions{f' with a {margin}-block wall margin' if margin != 1 else ''}"
-            f"{crop}{clear}, range {self.max_range:g} m)"
+            f"directions{crop}{clear}, range {self.max_range:g} m)"
         )
 
     def check(self, other: EnvironmentSpec, mine: str, theirs: str) -> None:
@@ -174,6 +182,5 @@ class EnvironmentSpec:
                 f"{mine} takes observations of {self.describe()}, {theirs} gives "
                 f"{other.describe()}: start both with the same --sim.lidar.beams, "
                 "--novelty-sectors, --frontier-sectors, --frontier-field, "
-                "--frontier-field-margin, --frontier-clearance, --map-crop, --map-crop-cell and "
-                "--sim.lidar.max-range"
+                "--frontier-clearance, --map-crop, --map-crop-cell and --sim.lidar.max-range"
             )

@@ -130,12 +130,10 @@ def test_the_observation_carries_the_sectors_and_a_policy_file_brings_them_back(
     assert np.array_equal(again[at["frontier_sectors"]], first)
 
 
-def field_of(
-    grid: OccupancyGrid, pose: np.ndarray, g: int, twin: bool = False, margin: int = 1
-) -> np.ndarray:
+def field_of(grid: OccupancyGrid, pose: np.ndarray, g: int, twin: bool = False) -> np.ndarray:
     free, frontier, solid = block_masks_reference(grid, 0.25, 0.5, 4)
     fn = frontier_field_reference if twin else frontier_field
-    return fn(free, frontier, solid, pose, g, RES * 4, grid.origin, margin=margin)
+    return fn(free, frontier, solid, pose, g, RES * 4, grid.origin)
 
 
 @pytest.mark.parametrize("seed", [0, 1])
@@ -146,11 +144,6 @@ def test_the_field_kernel_equals_its_twin_along_real_episodes(seed):
         for g in (4, 8, 16):
             fast = field_of(grid, pose, g)
             assert np.array_equal(fast, field_of(grid, pose, g, twin=True))
-        for margin in (2, 3):  # the wider wall margins, at the env's 8 directions
-            wide = field_of(grid, pose, 8, margin=margin)
-            assert np.array_equal(wide, field_of(grid, pose, 8, twin=True, margin=margin))
-            cost = cost_of(grid, pose, margin=margin)
-            assert cost == cost_of(grid, pose, twin=True, margin=margin)
         # The env's own masks (numba) give what the plain masks give.
         assert np.array_equal(obs[env.environment_spec.slices()["frontier_field"]], fast[::2])
         cost = cost_of(grid, pose)
@@ -158,13 +151,11 @@ def test_the_field_kernel_equals_its_twin_along_real_episodes(seed):
         assert 0.0 <= cost < np.inf  # a map being explored has a frontier in reach
 
 
-def cost_of(grid: OccupancyGrid, pose: np.ndarray, twin: bool = False, margin: int = 1) -> float:
+def cost_of(grid: OccupancyGrid, pose: np.ndarray, twin: bool = False) -> float:
     free, frontier, solid = block_masks_reference(grid, 0.25, 0.5, 4)
     if twin:
-        return field_and_cost_reference(
-            free, frontier, solid, pose, 0, RES * 4, grid.origin, margin=margin
-        )[1]
-    return FrontierDistance(free, frontier, solid, RES * 4, grid.origin, margin=margin).cost(pose)
+        return field_and_cost_reference(free, frontier, solid, pose, 0, RES * 4, grid.origin)[1]
+    return FrontierDistance(free, frontier, solid, RES * 4, grid.origin).cost(pose)
 
 
 def test_the_field_points_round_a_wall_through_the_door_not_at_the_frontier():
@@ -219,42 +210,27 @@ def test_the_cheap_way_keeps_off_walls_and_a_closed_map_is_uphill_everywhere():
     assert closed.tolist() == [1.0] * 8  # no frontier left: nothing downhill
 
 
-def test_a_wider_wall_margin_tapers_the_cost_and_bends_the_way_off_the_wall():
+def test_only_the_blocks_touching_a_wall_cost_more():
     cells = room(80, 80)
     cells[60:76, -1] = " "  # the opening in the east wall near the north corner
     cells = np.concatenate([cells, np.full((80, 20), " ")], axis=1)
     grid = grid_from(cells)
     free, _, solid = block_masks_reference(grid, 0.25, 0.5, 4)
     # Block rows 18, 17, 16, 15 lie 1, 2, 3, 4 blocks below the north wall (row 19).
-    column = [wall_factors(free, solid, 3.0, m)[15:19, 5].tolist() for m in (1, 2, 3)]
-    assert column[0] == [1.0, 1.0, 1.0, 3.0]  # margin 1: only the blocks touching it
-    assert column[1] == [1.0, 1.0, 2.0, 3.0]
-    assert np.allclose(column[2], [1.0, 5 / 3, 7 / 3, 3.0])
-    # Two blocks below the north wall, facing the opening (east): with margin
-    # 1 east and south-east are as steep, the ring is as cheap as the room;
-    # with margin 2 the ring costs more, so the way bends south-east, off the wall.
-    pose = np.array([2.0, 3.5, 0.0])
-    near, wide = field_of(grid, pose, 8), field_of(grid, pose, 8, margin=2)
-    assert near[7] == near[0] and wide[7] < wide[0] and wide[6] < near[6]
-    assert cost_of(grid, pose, margin=2) > cost_of(grid, pose)
-    with pytest.raises(ConfigError, match="margin"):
-        FrontierDistance(free, free, solid, RES * 4, grid.origin, margin=0)
+    assert wall_factors(free, solid, 3.0)[15:19, 5].tolist() == [1.0, 1.0, 1.0, 3.0]
 
 
-def test_the_field_margin_travels_in_the_spec_and_a_policy_file(tmp_path):
-    env = ApartmentExploreEnv(EnvConfig(frontier_field=8, frontier_field_margin=2))
-    spec = env.environment_spec
-    assert spec.frontier_field_margin == 2 and spec.obs_dim == 95  # the layout is the same
+def test_a_policy_file_with_a_wider_field_margin_is_refused_with_the_reason(tmp_path):
+    spec = ApartmentExploreEnv(EnvConfig(frontier_field=8)).environment_spec
+    assert spec.frontier_field_margin == 1 and spec.to_dict()["frontier_field_margin"] == 1
     path = save_policy(tmp_path / "p.pt", Actor(95, 8, 2, spec.scale()), policy_meta(spec, 8, 2))
-    _, meta = load_policy(path)
-    assert config_for_spec(EnvConfig(), EnvironmentSpec.from_meta(meta)).frontier_field_margin == 2
-    with pytest.raises(SpecMismatch, match="2-block wall margin"):
-        EnvironmentSpec(80, frontier_field=8).check(spec, "the policy", "the env")
+    _, meta = load_policy(path)  # the margin key of every file written so far loads
+    assert EnvironmentSpec.from_meta(meta) == spec
     # A file written before the margin existed reads as margin 1.
     old = {k: v for k, v in spec.to_dict().items() if k != "frontier_field_margin"}
-    assert EnvironmentSpec.from_dict(old).frontier_field_margin == 1
-    with pytest.raises(ConfigError, match="margin"):
-        ApartmentExploreEnv(EnvConfig(frontier_field=8, frontier_field_margin=0))
+    assert EnvironmentSpec.from_dict(old) == spec
+    with pytest.raises(SpecMismatch, match="2-block wall margin.*no longer"):
+        EnvironmentSpec.from_dict({**spec.to_dict(), "frontier_field_margin": 2})
 
 
 def test_the_field_is_laid_out_last_and_a_policy_file_brings_it_back(tmp_path):
