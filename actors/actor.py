@@ -186,7 +186,8 @@ class ActorLoop:
             raise SpecMismatch(
                 f"actor {cfg.actor_id}: the learner's policy takes {self.policy.obs_dim} "
                 f"observation values, this actor's env gives {spec.describe()}: start both "
-                "with the same --sim.lidar.beams and --novelty-sectors"
+                "with the same observation options (--sim.lidar.beams, --frontier-sectors, "
+                "--frontier-field, --map-crop)"
             )
 
     def _budget_left(self) -> bool:

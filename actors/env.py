@@ -2,11 +2,8 @@
 
 Observation (Eq. 8), float32: 80 LiDAR ranges, the pose estimate (x, y,
 theta), the previous action (2 raw policy outputs), the remaining map fraction
-1 - zeta and the fraction of actions left; with ``novelty_sectors`` N > 0, N
-more values: the distance to the nearest remembered novel position in each of
-N sectors around the robot (the memory the curiosity reward pays against;
-see :meth:`NoveltyBuffer.sectors`); with ``frontier_sectors`` F > 0, F more:
-the free-path length to the nearest frontier in each of F sectors (where the
+1 - zeta and the fraction of actions left; with ``frontier_sectors`` F > 0,
+F more: the free-path length to the nearest frontier in each of F sectors (where the
 unexplored map lies; :mod:`~curiosity_mapper.actors.map_sectors`); with
 ``frontier_field`` G > 0, G more: the slope of the path cost to the nearest
 frontier in G directions (which way is downhill to it;
@@ -40,7 +37,6 @@ from curiosity_mapper.actors.map_sectors import FrontierMap
 from curiosity_mapper.actors.pose_sources import GroundTruthPoseSource
 from curiosity_mapper.actors.rewards import (
     CuriosityReward,
-    NoveltyBuffer,
     RewardConfig,
     RewardContext,
     make_reward,
@@ -83,12 +79,6 @@ class EnvConfig:
     max_actions: int = param(500, "actions per episode before truncation")
     completeness_goal: float = param(0.93, "C: the episode succeeds at this completeness")
     crash_distance: float = param(0.2, "z_min: a reading at or below this is a crash, metres")
-    novelty_sectors: int = param(
-        0,
-        "observation += distance to the nearest remembered novel position in N sectors "
-        "around the robot (0: the paper's Eq. 8 only)",
-    )
-    novelty_cap: float = param(5.0, "novelty sectors: distances are divided by this, capped at 1")
     frontier_sectors: int = param(
         0,
         "observation += free-path length to the nearest frontier in N sectors around the "
@@ -128,7 +118,6 @@ def environment_spec(cfg: EnvConfig) -> EnvironmentSpec:
     lidar = cfg.sim.lidar
     return EnvironmentSpec(
         lidar.beams,
-        novelty_sectors=cfg.novelty_sectors,
         max_range=lidar.max_range,
         frontier_sectors=cfg.frontier_sectors,
         frontier_field=cfg.frontier_field,
@@ -142,7 +131,6 @@ def config_for_spec(cfg: EnvConfig, spec: EnvironmentSpec) -> EnvConfig:
     """``cfg`` with the optional observation parts a policy was trained on."""
     return replace(
         cfg,
-        novelty_sectors=spec.novelty_sectors,
         frontier_sectors=spec.frontier_sectors,
         frontier_field=spec.frontier_field,
         map_crop=spec.map_crop,
@@ -191,8 +179,6 @@ class ApartmentExploreEnv(gym.Env):
             self.pose_source = pose_source
         else:
             self.pose_source = pose_source(self.sim)
-        if cfg.novelty_sectors < 0 or cfg.novelty_cap <= 0:
-            raise ConfigError("need novelty_sectors >= 0 and novelty_cap > 0")
         if cfg.frontier_sectors < 0 or cfg.frontier_cap <= 0:
             raise ConfigError("need frontier_sectors >= 0 and frontier_cap > 0")
         if cfg.map_crop < 0 or not cfg.map_crop_cell > 0:
@@ -224,18 +210,6 @@ class ApartmentExploreEnv(gym.Env):
         )
         self._unreachable = 0  # actions in a row without a reachable frontier
         self.reward_fn = make_reward(cfg.reward, cfg.rewards)
-        # The memory of novel positions the sectors read: the curiosity reward's
-        # own buffer, or (only when sectors are asked for) one the env keeps by
-        # the same rule for the other rewards, so they see the same observation.
-        sectors = cfg.novelty_sectors
-        self._own_places = sectors > 0 and not isinstance(self.reward_fn, CuriosityReward)
-        self.places = (
-            NoveltyBuffer(
-                cfg.rewards.novelty_capacity, cfg.rewards.novelty_k, np.random.default_rng(0)
-            )
-            if self._own_places
-            else getattr(self.reward_fn, "buffer", None)
-        )
 
         low = np.concatenate(
             [
@@ -243,7 +217,7 @@ class ApartmentExploreEnv(gym.Env):
                 [-POSE_LIMIT, -POSE_LIMIT, -np.pi],
                 [0.0, -1.0],
                 [0.0, 0.0],
-                np.zeros(sectors + cfg.frontier_sectors),
+                np.zeros(cfg.frontier_sectors),
                 np.full(cfg.frontier_field + cfg.map_crop**2, -1.0),
             ]
         ).astype(np.float32)
@@ -253,7 +227,7 @@ class ApartmentExploreEnv(gym.Env):
                 [POSE_LIMIT, POSE_LIMIT, np.pi],
                 [1, 1],
                 [1, 1],
-                np.ones(sectors + cfg.frontier_sectors + cfg.frontier_field + cfg.map_crop**2),
+                np.ones(cfg.frontier_sectors + cfg.frontier_field + cfg.map_crop**2),
             ]
         ).astype(np.float32)
         self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
@@ -319,9 +293,6 @@ class ApartmentExploreEnv(gym.Env):
         self.trajectory = [self.sim.pose.copy()]
         self.estimates = [est.pose.copy()]
         self.reward_fn.reset(self._context(est, est, crashed=False), self.np_random)
-        if self._own_places:
-            self.places.clear(np.random.default_rng(self.np_random.integers(2**63)))
-            self.places.add(est.pose)
         if self.frontiers is not None:
             self.frontiers.reset(self.world, self.start_index)
         obs = self._observe(est)
@@ -352,10 +323,6 @@ class ApartmentExploreEnv(gym.Env):
         crashed = collided or float(self.sim.ranges.min()) <= self.cfg.crash_distance
         ctx = self._context(est, previous, crashed)
         reward = float(self.reward_fn(ctx))
-        if self._own_places:
-            self.places.offer(
-                est.pose, float(self.sim.ranges.min()), self.cfg.rewards.wall_clearance
-            )
         terminated = ctx.completed or crashed
         obs = self._observe(est)  # updates the frontier map and its cost
         explored = False
@@ -446,10 +413,6 @@ class ApartmentExploreEnv(gym.Env):
             self.cfg.max_actions - self.actions
         ) / self.cfg.max_actions
         t0 = time.perf_counter()
-        if self.cfg.novelty_sectors:
-            o[at["novelty_sectors"]] = self.places.sectors(
-                est.pose, self.cfg.novelty_sectors, self.cfg.novelty_cap
-            )
         if self.frontiers is not None:
             sectors, slopes, crop = self.frontiers.observe(
                 est.pose, self.sim.ranges, self.sim.offsets, self.cfg.sim.lidar.max_range

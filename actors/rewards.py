@@ -84,28 +84,6 @@ class NoveltyBuffer:
         ``clearance`` (positions near walls are never novel)."""
         return min_range >= clearance and self.is_novel(xy)
 
-    def offer(self, xy: np.ndarray, min_range: float, clearance: float) -> bool:
-        """Keep ``xy`` when the rule accepts it."""
-        if not self.accepts(xy, min_range, clearance):
-            return False
-        self.add(xy)
-        return True
-
-    def sectors(self, pose: np.ndarray, count: int, cap: float) -> np.ndarray:
-        """Distance to the nearest kept position in each of ``count`` equal
-        sectors around the robot (sector 0 straight ahead, counter-clockwise,
-        like the LiDAR), divided by ``cap`` and capped at 1 (1: none within cap)."""
-        out = np.ones(count, dtype=np.float32)
-        if self.size == 0:
-            return out
-        d = self.points - np.asarray(pose)[:2]
-        dist = np.hypot(d[:, 0], d[:, 1])
-        width = 2 * np.pi / count
-        bearing = np.arctan2(d[:, 1], d[:, 0]) - pose[2] + width / 2
-        index = np.floor(np.mod(bearing, 2 * np.pi) / width).astype(np.int64) % count
-        np.minimum.at(out, index, np.minimum(dist / cap, 1.0).astype(np.float32))
-        return out
-
     def add(self, xy: np.ndarray) -> None:
         """Insert; when full, a uniformly random old entry makes room."""
         slot = self.size if self.size < self.capacity else int(self.rng.integers(self.capacity))

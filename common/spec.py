@@ -6,20 +6,21 @@ files and the serving endpoint carry it: a policy can never be fed an
 observation laid out differently from the one it was trained on without a
 message that says how the two differ.
 
-Observation (the paper's Eq. 8, plus optional novelty and frontier sectors
-and the frontier field): ``ranges[beams], pose_estimate[3],
-previous_action[2], remaining_map_fraction[1], actions_left_fraction[1],
-novelty_sectors[S], frontier_sectors[F], frontier_field[G], map_crop[K x K]``
+Observation (the paper's Eq. 8, plus the optional frontier sectors, frontier
+field and map crop): ``ranges[beams], pose_estimate[3], previous_action[2],
+remaining_map_fraction[1], actions_left_fraction[1], frontier_sectors[F],
+frontier_field[G], map_crop[K x K]``
 (the crop row by row: rows along the heading, back to front). The spec also
 names how the field and the crop are computed where that can differ between
 two policies of one layout (``map_crop_cell``, the crop's square in metres;
 ``frontier_clearance``, how far from walls a block the sectors and the field
 search must keep, metres, 0 for none).
 
-``frontier_field_margin`` stays in the spec, and in the files it is written
-to, at its one value 1 (the blocks touching a wall cost more): the option to
-widen it was removed (``docs/log/removed-options.md``), and a file trained
-with a wider margin is refused with that reason.
+Two fields stay in the spec, and in the files it is written to, at their one
+value: ``novelty_sectors`` 0 and ``frontier_field_margin`` 1 (the blocks
+touching a wall cost more). The options behind them were removed
+(``docs/log/removed-options.md``); a file trained with either is refused
+with that reason.
 Action: two raw outputs, a sigmoid (fraction of v_max) and a tanh (fraction
 of w_max).
 """
@@ -51,7 +52,7 @@ class EnvironmentSpec:
     """What an observation holds and what an action means."""
 
     beams: int
-    novelty_sectors: int = 0
+    novelty_sectors: int = 0  # fixed (module docstring)
     max_range: float = 10.0
     frontier_sectors: int = 0
     frontier_field: int = 0
@@ -61,6 +62,12 @@ class EnvironmentSpec:
     frontier_clearance: float = 0.0
 
     def __post_init__(self) -> None:
+        if self.novelty_sectors != 0:
+            raise SpecMismatch(
+                f"this observation has {self.novelty_sectors} novelty sectors, an option this "
+                "version no longer has (docs/log/removed-options.md): use a version that had "
+                "--novelty-sectors"
+            )
         if self.frontier_field_margin != 1:
             raise SpecMismatch(
                 f"this observation's frontier field has a {self.frontier_field_margin}-block "
@@ -69,7 +76,6 @@ class EnvironmentSpec:
             )
         if (
             self.beams < 1
-            or self.novelty_sectors < 0
             or self.frontier_sectors < 0
             or self.frontier_field < 0
             or self.map_crop < 0
@@ -84,7 +90,6 @@ class EnvironmentSpec:
         return (
             self.beams
             + sum(size for _, size in _FIXED)
-            + self.novelty_sectors
             + self.frontier_sectors
             + self.frontier_field
             + self.map_crop**2
@@ -94,7 +99,6 @@ class EnvironmentSpec:
         """Names of the observation's slices (for people and for serving)."""
         out, start = [{"name": "ranges", "start": 0, "size": self.beams}], self.beams
         optional = (
-            ("novelty_sectors", self.novelty_sectors),
             ("frontier_sectors", self.frontier_sectors),
             ("frontier_field", self.frontier_field),
             ("map_crop", self.map_crop**2),
@@ -114,19 +118,14 @@ class EnvironmentSpec:
 
         Ranges are divided by 3 m, not by the 10 m maximum: the difference
         that decides a crash (0.2 m vs 0.5 m to a wall) is then 0.1 of input,
-        not 0.03. The novelty and frontier sectors are already in [0, 1], the
-        frontier field and the crop in [-1, 1]."""
+        not 0.03. The frontier sectors are already in [0, 1], the frontier
+        field and the crop in [-1, 1]."""
         return np.concatenate(
             [
                 np.full(self.beams, RANGE_SCALE),
                 [POSE_SCALE, POSE_SCALE, np.pi],
                 np.ones(4),
-                np.ones(
-                    self.novelty_sectors
-                    + self.frontier_sectors
-                    + self.frontier_field
-                    + self.map_crop**2
-                ),
+                np.ones(self.frontier_sectors + self.frontier_field + self.map_crop**2),
             ]
         ).astype(np.float32)
 
@@ -151,6 +150,8 @@ class EnvironmentSpec:
                 float(data.get("map_crop_cell", 0.1)),
                 float(data.get("frontier_clearance", 0.0)),
             )
+        except SpecMismatch:  # a spec, of an option since removed: that error says so
+            raise
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             raise SpecMismatch(f"not an observation spec: {data!r} ({exc})") from exc
 
@@ -170,9 +171,9 @@ class EnvironmentSpec:
         c = self.frontier_clearance
         clear = f", frontier searches {c:g} m off walls" if c else ""
         return (
-            f"{self.obs_dim} values ({self.beams} beams, {self.novelty_sectors} novelty "
-            f"sectors, {self.frontier_sectors} frontier sectors, {self.frontier_field} field "
-            f"directions{crop}{clear}, range {self.max_range:g} m)"
+            f"{self.obs_dim} values ({self.beams} beams, {self.frontier_sectors} frontier "
+            f"sectors, {self.frontier_field} field directions{crop}{clear}, "
+            f"range {self.max_range:g} m)"
         )
 
     def check(self, other: EnvironmentSpec, mine: str, theirs: str) -> None:
@@ -181,6 +182,6 @@ class EnvironmentSpec:
             raise SpecMismatch(
                 f"{mine} takes observations of {self.describe()}, {theirs} gives "
                 f"{other.describe()}: start both with the same --sim.lidar.beams, "
-                "--novelty-sectors, --frontier-sectors, --frontier-field, "
-                "--frontier-clearance, --map-crop, --map-crop-cell and --sim.lidar.max-range"
+                "--frontier-sectors, --frontier-field, --frontier-clearance, --map-crop, "
+                "--map-crop-cell and --sim.lidar.max-range"
             )

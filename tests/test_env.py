@@ -137,37 +137,6 @@ def test_every_reward_runs_in_the_env(reward):
         assert sum(rewards) > 0
 
 
-@pytest.mark.parametrize("reward", ["curiosity", "sparse"])
-def test_novelty_sectors_extend_the_observation_with_the_curiosity_memory(reward):
-    """With N sectors the observation gains N values from the memory of novel
-    positions: for curiosity the very buffer that pays, for the other rewards
-    one kept by the same rule; the paper's 87 values come first, unchanged."""
-    plain = ApartmentExploreEnv(reward=reward)
-    env = ApartmentExploreEnv(reward=reward, novelty_sectors=8)
-    assert env.observation_space.shape == (95,)
-    obs, _ = env.reset(seed=3)
-    ref, _ = plain.reset(seed=3)
-    np.testing.assert_array_equal(obs[:87], ref)
-    assert (obs[87:] == 1.0).sum() == 7  # only the start position, in one sector at 0 m
-    if reward == "curiosity":
-        assert env.places is env.reward_fn.buffer
-    policy = WanderPolicy(seed=1)
-    for _ in range(120):
-        action = policy(obs)
-        obs, _, term, trunc, info = env.step(action)
-        ref, *_ = plain.step(action)
-        np.testing.assert_array_equal(obs[:87], ref)
-        assert env.observation_space.contains(obs)
-        np.testing.assert_allclose(
-            obs[87:], env.places.sectors(info["pose_estimate"], 8, 5.0), atol=1e-6
-        )
-        if term or trunc:
-            break
-    assert env.places.size >= 2  # it remembered where it went
-    with pytest.raises(ValueError):
-        ApartmentExploreEnv(novelty_sectors=-1)
-
-
 def test_explored_stop_ends_the_episode_after_n_actions_without_a_reachable_frontier():
     """With ``explored_stop`` N the episode ends (terminated, ``info["explored"]``)
     exactly when the env's frontier map has had no reachable frontier for the

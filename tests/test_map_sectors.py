@@ -108,20 +108,20 @@ def test_small_groups_do_not_count_and_a_cap_bounds_the_values():
 
 
 def test_the_observation_carries_the_sectors_and_a_policy_file_brings_them_back(tmp_path):
-    env = ApartmentExploreEnv(EnvConfig(frontier_sectors=6, novelty_sectors=4))
+    env = ApartmentExploreEnv(EnvConfig(frontier_sectors=6))
     spec = env.environment_spec
-    assert spec == EnvironmentSpec(80, 4, 10.0, 6) and spec.obs_dim == 97
+    assert spec == EnvironmentSpec(80, frontier_sectors=6) and spec.obs_dim == 93
     obs, _ = env.reset(seed=0)
     at = spec.slices()
-    assert [s["name"] for s in spec.layout()][-2:] == ["novelty_sectors", "frontier_sectors"]
-    assert obs.shape == env.observation_space.shape == (97,)
+    assert [s["name"] for s in spec.layout()][-2:] == ["actions_left_fraction", "frontier_sectors"]
+    assert obs.shape == env.observation_space.shape == (93,)
     assert np.all((obs[at["frontier_sectors"]] > 0) & (obs[at["frontier_sectors"]] <= 1))
     assert obs[at["frontier_sectors"]].min() < 1.0  # a fresh map has frontiers all round
     assert EnvironmentSpec.from_dict(spec.to_dict()) == spec
-    path = save_policy(tmp_path / "p.pt", Actor(97, 8, 2, spec.scale()), policy_meta(spec, 8, 2))
+    path = save_policy(tmp_path / "p.pt", Actor(93, 8, 2, spec.scale()), policy_meta(spec, 8, 2))
     _, meta = load_policy(path)
     back = config_for_spec(EnvConfig(), EnvironmentSpec.from_meta(meta))
-    assert (back.frontier_sectors, back.novelty_sectors) == (6, 4)
+    assert back.frontier_sectors == 6
     # Every observation a reset gives starts from an empty map of the new flat.
     first = obs[at["frontier_sectors"]].copy()
     for _ in range(30):

@@ -4,7 +4,6 @@ import pytest
 from curiosity_mapper.actors.rewards import (
     CuriosityReward,
     InfoGainReward,
-    NoveltyBuffer,
     OracleReward,
     RewardConfig,
     RewardContext,
@@ -59,41 +58,3 @@ def test_oracle_pays_completeness_gain():
 def test_unknown_reward_name():
     with pytest.raises(ValueError, match="curiosity"):
         make_reward("nope")
-
-
-def _sectors_twin(points, pose, count, cap):
-    """Plain-Python twin of NoveltyBuffer.sectors."""
-    import math
-
-    out = [1.0] * count
-    width = 2 * math.pi / count
-    for px, py in points:
-        dx, dy = px - pose[0], py - pose[1]
-        rel = (math.atan2(dy, dx) - pose[2] + width / 2) % (2 * math.pi)
-        j = int(rel // width) % count
-        out[j] = min(out[j], min(math.hypot(dx, dy) / cap, 1.0))
-    return out
-
-
-def test_novelty_sectors_name_the_nearest_remembered_position_per_direction():
-    buf = NoveltyBuffer(50, 1.0, np.random.default_rng(0))
-    pose = np.array([1.0, 2.0, np.pi / 2])  # facing +y
-    assert (buf.sectors(pose, 8, 5.0) == 1).all()  # nothing remembered: all clear
-    for xy in ([1.0, 4.0], [1.0, 3.0], [-1.0, 2.0], [1.0, -10.0]):  # ahead x2, left, far behind
-        buf.add(np.array(xy))
-    s = buf.sectors(pose, 8, 5.0)
-    assert s[0] == pytest.approx(0.2)  # the nearer of the two ahead, 1 m / 5 m
-    assert s[2] == pytest.approx(0.4)  # 2 m to the left (counter-clockwise, like the LiDAR)
-    assert s[4] == 1.0  # 12 m behind: beyond the cap
-    assert s[[1, 3, 5, 6, 7]].tolist() == [1.0] * 5
-    rng = np.random.default_rng(5)
-    for _ in range(50):
-        buf.clear()
-        pts = rng.uniform(-6, 6, (int(rng.integers(1, 30)), 2))
-        for p in pts:
-            buf.add(p)
-        pose = np.array([*rng.uniform(-3, 3, 2), rng.uniform(-np.pi, np.pi)])
-        count = int(rng.integers(1, 17))
-        np.testing.assert_allclose(
-            buf.sectors(pose, count, 4.0), _sectors_twin(pts, pose, count, 4.0), atol=1e-6
-        )

@@ -15,7 +15,7 @@ from curiosity_mapper.learner.learner import Learner, LearnerConfig
 from curiosity_mapper.serve import PolicyServer
 
 PAPER = EnvironmentSpec(80)
-SECTORS = EnvironmentSpec(80, novelty_sectors=8)
+SECTORS = EnvironmentSpec(80, frontier_sectors=8)
 
 
 def learner(tmp_path, **kw) -> Learner:
@@ -31,15 +31,16 @@ def learner(tmp_path, **kw) -> Learner:
 
 @pytest.mark.parametrize("sectors", [0, 8])
 def test_the_spec_is_the_envs_observation(sectors):
-    env = ApartmentExploreEnv(novelty_sectors=sectors)
+    env = ApartmentExploreEnv(frontier_sectors=sectors)
     spec = env.environment_spec
     obs, _ = env.reset(seed=0)
-    assert spec == EnvironmentSpec(80, sectors) and obs.shape == (spec.obs_dim,)
+    assert spec == EnvironmentSpec(80, frontier_sectors=sectors)
+    assert obs.shape == (spec.obs_dim,)
     assert env.observation_space.shape == (spec.obs_dim,) and spec.scale().shape == obs.shape
     layout = spec.layout()
     assert sum(s["size"] for s in layout) == spec.obs_dim
     assert [s["name"] for s in layout][-1] == (
-        "novelty_sectors" if sectors else "actions_left_fraction"
+        "frontier_sectors" if sectors else "actions_left_fraction"
     )
     assert EnvironmentSpec.from_dict(spec.to_dict()) == spec
 
@@ -96,6 +97,11 @@ def test_a_bad_spec_is_refused_with_a_reason():
     for bad in ({"beams": 0}, {"novelty_sectors": 3}, "eighty", None):
         with pytest.raises(SpecMismatch, match="spec"):
             EnvironmentSpec.from_dict(bad)
+    # novelty sectors: an option since removed; every file so far says 0 and loads
+    assert EnvironmentSpec.from_dict({"beams": 80, "novelty_sectors": 0}) == PAPER
+    for old in ({"spec": {"beams": 80, "novelty_sectors": 8}}, {"novelty_sectors": 8, "beams": 80}):
+        with pytest.raises(SpecMismatch, match="8 novelty sectors.*no longer"):
+            EnvironmentSpec.from_meta({**old, "obs_dim": 95})
 
 
 def test_evaluate_takes_the_shipped_general_explorer_and_builds_its_observation():
