@@ -5,6 +5,9 @@ a fresh run sets an old one aside instead of mixing with it."""
 from __future__ import annotations
 
 import csv
+import functools
+import subprocess
+from importlib import metadata
 from pathlib import Path
 
 CHECKPOINTS = "checkpoints"  # the folder of ckpt_<updates>.pt files
@@ -62,3 +65,33 @@ def episodes_done(run_dir: Path) -> int:
         return 0
     with path.open(newline="") as fh:
         return sum(1 for _ in csv.DictReader(fh))
+
+
+@functools.lru_cache(maxsize=1)
+def code_version() -> str:
+    """The installed distribution's version, plus the git commit when the code
+    runs from a checkout (``0.3.0+g1a2b3c4``, ``.dirty`` with local changes),
+    so that a file says which code made it."""
+    try:
+        version = metadata.version("curiosity-mapper")
+    except metadata.PackageNotFoundError:
+        version = "unknown"
+    here = Path(__file__).resolve().parent
+    try:
+        commit = subprocess.run(
+            ["git", "-C", str(here), "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "-C", str(here), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return version
+    return f"{version}+g{commit}{'.dirty' if dirty else ''}" if commit else version

@@ -2,7 +2,10 @@
 
 Starts a Zenoh router on a free loopback port, a SLAM service, the learner and
 N actors as separate OS processes (each exactly the command a user would run
-on its own machine; the roles join the router as clients). Each actor gets its
+on its own machine; the roles join the router as clients). The resolved
+configuration is written to ``OUT/config.toml`` first and every role starts
+from it (``--config OUT/config.toml``) plus the few flags that are its own
+(network, actor id, seed, share of the budget). Each actor gets its
 share of the episode (or step) budget and exits when it is done, after its
 transitions were acknowledged; the launcher follows the learner's status for
 the progress line, then stops the learner (final checkpoint), SLAM and the
@@ -11,130 +14,119 @@ router. Ctrl-C or a failing role stops everything in the same order.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 from curiosity_mapper.cli.base import cli_argv
 from curiosity_mapper.common import keys
 from curiosity_mapper.common.codec import CodecError, decode
-from curiosity_mapper.common.config import param
-from curiosity_mapper.common.errors import ConfigError
+from curiosity_mapper.common.config import to_dict
+from curiosity_mapper.common.files import atomic_write_text
 from curiosity_mapper.common.process import signals_set
 from curiosity_mapper.common.runs import run_on_record, set_aside
 from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port, open_session
+from curiosity_mapper.run_config import TrainConfig, as_dict, as_toml
 
-REWARDS = ["curiosity", "sparse", "oracle", "infogain"]
-
-
-@dataclass
-class LocalRun:
-    """A training run on this machine (``train --local`` / ``--serial``)."""
-
-    actors: int = param(2, "actor processes")
-    reward: str = param("curiosity", "reward function", choices=REWARDS)
-    start: str = param("fixed", "fixed (start 0) or random starts", choices=["fixed", "random"])
-    world: str = param("env1", "training world (env1|env2|env3, procedural[:SEED], a YAML)")
-    episodes: int = param(0, "stop after N episodes in all (give this or --steps)")
-    steps: int = param(0, "stop after N env steps in all (give this or --episodes)")
-    out: Path = param(Path("runs/train"), "run folder: checkpoints, curves, logs")
-    namespace: str = param("", "key prefix (empty: local<port>)")
-    port: int = param(0, "the router's loopback port (0: a free one)")
-    resume: bool = param(False, "the learner continues the run in --out")
-    seed: int = param(
-        0,
-        "seed of the learner and (x1000 + i) of actor i; a resumed run's k-th sitting adds "
-        "k x 1e6 to the actors' seeds, so it draws new flats, starts and noise",
-    )
-    learner_arg: list[str] = param(
-        [],
-        "extra flag for the learner, e.g. --learner-arg=--ddpg.n-step=5",
-        metavar="FLAG",
-    )
-    actor_arg: list[str] = param(
-        [],
-        "extra flag for every actor, e.g. --actor-arg=--novelty-sectors=8",
-        metavar="FLAG",
-    )
-    slam_arg: list[str] = param(
-        [], "extra flag for the SLAM service, e.g. --slam-arg=--rbpf.particles=30", metavar="FLAG"
-    )
-    quiet: bool = param(False, "no progress line")
-
-    def __post_init__(self) -> None:
-        self.out = Path(self.out)
-        if self.actors < 1:
-            raise ConfigError("--actors must be >= 1")
-        if (self.episodes > 0) == (self.steps > 0) or min(self.episodes, self.steps) < 0:
-            raise ConfigError("give exactly one of --episodes N or --steps N (N >= 1)")
+CONFIG_FILE = "config.toml"  # the resolved configuration, in the run folder
 
 
-def actor_quota(run: LocalRun, i: int) -> list[str]:
-    """Actor i's share of the run's episode or step budget, as its flags."""
-    if run.episodes:
-        return ["--max-episodes", str(_share(run.episodes, run.actors, i))]
-    return ["--max-steps", str(_share(run.steps, run.actors, i))]
+def prepared(cfg: TrainConfig) -> TrainConfig:
+    """``cfg`` as the launcher runs it: the learner writes into the run's
+    folder and takes the run's seed and resume (one place says each)."""
+    r = cfg.run
+    learner = dataclasses.replace(cfg.learner, out=str(r.out), seed=r.seed, resume=r.resume)
+    return dataclasses.replace(cfg, learner=learner)
+
+
+def _share(total: int, parts: int, i: int) -> int:
+    """Actor i's quota of ``total`` split over ``parts`` (they add up exactly)."""
+    return total // parts + (1 if i < total % parts else 0)
 
 
 SITTING_STRIDE = 1_000_000  # actor seeds of a run's k-th sitting: seed x 1000 + i + k x this
 
 
-def sitting(run: LocalRun) -> int:
+def sitting(cfg: TrainConfig) -> int:
     """How many launches of this run came before this one: 0 for a new run,
     the lines of ``launches.jsonl`` for a resumed one."""
-    path = Path(run.out) / "launches.jsonl"
-    if not run.resume or not path.is_file():
+    path = Path(cfg.run.out) / "launches.jsonl"
+    if not cfg.run.resume or not path.is_file():
         return 0
     return sum(1 for line in path.read_text().splitlines() if line.strip())
 
 
-def actor_argv(run: LocalRun, i: int, k: int = 0) -> list[str]:
-    """Actor i's own flags (the network's aside), the same for every launcher.
+def actor_instance(cfg: TrainConfig, i: int, k: int = 0) -> dict:
+    """What actor i of sitting k has of its own beside the configuration: its
+    id, its seed and its share of the run's episode or step budget.
 
     An actor's seed picks its training flats (``flat:train``), starts and
     exploration noise. A resumed run's actors would otherwise draw the very
-    sequence of the first sitting again (issue 17's run 9: its second sitting
-    replayed 446 of the first sitting's 506 flats, in order), so sitting ``k``
-    of a run (:func:`sitting`) gets seeds of its own."""
+    sequence of the first sitting again (a second sitting once replayed 446
+    of the first one's 506 flats, in order), so sitting ``k`` of a run
+    (:func:`sitting`) gets seeds of its own."""
+    r = cfg.run
+    budget = {"max_episodes": _share(r.episodes, r.actors, i)} if r.episodes else {}
+    budget = budget or {"max_steps": _share(r.steps, r.actors, i)}
+    return {"actor_id": f"actor{i}", "seed": r.seed * 1000 + i + SITTING_STRIDE * k, **budget}
+
+
+_INSTANCE_FLAGS = {
+    "actor_id": "--id",
+    "seed": "--seed",
+    "max_episodes": "--max-episodes",
+    "max_steps": "--max-steps",
+}
+
+
+def actor_argv(cfg: TrainConfig, i: int, k: int = 0) -> list[str]:
+    """Actor i's own flags (the configuration file and the network aside)."""
     return [
-        "--id",
-        f"actor{i}",
-        "--seed",
-        str(run.seed * 1000 + i + SITTING_STRIDE * k),
-        "--world",
-        run.world,
-        "--start",
-        run.start,
-        "--reward",
-        run.reward,
-        *actor_quota(run, i),
-        *run.actor_arg,
+        a for key, v in actor_instance(cfg, i, k).items() for a in (_INSTANCE_FLAGS[key], str(v))
     ]
 
 
-def check_run(run: LocalRun) -> dict:
-    """Everything the roles will be given, checked before any starts: the
-    world loads, and every role's flags parse into its config. Returns the
+def role_argvs(
+    cfg: TrainConfig, config_file: Path, net: list[str], k: int = 0, logs: Path | None = None
+) -> dict[str, list[str]]:
+    """Every role's command line (after the console script) for a run whose
+    resolved configuration is ``config_file``: the configuration, the
+    network (``net``), and what each process has of its own."""
+    conf = ["--config", str(config_file)]
+    out = {}
+    out["slam"] = ["slam", *net, *conf, "--service-id", "slam0", "--threads", str(slam_threads())]
+    out["learner"] = ["learner", *net, *conf]
+    for i in range(cfg.run.actors):
+        report = ["--report", str(logs / f"actor{i}.report.json")] if logs else []
+        out[f"actor{i}"] = ["actor", *net, *conf, *report, *actor_argv(cfg, i, k)]
+    return out
+
+
+def check_run(cfg: TrainConfig) -> dict:
+    """Everything the roles will be given, checked before any starts: a
+    budget, the world loads, the resolved configuration reads back from its
+    file, and every role's command line parses into its config. Returns the
     actor configs (as dicts) by actor id."""
     from curiosity_mapper.cli.roles import parse_role
     from curiosity_mapper.common.catalog import resolve_world
-    from curiosity_mapper.common.config import to_dict
 
-    resolve_world(run.world)
-    parse_role("learner", ["--out", str(run.out), *run.learner_arg])
-    parse_role("slam", list(run.slam_arg))
-    configs = {}
-    for i in range(run.actors):
-        cfg, _ = parse_role("actor", actor_argv(run, i))
-        if cfg.env.world != run.world:
-            resolve_world(cfg.env.world)  # an --actor-arg=--world=... of its own
-        configs[f"actor{i}"] = to_dict(cfg)
+    cfg.run.check_budget()
+    resolve_world(cfg.actor.env.world)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / CONFIG_FILE
+        path.write_text(as_toml(cfg))
+        configs = {}
+        for name, argv in role_argvs(cfg, path, []).items():
+            role_cfg, _ = parse_role(argv[0], argv[1:])
+            if name.startswith("actor"):
+                configs[name] = to_dict(role_cfg)
     return configs
 
 
@@ -180,11 +172,13 @@ def summarize(learner: dict, reports: dict[str, dict], actor_ids: list[str]) -> 
 
 
 class Launcher:
-    def __init__(self, run: LocalRun) -> None:
+    def __init__(self, cfg: TrainConfig) -> None:
         # A bad world or flag fails here, before any folder is touched or any
         # role spawned; the learner's networks take the spec the first actor sends.
-        self.actor_configs = check_run(run)
-        self.run = run
+        cfg = prepared(cfg)
+        self.actor_configs = check_run(cfg)
+        self.cfg = cfg
+        self.run = run = cfg.run
         self.port = run.port or free_tcp_port()
         self.endpoint = f"tcp/127.0.0.1:{self.port}"
         self.ns = run.namespace or f"local{self.port}"
@@ -216,35 +210,34 @@ class Launcher:
         """Append this launch to ``DIR/launches.jsonl``: every role's flags and
         the actor config they resolve to, so a run says how it was trained (a
         resumed run adds a line)."""
-        record = {"wall_time": time.time(), "argv": self.argv, "actor_config": self.actor_config}
+        record = {
+            "wall_time": time.time(),
+            "argv": self.argv,
+            "config": as_dict(self.cfg),
+            "actor_config": self.actor_config,
+        }
         with open(self.out / "launches.jsonl", "a") as fh:
             fh.write(json.dumps(record) + "\n")
 
     def start(self) -> None:
         r, net = self.run, ["--connect", self.endpoint, "--namespace", self.ns]
         self.actor_config = next(iter(self.actor_configs.values()))
-        self._spawn("router", cli_argv("router", "--listen", self.endpoint, "--namespace", self.ns))
-        if not r.quiet:
-            print(
-                f"[train] router {self.endpoint}, namespace {self.ns}; watch with: "
-                f"curiosity-mapper monitor --connect {self.endpoint} --namespace {self.ns}",
-                file=sys.stderr,
-                flush=True,
-            )
-        slam = cli_argv("slam", *net, "--service-id", "slam0", "--threads", str(slam_threads()))
-        self._spawn("slam", [*slam, *r.slam_arg])
-        learner = cli_argv(
-            "learner", *net, "--out", str(self.out), "--seed", str(r.seed), *r.learner_arg
-        )
-        if r.resume:
-            learner.append("--resume")
-        self._spawn("learner", learner)
-        k = sitting(r)
-        for i in range(r.actors):
-            path = self.logs / f"actor{i}.report.json"
-            path.unlink(missing_ok=True)  # an earlier launch's report must not count
-            report = ["--report", str(path)]
-            self._spawn(f"actor{i}", cli_argv("actor", *net, *report, *actor_argv(r, i, k)))
+        config_file = self.out / CONFIG_FILE
+        atomic_write_text(config_file, as_toml(self.cfg))
+        router = {"router": ["router", "--listen", self.endpoint, "--namespace", self.ns]}
+        argvs = router | role_argvs(self.cfg, config_file, net, sitting(self.cfg), self.logs)
+        for i in range(r.actors):  # an earlier launch's report must not count
+            (self.logs / f"actor{i}.report.json").unlink(missing_ok=True)
+        for name, argv in argvs.items():
+            self._spawn(name, cli_argv(*argv))
+            if name == "router" and not r.quiet:
+                print(
+                    f"[train] router {self.endpoint}, namespace {self.ns}, configuration "
+                    f"{self.cfg.name} ({config_file}); watch with: curiosity-mapper monitor "
+                    f"--connect {self.endpoint} --namespace {self.ns}",
+                    file=sys.stderr,
+                    flush=True,
+                )
         self._record()
 
     def _progress(self, st: dict, t0: float) -> None:
@@ -348,13 +341,8 @@ def slam_threads() -> int:
     return max(1, (len(os.sched_getaffinity(0)) - 1) // 2)
 
 
-def _share(total: int, parts: int, i: int) -> int:
-    """Actor i's quota of ``total`` split over ``parts`` (they add up exactly)."""
-    return total // parts + (1 if i < total % parts else 0)
-
-
-def train_local(run: LocalRun) -> dict:
-    launcher = Launcher(run)
+def train_local(cfg: TrainConfig) -> dict:
+    launcher = Launcher(cfg)
     with signals_set(launcher.stop):
         try:
             launcher.start()

@@ -1,7 +1,7 @@
 """``curiosity-mapper reproduce``: the paper's protocol in one resumable command.
 
-1. Train each reward variant on env1 (``train --local``: SLAM service,
-   learner, two actors over Zenoh) with fixed and/or random starts, for
+1. Train each reward variant on env1 (``train --local --config paper``:
+   SLAM service, learner, two actors over Zenoh) with fixed and/or random starts, for
    ``--episodes`` each, under ``OUT/runs/<reward>_<start>``. A run that has its
    episodes already is skipped; one that stopped part-way is resumed
    (``--resume``) for the episodes it still lacks.
@@ -51,7 +51,9 @@ class Plan:
     eval_max_actions: int = param(500, "actions per test run")
     baselines: list[str] = param(["frontier"], "baselines to evaluate (frontier, random)", sep=",")
     procedural: int = param(0, "procedural apartments for the generalisation study (0: skip)")
-    train_arg: list[str] = param([], "passed to every train --local", metavar="FLAG")
+    train_set: list[str] = param(
+        [], "an override for every training run, as train --set takes it", metavar="KEY=VALUE"
+    )
     no_train: bool = param(False, "train nothing: evaluate and tabulate the runs under OUT/runs")
 
     def __post_init__(self) -> None:
@@ -90,10 +92,8 @@ def train_variant(plan: Plan, reward: str, start: str, log) -> Path:
     cmd = cli_argv(
         "train",
         "--local",
-        "--actors",
-        "2",
-        "--world",
-        "env1",
+        "--config",
+        "paper",
         "--reward",
         reward,
         "--start",
@@ -104,7 +104,7 @@ def train_variant(plan: Plan, reward: str, start: str, log) -> Path:
         str(run_dir),
         "--json",
         *resume,
-        *plan.train_arg,
+        *[f"--set={item}" for item in plan.train_set],
     )
     proc = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=sys.stderr, text=True)
     if proc.returncode != 0:

@@ -21,23 +21,32 @@ import sys
 import threading
 import time
 
-from curiosity_mapper.actors.actor import ActorLoop
+from curiosity_mapper.actors.actor import ActorConfig, ActorLoop
 from curiosity_mapper.actors.env import ApartmentExploreEnv
 from curiosity_mapper.actors.sender import QueueTransitionSink
 from curiosity_mapper.actors.weights import NewestWeights
-from curiosity_mapper.cli.roles import parse_role
+from curiosity_mapper.common.config import from_dict, to_dict
+from curiosity_mapper.common.files import atomic_write_text
 from curiosity_mapper.common.policy import LocalPolicy
 from curiosity_mapper.common.process import signals_set
 from curiosity_mapper.common.runs import run_on_record, set_aside
-from curiosity_mapper.launch import LocalRun, actor_argv, check_run, sitting, summarize
+from curiosity_mapper.launch import (
+    CONFIG_FILE,
+    actor_instance,
+    check_run,
+    prepared,
+    sitting,
+    summarize,
+)
 from curiosity_mapper.learner.learner import Learner
+from curiosity_mapper.run_config import TrainConfig, as_dict, as_toml, provenance
 from curiosity_mapper.wiring import in_process_pose_source
 
 
-def _build_actors(run: LocalRun, out: queue.Queue, weights: NewestWeights):
-    loops, k = [], sitting(run)
-    for i in range(run.actors):
-        cfg, _ = parse_role("actor", actor_argv(run, i, k))
+def _build_actors(train: TrainConfig, out: queue.Queue, weights: NewestWeights):
+    loops, k = [], sitting(train)
+    for i in range(train.run.actors):
+        cfg = from_dict(ActorConfig, {**to_dict(train.actor), **actor_instance(train, i, k)})
         kind = "rbpf" if cfg.slam == "remote" else cfg.slam
         env = ApartmentExploreEnv(cfg.env, pose_source=in_process_pose_source(kind))
         spec = env.environment_spec
@@ -55,20 +64,22 @@ def _build_actors(run: LocalRun, out: queue.Queue, weights: NewestWeights):
 class SerialRun:
     """The roles of one run, stepped in turn by :meth:`run`."""
 
-    def __init__(self, run: LocalRun) -> None:
-        check_run(run)  # a bad world or flag fails before anything is built
-        self.run = run
+    def __init__(self, cfg: TrainConfig) -> None:
+        cfg = prepared(cfg)
+        check_run(cfg)  # a bad world or flag fails before anything is built
+        self.cfg, self.run = cfg, cfg.run
+        run = cfg.run
         if not run.resume and run_on_record(run.out):
             moved = set_aside(run.out, time.strftime("%Y%m%dT%H%M%SZ", time.gmtime()))
             print(f"[train] {run.out} held an earlier run: moved to {moved}", file=sys.stderr)
-        learner_argv = ["--out", str(run.out), "--seed", str(run.seed), *run.learner_arg]
-        self.learner_cfg, _ = parse_role("learner", learner_argv + ["--resume"] * run.resume)
+        self.learner_cfg = cfg.learner
         self.queue: queue.Queue = queue.Queue()
         self.weights = NewestWeights()
-        self.loops = _build_actors(run, self.queue, self.weights)
+        self.loops = _build_actors(cfg, self.queue, self.weights)
         self.spec = self.loops[0].env.environment_spec
         self.weights.spec = self.spec
-        self.learner = Learner(self.learner_cfg)
+        self.learner = Learner(self.learner_cfg, provenance=provenance(cfg, cfg.learner))
+        atomic_write_text(run.out / CONFIG_FILE, as_toml(cfg))
         for loop in self.loops:
             self.learner.adopt(loop.env.environment_spec, f"actor {loop.cfg.actor_id}")
         self.stop = threading.Event()
@@ -150,14 +161,17 @@ class SerialRun:
         return out
 
 
-def train_serial(run: LocalRun) -> dict:
-    serial = SerialRun(run)
+def train_serial(cfg: TrainConfig) -> dict:
+    serial = SerialRun(cfg)
     with signals_set(serial.stop, (signal.SIGINT,)):
         reason = serial.run_all()
     result = serial.summary(reason)
-    with open(run.out / "launches.jsonl", "a") as fh:
-        fh.write(
-            json.dumps({"wall_time": time.time(), "mode": "serial", "reports": serial.reports})
-            + "\n"
-        )
+    record = {
+        "wall_time": time.time(),
+        "mode": "serial",
+        "config": as_dict(serial.cfg),
+        "reports": serial.reports,
+    }
+    with open(serial.run.out / "launches.jsonl", "a") as fh:
+        fh.write(json.dumps(record) + "\n")
     return result

@@ -21,7 +21,7 @@ from curiosity_mapper.common.config import param, to_dict
 from curiosity_mapper.common.errors import ConfigError, SpecMismatch
 from curiosity_mapper.common.files import atomic_write_text
 from curiosity_mapper.common.policy import policy_meta, save_policy
-from curiosity_mapper.common.runs import run_on_record
+from curiosity_mapper.common.runs import code_version, run_on_record
 from curiosity_mapper.common.spec import EnvironmentSpec
 from curiosity_mapper.learner.checkpoint import (
     load_latest,
@@ -95,8 +95,19 @@ def pick_device(name: str) -> str:
 class Learner:
     """Everything but the transport: usable in-process by tests and benches."""
 
-    def __init__(self, cfg: LearnerConfig, spec: EnvironmentSpec | None = None) -> None:
+    def __init__(
+        self,
+        cfg: LearnerConfig,
+        spec: EnvironmentSpec | None = None,
+        provenance: dict | None = None,
+    ) -> None:
         self.cfg = cfg
+        # How the run was made (its resolved configuration, the code's
+        # version): embedded in every checkpoint and policy file.
+        self.provenance = provenance or {
+            "config": {"learner": to_dict(cfg)},
+            "code_version": code_version(),
+        }
         self.out = Path(cfg.out)
         if not cfg.resume and (there := run_on_record(self.out)):
             raise ConfigError(
@@ -224,7 +235,12 @@ class Learner:
     # -- state -------------------------------------------------------------------------
 
     def meta(self) -> dict:
-        return policy_meta(self.spec, self.cfg.ddpg.hidden, self.cfg.ddpg.layers)
+        """What every file the learner writes says about itself: the network,
+        the observation spec, and how the run was made."""
+        return {
+            **policy_meta(self.spec, self.cfg.ddpg.hidden, self.cfg.ddpg.layers),
+            **self.provenance,
+        }
 
     def checkpoint(self) -> Path:
         state = {
@@ -251,7 +267,13 @@ class Learner:
 
     def save_policy_snapshot(self) -> Path:
         """The actor alone at this update count, with its observation layout."""
-        meta = {**self.meta(), "policy_version": self.version, "updates": self.ddpg.updates}
+        meta = {
+            **self.meta(),
+            "policy_version": self.version,
+            "updates": self.ddpg.updates,
+            "transitions": self.inserted_before + self.replay.inserted,
+            "episodes": len(self.metrics.episodes),
+        }
         path = self.out / "policies" / f"policy_{self.ddpg.updates:08d}.pt"
         path.parent.mkdir(parents=True, exist_ok=True)
         return save_policy(path, self.ddpg.actor, meta)

@@ -118,9 +118,14 @@ class HeldAcks:
         return out
 
 
-def serve(cfg: LearnerConfig, zopts: ZenohOptions, stop: threading.Event | None = None) -> dict:
+def serve(
+    cfg: LearnerConfig,
+    zopts: ZenohOptions,
+    stop: threading.Event | None = None,
+    provenance: dict | None = None,
+) -> dict:
     stop = stop or threading.Event()
-    learner = Learner(cfg)
+    learner = Learner(cfg, provenance=provenance)
     ns = zopts.namespace
     inbox = QueryInbox(maxsize=4096)  # a dropped query: the actor gets no answer, sends again
     held = HeldAcks(learner, cfg.replay.max_ack_delay)
@@ -232,6 +237,7 @@ def serve(cfg: LearnerConfig, zopts: ZenohOptions, stop: threading.Event | None 
         return summary
 
 
-def main(cfg: LearnerConfig, zopts: ZenohOptions) -> None:
-    """Run until SIGINT/SIGTERM."""
-    run_role(lambda stop: serve(cfg, zopts, stop))
+def main(cfg: LearnerConfig, zopts: ZenohOptions, provenance: dict | None = None) -> None:
+    """Run until SIGINT/SIGTERM; ``provenance`` (the configuration the run was
+    started from, the code's version) goes into every file it writes."""
+    run_role(lambda stop: serve(cfg, zopts, stop, provenance))

@@ -6,7 +6,7 @@
 # (results/policies/curiosity_general.pt) and the oracle-reward explorer that meets
 # issue 17's targets (results/policies/oracle_general.pt), each on env3, a flat
 # they never trained on.
-# Extra arguments go to train.
+# Extra arguments go to train (e.g. --set run.episodes=10).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 # shellcheck source=scripts/bootstrap.sh
@@ -15,8 +15,7 @@ cd "$ROOT"
 # runs/quickstart is this script's scratch run: each call starts it afresh
 # (train itself would keep the old one under runs/quickstart/previous/).
 rm -rf runs/quickstart && mkdir -p runs
-curiosity-mapper train --local --actors 2 --episodes 6 --world env1 --out runs/quickstart \
-    --learner-arg=--replay.min-size=200 --json "$@" | tee runs/quickstart.train.json
+curiosity-mapper train --local --config quickstart --json "$@" | tee runs/quickstart.train.json
 checkpoint="$(tail -n 1 runs/quickstart.train.json | python -c 'import json, sys; print(json.load(sys.stdin)["checkpoint"])')"
 mv runs/quickstart.train.json runs/quickstart/train.json
 curiosity-mapper evaluate --policy "$checkpoint" --world env2 --starts 1 --runs 1 \

@@ -72,10 +72,10 @@ def test_train_needs_a_budget_and_local(tmp_path):
         "3",
         "--out",
         str(tmp_path),
-        "--actor-arg=--noise.kind=gauss",
+        "--set=noise.kind=gauss",
         check=False,
     )
-    assert proc.returncode == 2 and "invalid choice: 'gauss'" in proc.stderr
+    assert proc.returncode == 2 and "noise.kind: invalid choice 'gauss'" in proc.stderr
     assert not (tmp_path / "logs" / "actor0.log").exists()  # refused before any role started
 
 
@@ -94,10 +94,10 @@ def test_a_launcher_checks_every_role_before_starting_any(tmp_path):
         "2",
         "--out",
         str(out),
-        "--actor-arg=--reward=boredom",
+        "--set=actor.env.reward=boredom",
         check=False,
     )
-    assert proc.returncode == 2 and "--reward: invalid choice: 'boredom'" in proc.stderr
+    assert proc.returncode == 2 and "reward: invalid choice 'boredom'" in proc.stderr
     assert not out.exists()
     proc = cli("train", "--local", "--out", str(out), check=False)
     assert proc.returncode == 2 and "exactly one of --episodes N or --steps N" in proc.stderr

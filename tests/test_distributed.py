@@ -20,12 +20,12 @@ from curiosity_mapper.learner.ingest import Ingest
 from curiosity_mapper.learner.replay import ReplayBuffer
 
 SMALL = [
-    "--learner-arg=--ddpg.hidden=32",
-    "--learner-arg=--replay.min-size=50",
-    "--learner-arg=--publish-every=5",
-    "--learner-arg=--checkpoint-every=50",
-    "--learner-arg=--no-tensorboard",
-    "--slam-arg=--rbpf.particles=10",
+    "--set=learner.ddpg.hidden=32",
+    "--set=learner.replay.min_size=50",
+    "--set=learner.publish_every=5",
+    "--set=learner.checkpoint_every=50",
+    "--set=learner.tensorboard=false",
+    "--set=slam.rbpf.particles=10",
 ]
 
 
@@ -54,7 +54,7 @@ def train(out, *extra, timeout=400):
 @pytest.mark.slow
 def test_two_actors_learner_and_slam_train_and_resume(tmp_path):
     # n-step returns on: the learner refuses any batch without clean episode ends
-    first = train(tmp_path, "--steps", "300", "--learner-arg=--ddpg.n-step=3")
+    first = train(tmp_path, "--steps", "300", "--set=ddpg.n_step=3")
     per_actor = first["per_actor_transitions"]
     assert set(per_actor) == {"actor0", "actor1"} and min(per_actor.values()) > 0
     # env_steps as the actors counted them (their reports), transitions as the learner did
@@ -72,13 +72,13 @@ def test_two_actors_learner_and_slam_train_and_resume(tmp_path):
     # below 100 % (episodes cut at 40 actions, so some end within the budget): it
     # plans on the remote SLAM service's map, its episodes are on record as guided.
     guide = [
-        "--actor-arg=--guide.kind=frontier",
-        "--actor-arg=--guide.patience=3",
-        "--actor-arg=--guide.min-gain=1.0",
-        "--actor-arg=--guide.until-version=100000",
-        "--actor-arg=--max-actions=40",
+        "--set=guide.kind=frontier",
+        "--set=guide.patience=3",
+        "--set=guide.min_gain=1.0",
+        "--set=guide.until_version=100000",
+        "--set=max_actions=40",
     ]
-    second = train(tmp_path, "--steps", "120", "--resume", "--actor-arg=--noise.kind=ou", *guide)
+    second = train(tmp_path, "--steps", "120", "--resume", "--set=noise.kind=ou", *guide)
     assert second["policy_version"] > first["policy_version"]
     rows = read_episodes(tmp_path / "episodes.csv")
     assert sum(r["guided_actions"] for r in rows) > 0 and second["guided_episodes"] > 0

@@ -153,8 +153,8 @@ def test_eight_light_actors_lose_nothing(tmp_path):
         "1600",
         "--actors",
         "8",
-        "--actor-arg=--slam=truth",
-        "--actor-arg=--batch-size=32",
+        "--set=actor.slam=truth",
+        "--set=actor.batch_size=32",
         timeout=600,
     )
     per_actor = result["per_actor_transitions"]

@@ -242,12 +242,7 @@ def test_reproduce_trains_evaluates_writes_results_and_resumes(tmp_path):
         "--baselines",
         "random",
         "--json",
-        *[
-            a.replace("--learner-arg=", "--train-arg=--learner-arg=").replace(
-                "--slam-arg=", "--train-arg=--slam-arg="
-            )
-            for a in SMALL
-        ],
+        *[a.replace("--set=", "--train-set=") for a in SMALL],
     ]
     proc = cli(*args, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]

@@ -377,7 +377,11 @@ def test_a_resumed_learner_keeps_the_episodes_its_checkpoint_learned_from(tmp_pa
 
 
 def test_a_fresh_local_run_sets_an_old_one_aside(tmp_path):
-    from curiosity_mapper.launch import Launcher, LocalRun
+    from curiosity_mapper.launch import Launcher
+    from curiosity_mapper.run_config import resolve
+
+    def LocalRun(out, episodes, resume=False):  # noqa: N802 (reads as the run it builds)
+        return resolve(None, [f"run.out={out}", f"run.episodes={episodes}", f"run.resume={resume}"])
 
     (tmp_path / "episodes.csv").write_text("wall_s,episode\n1.0,0\n")
     (tmp_path / "checkpoints").mkdir()

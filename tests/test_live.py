@@ -91,7 +91,7 @@ def test_the_live_view_advertises_and_delivers_a_real_run(tmp_path):
             cli_argv(
                 "train", "--local", "--actors", "2", "--steps", "100000",
                 "--out", str(tmp_path / "run"), "--port", str(port), "--namespace", ns,
-                "--quiet", "--json", "--actor-arg=--state-every=1", *SMALL,
+                "--quiet", "--json", "--set=actor.state_every=1", *SMALL,
             ),
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
         ),

@@ -18,21 +18,32 @@ from curiosity_mapper.common.codec import decode
 from curiosity_mapper.common.errors import ConfigError, SpecMismatch
 from curiosity_mapper.common.policy import Actor, LocalPolicy
 from curiosity_mapper.common.runs import read_episodes
-from curiosity_mapper.launch import LocalRun, actor_argv, sitting
+from curiosity_mapper.common.world import WorldError
+from curiosity_mapper.launch import actor_argv, sitting
+from curiosity_mapper.run_config import TrainConfig, resolve
 from curiosity_mapper.serial import SerialRun, train_serial
 
 TINY = [
-    "--ddpg.hidden=32",
-    "--replay.min-size=40",
-    "--publish-every=5",
-    "--checkpoint-every=1000",
-    "--no-tensorboard",
+    "learner.ddpg.hidden=32",
+    "learner.replay.min_size=40",
+    "learner.publish_every=5",
+    "learner.checkpoint_every=1000",
+    "learner.tensorboard=false",
 ]
-TRUTH = ["--slam=truth", "--max-actions=30", "--batch-size=16"]
+TRUTH = ["actor.slam=truth", "actor.env.max_actions=30", "actor.batch_size=16"]
 
 
-def tiny_run(out, **kw) -> LocalRun:
-    return LocalRun(out=out, actors=2, learner_arg=TINY, actor_arg=TRUTH, quiet=True, **kw)
+def run_config(out, sets=(), **kw) -> TrainConfig:
+    """A configuration from the defaults: ``sets`` as --set takes them, ``kw``
+    as the run's fields (``world`` and ``start`` the env's)."""
+    env = {"world", "start"}
+    sets = [*sets, f"run.out={out}"]
+    sets += [f"{'actor.env' if k in env else 'run'}.{k}={v}" for k, v in kw.items()]
+    return resolve(None, sets)
+
+
+def tiny_run(out, **kw) -> TrainConfig:
+    return run_config(out, [*TINY, *TRUTH, "run.quiet=true"], actors=2, **kw)
 
 
 def published(weights, version: int, seed: int, obs_dim: int = 87, says_spec: bool = True):
@@ -141,9 +152,10 @@ def test_a_serial_run_resumes_from_its_checkpoint(tmp_path):
     assert first["actor_episodes"] == first["episodes"] == 4
     second = train_serial(tiny_run(tmp_path, episodes=2, resume=True))
     assert second["episodes"] == 6 and second["learner_updates"] > first["learner_updates"]
-    bad = LocalRun(out=tmp_path, learner_arg=[*TINY, "--out-of-band"], episodes=2)
-    with pytest.raises(ConfigError, match="unrecognized arguments: --out-of-band"):
-        SerialRun(bad)  # refused before the run folder is touched
+    with pytest.raises(ConfigError, match="run.out_of_band: no such key"):
+        tiny_run(tmp_path, episodes=2, out_of_band=1)
+    with pytest.raises(WorldError, match="unknown world 'nowhere'"):
+        SerialRun(tiny_run(tmp_path, episodes=2, world="nowhere"))  # before the folder is touched
     assert not (tmp_path / "previous").exists() and len(read_episodes(tmp_path)) == 6
 
 
@@ -157,8 +169,8 @@ def test_a_resumed_run_draws_new_training_flats(tmp_path):
     first = {r["world"] for r in rows[:2]}
     second = {r["world"] for r in rows[2:]}
     assert len(rows) == 4 and len(first) == len(second) == 2 and not first & second
-    again = LocalRun(out=tmp_path, actors=2, episodes=1, resume=True)
-    assert sitting(again) == 2 and sitting(LocalRun(out=tmp_path, actors=2, episodes=1)) == 0
+    again = run_config(tmp_path, actors=2, episodes=1, resume=True)
+    assert sitting(again) == 2 and sitting(run_config(tmp_path, actors=2, episodes=1)) == 0
     seeds = [actor_argv(again, i, k)[3] for k in (0, 1) for i in (0, 1)]
     assert seeds == ["0", "1", "1000000", "1000001"]
 
@@ -174,8 +186,7 @@ def test_train_serial_from_the_command_line_has_the_local_keys(tmp_path):
             str(tmp_path),
             "--json",
             "--quiet",
-            *[f"--learner-arg={a}" for a in TINY],
-            *[f"--actor-arg={a}" for a in TRUTH],
+            *[f"--set={a}" for a in TINY + TRUTH],
         ),
         capture_output=True,
         text=True,

@@ -114,26 +114,22 @@ def run_configuration(
     actors: int, pose_source: str, steps: int, min_size: int, log, seed: int = 0
 ) -> dict:
     """One ``train --local`` run under the sampler; the window's figures."""
-    from curiosity_mapper.launch import Launcher, LocalRun
+    from curiosity_mapper.launch import Launcher
+    from curiosity_mapper.run_config import resolve
 
     out = Path(tempfile.mkdtemp(prefix=f"bench-train-{actors}-{pose_source}-"))
-    actor_arg = [f"--max-queued={QUEUED}"] + (["--slam=truth"] if pose_source == "truth" else [])
-    run = LocalRun(
-        actors=actors,
-        steps=steps,
-        out=out,
-        quiet=True,
-        seed=seed,
-        actor_arg=actor_arg,
-        # A short backpressure band (LEAD transitions, not 1000; QUEUED
-        # batches, not 32), so that the steady state, in which the slowest
-        # role sets the pace, starts within the budget.
-        learner_arg=[
-            "--no-tensorboard",
-            f"--replay.min-size={min_size}",
-            f"--replay.max-insert-lead={LEAD}",
-        ],
-    )
+    sets = [f"actor.max_queued={QUEUED}"] + (["actor.slam=truth"] if pose_source == "truth" else [])
+    sets += [f"run.actors={actors}", f"run.steps={steps}", f"run.out={out}", f"run.seed={seed}"]
+    # A short backpressure band (LEAD transitions, not 1000; QUEUED batches,
+    # not 32), so that the steady state, in which the slowest role sets the
+    # pace, starts within the budget.
+    sets += [
+        "run.quiet=true",
+        "learner.tensorboard=false",
+        f"learner.replay.min_size={min_size}",
+        f"learner.replay.max_insert_lead={LEAD}",
+    ]
+    run = resolve(None, sets)
     launcher = Launcher(run)
     sampler = Sampler(launcher, quota=steps // actors, margin=(QUEUED + 2) * 64)
     thread = threading.Thread(target=sampler.run, daemon=True)

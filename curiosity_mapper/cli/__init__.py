@@ -15,7 +15,7 @@ import argparse
 import os
 import sys
 
-from curiosity_mapper.cli import bench, evaluation, roles, tools, train
+from curiosity_mapper.cli import bench, evaluation, policy, roles, tools, train
 from curiosity_mapper.cli.base import Commands
 from curiosity_mapper.common.errors import CuriosityMapperError
 
@@ -31,7 +31,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     commands = Commands(sub, command)
-    for group in (evaluation, bench, roles, train, tools):
+    for group in (evaluation, bench, roles, train, policy, tools):
         group.add_commands(commands)
     return parser
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 
 from curiosity_mapper.cli.base import CheckingParser
@@ -10,7 +11,15 @@ from curiosity_mapper.common.config import add_arguments, from_namespace
 from curiosity_mapper.common.errors import ConfigError
 from curiosity_mapper.common.transport import add_zenoh_arguments, options_from_args
 
-ACTOR_FLAGS = {"flatten": ("env",)}
+# How each role's config becomes flags: the actor's env fields read as the
+# actor's own (--world, not --env.world); the knobs under ``hide`` have no flag
+# (a configuration file or --set reaches every one of them), so --help lists
+# what people change.
+ROLE_FLAGS: dict[str, dict] = {
+    "actor": {"flatten": ("env",), "hide": ()},
+    "learner": {"hide": ()},
+    "slam": {"hide": ()},
+}
 
 
 def add_commands(commands) -> None:
@@ -48,6 +57,28 @@ def add_commands(commands) -> None:
     )
 
 
+def add_config_arguments(p: argparse.ArgumentParser, section: str = "") -> None:
+    """``--config NAME_OR_PATH`` and ``--set KEY=VALUE``: a named configuration
+    (its ``[section]`` table for a role) and typed overrides by dotted key."""
+    group = p.add_argument_group("configuration")
+    where = f"its [{section}] table; " if section else ""
+    group.add_argument(
+        "--config",
+        metavar="NAME_OR_PATH",
+        default=None,
+        help=f"a configuration from configs/ or a TOML file ({where}`config list` names them)",
+    )
+    group.add_argument(
+        "--set",
+        dest="set_",
+        metavar="KEY=VALUE",
+        action="append",
+        default=[],
+        help="change one setting by its dotted key (repeatable; e.g. ddpg.hidden=64): every "
+        "setting has one, also those without a flag here (`config show NAME` lists them)",
+    )
+
+
 def add_serve_arguments(p: argparse.ArgumentParser) -> None:
     from curiosity_mapper.serve import ServeConfig
 
@@ -59,43 +90,68 @@ def add_slam_arguments(p: argparse.ArgumentParser) -> None:
     from curiosity_mapper.slam_service.sessions import SlamServiceConfig
 
     add_zenoh_arguments(p)
-    add_arguments(p, SlamServiceConfig)
+    add_config_arguments(p, "slam")
+    add_arguments(p, SlamServiceConfig, **ROLE_FLAGS["slam"])
 
 
 def add_learner_arguments(p: argparse.ArgumentParser) -> None:
     from curiosity_mapper.learner.learner import LearnerConfig
 
     add_zenoh_arguments(p)
-    add_arguments(p, LearnerConfig)
+    add_config_arguments(p, "learner")
+    add_arguments(p, LearnerConfig, **ROLE_FLAGS["learner"])
 
 
 def add_actor_arguments(p: argparse.ArgumentParser) -> None:
     from curiosity_mapper.actors.actor import ActorConfig
 
     add_zenoh_arguments(p)
-    add_arguments(p, ActorConfig, aliases={"actor_id": "--id"}, **ACTOR_FLAGS)
+    add_config_arguments(p, "actor")
+    add_arguments(p, ActorConfig, aliases={"actor_id": "--id"}, **ROLE_FLAGS["actor"])
+
+
+def _role_class(role: str) -> type:
+    from curiosity_mapper.actors.actor import ActorConfig
+    from curiosity_mapper.learner.learner import LearnerConfig
+    from curiosity_mapper.slam_service.sessions import SlamServiceConfig
+
+    return {"actor": ActorConfig, "learner": LearnerConfig, "slam": SlamServiceConfig}[role]
+
+
+def role_config(role: str, args: argparse.Namespace):
+    """(the role's config, the whole resolved configuration or None) from
+    ``--config``, then ``--set``, then the role's own flags."""
+    from curiosity_mapper import run_config
+    from curiosity_mapper.common.config import apply_sets, to_dict
+
+    cls = _role_class(role)
+    whole = run_config.resolve(args.config) if args.config else None
+    base = to_dict(getattr(whole, role)) if whole else {}
+    sets = [s.removeprefix(f"{role}.") for s in args.set_]
+    try:
+        base = apply_sets(cls, base, sets)
+        flatten = {"flatten": ROLE_FLAGS[role]["flatten"]} if "flatten" in ROLE_FLAGS[role] else {}
+        cfg = from_namespace(cls, args, base=base, **flatten)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{role}: {exc}") from exc
+    if whole is not None:  # the role's section as it runs, flags included
+        whole = dataclasses.replace(whole, **{role: cfg})
+    return cfg, whole
 
 
 def parse_role(role: str, argv: list[str]):
     """(config, zenoh options) that ``role`` builds from ``argv``, or
     :class:`ConfigError` naming the bad flag: nothing is started."""
-    from curiosity_mapper.actors.actor import ActorConfig
-    from curiosity_mapper.learner.learner import LearnerConfig
-    from curiosity_mapper.slam_service.sessions import SlamServiceConfig
-
     adders = {
-        "actor": (add_actor_arguments, ActorConfig, ACTOR_FLAGS),
-        "learner": (add_learner_arguments, LearnerConfig, {}),
-        "slam": (add_slam_arguments, SlamServiceConfig, {}),
+        "actor": add_actor_arguments,
+        "learner": add_learner_arguments,
+        "slam": add_slam_arguments,
     }
-    add, cls, flags = adders[role]
     parser = CheckingParser(prog=f"curiosity-mapper {role}", add_help=False)
-    add(parser)
+    adders[role](parser)
     args = parser.parse_args(argv)
-    try:
-        return from_namespace(cls, args, **flags), options_from_args(args)
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f"{role}: {exc}") from exc
+    cfg, _ = role_config(role, args)
+    return cfg, options_from_args(args)
 
 
 def _run_router(args) -> None:
@@ -106,25 +162,23 @@ def _run_router(args) -> None:
 
 def _run_slam(args) -> None:
     from curiosity_mapper.slam_service.service import main as slam_main
-    from curiosity_mapper.slam_service.sessions import SlamServiceConfig
 
-    slam_main(from_namespace(SlamServiceConfig, args), options_from_args(args))
+    slam_main(role_config("slam", args)[0], options_from_args(args))
 
 
 def _run_learner(args) -> None:
-    from curiosity_mapper.learner.learner import LearnerConfig
     from curiosity_mapper.learner.service import main as learner_main
+    from curiosity_mapper.run_config import provenance
 
-    learner_main(from_namespace(LearnerConfig, args), options_from_args(args))
+    cfg, whole = role_config("learner", args)
+    learner_main(cfg, options_from_args(args), provenance(whole, cfg))
 
 
 def _run_actor(args) -> None:
-    from curiosity_mapper.actors.actor import ActorConfig
     from curiosity_mapper.actors.actor import main as actor_main
     from curiosity_mapper.wiring import actor_pose_source
 
-    cfg = from_namespace(ActorConfig, args, **ACTOR_FLAGS)
-    actor_main(cfg, options_from_args(args), actor_pose_source)
+    actor_main(role_config("actor", args)[0], options_from_args(args), actor_pose_source)
 
 
 def _run_serve(args) -> None:

@@ -1,11 +1,23 @@
 """``train`` (every role on this machine: ``--local`` over Zenoh, ``--serial``
-in one process) and ``reproduce`` (the paper's protocol end to end)."""
+in one process), ``reproduce`` (the paper's protocol end to end) and
+``config`` (the named configurations: list, show)."""
 
 from __future__ import annotations
 
+import argparse
+import json
+import textwrap
+
 from curiosity_mapper.cli.base import add_json, emit, log
-from curiosity_mapper.common.config import add_arguments, from_namespace
+from curiosity_mapper.common.config import add_arguments, from_namespace, namespace_values
 from curiosity_mapper.common.errors import RunFailed
+
+# Flags of `train` that set a role's field: the contract's shortcuts.
+TRAIN_SHORTCUTS = {
+    "world": "actor.env.world",
+    "start": "actor.env.start",
+    "reward": "actor.env.reward",
+}
 
 
 def add_commands(commands) -> None:
@@ -13,10 +25,13 @@ def add_commands(commands) -> None:
     commands.add(
         "reproduce", "the paper's protocol: train variants, evaluate, RESULTS.md", _add_reproduce
     )
+    commands.add("config", "the named configurations: list them, show one resolved", _add_config)
 
 
 def _add_train(p) -> None:
-    from curiosity_mapper.launch import LocalRun
+    from curiosity_mapper.cli.roles import add_config_arguments
+    from curiosity_mapper.common.config import add_key_flags
+    from curiosity_mapper.run_config import RunConfig, TrainConfig
 
     mode = p.add_mutually_exclusive_group(required=True)
     mode.add_argument(
@@ -27,9 +42,29 @@ def _add_train(p) -> None:
         action="store_true",
         help="every role in this one process, no Zenoh (tests, debugging)",
     )
-    add_arguments(p, LocalRun)
+    add_config_arguments(p)
+    add_arguments(p, RunConfig)
+    add_key_flags(p, TrainConfig, TRAIN_SHORTCUTS)
     add_json(p)
     p.set_defaults(handler=_run_train)
+
+
+def resolve_train(args: argparse.Namespace):
+    """The run's :class:`TrainConfig`: the named configuration, then its
+    ``--set`` overrides, then the flags given (as overrides of their keys). A
+    budget given on the command line (episodes or steps) replaces the file's,
+    whichever kind that was."""
+    from curiosity_mapper import run_config
+    from curiosity_mapper.run_config import RunConfig
+
+    sets = list(args.set_)
+    sets += [f"run.{k}={v}" for k, v in namespace_values(RunConfig, args).items()]
+    sets += [f"{key}={getattr(args, d)}" for d, key in TRAIN_SHORTCUTS.items() if hasattr(args, d)]
+    named = {s.split("=", 1)[0].strip().removeprefix("run.") for s in sets}
+    for kind, other in (("episodes", "steps"), ("steps", "episodes")):
+        if kind in named and other not in named:
+            sets.append(f"run.{other}=0")
+    return run_config.resolve(args.config, sets)
 
 
 def _add_reproduce(p) -> None:
@@ -41,24 +76,58 @@ def _add_reproduce(p) -> None:
 
 
 def _run_train(args) -> None:
-    from curiosity_mapper.launch import LocalRun
-
-    run = from_namespace(LocalRun, args)
+    cfg = resolve_train(args)
     if args.serial:
         from curiosity_mapper.serial import train_serial
 
-        result = train_serial(run)
+        result = train_serial(cfg)
     else:
         from curiosity_mapper.launch import train_local
 
-        result = train_local(run)
+        result = train_local(cfg)
     emit(result, args.json)
     failed = {n: c for n, c in result.get("exit_codes", {}).items() if c not in (0, None)}
     if failed:
-        raise RunFailed(f"roles failed: {failed} (logs in {run.out}/logs)")
+        raise RunFailed(f"roles failed: {failed} (logs in {cfg.run.out}/logs)")
 
 
 def _run_reproduce(args) -> None:
     from curiosity_mapper.reproduce import Plan, reproduce
 
     emit(reproduce(from_namespace(Plan, args), log=log), args.json)
+
+
+def _add_config(p) -> None:
+    sub = p.add_subparsers(dest="config_command", required=True, metavar="ACTION")
+    listing = sub.add_parser("list", help="the named configurations, with what each is for")
+    add_json(listing)
+    show = sub.add_parser("show", help="print a configuration resolved (every field)")
+    show.add_argument("name", metavar="NAME_OR_PATH", help="a name from `config list`, or a file")
+    show.add_argument(
+        "--set",
+        dest="set_",
+        metavar="KEY=VALUE",
+        action="append",
+        default=[],
+        help="an override, as train takes it (repeatable)",
+    )
+    add_json(show)
+    p.set_defaults(handler=_run_config)
+
+
+def _run_config(args) -> None:
+    from curiosity_mapper import run_config
+
+    if args.config_command == "list":
+        rows = {name: run_config.resolve(name).description for name in run_config.available()}
+        if args.json:
+            print(json.dumps({"configs": rows}), flush=True)
+        else:
+            for name, text in rows.items():
+                print(f"{name:<20} {textwrap.shorten(text, 100, placeholder=' ...')}")
+        return
+    cfg = run_config.resolve(args.name, args.set_)
+    if args.json:
+        print(json.dumps(run_config.as_dict(cfg)), flush=True)
+    else:
+        print(run_config.as_toml(cfg), end="")
