@@ -1,13 +1,13 @@
 """Guided exploration: a frontier explorer drives while the policy is stuck.
 
-Issue 4's runs all end the same way: the learned route reaches its last room
+Without it, the env1 runs all ended the same way: the learned route reaches its last room
 (bedroom 2 or bedroom 1 of env1) by action ~55 and the robot circles there for
 the remaining ~445 actions. The critic is right about that state (n-step
 returns made Q ~0 where nothing more is paid); what is missing is experience of
 the way out: from the last room back down the hallway and through the other
 bedroom's door is ~40 actions of nothing paid and two door passages, and no
 exploration noise on the actions or on the weights produces it often enough to
-be learned (issue 4's offline noise study: 0.76-0.82 mean completeness from the
+be learned (an offline noise study: 0.76-0.82 mean completeness from the
 stuck route whatever the noise).
 
 DDPG is off-policy, so the experience can come from any behaviour. While the

@@ -1,4 +1,4 @@
-"""Episodes recorded as MCAP, the way roboticists keep runs (issue 18).
+"""Episodes recorded as MCAP, the way roboticists keep runs.
 
 One file per episode, written with the Foxglove SDK (``foxglove-sdk``): its
 built-in schemas are what Foxglove's 3D, map and plot panels read without a

@@ -1,4 +1,4 @@
-"""An optional collision monitor between a policy and the robot (issue 17, item 5).
+"""An optional collision monitor between a policy and the robot.
 
 As a navigation stack's collision monitor does, it looks at the latest scan
 and the commanded velocity and slows the robot so that the motion it is about

@@ -333,7 +333,7 @@ def _furniture(rng, room, doors, count: int) -> list[tuple[float, float, float, 
 
 
 def generate_flat_plan(seed: int, max_tries: int = 100) -> Plan:
-    """The wider distribution of issue 17 (``flat:SEED``), as real flats go.
+    """The wider distribution the general explorers train on (``flat:SEED``), as real flats go.
 
     - 40-110 m2, 2-4 rooms on each side of a hallway 1.0-1.6 m wide that
       runs either way;

@@ -3,8 +3,9 @@
 Above both the file format (``world.py``) and the generator
 (``apartments.py``), so neither depends on the other's user.
 
-Two generated families: ``procedural:SEED`` (issue 7's hallway flats) and
-``flat:SEED`` (issue 17's wider distribution). The ``flat`` seeds are split
+Two generated families: ``procedural:SEED`` (hallway flats, the first
+generalisation test) and ``flat:SEED`` (the wider distribution the general
+explorers train and are tested on). The ``flat`` seeds are split
 three ways, disjoint, so that training, model selection and the reported
 figures never share a flat:
 

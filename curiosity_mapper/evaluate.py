@@ -136,7 +136,7 @@ def eval_config_for(policy_file: str) -> tuple[EnvConfig, EnvironmentSpec]:
 
 def at_limit(runs: list[dict], max_actions: int) -> int:
     """Runs that neither finished nor crashed before the action limit: the
-    stalls, in issue 17's terms."""
+    stalls: the runs that circle a mapped room while a frontier is left."""
     return sum(1 for r in runs if not r["crashed"] and r["actions"] >= max_actions)
 
 

@@ -1,4 +1,4 @@
-"""``monitor --foxglove``: a run, live in Foxglove (issue 18).
+"""``monitor --foxglove``: a run, live in Foxglove.
 
 A Foxglove WebSocket server (the Foxglove SDK's) fed from the run's Zenoh
 telemetry: it only subscribes and asks, never publishes on the run's keys.

@@ -18,7 +18,7 @@ Interfaces (the contract):
   ``GET /health``; ``GET /info`` (observation layout, action bounds, version,
   checkpoint). Bad input gets a 4xx with ``{"error": reason}``.
 
-Under load (issue 20), requests from every client, HTTP and Zenoh, go into
+Under load, requests from every client, HTTP and Zenoh, go into
 one queue; one inference thread takes whatever is waiting (up to
 ``--max-batch`` observations; ``--batch-window`` ms more for stragglers,
 default 0: only what is already there) and answers all of them with one

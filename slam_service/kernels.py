@@ -273,7 +273,8 @@ def integrate_particles(
     max_range,
     usable,
 ):
-    """The mapping core of issue 2, once per particle on its own map (parallel)."""
+    """The known-pose mapping core (:func:`integrate_scan`), once per particle on
+    its own map (parallel)."""
     for i in nb.prange(poses.shape[0]):
         integrate_scan(
             counts[i],

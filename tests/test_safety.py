@@ -1,4 +1,4 @@
-"""The optional collision monitor (issue 17, item 5): what it lets through,
+"""The optional collision monitor: what it lets through,
 what it slows, and that it keeps a reckless policy from crashing in a flat."""
 
 import numpy as np

@@ -20,7 +20,7 @@ from curiosity_mapper.common.spec import EnvironmentSpec
 from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port, open_session
 
 POLICY = "results/policies/curiosity_env1.pt"
-GENERAL = "results/policies/curiosity_general.pt"  # issue 17's shipped explorer
+GENERAL = "results/policies/curiosity_general.pt"  # the shipped general explorer
 ORACLE_GENERAL = "results/policies/oracle_general.pt"  # run 21: the oracle reward, clearance 0.25
 
 
@@ -256,7 +256,7 @@ def test_serve_refuses_a_missing_file_and_an_ambiguous_source():
     assert run.returncode != 0 and "exactly one of --checkpoint PATH or --follow" in run.stderr
 
 
-# -- under load (issue 20): in-process server, real HTTP sockets ------------------
+# -- under load: in-process server, real HTTP sockets ------------------------------
 
 
 @pytest.fixture(params=["aiohttp", "uvicorn", "stdlib"])
@@ -452,7 +452,7 @@ def test_bench_serve_under_load_reports_one_line_per_point(kind):
 
 @pytest.mark.parametrize("path, clearance", [(GENERAL, 0.0), (ORACLE_GENERAL, 0.25)])
 def test_the_shipped_general_explorers_are_served_with_their_layout(path, clearance):
-    """Issue 17's files: actor only, 328 values (Eq. 8 + 8 frontier sectors + 8
+    """The general explorers' files: actor only, 328 values (Eq. 8 + 8 frontier sectors + 8
     field directions + a 15 x 15 map crop), the frontier clearance they were
     trained with in the spec, answered over HTTP as their own network answers."""
     assert set(torch.load(path, map_location="cpu", weights_only=False)) == {

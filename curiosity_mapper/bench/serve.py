@@ -155,7 +155,7 @@ def bench_serve(checkpoint: str, requests: int = 2000, batch: int = 1, log=print
     }
 
 
-# -- under load (issue 20) -------------------------------------------------------
+# -- under load -------------------------------------------------------------------
 
 
 async def _http_client(port: int, body: bytes, stop_at: float, lat: list, errors: list) -> None:
