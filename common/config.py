@@ -263,9 +263,8 @@ def from_dict(cls: type[T], data: dict[str, Any], path: str = "") -> T:
         values[key] = _coerce(kind, value, path + key)
         choices = fields[key].metadata.get("choices")
         if choices and values[key] not in choices:
-            raise ConfigError(
-                f"{path}{key}: invalid choice {value!r} (choose from {', '.join(map(str, choices))})"
-            )
+            allowed = ", ".join(map(str, choices))
+            raise ConfigError(f"{path}{key}: invalid choice {value!r} (choose from {allowed})")
     return cls(**values)
 
 

@@ -25,6 +25,8 @@ from curiosity_mapper.common.config import (
     from_dict,
     param,
     read_toml,
+    resolve_key,
+    schema_keys,
     to_dict,
     to_toml,
 )
@@ -132,11 +134,22 @@ def resolve(name_or_path: str | Path | None = None, sets: list[str] = ()) -> Tra
     raw = load_raw(name_or_path) if name_or_path else {"name": DEFAULTS}
     where = f"configuration {raw['name']!r}"
     try:
-        return from_dict(TrainConfig, apply_sets(TrainConfig, raw, list(sets)))
+        return from_dict(TrainConfig, apply_sets(TrainConfig, raw, _budget_sets(list(sets))))
     except ConfigError as exc:
         raise ConfigError(f"{where}: {exc}") from None
     except (TypeError, ValueError) as exc:  # a role's own checks in __post_init__
         raise ConfigError(f"{where}: {exc}") from None
+
+
+def _budget_sets(sets: list[str]) -> list[str]:
+    """``sets``, plus a zero for the file's other kind of budget when they give
+    one kind (episodes or steps): a budget given replaces the file's."""
+    keys = schema_keys(TrainConfig)
+    named = {resolve_key(keys, s.split("=", 1)[0]) for s in sets if "=" in s}
+    for kind, other in (("run.episodes", "run.steps"), ("run.steps", "run.episodes")):
+        if kind in named and other not in named:
+            sets.append(f"{other}=0")
+    return sets
 
 
 def provenance(whole: TrainConfig | None, learner: LearnerConfig) -> dict[str, Any]:

@@ -60,10 +60,6 @@ def resolve_train(args: argparse.Namespace):
     sets = list(args.set_)
     sets += [f"run.{k}={v}" for k, v in namespace_values(RunConfig, args).items()]
     sets += [f"{key}={getattr(args, d)}" for d, key in TRAIN_SHORTCUTS.items() if hasattr(args, d)]
-    named = {s.split("=", 1)[0].strip().removeprefix("run.") for s in sets}
-    for kind, other in (("episodes", "steps"), ("steps", "episodes")):
-        if kind in named and other not in named:
-            sets.append(f"run.{other}=0")
     return run_config.resolve(args.config, sets)
 
 

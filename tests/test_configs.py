@@ -1,0 +1,190 @@
+"""Named configurations: they resolve to what made the shipped files, round
+trip through their TOML, refuse bad input by name, and travel into every
+file a run writes."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from curiosity_mapper.cli import build_parser
+from curiosity_mapper.cli.policy import card
+from curiosity_mapper.cli.roles import parse_role
+from curiosity_mapper.cli.train import resolve_train
+from curiosity_mapper.common.config import read_toml
+from curiosity_mapper.common.errors import ConfigError
+from curiosity_mapper.run_config import as_dict, as_toml, available, resolve
+from curiosity_mapper.serial import train_serial
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "experiments"))
+import stamp_shipped_policies as shipped  # noqa: E402
+
+NAMED = ("quickstart", "paper", "general-curiosity", "general-oracle")
+
+
+def _flat(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        out.update(_flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {prefix + k: v})
+    return out
+
+
+def test_the_shipped_configurations_are_there():
+    assert set(NAMED) <= set(available())
+    for name in NAMED:
+        assert resolve(name).description, name
+
+
+@pytest.mark.parametrize(
+    "name, record",
+    [
+        ("general-oracle", "results/general/run21/s0/launches.jsonl"),
+        ("general-curiosity", "results/general/run17/s1/launches.jsonl"),
+    ],
+)
+def test_a_general_configuration_starts_the_run_that_made_its_shipped_file(name, record):
+    # The recorded launch: every role's command line (the last flag winning,
+    # as argparse reads it), ports and paths aside.
+    launch = json.loads((ROOT / record).read_text().splitlines()[0])
+    assert shipped.resolved_launch(name) == shipped.launched_configs(launch["argv"])
+    # And no default drifted since: the actor config the run resolved then
+    # agrees with today's on every field both have.
+    then = _flat(launch["actor_config"])
+    now = _flat(shipped.resolved_launch(name)["actor0"])
+    assert {k: (then[k], now[k]) for k in set(then) & set(now) if then[k] != now[k]} == {}
+
+
+def test_paper_is_the_command_that_made_curiosity_env1():
+    meta = torch.load(ROOT / "results/policies/curiosity_env1.pt", weights_only=False)["meta"]
+    trained = meta["trained"]  # what the file recorded of its run
+    cfg = resolve("paper")
+    assert (cfg.actor.env.world, cfg.actor.env.start, cfg.actor.env.reward) == (
+        trained["world"],
+        trained["start"],
+        trained["reward"],
+    )
+    assert cfg.run.episodes == trained["episodes"] and cfg.run.actors == 2
+    assert (cfg.learner.ddpg.hidden, cfg.learner.ddpg.layers) == (meta["hidden"], meta["layers"])
+    # The run's recorded command line (the docs' experiment log, run 17 on
+    # env1): the defaults plus these flags, no file.
+    argv = "train --local --actors 2 --episodes 300 --world env1 --start fixed --reward curiosity"
+    by_flags = resolve_train(build_parser("train").parse_args(argv.split()))
+    strip = {"name", "description"}
+    assert {k: v for k, v in as_dict(by_flags).items() if k not in strip} == {
+        k: v for k, v in as_dict(cfg).items() if k not in strip
+    }
+
+
+def test_quickstart_is_what_the_main_command_runs():
+    assert "--config quickstart" in (ROOT / "scripts/main.sh").read_text()
+    cfg = resolve("quickstart")
+    assert cfg.run.episodes == 6 and cfg.learner.replay.min_size == 200
+    assert cfg.actor.env.world == "env1"  # from paper, which it extends
+
+
+@pytest.mark.parametrize("name", NAMED)
+def test_a_resolved_configuration_reads_back_from_its_toml(tmp_path, name):
+    cfg = resolve(name, ["ddpg.hidden=64"])
+    path = tmp_path / "config.toml"
+    path.write_text(as_toml(cfg))
+    again = resolve(path)
+    assert as_dict(again) == as_dict(cfg) and again.learner.ddpg.hidden == 64
+    assert read_toml(path)["name"] == name
+
+
+def test_set_is_typed_and_names_what_exists():
+    cfg = resolve("general-oracle", ["ddpg.hidden=64", "run.steps=500", "guide.kind=none"])
+    assert (cfg.learner.ddpg.hidden, cfg.run.steps, cfg.actor.guide.kind) == (64, 500, "none")
+    with pytest.raises(ConfigError, match="did you mean: learner.ddpg.hidden"):
+        resolve("paper", ["ddpg.hiden=64"])
+    with pytest.raises(ConfigError, match="expected int"):
+        resolve("paper", ["ddpg.hidden=wide"])
+    with pytest.raises(ConfigError, match="ambiguous"):
+        resolve("paper", ["seed=3"])  # run.seed, actor.seed, learner.seed, ...
+    with pytest.raises(ConfigError, match="invalid choice 'boredom'"):
+        resolve("paper", ["reward=boredom"])
+    with pytest.raises(ConfigError, match="expected KEY=VALUE"):
+        resolve("paper", ["ddpg.hidden"])
+
+
+def test_bad_configuration_files_are_refused_by_name(tmp_path):
+    with pytest.raises(ConfigError, match="there are: .*general-oracle.*paper"):
+        resolve("no-such-config")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[learner\n")
+    with pytest.raises(ConfigError, match="bad.toml: not valid TOML"):
+        resolve(bad)
+    bad.write_text("[learner]\nwidth = 3\n")
+    with pytest.raises(ConfigError, match="learner: unknown keys \\['width'\\]"):
+        resolve(bad)
+    loop = tmp_path / "loop.toml"
+    loop.write_text('extends = "loop"\n')
+    with pytest.raises(ConfigError, match="extends itself"):
+        resolve(loop)
+
+
+def test_a_role_started_on_its_own_takes_the_same_config():
+    actor, _ = parse_role("actor", ["--config", "general-oracle", "--id", "a7", "--seed", "9"])
+    assert (actor.env.reward, actor.env.frontier_clearance, actor.slam) == ("oracle", 0.25, "truth")
+    assert (actor.actor_id, actor.seed) == ("a7", 9)  # its own flags win over the file
+    learner, _ = parse_role("learner", ["--config", "general-oracle", "--set", "ddpg.hidden=32"])
+    assert (learner.ddpg.hidden, learner.policy_every) == (32, 10000)
+
+
+def test_flags_of_train_replace_the_files_budget():
+    args = build_parser("train").parse_args(
+        ["train", "--local", "--config", "general-oracle", "--episodes", "4"]
+    )
+    cfg = resolve_train(args)
+    assert (cfg.run.episodes, cfg.run.steps) == (4, 0)
+    cfg.run.check_budget()
+
+
+def test_every_file_a_run_writes_carries_its_configuration(tmp_path):
+    sets = [
+        "run.steps=120",
+        f"run.out={tmp_path}",
+        "run.quiet=true",
+        "actor.slam=truth",
+        "actor.env.max_actions=30",
+        "learner.ddpg.hidden=32",
+        "learner.replay.min_size=40",
+        "learner.publish_every=5",
+        "learner.policy_every=20",
+        "learner.tensorboard=false",
+    ]
+    result = train_serial(resolve("paper", sets))
+    assert read_toml(tmp_path / "config.toml")["learner"]["ddpg"]["hidden"] == 32
+    launch = json.loads((tmp_path / "launches.jsonl").read_text().splitlines()[-1])
+    assert launch["config"]["name"] == "paper"
+    policies = sorted((tmp_path / "policies").glob("policy_*.pt"))
+    assert policies, "policy_every wrote no policy file"
+    for path in (Path(result["checkpoint"]), policies[-1]):
+        info = card(path)
+        assert info["config_name"] == "paper" and info["reward"] == "curiosity"
+        assert info["network"]["hidden"] == 32 and info["seed"] == 0
+        assert info["code_version"] and info["lacks"] == []
+        assert info["config"]["learner"]["out"] == str(tmp_path)
+
+
+def test_the_shipped_files_carry_the_configuration_that_made_them():
+    for file, (name, _, commit) in shipped.SHIPPED.items():
+        info = card(ROOT / "results" / "policies" / file)
+        assert info["config_name"] == name and info["code_version"] == commit
+        assert info["lacks"] == []
+
+
+def test_a_file_from_before_configurations_says_what_it_lacks(tmp_path):
+    blob = torch.load(ROOT / "results/policies/oracle_general.pt", weights_only=False)
+    for key in ("config", "code_version", "stamped_from"):
+        blob["meta"].pop(key)
+    old = tmp_path / "old.pt"
+    torch.save(blob, old)
+    info = card(old)
+    assert {"config", "code_version", "reward", "noise", "guide", "seed"} <= set(info["lacks"])
+    assert info["network"]["hidden"] == 256  # what it does carry is still read
