@@ -30,7 +30,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 import numpy as np
 from aiohttp import web
 
-from curiosity_mapper.serve import (
+from curiosity_mapper.policy_server import (
     ANSWER_TIMEOUT_S,
     HTTP_SERVERS,
     BadRequest,

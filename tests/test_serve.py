@@ -261,7 +261,7 @@ def test_serve_refuses_a_missing_file_and_an_ambiguous_source():
 
 @pytest.fixture(params=["aiohttp", "uvicorn", "stdlib"])
 def batched(request):
-    from curiosity_mapper.serve import Batcher, PolicyServer
+    from curiosity_mapper.policy_server import Batcher, PolicyServer
     from curiosity_mapper.serve_http import make_http_server
 
     actor, meta = load_policy(POLICY)
@@ -312,7 +312,7 @@ def test_an_answer_is_the_same_alone_or_batched_with_others(batched):
 
 
 def test_a_batch_window_gathers_stragglers_into_one_pass():
-    from curiosity_mapper.serve import Batcher, PolicyServer
+    from curiosity_mapper.policy_server import Batcher, PolicyServer
 
     actor, meta = load_policy(POLICY)
     server = PolicyServer(actor.eval(), meta, 3, "test", max_batch=64)
@@ -353,7 +353,7 @@ def test_a_burst_of_connections_queues_instead_of_resetting(batched):
 
 @pytest.mark.parametrize("kind", ["aiohttp", "uvicorn", "stdlib"])
 def test_a_full_queue_answers_503_with_retry_after(kind):
-    from curiosity_mapper.serve import Batcher, Overloaded, PolicyServer
+    from curiosity_mapper.policy_server import Batcher, Overloaded, PolicyServer
     from curiosity_mapper.serve_http import make_http_server
 
     actor, meta = load_policy(POLICY)

@@ -12,7 +12,7 @@ from curiosity_mapper.common.policy import load_policy
 from curiosity_mapper.common.spec import EnvironmentSpec
 from curiosity_mapper.learner.config import DDPGConfig, ReplayConfig
 from curiosity_mapper.learner.learner import Learner, LearnerConfig
-from curiosity_mapper.serve import PolicyServer
+from curiosity_mapper.policy_server import PolicyServer
 
 PAPER = EnvironmentSpec(80)
 SECTORS = EnvironmentSpec(80, frontier_sectors=8)
