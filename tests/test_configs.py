@@ -188,3 +188,14 @@ def test_a_file_from_before_configurations_says_what_it_lacks(tmp_path):
     info = card(old)
     assert {"config", "code_version", "reward", "noise", "guide", "seed"} <= set(info["lacks"])
     assert info["network"]["hidden"] == 256  # what it does carry is still read
+
+
+def test_actor_help_lists_what_people_change_and_says_where_the_rest_is():
+    parser = build_parser("actor")
+    actor = next(a for a in parser._subparsers._group_actions[0].choices.values() if a.epilog)
+    options = [a for a in actor._actions if a.option_strings and a.dest != "help"]
+    assert len(options) <= 45
+    assert "env.rewards.*" in actor.epilog and "--set" in actor.epilog
+    # a setting without a flag is still one --set away
+    cfg, _ = parse_role("actor", ["--set", "rewards.alpha=2.5", "--set", "sim.robot.radius=0.2"])
+    assert (cfg.env.rewards.alpha, cfg.env.sim.robot.radius) == (2.5, 0.2)

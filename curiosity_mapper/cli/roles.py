@@ -16,10 +16,66 @@ from curiosity_mapper.common.transport import add_zenoh_arguments, options_from_
 # (a configuration file or --set reaches every one of them), so --help lists
 # what people change.
 ROLE_FLAGS: dict[str, dict] = {
-    "actor": {"flatten": ("env",), "hide": ()},
-    "learner": {"hide": ()},
+    "actor": {
+        "flatten": ("env",),
+        "hide": (
+            "ack_timeout",
+            "weights_timeout",
+            "status_every",
+            "noise.theta",
+            "noise.mu",
+            "noise.dt",
+            "noise.param_delta",
+            "noise.param_sigma",
+            "noise.param_adapt_every",
+            "noise.param_adapt_factor",
+            "noise.param_states",
+            "guide.patience",
+            "guide.min_gain",
+            "guide.handback_gain",
+            "guide.duration",
+            "env.frontier_cap",
+            "env.map_crop_cell",
+            "env.sim",
+            "env.rewards",
+        ),
+    },
+    "learner": {
+        "hide": (
+            "status_every",
+            "novelty_sectors",
+            "frontier_sectors",
+            "frontier_field",
+            "frontier_field_margin",
+            "map_crop",
+            "map_crop_cell",
+            "frontier_clearance",
+            "max_range",
+            "replay.spi_tolerance",
+            "replay.max_insert_lead",
+            "replay.max_ack_delay",
+        ),
+    },
     "slam": {"hide": ()},
 }
+
+
+def _hidden_epilog(p: argparse.ArgumentParser, role: str) -> None:
+    """Say in ``--help`` which settings have no flag, and how to reach them."""
+    import dataclasses as dc
+
+    from curiosity_mapper.common.config import field_at
+
+    cls, names = _role_class(role), []
+    for key in ROLE_FLAGS[role]["hide"]:
+        _, kind = field_at(cls, key)
+        names.append(key + (".*" if dc.is_dataclass(kind) else ""))
+    if names:
+        p.epilog = (
+            f"Settings without a flag here, set in a configuration file ([{role}] table) or with "
+            f"--set KEY=VALUE: {', '.join(names)}. `curiosity-mapper config show paper` "
+            "prints every setting with its value."
+        )
 
 
 def add_commands(commands) -> None:
@@ -92,6 +148,7 @@ def add_slam_arguments(p: argparse.ArgumentParser) -> None:
     add_zenoh_arguments(p)
     add_config_arguments(p, "slam")
     add_arguments(p, SlamServiceConfig, **ROLE_FLAGS["slam"])
+    _hidden_epilog(p, "slam")
 
 
 def add_learner_arguments(p: argparse.ArgumentParser) -> None:
@@ -100,6 +157,7 @@ def add_learner_arguments(p: argparse.ArgumentParser) -> None:
     add_zenoh_arguments(p)
     add_config_arguments(p, "learner")
     add_arguments(p, LearnerConfig, **ROLE_FLAGS["learner"])
+    _hidden_epilog(p, "learner")
 
 
 def add_actor_arguments(p: argparse.ArgumentParser) -> None:
@@ -108,6 +166,7 @@ def add_actor_arguments(p: argparse.ArgumentParser) -> None:
     add_zenoh_arguments(p)
     add_config_arguments(p, "actor")
     add_arguments(p, ActorConfig, aliases={"actor_id": "--id"}, **ROLE_FLAGS["actor"])
+    _hidden_epilog(p, "actor")
 
 
 def _role_class(role: str) -> type:
