@@ -48,7 +48,7 @@ from curiosity_mapper.common.interfaces import PoseEstimate, PoseSource, PoseSou
 from curiosity_mapper.common.occupancy import completeness_on
 from curiosity_mapper.common.render import render_rgb, save_png
 from curiosity_mapper.common.sim import SimConfig, Simulator
-from curiosity_mapper.common.spec import EnvironmentSpec
+from curiosity_mapper.common.spec import ACTION_HIGH, ACTION_LOW, EnvironmentSpec
 from curiosity_mapper.common.world import World
 
 POSE_LIMIT = 100.0  # |x|, |y| bound declared for the pose estimate, metres
@@ -112,6 +112,27 @@ class EnvConfig:
     sim: SimConfig = field(default_factory=SimConfig)
     rewards: RewardConfig = field(default_factory=RewardConfig)
 
+    def check(self) -> None:
+        """Raise :class:`ConfigError` saying which setting is out of range (the
+        env calls it once, whatever built the config: flags, a file or code)."""
+        if self.start not in ("fixed", "random"):
+            raise ConfigError(f"start must be 'fixed' or 'random', got '{self.start}'")
+        if self.frontier_sectors < 0 or self.frontier_cap <= 0:
+            raise ConfigError("need frontier_sectors >= 0 and frontier_cap > 0")
+        if self.map_crop < 0 or not self.map_crop_cell > 0:
+            raise ConfigError(
+                f"--map-crop takes K >= 0 squares a side and --map-crop-cell a side above 0 m, "
+                f"got {self.map_crop} and {self.map_crop_cell:g}"
+            )
+        if self.frontier_field < 0:
+            raise ConfigError(f"need frontier_field >= 0, got {self.frontier_field}")
+        if not self.frontier_clearance >= 0:
+            raise ConfigError(
+                f"--frontier-clearance is >= 0 metres, got {self.frontier_clearance:g}"
+            )
+        if self.explored_stop < 0:
+            raise ConfigError(f"explored_stop must be >= 0 actions, got {self.explored_stop}")
+
 
 def environment_spec(cfg: EnvConfig) -> EnvironmentSpec:
     """The observation and action spec an env with this config gives."""
@@ -124,6 +145,47 @@ def environment_spec(cfg: EnvConfig) -> EnvironmentSpec:
         map_crop=cfg.map_crop,
         map_crop_cell=cfg.map_crop_cell,
         frontier_clearance=cfg.frontier_clearance,
+    )
+
+
+# Bounds of each named part of the observation (``EnvironmentSpec.layout``);
+# the ranges' upper bound is the spec's max_range.
+_BOUNDS = {
+    "pose_estimate": ((-POSE_LIMIT, -POSE_LIMIT, -np.pi), (POSE_LIMIT, POSE_LIMIT, np.pi)),
+    "previous_action": (ACTION_LOW, ACTION_HIGH),
+    "remaining_map_fraction": (0.0, 1.0),
+    "actions_left_fraction": (0.0, 1.0),
+    "frontier_sectors": (0.0, 1.0),
+    "frontier_field": (-1.0, 1.0),
+    "map_crop": (-1.0, 1.0),
+}
+
+
+def observation_space(spec: EnvironmentSpec) -> gym.spaces.Box:
+    """The observation Box, assembled part by part from the spec's layout."""
+    low = np.empty(spec.obs_dim, dtype=np.float32)
+    high = np.empty(spec.obs_dim, dtype=np.float32)
+    bounds = {**_BOUNDS, "ranges": (0.0, spec.max_range)}
+    for part in spec.layout():
+        at = slice(part["start"], part["start"] + part["size"])
+        low[at], high[at] = bounds[part["name"]]
+    return gym.spaces.Box(low, high, dtype=np.float32)
+
+
+def frontier_map(cfg: EnvConfig) -> FrontierMap | None:
+    """The env's own map at the pose estimate, when an optional observation part
+    (frontier sectors, field, map crop) or the explored stop reads it."""
+    want_cost = cfg.explored_stop > 0  # the stop reads the path cost to a frontier
+    if not (cfg.frontier_sectors or cfg.frontier_field or want_cost or cfg.map_crop):
+        return None
+    return FrontierMap(
+        cfg.frontier_sectors,
+        cfg.frontier_cap,
+        cfg.frontier_field,
+        want_cost,
+        cfg.map_crop,
+        cfg.map_crop_cell,
+        cfg.frontier_clearance,
     )
 
 
@@ -156,85 +218,25 @@ class ApartmentExploreEnv(gym.Env):
             overrides["pose_source"], pose_source = pose_source, None
         if overrides:
             cfg = EnvConfig(**{**cfg.__dict__, **overrides})
-        if cfg.start not in ("fixed", "random"):
-            raise ConfigError(f"start must be 'fixed' or 'random', got '{cfg.start}'")
+        cfg.check()
         if render_mode not in (None, "rgb_array"):
             raise ConfigError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.cfg = cfg
         self.render_mode = render_mode
-        lidar = cfg.sim.lidar
         # A pool (flat:train) is drawn from again at every reset, with the
         # env's own seeded generator; the first draw only sizes the simulator.
         self._pool = is_pool(cfg.world)
         self.world: World = resolve_world(cfg.world, np.random.default_rng(0))
         self.sim = Simulator(self.world, cfg.sim)
-        if pose_source is None:
-            if cfg.pose_source != "truth":
-                raise ConfigError(
-                    f"pose source '{cfg.pose_source}' is not built into the env: hand it in "
-                    "(pose_source=...; curiosity_mapper.wiring.make_env builds the RBPF one)"
-                )
-            self.pose_source = GroundTruthPoseSource(self.sim)
-        elif isinstance(pose_source, PoseSource):
-            self.pose_source = pose_source
-        else:
-            self.pose_source = pose_source(self.sim)
-        if cfg.frontier_sectors < 0 or cfg.frontier_cap <= 0:
-            raise ConfigError("need frontier_sectors >= 0 and frontier_cap > 0")
-        if cfg.map_crop < 0 or not cfg.map_crop_cell > 0:
-            raise ConfigError(
-                f"--map-crop takes K >= 0 squares a side and --map-crop-cell a side above 0 m, "
-                f"got {cfg.map_crop} and {cfg.map_crop_cell:g}"
-            )
-        if cfg.frontier_field < 0:
-            raise ConfigError(f"need frontier_field >= 0, got {cfg.frontier_field}")
-        if not cfg.frontier_clearance >= 0:
-            raise ConfigError(
-                f"--frontier-clearance is >= 0 metres, got {cfg.frontier_clearance:g}"
-            )
-        if cfg.explored_stop < 0:
-            raise ConfigError(f"explored_stop must be >= 0 actions, got {cfg.explored_stop}")
-        want_cost = cfg.explored_stop > 0  # the stop reads the path cost to a frontier
-        self.frontiers = (
-            FrontierMap(
-                cfg.frontier_sectors,
-                cfg.frontier_cap,
-                cfg.frontier_field,
-                want_cost,
-                cfg.map_crop,
-                cfg.map_crop_cell,
-                cfg.frontier_clearance,
-            )
-            if cfg.frontier_sectors or cfg.frontier_field or want_cost or cfg.map_crop
-            else None
-        )
+        self.pose_source = self._pose_source(pose_source)
+        self.frontiers = frontier_map(cfg)
         self._unreachable = 0  # actions in a row without a reachable frontier
         self.reward_fn = make_reward(cfg.reward, cfg.rewards)
-
-        low = np.concatenate(
-            [
-                np.full(lidar.beams, 0.0),
-                [-POSE_LIMIT, -POSE_LIMIT, -np.pi],
-                [0.0, -1.0],
-                [0.0, 0.0],
-                np.zeros(cfg.frontier_sectors),
-                np.full(cfg.frontier_field + cfg.map_crop**2, -1.0),
-            ]
-        ).astype(np.float32)
-        high = np.concatenate(
-            [
-                np.full(lidar.beams, lidar.max_range),
-                [POSE_LIMIT, POSE_LIMIT, np.pi],
-                [1, 1],
-                [1, 1],
-                np.ones(cfg.frontier_sectors + cfg.frontier_field + cfg.map_crop**2),
-            ]
-        ).astype(np.float32)
-        self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
+        self.environment_spec = environment_spec(cfg)
+        self.observation_space = observation_space(self.environment_spec)
         self.action_space = gym.spaces.Box(
             np.array([0.0, -1.0], np.float32), np.array([1.0, 1.0], np.float32), dtype=np.float32
         )
-        self.environment_spec = environment_spec(cfg)
         self._slices = self.environment_spec.slices()
         self._obs = np.zeros(self.environment_spec.obs_dim, dtype=np.float32)
         self._prev_action = np.zeros(2, dtype=np.float32)
@@ -361,6 +363,22 @@ class ApartmentExploreEnv(gym.Env):
         self.pose_source.close()
 
     # -- helpers ----------------------------------------------------------------
+
+    def _pose_source(
+        self, given: PoseSource | Callable[[Simulator], PoseSource] | None
+    ) -> PoseSource:
+        """The source handed in (or built from this env's simulator by the
+        callable handed in); known poses when none is and the config says truth."""
+        if given is None:
+            if self.cfg.pose_source != "truth":
+                raise ConfigError(
+                    f"pose source '{self.cfg.pose_source}' is not built into the env: hand it "
+                    "in (pose_source=...; curiosity_mapper.wiring.make_env builds the RBPF one)"
+                )
+            return GroundTruthPoseSource(self.sim)
+        if isinstance(given, PoseSource):
+            return given
+        return given(self.sim)
 
     def map_completeness(self) -> float:
         """Known cells of the pose source's map on the footprint / footprint cells."""

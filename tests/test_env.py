@@ -100,6 +100,25 @@ def test_start_and_world_options():
         ApartmentExploreEnv(start="middle")
 
 
+@pytest.mark.parametrize(
+    "bad, says",
+    [
+        ({"start": "middle"}, "start"),
+        ({"frontier_cap": 0.0}, "frontier_cap"),
+        ({"map_crop": -1}, "--map-crop"),
+        ({"frontier_field": -2}, "frontier_field"),
+        ({"frontier_clearance": -0.1}, "--frontier-clearance"),
+        ({"explored_stop": -1}, "explored_stop"),
+    ],
+)
+def test_the_env_config_is_checked_in_one_place_whatever_built_it(bad, says):
+    cfg = EnvConfig(**bad)  # a dataclass takes anything; the check says what is wrong
+    with pytest.raises(ValueError, match=says):
+        cfg.check()
+    with pytest.raises(ValueError, match=says):
+        ApartmentExploreEnv(cfg)
+
+
 def test_info_carries_truth_length_completeness_crash():
     env = ApartmentExploreEnv()
     env.reset(seed=1)
