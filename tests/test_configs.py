@@ -5,6 +5,7 @@ file a run writes."""
 from __future__ import annotations
 
 import json
+import subprocess
 import sys
 from pathlib import Path
 
@@ -199,3 +200,30 @@ def test_actor_help_lists_what_people_change_and_says_where_the_rest_is():
     # a setting without a flag is still one --set away
     cfg, _ = parse_role("actor", ["--set", "rewards.alpha=2.5", "--set", "sim.robot.radius=0.2"])
     assert (cfg.env.rewards.alpha, cfg.env.sim.robot.radius) == (2.5, 0.2)
+
+
+@pytest.mark.integration
+def test_train_config_general_oracle_starts_that_run(tmp_path):
+    """The shipped file's configuration, end to end over Zenoh, on a small
+    budget: every role starts from the run folder's config.toml."""
+    from curiosity_mapper.cli.base import cli_argv
+
+    out = tmp_path / "run"
+    small = ["learner.ddpg.hidden=32", "learner.replay.min_size=64", "learner.tensorboard=false"]
+    argv = cli_argv(
+        "train", "--local", "--config", "general-oracle", "--steps", "200", "--out", str(out),
+        "--quiet", "--json", *[f"--set={s}" for s in small],
+    )  # fmt: skip
+    proc = subprocess.run(argv, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    doc = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert doc["env_steps"] == 200 and doc["observation_spec"]["map_crop"] == 15
+    launch = json.loads((out / "launches.jsonl").read_text().splitlines()[0])
+    config_file = str(out / "config.toml")
+    assert all(config_file in argv for name, argv in launch["argv"].items() if name != "router")
+    info = card(Path(doc["checkpoint"]))
+    assert (info["config_name"], info["reward"], info["network"]["hidden"]) == (
+        "general-oracle",
+        "oracle",
+        32,
+    )
