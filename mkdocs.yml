@@ -5,6 +5,8 @@ site_description: >-
 docs_dir: docs
 site_dir: site
 strict: true
+validation:
+  anchors: warn
 exclude_docs: |
   hooks.py
 hooks:
