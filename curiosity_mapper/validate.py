@@ -58,7 +58,7 @@ def validate(
     if not snapshots:
         raise ConfigError(
             f"validate: no policy snapshots under {run / 'policies'} "
-            "(train with --learner-arg=--policy-every=N)"
+            "(train with --set learner.policy_every=N)"
         )
     worlds = expand_worlds(world)
     check_validation_only(worlds)
