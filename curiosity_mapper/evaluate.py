@@ -154,6 +154,68 @@ def _stats(runs: list[dict]) -> dict:
     }
 
 
+def _check_protocol(worlds: list[str], starts: int, runs: int, poses: str, safety: float) -> None:
+    """Refuse what no evaluation can run; results and pictures go by a world's
+    name, so two worlds may not share one."""
+    if poses not in ("rbpf", "truth"):
+        raise ConfigError(f"poses must be rbpf or truth, got {poses!r}")
+    if safety < 0:
+        raise ConfigError(f"--safety must be >= 0 metres (0: off), got {safety:g}")
+    if starts < 1 or runs < 1:
+        raise ConfigError("--starts and --runs must be >= 1")
+    names = [resolve_world(w).name for w in worlds]
+    if len(set(names)) < len(names):
+        twice = sorted({n for n in names if names.count(n) > 1})
+        raise ConfigError(
+            f"more than one world is named {', '.join(twice)} "
+            f"(from {', '.join(worlds)}); give each map its own name"
+        )
+
+
+def _collision_monitor(env, safety: float) -> CollisionMonitor | None:
+    """The optional collision monitor for ``env``'s robot (``safety`` 0: none)."""
+    if safety <= 0:
+        return None
+    return CollisionMonitor(env.sim.offsets, env.cfg.sim.robot, env.cfg.sim.lidar.max_range, safety)
+
+
+def _progress(label: str, result: dict, start: int) -> str:
+    """One run's line on the log."""
+    features = f" + {result['features_ms']:.2f} ms features" if result["features_ms"] else ""
+    return (
+        f"[evaluate] {label} {result['world']} start {start} run {result['run']}: completeness "
+        f"{100 * result['completeness']:.1f} %, {result['length_m']:.1f} m, "
+        f"{result['actions']} actions{' (crash)' if result['crashed'] else ''}, "
+        f"{result['decision_ms']:.2f} ms/decision{features}"
+    )
+
+
+def _one_run(env, policy, label, k, r, seed, recorder, monitor, out, log) -> dict:
+    """Run ``r`` from start ``k``: its result, with its recording and picture."""
+    episode = run_episode(env, policy, k, seed + 1000 * k + r, recorder, monitor)
+    result = {"world": env.world.name, **episode, "run": r}
+    if recorder is not None and recorder.files and not recorder.failed:
+        result["recording"] = str(recorder.files[-1])
+    if out is not None:
+        picture = out / f"{label}_{env.world.name}_start{k}_run{r}.png"
+        env.save_png(picture, f"{label} on {env.world.name}, start {k}, run {r}")
+        result["picture"] = str(picture)
+    log(_progress(label, result, k))
+    return result
+
+
+def _option_counts(runs: list[dict], safety: float, explored_stop: int) -> dict:
+    """What the optional rules did over ``runs``, for the rules that were on."""
+    out = {}
+    if safety > 0:
+        out["safety_keep_m"] = safety
+        out["safety_interventions"] = int(sum(r["safety_interventions"] for r in runs))
+    if explored_stop:
+        out["explored_stop"] = explored_stop
+        out["explored"] = int(sum(r["explored"] for r in runs))
+    return out
+
+
 def evaluate(
     spec: str,
     worlds: list[str],
@@ -172,25 +234,13 @@ def evaluate(
     file per episode; ``safety`` > 0: a collision monitor keeping that many
     metres between the robot's centre and the scan (its own row: the label
     gets ``+safety``)."""
-    if poses not in ("rbpf", "truth"):
-        raise ConfigError(f"poses must be rbpf or truth, got {poses!r}")
-    if safety < 0:
-        raise ConfigError(f"--safety must be >= 0 metres (0: off), got {safety:g}")
+    _check_protocol(worlds, starts, runs, poses, safety)
     base = replace(env_cfg or EnvConfig(completeness_goal=EVAL_GOAL), pose_source=poses)
-    if starts < 1 or runs < 1:
-        raise ConfigError("--starts and --runs must be >= 1")
     # A policy file is loaded once; its env gets the observation the policy was
     # trained on (older files: the paper's Eq. 8).
     greedy = _Greedy(spec) if spec not in BUILTIN_POLICIES and Path(spec).is_file() else None
     if greedy is not None:
         base = config_for_spec(base, EnvironmentSpec.from_meta(greedy.meta))
-    names = [resolve_world(w).name for w in worlds]  # results and pictures go by name
-    if len(set(names)) < len(names):
-        twice = sorted({n for n in names if names.count(n) > 1})
-        raise ConfigError(
-            f"more than one world is named {', '.join(twice)} "
-            f"(from {', '.join(worlds)}); give each map its own name"
-        )
     all_runs, per_world = [], {}
     label = policy_label(spec, safety, base.explored_stop)
     recorder = EpisodeRecorder(record, label=label) if record is not None else None
@@ -199,36 +249,12 @@ def evaluate(
         if starts > len(env.world.starts):
             raise ConfigError(f"{world} has {len(env.world.starts)} starts, asked for {starts}")
         policy = greedy or make_policy(spec, env, seed)
-        monitor = (
-            CollisionMonitor(
-                env.sim.offsets, env.cfg.sim.robot, env.cfg.sim.lidar.max_range, safety
-            )
-            if safety > 0
-            else None
-        )
-        world_runs = []
-        for k in range(starts):
-            for r in range(runs):
-                episode = run_episode(env, policy, k, seed + 1000 * k + r, recorder, monitor)
-                result = {"world": env.world.name, **episode, "run": r}
-                if recorder is not None and recorder.files and not recorder.failed:
-                    result["recording"] = str(recorder.files[-1])
-                if out is not None:
-                    picture = out / f"{label}_{env.world.name}_start{k}_run{r}.png"
-                    env.save_png(picture, f"{label} on {env.world.name}, start {k}, run {r}")
-                    result["picture"] = str(picture)
-                world_runs.append(result)
-                log(
-                    f"[evaluate] {label} {env.world.name} start {k} run {r}: completeness "
-                    f"{100 * result['completeness']:.1f} %, {result['length_m']:.1f} m, "
-                    f"{result['actions']} actions{' (crash)' if result['crashed'] else ''}, "
-                    f"{result['decision_ms']:.2f} ms/decision"
-                    + (
-                        f" + {result['features_ms']:.2f} ms features"
-                        if result["features_ms"]
-                        else ""
-                    )
-                )
+        monitor = _collision_monitor(env, safety)
+        world_runs = [
+            _one_run(env, policy, label, k, r, seed, recorder, monitor, out, log)
+            for k in range(starts)
+            for r in range(runs)
+        ]
         env.close()
         per_world[env.world.name] = _stats(world_runs)
         all_runs += world_runs
@@ -241,13 +267,8 @@ def evaluate(
         "starts": starts,
         "runs_per_start": runs,
         "poses": poses,
+        **_option_counts(all_runs, safety, base.explored_stop),
     }
-    if safety > 0:
-        doc["safety_keep_m"] = safety
-        doc["safety_interventions"] = int(sum(r["safety_interventions"] for r in all_runs))
-    if base.explored_stop:
-        doc["explored_stop"] = base.explored_stop
-        doc["explored"] = int(sum(r["explored"] for r in all_runs))
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         (out / f"{label}.json").write_text(json.dumps(doc, indent=1))
