@@ -116,7 +116,7 @@ def test_monitor_sees_a_real_run(tmp_path):
             "--quiet",
             "--json",
             "--set=actor.noise.kind=param",
-            "--set=actor.env.novelty_sectors=8",
+            "--set=actor.env.frontier_sectors=8",
             *SMALL,
         ),
         stdout=subprocess.PIPE,
@@ -170,12 +170,12 @@ def test_monitor_sees_a_real_run(tmp_path):
     assert train.returncode == 0, err[-2000:]
     summary = json.loads(out.strip().splitlines()[-1])
     assert summary["rejected"] == 0
-    # the launcher gave the learner the actors' observation: 87 + 8 novelty sectors
+    # the launcher gave the learner the actors' observation: 87 + 8 frontier sectors
     from curiosity_mapper.common.policy import load_policy
 
     _, meta = load_policy(summary["checkpoint"])
-    assert meta["obs_dim"] == 95 and meta["novelty_sectors"] == 8
-    assert meta["observation_layout"][-1] == {"name": "novelty_sectors", "start": 87, "size": 8}
+    assert meta["obs_dim"] == 95 and meta["frontier_sectors"] == 8
+    assert meta["observation_layout"][-1] == {"name": "frontier_sectors", "start": 87, "size": 8}
 
 
 def test_dashboard_renders_every_section():

@@ -50,7 +50,7 @@ def published(weights, version: int, seed: int, obs_dim: int = 87, says_spec: bo
     torch.manual_seed(seed)
     actor = Actor(obs_dim, 16, 2, np.ones(obs_dim, np.float32))
     state = {k: v.numpy() for k, v in actor.state_dict().items()}
-    spec = {"beams": 80, "novelty_sectors": obs_dim - 87} if says_spec else None
+    spec = {"beams": 80, "frontier_sectors": obs_dim - 87} if says_spec else None
     weights.publish(version, 10 * version, state, spec)
     return actor
 
@@ -90,9 +90,9 @@ def test_the_actor_loop_refuses_weights_for_another_observation():
     cfg = ActorConfig(actor_id="a0", slam="truth", max_steps=5, weights_timeout=0.2)
     env = ApartmentExploreEnv(cfg.env)
     weights = NewestWeights(env.environment_spec)
-    published(weights, 1, seed=0, obs_dim=95)  # a network for 8 novelty sectors more
+    published(weights, 1, seed=0, obs_dim=95)  # a network for 8 frontier sectors more
     loop = ActorLoop(cfg, env, LocalPolicy(), QueueTransitionSink("a0", 87, queue.Queue()), weights)
-    with pytest.raises(SpecMismatch, match="95 values .* 8 novelty sectors"):
+    with pytest.raises(SpecMismatch, match="95 values .* 8 frontier sectors"):
         loop.start()  # says why at once, instead of waiting out the weights timeout
     assert weights.rejected == 1
     anonymous = NewestWeights(env.environment_spec)  # weights that do not name their spec
