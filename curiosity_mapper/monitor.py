@@ -306,15 +306,14 @@ def _noise(noise: dict) -> str:
     return f"{kind} {noise['param_sigma']:.3f}" + ("" if dist is None else f" d{dist:.2f}")
 
 
-def render(doc: dict, dropped: int = 0):
-    """The dashboard for one snapshot (rich renderables)."""
-    from rich.console import Group
+def _state(d: dict) -> str:
+    return f"[{_STATE_STYLE[d['state']]}]{d['state']}[/]"
+
+
+def _actors_table(actors: dict):
     from rich.table import Table
 
-    def state(d: dict) -> str:
-        return f"[{_STATE_STYLE[d['state']]}]{d['state']}[/]"
-
-    actors = Table(
+    table = Table(
         title="actors (last %: completeness of the last episode, ! = crashed)", expand=True
     )
     for col in (
@@ -332,13 +331,13 @@ def render(doc: dict, dropped: int = 0):
         "unack",
         "noise",
     ):
-        actors.add_column(col, justify="right" if col not in ("id", "state") else "left")
-    for ident, a in doc["actors"].items():
+        table.add_column(col, justify="right" if col not in ("id", "state") else "left")
+    for ident, a in actors.items():
         last = a["last_episode"]
         compl = last.get("completeness")
-        actors.add_row(
+        table.add_row(
             ident,
-            state(a),
+            _state(a),
             _fmt(a["steps_per_s"], ".1f"),
             _fmt(a["steps"]),
             _fmt(a["episodes"]),
@@ -351,9 +350,13 @@ def render(doc: dict, dropped: int = 0):
             _fmt(a["unacked_batches"]),
             _noise(a["noise"]),
         )
-    parts = [actors]
-    lr = doc["learner"]
-    learner = Table(title="learner (fill: replay fill; critic / actor: losses)", expand=True)
+    return table
+
+
+def _learner_table(lr: dict | None):
+    from rich.table import Table
+
+    table = Table(title="learner (fill: replay fill; critic / actor: losses)", expand=True)
     for col in (
         "state",
         "upd/s",
@@ -366,11 +369,11 @@ def render(doc: dict, dropped: int = 0):
         "rej",
         "gaps",
     ):
-        learner.add_column(col, justify="left" if col == "state" else "right")
+        table.add_column(col, justify="left" if col == "state" else "right")
     if lr is not None:
         losses = lr.get("losses") or {}
-        learner.add_row(
-            state(lr),
+        table.add_row(
+            _state(lr),
             _fmt(lr["updates_per_s"], ".1f"),
             _fmt(lr["updates"]),
             _fmt(lr["policy_version"]),
@@ -381,14 +384,19 @@ def render(doc: dict, dropped: int = 0):
             _fmt(lr["rejected"]),
             _fmt(lr["gaps"]),
         )
-    parts.append(learner)
-    slam = Table(title="SLAM services", expand=True)
+    return table
+
+
+def _slam_table(services: dict):
+    from rich.table import Table
+
+    table = Table(title="SLAM services", expand=True)
     for col in ("id", "state", "sessions", "upd/s", "req/s", "p50 ms", "p99 ms", "rej"):
-        slam.add_column(col, justify="left" if col in ("id", "state") else "right")
-    for ident, s in doc["slam"].items():
-        slam.add_row(
+        table.add_column(col, justify="left" if col in ("id", "state") else "right")
+    for ident, s in services.items():
+        table.add_row(
             ident,
-            state(s),
+            _state(s),
             _fmt(s["sessions"]),
             _fmt(s["updates_per_s"], ".1f"),
             _fmt(s["requests_per_s"], ".1f"),
@@ -396,13 +404,21 @@ def render(doc: dict, dropped: int = 0):
             _fmt(s["latency_ms_p99"], ".1f"),
             _fmt(s["rejected"]),
         )
-    parts.append(slam)
+    return table
+
+
+def render(doc: dict, dropped: int = 0):
+    """The dashboard for one snapshot (rich renderables): a table per role."""
+    from rich.console import Group
+
     alive = ", ".join(f"{role}: {' '.join(ids)}" for role, ids in doc["alive"].items())
-    parts.append(
+    return Group(
+        _actors_table(doc["actors"]),
+        _learner_table(doc["learner"]),
+        _slam_table(doc["slam"]),
         f"namespace [bold]{doc['namespace']}[/]  alive: {alive or 'nobody'}  "
-        f"undecodable telemetry: {doc['telemetry_undecodable']}  dropped: {dropped}"
+        f"undecodable telemetry: {doc['telemetry_undecodable']}  dropped: {dropped}",
     )
-    return Group(*parts)
 
 
 def describe(payload: bytes) -> str:
