@@ -200,6 +200,22 @@ def load_world(path: str | Path) -> World:
     path = Path(path)
     if not path.is_file():
         raise WorldError(f"world file not found: {path}")
+    meta = _read_meta(path)
+    res, origin = float(meta["resolution"]), meta["origin"]
+    cells = _read_cells(path, meta)
+    world = World(
+        name=meta.get("name", path.stem),
+        cells=cells,
+        resolution=res,
+        origin=(float(origin[0]), float(origin[1])),
+        starts=_read_starts(path, meta, cells),
+    )
+    validate_starts(world)
+    return world
+
+
+def _read_meta(path: Path) -> dict:
+    """The YAML's keys, each checked: a message that names the one that is wrong."""
     try:
         meta = yaml.safe_load(path.read_text())
     except yaml.YAMLError as exc:
@@ -229,7 +245,11 @@ def load_world(path: str | Path) -> World:
     mode = meta.get("mode", "trinary")
     if mode not in ("trinary", "scale"):
         raise WorldError(f"{path}: unsupported mode '{mode}' (trinary or scale)")
+    return meta
 
+
+def _read_cells(path: Path, meta: dict) -> np.ndarray:
+    """The image, thresholded into FREE / OCCUPIED / UNKNOWN cells, row 0 at the bottom."""
     image_path = (path.parent / meta["image"]).resolve()
     if not image_path.is_file():
         raise WorldError(f"{path}: image file not found: {image_path}")
@@ -245,35 +265,27 @@ def load_world(path: str | Path) -> World:
         pixels = pixels[..., 0]
     if pixels.ndim != 2 or min(pixels.shape) < 3:
         raise WorldError(f"{path}: image {image_path.name} has unusable shape {pixels.shape}")
-
     value = pixels.astype(np.float64) / 255.0
     p_occ = value if meta["negate"] else 1.0 - value
     cells = np.full(pixels.shape, UNKNOWN, dtype=np.int8)
-    cells[p_occ > occ_t] = OCCUPIED
-    cells[p_occ < free_t] = FREE
-    cells = np.flipud(cells).copy()  # image top row is the map's top
+    cells[p_occ > float(meta["occupied_thresh"])] = OCCUPIED
+    cells[p_occ < float(meta["free_thresh"])] = FREE
+    return np.flipud(cells).copy()  # image top row is the map's top
 
+
+def _read_starts(path: Path, meta: dict, cells: np.ndarray) -> np.ndarray:
+    """The YAML's ``starts``; without any, the free cell farthest from walls."""
     starts = meta.get("starts")
     if starts is None:
-        starts_arr = _auto_start(cells, res, (origin[0], origin[1]))
-    else:
-        try:
-            starts_arr = np.asarray(starts, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise WorldError(f"{path}: starts must be a list of [x, y, theta]") from exc
-        if starts_arr.ndim != 2 or starts_arr.shape[1] != 3 or len(starts_arr) == 0:
-            raise WorldError(
-                f"{path}: starts must be a non-empty list of [x, y, theta], got {starts}"
-            )
-    world = World(
-        name=meta.get("name", path.stem),
-        cells=cells,
-        resolution=res,
-        origin=(float(origin[0]), float(origin[1])),
-        starts=starts_arr,
-    )
-    validate_starts(world)
-    return world
+        origin = meta["origin"]
+        return _auto_start(cells, float(meta["resolution"]), (origin[0], origin[1]))
+    try:
+        starts_arr = np.asarray(starts, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise WorldError(f"{path}: starts must be a list of [x, y, theta]") from exc
+    if starts_arr.ndim != 2 or starts_arr.shape[1] != 3 or len(starts_arr) == 0:
+        raise WorldError(f"{path}: starts must be a non-empty list of [x, y, theta], got {starts}")
+    return starts_arr
 
 
 def save_world(world: World, yaml_path: str | Path) -> Path:
