@@ -153,26 +153,31 @@ ALLOWED_SERVES = [
 ]
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("publisher, subscriber, key", FORBIDDEN_PUTS)
 def test_a_put_outside_the_role_never_arrives(logins, publisher, subscriber, key):
     assert not delivered(logins, publisher, subscriber, key)
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("server, client, key", FORBIDDEN_SERVES)
 def test_a_queryable_outside_the_role_never_answers(logins, server, client, key):
     assert not answered(logins, server, client, key)
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("publisher, subscriber, key", ALLOWED_PUTS)
 def test_the_roles_own_puts_arrive(logins, publisher, subscriber, key):
     assert delivered(logins, publisher, subscriber, key)
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("server, client, key", ALLOWED_SERVES)
 def test_the_roles_own_queryables_answer(logins, server, client, key):
     assert answered(logins, server, client, key)
 
 
+@pytest.mark.integration
 def test_each_role_declares_only_its_own_liveliness(logins):
     assert token_seen(logins, "actor", "learner", "actor")
     assert token_seen(logins, "slam", "actor", "slam")
@@ -198,6 +203,7 @@ def stop_all(procs):
             p.kill()
 
 
+@pytest.mark.integration
 @pytest.mark.slow
 def test_a_run_through_the_authenticated_router_loses_nothing(tmp_path):
     # ... with the weights signed by the learner and checked by the actors
@@ -329,6 +335,7 @@ def test_liveliness_keys_carry_the_incarnation():
         keys.parse_alive("lab/2", key)
 
 
+@pytest.mark.integration
 @pytest.mark.slow
 @pytest.mark.parametrize(
     "role, args, flag",
@@ -362,6 +369,7 @@ def test_a_second_process_under_a_live_id_refuses_to_start(tmp_path, role, args,
         stop_all(procs)
 
 
+@pytest.mark.integration
 def test_a_role_the_acl_refuses_says_which_flow_instead_of_hanging(logins, tmp_path):
     answering = logins["learner"].declare_queryable(
         keys.learner_weights_query(NS), lambda q: q.reply(q.key_expr, b"weights")

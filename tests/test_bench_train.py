@@ -12,6 +12,7 @@ from curiosity_mapper.bench.train import Sample, cpu_seconds, steady
 from curiosity_mapper.cli.base import cli_argv
 
 
+@pytest.mark.integration
 def test_cpu_seconds_reads_a_live_process_and_none_once_it_is_gone():
     spin = subprocess.Popen(
         [
@@ -47,6 +48,7 @@ def test_the_window_starts_when_the_rate_limiter_holds_either_side():
     assert steady(filling) == []  # never engaged: no steady window
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize(
     "flags, message",
     [

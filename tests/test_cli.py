@@ -1,7 +1,11 @@
 import json
 import subprocess
 
+import pytest
+
 from curiosity_mapper.cli.base import cli_argv
+
+pytestmark = pytest.mark.integration  # every test here starts processes
 
 
 def cli(*args, check=True):

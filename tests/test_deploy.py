@@ -34,6 +34,7 @@ def test_every_config_loads(name):
     zenoh.Config.from_file(str(DEPLOY / name))
 
 
+@pytest.mark.integration
 def test_acl_keeps_intruders_watchers_and_other_runs_out():
     # (each role's own rules: tests/test_acl.py)
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
@@ -71,6 +72,7 @@ def test_acl_keeps_intruders_watchers_and_other_runs_out():
             s.close()
 
 
+@pytest.mark.integration
 def test_tls_link_with_the_generated_ca(tmp_path):
     certs = tmp_path / "certs"
     subprocess.run(

@@ -51,6 +51,7 @@ def train(out, *extra, timeout=400):
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+@pytest.mark.integration
 @pytest.mark.slow
 def test_two_actors_learner_and_slam_train_and_resume(tmp_path):
     # n-step returns on: the learner refuses any batch without clean episode ends
@@ -117,6 +118,7 @@ def ingest_service():
         q.undeclare()
 
 
+@pytest.mark.integration
 def test_lost_acks_are_resent_and_never_inserted_twice(ingest_service):
     endpoint, ns, replay, ingest = ingest_service
     with open_session(ZenohOptions(connect=[endpoint], namespace=ns)) as s:
@@ -148,6 +150,7 @@ def test_lost_acks_are_resent_and_never_inserted_twice(ingest_service):
     assert len(ingest.take_episodes()) == 1
 
 
+@pytest.mark.integration
 def test_drain_waits_for_a_learner_that_paces_its_acks():
     """Acks held back 0.3 s each: 12 batches need ~4 s, far past a 1 s drain
     timeout, yet every transition arrives because acks keep coming."""
@@ -276,6 +279,7 @@ def test_a_leaving_actor_is_not_paced_but_a_new_incarnation_is():
     assert held == [0, 2] and replay.inserted == 6
 
 
+@pytest.mark.integration
 def test_actor_waits_for_a_learner_and_says_so(tmp_path):
     port = free_tcp_port()
     proc = subprocess.run(
@@ -311,6 +315,7 @@ def interrupted_while_waiting(argv, waiting: str) -> str:
     return proc.stderr.read()
 
 
+@pytest.mark.integration
 def test_an_actor_waiting_for_a_learner_stops_when_told(tmp_path):
     """SIGINT while it waits for the first weights ends the actor now, cleanly,
     not when its 120 s wait runs out."""
@@ -329,6 +334,7 @@ def test_an_actor_waiting_for_a_learner_stops_when_told(tmp_path):
     assert "'env_steps': 0" in interrupted_while_waiting(argv, "waiting for weights")
 
 
+@pytest.mark.integration
 def test_weights_reach_a_subscriber_newest_only():
     from curiosity_mapper.actors.weights import WeightReceiver
     from curiosity_mapper.common.codec import pack_weights

@@ -11,6 +11,8 @@ from curiosity_mapper.cli.base import cli_argv
 from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port
 from curiosity_mapper.monitor import MonitorConfig, watch_once
 
+pytestmark = pytest.mark.integration  # every test here starts processes
+
 LEARNER = [
     "--ddpg.hidden=32",
     "--replay.min-size=50",

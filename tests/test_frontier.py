@@ -129,6 +129,7 @@ def cli(*args, timeout=600):
     )
 
 
+@pytest.mark.integration
 @pytest.mark.slow
 def test_evaluate_frontier_with_the_rbpf_in_the_loop(tmp_path):
     proc = cli(
@@ -164,6 +165,7 @@ def test_evaluate_frontier_with_the_rbpf_in_the_loop(tmp_path):
     assert "| env1 | frontier |" in (tmp_path / "frontier.md").read_text()
 
 
+@pytest.mark.integration
 def test_evaluate_a_policy_file_and_a_map_server_world(tmp_path):
     proc = cli(
         "evaluate",
@@ -187,6 +189,7 @@ def test_evaluate_a_policy_file_and_a_map_server_world(tmp_path):
     assert doc["per_world"]["env3"]["decision_ms_mean"] > 0
 
 
+@pytest.mark.integration
 def test_evaluate_refuses_bad_input():
     proc = cli("evaluate", "--policy", "nope.pt", "--world", "env1", "--starts", "1")
     assert proc.returncode == 2 and "no such file: nope.pt" in proc.stderr
@@ -217,6 +220,7 @@ def test_markdown_table_has_one_row_per_world_and_policy():
     assert table.count("| env2 |") == 2 and "90.00 +- 0.00" in table
 
 
+@pytest.mark.integration
 @pytest.mark.slow
 def test_reproduce_trains_evaluates_writes_results_and_resumes(tmp_path):
     from tests.test_distributed import SMALL

@@ -17,6 +17,8 @@ from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port, open_
 from curiosity_mapper.monitor import MonitorConfig, watch_once
 from tests.test_faults import wait_for
 
+pytestmark = pytest.mark.integration  # every test here starts processes
+
 
 def watch_until(zopts, check, timeout=120):
     """The first 1 s monitor window for which ``check(doc)`` holds: a window

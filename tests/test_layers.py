@@ -129,6 +129,7 @@ def test_the_checker_sees_a_forbidden_import(tmp_path):
     assert [layer(t) for t in targets] == ["learner", "learner", "common"]
 
 
+@pytest.mark.integration
 @pytest.mark.slow
 def test_the_wheel_installs_one_top_level_package(tmp_path):
     # Built from a copy of the tracked tree: setuptools leaves build/ beside the source.

@@ -19,6 +19,8 @@ from curiosity_mapper.cli.base import cli_argv
 from curiosity_mapper.common.transport import free_tcp_port
 from tests.test_distributed import SMALL
 
+pytestmark = pytest.mark.integration  # every test here starts processes
+
 WANTED = {"/actor0/scan", "/actor0/path", "/actor0/map", "/learner/status", "/episodes"}
 
 

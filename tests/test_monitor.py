@@ -94,6 +94,7 @@ def cli(*args, timeout=60):
     )
 
 
+@pytest.mark.integration
 @pytest.mark.slow
 def test_monitor_sees_a_real_run(tmp_path):
     port = free_tcp_port()

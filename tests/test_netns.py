@@ -18,6 +18,7 @@ from curiosity_mapper.cli.base import cli_argv
 from tests.test_faults import first_value, learner_value, wait_for
 
 pytestmark = [
+    pytest.mark.integration,
     pytest.mark.slow,
     pytest.mark.skipif(
         os.geteuid() != 0 or shutil.which("ip") is None,

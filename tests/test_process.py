@@ -8,6 +8,8 @@ import sys
 import textwrap
 import threading
 
+import pytest
+
 from curiosity_mapper.common.process import signals_set
 
 # The race, made certain: the signal lands while the main thread holds the
@@ -29,6 +31,7 @@ RACE = textwrap.dedent(
 )
 
 
+@pytest.mark.integration
 def test_a_signal_that_lands_while_the_stop_event_is_locked_still_stops():
     proc = subprocess.run([sys.executable, "-c", RACE], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
@@ -53,6 +56,7 @@ def test_the_previous_handlers_come_back_and_nothing_is_left_running():
         signal.signal(signal.SIGINT, before)
 
 
+@pytest.mark.integration
 def test_a_role_survives_a_late_sigterm_after_its_body_returned():
     """A launcher's shutdown may reach a role that is already on its way
     out: the signal must not kill it with -15 instead of a clean exit."""

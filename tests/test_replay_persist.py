@@ -66,6 +66,7 @@ KILLED = textwrap.dedent(
 )
 
 
+@pytest.mark.integration
 def test_a_learner_killed_with_minus_9_resumes_with_its_replay(tmp_path):
     script = KILLED.format(tests=str(Path(__file__).parent), out=str(tmp_path))
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, timeout=120)

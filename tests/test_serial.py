@@ -175,6 +175,7 @@ def test_a_resumed_run_draws_new_training_flats(tmp_path):
     assert seeds == ["0", "1", "1000000", "1000001"]
 
 
+@pytest.mark.integration
 def test_train_serial_from_the_command_line_has_the_local_keys(tmp_path):
     proc = subprocess.run(
         cli_argv(

@@ -58,6 +58,7 @@ def expected(actor, obs):
         return actor(torch.from_numpy(np.atleast_2d(obs))).numpy()
 
 
+@pytest.mark.integration
 def test_http_action_equals_the_checkpoint_network(server):
     up, actor, _, _, _ = server
     obs = observation(1)
@@ -71,6 +72,7 @@ def test_http_action_equals_the_checkpoint_network(server):
     np.testing.assert_allclose(doc["actions"], expected(actor, batch), atol=1e-6)
 
 
+@pytest.mark.integration
 def test_health_and_info(server):
     up, _, meta, _, _ = server
     status, doc = http_call(up, "GET", "/health")
@@ -82,6 +84,7 @@ def test_health_and_info(server):
     assert POLICY in doc["source"] and doc["policy_version"] == up["policy_version"]
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize(
     "body, status, reason",
     [
@@ -106,6 +109,7 @@ def test_http_refuses_bad_input_and_keeps_serving(server, body, status, reason):
     np.testing.assert_allclose(doc["action"], expected(actor, obs)[0], atol=1e-6)
 
 
+@pytest.mark.integration
 def test_http_refuses_huge_bodies_and_unknown_endpoints(server):
     up = server[0]
     # The server answers from the headers, before a 5 MB body is sent at all.
@@ -127,6 +131,7 @@ def _zenoh_act(session, key, payload):
     return replies[0]
 
 
+@pytest.mark.integration
 def test_zenoh_action_equals_the_checkpoint_network(server):
     up, actor, _, session, key = server
     batch = np.stack([observation(s) for s in range(3)])
@@ -136,6 +141,7 @@ def test_zenoh_action_equals_the_checkpoint_network(server):
     assert msg["policy_version"] == up["policy_version"]
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize(
     "payload, reason",
     [
@@ -169,6 +175,7 @@ def _weights(version, seed):
     )
 
 
+@pytest.mark.integration
 def test_follow_without_a_learner_stops_when_told():
     """SIGINT while --follow waits for a learner ends the server now, cleanly."""
     from tests.test_distributed import interrupted_while_waiting
@@ -187,6 +194,7 @@ def test_follow_without_a_learner_stops_when_told():
     interrupted_while_waiting(argv, "for a learner's weights")
 
 
+@pytest.mark.integration
 def test_follow_swaps_to_the_newest_learner_weights(tmp_path):
     """A stand-in learner (the real weights protocol: queryable + publications)."""
     port = free_tcp_port()
@@ -239,6 +247,7 @@ def test_follow_swaps_to_the_newest_learner_weights(tmp_path):
     assert proc.returncode == 0, proc.stderr.read()[-2000:]
 
 
+@pytest.mark.integration
 def test_serve_refuses_a_missing_file_and_an_ambiguous_source():
     run = subprocess.run(
         cli_argv("serve", "--checkpoint", "nope.pt"),
@@ -418,6 +427,7 @@ def test_wrk_output_is_read_in_milliseconds_with_every_error_counted():
     assert parse_wrk(clean.replace("  Non-2xx or 3xx responses: 4\n", ""))["errors"] == 0
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("kind", ["aiohttp", "uvicorn", "stdlib"])
 def test_bench_serve_under_load_reports_one_line_per_point(kind):
     out = subprocess.run(
@@ -450,6 +460,7 @@ def test_bench_serve_under_load_reports_one_line_per_point(kind):
     assert records[0]["http_server"] == kind and records[0]["load_generator"] == "python"
 
 
+@pytest.mark.integration
 @pytest.mark.parametrize("path, clearance", [(GENERAL, 0.0), (ORACLE_GENERAL, 0.25)])
 def test_the_shipped_general_explorers_are_served_with_their_layout(path, clearance):
     """The general explorers' files: actor only, 328 values (Eq. 8 + 8 frontier sectors + 8

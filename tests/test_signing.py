@@ -66,6 +66,7 @@ def test_keys_are_made_once_and_bad_key_files_are_refused(pair, tmp_path):
         WeightsVerifier(private)  # the private key where the public one belongs
 
 
+@pytest.mark.integration
 def test_a_receiver_with_the_key_loads_only_the_learners_weights(pair):
     signer, verifier, folder = pair
     forger, _, _ = _other_pair(folder.parent)

@@ -148,6 +148,7 @@ def slam_process():
         proc.wait()
 
 
+@pytest.mark.integration
 def test_service_process_over_zenoh(world_route, slam_process):
     world, route = world_route
     proc, endpoint, ns = slam_process
@@ -199,6 +200,7 @@ def test_service_process_over_zenoh(world_route, slam_process):
     assert "slam service t0 up" in out and f"pid {proc.pid}" in out and "stopped" in out
 
 
+@pytest.mark.integration
 def test_client_reports_a_missing_service():
     port = free_tcp_port()
     with open_session(ZenohOptions(listen=[f"tcp/127.0.0.1:{port}"], namespace="nobody")) as s:
@@ -227,6 +229,7 @@ def test_env_runs_with_the_in_process_rbpf():
     env.close()
 
 
+@pytest.mark.integration
 def test_slam_command_help_and_bad_flags():
     out = subprocess.run(cli_argv("slam", "--help"), capture_output=True, text=True)
     assert out.returncode == 0 and "--service-id" in out.stdout and "--rbpf.particles" in out.stdout
@@ -259,6 +262,7 @@ def _start_slam(endpoint, ns):
     )
 
 
+@pytest.mark.integration
 def test_env_survives_a_killed_and_restarted_slam_service(slam_process):
     from curiosity_mapper.actors.env import ApartmentExploreEnv
     from curiosity_mapper.actors.policies import WanderPolicy
