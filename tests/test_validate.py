@@ -76,5 +76,5 @@ def test_selection_on_a_test_world_is_refused(run_with_snapshots, world):
 
 
 def test_a_run_without_snapshots_says_how_to_get_them(tmp_path):
-    with pytest.raises(ConfigError, match="--policy-every"):
+    with pytest.raises(ConfigError, match="learner.policy_every"):
         validate(tmp_path)
