@@ -130,6 +130,38 @@ class Ingest:
 
     def _insert(self, msg) -> bytes:
         actor = check_id(msg["actor"], "actor id")
+        end, episodes = self._checked(msg, actor)
+        obs, nxt = msg["obs"], msg["next_obs"]
+        act, rew, term = msg["action"], msg["reward"], msg["terminated"]
+        n, seq = len(rew), msg["seq"]
+        with self._lock:
+            ledger = self.stats.actors[actor]
+            if msg["incarnation"] != ledger.incarnation:
+                self._new_incarnation(ledger, actor, msg["incarnation"])
+            if seq < ledger.next_seq:
+                ledger.duplicates += 1
+                return encode("ack", actor=actor, seq=seq, duplicate=True, received=ledger.received)
+            if seq > ledger.next_seq:
+                ledger.gaps += seq - ledger.next_seq
+                # the steps on either side of a gap are not consecutive: no return spans it
+                self._flush_window(ledger)
+            if n:
+                if ledger.window is None:
+                    ledger.window = NStepWindow(self.n_step, self.gamma)
+                ready = ledger.window.push(obs, act, rew, nxt, term, end)
+                if len(ready[2]):
+                    self.replay.add_batch(*ready)
+            ledger.next_seq = seq + 1
+            ledger.received += n
+            ledger.batches += 1
+            ledger.last_version = msg["policy_version"]
+            ledger.max_lag = max(ledger.max_lag, self.current_version() - msg["policy_version"])
+            self.episodes.extend(episodes)
+            return encode("ack", actor=actor, seq=seq, duplicate=False, received=ledger.received)
+
+    def _checked(self, msg, actor: str) -> tuple[np.ndarray, list[dict]]:
+        """(episode_end, episode summaries) of a batch whose every part is
+        consistent, else a ValueError that says which is not."""
         obs, nxt = msg["obs"], msg["next_obs"]
         act, rew, term = msg["action"], msg["reward"], msg["terminated"]
         n = len(rew)
@@ -165,43 +197,24 @@ class Ingest:
         for e in episodes:
             if not all(math.isfinite(e[k]) for k in ("completeness", "length_m", "return")):
                 raise ValueError("episode summary with a non-finite value")
-        seq = msg["seq"]
-        if seq < 0:
-            raise ValueError(f"negative sequence number {seq}")
-        with self._lock:
-            ledger = self.stats.actors[actor]
-            if msg["incarnation"] != ledger.incarnation:
-                held = ledger.incarnation
-                if held and ledger.leaving != held and self.is_live(actor, held):
-                    raise ValueError(
-                        f"actor id '{actor}' is held by another live process (incarnation "
-                        f"{held}); this batch comes from incarnation {msg['incarnation']}: "
-                        "two processes run under one --id, give each its own"
-                    )
-                # A new process under this id (restarted actor): its numbering restarts,
-                # and the old process's waiting steps bootstrap from where it stopped.
-                self._flush_window(ledger)
-                ledger.incarnation, ledger.next_seq = msg["incarnation"], 0
-            if seq < ledger.next_seq:
-                ledger.duplicates += 1
-                return encode("ack", actor=actor, seq=seq, duplicate=True, received=ledger.received)
-            if seq > ledger.next_seq:
-                ledger.gaps += seq - ledger.next_seq
-                # the steps on either side of a gap are not consecutive: no return spans it
-                self._flush_window(ledger)
-            if n:
-                if ledger.window is None:
-                    ledger.window = NStepWindow(self.n_step, self.gamma)
-                ready = ledger.window.push(obs, act, rew, nxt, term, end)
-                if len(ready[2]):
-                    self.replay.add_batch(*ready)
-            ledger.next_seq = seq + 1
-            ledger.received += n
-            ledger.batches += 1
-            ledger.last_version = msg["policy_version"]
-            ledger.max_lag = max(ledger.max_lag, self.current_version() - msg["policy_version"])
-            self.episodes.extend(episodes)
-            return encode("ack", actor=actor, seq=seq, duplicate=False, received=ledger.received)
+        if msg["seq"] < 0:
+            raise ValueError(f"negative sequence number {msg['seq']}")
+        return end, episodes
+
+    def _new_incarnation(self, ledger: ActorLedger, actor: str, incarnation) -> None:
+        """A batch from another process under this id (the lock held): a restarted
+        actor takes the id over; one beside a live holder is refused."""
+        held = ledger.incarnation
+        if held and ledger.leaving != held and self.is_live(actor, held):
+            raise ValueError(
+                f"actor id '{actor}' is held by another live process (incarnation "
+                f"{held}); this batch comes from incarnation {incarnation}: "
+                "two processes run under one --id, give each its own"
+            )
+        # A new process under this id (restarted actor): its numbering restarts,
+        # and the old process's waiting steps bootstrap from where it stopped.
+        self._flush_window(ledger)
+        ledger.incarnation, ledger.next_seq = incarnation, 0
 
     def _flush_window(self, ledger: ActorLedger) -> None:
         if ledger.window is not None and ledger.window.pending:
