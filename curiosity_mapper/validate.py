@@ -41,6 +41,34 @@ def score(entry: dict, crash_weight: float) -> float:
     return entry["completeness_mean"] - crash_weight * entry["crash_rate"]
 
 
+def _earlier(path: Path, worlds: list[str], starts: int, poses: str, log) -> dict:
+    """What an earlier call wrote, when it was made on the same protocol."""
+    doc = json.loads(path.read_text()) if path.is_file() else {}
+    if doc and (doc.get("worlds"), doc.get("starts"), doc.get("poses")) != (worlds, starts, poses):
+        log(f"[validate] {path} was made on other worlds/starts/poses: starting it again")
+        doc = {}
+    return doc
+
+
+def _entry(snap: Path, result: dict, limit_runs: int) -> dict:
+    """A snapshot's line of the curve, from its evaluation."""
+    n = len(result["runs"])
+    return {
+        "policy": snap.name,
+        "updates": int(snap.stem.split("_")[1]),
+        "completeness_mean": result["completeness_mean"],
+        "completeness_std": result["completeness_std"],
+        "crashes": result["crashes"],
+        "crash_rate": round(result["crashes"] / n, 4),
+        "at_limit": limit_runs,
+        "runs": n,
+        "per_run": [
+            {k: r[k] for k in ("world", "completeness", "crashed", "actions", "length_m")}
+            for r in result["runs"]
+        ],
+    }
+
+
 def validate(
     run: Path,
     world: str = "flat:validation:20",
@@ -63,14 +91,7 @@ def validate(
     worlds = expand_worlds(world)
     check_validation_only(worlds)
     path = run / "validation.json"
-    doc = json.loads(path.read_text()) if path.is_file() else {}
-    if doc and (doc.get("worlds"), doc.get("starts"), doc.get("poses")) != (
-        worlds,
-        starts,
-        poses,
-    ):
-        log(f"[validate] {path} was made on other worlds/starts/poses: starting it again")
-        doc = {}
+    doc = _earlier(path, worlds, starts, poses, log)
     doc.update({"worlds": worlds, "starts": starts, "poses": poses, "crash_weight": crash_weight})
     entries = {e["policy"]: e for e in doc.get("snapshots", [])}
     env_cfg = EnvConfig(completeness_goal=EVAL_GOAL)
@@ -80,25 +101,10 @@ def validate(
         result = evaluate(
             str(snap), worlds, starts, 1, None, env_cfg, seed, log=lambda _m: None, poses=poses
         )
-        n = len(result["runs"])
-        entries[snap.name] = {
-            "policy": snap.name,
-            "updates": int(snap.stem.split("_")[1]),
-            "completeness_mean": result["completeness_mean"],
-            "completeness_std": result["completeness_std"],
-            "crashes": result["crashes"],
-            "crash_rate": round(result["crashes"] / n, 4),
-            "at_limit": at_limit(result["runs"], env_cfg.max_actions),
-            "runs": n,
-            "per_run": [
-                {k: r[k] for k in ("world", "completeness", "crashed", "actions", "length_m")}
-                for r in result["runs"]
-            ],
-        }
-        e = entries[snap.name]
+        e = entries[snap.name] = _entry(snap, result, at_limit(result["runs"], env_cfg.max_actions))
         log(
             f"[validate] {i + 1}/{len(snapshots)} {snap.name}: completeness "
-            f"{100 * e['completeness_mean']:.1f} %, {e['crashes']}/{n} crashes, "
+            f"{100 * e['completeness_mean']:.1f} %, {e['crashes']}/{e['runs']} crashes, "
             f"{e['at_limit']} at the action limit"
         )
         doc["snapshots"] = sorted(entries.values(), key=lambda e: e["updates"])
