@@ -174,6 +174,29 @@ def _initial(cfg: ServeConfig, session, namespace: str, hint: str = "", stop=Non
     return server, (receiver, policy)
 
 
+def _start_http(cfg: ServeConfig, server: PolicyServer, batcher: Batcher):
+    """The HTTP server, serving on its own thread (None with --http-port -1)."""
+    if cfg.http_port < 0:
+        return None
+    from curiosity_mapper.serve_http import make_http_server
+
+    httpd = make_http_server(
+        server, cfg.http_host, cfg.http_port, cfg.max_body, batcher, cfg.http_server
+    )
+    threading.Thread(target=httpd.serve_forever, daemon=True, name="http").start()
+    return httpd
+
+
+def _follow_until(stop: threading.Event, server: PolicyServer, follow) -> None:
+    """Wait for ``stop``; with --follow, swap in each newer version the learner publishes."""
+    while not stop.wait(0.2):
+        if follow is not None:
+            receiver, policy = follow
+            if receiver.poll(policy):
+                server.swap(copy.deepcopy(policy.actor), policy.version)
+                log.info("now serving version %d", policy.version)
+
+
 def serve(cfg: ServeConfig, zopts, stop: threading.Event, ready=None) -> dict:
     """Serve until ``stop``; ``ready(info)`` is called once both interfaces are up."""
     from curiosity_mapper.common.presence import claim, ensure_free
@@ -195,14 +218,7 @@ def serve(cfg: ServeConfig, zopts, stop: threading.Event, ready=None) -> dict:
             lambda q: on_zenoh_query(server, q, batcher),
         )
         token, _ = claim(session, zopts.namespace, "serve", cfg.server_id)  # once it serves
-        httpd = None
-        if cfg.http_port >= 0:
-            from curiosity_mapper.serve_http import make_http_server
-
-            httpd = make_http_server(
-                server, cfg.http_host, cfg.http_port, cfg.max_body, batcher, cfg.http_server
-            )
-            threading.Thread(target=httpd.serve_forever, daemon=True, name="http").start()
+        httpd = _start_http(cfg, server, batcher)
         port = httpd.server_address[1] if httpd else None
         up = {
             "server_id": cfg.server_id,
@@ -227,12 +243,7 @@ def serve(cfg: ServeConfig, zopts, stop: threading.Event, ready=None) -> dict:
         gc.freeze()
         if ready is not None:
             ready(up)
-        while not stop.wait(0.2):
-            if follow is not None:
-                receiver, policy = follow
-                if receiver.poll(policy):
-                    server.swap(copy.deepcopy(policy.actor), policy.version)
-                    log.info("now serving version %d", policy.version)
+        _follow_until(stop, server, follow)
         if httpd is not None:
             httpd.shutdown()
             httpd.server_close()
