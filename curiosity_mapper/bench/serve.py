@@ -314,6 +314,62 @@ def load_generator(name: str) -> str:
     return name
 
 
+def _http_load_point(
+    generator: str, http_port: int, body: bytes, n: int, seconds: float, scratch: str
+) -> dict:
+    """One HTTP point: ``n`` closed-loop clients for ``seconds`` (wrk or asyncio)."""
+    import asyncio
+
+    before = _health(http_port)
+    if generator == "wrk":
+        point = _wrk_point(http_port, body, n, seconds, scratch)
+        return {
+            "interface": "http",
+            "connections": n,
+            "seconds": seconds,
+            **point,
+            "mean_batch": _mean_batch(before, _health(http_port)),
+            "load_generator": "wrk",
+        }
+    lat, errors = [], []
+    stop_at = time.perf_counter() + seconds
+
+    async def clients():
+        await asyncio.gather(
+            *(_http_client(http_port, body, stop_at, lat, errors) for _ in range(n))
+        )
+
+    asyncio.run(clients())
+    point = _point("http", n, seconds, lat, errors, before, _health(http_port))
+    return {**point, "load_generator": "python"}
+
+
+def _zenoh_load_point(session, key: str, payload: bytes, n: int, seconds: float, http_port: int):
+    """One Zenoh point: ``n`` threads, one ``get`` at a time each, for ``seconds``."""
+    import threading
+
+    lat, errors = [], []
+    before = _health(http_port)
+    stop_at = time.perf_counter() + seconds
+
+    def client():
+        while time.perf_counter() < stop_at:
+            t0 = time.perf_counter()
+            replies = list(session.get(key, payload=payload, timeout=10.0))
+            if len(replies) == 1 and replies[0].ok is not None:
+                lat.append(1000 * (time.perf_counter() - t0))
+            else:
+                errors.append("error reply" if replies else "no reply")
+
+    threads = [threading.Thread(target=client) for _ in range(n)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    point = _point("zenoh", n, seconds, lat, errors, before, _health(http_port))
+    return {**point, "load_generator": "python threads"}
+
+
 def bench_serve_load(
     checkpoint: str,
     connections: list[int],
@@ -325,12 +381,9 @@ def bench_serve_load(
     """Closed-loop load, N concurrent clients per point, for HTTP (wrk, or one
     asyncio loop with N keep-alive connections) and Zenoh (N threads, one
     ``get`` at a time each) against one ``serve`` process: one record per point."""
-    import asyncio
     import tempfile
-    import threading
 
     generator = load_generator(generator)
-
     obs = _observations(64)
     body = json.dumps({"observation": obs[0].tolist()}).encode()
     port = free_tcp_port()
@@ -339,64 +392,18 @@ def bench_serve_load(
     http_port = up["http_port"]
     log(f"[bench serve] server pid {proc.pid}: http port {http_port}, key {up['key']}")
     out = []
-    http_server = up["http_server"]
     scratch = tempfile.TemporaryDirectory(prefix="bench-serve-")
     try:
         for n in connections:
-            if generator == "wrk":
-                before = _health(http_port)
-                point = _wrk_point(http_port, body, n, seconds, scratch.name)
-                out.append(
-                    {
-                        "interface": "http",
-                        "connections": n,
-                        "seconds": seconds,
-                        **point,
-                        "mean_batch": _mean_batch(before, _health(http_port)),
-                        "load_generator": "wrk",
-                        "http_server": http_server,
-                    }
-                )
-                log(f"[bench serve] {json.dumps(out[-1])}")
-                continue
-            lat, errors = [], []
-            before = _health(http_port)
-            stop_at = time.perf_counter() + seconds
-
-            async def clients(n=n, lat=lat, errors=errors, stop_at=stop_at):
-                await asyncio.gather(
-                    *(_http_client(http_port, body, stop_at, lat, errors) for _ in range(n))
-                )
-
-            asyncio.run(clients())
-            point = _point("http", n, seconds, lat, errors, before, _health(http_port))
-            out.append({**point, "load_generator": "python", "http_server": http_server})
+            point = _http_load_point(generator, http_port, body, n, seconds, scratch.name)
+            out.append({**point, "http_server": up["http_server"]})
             log(f"[bench serve] {json.dumps(out[-1])}")
         zopts = ZenohOptions(mode="client", connect=[f"tcp/127.0.0.1:{port}"], namespace=ns)
         with open_session(zopts) as session:
             key = keys.serve_act(ns, up["server_id"])
             payload = encode("act", observation=obs[:1])
             for n in connections:
-                lat, errors = [], []
-                before = _health(http_port)
-                stop_at = time.perf_counter() + seconds
-
-                def client(lat=lat, errors=errors, stop_at=stop_at):
-                    while time.perf_counter() < stop_at:
-                        t0 = time.perf_counter()
-                        replies = list(session.get(key, payload=payload, timeout=10.0))
-                        if len(replies) == 1 and replies[0].ok is not None:
-                            lat.append(1000 * (time.perf_counter() - t0))
-                        else:
-                            errors.append("error reply" if replies else "no reply")
-
-                threads = [threading.Thread(target=client) for _ in range(n)]
-                for t in threads:
-                    t.start()
-                for t in threads:
-                    t.join()
-                point = _point("zenoh", n, seconds, lat, errors, before, _health(http_port))
-                out.append({**point, "load_generator": "python threads"})
+                out.append(_zenoh_load_point(session, key, payload, n, seconds, http_port))
                 log(f"[bench serve] {json.dumps(out[-1])}")
     finally:
         _stop(proc)
