@@ -86,6 +86,38 @@ def _percentiles(ms: list[float]) -> tuple[float, float]:
     return round(float(np.percentile(ms, 50)), 3), round(float(np.percentile(ms, 99)), 3)
 
 
+def _http_sequential(port: int, obs, requests: int, batch: int, served: list) -> list[float]:
+    """Milliseconds of ``requests`` POST /act, one at a time on one connection."""
+    conn = http.client.HTTPConnection("127.0.0.1", port, timeout=10)
+    ms = []
+    for i in range(requests):
+        rows = obs[(i * batch) % len(obs) :][:batch]
+        body = json.dumps({"observation": rows[0].tolist() if batch == 1 else rows.tolist()})
+        t0 = time.perf_counter()
+        conn.request("POST", "/act", body, {"Content-Type": "application/json"})
+        reply = json.loads(conn.getresponse().read())
+        ms.append(1000 * (time.perf_counter() - t0))
+        if i < 50:
+            got = reply["action"] if batch == 1 else reply["actions"]
+            served.append((rows, np.asarray(got)))
+    conn.close()
+    return ms
+
+
+def _zenoh_sequential(session, key: str, obs, requests: int, batch: int, served: list):
+    """Milliseconds of ``requests`` act queries, one at a time."""
+    ms = []
+    for i in range(requests):
+        rows = obs[(i * batch) % len(obs) :][:batch]
+        t0 = time.perf_counter()
+        replies = list(session.get(key, payload=encode("act", observation=rows), timeout=10.0))
+        msg = decode(replies[0].ok.payload.to_bytes(), expect="act.reply")
+        ms.append(1000 * (time.perf_counter() - t0))
+        if i < 50:
+            served.append((rows, msg["actions"].reshape(len(rows), 2)))
+    return ms
+
+
 def bench_serve(checkpoint: str, requests: int = 2000, batch: int = 1, log=print) -> dict:
     obs = _observations(min(requests * batch, 5000))
     actor, _ = load_policy(checkpoint)
@@ -93,38 +125,17 @@ def bench_serve(checkpoint: str, requests: int = 2000, batch: int = 1, log=print
     ns = f"benchserve{port}"
     proc, up = start_server(checkpoint, port, ns)
     log(f"[bench serve] server pid {proc.pid}: http port {up['http_port']}, key {up['key']}")
+    served = []  # (observations, the actions served for them): the first 50 of each
     try:
-        conn = http.client.HTTPConnection("127.0.0.1", up["http_port"], timeout=10)
-        http_ms, served = [], []
-        for i in range(requests):
-            rows = obs[(i * batch) % len(obs) :][:batch]
-            body = json.dumps({"observation": rows[0].tolist() if batch == 1 else rows.tolist()})
-            t0 = time.perf_counter()
-            conn.request("POST", "/act", body, {"Content-Type": "application/json"})
-            reply = json.loads(conn.getresponse().read())
-            http_ms.append(1000 * (time.perf_counter() - t0))
-            if i < 50:
-                got = reply["action"] if batch == 1 else reply["actions"]
-                served.append((rows, np.asarray(got)))
-        conn.close()
+        http_ms = _http_sequential(up["http_port"], obs, requests, batch, served)
         log(
             f"[bench serve] http: p50 {np.percentile(http_ms, 50):.2f} ms, "
             f"p99 {np.percentile(http_ms, 99):.2f} ms"
         )
-        zenoh_ms = []
         zopts = ZenohOptions(mode="client", connect=[f"tcp/127.0.0.1:{port}"], namespace=ns)
         with open_session(zopts) as session:
             key = keys.serve_act(ns, up["server_id"])
-            for i in range(requests):
-                rows = obs[(i * batch) % len(obs) :][:batch]
-                t0 = time.perf_counter()
-                replies = list(
-                    session.get(key, payload=encode("act", observation=rows), timeout=10.0)
-                )
-                msg = decode(replies[0].ok.payload.to_bytes(), expect="act.reply")
-                zenoh_ms.append(1000 * (time.perf_counter() - t0))
-                if i < 50:
-                    served.append((rows, msg["actions"].reshape(len(rows), 2)))
+            zenoh_ms = _zenoh_sequential(session, key, obs, requests, batch, served)
         log(
             f"[bench serve] zenoh: p50 {np.percentile(zenoh_ms, 50):.2f} ms, "
             f"p99 {np.percentile(zenoh_ms, 99):.2f} ms"
