@@ -412,7 +412,7 @@ def write_results(
     if procedural:
         lines += ["## Generalisation: procedural apartments", ""]
         lines.append(table_fn({k: _pooled(v) for k, v in procedural.items()}))
-    general = plan.out / "general" / "README.md"  # issue 17's runs, curated by hand
+    general = plan.out / "general" / "README.md"  # the general explorers' runs, curated by hand
     if general.is_file():
         lines += ["", "## Generalisation: training across apartments", ""]
         lines.append(general.read_text().replace("](run", "](general/run"))

@@ -312,7 +312,7 @@ def test_evaluate_refuses_two_worlds_of_one_name(tmp_path):
 
 
 def test_results_carry_the_hand_kept_generalisation_summary(tmp_path):
-    """``reproduce`` rewrites RESULTS.md; issue 17's summary (results/general/
+    """``reproduce`` rewrites RESULTS.md; the general runs' summary (results/general/
     README.md) comes along, its links made relative to RESULTS.md."""
     from curiosity_mapper.reproduce import Plan, write_results
 
