@@ -80,8 +80,9 @@ def _sync(device: str) -> None:
         torch.cuda.synchronize()
 
 
-def _compare(batch: int, updates: int, rounds: int, threads: int, device: str, log) -> dict:
-    """Both loops, alternately, ``rounds`` times over the same replay contents."""
+def _two_loops(batch: int, threads: int, device: str) -> tuple[Learner, PlainDDPG]:
+    """The learner over a filled replay, and the plain loop over the same contents
+    with copies of the same networks."""
     rng = np.random.default_rng(0)
     out = Path(tempfile.mkdtemp(prefix="bench-learner-"))
     cfg = LearnerConfig(
@@ -106,6 +107,12 @@ def _compare(batch: int, updates: int, rounds: int, threads: int, device: str, l
         d,
         learner.device,
     )
+    return learner, plain
+
+
+def _compare(batch: int, updates: int, rounds: int, threads: int, device: str, log) -> dict:
+    """Both loops, alternately, ``rounds`` times over the same replay contents."""
+    learner, plain = _two_loops(batch, threads, device)
 
     def ours(n: int) -> None:
         for _ in range(n):
@@ -178,15 +185,9 @@ def bench_learner(
     }
 
 
-def bench_transport(transitions: int = 200_000, batch_size: int = 256, log=print) -> dict:
-    from curiosity_mapper.actors.sender import TransitionSender
-    from curiosity_mapper.common import keys
-    from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port, open_session
-
-    port = free_tcp_port()
-    endpoint, ns = f"tcp/127.0.0.1:{port}", f"bench{port}"
-    out = Path(tempfile.mkdtemp(prefix="bench-transport-"))
-    proc = subprocess.Popen(
+def _receiving_learner(endpoint: str, ns: str, out: Path, capacity: int) -> subprocess.Popen:
+    """A learner process that only receives: it never reaches its replay's minimum."""
+    return subprocess.Popen(
         [
             sys.executable,
             "-m",
@@ -202,20 +203,34 @@ def bench_transport(transitions: int = 200_000, batch_size: int = 256, log=print
             "--replay.min-size",
             str(10**9),
             "--replay.capacity",
-            str(min(transitions, 1_000_000)),
+            str(capacity),
         ],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
+
+
+def _wait_until_alive(session, ns: str, timeout: float = 120.0) -> None:
+    from curiosity_mapper.common import keys
+
+    deadline = time.monotonic() + timeout
+    while not list(session.liveliness().get(keys.alive_pattern(ns, "learner"), timeout=1.0)):
+        if time.monotonic() > deadline:
+            raise RunFailed("bench transport: the learner did not come up")
+        time.sleep(0.2)
+
+
+def bench_transport(transitions: int = 200_000, batch_size: int = 256, log=print) -> dict:
+    from curiosity_mapper.actors.sender import TransitionSender
+    from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port, open_session
+
+    port = free_tcp_port()
+    endpoint, ns = f"tcp/127.0.0.1:{port}", f"bench{port}"
+    out = Path(tempfile.mkdtemp(prefix="bench-transport-"))
+    proc = _receiving_learner(endpoint, ns, out, min(transitions, 1_000_000))
     try:
         with open_session(ZenohOptions(connect=[endpoint], namespace=ns)) as session:
-            deadline = time.monotonic() + 120
-            while not list(
-                session.liveliness().get(keys.alive_pattern(ns, "learner"), timeout=1.0)
-            ):
-                if time.monotonic() > deadline:
-                    raise RunFailed("bench transport: the learner did not come up")
-                time.sleep(0.2)
+            _wait_until_alive(session, ns)
             sender = TransitionSender(
                 session,
                 ns,
