@@ -92,6 +92,35 @@ def pick_device(name: str) -> str:
     return name
 
 
+def _run_folder(cfg: LearnerConfig) -> Path:
+    """``--out``, created; a folder that holds a run already only with --resume."""
+    out = Path(cfg.out)
+    if not cfg.resume and (there := run_on_record(out)):
+        raise ConfigError(
+            f"--out {out} holds a run already ({', '.join(there[:3])}): "
+            "pass --resume to go on with it, or choose another --out"
+        )
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def _flag_spec(cfg: LearnerConfig) -> EnvironmentSpec | None:
+    """The observation spec the flags give (with --beams), else None (adopt one)."""
+    if cfg.beams <= 0:
+        return None
+    return EnvironmentSpec(
+        cfg.beams,
+        novelty_sectors=cfg.novelty_sectors,  # 0 only: the spec refuses a removed option
+        max_range=cfg.max_range,
+        frontier_sectors=cfg.frontier_sectors,
+        frontier_field=cfg.frontier_field,
+        frontier_field_margin=cfg.frontier_field_margin,  # 1 only, likewise
+        map_crop=cfg.map_crop,
+        map_crop_cell=cfg.map_crop_cell,
+        frontier_clearance=cfg.frontier_clearance,
+    )
+
+
 class Learner:
     """Everything but the transport: usable in-process by tests and benches."""
 
@@ -108,13 +137,7 @@ class Learner:
             "config": {"learner": to_dict(cfg)},
             "code_version": code_version(),
         }
-        self.out = Path(cfg.out)
-        if not cfg.resume and (there := run_on_record(self.out)):
-            raise ConfigError(
-                f"--out {self.out} holds a run already ({', '.join(there[:3])}): "
-                "pass --resume to go on with it, or choose another --out"
-            )
-        self.out.mkdir(parents=True, exist_ok=True)
+        self.out = _run_folder(cfg)
         torch.set_num_threads(max(1, cfg.torch_threads))
         self.device = pick_device(cfg.device)
         r = cfg.replay
@@ -140,18 +163,8 @@ class Learner:
         # it from the actors' liveliness tokens (alone: unknown, never live).
         self.is_live = lambda actor, incarnation: False
         self._lock = threading.Lock()
-        if spec is None and cfg.beams > 0:
-            spec = EnvironmentSpec(
-                cfg.beams,
-                cfg.novelty_sectors,
-                cfg.max_range,
-                cfg.frontier_sectors,
-                cfg.frontier_field,
-                cfg.frontier_field_margin,
-                cfg.map_crop,
-                cfg.map_crop_cell,
-                cfg.frontier_clearance,
-            )
+        if spec is None:
+            spec = _flag_spec(cfg)
         found = None
         if cfg.resume:
             found = load_latest(self.out)
