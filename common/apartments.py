@@ -255,13 +255,7 @@ def generate_plan(
         area = world.floor_area(0)
         # Every room must be reachable: all free cells in one component.
         if lo <= area <= hi and int(world.reachable(0).sum()) == free_cells:
-            biggest = sorted(
-                (r for r in plan.rooms if r != "hallway"),
-                key=lambda r: -_rect_area(plan.rooms[r]),
-            )[:4]
-            plan.starts = [
-                (*plan.room_centre(r), float(rng.uniform(-np.pi, np.pi))) for r in biggest
-            ]
+            plan.starts = _starts_in_biggest_rooms(plan, rng)
             return plan
     raise ConfigError(f"could not generate an apartment in {area_range} m2 for seed {seed}")
 
@@ -332,6 +326,40 @@ def _furniture(rng, room, doors, count: int) -> list[tuple[float, float, float, 
     return boxes
 
 
+def _flat_row(rng, row, n, span, width, wall_y, minimum, open_room, rooms, doors) -> None:
+    """Rooms ``row``0 .. ``row``n-1 side by side across ``span`` (y0, y1), added
+    to ``rooms`` with their doors: to the hallway through ``wall_y``, through
+    the wall to the room before, or, for ``open_room``, most of that wall gone."""
+    ry0, ry1 = span
+    edges = _split(rng, width, n, minimum)
+    for i in range(n):
+        x0, x1 = edges[2 * i], edges[2 * i + 1]
+        rooms[f"{row}{i}"] = (x0, ry0, x1, ry1)
+        if open_room == (row, i):  # the wall to the hallway mostly gone
+            doors.append(hdoor(_q(x0 + 0.3), wall_y, _q(x1 - x0 - 0.6)))
+            continue
+        door = _q(rng.uniform(0.8, 1.0))
+        through = i > 0 and rng.random() < 0.25  # reached through room i - 1
+        if through or (i > 0 and rng.random() < 0.25):
+            if ry1 - ry0 < door + 0.3:
+                continue
+            dy = _q(rng.uniform(ry0 + 0.15, ry1 - door - 0.15))
+            doors.append(vdoor(edges[2 * i - 1], dy, door))
+        if not through:
+            if x1 - x0 < door + 0.3:
+                continue
+            dx = _q(rng.uniform(x0 + 0.15, x1 - door - 0.15))
+            doors.append(hdoor(dx, wall_y, door))
+
+
+def _starts_in_biggest_rooms(plan: Plan, rng) -> list[tuple[float, float, float]]:
+    """The centres of the (up to) four biggest rooms, with random headings."""
+    biggest = sorted(
+        (r for r in plan.rooms if r != "hallway"), key=lambda r: -_rect_area(plan.rooms[r])
+    )[:4]
+    return [(*plan.room_centre(r), float(rng.uniform(-np.pi, np.pi))) for r in biggest]
+
+
 def generate_flat_plan(seed: int, max_tries: int = 100) -> Plan:
     """The wider distribution the general explorers train on (``flat:SEED``), as real flats go.
 
@@ -370,30 +398,12 @@ def generate_flat_plan(seed: int, max_tries: int = 100) -> Plan:
             if rng.random() < 0.35
             else None
         )
-        for row, n, (ry0, ry1) in (
+        for row, n, span in (
             ("low", n_low, (0.0, depth_low)),
             ("high", n_high, (y_h0, _q(y_h0 + depth_high))),
         ):
-            edges = _split(rng, width, n, minimum)
-            wall_y = ry1 if row == "low" else y_c1
-            for i in range(n):
-                x0, x1 = edges[2 * i], edges[2 * i + 1]
-                rooms[f"{row}{i}"] = (x0, ry0, x1, ry1)
-                if open_room == (row, i):  # the wall to the hallway mostly gone
-                    doors.append(hdoor(_q(x0 + 0.3), wall_y, _q(x1 - x0 - 0.6)))
-                    continue
-                door = _q(rng.uniform(0.8, 1.0))
-                through = i > 0 and rng.random() < 0.25  # reached through room i - 1
-                if through or (i > 0 and rng.random() < 0.25):
-                    if ry1 - ry0 < door + 0.3:
-                        continue
-                    dy = _q(rng.uniform(ry0 + 0.15, ry1 - door - 0.15))
-                    doors.append(vdoor(edges[2 * i - 1], dy, door))
-                if not through:
-                    if x1 - x0 < door + 0.3:
-                        continue
-                    dx = _q(rng.uniform(x0 + 0.15, x1 - door - 0.15))
-                    doors.append(hdoor(dx, wall_y, door))
+            wall_y = span[1] if row == "low" else y_c1
+            _flat_row(rng, row, n, span, width, wall_y, minimum, open_room, rooms, doors)
         plan = Plan(f"flat:{seed}", rooms, doors)
         for name, room in rooms.items():
             if name != "hallway" and rng.random() < 0.6:
@@ -402,10 +412,7 @@ def generate_flat_plan(seed: int, max_tries: int = 100) -> Plan:
         free_cells = int((world.cells == FREE).sum())
         if int(world.reachable(0).sum()) != free_cells:
             continue
-        biggest = sorted(
-            (r for r in plan.rooms if r != "hallway"), key=lambda r: -_rect_area(plan.rooms[r])
-        )[:4]
-        plan.starts = [(*plan.room_centre(r), float(rng.uniform(-np.pi, np.pi))) for r in biggest]
+        plan.starts = _starts_in_biggest_rooms(plan, rng)
         if rng.random() < 0.5:
             plan = _transpose(plan)
         return plan
