@@ -118,19 +118,7 @@ def run_configuration(
     from curiosity_mapper.run_config import resolve
 
     out = Path(tempfile.mkdtemp(prefix=f"bench-train-{actors}-{pose_source}-"))
-    sets = [f"actor.max_queued={QUEUED}"] + (["actor.slam=truth"] if pose_source == "truth" else [])
-    sets += [f"run.actors={actors}", f"run.steps={steps}", f"run.out={out}", f"run.seed={seed}"]
-    # A short backpressure band (LEAD transitions, not 1000; QUEUED batches,
-    # not 32), so that the steady state, in which the slowest role sets the
-    # pace, starts within the budget.
-    sets += [
-        "run.quiet=true",
-        "learner.tensorboard=false",
-        f"learner.replay.min_size={min_size}",
-        f"learner.replay.max_insert_lead={LEAD}",
-    ]
-    run = resolve(None, sets)
-    launcher = Launcher(run)
+    launcher = Launcher(resolve(None, bench_sets(actors, pose_source, steps, min_size, seed, out)))
     sampler = Sampler(launcher, quota=steps // actors, margin=(QUEUED + 2) * 64)
     thread = threading.Thread(target=sampler.run, daemon=True)
     t0 = time.monotonic()
@@ -151,13 +139,45 @@ def run_configuration(
         raise RunFailed(
             f"bench train: {len(s)} samples in the steady window; give more --steps ({out})"
         )
-    a, b = s[0], s[-1]
-    dt = b.t - a.t
-    steps_w = b.received - a.received
-    cpu = {n: round(b.cpu[n] - a.cpu[n], 2) for n in b.cpu}
     result = {
         "actors": actors,
         "pose_source": pose_source,
+        **window_figures(s[0], s[-1]),
+        "wall_s": round(time.monotonic() - t0, 1),
+        "env_steps": summary["env_steps"],
+        "transitions_received": summary["transitions_received"],
+    }
+    log(
+        f"[bench train] {actors} actor(s), {pose_source}: {result['env_steps_per_s']} env steps/s, "
+        f"{result['updates_per_s']} updates/s over {result['window_s']:.0f} s; "
+        f"CPU s {result['cpu_s']}"
+    )
+    return result
+
+
+def bench_sets(
+    actors: int, pose_source: str, steps: int, min_size: int, seed: int, out: Path
+) -> list[str]:
+    """The run's settings, as ``--set`` takes them."""
+    sets = [f"actor.max_queued={QUEUED}"] + (["actor.slam=truth"] if pose_source == "truth" else [])
+    sets += [f"run.actors={actors}", f"run.steps={steps}", f"run.out={out}", f"run.seed={seed}"]
+    # A short backpressure band (LEAD transitions, not 1000; QUEUED batches,
+    # not 32), so that the steady state, in which the slowest role sets the
+    # pace, starts within the budget.
+    return sets + [
+        "run.quiet=true",
+        "learner.tensorboard=false",
+        f"learner.replay.min_size={min_size}",
+        f"learner.replay.max_insert_lead={LEAD}",
+    ]
+
+
+def window_figures(a: Sample, b: Sample) -> dict:
+    """Rates and CPU between two samples of the steady window."""
+    dt = b.t - a.t
+    steps_w = b.received - a.received
+    cpu = {n: round(b.cpu[n] - a.cpu[n], 2) for n in b.cpu}
+    return {
         "window_s": round(dt, 1),
         "window_env_steps": steps_w,
         "env_steps_per_s": round(steps_w / dt, 1),
@@ -168,15 +188,7 @@ def run_configuration(
             "learner_waited_for_data": round(b.limiter_wait_s - a.limiter_wait_s, 1),
             "acks_held_back": round(b.ack_hold_s - a.ack_hold_s, 1),
         },
-        "wall_s": round(time.monotonic() - t0, 1),
-        "env_steps": summary["env_steps"],
-        "transitions_received": summary["transitions_received"],
     }
-    log(
-        f"[bench train] {actors} actor(s), {pose_source}: {result['env_steps_per_s']} env steps/s, "
-        f"{result['updates_per_s']} updates/s over {dt:.0f} s; CPU s {cpu}"
-    )
-    return result
 
 
 def slam_capacity(log) -> float:
