@@ -214,18 +214,12 @@ def frontier_field_reference(
     return slopes
 
 
-def field_and_cost_reference(
-    free, frontier, solid, pose, g, res, origin, probe=PROBE, wall_cost=WALL_COST
-):
-    """Plain twin of :class:`FrontierDistance`: (the G slopes, the path cost
-    in metres) at ``pose``."""
+_AROUND = [(dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if (dy, dx) != (0, 0)]
+
+
+def _distance_reference(free, frontier, solid, wall_cost) -> dict[tuple[int, int], float]:
+    """Plain twin of :func:`distance_field`: the reachable blocks' path costs."""
     h, w = free.shape
-    pose = [float(v) for v in pose]  # the kernel takes doubles whatever the input
-
-    def inside(y: int, x: int) -> bool:
-        return 0 <= y < h and 0 <= x < w
-
-    around = [(dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if (dy, dx) != (0, 0)]
     factor = {}  # free blocks touching a solid one
     for y, x in zip(*np.nonzero(free), strict=True):
         if solid[max(0, y - 1) : y + 2, max(0, x - 1) : x + 2].any():
@@ -238,9 +232,9 @@ def field_and_cost_reference(
         y, x = divmod(cell, w)
         if d > dist[y, x]:
             continue
-        for dy, dx in around:
+        for dy, dx in _AROUND:
             ny, nx = y + dy, x + dx
-            if not inside(ny, nx) or not free[ny, nx]:
+            if not (0 <= ny < h and 0 <= nx < w) or not free[ny, nx]:
                 continue
             step = 1.0
             if dy and dx:
@@ -254,17 +248,31 @@ def field_and_cost_reference(
             if d + step < dist.get((ny, nx), math.inf):
                 dist[ny, nx] = d + step
                 heapq.heappush(heap, (d + step, ny * w + nx))
+    return dist
+
+
+def field_and_cost_reference(
+    free, frontier, solid, pose, g, res, origin, probe=PROBE, wall_cost=WALL_COST
+):
+    """Plain twin of :class:`FrontierDistance`: (the G slopes, the path cost
+    in metres) at ``pose``."""
+    h, w = free.shape
+    pose = [float(v) for v in pose]  # the kernel takes doubles whatever the input
+    dist = _distance_reference(free, frontier, solid, wall_cost)
+
+    def inside(y: int, x: int) -> bool:
+        return 0 <= y < h and 0 <= x < w
 
     def at(y: int, x: int) -> float:
         return dist.get((y, x), math.inf) if inside(y, x) else math.inf
 
     cx = math.floor((pose[0] - origin[0]) / res)
     cy = math.floor((pose[1] - origin[1]) / res)
-    here = at(cy, cx)
+    here = at(cy, cx)  # the twin of cost_here
     if inside(cy, cx) and here == math.inf:
-        for dy, dx in around:
+        for dy, dx in _AROUND:
             here = min(here, at(cy + dy, cx + dx) + (SQRT2 if dy and dx else 1.0))
-    out = []
+    out = []  # the twin of field_probes
     for k in range(g):
         a = pose[2] + 2.0 * math.pi * k / g
         px = math.floor((pose[0] + probe * math.cos(a) - origin[0]) / res)
