@@ -29,9 +29,9 @@ field, the part a reactive controller can use:
   the ones the sectors search (with a clearance, only the passable ones:
   :func:`~curiosity_mapper.actors.map_sectors.passable_blocks`).
 
-:func:`field_probes` (over :func:`distance_field`) is the numba kernel;
-:func:`field_probes_reference` its plain-Python twin (the tests hold them
-equal).
+:func:`field_probes` (over :func:`distance_field` and :func:`cost_here`) is
+the numba kernel; :func:`field_and_cost_reference` its plain-Python twin (the
+tests hold them equal).
 """
 
 from __future__ import annotations

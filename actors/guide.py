@@ -81,7 +81,8 @@ class Guide:
     """Decides, step by step, whether the policy or the explorer acts.
 
     ``explorer`` is any policy with ``reset()`` and ``__call__(obs) -> action``
-    and a ``finished`` flag (a :class:`FrontierExplorer` in training)."""
+    and a ``finished`` flag (in training a
+    :class:`~curiosity_mapper.actors.frontier.FrontierExplorer`)."""
 
     def __init__(self, cfg: GuideConfig, explorer, rng: np.random.Generator) -> None:
         self.cfg, self.explorer, self.rng = cfg, explorer, rng
