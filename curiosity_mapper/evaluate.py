@@ -80,11 +80,23 @@ def policy_label(spec: str, safety: float = 0.0, explored_stop: int = 0) -> str:
 
 
 def run_episode(
-    env: ApartmentExploreEnv, policy, start: int, seed: int, recorder=None, monitor=None
+    env: ApartmentExploreEnv,
+    policy,
+    start: int,
+    seed: int,
+    recorder=None,
+    monitor=None,
+    trace: list | None = None,
+    end_when_finished: bool = True,
 ) -> dict:
     """One episode; ``recorder`` (an :class:`EpisodeRecorder`) writes it as MCAP;
-    ``monitor`` (a :class:`CollisionMonitor`) filters every action."""
+    ``monitor`` (a :class:`CollisionMonitor`) filters every action; ``trace``
+    (a list) gets one ``(true path m, true completeness, actions)`` row at the
+    start and after every action; ``end_when_finished=False``: a policy's own
+    ``finished`` does not end the episode (it stands still until the env does)."""
     obs, info = env.reset(seed=seed, options={"start": start})
+    if trace is not None:
+        _trace_row(env, info, trace)
     policy.reset()
     if monitor is not None:
         monitor.reset()
@@ -97,10 +109,12 @@ def run_episode(
         if monitor is not None:
             action = monitor(env.sim.ranges, action)
         think.append(time.perf_counter() - t0)
-        if policy.finished:
+        if policy.finished and end_when_finished:
             break
         obs, reward, terminated, truncated, info = env.step(action)
         done = terminated or truncated
+        if trace is not None:
+            _trace_row(env, info, trace)
         if not done:  # an observation the policy decides on
             features.append(env.features_ms)
         if recorder is not None:
@@ -124,6 +138,19 @@ def run_episode(
     if env.cfg.explored_stop:
         out["explored"] = bool(info.get("explored", False))
     return out
+
+
+def _trace_row(env: ApartmentExploreEnv, info: dict, trace: list) -> None:
+    """Append where the episode stands. The map changes only on a step whose
+    scan was processed, so the true completeness (a map copy, ~2 ms with the
+    RBPF) is measured on those steps and carried over on the others."""
+    if "final_completeness" in info:
+        completeness = info["final_completeness"]
+    elif info.get("processed", True) or not trace:
+        completeness = env.map_completeness()
+    else:
+        completeness = trace[-1][1]
+    trace.append((float(info["trajectory_length"]), float(completeness), int(info["actions"])))
 
 
 def eval_config_for(policy_file: str) -> tuple[EnvConfig, EnvironmentSpec]:
