@@ -1,311 +1,51 @@
-"""Frontier exploration (Yamauchi 1997, the way explore_lite does it), on the
-SLAM map, emitting the same (linear, angular) actions as the learned agents.
+"""The project's first frontier baseline, by its old names: explore_lite's
+rule, now :mod:`curiosity_mapper.actors.planners.explore_lite` (the shared
+machinery is :mod:`curiosity_mapper.actors.planners.base`).
 
-Every ``replan_every`` actions (and when the current path is done or was given
-up) the explorer takes the SLAM service's best map and the SLAM pose:
-
-- free cells: seen, occupancy <= ``free_threshold``; walls: occupancy > 0.6;
-- frontier cells: unknown cells with a free 4-neighbour, grouped over
-  8-neighbours (:func:`label_frontiers`), kept when size x resolution >=
-  ``min_frontier_size`` (explore_lite's 0.5 m);
-- Dijkstra from the robot over free cells at least ``robot_radius +
-  inflation`` from a wall (the inflated grid) gives each frontier its
-  distance; cost = potential_scale x distance - gain_scale x size (metres,
-  explore_lite's 3.0 and 1.0); the goal is the frontier's reachable free
-  neighbour nearest its centroid;
-- a robot inside the inflation (a tight turn, a start near a wall, a pose
-  estimate that drifted) may leave it: cells within ``inflation`` + one cell
-  of it that keep ``robot_radius`` from walls are allowed at a steep price
-  (:data:`ESCAPE_COST` per cell), so the path takes the shortest way out;
-- pure pursuit follows the path; a goal that has not come closer for
-  ``patience`` actions is blacklisted, and a frontier whose goal lies within
-  0.5 m of a blacklisted one is not chosen again.
-
-Frontiers that exist but cannot be reached from where the robot is make it
-turn in place (new scans, a corrected pose) and try again at every action;
-after ``patience`` such actions, or with no frontier left at all, it reports
-``finished`` and stands still.
+:func:`explorer_for` is the training guide's explorer: explore_lite's rule
+with its default parameters (not the tuned ones frozen in
+``configs/planners/explore-lite.toml``), so that tuning the evaluation's
+opponents never changes how training is guided.
 """
 
 from __future__ import annotations
 
-import hashlib
-import math
-from collections import deque
-from dataclasses import dataclass
-from pathlib import Path
-
-import numba as nb
-import numpy as np
-
-from curiosity_mapper.common.config import param
-from curiosity_mapper.common.occupancy import OccupancyGrid
-from curiosity_mapper.common.planning import (
-    PathFollower,
-    cost_to_go,
-    extract_path,
-    navigation_cost,
-    wall_distance,
+from curiosity_mapper.actors.planners import planner_digest
+from curiosity_mapper.actors.planners.base import (
+    ESCAPE_COST,
+    TURN_IN_PLACE,
+    Frontier,
+    frontier_cells,
+    label_frontiers,
+    label_frontiers_reference,
 )
-
-ESCAPE_COST = 20.0  # per cell inside the inflation, next to the robot
-TURN_IN_PLACE = np.array([0.0, 0.5], np.float32)  # raw action: stand, turn left at half rate
+from curiosity_mapper.actors.planners.explore_lite import ExploreLite as FrontierExplorer
+from curiosity_mapper.actors.planners.explore_lite import ExploreLiteConfig as FrontierConfig
 
 
 def behaviour_digest() -> str:
-    """A digest of the code the explorer's behaviour depends on (this module
-    and the planner): evaluations cached for the baseline are valid while it
-    is unchanged."""
-    from curiosity_mapper.common import planning
-
-    digest = hashlib.sha256()
-    for path in (Path(__file__), Path(planning.__file__)):
-        digest.update(path.read_bytes())
-    return digest.hexdigest()[:16]
-
-
-@dataclass
-class FrontierConfig:
-    free_threshold: float = param(0.25, "occupancy at or below which a seen cell is free")
-    min_frontier_size: float = param(0.5, "frontiers shorter than this are ignored, m")
-    potential_scale: float = param(3.0, "cost per metre of path to the frontier")
-    gain_scale: float = param(1.0, "gain per metre of frontier")
-    robot_radius: float = param(0.15, "m")
-    # Path cells keep robot_radius + inflation = 0.35 m from walls: the crash
-    # rule is a reading <= 0.2 m, and pure pursuit cuts a 90-degree corner into
-    # a door by ~0.1 m (at 0.27 m one env3 run clipped a door jamb).
-    inflation: float = param(0.2, "extra clearance from walls for planned paths, m")
-    replan_every: int = param(5, "actions between replans")
-    patience: int = param(25, "actions without getting closer before a goal is blacklisted")
-    lookahead: float = param(0.35, "pure pursuit lookahead, m")
-    v_max: float = param(0.4, "the robot's top speed (the action's scale), m/s")
-    w_max: float = param(1.0, "the robot's top turn rate (the action's scale), rad/s")
-
-
-@nb.njit(cache=True, nogil=True)
-def label_frontiers(mask):
-    """8-connected components of ``mask``: (labels with -1 outside, count)."""
-    h, w = mask.shape
-    labels = np.full((h, w), -1, dtype=np.int32)
-    stack = np.empty((h * w, 2), dtype=np.int32)
-    count = 0
-    for y in range(h):
-        for x in range(w):
-            if not mask[y, x] or labels[y, x] >= 0:
-                continue
-            labels[y, x] = count
-            top = 0
-            stack[0, 0], stack[0, 1] = y, x
-            top = 1
-            while top > 0:
-                top -= 1
-                cy, cx = stack[top, 0], stack[top, 1]
-                for dy in range(-1, 2):
-                    for dx in range(-1, 2):
-                        ny, nx = cy + dy, cx + dx
-                        if 0 <= ny < h and 0 <= nx < w and mask[ny, nx] and labels[ny, nx] < 0:
-                            labels[ny, nx] = count
-                            stack[top, 0], stack[top, 1] = ny, nx
-                            top += 1
-            count += 1
-    return labels, count
-
-
-def label_frontiers_reference(mask: np.ndarray) -> tuple[np.ndarray, int]:
-    """Plain twin of :func:`label_frontiers` (breadth-first)."""
-    h, w = mask.shape
-    labels = np.full((h, w), -1, dtype=np.int32)
-    count = 0
-    for y, x in zip(*np.nonzero(mask), strict=True):
-        if labels[y, x] >= 0:
-            continue
-        labels[y, x] = count
-        todo = deque([(y, x)])
-        while todo:
-            cy, cx = todo.popleft()
-            for ny in range(cy - 1, cy + 2):
-                for nx in range(cx - 1, cx + 2):
-                    if 0 <= ny < h and 0 <= nx < w and mask[ny, nx] and labels[ny, nx] < 0:
-                        labels[ny, nx] = count
-                        todo.append((ny, nx))
-        count += 1
-    return labels, count
-
-
-def frontier_cells(free: np.ndarray, known: np.ndarray) -> np.ndarray:
-    """Unknown cells with a free 4-neighbour."""
-    near_free = np.zeros_like(free)
-    near_free[1:, :] |= free[:-1, :]
-    near_free[:-1, :] |= free[1:, :]
-    near_free[:, 1:] |= free[:, :-1]
-    near_free[:, :-1] |= free[:, 1:]
-    return ~known & near_free
-
-
-@dataclass
-class Frontier:
-    size: int  # cells
-    centroid: tuple[float, float]  # metres
-    goal: tuple[int, int]  # the free cell (iy, ix) the robot drives to
-    distance: float  # metres of path
-    cost: float
-
-
-class FrontierExplorer:
-    """A policy: observation in, action out; the map comes from ``map_fn``."""
-
-    def __init__(self, map_fn, cfg: FrontierConfig | None = None, beams: int = 80) -> None:
-        self.map_fn, self.cfg, self.beams = map_fn, cfg or FrontierConfig(), beams
-        self.follower = PathFollower(self.cfg.lookahead, self.cfg.v_max, self.cfg.w_max)
-        self.reset()
-
-    def reset(self) -> None:
-        self.finished = False
-        self.unreachable = 0  # frontiers found on the last plan that no path reaches
-        self.stuck_for = 0  # actions in a row with frontiers but none reachable
-        self.blacklist: list[tuple[float, float]] = []
-        self.goal_xy: tuple[float, float] | None = None
-        self.best_distance = math.inf
-        self.since_progress = 0
-        self.steps = 0
-        self.replans = 0
-        self.last_frontiers: list[Frontier] = []
-
-    # -- planning --------------------------------------------------------------
-
-    def frontiers(self, grid: OccupancyGrid, pose: np.ndarray) -> tuple[list[Frontier], np.ndarray]:
-        """Frontiers reachable from ``pose``, cheapest first, and the distance
-        field (cells from the robot) they were costed on."""
-        c = self.cfg
-        visits = grid.visits
-        known = visits > 0
-        occ = np.where(known, grid.hits / np.maximum(visits, 1), 0.0)
-        free = known & (occ <= c.free_threshold)
-        walls = known & (occ > grid.occupied_threshold)
-        res = grid.resolution
-        clearance = wall_distance(walls.astype(np.uint8), res, int(math.ceil(1.0 / res)))
-        cost = navigation_cost(clearance, c.robot_radius + c.inflation, 0.5)
-        cost[~free] = np.inf
-        ix = min(max(int(math.floor((pose[0] - grid.origin[0]) / res)), 0), known.shape[1] - 1)
-        iy = min(max(int(math.floor((pose[1] - grid.origin[1]) / res)), 0), known.shape[0] - 1)
-        self._open_escape(cost, free, clearance, iy, ix, res)
-        dist = cost_to_go(cost, iy, ix)
-        mask = frontier_cells(free, known)
-        labels, count = label_frontiers(mask)
-        found = []
-        self.unreachable = 0
-        ox, oy = grid.origin
-        for k in range(count):
-            ys, xs = np.nonzero(labels == k)
-            if len(ys) * res < c.min_frontier_size:
-                continue
-            cx, cy = ox + (xs.mean() + 0.5) * res, oy + (ys.mean() + 0.5) * res
-            # free 4-neighbours of the frontier cells that the robot can reach
-            cand = set()
-            for y, x in zip(ys, xs, strict=True):
-                for ny, nx in ((y + 1, x), (y - 1, x), (y, x + 1), (y, x - 1)):
-                    if (
-                        0 <= ny < dist.shape[0]
-                        and 0 <= nx < dist.shape[1]
-                        and np.isfinite(dist[ny, nx])
-                    ):
-                        cand.add((ny, nx))
-            if not cand:
-                self.unreachable += 1
-                continue
-            cells = np.array(sorted(cand))
-            d = dist[cells[:, 0], cells[:, 1]]
-            gxy = np.stack([ox + (cells[:, 1] + 0.5) * res, oy + (cells[:, 0] + 0.5) * res], 1)
-            near = int(np.argmin(np.hypot(gxy[:, 0] - cx, gxy[:, 1] - cy)))
-            goal = tuple(cells[near])
-            # the blacklist holds goals (where the path ended), so compare goals
-            if any(
-                math.hypot(gxy[near, 0] - bx, gxy[near, 1] - by) < 0.5 for bx, by in self.blacklist
-            ):
-                continue
-            distance = float(d.min()) * res
-            cost = c.potential_scale * distance - c.gain_scale * len(ys) * res
-            found.append(Frontier(len(ys), (cx, cy), goal, distance, cost))
-        found.sort(key=lambda f: f.cost)
-        return found, dist
-
-    def _open_escape(self, cost, free, clearance, iy, ix, res) -> None:
-        """Let the robot leave the inflated band it stands in: free cells
-        within ``inflation`` + one cell of it that keep ``robot_radius`` from
-        walls cost :data:`ESCAPE_COST` instead of being forbidden."""
-        c = self.cfg
-        r = int(math.ceil(c.inflation / res)) + 1
-        y0, y1 = max(iy - r, 0), min(iy + r + 1, cost.shape[0])
-        x0, x1 = max(ix - r, 0), min(ix + r + 1, cost.shape[1])
-        yy, xx = np.ogrid[y0 - iy : y1 - iy, x0 - ix : x1 - ix]
-        window = cost[y0:y1, x0:x1]  # a view: written in place
-        escape = (
-            (yy * yy + xx * xx <= r * r)
-            & np.isinf(window)
-            & free[y0:y1, x0:x1]
-            & (clearance[y0:y1, x0:x1] > c.robot_radius)
-        )
-        window[escape] = ESCAPE_COST
-        if free[iy, ix]:  # the robot's own cell, however close to a wall
-            cost[iy, ix] = min(cost[iy, ix], ESCAPE_COST)
-
-    def _replan(self, pose: np.ndarray) -> None:
-        grid = self.map_fn()
-        self.replans += 1
-        found, dist = self.frontiers(grid, pose)
-        self.last_frontiers = found
-        if not found:
-            self.follower.set_path(np.zeros((0, 2)))
-            self.goal_xy = None
-            self.stuck_for += 1
-            self.finished = self.unreachable == 0 or self.stuck_for > self.cfg.patience
-            return
-        self.stuck_for = 0
-        best = found[0]
-        cells = extract_path(dist, best.goal)[::-1]  # robot -> goal
-        ox, oy = grid.origin
-        res = grid.resolution
-        path = np.array([(ox + (x + 0.5) * res, oy + (y + 0.5) * res) for y, x in cells])
-        goal_xy = (float(path[-1, 0]), float(path[-1, 1]))
-        if (
-            self.goal_xy is None
-            or math.hypot(goal_xy[0] - self.goal_xy[0], goal_xy[1] - self.goal_xy[1]) > 0.5
-        ):
-            self.best_distance, self.since_progress = math.inf, 0  # a new goal
-        self.goal_xy = goal_xy
-        self.follower.set_path(path)
-
-    # -- the policy ---------------------------------------------------------------
-
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        pose = np.asarray(obs[self.beams : self.beams + 3], dtype=np.float64)
-        self.steps += 1
-        if self.goal_xy is not None:
-            d = math.hypot(self.goal_xy[0] - pose[0], self.goal_xy[1] - pose[1])
-            if d < self.best_distance - 0.05:
-                self.best_distance, self.since_progress = d, 0
-            else:
-                self.since_progress += 1
-            if self.since_progress > self.cfg.patience:
-                self.blacklist.append(self.goal_xy)
-                self.goal_xy, self.since_progress = None, 0
-                self.follower.set_path(np.zeros((0, 2)))
-        if (
-            self.steps % self.cfg.replan_every == 1
-            or self.follower.done(pose)
-            or self.goal_xy is None
-        ):
-            self._replan(pose)
-        if self.finished:
-            return np.zeros(2, np.float32)
-        if self.goal_xy is None:  # frontiers, none reachable from here yet
-            return TURN_IN_PLACE.copy()
-        return self.follower(pose)
+    """A digest of the code the explorer's behaviour depends on: evaluations
+    cached for the baseline are valid while it is unchanged."""
+    return planner_digest("explore-lite")
 
 
 def explorer_for(env) -> FrontierExplorer:
-    """A frontier explorer on ``env``'s SLAM map, with the robot's speed limits
-    and radius (the evaluation baseline and the training guide alike)."""
+    """explore_lite's rule with its defaults on ``env``'s SLAM map, with the
+    robot's speed limits and radius (the training guide's explorer)."""
     robot = env.cfg.sim.robot
     cfg = FrontierConfig(v_max=robot.v_max, w_max=robot.w_max, robot_radius=robot.radius)
     return FrontierExplorer(env.pose_source.map, cfg, env.cfg.sim.lidar.beams)
+
+
+__all__ = [
+    "ESCAPE_COST",
+    "TURN_IN_PLACE",
+    "Frontier",
+    "FrontierConfig",
+    "FrontierExplorer",
+    "behaviour_digest",
+    "explorer_for",
+    "frontier_cells",
+    "label_frontiers",
+    "label_frontiers_reference",
+]

@@ -12,7 +12,8 @@ decision; then mean +- std per world, a markdown table like the paper's
 Table 1, and one picture per run.
 
 Policies: a policy file or training checkpoint (greedy: no exploration
-noise), ``frontier`` (:mod:`actors.frontier`) or ``random``.
+noise), a classical planner (:mod:`actors.planners`: ``nearest``, ``explore-lite``,
+``distance-advantage``, ``info-gain``, ``tsp``; ``frontier`` is explore-lite) or ``random``.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig, config_for_spec
-from curiosity_mapper.actors.frontier import explorer_for
+from curiosity_mapper.actors.planners import ALIASES, make_planner, planner_names
 from curiosity_mapper.actors.policies import RandomPolicy
 from curiosity_mapper.actors.recording import EpisodeRecorder
 from curiosity_mapper.actors.safety import CollisionMonitor
@@ -35,7 +36,7 @@ from curiosity_mapper.common.policy import greedy_action, load_policy
 from curiosity_mapper.common.spec import EnvironmentSpec
 from curiosity_mapper.wiring import make_env
 
-BUILTIN_POLICIES = ("frontier", "random")
+BUILTIN_POLICIES = (*planner_names(), *ALIASES, "random")
 # Test runs end when the SLAM map is this complete. Not the training goal
 # (0.93): the paper's Table 1 reports up to 99 %, so its test runs went past it.
 EVAL_GOAL = 0.99
@@ -61,13 +62,14 @@ class _Random(RandomPolicy):
 
 
 def make_policy(spec: str, env: ApartmentExploreEnv, seed: int):
-    if spec == "frontier":
-        return explorer_for(env)
+    if spec in BUILTIN_POLICIES and spec != "random":
+        return make_planner(spec, env)
     if spec == "random":
         return _Random(seed)
     if not Path(spec).is_file():
         raise ConfigError(
-            f"--policy must be frontier, random or a policy file; no such file: {spec}"
+            f"--policy must be one of {', '.join(BUILTIN_POLICIES)} or a policy file;"
+            f" no such file: {spec}"
         )
     return _Greedy(spec)
 

@@ -204,7 +204,7 @@ def _cache_key(spec: str, worlds: list[str], starts: int, runs: int, max_actions
     import hashlib
     from dataclasses import asdict
 
-    from curiosity_mapper.actors.frontier import FrontierConfig, behaviour_digest
+    from curiosity_mapper.actors.planners import ALIASES, PLANNERS, planner_config, planner_digest
 
     if Path(spec).is_file():  # the weights, not the file (a re-export rewrites the file)
         from curiosity_mapper.common.policy import load_policy
@@ -215,8 +215,8 @@ def _cache_key(spec: str, worlds: list[str], starts: int, runs: int, max_actions
             digest.update(name.encode())
             digest.update(tensor.numpy().tobytes())
         policy = digest.hexdigest()[:16]
-    elif spec == "frontier":  # its settings and its code
-        policy = json.dumps([asdict(FrontierConfig()), behaviour_digest()], sort_keys=True)
+    elif spec in PLANNERS or spec in ALIASES:  # its settings and its code
+        policy = json.dumps([asdict(planner_config(spec)), planner_digest(spec)], sort_keys=True)
     else:
         policy = spec
     return json.dumps([policy, worlds, starts, runs, max_actions])

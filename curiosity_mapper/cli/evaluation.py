@@ -47,7 +47,12 @@ def _run_demo(args) -> None:
 
 
 def _add_evaluate(p) -> None:
-    p.add_argument("--policy", required=True, help="a policy file / checkpoint, frontier, random")
+    p.add_argument(
+        "--policy",
+        required=True,
+        help="a policy file / checkpoint, a planner (nearest, explore-lite, distance-advantage,"
+        " info-gain, tsp; frontier = explore-lite) or random",
+    )
     p.add_argument(
         "--world",
         default="env2,env3",
