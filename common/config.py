@@ -96,55 +96,52 @@ def add_arguments(
             nested = prefix if f.name in flatten else f"{prefix}{f.name}."
             add_arguments(parser, kind, prefix=nested, hide=hide, path=key + ".")
             continue
-        default = _field_default(f)
-        help_text = f.metadata.get("help", "").replace("%", "%%")
         primary = f.metadata.get("flag") or _flag(prefix, f.name)
         flags = [primary] + ([aliases[f.name]] if f.name in aliases else [])
-        dest = (prefix + f.name).replace(".", "__")
-        if kind is bool:
-            # argparse reads any "--no-..." of a BooleanOptionalAction as False:
-            # a field named no_<x> is a plain switch instead.
-            negative = primary.startswith("--no-")
-            group.add_argument(
-                *flags,
-                dest=dest,
-                action="store_true" if negative else argparse.BooleanOptionalAction,
-                default=argparse.SUPPRESS,
-                help=f"{help_text} (default: {default})",
-            )
-            continue
-        base = _scalar_type(kind)
-        if base is list and f.metadata.get("sep"):
-            sep = f.metadata["sep"]
-            group.add_argument(
-                *flags,
-                dest=dest,
-                default=argparse.SUPPRESS,
-                metavar=f"A{sep}B",
-                type=lambda text, sep=sep: [t for t in text.split(sep) if t],
-                help=f"{help_text} (default: {sep.join(map(str, default))})",
-            )
-            continue
-        if base is list:
-            group.add_argument(
-                *flags,
-                dest=dest,
-                action="append",
-                default=argparse.SUPPRESS,
-                metavar=f.metadata.get("metavar"),
-                help=f"{help_text} (repeatable; default: {default})",
-            )
-            continue
+        _add_flag(group, flags, (prefix + f.name).replace(".", "__"), kind, f)
+
+
+def _add_flag(group, flags: list[str], dest: str, kind: Any, f: dataclasses.Field) -> None:
+    """One field's flag, by its type: a switch, a separated or repeated list,
+    or a typed value (defaults suppressed, so a flag not given is absent)."""
+    default = _field_default(f)
+    help_text = f.metadata.get("help", "").replace("%", "%%")
+    base = _scalar_type(kind)
+    common = {"dest": dest, "default": argparse.SUPPRESS}
+    if kind is bool:
+        # argparse reads any "--no-..." of a BooleanOptionalAction as False:
+        # a field named no_<x> is a plain switch instead.
+        negative = flags[0].startswith("--no-")
+        action = "store_true" if negative else argparse.BooleanOptionalAction
+        group.add_argument(
+            *flags, action=action, help=f"{help_text} (default: {default})", **common
+        )
+    elif base is list and f.metadata.get("sep"):
+        sep = f.metadata["sep"]
         group.add_argument(
             *flags,
-            dest=dest,
+            metavar=f"A{sep}B",
+            type=lambda text, sep=sep: [t for t in text.split(sep) if t],
+            help=f"{help_text} (default: {sep.join(map(str, default))})",
+            **common,
+        )
+    elif base is list:
+        group.add_argument(
+            *flags,
+            action="append",
+            metavar=f.metadata.get("metavar"),
+            help=f"{help_text} (repeatable; default: {default})",
+            **common,
+        )
+    else:
+        choices = f.metadata.get("choices")
+        group.add_argument(
+            *flags,
             type=base if base in (int, float, str) else str,
-            choices=f.metadata.get("choices"),
-            default=argparse.SUPPRESS,
-            metavar=None
-            if f.metadata.get("choices")
-            else f.metadata.get("metavar", f.name.upper()),
+            choices=choices,
+            metavar=None if choices else f.metadata.get("metavar", f.name.upper()),
             help=help_text + ("" if default in ("", None) else f" (default: {default})"),
+            **common,
         )
 
 

@@ -96,7 +96,6 @@ def policy_meta(spec: EnvironmentSpec, hidden: int, layers: int) -> dict:
         "layers": layers,
         "obs_scale": spec.scale().tolist(),
         "beams": spec.beams,
-        "novelty_sectors": spec.novelty_sectors,
         "frontier_sectors": spec.frontier_sectors,
         "frontier_field": spec.frontier_field,
         "spec": spec.to_dict(),

@@ -58,10 +58,8 @@ class LearnerConfig:
         "LiDAR beams the networks take (0: adopt the first actor's observation spec, or "
         "the checkpoint's on --resume; actors with another spec are refused)",
     )
-    novelty_sectors: int = param(0, "novelty sectors in the observation (with --beams)")
     frontier_sectors: int = param(0, "frontier sectors in the observation (with --beams)")
     frontier_field: int = param(0, "frontier field directions in the observation (with --beams)")
-    frontier_field_margin: int = param(1, "the frontier field's wall margin, blocks (with --beams)")
     map_crop: int = param(0, "map crop squares a side in the observation (with --beams)")
     map_crop_cell: float = param(0.1, "map crop square side, metres (with --beams)")
     frontier_clearance: float = param(
@@ -110,11 +108,9 @@ def _flag_spec(cfg: LearnerConfig) -> EnvironmentSpec | None:
         return None
     return EnvironmentSpec(
         cfg.beams,
-        novelty_sectors=cfg.novelty_sectors,  # 0 only: the spec refuses a removed option
         max_range=cfg.max_range,
         frontier_sectors=cfg.frontier_sectors,
         frontier_field=cfg.frontier_field,
-        frontier_field_margin=cfg.frontier_field_margin,  # 1 only, likewise
         map_crop=cfg.map_crop,
         map_crop_cell=cfg.map_crop_cell,
         frontier_clearance=cfg.frontier_clearance,

@@ -118,30 +118,30 @@ class HeldAcks:
         return out
 
 
-def serve(
-    cfg: LearnerConfig,
-    zopts: ZenohOptions,
-    stop: threading.Event | None = None,
-    provenance: dict | None = None,
-) -> dict:
-    stop = stop or threading.Event()
-    learner = Learner(cfg, provenance=provenance)
-    ns = zopts.namespace
-    inbox = QueryInbox(maxsize=4096)  # a dropped query: the actor gets no answer, sends again
-    held = HeldAcks(learner, cfg.replay.max_ack_delay)
-    signer = WeightsSigner(cfg.sign_key) if cfg.sign_key else None
+class LearnerService:
+    """The learner process's parts around :class:`Learner`: the inbox its
+    queryables fill, the acks the rate limiter holds, the weights signer,
+    and the thread that answers queries."""
 
-    def sign(payload: bytes) -> bytes | None:
-        return signer.sign(ns, payload) if signer is not None else None
+    def __init__(self, learner: Learner, cfg: LearnerConfig, ns: str, stop: threading.Event):
+        self.learner, self.cfg, self.ns, self.stop = learner, cfg, ns, stop
+        self.inbox = QueryInbox(maxsize=4096)  # a dropped query: the actor sends again
+        self.held = HeldAcks(learner, cfg.replay.max_ack_delay)
+        self.signer = WeightsSigner(cfg.sign_key) if cfg.sign_key else None
 
-    def signed(payload: bytes) -> tuple[bytes, dict]:
-        return payload, {"attachment": sign(payload)}
+    def sign(self, payload: bytes) -> bytes | None:
+        return self.signer.sign(self.ns, payload) if self.signer is not None else None
 
-    def ingestion() -> None:
-        # Backpressure without head-of-line blocking: a batch whose ack the
-        # rate limiter holds waits in ``held`` (in order per actor) while the
-        # thread goes on serving everyone else: a leaving actor's flush, resends,
-        # the weights query.
+    def publish_weights(self, pub) -> None:
+        payload = self.learner.weights_payload()
+        pub.put(payload, attachment=self.sign(payload))
+
+    def ingestion(self) -> None:
+        """Backpressure without head-of-line blocking: a batch whose ack the
+        rate limiter holds waits in ``held`` (in order per actor) while the
+        thread goes on serving everyone else: a leaving actor's flush,
+        resends, the weights query."""
+        learner, inbox, held, stop = self.learner, self.inbox, self.held, self.stop
         while not stop.is_set() or not inbox.empty() or held:
             for query, ok, reply in held.release(force=stop.is_set()):
                 answer(query, ok, reply)
@@ -153,7 +153,7 @@ def serve(
             del taken
             if kind == "weights":
                 ok, reply = learner.weights_reply(payload)
-                answer(query, ok, reply, sign(reply) if ok else None)
+                answer(query, ok, reply, self.sign(reply) if ok else None)
             else:
                 msg, error = learner.parse_ingest(payload)
                 if msg is None:
@@ -163,12 +163,62 @@ def serve(
                     held.changed = True  # e.g. a leaving actor's held batches go now
             del query
 
+    def status(self, rate: float) -> dict:
+        """The status message, with the same figures as metric scalars."""
+        learner = self.learner
+        st = learner.status(rate)
+        st["dropped_requests"] = self.inbox.dropped
+        st["held_requeried"] = self.held.requeried
+        if learner.ready:
+            learner.metrics.scalars(
+                learner.ddpg.updates,
+                {
+                    "perf/updates_per_s": rate,
+                    "replay/size": st["replay_size"],
+                    "replay/samples_per_insert": st["samples_per_insert"],
+                    "charts/policy_version": learner.version,
+                    **learner.last_losses,
+                },
+            )
+        return st
+
+    def train(self, weights_pub, status_pub) -> None:
+        """Updates until the budget or the stop, publishing weights and status."""
+        learner, cfg = self.learner, self.cfg
+        if learner.ready:
+            self.publish_weights(weights_pub)
+        last_status, last_updates = time.monotonic(), 0
+        while not self.stop.is_set():
+            if learner.train_step(wait=0.05):
+                self.publish_weights(weights_pub)
+            if learner.done():
+                break
+            learner.record_episodes()
+            now = time.monotonic()
+            if now - last_status >= cfg.status_every:
+                updates = learner.ddpg.updates if learner.ready else 0
+                st = self.status((updates - last_updates) / (now - last_status))
+                status_pub.put(encode("status", role="learner", id="learner", stats=st))
+                last_status, last_updates = now, updates
+
+
+def serve(
+    cfg: LearnerConfig,
+    zopts: ZenohOptions,
+    stop: threading.Event | None = None,
+    provenance: dict | None = None,
+) -> dict:
+    stop = stop or threading.Event()
+    learner = Learner(cfg, provenance=provenance)
+    ns = zopts.namespace
+    service = LearnerService(learner, cfg, ns, stop)
     with open_session(zopts) as session:
         import zenoh
 
         ensure_free(session, ns, "learner", "learner")  # one learner per namespace
         live = LiveIncarnations(session, ns, "actor")
         learner.is_live = live.holds
+        inbox = service.inbox
         ingest_q = session.declare_queryable(keys.learner_ingest(ns), inbox.callback("ingest"))
         weights_q = session.declare_queryable(
             keys.learner_weights_query(ns), inbox.callback("weights")
@@ -184,7 +234,7 @@ def serve(
         # The token once it serves (queries wait in the inbox until the
         # worker starts; a learner that loses the claim answers none).
         token, _ = claim(session, ns, "learner", "learner")
-        worker = threading.Thread(target=ingestion, name="ingestion", daemon=True)
+        worker = threading.Thread(target=service.ingestion, name="ingestion", daemon=True)
         worker.start()
         log.info(
             "learner up (pid %d, namespace %s, device %s, out %s)",
@@ -193,41 +243,11 @@ def serve(
             learner.device,
             learner.out,
         )
-        if learner.ready:
-            payload, extra = signed(learner.weights_payload())
-            weights_pub.put(payload, **extra)
-        last_status, last_updates = time.monotonic(), 0
-        while not stop.is_set():
-            if learner.train_step(wait=0.05):
-                payload, extra = signed(learner.weights_payload())
-                weights_pub.put(payload, **extra)
-            if learner.done():
-                break
-            learner.record_episodes()
-            now = time.monotonic()
-            if now - last_status >= cfg.status_every:
-                updates = learner.ddpg.updates if learner.ready else 0
-                rate = (updates - last_updates) / (now - last_status)
-                st = learner.status(rate)
-                st["dropped_requests"] = inbox.dropped
-                st["held_requeried"] = held.requeried
-                if learner.ready:
-                    learner.metrics.scalars(
-                        updates,
-                        {
-                            "perf/updates_per_s": rate,
-                            "replay/size": st["replay_size"],
-                            "replay/samples_per_insert": st["samples_per_insert"],
-                            "charts/policy_version": learner.version,
-                            **learner.last_losses,
-                        },
-                    )
-                status_pub.put(encode("status", role="learner", id="learner", stats=st))
-                last_status, last_updates = now, updates
+        service.train(weights_pub, status_pub)
         stop.set()
         worker.join(timeout=10)
         summary = learner.finish()
-        summary["held_requeried"] = held.requeried
+        summary["held_requeried"] = service.held.requeried
         token.undeclare()
         live.close()
         for entity in (ingest_q, weights_q, weights_pub, status_pub):

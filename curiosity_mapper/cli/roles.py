@@ -20,8 +20,6 @@ ROLE_FLAGS: dict[str, dict] = {
         "flatten": ("env",),
         "hide": (
             "ack_timeout",
-            "weights_timeout",
-            "status_every",
             "noise.theta",
             "noise.mu",
             "noise.dt",
@@ -42,17 +40,13 @@ ROLE_FLAGS: dict[str, dict] = {
     },
     "learner": {
         "hide": (
-            "status_every",
-            "novelty_sectors",
             "frontier_sectors",
             "frontier_field",
-            "frontier_field_margin",
             "map_crop",
             "map_crop_cell",
             "frontier_clearance",
             "max_range",
             "replay.spi_tolerance",
-            "replay.max_insert_lead",
             "replay.max_ack_delay",
         ),
     },
