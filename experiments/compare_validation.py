@@ -1,4 +1,4 @@
-"""Mean validation curves of several issue-17 runs (one folder per run, sN/validation.json
+"""Mean validation curves of several general runs (one folder per run, sN/validation.json
 per seed): completeness, crashes and runs at the action limit (the stalls) against learner
 updates, in one picture; only the snapshots every seed of a run reached. A run whose
 files predate the ``at_limit`` field has no stall curve.

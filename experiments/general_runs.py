@@ -1,4 +1,4 @@
-"""Issue 17's run tables from the files each run commits (results/general/runN/).
+"""The general runs' tables from the files each run commits (results/general/runN/).
 
     python experiments/general_runs.py valsum results/general/run17 results/general/run11 \
         --band 10-50 --band 60-100 --band 100-100

@@ -5,7 +5,7 @@ JSON line with completeness, crashes and the runs the action limit ended.
 
     python experiments/noise_probe.py results/policies/curiosity_general.pt --sigma 0.1
 
-Issue 17's run 8 ran it on flat:140-169 (`results/general/run8/finalists/probe*.json`).
+General run 8 ran it on flat:140-169 (`results/general/run8/finalists/probe*.json`).
 Validation flats only: it refuses test worlds like ``validate`` does.
 """
 

@@ -4,7 +4,7 @@ start 0 and evaluate's seed, no explored stop: the runs of the target
 figures), with the paper's four rewards (Eq. 9-13, default values) computed
 on every step of every route, whichever reward the policy was trained on.
 
-Why (issue 17): no curiosity policy has come near frontier's path (1.2 x),
+Why: no curiosity policy has come near frontier's path (1.2 x),
 while the oracle reward's has. If the curiosity reward pays frontier's short
 route less than the longer routes the curiosity policies drive, the excess is
 what that reward asks for, not a failure to learn it, and no amount of

@@ -7,7 +7,7 @@ share of the steps spent there.
     python experiments/speed_near_walls.py results/policies/curiosity_general.pt \
         run14_s1.pt --worlds flat:130,flat:131,flat:132
 
-Issue 17, run 14: a clearance cost weighted by speed squared should show as a
+Run 14 (general runs): a clearance cost weighted by speed squared should show as a
 lower speed in the bands below the cost's 0.45 m, not as fewer steps there.
 Validation flats only: it refuses test worlds like ``validate`` does.
 """

@@ -2,10 +2,9 @@
 # The README's main command: bootstrap .venv, then a short local run of the
 # whole system (router, SLAM service, learner and two actors as processes over
 # Zenoh on loopback), an evaluation of what it learned on the unseen env2 (the
-# RBPF in the loop), a demo episode picture, and the shipped general explorer
-# (results/policies/curiosity_general.pt) and the oracle-reward explorer that meets
-# issue 17's targets (results/policies/oracle_general.pt), each on env3, a flat
-# they never trained on.
+# RBPF in the loop), a demo episode picture, and the two shipped general
+# explorers (results/policies/curiosity_general.pt, oracle_general.pt), each on
+# env3, a flat they never trained on.
 # Extra arguments go to train (e.g. --set run.episodes=10).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -21,7 +20,7 @@ mv runs/quickstart.train.json runs/quickstart/train.json
 curiosity-mapper evaluate --policy "$checkpoint" --world env2 --starts 1 --runs 1 \
     --max-actions 150 --out runs/quickstart/eval --json
 curiosity-mapper demo --world env1 --out runs/quickstart --json
-# The shipped explorers trained across procedural flats (issue 17), on env3, a flat
+# The shipped explorers trained across generated flats, on env3, a flat
 # they never saw, with the RBPF in the loop.
 for explorer in curiosity_general oracle_general; do
   curiosity-mapper evaluate --policy "results/policies/$explorer.pt" --world env3 \
