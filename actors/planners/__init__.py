@@ -17,14 +17,20 @@ import hashlib
 from pathlib import Path
 
 from curiosity_mapper.actors.planners.base import FrontierPlanner, PlannerConfig
+from curiosity_mapper.actors.planners.distance_advantage import DistanceAdvantage
 from curiosity_mapper.actors.planners.explore_lite import ExploreLite
+from curiosity_mapper.actors.planners.info_gain import InfoGain
 from curiosity_mapper.actors.planners.nearest import Nearest
+from curiosity_mapper.actors.planners.tsp import Tsp
 from curiosity_mapper.common.config import from_dict, read_toml
 from curiosity_mapper.common.errors import ConfigError
 
 PLANNERS: dict[str, type[FrontierPlanner]] = {
     "nearest": Nearest,
     "explore-lite": ExploreLite,
+    "distance-advantage": DistanceAdvantage,
+    "info-gain": InfoGain,
+    "tsp": Tsp,
 }
 ALIASES = {"frontier": "explore-lite"}  # the project's first baseline, by its old name
 # configs/planners/ in a checkout (actors/planners/../../configs) and in the

@@ -1,0 +1,126 @@
+"""The planners' numba kernels, each a small pure function over arrays with a
+plain-Python twin (``*_reference``) that the tests hold it to."""
+
+from __future__ import annotations
+
+import heapq
+import math
+
+import numba as nb
+import numpy as np
+
+SQRT2 = math.sqrt(2.0)
+
+
+@nb.njit(cache=True, nogil=True)
+def visible_unknown(known, walls, y, x, rays, max_cells):
+    """Unknown cells a scan from the centre of cell (``y``, ``x``) would see:
+    ``rays`` rays over 360 deg, stepped half a cell at a time, each stopped by
+    a wall cell, the grid's edge or ``max_cells``; unknown cells do not stop
+    a ray (the optimistic guess). Each cell counts once."""
+    h, w = known.shape
+    seen = np.zeros((h, w), dtype=np.bool_)
+    count = 0
+    steps = int(2 * max_cells)
+    for k in range(rays):
+        a = 2.0 * math.pi * k / rays
+        dx, dy = 0.5 * math.cos(a), 0.5 * math.sin(a)
+        fx, fy = x + 0.5, y + 0.5
+        for _ in range(steps):
+            fx += dx
+            fy += dy
+            cx, cy = int(math.floor(fx)), int(math.floor(fy))
+            if cx < 0 or cy < 0 or cx >= w or cy >= h or walls[cy, cx]:
+                break
+            if not known[cy, cx] and not seen[cy, cx]:
+                seen[cy, cx] = True
+                count += 1
+    return count
+
+
+def visible_unknown_reference(known, walls, y, x, rays, max_cells) -> int:
+    """Plain twin of :func:`visible_unknown`."""
+    h, w = known.shape
+    seen: set[tuple[int, int]] = set()
+    for k in range(rays):
+        a = 2.0 * math.pi * k / rays
+        dx, dy = 0.5 * math.cos(a), 0.5 * math.sin(a)
+        fx, fy = x + 0.5, y + 0.5
+        for _ in range(int(2 * max_cells)):
+            fx, fy = fx + dx, fy + dy
+            cx, cy = math.floor(fx), math.floor(fy)
+            if not (0 <= cx < w and 0 <= cy < h) or walls[cy, cx]:
+                break
+            if not known[cy, cx]:
+                seen.add((cy, cx))
+    return len(seen)
+
+
+@nb.njit(cache=True, nogil=True)
+def mean_distance(cost, sy, sx, targets):
+    """Mean Dijkstra distance (cells, 8-neighbours, ``cost`` the price of
+    entering a cell per cell length) from (``sy``, ``sx``) to the ``targets``
+    cells it reaches, and how many it reaches; the search stops once every
+    target is settled, so a target set near the source costs little."""
+    h, w = cost.shape
+    left = 0
+    for y in range(h):
+        for x in range(w):
+            if targets[y, x]:
+                left += 1
+    dist = np.full((h, w), np.inf)
+    done = np.zeros((h, w), dtype=np.bool_)
+    total, reached = 0.0, 0
+    if left == 0 or not np.isfinite(cost[sy, sx]):
+        return 0.0, 0
+    dist[sy, sx] = 0.0
+    heap = [(0.0, sy, sx)]
+    while len(heap) and left > 0:
+        d, y, x = heapq.heappop(heap)
+        if done[y, x]:
+            continue
+        done[y, x] = True
+        if targets[y, x]:
+            total += d
+            reached += 1
+            left -= 1
+        for dy in range(-1, 2):
+            for dx in range(-1, 2):
+                if dy == 0 and dx == 0:
+                    continue
+                ny, nx = y + dy, x + dx
+                if ny < 0 or nx < 0 or ny >= h or nx >= w or done[ny, nx]:
+                    continue
+                c = cost[ny, nx]
+                if not np.isfinite(c):
+                    continue
+                nd = d + c * (SQRT2 if dx != 0 and dy != 0 else 1.0)
+                if nd < dist[ny, nx]:
+                    dist[ny, nx] = nd
+                    heapq.heappush(heap, (nd, ny, nx))
+    return (total / reached if reached else 0.0), reached
+
+
+def mean_distance_reference(cost, sy, sx, targets) -> tuple[float, int]:
+    """Plain twin of :func:`mean_distance`: a full Dijkstra, then the mean."""
+    h, w = cost.shape
+    dist = {(sy, sx): 0.0} if math.isfinite(cost[sy, sx]) else {}
+    heap = [(0.0, sy, sx)] if dist else []
+    settled: dict[tuple[int, int], float] = {}
+    while heap:
+        d, y, x = heapq.heappop(heap)
+        if (y, x) in settled:
+            continue
+        settled[(y, x)] = d
+        for ny in range(y - 1, y + 2):
+            for nx in range(x - 1, x + 2):
+                if (ny, nx) == (y, x) or not (0 <= ny < h and 0 <= nx < w):
+                    continue
+                if not math.isfinite(cost[ny, nx]) or (ny, nx) in settled:
+                    continue
+                nd = d + cost[ny, nx] * (SQRT2 if ny != y and nx != x else 1.0)
+                if nd < dist.get((ny, nx), math.inf):
+                    dist[(ny, nx)] = nd
+                    heapq.heappush(heap, (nd, ny, nx))
+    values = [settled[c] for c in zip(*np.nonzero(targets), strict=True) if c in settled]
+    return (sum(values) / len(values) if values else 0.0), len(values)
