@@ -227,3 +227,21 @@ def test_train_config_general_oracle_starts_that_run(tmp_path):
         "oracle",
         32,
     )
+
+
+def test_a_past_runs_launch_becomes_a_configuration_that_reruns_it():
+    launch = json.loads(
+        (ROOT / "results/general/run21/s0/launches.jsonl").read_text().split("\n")[0]
+    )
+    from tests.script_module import load_script
+
+    cfg = load_script("launch_to_config").config_of(launch, "run21-s0")
+    differs = {
+        k
+        for k, v in _flat(as_dict(cfg)).items()
+        if v != _flat(as_dict(resolve("general-oracle")))[k]
+    }
+    assert differs == {"name", "description", "run.out", "learner.out", "slam.threads"}
+    twin = json.loads((ROOT / "results/general/run16/s0/launches.jsonl").read_text().split("\n")[0])
+    with pytest.raises(SystemExit, match="twin-critics.*removed"):
+        load_script("launch_to_config").config_of(twin, "run16")
