@@ -1,0 +1,111 @@
+"""``compare``'s Markdown: the protocol and its stopping rule, one table per
+set, the best classical planner, the reference tours and what failed."""
+
+from __future__ import annotations
+
+REAL = "*"  # marks a ratio whose 95 % interval excludes 1
+
+
+def _ratio(r: dict | None) -> str:
+    if not r or r.get("geomean") is None:
+        return "-"
+    text = f"{r['geomean']:.2f}"
+    if r["low"] is not None:
+        text += f" [{r['low']:.2f}, {r['high']:.2f}]"
+        text += f" {REAL}" if r["real"] else ""
+    return text
+
+
+def _path(s: dict, name: str) -> str:
+    missing = s[f"not_reached_{name}"]
+    return f"{s[f'path_{name}_mean']:.1f}" + (f" ({missing} not)" if missing else "")
+
+
+def _row(label: str, s: dict, ratio: str, tours: dict) -> str:
+    ci = ""
+    if s.get("completeness_low") is not None:
+        ci = f" [{100 * s['completeness_low']:.1f}, {100 * s['completeness_high']:.1f}]"
+    cells = [
+        label,
+        str(s["runs"]),
+        f"{100 * s['completeness_mean']:.1f}{ci}",
+        f"{100 * s['reached_95_share']:.0f} / {100 * s['reached_99_share']:.0f}",
+        " / ".join(_path(s, n) for n in ("90", "95", "99")),
+        f"{s['actions_95_mean']:.0f}",
+        f"{s['auc_mean']:.3f}",
+        str(s["crashes"]),
+        f"{s['decision_ms_mean']:.2f}",
+        ratio,
+        _ratio(tours.get("oracle_tour")),
+        _ratio(tours.get("lower_bound")),
+    ]
+    return "| " + " | ".join(cells) + " |"
+
+
+HEADER = (
+    "| policy | runs | final completeness % [95 % CI] | reached 95 / 99 % of runs | "
+    "path to 90 / 95 / 99 % m | actions to 95 % | AUC | crashes | ms / decision | "
+    "path to 95 % / {ref} [95 % CI] | / oracle tour | / lower bound |\n"
+    "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+)
+
+
+def _set_section(name: str, s: dict, ref: str) -> list[str]:
+    lines = [f"## {name}", "", f"{len(s['worlds'])} world(s).", ""]
+    best = s["best_classical"]
+    if best is not None:
+        lines += [
+            f"Best classical planner: **{best['policy']}** (total path to 95 % "
+            f"{best['path_95_total']:.1f} m).",
+            "",
+        ]
+    lines.append(HEADER.format(ref=ref))
+    for label, summary in s["summaries"].items():
+        if not summary["runs"]:
+            lines.append(f"| {label} | 0 | no runs |" + " |" * 9)
+            continue
+        ratio = "1 (reference)" if label == ref else _ratio(s["ratios"].get(label))
+        lines.append(_row(label, summary, ratio, s["tour_multiples"].get(label, {})))
+    if best is not None and best["policy"] != ref:
+        lines += ["", f"Path to 95 % / {best['policy']} (the best classical planner):", ""]
+        for label, r in s["vs_best_classical"].items():
+            lines.append(f"- {label}: {_ratio(r)}")
+    if s["reference_tours"]:
+        lines += ["", "| map # start | oracle tour m | lower bound m |", "| --- | --- | --- |"]
+        for where, t in s["reference_tours"].items():
+            lines.append(
+                f"| {where} | {t['oracle_tour']['length_m']:.1f} | "
+                f"{t['lower_bound']['length_m']:.1f} |"
+            )
+    return lines + [""]
+
+
+def markdown(report: dict) -> str:
+    p = report["protocol"]
+    ref = report["reference"]
+    lines = [
+        "# compare",
+        "",
+        f"Poses: {p['poses']}; {p['starts']} start(s) x {p['runs_per_start']} run(s) per world; "
+        f"seed {p['seed']}.",
+        "",
+        f"Stopping rule (every policy): {p['stopping_rule']}",
+        "",
+        "Completeness is the true map's share of the world's footprint. A run that never "
+        "reaches X % counts at its full length (the '(n not)' runs) and stays in the "
+        "ratios. AUC: mean completeness over a path budget per world, start and run (the "
+        "longest path of any policy there), a run's final value held after it ends. "
+        f"Ratios are geometric means of paired per-run ratios with a 95 % bootstrap "
+        f"interval; {REAL}: the interval excludes 1, a real difference; without {REAL} "
+        "the difference is not shown to be real.",
+        "",
+    ]
+    for name, s in report["sets"].items():
+        lines += _set_section(name, s, ref)
+    if report["failures"]:
+        lines += ["## Failures", ""]
+        for f in report["failures"]:
+            what = f.get("job", "world")
+            lines.append(f"- {f['world']} ({what}): {f['error']}")
+        lines.append("")
+    return "\n".join(lines)
