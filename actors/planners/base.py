@@ -19,7 +19,10 @@ up) the planner takes the SLAM service's best map and the SLAM pose:
   (:data:`ESCAPE_COST` per cell), so the path takes the shortest way out;
 - the subclass's :meth:`FrontierPlanner.costs` scores the candidates (lowest
   wins); pure pursuit follows the path to the winner's goal;
-- a goal that has not come closer for ``patience`` actions is blacklisted, and
+- a goal that has not come closer for ``patience`` actions is blacklisted
+  (closer: in a straight line, as explore_lite measures it, or along the
+  planned path with ``progress = "path"``, which a detour around a wall does
+  not count against), and
   a frontier whose goal lies within 0.5 m of a blacklisted one is not a
   candidate again.
 
@@ -65,6 +68,13 @@ class PlannerConfig:
     inflation: float = param(0.2, "extra clearance from walls for planned paths, m")
     replan_every: int = param(5, "actions between replans")
     patience: int = param(25, "actions without getting closer before a goal is blacklisted")
+    # "path": a detour around a wall is progress; "straight" blacklisted info-gain's
+    # 8.5 m path to a goal 4 m away on flat:101 and it stopped at 82 %.
+    progress: str = param(
+        "path",
+        "closer to the goal: in a straight line (explore_lite) or along the planned path",
+        choices=["straight", "path"],
+    )
     lookahead: float = param(0.35, "pure pursuit lookahead, m")
     v_max: float = param(0.4, "the robot's top speed (the action's scale), m/s")
     w_max: float = param(1.0, "the robot's top turn rate (the action's scale), rad/s")
@@ -307,6 +317,16 @@ class FrontierPlanner:
             self.best_distance, self.since_progress = math.inf, 0  # a new goal
         self.goal_xy = goal_xy
         self.follower.set_path(path)
+        steps = np.hypot(*np.diff(path, axis=0).T) if len(path) > 1 else np.zeros(0)
+        self._path_left = np.concatenate([np.cumsum(steps[::-1])[::-1], [0.0]])
+
+    def _distance_to_goal(self, pose: np.ndarray) -> float:
+        """How far the goal is, as ``progress`` measures it."""
+        if self.cfg.progress == "straight" or len(self.follower.path) == 0:
+            return math.hypot(self.goal_xy[0] - pose[0], self.goal_xy[1] - pose[1])
+        path = self.follower.path
+        i = int(np.argmin(np.hypot(*(path - pose[:2]).T)))
+        return float(np.hypot(*(path[i] - pose[:2])) + self._path_left[i])
 
     # -- the policy ---------------------------------------------------------------
 
@@ -314,7 +334,7 @@ class FrontierPlanner:
         pose = np.asarray(obs[self.beams : self.beams + 3], dtype=np.float64)
         self.steps += 1
         if self.goal_xy is not None:
-            d = math.hypot(self.goal_xy[0] - pose[0], self.goal_xy[1] - pose[1])
+            d = self._distance_to_goal(pose)
             if d < self.best_distance - 0.05:
                 self.best_distance, self.since_progress = d, 0
             else:

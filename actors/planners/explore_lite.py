@@ -7,6 +7,8 @@ the wall-comfort cost, :mod:`.base`), where explore_lite itself uses the
 straight-line distance to the frontier's closest cell; both terms are in
 metres once (explore_lite multiplies its metres by the resolution again); the
 goal is the reachable cell nearest the centroid, with no (n-1)/n shrink.
+Like explore_lite, and unlike the other planners here, it measures progress
+to a goal in a straight line (``progress = "straight"``).
 This is the project's original ``frontier`` baseline (``frontier`` stays an
 alias), kept bit for bit.
 """
@@ -23,6 +25,11 @@ from curiosity_mapper.common.config import param
 class ExploreLiteConfig(PlannerConfig):
     potential_scale: float = param(3.0, "cost per metre of path to the frontier")
     gain_scale: float = param(1.0, "gain per metre of frontier")
+    progress: str = param(
+        "straight",
+        "closer to the goal: in a straight line (explore_lite) or along the planned path",
+        choices=["straight", "path"],
+    )
 
 
 class ExploreLite(FrontierPlanner):
