@@ -418,6 +418,9 @@ def compare(
         raise ConfigError("--starts and --runs must be >= 1")
     refs, ref = resolve_policies(policies, reference)
     sets, failures = load_sets(worlds, starts)
+    sets = {name: members for name, members in sets.items() if members}
+    if not sets:
+        raise ConfigError("no world loaded: " + "; ".join(f["error"] for f in failures))
     if tours and not tours_available():
         log("[compare] curiosity_mapper.reference_tour is not installed: no tour columns")
         tours = False

@@ -1,0 +1,187 @@
+"""compare: its figures on hand-made traces, its ratios on known data, and a
+tiny comparison end to end (files, cache, failures)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.stats import bootstrap
+
+from curiosity_mapper.cli import main
+from curiosity_mapper.common.errors import ConfigError
+from curiosity_mapper.compare import Protocol, compare, resolve_policy
+from curiosity_mapper.compare_metrics import (
+    as_trace,
+    coverage_auc,
+    distance_to,
+    held_completeness,
+    paired_ratio,
+    run_figures,
+    summarise,
+)
+
+# (path m, completeness, actions): 90 % at 1 m, 95 % at 2 m, never 99 %
+TRACE = as_trace([[0, 0.5, 0], [1, 0.9, 5], [2, 0.96, 10], [3, 0.97, 15]])
+
+
+def test_distance_to_a_level_and_a_level_never_reached():
+    assert distance_to(TRACE, 0.90) == {"m": 1.0, "actions": 5, "reached": True}
+    assert distance_to(TRACE, 0.95) == {"m": 2.0, "actions": 10, "reached": True}
+    # never reached: the run's full length, flagged
+    assert distance_to(TRACE, 0.99) == {"m": 3.0, "actions": 15, "reached": False}
+    figures = run_figures(TRACE)
+    assert figures["path_99_m"] == 3.0 and figures["reached_99"] is False
+    assert figures["completeness"] == 0.97 and figures["length_m"] == 3.0
+
+
+def test_a_run_never_reaching_a_level_stays_in_the_totals():
+    runs = [run_figures(TRACE), run_figures(as_trace([[0, 0.2, 0], [4, 0.995, 20]]))]
+    for r in runs:
+        r.update(crashed=False, actions=0, decision_ms=1.0, auc=0.5)
+    s = summarise(runs)
+    assert s["not_reached_99"] == 1 and s["reached_99_share"] == 0.5
+    assert s["path_99_total"] == 3.0 + 4.0  # the miss counts at its full 3 m
+
+
+def test_auc_holds_the_final_completeness_to_the_budget():
+    ramp = as_trace([[0, 0.0, 0], [1, 0.5, 1], [2, 1.0, 2]])
+    assert coverage_auc(ramp, 2.0) == pytest.approx(0.5)  # trapezoids 0.25 + 0.75, / 2
+    # held at 1.0 from 2 m to 4 m: (1 + 2) / 4
+    assert coverage_auc(ramp, 4.0) == pytest.approx(0.75)
+    assert coverage_auc(ramp, 0.0) == 1.0  # no distance at all: the final value
+    # turning in place (same distance, more completeness) adds no area
+    turn = as_trace([[0, 0.2, 0], [0, 0.6, 1], [2, 0.6, 2]])
+    assert coverage_auc(turn, 2.0) == pytest.approx(0.6)
+    grid = np.array([0.0, 0.5, 1.0, 10.0])
+    assert held_completeness(ramp, grid).tolist() == [0.0, 0.0, 0.5, 1.0]
+
+
+def test_a_constant_ratio_gives_that_ratio_and_a_point_interval():
+    ref = np.array([10.0, 20.0, 5.0, 8.0])
+    r = paired_ratio(1.5 * ref, ref)
+    assert r["geomean"] == pytest.approx(1.5)
+    assert r["low"] == pytest.approx(1.5) and r["high"] == pytest.approx(1.5)
+    assert r["real"] and r["pairs"] == 4
+
+
+def test_the_ratio_interval_is_scipys_bootstrap_of_the_log_ratios():
+    rng = np.random.default_rng(3)
+    ref = rng.uniform(10, 30, 40)
+    ratio = np.exp(rng.normal(np.log(0.8), 0.2, 40))
+    r = paired_ratio(ratio * ref, ref)
+    assert r["geomean"] == pytest.approx(math.exp(np.log(ratio).mean()))
+    ci = bootstrap(
+        (np.log(ratio),),
+        np.mean,
+        confidence_level=0.95,
+        method="percentile",
+        n_resamples=10_000,
+        random_state=0,
+    ).confidence_interval
+    assert (r["low"], r["high"]) == pytest.approx((math.exp(ci.low), math.exp(ci.high)))
+    assert r["high"] < 1 and r["real"]
+    # halves and doubles in equal measure: no real difference
+    even = paired_ratio([5.0, 20.0, 5.0, 20.0], [10.0, 10.0, 10.0, 10.0])
+    assert even["geomean"] == pytest.approx(1.0) and even["low"] < 1 < even["high"]
+    assert not even["real"]
+    one = paired_ratio([2.0, 0.0], [1.0, 1.0])  # a zero length forms no ratio
+    assert (one["pairs"], one["excluded"], one["low"]) == (1, 1, None)
+
+
+def test_an_unknown_policy_lists_the_names_there_are():
+    with pytest.raises(ConfigError) as err:
+        resolve_policy("nearst")
+    for name in ("nearest", "explore-lite", "distance-advantage", "info-gain", "tsp", "random"):
+        assert name in str(err.value)
+
+
+def _tiny_policy(path, seed: int):
+    import torch
+
+    from curiosity_mapper.common.policy import Actor, policy_meta, save_policy
+    from curiosity_mapper.common.spec import EnvironmentSpec
+
+    torch.manual_seed(seed)
+    spec = EnvironmentSpec(beams=80)
+    return save_policy(path, Actor(spec.obs_dim, 8, 2, spec.scale()), policy_meta(spec, 8, 2))
+
+
+@pytest.fixture
+def fake_tours(monkeypatch):
+    """The reference tour's interface with fixed lengths (the real ones take
+    minutes a map; they have their own tests)."""
+    from curiosity_mapper import reference_tour
+
+    monkeypatch.setattr(reference_tour, "oracle_tour", lambda world, pose: {"length_m": 20.0})
+    monkeypatch.setattr(reference_tour, "lower_bound", lambda world, pose: {"length_m": 5.0})
+
+
+PROTOCOL = Protocol(poses="truth", max_actions=25)
+
+
+def test_compare_end_to_end_in_process(tmp_path, capsys, fake_tours):
+    policy = _tiny_policy(tmp_path / "tiny.pt", 0)
+    bad = tmp_path / "broken.yaml"
+    bad.write_text("image: missing.pgm\n")
+    out = tmp_path / "out"
+    argv = ["compare", "--policies", f"explore-lite,random,{policy}", "--worlds"]
+    argv += [f"flat:100,{bad}", "--starts", "1", "--poses", "truth", "--max-actions", "25"]
+    argv += ["--workers", "1", "--out", str(out), "--json"]
+    assert main(argv) == 1  # a world failed: reported, the others ran
+    doc = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert [f["world"] for f in doc["failures"]] == [str(bad)]
+    assert "resolution" in doc["failures"][0]["error"]  # the reason
+    s = doc["sets"]["flat:100"]
+    assert set(s["summaries"]) == {"explore-lite", "random", "tiny"}
+    assert all(v["runs"] == 1 for v in s["summaries"].values())
+    assert s["best_classical"]["policy"] == "explore-lite"  # the only planner
+    assert set(s["ratios"]) == {"random", "tiny"} and doc["reference"] == "explore-lite"
+    assert s["tour_multiples"]["explore-lite"]["oracle_tour"]["pairs"] == 1
+    assert "stopping_rule" in doc["protocol"] and doc["computed_jobs"] == 4  # 3 runs, 1 tour
+    for key in ("json", "markdown", "bars", "curves flat:100"):
+        assert (out / doc["files"][key].split("/")[-1]).is_file()
+    table = (out / "compare.md").read_text()
+    assert "25 actions" in table and "| tiny |" in table and "broken.yaml" in table
+    report = json.loads((out / "compare.json").read_text())
+    assert len(report["runs"]) == 3 and all(r["curve"] for r in report["runs"])
+
+    def again():
+        return compare(
+            ["explore-lite", "random", str(policy)],
+            "flat:100",
+            starts=1,
+            protocol=PROTOCOL,
+            workers=1,
+            out=out,
+            log=lambda m: None,
+        )
+
+    assert again()["computed_jobs"] == 0  # all from the cache
+    _tiny_policy(policy, 1)  # the same file name, other weights
+    changed = again()
+    assert changed["computed_jobs"] == 1  # only the changed policy's run
+    assert changed["sets"]["flat:100"]["summaries"]["tiny"]["runs"] == 1
+
+
+def test_no_world_loaded_is_an_error(tmp_path):
+    with pytest.raises(ConfigError, match="not found"):
+        compare(["random"], str(tmp_path / "none.yaml"), starts=1, protocol=PROTOCOL, out=tmp_path)
+
+
+@pytest.mark.integration
+def test_the_spawned_pool_gives_the_in_process_results(tmp_path):
+    """Two workers (spawned processes) and one: the same runs, figure for figure."""
+    kwargs = dict(starts=2, protocol=PROTOCOL, log=lambda m: None, tours=False)
+    pooled = compare(["nearest", "random"], "flat:101", workers=2, out=tmp_path / "a", **kwargs)
+    alone = compare(["nearest", "random"], "flat:101", workers=1, out=tmp_path / "b", **kwargs)
+    assert pooled["computed_jobs"] == alone["computed_jobs"] == 4
+
+    def runs(doc):
+        rows = json.loads(Path(doc["files"]["json"]).read_text())["runs"]
+        return sorted((r["policy"], r["start"], r["path_95_m"], r["completeness"]) for r in rows)
+
+    assert runs(pooled) == runs(alone)
