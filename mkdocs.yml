@@ -65,6 +65,7 @@ nav:
       - Train: howto/train.md
       - Named configurations: howto/configs.md
       - Evaluate: howto/evaluate.md
+      - Compare policies and planners: howto/compare.md
       - Serve a policy: howto/serve.md
       - Monitor a run: howto/monitor.md
       - Record episodes: howto/record.md
