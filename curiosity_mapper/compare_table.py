@@ -4,6 +4,7 @@ set, the best classical planner, the reference tours and what failed."""
 from __future__ import annotations
 
 REAL = "*"  # marks a ratio whose 95 % interval excludes 1
+MAX_TOUR_ROWS = 20  # more maps x starts than this: the table gives their means
 
 
 def _ratio(r: dict | None) -> str:
@@ -31,7 +32,7 @@ def _row(label: str, s: dict, ratio: str, tours: dict) -> str:
         f"{100 * s['completeness_mean']:.1f}{ci}",
         f"{100 * s['reached_95_share']:.0f} / {100 * s['reached_99_share']:.0f}",
         " / ".join(_path(s, n) for n in ("90", "95", "99")),
-        f"{s['actions_95_mean']:.0f}",
+        " / ".join(f"{s[f'actions_{n}_mean']:.0f}" for n in ("90", "95", "99")),
         f"{s['auc_mean']:.3f}",
         str(s["crashes"]),
         f"{s['decision_ms_mean']:.2f}",
@@ -44,7 +45,7 @@ def _row(label: str, s: dict, ratio: str, tours: dict) -> str:
 
 HEADER = (
     "| policy | runs | final completeness % [95 % CI] | reached 95 / 99 % of runs | "
-    "path to 90 / 95 / 99 % m | actions to 95 % | AUC | crashes | ms / decision | "
+    "path to 90 / 95 / 99 % m | actions to 90 / 95 / 99 % | AUC | crashes | ms / decision | "
     "path to 95 % / {ref} [95 % CI] | / oracle tour | / lower bound |\n"
     "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
 )
@@ -70,14 +71,26 @@ def _set_section(name: str, s: dict, ref: str) -> list[str]:
         lines += ["", f"Path to 95 % / {best['policy']} (the best classical planner):", ""]
         for label, r in s["vs_best_classical"].items():
             lines.append(f"- {label}: {_ratio(r)}")
-    if s["reference_tours"]:
-        lines += ["", "| map # start | oracle tour m | lower bound m |", "| --- | --- | --- |"]
-        for where, t in s["reference_tours"].items():
-            lines.append(
-                f"| {where} | {t['oracle_tour']['length_m']:.1f} | "
-                f"{t['lower_bound']['length_m']:.1f} |"
-            )
-    return lines + [""]
+    return lines + _tour_lines(s["reference_tours"]) + [""]
+
+
+def _tour_lines(tours: dict) -> list[str]:
+    """The reference tours per map and start (their means when there are many)."""
+    if not tours:
+        return []
+    lines = ["", "| map # start | oracle tour m | lower bound m |", "| --- | --- | --- |"]
+    shown = tours if len(tours) <= MAX_TOUR_ROWS else {}
+    for where, t in shown.items():
+        lines.append(
+            f"| {where} | {t['oracle_tour']['length_m']:.1f} | {t['lower_bound']['length_m']:.1f} |"
+        )
+    if not shown:
+        oracle = sum(t["oracle_tour"]["length_m"] for t in tours.values()) / len(tours)
+        bound = sum(t["lower_bound"]["length_m"] for t in tours.values()) / len(tours)
+        lines.append(
+            f"| mean of {len(tours)} (each in compare.json) | {oracle:.1f} | {bound:.1f} |"
+        )
+    return lines
 
 
 def markdown(report: dict) -> str:
