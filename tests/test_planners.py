@@ -143,3 +143,14 @@ def test_the_tour_on_a_line_sweeps_it_and_takes_the_short_side_first():
     # shortest; 5-4-0-7.5 (the nearest first) is 12.5 m.
     assert open_tour(line_costs([5.0, 0.0, 4.0, 7.5])) == [3, 2, 1]
     assert open_tour(np.zeros((2, 2))) == [1] and open_tour(np.zeros((1, 1))) == []
+
+
+def test_evaluate_takes_every_planner_by_name(flat):
+    from curiosity_mapper.actors.planners import FrontierPlanner
+    from curiosity_mapper.evaluate import BUILTIN_POLICIES, make_policy, policy_label
+
+    for name in [*planner_names(), "frontier"]:
+        assert name in BUILTIN_POLICIES and policy_label(name) == name
+        assert isinstance(make_policy(name, flat, 0), FrontierPlanner)
+    with pytest.raises(ConfigError, match="distance-advantage"):
+        make_policy("nope.pt", flat, 0)
