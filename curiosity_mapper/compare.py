@@ -34,6 +34,12 @@ STOP_RULE = (
     "actions. A planner's own 'finished' does not end it (it stands still until the rule does)."
 )
 CACHE_VERSION = 1
+TOUR_MODULES = (
+    "curiosity_mapper.reference_tour",
+    "curiosity_mapper.common.sight",
+    "curiosity_mapper.common.planning",
+    "curiosity_mapper.common.robot",
+)
 
 
 @dataclass(frozen=True)
@@ -185,9 +191,11 @@ def run_job_spec(policy: PolicyRef, world: WorldRef, start: int, run: int, proto
 
 
 def tour_job_spec(world: WorldRef, start: int) -> dict:
-    from curiosity_mapper import reference_tour
+    import curiosity_mapper.reference_tour  # noqa: F401  (loads the modules it uses)
 
-    code = _sha256(Path(inspect.getfile(reference_tour)))
+    # its own code and the modules of common/ it computes with
+    used = [m for m in TOUR_MODULES if m in sys.modules]
+    code = "".join(_sha256(Path(inspect.getfile(sys.modules[m]))) for m in used)
     return {"kind": "tour", "world": asdict(world), "start": start, "code": code}
 
 
