@@ -14,7 +14,7 @@ def add_commands(commands) -> None:
     commands.add(
         "compare",
         "policies and planners on the same worlds and starts: a table, JSON, plots, "
-        "paired ratios with 95 % bootstrap intervals",
+        "paired ratios with 95 %% bootstrap intervals",
         _add_compare,
     )
 
