@@ -185,3 +185,12 @@ def test_the_spawned_pool_gives_the_in_process_results(tmp_path):
         return sorted((r["policy"], r["start"], r["path_95_m"], r["completeness"]) for r in rows)
 
     assert runs(pooled) == runs(alone)
+
+
+def test_help_lists_compare_and_its_flags(capsys):
+    for argv in (["--help"], ["compare", "--help"]):
+        with pytest.raises(SystemExit) as done:
+            main(argv)
+        assert done.value.code == 0
+    text = capsys.readouterr().out
+    assert "compare" in text and "--reference" in text and "--workers" in text
