@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import json
 import logging
+import os
+import signal
 from pathlib import Path
 
 import torch
@@ -18,6 +20,26 @@ from curiosity_mapper.common.runs import CHECKPOINTS, PATTERN
 
 log = logging.getLogger("checkpoint")
 PUBLISHED = "published_version.json"
+# A fault hook for the kill tests: CURIOSITY_MAPPER_FAULT=kill-in-checkpoint
+# kills the process with SIGKILL after the checkpoint's bytes are written to
+# its temp file and before it is renamed into place.
+FAULT = "CURIOSITY_MAPPER_FAULT"
+
+
+def fault_point(name: str) -> None:
+    """SIGKILL this process here when the fault hook names ``name``."""
+    if os.environ.get(FAULT) == name:
+        log.warning("fault hook %s: killing this process with SIGKILL", name)
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
+def _save_then_fault(state: dict):
+    def write(fh) -> None:
+        torch.save(state, fh)
+        fh.flush()
+        fault_point("kill-in-checkpoint")
+
+    return write
 
 
 def checkpoint_dir(out: Path) -> Path:
@@ -29,7 +51,7 @@ def save_checkpoint(out: Path, updates: int, state: dict, config: dict, keep: in
     folder = checkpoint_dir(out)
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"ckpt_{updates:010d}.pt"
-    atomic_write(path, lambda fh: torch.save(state, fh))
+    atomic_write(path, _save_then_fault(state))
     atomic_write_text(folder / "config.json", json.dumps(config, indent=2))
     for old in sorted(folder.glob(PATTERN))[:-keep]:
         old.unlink(missing_ok=True)

@@ -67,6 +67,13 @@ class ReplayConfig:
         "checkpoint: --resume continues with the same transitions (off: in memory only)",
     )
 
+    durable: bool = param(
+        True,
+        "acknowledge a batch only once it is in the write-ahead log OUT/wal (appended and "
+        "fdatasync'ed): an acked transition survives a kill -9 of the learner (with persist; "
+        "off: what came after the last checkpoint is lost with a kill)",
+    )
+
     def __post_init__(self) -> None:
         if self.capacity < 1 or self.min_size < 1 or self.samples_per_insert < 0:
             raise ConfigError(f"replay: bad capacity/min_size/samples_per_insert in {self}")

@@ -3,6 +3,11 @@
 Per actor it tracks the next expected batch sequence number: an older number
 is a resend of something already inserted (acknowledged again, not inserted);
 a newer one means batches went missing (counted as a gap, then accepted).
+With a write-ahead log (learner/wal.py) every accepted batch is appended to
+it before it is inserted, and its ack waits for the log's sync; a gap is
+then on the wire, never the learner's own loss. A learner resumed without a
+log counts the batches that it had acknowledged and lost as ``lost``, apart
+from the gaps.
 Every refusal says why and is counted; a refused batch never touches the
 replay buffer. Accepted steps go through the actor's n-step window
 (learner/nstep.py) on their way in: with n > 1 a step reaches the replay once
@@ -11,6 +16,7 @@ n - 1 more steps of its episode arrived, or its episode ended.
 
 from __future__ import annotations
 
+import logging
 import math
 import threading
 from collections import defaultdict
@@ -19,12 +25,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from curiosity_mapper.common.codec import CodecError, check_fields, decode, encode, error_payload
+from curiosity_mapper.common.errors import ConfigError
 from curiosity_mapper.common.keys import check_id
 from curiosity_mapper.common.spec import EnvironmentSpec
 from curiosity_mapper.learner.nstep import NStepWindow
 from curiosity_mapper.learner.replay import ReplayBuffer
 
+log = logging.getLogger("ingest")
 MAX_BATCH = 4096
+ORIGIN_BITS = 40  # a replay row's origin: actor ordinal << 40 | the actor's step number
 
 
 @dataclass
@@ -34,7 +43,10 @@ class ActorLedger:
     received: int = 0  # transitions inserted
     batches: int = 0
     duplicates: int = 0
-    gaps: int = 0  # batches that never arrived
+    gaps: int = 0  # batches that never arrived (lost on the wire)
+    lost: int = 0  # batches acknowledged, then lost by a learner resumed without a log
+    ordinal: int = -1  # this actor's number in the replay's origin column
+    unlogged_resume: bool = False  # resumed without a log: the next gap is the learner's
     last_version: int = -1
     max_lag: int = 0
     leaving: str = ""  # the incarnation that said it only flushes now
@@ -67,6 +79,7 @@ class Ingest:
         # service watches the actors' liveliness tokens; alone: unknown).
         self.is_live = is_live or (lambda actor, incarnation: False)
         self.episodes: list[dict] = []  # drained by the learner loop
+        self.wal = None  # the write-ahead log (learner/wal.py), when acks are durable
         self._lock = threading.Lock()
 
     def handle(self, payload, hold=None) -> tuple[bool, bytes]:
@@ -83,18 +96,48 @@ class Ingest:
     def parse(self, payload):
         """(message, None) or (None, error reply) for a refused payload."""
         try:
-            return decode(payload, expect=("transitions", "leaving")), None
+            msg = decode(payload, expect=("transitions", "leaving"))
         except CodecError as exc:
             return None, self._refuse(exc)
+        msg.raw = bytes(payload)  # what the write-ahead log keeps
+        return msg, None
 
-    def serve(self, msg) -> tuple[bool, bytes]:
-        """Insert (or mark leaving) a parsed message: (ok, reply)."""
+    def serve(self, msg, sync: bool = True) -> tuple[bool, bytes]:
+        """Insert (or mark leaving) a parsed message: (ok, reply). With a
+        write-ahead log the reply may go out only once :meth:`sync` ran:
+        ``sync=False`` leaves that to the caller (one sync for many batches)."""
         try:
             if msg.kind == "leaving":
                 return True, self._leaving(msg)
-            return True, self._insert(msg)
+            reply = self._insert(msg)
         except (CodecError, ValueError) as exc:
             return False, self._refuse(exc)
+        if sync:
+            self.sync()
+        return True, reply
+
+    def sync(self) -> None:
+        """Make every batch accepted so far durable (before its ack goes out)."""
+        if self.wal is not None:
+            self.wal.sync()
+
+    def replay_logged(self, payload: bytes, where: str) -> int:
+        """Insert a batch the write-ahead log kept (resume); its transitions.
+        A record that is not a batch this ledger would take is an error naming
+        ``where``: the log does not belong after the checkpoint."""
+        msg, _ = self.parse(payload)
+        if msg is None or msg.kind != "transitions":
+            raise ConfigError(f"{where}: a log record that is not a transitions batch")
+        if self.is_resend(msg):
+            raise ConfigError(
+                f"{where}: batch {msg['seq']} of actor {msg['actor']} is in the checkpoint "
+                "already: this log does not follow the checkpoint resumed from"
+            )
+        try:
+            self._insert(msg, log_it=False)
+        except (CodecError, ValueError) as exc:
+            raise ConfigError(f"{where}: a logged batch is refused now: {exc}") from exc
+        return len(msg["reward"])
 
     def may_pace(self, msg) -> bool:
         """Whether the rate limiter may hold this batch's ack: not for an actor
@@ -128,7 +171,7 @@ class Ingest:
             self.stats.actors[actor].leaving = msg["incarnation"]
         return encode("ok", detail=f"{actor} flushing")
 
-    def _insert(self, msg) -> bytes:
+    def _insert(self, msg, log_it: bool = True) -> bytes:
         actor = check_id(msg["actor"], "actor id")
         end, episodes = self._checked(msg, actor)
         obs, nxt = msg["obs"], msg["next_obs"]
@@ -142,13 +185,19 @@ class Ingest:
                 ledger.duplicates += 1
                 return encode("ack", actor=actor, seq=seq, duplicate=True, received=ledger.received)
             if seq > ledger.next_seq:
-                ledger.gaps += seq - ledger.next_seq
+                self._gap(ledger, actor, seq)
                 # the steps on either side of a gap are not consecutive: no return spans it
                 self._flush_window(ledger)
+            ledger.unlogged_resume = False
+            if log_it and self.wal is not None:
+                self.wal.append(msg.raw)  # before the replay: what is in is on record
+            if ledger.ordinal < 0:
+                ledger.ordinal = sum(1 for l in self.stats.actors.values() if l.ordinal >= 0)
             if n:
                 if ledger.window is None:
                     ledger.window = NStepWindow(self.n_step, self.gamma)
-                ready = ledger.window.push(obs, act, rew, nxt, term, end)
+                origin = (ledger.ordinal << ORIGIN_BITS) + ledger.received + np.arange(n)
+                ready = ledger.window.push(obs, act, rew, nxt, term, end, origin)
                 if len(ready[2]):
                     self.replay.add_batch(*ready)
             ledger.next_seq = seq + 1
@@ -201,6 +250,27 @@ class Ingest:
             raise ValueError(f"negative sequence number {msg['seq']}")
         return end, episodes
 
+    def _gap(self, ledger: ActorLedger, actor: str, seq: int) -> None:
+        """Batches before ``seq`` never came in (the lock held)."""
+        missing = seq - ledger.next_seq
+        if ledger.unlogged_resume:
+            # This learner acknowledged them, was killed and resumed without a
+            # write-ahead log: its own loss, not the network's.
+            ledger.lost += missing
+            log.warning(
+                "actor %s: %d acknowledged batches (%d..%d) were lost with the learner's "
+                "restart (no write-ahead log)",
+                actor, missing, ledger.next_seq, seq - 1,
+            )  # fmt: skip
+            return
+        if not ledger.gaps:
+            log.warning(
+                "actor %s: batches %d..%d never arrived (lost on the way; later gaps of "
+                "this actor are only counted)",
+                actor, ledger.next_seq, seq - 1,
+            )  # fmt: skip
+        ledger.gaps += missing
+
     def _new_incarnation(self, ledger: ActorLedger, actor: str, incarnation) -> None:
         """A batch from another process under this id (the lock held): a restarted
         actor takes the id over; one beside a live holder is refused."""
@@ -245,6 +315,7 @@ class Ingest:
                         "batches": l.batches,
                         "duplicates": l.duplicates,
                         "gaps": l.gaps,
+                        "lost": l.lost,
                         "policy_version": l.last_version,
                         "max_lag": l.max_lag,
                     }
@@ -252,14 +323,23 @@ class Ingest:
                 },
             }
 
-    def restore(self, snapshot: dict) -> None:
-        """Resume: keep expecting the actors' sequence numbers where they were."""
+    def restore(self, snapshot: dict, logged: bool = False) -> None:
+        """Resume: keep expecting the actors' sequence numbers where they were,
+        with the steps that waited in their n-step windows. ``logged``: a
+        write-ahead log brings back what came after the snapshot."""
         with self._lock:
             for a, d in snapshot.get("actors", {}).items():
                 ledger = self.stats.actors[a]
                 ledger.received, ledger.batches = d["received"], d["batches"]
                 ledger.next_seq = d.get("next_seq", d["batches"])
                 ledger.incarnation = d.get("incarnation", "")
+                ledger.gaps, ledger.lost = d.get("gaps", 0), d.get("lost", 0)
+                ledger.duplicates = d.get("duplicates", 0)
+                ledger.ordinal = d.get("ordinal", -1)
+                ledger.unlogged_resume = not logged
+                if d.get("window"):
+                    ledger.window = NStepWindow(self.n_step, self.gamma)
+                    ledger.window.restore(d["window"])
 
 
 def ledger_state(ingest: Ingest, also=lambda: None) -> tuple[dict, object]:
@@ -274,6 +354,8 @@ def ledger_state(ingest: Ingest, also=lambda: None) -> tuple[dict, object]:
                 batches=l.batches,
                 next_seq=l.next_seq,
                 incarnation=l.incarnation,
+                ordinal=l.ordinal,
+                window=l.window.state() if l.window is not None else [],
             )
         extra = also()
     return snap, extra

@@ -23,7 +23,9 @@ from curiosity_mapper.common.files import atomic_write_text
 from curiosity_mapper.common.policy import policy_meta, save_policy
 from curiosity_mapper.common.runs import code_version, run_on_record
 from curiosity_mapper.common.spec import EnvironmentSpec
+from curiosity_mapper.learner import wal
 from curiosity_mapper.learner.checkpoint import (
+    latest_checkpoint,
     load_latest,
     load_published,
     save_checkpoint,
@@ -44,7 +46,11 @@ class LearnerConfig:
     """The learner process."""
 
     out: str = param("runs/train", "run folder: checkpoints, metrics, curves")
-    resume: bool = param(False, "continue from the newest checkpoint in --out")
+    resume: bool = param(
+        False,
+        "continue from the newest checkpoint in --out and the write-ahead log after it "
+        "(before the first checkpoint: from the log alone)",
+    )
     sign_key: str = param(
         "",
         "sign every weights message with this Ed25519 private key (PEM; actors and serve "
@@ -93,7 +99,10 @@ def pick_device(name: str) -> str:
 def _run_folder(cfg: LearnerConfig) -> Path:
     """``--out``, created; a folder that holds a run already only with --resume."""
     out = Path(cfg.out)
-    if not cfg.resume and (there := run_on_record(out)):
+    there = run_on_record(out)
+    if wal.has_records(out / wal.FOLDER):
+        there.append(f"{wal.FOLDER}/ (acknowledged batches)")
+    if not cfg.resume and there:
         raise ConfigError(
             f"--out {out} holds a run already ({', '.join(there[:3])}): "
             "pass --resume to go on with it, or choose another --out"
@@ -149,6 +158,12 @@ class Learner:
         self.inserted_before = 0  # transitions received by earlier runs (resume)
         self._weights_cache: tuple[int, bytes] | None = None
         self.replay_flush_s = 0.0  # the last checkpoint's replay flush
+        # The write-ahead log (acks are durable), the segments the checkpoints
+        # of this process start, and what a resume brought back from where.
+        self.durable = cfg.replay.durable and cfg.replay.persist
+        self.wal: wal.WriteAheadLog | None = None
+        self._wal_marks: list[int] = []
+        self.restored: dict = {}
         # The networks exist once the observation spec is known: given, from
         # the flags, from the checkpoint, or adopted from the first actor.
         self.spec: EnvironmentSpec | None = None
@@ -161,24 +176,100 @@ class Learner:
         self._lock = threading.Lock()
         if spec is None:
             spec = _flag_spec(cfg)
-        found = None
+        found, logged, info = None, [], {}
         if cfg.resume:
             found = load_latest(self.out)
-            if found is None:
-                raise ConfigError(f"--resume: no readable checkpoint under {self.out}")
-            saved = EnvironmentSpec.from_meta(found[0]["meta"])
-            if spec is not None:
-                saved.check(spec, f"the checkpoint in {self.out}", "the given spec")
-            spec = saved
+            if found is None and latest_checkpoint(self.out) is not None:
+                raise ConfigError(
+                    f"--resume: no readable checkpoint under {self.out} (each one is damaged): "
+                    "what they held was acknowledged; refusing to start on less"
+                )
+            if found is not None:
+                saved = EnvironmentSpec.from_meta(found[0]["meta"])
+                if spec is not None:
+                    saved.check(spec, f"the checkpoint in {self.out}", "the given spec")
+                spec = saved
+            if self.durable:
+                logged, info = self._read_log(found)
+                if spec is None and logged:
+                    spec = _logged_spec(logged[0])
         if spec is not None:
             self._build(spec)
         if found is not None:
             self._resume(*found)
+        if cfg.resume:
+            self._replay_log(logged, info, found)
+        if self.durable:
+            self._open_log(info.get("next_segment", 0))
 
     @property
     def ready(self) -> bool:
         """Whether the networks exist (the observation spec is known)."""
         return self.spec is not None
+
+    # -- the write-ahead log -------------------------------------------------------------
+
+    def _read_log(self, found) -> tuple[list, dict]:
+        """The logged batches after the checkpoint (all of them without one)."""
+        first = 0
+        if found is not None:
+            first = found[0].get("wal_segment")
+            if first is None:  # a checkpoint from before the log: nothing follows it
+                return [], {"next_segment": _next_free(self.out / wal.FOLDER)}
+        else:
+            present = wal.segments(self.out / wal.FOLDER)
+            if present and present[0][0] != 0:
+                raise ConfigError(
+                    f"{present[0][1]}: the write-ahead log starts at segment {present[0][0]} "
+                    f"but no readable checkpoint under {self.out} covers the ones before"
+                )
+        logged, info = wal.recover(self.out / wal.FOLDER, first)
+        if found is not None and not info["segments"]:
+            raise ConfigError(
+                f"{wal.segment_path(self.out / wal.FOLDER, first)}: missing, and "
+                f"{found[1].name} covers the write-ahead log only up to it: batches "
+                "acknowledged after that checkpoint cannot be restored"
+            )
+        return list(logged), info
+
+    def _replay_log(self, logged: list, info: dict, found) -> None:
+        """Insert the logged batches through the ledger and say what came back."""
+        from_checkpoint = 0
+        if found is not None:
+            actors = found[0].get("ingest", {}).get("actors", {})
+            from_checkpoint = int(sum(d["received"] for d in actors.values()))
+        from_log = sum(self.ingest.replay_logged(payload, str(path)) for path, payload in logged)
+        self.restored = {
+            "checkpoint": str(found[1]) if found is not None else None,
+            "from_checkpoint": from_checkpoint,
+            "from_log": int(from_log),
+            "log_batches": len(logged),
+            "log_segments": info.get("segments", 0),
+            "torn_tail": info.get("torn", ""),
+            "durable": self.durable,
+        }
+        if found is None and not logged:
+            log.info("--resume: nothing acknowledged on record under %s: starting empty", self.out)
+            return
+        log.info(
+            "resumed %d acknowledged transitions: %d from %s, %d from the write-ahead log "
+            "(%d batches in %d segments)%s",
+            from_checkpoint + from_log, from_checkpoint,
+            found[1].name if found is not None else "no checkpoint", from_log,
+            len(logged), info.get("segments", 0),
+            f"; a torn last record of {info['torn']} dropped (never acked)"
+            if info.get("torn") else "",
+        )  # fmt: skip
+
+    def _open_log(self, segment: int) -> None:
+        folder = self.out / wal.FOLDER
+        if not self.cfg.resume:  # a fresh run: at most empty segments of an earlier start
+            for _, path in wal.segments(folder):
+                path.unlink()
+        self.wal = wal.WriteAheadLog(folder, segment)
+        self._wal_marks = [segment]
+        if self.ingest is not None:
+            self.ingest.wal = self.wal
 
     def _build(self, spec: EnvironmentSpec) -> None:
         cfg = self.cfg
@@ -187,7 +278,7 @@ class Learner:
         self.replay = ReplayBuffer(
             cfg.replay.capacity, spec.obs_dim, cfg.seed, cfg.ddpg.gamma, folder, reopen=cfg.resume
         )
-        self.ingest = Ingest(
+        self.ingest = ingest = Ingest(
             self.replay,
             spec.obs_dim,
             lambda: self.version,
@@ -196,6 +287,7 @@ class Learner:
             spec=spec,
             is_live=lambda actor, incarnation: self.is_live(actor, incarnation),
         )
+        ingest.wal = self.wal  # None until the log is open (and while it is replayed)
         self.spec = spec  # last: the update loop starts once this is set
 
     def adopt(self, spec: EnvironmentSpec, who: str) -> None:
@@ -266,13 +358,29 @@ class Learner:
             },
             "config": to_dict(self.cfg),
         }
-        state["ingest"], replay = ledger_state(self.ingest, self._replay_state)
+        state["ingest"], (replay, segment) = ledger_state(self.ingest, self._covered_state)
         if replay is not None:
             state["replay"] = replay
+        if segment is not None:
+            state["wal_segment"] = segment  # it covers the log below this segment
         self.last_checkpoint = save_checkpoint(
             self.out, self.ddpg.updates, state, to_dict(self.cfg), self.cfg.checkpoint_keep
         )
+        if segment is not None:
+            # Segments go once every kept checkpoint covers them (an unreadable
+            # newest one falls back to an older one, which needs its log).
+            self._wal_marks.append(segment)
+            keep = self.cfg.checkpoint_keep
+            if len(self._wal_marks) >= keep:
+                self._wal_marks = self._wal_marks[-keep:]
+                self.wal.drop_before(self._wal_marks[0])
         return self.last_checkpoint
+
+    def _covered_state(self) -> tuple[dict | None, int | None]:
+        """(the replay's part, the log segment after it), taken with no batch
+        being inserted: the checkpoint covers the log below that segment."""
+        replay = self._replay_state()
+        return replay, self.wal.rotate() if self.wal is not None else None
 
     def save_policy_snapshot(self) -> Path:
         """The actor alone at this update count, with its observation layout."""
@@ -310,7 +418,8 @@ class Learner:
             self.inserted_before = c["inserted"] - self.replay.inserted
             log.info("replay restored: %d transitions", self.replay.size)
         # Without a saved replay the buffer and the limiter start empty.
-        self.ingest.restore(state.get("ingest", {}))
+        logged = self.durable and "wal_segment" in state
+        self.ingest.restore(state.get("ingest", {}), logged=logged)
         self.last_checkpoint = path
         # Episodes logged after this checkpoint (a process killed before its
         # next one) taught the networks nothing that survived: they leave
@@ -429,6 +538,7 @@ class Learner:
             "rejected": snap["rejected"],
             "last_rejection": snap["last_rejection"],
             "actors": snap["actors"],
+            "restored": self.restored,
             "losses": self.last_losses,
             "device": self.device,
         }
@@ -449,6 +559,10 @@ class Learner:
             "observation_spec": self.spec.to_dict() if self.ready else None,
             "rejected": snap["rejected"],
             "gaps": int(sum(d["gaps"] for d in snap["actors"].values())),
+            "lost_by_learner": int(sum(d["lost"] for d in snap["actors"].values())),
+            "restored": self.restored,
+            "durable": self.durable,
+            "log_syncs": self.wal.syncs if self.wal is not None else 0,
             "duplicates": int(sum(d["duplicates"] for d in snap["actors"].values())),
             "guided_episodes": sum(
                 1 for r in self.metrics.episodes.rows if r.get("guided_actions", 0)
@@ -498,3 +612,23 @@ class Learner:
 
     def close(self) -> None:
         self.metrics.close()
+        if self.wal is not None:
+            self.wal.close()
+
+
+def _logged_spec(record) -> EnvironmentSpec:
+    """The observation spec the first logged batch names (resume without a
+    checkpoint and without --beams)."""
+    path, payload = record
+    try:
+        spec = decode(payload, expect="transitions").get("spec")
+    except CodecError as exc:
+        raise ConfigError(f"{path}: the first logged batch does not decode: {exc}") from exc
+    if spec is None:
+        raise ConfigError(f"{path}: the logged batches name no observation spec: pass --beams")
+    return EnvironmentSpec.from_dict(spec)
+
+
+def _next_free(folder: Path) -> int:
+    present = wal.segments(folder)
+    return present[-1][0] + 1 if present else 0

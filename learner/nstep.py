@@ -28,23 +28,41 @@ class NStepWindow:
         if n < 1:
             raise ConfigError(f"n-step needs n >= 1, got {n}")
         self.n, self.gamma = n, float(gamma)
-        self._steps: deque[tuple] = deque()  # (obs, action, reward, next_obs, terminated)
+        # (obs, action, reward, next_obs, terminated, origin): origin is the
+        # step's id in the replay (learner/ingest.py), -1 when none is given
+        self._steps: deque[tuple] = deque()
         self._out: list[tuple] = []
 
     @property
     def pending(self) -> int:
         return len(self._steps)
 
-    def push(self, obs, action, reward, next_obs, terminated, episode_end):
+    def state(self) -> list[tuple]:
+        """The waiting steps (a checkpoint keeps them: they are acknowledged)."""
+        return list(self._steps)
+
+    def restore(self, steps: list[tuple]) -> None:
+        self._steps = deque(steps)
+
+    def push(self, obs, action, reward, next_obs, terminated, episode_end, origin=None):
         """Add a batch of consecutive one-step transitions; returns the n-step
         transitions now complete as arrays (obs, action, reward, next_obs,
-        terminated, discount), possibly empty."""
+        terminated, discount, origin), possibly empty."""
+        if origin is None:
+            origin = np.full(len(reward), -1, np.int64)
         if self.n == 1:
             discount = np.full(len(reward), self.gamma, np.float32)
-            return obs, action, reward, next_obs, terminated, discount
+            return obs, action, reward, next_obs, terminated, discount, origin
         for i in range(len(reward)):
             self._steps.append(
-                (obs[i], action[i], float(reward[i]), next_obs[i], float(terminated[i]))
+                (
+                    obs[i],
+                    action[i],
+                    float(reward[i]),
+                    next_obs[i],
+                    float(terminated[i]),
+                    int(origin[i]),
+                )
             )
             if terminated[i] or episode_end[i]:
                 self._drain()
@@ -63,7 +81,7 @@ class NStepWindow:
             ret += self.gamma**i * step[2]
         first, last = self._steps[0], self._steps[-1]
         k = len(self._steps)
-        self._out.append((first[0], first[1], ret, last[3], last[4], self.gamma**k))
+        self._out.append((first[0], first[1], ret, last[3], last[4], self.gamma**k, first[5]))
         self._steps.popleft()
 
     def _drain(self) -> None:
@@ -81,8 +99,9 @@ class NStepWindow:
                 np.zeros((0, obs_dim), np.float32),
                 empty,
                 empty,
+                np.zeros(0, np.int64),
             )
-        obs, act, ret, nxt, term, disc = zip(*out, strict=True)
+        obs, act, ret, nxt, term, disc, origin = zip(*out, strict=True)
         f32 = np.float32
         return (
             np.asarray(obs, f32),
@@ -91,4 +110,5 @@ class NStepWindow:
             np.asarray(nxt, f32),
             np.asarray(term, f32),
             np.asarray(disc, f32),
+            np.asarray(origin, np.int64),
         )

@@ -48,26 +48,29 @@ class ReplayBuffer:
         for name in COLUMNS:
             shape = shapes.get(name, (capacity,))
             setattr(self, name, self._column(name, shape, reopen))
+        # Which actor step each row came from (learner/ingest.py numbers them;
+        # -1: unknown): a kill test checks the replay by it, nothing samples it.
+        self.origin = self._column("origin", (capacity,), reopen, np.int64)
         self.size = 0
         self.inserted = 0  # ever
         self._next = 0
         self._lock = threading.Lock()
         self.rng = np.random.default_rng(seed)
 
-    def _column(self, name: str, shape: tuple, reopen: bool) -> np.ndarray:
+    def _column(self, name: str, shape: tuple, reopen: bool, dtype=np.float32) -> np.ndarray:
         if self.folder is None:
-            return np.empty(shape, dtype=np.float32)
+            return np.empty(shape, dtype=dtype)
         self.folder.mkdir(parents=True, exist_ok=True)
         path = self.folder / f"{name}.npy"
         if reopen and path.is_file():
             column = np.load(path, mmap_mode="r+")
-            if column.shape != shape or column.dtype != np.float32:
+            if column.shape != shape or column.dtype != dtype:
                 raise ConfigError(
                     f"{path}: a replay column of shape {column.shape}, this learner's is "
                     f"{shape} (another capacity or observation spec)"
                 )
             return column
-        return np.lib.format.open_memmap(path, mode="w+", dtype=np.float32, shape=shape)
+        return np.lib.format.open_memmap(path, mode="w+", dtype=dtype, shape=shape)
 
     @property
     def persistent(self) -> bool:
@@ -76,7 +79,7 @@ class ReplayBuffer:
     def flush(self) -> None:
         """Write the mapped columns' dirty pages to their files (msync)."""
         if self.folder is not None:
-            for name in COLUMNS:
+            for name in (*COLUMNS, "origin"):
                 getattr(self, name).flush()
 
     def state(self) -> dict:
@@ -112,11 +115,15 @@ class ReplayBuffer:
                 self.reward,
                 self.terminated,
                 self.discount,
+                self.origin,
             )
         )
 
-    def add_batch(self, obs, action, reward, next_obs, terminated, discount=None) -> None:
-        """Insert n transitions; ``discount`` defaults to gamma (one-step)."""
+    def add_batch(
+        self, obs, action, reward, next_obs, terminated, discount=None, origin=None
+    ) -> None:
+        """Insert n transitions; ``discount`` defaults to gamma (one-step),
+        ``origin`` to -1 (unknown)."""
         n = len(reward)
         with self._lock:
             idx = (self._next + np.arange(n)) % self.capacity
@@ -126,6 +133,7 @@ class ReplayBuffer:
             self.next_obs[idx] = next_obs
             self.terminated[idx] = terminated
             self.discount[idx] = self.gamma if discount is None else discount
+            self.origin[idx] = -1 if origin is None else origin
             self._next = (self._next + n) % self.capacity
             self.size = min(self.size + n, self.capacity)
             self.inserted += n

@@ -25,6 +25,7 @@ from curiosity_mapper.common.transport import QueryInbox, ZenohOptions, answer, 
 from curiosity_mapper.learner.learner import Learner, LearnerConfig
 
 log = logging.getLogger("learner")
+PASS_QUERIES = 64  # queries served per pass of the ingestion thread, then one log sync
 
 
 class HeldAcks:
@@ -110,7 +111,7 @@ class HeldAcks:
             )
             if go:
                 self.learner.limiter.insert_waited_s += now - since
-                out.append((query, *self.learner.ingest.serve(msg)))
+                out.append((query, *self.learner.ingest.serve(msg, sync=False)))
             else:
                 blocked.add(actor)
                 keep.append((since, actor, query, msg))
@@ -140,28 +141,42 @@ class LearnerService:
         """Backpressure without head-of-line blocking: a batch whose ack the
         rate limiter holds waits in ``held`` (in order per actor) while the
         thread goes on serving everyone else: a leaving actor's flush,
-        resends, the weights query."""
+        resends, the weights query.
+
+        Group commit: one pass serves what the inbox holds (up to
+        ``PASS_QUERIES``), syncs the write-ahead log once, then answers; so
+        no ack leaves before its batch is on disk, at one fdatasync a pass."""
         learner, inbox, held, stop = self.learner, self.inbox, self.held, self.stop
         while not stop.is_set() or not inbox.empty() or held:
-            for query, ok, reply in held.release(force=stop.is_set()):
-                answer(query, ok, reply)
-                del query
-            taken = inbox.take(timeout=0.005 if held else 0.1)
-            if taken is None:
+            replies = held.release(force=stop.is_set())
+            taken = inbox.take(timeout=0.005 if held or replies else 0.1)
+            while taken is not None:
+                replies.extend(self._serve(*taken))
+                del taken
+                if len(replies) >= PASS_QUERIES or inbox.empty():
+                    break
+                taken = inbox.take(timeout=0)
+            if not replies:
                 continue
-            kind, query, payload = taken
-            del taken
-            if kind == "weights":
-                ok, reply = learner.weights_reply(payload)
-                answer(query, ok, reply, self.sign(reply) if ok else None)
-            else:
-                msg, error = learner.parse_ingest(payload)
-                if msg is None:
-                    answer(query, False, error)
-                elif not held.offer(query, msg):
-                    answer(query, *learner.ingest.serve(msg))
-                    held.changed = True  # e.g. a leaving actor's held batches go now
-            del query
+            if learner.ready:
+                learner.ingest.sync()
+            for query, ok, reply, *attachment in replies:
+                answer(query, ok, reply, *attachment)
+            del replies, query
+
+    def _serve(self, kind: str, query, payload: bytes) -> list[tuple]:
+        """Serve one query: its reply, or none when its ack is held."""
+        learner, held = self.learner, self.held
+        if kind == "weights":
+            ok, reply = learner.weights_reply(payload)
+            return [(query, ok, reply, self.sign(reply) if ok else None)]
+        msg, error = learner.parse_ingest(payload)
+        if msg is None:
+            return [(query, False, error)]
+        if held.offer(query, msg):
+            return []
+        held.changed = True  # e.g. a leaving actor's held batches go now
+        return [(query, *learner.ingest.serve(msg, sync=False))]
 
     def status(self, rate: float) -> dict:
         """The status message, with the same figures as metric scalars."""

@@ -57,7 +57,7 @@ def test_window_matches_the_plain_python_twin_over_any_batching(n):
     got.append(window.flush(OBS))
     cols = [np.concatenate(c) for c in zip(*got, strict=True)]
     assert len(cols[2]) == 200 and window.pending == 0  # one n-step transition per step
-    for c, w in zip(cols, zip(*want, strict=True), strict=True):
+    for c, w in zip(cols[:6], zip(*want, strict=True), strict=True):  # [6]: origin
         np.testing.assert_allclose(c, np.asarray(w, np.float32), rtol=1e-5, atol=1e-6)
 
 

@@ -1,5 +1,7 @@
 """The replay survives a restart: memory-mapped columns, the cursor in every
-checkpoint, a kill -9 losing only what arrived after the last checkpoint."""
+checkpoint, and the write-ahead log for what was acknowledged after it (without
+the log, a kill -9 loses what arrived after the last checkpoint, and the
+ledger counts it as the learner's loss)."""
 
 import signal
 import subprocess
@@ -21,13 +23,13 @@ SPEC = EnvironmentSpec(80)
 BATCH = 32
 
 
-def config(out, resume=False, persist=True) -> LearnerConfig:
+def config(out, resume=False, persist=True, durable=True) -> LearnerConfig:
     return LearnerConfig(
         out=str(out),
         resume=resume,
         tensorboard=False,
         ddpg=DDPGConfig(hidden=16, n_step=1),
-        replay=ReplayConfig(capacity=4096, min_size=10**9, persist=persist),
+        replay=ReplayConfig(capacity=4096, min_size=10**9, persist=persist, durable=durable),
     )
 
 
@@ -53,12 +55,12 @@ KILLED = textwrap.dedent(
     from test_replay_persist import SPEC, batches, config
     from curiosity_mapper.learner.learner import Learner
 
-    learner = Learner(config({out!r}), SPEC)
+    learner = Learner(config({out!r}, durable={durable!r}), SPEC)
     sent, _ = batches("a0", 5, seed=1)
     for payload in sent[:3]:
         assert learner.ingest.handle(payload)[0]
     learner.checkpoint()
-    for payload in sent[3:]:  # acknowledged after the checkpoint: what a kill -9 loses
+    for payload in sent[3:]:  # acknowledged after the checkpoint: only in the log
         assert learner.ingest.handle(payload)[0]
     learner.replay.flush()
     os.kill(os.getpid(), signal.SIGKILL)
@@ -66,22 +68,47 @@ KILLED = textwrap.dedent(
 )
 
 
-@pytest.mark.integration
-def test_a_learner_killed_with_minus_9_resumes_with_its_replay(tmp_path):
-    script = KILLED.format(tests=str(Path(__file__).parent), out=str(tmp_path))
+def killed(tmp_path, durable: bool) -> None:
+    script = KILLED.format(tests=str(Path(__file__).parent), out=str(tmp_path), durable=durable)
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, timeout=120)
     assert proc.returncode == -signal.SIGKILL, proc.stderr.decode()[-2000:]
-    _, expected = batches("a0", 5, seed=1)
+
+
+@pytest.mark.integration
+def test_a_learner_killed_with_minus_9_keeps_every_acknowledged_batch(tmp_path):
+    killed(tmp_path, durable=True)
+    _, expected = batches("a0", 6, seed=1)
     again = Learner(config(tmp_path, resume=True))
+    replay = again.replay
+    assert replay.size == replay.inserted == 5 * BATCH  # checkpoint + log: all 5 acked
+    np.testing.assert_array_equal(replay.obs[: replay.size], expected[: 5 * BATCH])
+    assert again.restored["from_checkpoint"] == 3 * BATCH
+    assert again.restored["from_log"] == 2 * BATCH
+    more, _ = batches("a0", 6, seed=1)
+    assert decode(again.ingest.handle(more[4])[1], expect="ack")["duplicate"]  # a resend
+    ok, reply = again.ingest.handle(more[5])
+    assert ok and decode(reply, expect="ack")["received"] == 6 * BATCH
+    ledger = again.ingest.snapshot()["actors"]["a0"]
+    assert (ledger["gaps"], ledger["lost"]) == (0, 0)
+    np.testing.assert_array_equal(replay.obs[: 6 * BATCH], expected)
+
+
+@pytest.mark.integration
+def test_without_the_log_a_kill_loses_what_came_after_the_checkpoint(tmp_path):
+    killed(tmp_path, durable=False)
+    _, expected = batches("a0", 5, seed=1)
+    again = Learner(config(tmp_path, resume=True, durable=False))
     replay = again.replay
     assert replay.size == replay.inserted == 3 * BATCH  # what was in at the checkpoint
     np.testing.assert_array_equal(replay.obs[: replay.size], expected[: 3 * BATCH])
     np.testing.assert_array_equal(replay.next_obs[: replay.size], expected[: 3 * BATCH] + 1)
-    # the actor goes on with batch 5 (3 and 4 were acked, then lost): the ledger counts them
+    # the actor goes on with batch 5 (3 and 4 were acked, then lost): the ledger
+    # counts them as the learner's own loss, not as a gap on the wire
     more, obs6 = batches("a0", 6, seed=1)
     ok, reply = again.ingest.handle(more[5])
     assert ok and decode(reply, expect="ack")["received"] == 4 * BATCH
-    assert again.ingest.snapshot()["actors"]["a0"]["gaps"] == 2
+    ledger = again.ingest.snapshot()["actors"]["a0"]
+    assert (ledger["gaps"], ledger["lost"]) == (0, 2)
     assert replay.size == 4 * BATCH
     np.testing.assert_array_equal(replay.obs[3 * BATCH : 4 * BATCH], obs6[5 * BATCH :])
     sample = replay.sample(8)  # sampling goes on from the restored buffer

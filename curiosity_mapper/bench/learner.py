@@ -185,8 +185,11 @@ def bench_learner(
     }
 
 
-def _receiving_learner(endpoint: str, ns: str, out: Path, capacity: int) -> subprocess.Popen:
-    """A learner process that only receives: it never reaches its replay's minimum."""
+def _receiving_learner(
+    endpoint: str, ns: str, out: Path, capacity: int, durable: bool
+) -> subprocess.Popen:
+    """A learner process that only receives: it never reaches its replay's
+    minimum; ``durable``: with its write-ahead log (acks after fdatasync)."""
     return subprocess.Popen(
         [
             sys.executable,
@@ -204,6 +207,7 @@ def _receiving_learner(endpoint: str, ns: str, out: Path, capacity: int) -> subp
             str(10**9),
             "--replay.capacity",
             str(capacity),
+            "--replay.durable" if durable else "--no-replay.durable",
         ],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
@@ -220,14 +224,33 @@ def _wait_until_alive(session, ns: str, timeout: float = 120.0) -> None:
         time.sleep(0.2)
 
 
-def bench_transport(transitions: int = 200_000, batch_size: int = 256, log=print) -> dict:
+def bench_transport(
+    transitions: int = 200_000, batch_size: int = 256, log=print, durable: bool = False
+) -> dict:
+    """Transitions/s from one sender to a receiving learner without its
+    write-ahead log; ``durable``: also with it (``durable_transitions_per_s``),
+    measured in the same run, one learner after the other."""
+    result = _transport_round(transitions, batch_size, False, log)
+    if durable:
+        logged = _transport_round(transitions, batch_size, True, log)
+        result["durable_transitions_per_s"] = logged["transitions_per_s"]
+        result["durable_lost"] = logged["lost"]
+        result["durable_log_syncs"] = logged["log_syncs"]
+        result["durable_ratio"] = round(
+            logged["transitions_per_s"] / max(result["transitions_per_s"], 1e-9), 3
+        )
+    result.pop("log_syncs")
+    return result
+
+
+def _transport_round(transitions: int, batch_size: int, durable: bool, log) -> dict:
     from curiosity_mapper.actors.sender import TransitionSender
     from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port, open_session
 
     port = free_tcp_port()
     endpoint, ns = f"tcp/127.0.0.1:{port}", f"bench{port}"
     out = Path(tempfile.mkdtemp(prefix="bench-transport-"))
-    proc = _receiving_learner(endpoint, ns, out, min(transitions, 1_000_000))
+    proc = _receiving_learner(endpoint, ns, out, min(transitions, 1_000_000), durable)
     try:
         with open_session(ZenohOptions(connect=[endpoint], namespace=ns)) as session:
             _wait_until_alive(session, ns)
@@ -251,7 +274,8 @@ def bench_transport(transitions: int = 200_000, batch_size: int = 256, log=print
             sender.drain(timeout=300)
             elapsed = time.perf_counter() - t0
             sender.close()
-        log(f"[bench transport] {transitions} transitions in {elapsed:.2f} s")
+        kind = "durable (write-ahead log)" if durable else "plain"
+        log(f"[bench transport] {kind}: {transitions} transitions in {elapsed:.2f} s")
     finally:
         proc.send_signal(signal.SIGTERM)
         proc.wait(timeout=120)
@@ -266,4 +290,5 @@ def bench_transport(transitions: int = 200_000, batch_size: int = 256, log=print
         "resends": sender.stats.resends,
         "batch_size": batch_size,
         "bytes_per_transition": 4 * (2 * OBS + 4),
+        "log_syncs": summary.get("log_syncs", 0),
     }

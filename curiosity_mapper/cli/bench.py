@@ -123,6 +123,12 @@ def _add_bench_learner_transport(which) -> None:
     t = which.add_parser("transport", help="actor -> learner transitions/s over Zenoh, lost count")
     t.add_argument("--transitions", type=int, default=200_000)
     t.add_argument("--batch-size", type=int, default=256)
+    t.add_argument(
+        "--durable",
+        action="store_true",
+        help="also measure a learner that acks only after its write-ahead log's sync "
+        "(durable_transitions_per_s), in the same run",
+    )
     t.add_argument("--json", action="store_true", help="print one JSON object last")
     t.set_defaults(handler=_run_bench_transport)
     sv = which.add_parser("serve", help="policy serving latency over HTTP and Zenoh (loopback)")
@@ -170,7 +176,10 @@ def _run_bench_transport(args) -> None:
 
     if args.transitions < 1 or args.batch_size < 1:
         raise ConfigError("bench transport: --transitions and --batch-size must be >= 1")
-    emit(bench_transport(args.transitions, args.batch_size, log=log), args.json)
+    emit(
+        bench_transport(args.transitions, args.batch_size, log=log, durable=args.durable),
+        args.json,
+    )
 
 
 def _run_bench_serve(args) -> None:
