@@ -57,7 +57,8 @@ def test_bad_input_gets_a_clear_error():
 
 def test_bench_transport_and_learner_json():
     out = last_json(cli("bench", "transport", "--json", "--transitions", "5000", "--durable"))
-    assert {"transitions_per_s", "sent", "received", "lost", "durable_transitions_per_s"} <= set(out)
+    keys = {"transitions_per_s", "sent", "received", "lost", "durable_transitions_per_s"}
+    assert keys <= set(out)
     assert out["sent"] == out["received"] == 5000 and out["lost"] == out["durable_lost"] == 0
     assert out["durable_log_syncs"] > 0  # its acks waited for the log
     out = last_json(cli("bench", "learner", "--json", "--updates", "5", "--rounds", "1"))
