@@ -286,6 +286,9 @@ def _reads_features(env) -> bool:
 def run_episode_job(job: dict) -> dict:
     from curiosity_mapper.evaluate import run_episode
 
+    if resolve_policy(job["policy"]["spec"]).digest != job["policy"]["digest"]:
+        # its result would be cached under the digest of code or weights it did not run
+        raise ConfigError(f"{job['policy']['spec']} changed during the comparison: run it again")
     env = _env_for(job)
     policy = _policy_for(job, env)
     trace: list = []

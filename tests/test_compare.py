@@ -194,3 +194,11 @@ def test_help_lists_compare_and_its_flags(capsys):
         assert done.value.code == 0
     text = capsys.readouterr().out
     assert "compare" in text and "--reference" in text and "--workers" in text
+
+
+def test_a_policy_changed_since_its_digest_is_not_run():
+    from curiosity_mapper.compare import PolicyRef, WorldRef, run_job, run_job_spec
+
+    stale = PolicyRef("random", "random", "random", "0000000000000000")
+    job = run_job_spec(stale, WorldRef("flat:100", "flat:100", "x"), 0, 0, PROTOCOL)
+    assert "changed during the comparison" in run_job(job)["error"]
