@@ -14,6 +14,10 @@ from scipy.stats import bootstrap
 LEVELS = (0.90, 0.95, 0.99)  # "path / actions to X %"
 CONFIDENCE = 0.95
 BOOTSTRAP_RESAMPLES = 10_000
+# Fewer pairs than this get no interval (and no "real"): a bootstrap of 2 or 3
+# values has 3 to 10 distinct resamples, and its percentile interval is the
+# spread of the pairs themselves, not a 95 % interval.
+MIN_PAIRS = 4
 
 
 def as_trace(rows) -> np.ndarray:
@@ -103,7 +107,8 @@ def paired_ratio(values, reference, seed: int = 0) -> dict:
     ratio, resampling pairs (each pair = one world, start and run for both
     policies), then exponentiated. ``real``: the interval excludes 1. Pairs
     where either side is not a positive length (a run that crashed before
-    moving) cannot form a ratio; they are counted in ``excluded``."""
+    moving) cannot form a ratio; they are counted in ``excluded``. Under
+    :data:`MIN_PAIRS` pairs: the geometric mean alone."""
     a = np.asarray(values, dtype=np.float64)
     b = np.asarray(reference, dtype=np.float64)
     if a.shape != b.shape:
@@ -115,7 +120,7 @@ def paired_ratio(values, reference, seed: int = 0) -> dict:
     if len(logs) == 0:
         return out
     out["geomean"] = float(np.exp(logs.mean()))
-    if len(logs) >= 2:
+    if len(logs) >= MIN_PAIRS:
         ci = mean_interval(logs, seed)
         out["low"], out["high"] = float(np.exp(ci["low"])), float(np.exp(ci["high"]))
         out["real"] = bool(out["low"] > 1 or out["high"] < 1)

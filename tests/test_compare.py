@@ -90,6 +90,8 @@ def test_the_ratio_interval_is_scipys_bootstrap_of_the_log_ratios():
     assert not even["real"]
     one = paired_ratio([2.0, 0.0], [1.0, 1.0])  # a zero length forms no ratio
     assert (one["pairs"], one["excluded"], one["low"]) == (1, 1, None)
+    few = paired_ratio([2.0, 2.0, 2.0], [1.0, 1.0, 1.0])  # too few pairs for an interval
+    assert few["geomean"] == pytest.approx(2.0) and few["low"] is None and not few["real"]
 
 
 def test_an_unknown_policy_lists_the_names_there_are():
