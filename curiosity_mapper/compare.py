@@ -18,6 +18,7 @@ counts before numba or torch load.
 from __future__ import annotations
 
 import hashlib
+import importlib
 import importlib.util
 import inspect
 import json
@@ -191,11 +192,9 @@ def run_job_spec(policy: PolicyRef, world: WorldRef, start: int, run: int, proto
 
 
 def tour_job_spec(world: WorldRef, start: int) -> dict:
-    import curiosity_mapper.reference_tour  # noqa: F401  (loads the modules it uses)
-
     # its own code and the modules of common/ it computes with
-    used = [m for m in TOUR_MODULES if m in sys.modules]
-    code = "".join(_sha256(Path(inspect.getfile(sys.modules[m]))) for m in used)
+    modules = [importlib.import_module(m) for m in TOUR_MODULES]
+    code = "".join(_sha256(Path(inspect.getfile(m))) for m in modules)
     return {"kind": "tour", "world": asdict(world), "start": start, "code": code}
 
 

@@ -3,8 +3,11 @@ tiny comparison end to end (files, cache, failures)."""
 
 from __future__ import annotations
 
+import importlib.machinery
 import json
 import math
+import sys
+import types
 from pathlib import Path
 
 import numpy as np
@@ -115,11 +118,18 @@ def _tiny_policy(path, seed: int):
 @pytest.fixture
 def fake_tours(monkeypatch):
     """The reference tour's interface with fixed lengths (the real ones take
-    minutes a map; they have their own tests)."""
-    from curiosity_mapper import reference_tour
-
-    monkeypatch.setattr(reference_tour, "oracle_tour", lambda world, pose: {"length_m": 20.0})
-    monkeypatch.setattr(reference_tour, "lower_bound", lambda world, pose: {"length_m": 5.0})
+    a while a map and have their own tests); a stand-in module where the real
+    one is not installed."""
+    try:
+        from curiosity_mapper import reference_tour
+    except ImportError:
+        reference_tour = types.ModuleType("curiosity_mapper.reference_tour")
+        reference_tour.__spec__ = importlib.machinery.ModuleSpec(reference_tour.__name__, None)
+        reference_tour.__file__ = __file__
+        monkeypatch.setitem(sys.modules, reference_tour.__name__, reference_tour)
+    tour, bound = {"length_m": 20.0}, {"length_m": 5.0}
+    monkeypatch.setattr(reference_tour, "oracle_tour", lambda world, pose: tour, raising=False)
+    monkeypatch.setattr(reference_tour, "lower_bound", lambda world, pose: bound, raising=False)
 
 
 PROTOCOL = Protocol(poses="truth", max_actions=25)
