@@ -7,7 +7,8 @@ the path to 95 % (the metres driven when the map the goal is judged on first
 reached 0.95: what a run under a 0.95 goal drives, counted at its full length
 when it never got there) and the final completeness under the 0.99 goal.
 The choice per planner: the smallest total path to 95 % among the points with
-no crash and a mean completeness >= 97 %.
+no crash, a mean completeness >= 97 % and every run reaching 95 %. A run
+again merges into ``--out``: the planners not named keep their points.
 
     python experiments/tune_planners.py --flats 16 --out results/planners/tuning.json --freeze
 
@@ -38,7 +39,8 @@ GOAL, MARK = 0.99, 0.95
 GRIDS: dict[str, dict[str, list]] = {
     "nearest": {"min_frontier_size": [0.25, 0.5, 1.0], "replan_every": [2, 5]},
     "explore-lite": {"potential_scale": [1.0, 3.0, 10.0], "min_frontier_size": [0.5, 1.0]},
-    "distance-advantage": {"radius": [3.0, 6.0, 15.0], "candidates": [6, 12]},
+    # candidates 6 against 12 moved its path by 1-2 % (first sweep): 12 stays
+    "distance-advantage": {"radius": [3.0, 6.0, 15.0], "replan_every": [2, 5]},
     "info-gain": {"decay": [0.1, 0.25, 0.5, 1.0], "min_frontier_size": [0.5]},
     "tsp": {"max_nodes": [6, 12, 24], "min_frontier_size": [0.5, 1.0]},
 }
@@ -97,9 +99,15 @@ def summarise(rows: list[dict]) -> dict:
 
 
 def choose(summaries: list[dict]) -> dict:
-    """The shortest total path to 95 % among the safe, complete points (else
-    the fewest crashes, then the highest completeness)."""
-    ok = [s for s in summaries if s["crashes"] == 0 and s["completeness_mean"] >= 0.97]
+    """The shortest total path to 95 % among the safe, complete points: no
+    crash, mean completeness >= 97 %, and every run reached 95 % (a run that
+    gave up early would count at its short full length); else the fewest
+    crashes, then the highest completeness."""
+    ok = [
+        s
+        for s in summaries
+        if s["crashes"] == 0 and s["completeness_mean"] >= 0.97 and s["reached_95"] == s["runs"]
+    ]
     if ok:
         return min(ok, key=lambda s: s["to_95_total_m"])
     return min(summaries, key=lambda s: (s["crashes"], -s["completeness_mean"]))
@@ -109,7 +117,8 @@ def freeze(name: str, best: dict, flats: int) -> Path:
     header = (
         f"{name}: frozen by experiments/tune_planners.py on flat:validation:{flats}\n"
         "(known poses, start 0, 0.99 goal, 500 actions): the grid point with the shortest\n"
-        "total path to 95 % among those with no crash and mean completeness >= 97 %\n"
+        "total path to 95 % among those with no crash, mean completeness >= 97 % and\n"
+        "every run reaching 95 %\n"
         f"({best['to_95_total_m']} m over {best['runs']} flats, completeness "
         f"{best['completeness_mean']}, {best['decision_ms_mean']} ms per decision)."
     )
@@ -138,18 +147,32 @@ def main() -> None:
             rows.append(row)
             print(f"[{k}/{len(jobs)} {time.time() - t0:.0f}s] {row}", file=sys.stderr)
     doc = {"flats": args.flats, "first_seed": args.first, "goal": GOAL, "mark": MARK}
-    doc["planners"] = {}
+    if args.out.is_file():  # keep the planners not run again now
+        old = json.loads(args.out.read_text())
+        if (old["flats"], old["first_seed"]) == (args.flats, args.first):
+            doc["planners"] = {k: v for k, v in old["planners"].items() if k not in names}
+            doc["runs"] = [r for r in old["runs"] if r["planner"] not in names]
+    doc.setdefault("planners", {})
     for name in names:
         sums = []
         for pt in points(name):
             mine = [r for r in rows if r["planner"] == name and r["params"] == pt]
             sums.append({"params": pt, **summarise(mine)})
         best = choose(sums)
-        doc["planners"][name] = {"grid": GRIDS[name], "points": sums, "chosen": best}
+        doc["planners"][name] = {
+            "grid": GRIDS[name],
+            "points": sums,
+            "chosen": best,
+            "sweep_s": round(time.time() - t0, 1),  # with the others run at the same time
+        }
+    for name, entry in doc["planners"].items():  # the kept ones, chosen by today's rule
+        entry["chosen"] = choose(entry["points"])
         if args.freeze:
-            print(f"{name}: {best} -> {freeze(name, best, args.flats)}", file=sys.stderr)
-    doc["runs"] = rows
-    doc["cpu_s"] = round(time.time() - t0, 1)
+            print(
+                f"{name}: {entry['chosen']} -> {freeze(name, entry['chosen'], args.flats)}",
+                file=sys.stderr,
+            )
+    doc["runs"] = doc.get("runs", []) + rows
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(doc, indent=1))
     print(json.dumps({n: d["chosen"] for n, d in doc["planners"].items()}))
