@@ -49,6 +49,9 @@ from curiosity_mapper.common.signing import WeightsVerifier
 from curiosity_mapper.common.transport import ZenohOptions, access_hint, open_session
 
 log = logging.getLogger("actor")
+# After SIGINT/SIGTERM the flush gets this long in all, learner or not: a stop
+# asked for must come within 5 s, also when the learner is gone.
+STOP_FLUSH_S = 2.0
 
 
 @dataclass
@@ -302,8 +305,12 @@ class ActorLoop:
         }
 
     def close(self, flush_timeout: float = 30.0) -> dict:
-        """Flush the sink, close the env, send the last status: the final report."""
-        flushed = self.sink.close(timeout=flush_timeout)
+        """Flush the sink, close the env, send the last status: the final report.
+        A stop asked for (a signal) flushes for at most ``STOP_FLUSH_S``; a spent
+        budget waits as long as acks keep coming."""
+        stopped = self.stop.is_set()
+        flushed = self.sink.close(timeout=flush_timeout, limit=STOP_FLUSH_S if stopped else None)
+        unacked = self.sink.unacked_transitions
         if self.recorder is not None:  # an episode cut by the budget: its file as far as it got
             self.recorder.close()
         self.env.close()
@@ -314,6 +321,9 @@ class ActorLoop:
             "env_steps": self.steps,
             "acked_transitions": self.sink.stats.acked_transitions,
             "flushed": flushed,
+            # env steps the learner never acknowledged: dropped with this process
+            "unacked_transitions": unacked,
+            "unacked_fate": "dropped" if unacked else "none",
             "policy_version": self.policy.version,
             "weight_swaps": self.swaps,
         }

@@ -162,7 +162,7 @@ class QueueTransitionSink(BatchedSink):
         self.stats.acked_batches += 1
         self.stats.acked_transitions += n
 
-    def close(self, timeout: float = 0.0) -> bool:
+    def close(self, timeout: float = 0.0, limit: float | None = None) -> bool:
         self.flush()
         self.out.put(self.batches.leaving())
         return True
@@ -221,21 +221,28 @@ class TransitionSender(BatchedSink):
         with self._cv:
             return len(self._queue)
 
-    def drain(self, timeout: float) -> bool:
-        """Flush and wait until every batch is acknowledged. Gives up only after
-        ``timeout`` seconds without a single acknowledgement: a learner that
-        holds acks back to pace the actors is still making progress."""
-        self.flush()
-        self._say_leaving()
+    @property
+    def unacked_transitions(self) -> int:
         with self._cv:
-            left, deadline = len(self._queue), time.monotonic() + timeout
+            return sum(n for _, _, n in self._queue)
+
+    def drain(self, timeout: float, limit: float | None = None) -> bool:
+        """Flush and wait until every batch is acknowledged. Gives up after
+        ``timeout`` seconds without a single acknowledgement (a learner that
+        holds acks back to pace the actors is still making progress), or after
+        ``limit`` seconds in all."""
+        end = time.monotonic() + limit if limit is not None else float("inf")
+        self.flush()
+        self._say_leaving(min(2.0, max(end - time.monotonic(), 0.1)))
+        with self._cv:
+            left, deadline = len(self._queue), min(time.monotonic() + timeout, end)
             while self._queue and time.monotonic() < deadline:
                 self._cv.wait(0.1)
                 if len(self._queue) < left:
-                    left, deadline = len(self._queue), time.monotonic() + timeout
+                    left, deadline = len(self._queue), min(time.monotonic() + timeout, end)
             return not self._queue
 
-    def _say_leaving(self) -> None:
+    def _say_leaving(self, timeout: float = 2.0) -> None:
         """Tell the learner this incarnation only flushes now (best effort:
         without it the flush is merely paced)."""
         if self._said_leaving:
@@ -243,19 +250,28 @@ class TransitionSender(BatchedSink):
         self._said_leaving = True
         payload = self.batches.leaving()
         try:
-            for _ in self.session.get(self.key, payload=payload, timeout=2.0):
+            for _ in self.session.get(self.key, payload=payload, timeout=timeout):
                 pass
         except zenoh.ZError as exc:
             log.warning("%s: could not tell the learner it is leaving: %s", self.actor_id, exc)
 
-    def close(self, timeout: float = 10.0) -> bool:
-        done = self.drain(timeout)
+    def close(self, timeout: float = 10.0, limit: float | None = None) -> bool:
+        """Drain (see :meth:`drain`), then stop the sender thread. Batches
+        still unacknowledged are dropped with this process (not spooled): the
+        learner never acknowledged them, so it promised nothing about them."""
+        done = self.drain(timeout, limit)
         self._stop.set()
         with self._cv:
             self._cv.notify_all()
-        self._thread.join(timeout=5.0)
+        self._thread.join(timeout=0.5 if limit is not None else 5.0)
         if not done:
-            log.warning("%s: %d batches were never acknowledged", self.actor_id, self.unacked)
+            log.warning(
+                "%s: stopping with %d batches (%d env steps) the learner never acknowledged: "
+                "dropped, not spooled",
+                self.actor_id,
+                self.unacked,
+                self.unacked_transitions,
+            )
         return done
 
     # -- sender thread -------------------------------------------------------------
@@ -272,10 +288,15 @@ class TransitionSender(BatchedSink):
             for seq, payload, _ in pending:
                 if seq not in in_flight:
                     in_flight[seq] = (self._send(payload), time.monotonic())
-            progressed = False
+            progressed = retried = False
             for seq, _payload, n in pending:
-                handler, _sent = in_flight[seq]
+                handler, sent = in_flight[seq]
                 outcome = self._poll(handler)
+                if outcome is None and time.monotonic() - sent > self.ack_timeout + 1.0:
+                    # Past its timeout and still open: a query to a learner killed
+                    # mid-answer was seen to stay open for good (the actor then
+                    # waited forever on a full queue). Ask again.
+                    outcome = "retry"
                 if outcome is None:
                     continue
                 progressed = True
@@ -288,9 +309,14 @@ class TransitionSender(BatchedSink):
                     self._pop(seq, 0)
                 else:  # no answer: send it again
                     self.stats.resends += 1
-                    time.sleep(backoff)
-                    backoff = min(backoff * 2, 2.0)
-            if not progressed:
+                    retried = True
+            if retried:
+                # One wait a pass, not one per batch: a window of batches to a
+                # killed learner, each sleeping its own backoff, took up to 16 s
+                # to be sent again to the learner that replaced it.
+                time.sleep(backoff)
+                backoff = min(backoff * 2, 2.0)
+            elif not progressed:
                 time.sleep(0.0005)
 
     def _send(self, payload: bytes):
@@ -307,7 +333,10 @@ class TransitionSender(BatchedSink):
             return None
         if reply.ok is None:
             try:
-                reason = decode(reply.err.payload, expect="error")["reason"]
+                msg = decode(reply.err.payload, expect=("error", "resend"))
+                if msg.kind == "resend":  # an earlier batch is still on its way
+                    return "retry"
+                reason = msg["reason"]
             except CodecError:
                 # Not the learner's refusal but the network's (e.g. no route to
                 # the queryable any more): keep the batch and try again.

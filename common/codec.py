@@ -183,6 +183,14 @@ SCHEMAS: dict[str, dict[str, Field]] = {
         "duplicate": scalar("bool"),
         "received": scalar("int"),  # transitions from this actor so far
     },
+    # The learner takes each actor's batches in order: one that came before an
+    # earlier one is answered with this (as an error reply, which a sender that
+    # does not know this kind also sends again) and neither inserted nor acked.
+    "resend": {
+        "actor": scalar("str"),
+        "seq": scalar("int"),
+        "expected": scalar("int"),  # the sequence number the learner waits for
+    },
     # -- learner -> actors -------------------------------------------------------------
     "weights": {
         "version": scalar("int"),

@@ -117,12 +117,19 @@ class TransitionSink(abc.ABC):
         """A finished episode's summary, delivered with the transitions."""
 
     @abc.abstractmethod
-    def close(self, timeout: float) -> bool:
-        """Deliver what is pending; True when nothing was left undelivered."""
+    def close(self, timeout: float, limit: float | None = None) -> bool:
+        """Deliver what is pending; True when nothing was left undelivered.
+        ``timeout``: give up after that long without progress; ``limit``:
+        after that long in all (a stop asked for by a signal)."""
 
     @property
     def unacked(self) -> int:
         """Batches handed over but not yet acknowledged."""
+        return 0
+
+    @property
+    def unacked_transitions(self) -> int:
+        """The env steps in those batches."""
         return 0
 
 

@@ -1,13 +1,19 @@
 """The learner's side of transition delivery: validate, de-duplicate, insert, ack.
 
-Per actor it tracks the next expected batch sequence number: an older number
-is a resend of something already inserted (acknowledged again, not inserted);
-a newer one means batches went missing (counted as a gap, then accepted).
-With a write-ahead log (learner/wal.py) every accepted batch is appended to
-it before it is inserted, and its ack waits for the log's sync; a gap is
-then on the wire, never the learner's own loss. A learner resumed without a
-log counts the batches that it had acknowledged and lost as ``lost``, apart
-from the gaps.
+Per actor it tracks the next expected batch sequence number and takes the
+batches in that order: an older number is a resend of something already
+inserted (acknowledged again, not inserted); a newer one came before an
+earlier batch that is still on its way (a resend to a restarted learner
+overtaken by a fresh batch): it is answered with ``resend`` and taken when
+its turn comes. (Accepting it and counting a gap, as this did before, turned
+the late batch into a 'duplicate' that was acknowledged and never inserted.)
+A batch refused at its turn takes its number with it, so the next can follow.
+
+With a write-ahead log (learner/wal.py) every batch that takes a number is
+appended to it first, and its ack waits for the log's sync. A learner resumed
+without a log skips the numbers it had acknowledged and lost, and counts them
+as ``lost``: its own loss, apart from ``gaps`` (batches skipped on the wire,
+which in-order delivery leaves at 0).
 Every refusal says why and is counted; a refused batch never touches the
 replay buffer. Accepted steps go through the actor's n-step window
 (learner/nstep.py) on their way in: with n > 1 a step reaches the replay once
@@ -45,6 +51,8 @@ class ActorLedger:
     duplicates: int = 0
     gaps: int = 0  # batches that never arrived (lost on the wire)
     lost: int = 0  # batches acknowledged, then lost by a learner resumed without a log
+    early: int = 0  # batches that came before an earlier one: told to come again
+    refused: int = 0  # batches refused at their turn (their numbers are used up)
     ordinal: int = -1  # this actor's number in the replay's origin column
     unlogged_resume: bool = False  # resumed without a log: the next gap is the learner's
     last_version: int = -1
@@ -58,6 +66,15 @@ class IngestStats:
     rejected: int = 0
     last_rejection: str = ""
     actors: dict[str, ActorLedger] = field(default_factory=lambda: defaultdict(ActorLedger))
+
+
+class Early(Exception):
+    """A batch that came before an earlier one of its actor: answered with
+    ``reply`` (a ``resend``), neither inserted nor acknowledged."""
+
+    def __init__(self, reply: bytes) -> None:
+        super().__init__("early batch")
+        self.reply = reply
 
 
 class Ingest:
@@ -110,6 +127,8 @@ class Ingest:
             if msg.kind == "leaving":
                 return True, self._leaving(msg)
             reply = self._insert(msg)
+        except Early as early:
+            return False, early.reply
         except (CodecError, ValueError) as exc:
             return False, self._refuse(exc)
         if sync:
@@ -135,8 +154,13 @@ class Ingest:
             )
         try:
             self._insert(msg, log_it=False)
-        except (CodecError, ValueError) as exc:
-            raise ConfigError(f"{where}: a logged batch is refused now: {exc}") from exc
+        except Early as exc:
+            raise ConfigError(
+                f"{where}: batch {msg['seq']} of actor {msg['actor']} is out of order in "
+                "the log: it does not follow the checkpoint resumed from"
+            ) from exc
+        except (CodecError, ValueError):
+            return 0  # refused when it came, refused again: it took its number
         return len(msg["reward"])
 
     def may_pace(self, msg) -> bool:
@@ -173,7 +197,11 @@ class Ingest:
 
     def _insert(self, msg, log_it: bool = True) -> bytes:
         actor = check_id(msg["actor"], "actor id")
-        end, episodes = self._checked(msg, actor)
+        try:
+            end, episodes = self._checked(msg, actor)
+        except ValueError:
+            self._refused_in_turn(msg, actor, log_it)
+            raise
         obs, nxt = msg["obs"], msg["next_obs"]
         act, rew, term = msg["action"], msg["reward"], msg["terminated"]
         n, seq = len(rew), msg["seq"]
@@ -185,7 +213,9 @@ class Ingest:
                 ledger.duplicates += 1
                 return encode("ack", actor=actor, seq=seq, duplicate=True, received=ledger.received)
             if seq > ledger.next_seq:
-                self._gap(ledger, actor, seq)
+                if not ledger.unlogged_resume:
+                    self._early(ledger, actor, seq)
+                self._lost(ledger, actor, seq)
                 # the steps on either side of a gap are not consecutive: no return spans it
                 self._flush_window(ledger)
             ledger.unlogged_resume = False
@@ -250,26 +280,48 @@ class Ingest:
             raise ValueError(f"negative sequence number {msg['seq']}")
         return end, episodes
 
-    def _gap(self, ledger: ActorLedger, actor: str, seq: int) -> None:
-        """Batches before ``seq`` never came in (the lock held)."""
+    def _early(self, ledger: ActorLedger, actor: str, seq: int) -> None:
+        """Batch ``seq`` came before ``next_seq`` (the lock held): it waits its turn."""
+        if not ledger.early:
+            log.warning(
+                "actor %s: batch %d came before batch %d, which is still on its way: "
+                "asked to send it again (later ones of this actor are only counted)",
+                actor, seq, ledger.next_seq,
+            )  # fmt: skip
+        ledger.early += 1
+        raise Early(encode("resend", actor=actor, seq=seq, expected=ledger.next_seq))
+
+    def _lost(self, ledger: ActorLedger, actor: str, seq: int) -> None:
+        """A learner resumed without a write-ahead log acknowledged the batches
+        before ``seq`` and lost them with its restart (the lock held)."""
         missing = seq - ledger.next_seq
-        if ledger.unlogged_resume:
-            # This learner acknowledged them, was killed and resumed without a
-            # write-ahead log: its own loss, not the network's.
-            ledger.lost += missing
-            log.warning(
-                "actor %s: %d acknowledged batches (%d..%d) were lost with the learner's "
-                "restart (no write-ahead log)",
-                actor, missing, ledger.next_seq, seq - 1,
-            )  # fmt: skip
-            return
-        if not ledger.gaps:
-            log.warning(
-                "actor %s: batches %d..%d never arrived (lost on the way; later gaps of "
-                "this actor are only counted)",
-                actor, ledger.next_seq, seq - 1,
-            )  # fmt: skip
-        ledger.gaps += missing
+        ledger.lost += missing
+        log.warning(
+            "actor %s: %d acknowledged batches (%d..%d) were lost with the learner's "
+            "restart (no write-ahead log)",
+            actor, missing, ledger.next_seq, seq - 1,
+        )  # fmt: skip
+
+    def _refused_in_turn(self, msg, actor: str, log_it: bool) -> None:
+        """A batch refused at its turn uses its number up (its actor drops it
+        and goes on with the next), on record like an accepted one."""
+        with self._lock:
+            ledger = self.stats.actors.get(actor)
+            if ledger is None or msg["seq"] < 0:
+                return
+            if ledger.incarnation != msg["incarnation"]:
+                if msg["seq"] != 0:
+                    return
+                try:
+                    self._new_incarnation(ledger, actor, msg["incarnation"])
+                except ValueError:
+                    return
+            if msg["seq"] != ledger.next_seq:
+                return
+            if log_it and self.wal is not None:
+                self.wal.append(msg.raw)
+            ledger.next_seq += 1
+            ledger.refused += 1
 
     def _new_incarnation(self, ledger: ActorLedger, actor: str, incarnation) -> None:
         """A batch from another process under this id (the lock held): a restarted
@@ -316,6 +368,8 @@ class Ingest:
                         "duplicates": l.duplicates,
                         "gaps": l.gaps,
                         "lost": l.lost,
+                        "early": l.early,
+                        "refused": l.refused,
                         "policy_version": l.last_version,
                         "max_lag": l.max_lag,
                     }
@@ -335,11 +389,13 @@ class Ingest:
                 ledger.incarnation = d.get("incarnation", "")
                 ledger.gaps, ledger.lost = d.get("gaps", 0), d.get("lost", 0)
                 ledger.duplicates = d.get("duplicates", 0)
+                ledger.early, ledger.refused = d.get("early", 0), d.get("refused", 0)
                 ledger.ordinal = d.get("ordinal", -1)
                 ledger.unlogged_resume = not logged
                 if d.get("window"):
                     ledger.window = NStepWindow(self.n_step, self.gamma)
                     ledger.window.restore(d["window"])
+            self.episodes = list(snapshot.get("episodes_pending", [])) + self.episodes
 
 
 def ledger_state(ingest: Ingest, also=lambda: None) -> tuple[dict, object]:
@@ -357,5 +413,8 @@ def ledger_state(ingest: Ingest, also=lambda: None) -> tuple[dict, object]:
                 ordinal=l.ordinal,
                 window=l.window.state() if l.window is not None else [],
             )
+        # Episode summaries that came in but are not in the metrics yet: the
+        # checkpoint covers their batches, so the log will not bring them back.
+        snap["episodes_pending"] = list(ingest.episodes)
         extra = also()
     return snap, extra

@@ -239,7 +239,9 @@ class Learner:
             actors = found[0].get("ingest", {}).get("actors", {})
             from_checkpoint = int(sum(d["received"] for d in actors.values()))
         from_log = sum(self.ingest.replay_logged(payload, str(path)) for path, payload in logged)
+        per_actor = self.ingest.snapshot()["actors"] if self.ingest is not None else {}
         self.restored = {
+            "per_actor": {a: d["received"] for a, d in per_actor.items()},
             "checkpoint": str(found[1]) if found is not None else None,
             "from_checkpoint": from_checkpoint,
             "from_log": int(from_log),
@@ -248,6 +250,7 @@ class Learner:
             "torn_tail": info.get("torn", ""),
             "durable": self.durable,
         }
+        log.info("restored per actor: %s", json.dumps(self.restored["per_actor"]))
         if found is None and not logged:
             log.info("--resume: nothing acknowledged on record under %s: starting empty", self.out)
             return

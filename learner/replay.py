@@ -10,7 +10,9 @@ Given a folder, the columns are memory-mapped ``.npy`` files there (sparse
 until written). Each checkpoint flushes them and stores :meth:`state` (the
 write cursor, the counts, the sampling RNG); a resumed learner reopens the
 files and restores that state, so it goes on with the transitions it had at
-the checkpoint. A kill -9 loses only what arrived after it.
+the checkpoint; the write-ahead log (learner/wal.py) brings back what was
+acknowledged after it. The ``origin`` column says which actor step each row
+is (learner/ingest.py numbers them).
 """
 
 from __future__ import annotations

@@ -133,13 +133,28 @@ def test_ingest_assembles_n_step_returns_and_flushes_on_restart_and_stop():
     assert ingest.snapshot()["actors"]["a0"]["received"] == 6  # one-step steps, all in
 
 
+def test_a_batch_that_overtook_an_earlier_one_waits_its_turn():
+    replay = ReplayBuffer(100, OBS, gamma=0.5)
+    ingest = Ingest(replay, OBS, n_step=3, gamma=0.5)
+    assert ingest.handle(batch(0, [1, 2], [0, 0]))[0]
+    ok, reply = ingest.handle(batch(2, [4], [0]))  # batch 1 is still on its way
+    assert not ok and decode(reply, expect="resend")["expected"] == 1
+    assert ingest.handle(batch(1, [8], [0]))[0] and ingest.handle(batch(2, [4], [0]))[0]
+    ledger = ingest.snapshot()["actors"]["a0"]
+    assert (ledger["received"], ledger["early"], ledger["gaps"], ledger["duplicates"]) == (
+        4, 1, 0, 0,
+    )  # fmt: skip
+    assert replay.inserted == 2 and ingest.flush() == 2
+
+
 def test_no_n_step_return_spans_a_sequence_gap():
     replay = ReplayBuffer(100, OBS, gamma=0.5)
     ingest = Ingest(replay, OBS, n_step=3, gamma=0.5)
     assert ingest.handle(batch(0, [1, 2], [0, 0]))[0]
     assert replay.inserted == 0
-    assert ingest.handle(batch(2, [4], [0]))[0]  # batch 1 never came
-    assert ingest.snapshot()["actors"]["a0"]["gaps"] == 1
+    ingest.stats.actors["a0"].unlogged_resume = True  # resumed without its log: 1 was lost
+    assert ingest.handle(batch(2, [4], [0]))[0]
+    assert ingest.snapshot()["actors"]["a0"]["lost"] == 1
     np.testing.assert_allclose(replay.reward[:2], [1 + 0.5 * 2, 2])  # stopped at the gap
     assert replay.inserted == 2 and ingest.flush() == 1 and replay.reward[2] == 4
 
