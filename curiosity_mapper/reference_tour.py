@@ -79,6 +79,8 @@ LIDAR_RANGE = LidarConfig().max_range
 ROBOT_RADIUS = RobotConfig().radius
 OCTILE_EXCESS = 1.0 / math.cos(math.pi / 8.0)  # the most an 8-neighbour path exceeds a line
 TOUR_SOLUTIONS = 2000  # guided local search stops after this many solutions (deterministic)
+GAIN_PER_METRE_DETOURS = (0.5, 2.0)  # the other greedy covers tried; the shortest tour kept
+SWAP_PASSES = 5  # rounds of moving viewpoints along the tour, each re-solved
 SWEEP_BAND = 512  # viewpoints the lower bound visits in space order at a time (speed only)
 _CACHE: dict[tuple, dict] = {}
 
@@ -186,29 +188,88 @@ def _oracle_tour(world: World, start_pose, coverage: float, spacing: float) -> d
     allowed = _collision_free(world)
     dist = _path_metres(world, allowed, start)
     vy, vx = _lattice(world, np.isfinite(dist) & allowed, spacing)
-    seen = sight_matrix(world.solid, vy, vx, ty, tx, _range_cells(world)).astype(bool)
-    from_start = sight_matrix(
-        world.solid, np.array([start[0]]), np.array([start[1]]), ty, tx, _range_cells(world)
-    )[0].astype(bool)
-    chosen = _greedy_cover(seen, from_start, math.ceil(coverage * len(ty)))
-    covered = from_start | seen[chosen].any(axis=0) if chosen else from_start
-    nodes = [start] + [(int(vy[j]), int(vx[j])) for j in chosen]
-    metres = _distance_matrix(world, allowed, nodes)
-    order = _open_tour(metres)
+    reach = _range_cells(world)
+    seen = sight_matrix(world.solid, vy, vx, ty, tx, reach).astype(bool)
+    sy, sx = np.array([start[0]]), np.array([start[1]])
+    from_start = sight_matrix(world.solid, sy, sx, ty, tx, reach)[0].astype(bool)
+    need = math.ceil(coverage * len(ty))
+    fields = _LatticeMetres(world, allowed, vy, vx, dist)
+    tours = []
+    for detour in (None, *GAIN_PER_METRE_DETOURS):
+        order = _solve(fields, _greedy_cover(seen, from_start, need, fields, detour))
+        for _ in range(SWAP_PASSES):
+            if not _swap_pass(seen, from_start, need, fields, order):
+                break
+            chosen = _drop_redundant(seen, from_start, list(dict.fromkeys(order)), need)
+            order = _solve(fields, chosen)
+        tours.append((fields.length(order), order))
+    order = min(tours, key=lambda t: t[0])[1]  # the first of equals
+    covered = from_start | seen[order].any(axis=0)
+    cells = [start] + [(int(vy[j]), int(vx[j])) for j in order]
     ox, oy = world.origin
+    res = world.resolution
     return {
-        "length_m": float(sum(metres[a, b] for a, b in zip(order, order[1:], strict=False))),
-        "viewpoints": len(chosen),
+        "length_m": fields.length(order),
+        "viewpoints": len(order),
         "coverage": float(covered.mean()),
-        "waypoints": [
-            [
-                ox + (nodes[i][1] + 0.5) * world.resolution,
-                oy + (nodes[i][0] + 0.5) * world.resolution,
-            ]
-            for i in order
-        ],
+        "waypoints": [[ox + (c[1] + 0.5) * res, oy + (c[0] + 0.5) * res] for c in cells],
         "seconds": time.perf_counter() - t0,
     }
+
+
+class _LatticeMetres:
+    """Path metres from the start (-1) or a viewpoint to every viewpoint, one
+    Dijkstra per viewpoint asked for, kept."""
+
+    def __init__(self, world, allowed, vy, vx, from_start) -> None:
+        self.world, self.allowed, self.vy, self.vx = world, allowed, vy, vx
+        self._rows = {-1: from_start[vy, vx]}
+
+    def __call__(self, j: int) -> np.ndarray:
+        if j not in self._rows:
+            cell = (int(self.vy[j]), int(self.vx[j]))
+            self._rows[j] = _path_metres(self.world, self.allowed, cell)[self.vy, self.vx]
+        return self._rows[j]
+
+    def between(self, a: int, b: int) -> float:
+        """One metric whichever way it was measured (the start's cell is
+        allowed whatever its clearance, so the two ways may differ there)."""
+        if a == -1 or b == -1:
+            return float(self(-1)[b if a == -1 else a])
+        return float(max(self(a)[b], self(b)[a]))
+
+    def length(self, order: list[int]) -> float:
+        """The open tour's metres: the start, then ``order``."""
+        stops = [-1, *order]
+        return sum(self.between(a, b) for a, b in zip(stops, stops[1:], strict=False))
+
+
+def _solve(fields: _LatticeMetres, chosen: list[int]) -> list[int]:
+    """The chosen viewpoints in the order of OR-Tools' open tour from the start."""
+    stops = [-1, *chosen]
+    metres = np.array([[fields.between(a, b) for b in stops] for a in stops])
+    return [chosen[i - 1] for i in _open_tour(metres)[1:]]
+
+
+def _swap_pass(seen, from_start, need, fields, order: list[int]) -> bool:
+    """In tour order, move each viewpoint to the one that keeps the coverage
+    and makes the legs to its tour neighbours shortest; True if any moved."""
+    counts = from_start.astype(np.int64) + seen[order].sum(axis=0)
+    target = min(need, int((counts > 0).sum()))
+    moved = False
+    for p, j in enumerate(order):
+        base = counts - seen[j]
+        missing = target - int((base > 0).sum())
+        legs = fields(order[p - 1] if p else -1).copy()
+        if p + 1 < len(order):
+            legs += fields(order[p + 1])
+        legs[seen[:, base == 0].sum(axis=1) < missing] = np.inf
+        best = int(np.argmin(legs))  # the first of equals: deterministic
+        if legs[best] < legs[j] - 1e-6:
+            order[p] = best
+            counts = base + seen[best]
+            moved = True
+    return moved
 
 
 def _lattice(world: World, ok: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
@@ -220,37 +281,38 @@ def _lattice(world: World, ok: np.ndarray, spacing: float) -> tuple[np.ndarray, 
     return vy.astype(np.int64), vx.astype(np.int64)
 
 
-def _greedy_cover(seen: np.ndarray, already: np.ndarray, need: int) -> list[int]:
+def _greedy_cover(seen, already, need: int, fields=None, detour=None) -> list[int]:
     """Greedy set cover: viewpoint indices (rows of ``seen``) until ``need``
-    targets are covered or nothing is gained; then the redundant ones dropped."""
+    targets are covered or nothing is gained; then the redundant ones dropped.
+    Each step takes the most new cells or, with ``detour`` (metres), the most
+    new cells per (path metres to the nearest stop so far + ``detour``)."""
     covered = already.copy()
     gains = seen[:, ~covered].sum(axis=1)
     chosen: list[int] = []
+    nearest = fields(-1).copy() if detour is not None else None
     while covered.sum() < need and len(gains) and gains.max() > 0:
-        best = int(np.argmax(gains))  # the first of equals: deterministic
+        score = gains if detour is None else gains / (nearest + detour)
+        best = int(np.argmax(score))  # the first of equals: deterministic
+        if detour is not None:
+            nearest = np.minimum(nearest, fields(best))
         new = seen[best] & ~covered
         covered |= new
         gains -= seen[:, new].sum(axis=1)
         chosen.append(best)
-    target = min(need, int(covered.sum()))
+    return _drop_redundant(seen, already, chosen, need)
+
+
+def _drop_redundant(seen, already, chosen: list[int], need: int) -> list[int]:
+    """Last first, drop every viewpoint whose removal keeps the coverage."""
     counts = seen[chosen].sum(axis=0) + already
-    for j in reversed(list(chosen)):
+    target = min(need, int((counts > 0).sum()))
+    kept = list(chosen)
+    for j in reversed(chosen):
         drop = counts - seen[j]
         if int((drop > 0).sum()) >= target:
             counts = drop
-            chosen.remove(j)
-    return chosen
-
-
-def _distance_matrix(world: World, allowed: np.ndarray, nodes: list) -> np.ndarray:
-    """Path metres between every pair of nodes (one Dijkstra per node)."""
-    n = len(nodes)
-    out = np.zeros((n, n))
-    rows = np.array([p[0] for p in nodes])
-    cols = np.array([p[1] for p in nodes])
-    for i, node in enumerate(nodes):
-        out[i] = _path_metres(world, allowed, node)[rows, cols]
-    return np.maximum(out, out.T)  # one metric whichever way it was measured
+            kept.remove(j)
+    return kept
 
 
 def _open_tour(metres: np.ndarray) -> list[int]:
