@@ -23,16 +23,21 @@ that sees ``coverage`` (95 %) of the footprint, not an optimum:
    robot's disk (``RobotConfig.radius``, 0.15 m), centred on the cell, touches
    no wall (the simulator's own collision test) and which the robot can reach
    from the start through such cells; the start itself sees for free;
-2. greedy cover: the viewpoint that sees the most cells not yet seen is added
-   (ties: the lowest lattice index) until ``coverage`` is seen or nothing is
-   gained; then, last added first, every viewpoint whose removal keeps the
-   coverage is dropped;
-3. an open tour from the start over the chosen viewpoints, by OR-Tools'
-   routing solver (guided local search, a fixed number of solutions, so the
-   result does not depend on the machine's speed) on 8-neighbour Dijkstra path
-   lengths through the collision-free cells (a dummy end node at zero cost from
-   everywhere leaves the tour open). ``length_m`` sums those path lengths: a
-   path the robot could drive, so a feasible way to see ``coverage``.
+2. greedy covers: viewpoints are added, the one that sees the most cells not
+   yet seen first (ties: the lowest lattice index), until ``coverage`` is seen
+   or nothing is gained; then, last added first, every viewpoint whose removal
+   keeps the coverage is dropped. Beside this cover, two more rank by new
+   cells per (path metres to the nearest stop so far + 0.5 m, resp. 2 m);
+3. each cover is joined by an open tour from the start with OR-Tools' routing
+   solver (guided local search stopped after a fixed number of solutions, so
+   the result does not depend on the machine's speed; a dummy end node at
+   zero cost from everywhere leaves the tour open), over 8-neighbour Dijkstra
+   path lengths through the collision-free cells. Then, up to 5 rounds: in
+   tour order each viewpoint moves to the lattice cell that keeps the coverage
+   and makes the legs to its tour neighbours shortest, redundant ones are
+   dropped, and the tour is solved again. The shortest of the three tours is
+   returned. ``length_m`` sums its path lengths: a path the robot could drive,
+   so a feasible way to see ``coverage``, but no optimum.
 
 :func:`lower_bound` -- no path that sees ``coverage`` of the footprint (under
 the sensor model above) is shorter. For each footprint cell take the path
