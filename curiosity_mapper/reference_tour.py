@@ -114,7 +114,8 @@ def lower_bound(world: World, start_pose, coverage: float = 0.95) -> dict:
     """The ``coverage`` quantile of the path distance to the nearest cell that
     sees each footprint cell (a lower bound on any path that sees ``coverage``).
 
-    Returns ``length_m`` (metres) and ``seconds``."""
+    Returns ``length_m`` (metres; inf when no reachable cell sees that much)
+    and ``seconds``."""
     key = ("bound", world_digest(world), *_xy(start_pose), float(coverage))
     if key not in _CACHE:
         _CACHE[key] = _lower_bound(world, start_pose, coverage)
