@@ -96,6 +96,8 @@ def planner_digest(name: str) -> str:
 
 
 __all__ = [
+    "ALIASES",
+    "FROZEN_DIR",
     "PLANNERS",
     "FrontierPlanner",
     "PlannerConfig",
