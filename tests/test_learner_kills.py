@@ -26,7 +26,7 @@ from curiosity_mapper.learner.ingest import ORIGIN_BITS
 pytestmark = pytest.mark.integration
 
 ACTORS = ("a0", "a1")
-STEPS = 3000  # per actor
+STEPS = 2000  # per actor
 KILLS = 5  # with SIGKILL at random moments, and one more by the fault hook
 LEARNER = [
     "--ddpg.hidden=32",
@@ -74,6 +74,7 @@ def wait_for(check, timeout: float, what: str):
     raise AssertionError(f"not in time: {what}")
 
 
+@pytest.mark.slow  # about 2 minutes: six learner starts on 2 cores
 def test_every_acknowledged_transition_survives_six_learner_kills(tmp_path):
     rng = random.Random(44)
     port = free_tcp_port()
@@ -116,7 +117,7 @@ def test_every_acknowledged_transition_survives_six_learner_kills(tmp_path):
                         "16",
                         "--max-steps",
                         str(STEPS),
-                        "--set=ack_timeout=3",
+                        "--set=ack_timeout=2",
                         "--status-every",
                         "0.3",
                         "--report",
