@@ -83,7 +83,7 @@ from curiosity_mapper.common.world import FREE, World, WorldError, dilate8, floo
 LIDAR_RANGE = LidarConfig().max_range
 ROBOT_RADIUS = RobotConfig().radius
 OCTILE_EXCESS = 1.0 / math.cos(math.pi / 8.0)  # the most an 8-neighbour path exceeds a line
-TOUR_SOLUTIONS = 2000  # guided local search stops after this many solutions (deterministic)
+TOUR_SOLUTIONS = 200  # guided local search stops after this many solutions (deterministic)
 GAIN_PER_METRE_DETOURS = (0.5, 2.0)  # the other greedy covers tried; the shortest tour kept
 SWAP_PASSES = 5  # rounds of moving viewpoints along the tour, each re-solved
 SWEEP_BAND = 512  # viewpoints the lower bound visits in space order at a time (speed only)
