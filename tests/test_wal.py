@@ -157,3 +157,13 @@ def test_a_fresh_start_on_a_logged_run_is_refused(tmp_path):
     Learner(config(tmp_path), SPEC).ingest.handle(sent[0])
     with pytest.raises(ConfigError, match="pass --resume"):
         Learner(config(tmp_path), SPEC)
+
+
+def test_resume_refuses_when_every_checkpoint_is_unreadable(tmp_path):
+    sent, _ = batches("a0", 1, seed=9)
+    learner = Learner(config(tmp_path), SPEC)
+    learner.ingest.handle(sent[0])
+    path = learner.checkpoint()
+    path.write_bytes(b"torn")
+    with pytest.raises(ConfigError, match="no readable checkpoint"):
+        Learner(config(tmp_path, resume=True))
