@@ -157,7 +157,7 @@ def _collision_free(world: World) -> np.ndarray:
     ox, oy = world.origin
     res = world.resolution
     ok = np.zeros(world.shape, dtype=bool)
-    # Only cells a cell-and-a-bit clear of walls need the exact disk test.
+    # A centre nearer a wall-cell centre than the radius collides: no test needed.
     near = wall_distance(world.solid, res, 8) >= ROBOT_RADIUS
     for iy, ix in zip(*np.nonzero(near), strict=True):
         ok[iy, ix] = not disk_collides(
