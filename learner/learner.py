@@ -178,21 +178,7 @@ class Learner:
             spec = _flag_spec(cfg)
         found, logged, info = None, [], {}
         if cfg.resume:
-            found = load_latest(self.out)
-            if found is None and latest_checkpoint(self.out) is not None:
-                raise ConfigError(
-                    f"--resume: no readable checkpoint under {self.out} (each one is damaged): "
-                    "what they held was acknowledged; refusing to start on less"
-                )
-            if found is not None:
-                saved = EnvironmentSpec.from_meta(found[0]["meta"])
-                if spec is not None:
-                    saved.check(spec, f"the checkpoint in {self.out}", "the given spec")
-                spec = saved
-            if self.durable:
-                logged, info = self._read_log(found)
-                if spec is None and logged:
-                    spec = _logged_spec(logged[0])
+            spec, found, logged, info = self._on_record(spec)
         if spec is not None:
             self._build(spec)
         if found is not None:
@@ -208,6 +194,30 @@ class Learner:
         return self.spec is not None
 
     # -- the write-ahead log -------------------------------------------------------------
+
+    def _on_record(self, spec: EnvironmentSpec | None) -> tuple:
+        """What --resume goes on from: (spec, newest readable checkpoint or
+        None, the logged batches after it, what the log scan found)."""
+        found = load_latest(self.out)
+        if found is None and latest_checkpoint(self.out) is not None:
+            raise ConfigError(
+                f"--resume: no readable checkpoint under {self.out} (each one is damaged): "
+                "what they held was acknowledged; refusing to start on less"
+            )
+        if found is None and not self.durable and run_on_record(self.out):
+            raise ConfigError(
+                f"--resume: no readable checkpoint under {self.out}, and without the "
+                "write-ahead log (replay.durable off) nothing else holds what was acknowledged"
+            )
+        if found is not None:
+            saved = EnvironmentSpec.from_meta(found[0]["meta"])
+            if spec is not None:
+                saved.check(spec, f"the checkpoint in {self.out}", "the given spec")
+            spec = saved
+        logged, info = self._read_log(found) if self.durable else ([], {})
+        if spec is None and logged:
+            spec = _logged_spec(logged[0])
+        return spec, found, logged, info
 
     def _read_log(self, found) -> tuple[list, dict]:
         """The logged batches after the checkpoint (all of them without one)."""
