@@ -306,9 +306,9 @@ class Ingest:
         """A batch refused at its turn uses its number up (its actor drops it
         and goes on with the next), on record like an accepted one."""
         with self._lock:
-            ledger = self.stats.actors.get(actor)
-            if ledger is None or msg["seq"] < 0:
+            if msg["seq"] < 0 or (actor not in self.stats.actors and msg["seq"] != 0):
                 return
+            ledger = self.stats.actors[actor]  # an actor's first batch refused: it starts here
             if ledger.incarnation != msg["incarnation"]:
                 if msg["seq"] != 0:
                     return

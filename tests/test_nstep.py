@@ -147,6 +147,15 @@ def test_a_batch_that_overtook_an_earlier_one_waits_its_turn():
     assert replay.inserted == 2 and ingest.flush() == 2
 
 
+def test_a_batch_refused_in_its_turn_uses_its_number_up():
+    ingest = Ingest(ReplayBuffer(100, OBS), OBS, n_step=3)
+    ok, reply = ingest.handle(batch(0, [1], [0], term=[1]))  # refused: terminated, not ended
+    assert not ok and "also end its episode" in decode(reply, expect="error")["reason"]
+    assert ingest.handle(batch(1, [2], [1]))[0]  # the next goes on, not told to wait
+    ledger = ingest.snapshot()["actors"]["a0"]
+    assert (ledger["refused"], ledger["received"], ledger["early"]) == (1, 1, 0)
+
+
 def test_no_n_step_return_spans_a_sequence_gap():
     replay = ReplayBuffer(100, OBS, gamma=0.5)
     ingest = Ingest(replay, OBS, n_step=3, gamma=0.5)
