@@ -192,6 +192,7 @@ class TransitionSender(BatchedSink):
         self.incarnation = self.batches.incarnation
         self.stats = SinkStats()
         self._said_leaving = False
+        self._expected: int | None = None  # the batch a 'resend' reply said it waits for
         self._queue: deque[tuple[int, bytes, int]] = deque()  # (seq, payload, transitions)
         self._cv = threading.Condition()
         self._stop = threading.Event()
@@ -288,7 +289,7 @@ class TransitionSender(BatchedSink):
             for seq, payload, _ in pending:
                 if seq not in in_flight:
                     in_flight[seq] = (self._send(payload), time.monotonic())
-            progressed = retried = False
+            progressed = retried = early = False
             for seq, _payload, n in pending:
                 handler, sent = in_flight[seq]
                 outcome = self._poll(handler)
@@ -307,15 +308,25 @@ class TransitionSender(BatchedSink):
                 elif outcome == "rejected":
                     self.stats.rejected_batches += 1
                     self._pop(seq, 0)
+                elif outcome == "early":
+                    self.stats.resends += 1  # sent again soon, no backoff: the link works
+                    early = True
                 else:  # no answer: send it again
                     self.stats.resends += 1
                     retried = True
+            if self._expected is not None:
+                # The learner waits for this one: its query (to a learner that was
+                # killed) may be open for good, so send it again now.
+                in_flight.pop(self._expected, None)
+                self._expected = None
             if retried:
                 # One wait a pass, not one per batch: a window of batches to a
                 # killed learner, each sleeping its own backoff, took up to 16 s
                 # to be sent again to the learner that replaced it.
                 time.sleep(backoff)
                 backoff = min(backoff * 2, 2.0)
+            elif early:
+                time.sleep(0.01)  # the awaited batch goes first
             elif not progressed:
                 time.sleep(0.0005)
 
@@ -324,7 +335,8 @@ class TransitionSender(BatchedSink):
         return self.session.get(self.key, payload=payload, timeout=self.ack_timeout)
 
     def _poll(self, handler) -> str | None:
-        """'ack', 'rejected', 'retry' (no answer), or None (still waiting)."""
+        """'ack', 'rejected', 'retry' (no answer), 'early' (an earlier batch is
+        awaited), or None (still waiting)."""
         try:
             reply = handler.try_recv()
         except zenoh.ZError:
@@ -335,7 +347,8 @@ class TransitionSender(BatchedSink):
             try:
                 msg = decode(reply.err.payload, expect=("error", "resend"))
                 if msg.kind == "resend":  # an earlier batch is still on its way
-                    return "retry"
+                    self._expected = msg["expected"]
+                    return "early"
                 reason = msg["reason"]
             except CodecError:
                 # Not the learner's refusal but the network's (e.g. no route to

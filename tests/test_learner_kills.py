@@ -26,7 +26,6 @@ from curiosity_mapper.learner.ingest import ORIGIN_BITS
 pytestmark = pytest.mark.integration
 
 ACTORS = ("a0", "a1")
-STEPS = 2000  # per actor
 KILLS = 5  # with SIGKILL at random moments, and one more by the fault hook
 LEARNER = [
     "--ddpg.hidden=32",
@@ -115,8 +114,6 @@ def test_every_acknowledged_transition_survives_six_learner_kills(tmp_path):
                         str(i),
                         "--batch-size",
                         "16",
-                        "--max-steps",
-                        str(STEPS),
                         "--set=ack_timeout=2",
                         "--status-every",
                         "0.3",
@@ -150,8 +147,18 @@ def test_every_acknowledged_transition_survives_six_learner_kills(tmp_path):
                 proc = learner(resume=True, fault="kill-in-checkpoint" if fault else "")
                 kills.append({"how": step, "acked_before": acked})
             wait_for(lambda: up(len(starts) - 1), 90, "the last learner up")
+            last = kills[-1]["acked_before"]
+            wait_for(
+                lambda: all(watch.acked().get(a, 0) > last.get(a, 0) + 200 for a in ACTORS),
+                90,
+                "acks flowing to both actors",
+            )
+            # The actors run until stopped (a step budget ran out before the
+            # kills did on an idle host): SIGTERM, and they flush to the learner.
+            for p in actors.values():
+                p.send_signal(signal.SIGTERM)
             for a, p in actors.items():
-                assert p.wait(timeout=150) == 0, (logs / f"{a}.log").read_text()[-3000:]
+                assert p.wait(timeout=30) == 0, (logs / f"{a}.log").read_text()[-3000:]
             proc.send_signal(signal.SIGTERM)
             assert proc.wait(timeout=60) == 0
             for sub in watch.subs:
@@ -178,7 +185,7 @@ def test_every_acknowledged_transition_survives_six_learner_kills(tmp_path):
         print(f"kill {i + 1} ({kill['how']}): acked {kill['acked_before']} -> {kill['line']}")
     reports = {a: json.loads((tmp_path / f"{a}.json").read_text()) for a in ACTORS}
     summary = json.loads((out / "summary.json").read_text())
-    assert all(r["flushed"] and r["env_steps"] == STEPS for r in reports.values())
+    assert all(r["flushed"] and r["acked_transitions"] == r["env_steps"] for r in reports.values())
     assert summary["per_actor_transitions"] == {
         a: r["acked_transitions"] for a, r in reports.items()
     }
@@ -190,7 +197,11 @@ def test_every_acknowledged_transition_survives_six_learner_kills(tmp_path):
     seen = Counter(origin.tolist())
     assert max(seen.values()) == 1  # no step twice
     ordinal = {a: d["ordinal"] for a, d in ckpt["ingest"]["actors"].items()}
-    want = {ordinal[a] << ORIGIN_BITS | k for a in ACTORS for k in range(STEPS)}
+    want = {
+        ordinal[a] << ORIGIN_BITS | k
+        for a in ACTORS
+        for k in range(reports[a]["acked_transitions"])
+    }
     assert set(seen) == want
 
 
