@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from curiosity_mapper.common.runs import code_version
 from curiosity_mapper.compare_metrics import (
     as_trace,
     coverage_auc,
@@ -181,6 +182,7 @@ def build_report(policies, ref, sets, jobs, results, protocol, starts, runs, fai
             "stopping_rule": protocol.rule(),
         },
         "policies": [asdict(p) for p in policies],
+        "code_version": code_version(),
         "reference": ref.label,
         "sets": {
             name: _set_report(policies, ref, worlds, rows, tours) for name, worlds in sets.items()

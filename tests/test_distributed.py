@@ -88,7 +88,9 @@ def test_two_actors_learner_and_slam_train_and_resume(tmp_path):
     # each launch is on record with the exploration its actors used
     launches = [json.loads(line) for line in (tmp_path / "launches.jsonl").read_text().splitlines()]
     assert [rec["actor_config"]["noise"]["kind"] for rec in launches] == ["param", "ou"]
-    assert "--resume" in launches[1]["argv"]["learner"] and len(launches[1]["argv"]) == 5
+    # the resumed sitting's configuration says so, and every role started from it
+    assert [rec["config"]["learner"]["resume"] for rec in launches] == [False, True]
+    assert len(launches[1]["argv"]) == 5 and "--config" in launches[1]["argv"]["learner"]
     # the second sitting's actors have seeds of their own (new flats, starts, noise)
     seeds = [rec["argv"]["actor1"][rec["argv"]["actor1"].index("--seed") + 1] for rec in launches]
     assert seeds == ["1", "1000001"]
