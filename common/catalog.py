@@ -9,11 +9,14 @@ explorers train and are tested on). The ``flat`` seeds are split
 three ways, disjoint, so that training, model selection and the reported
 figures never share a flat:
 
-- ``flat:test`` seeds 0-99 (reported only), ``flat:validation`` seeds
-  100-199 (model selection), ``flat:train`` any seed from 1000 on;
+- ``flat:test`` seeds 0-99 (reported, but looked at too often to be clean),
+  ``flat:validation`` seeds 100-199 (model selection), ``flat:final`` seeds
+  500-699 (the final figures: evaluated once per finalist, after the choice
+  on validation), ``flat:train`` any seed from 1000 on; seeds 200-499 and
+  700-999 are reserved (loadable as ``flat:SEED``, used by nothing here);
 - ``flat:train`` as an env's world draws a new training flat at every
-  reset; ``flat:test[:N]`` and ``flat:validation[:N]`` expand (for
-  ``evaluate``) to their first N flats.
+  reset; ``flat:test[:N]``, ``flat:validation[:N]`` and ``flat:final[:N]``
+  expand (for ``evaluate`` and ``compare``) to their first N flats.
 """
 
 from __future__ import annotations
@@ -25,7 +28,8 @@ import numpy as np
 from curiosity_mapper.common.apartments import generate_apartment, generate_flat
 from curiosity_mapper.common.world import BUILTIN_DIR, BUILTIN_WORLDS, World, WorldError, load_world
 
-SPLITS = {"test": range(0, 100), "validation": range(100, 200)}
+SPLITS = {"test": range(0, 100), "validation": range(100, 200), "final": range(500, 700)}
+RESERVED_SEEDS = (range(200, 500), range(700, 1000))
 TRAIN_SEEDS = range(1000, 1000 + 10**9)
 
 
@@ -35,10 +39,13 @@ def is_pool(spec) -> bool:
 
 
 def split_of(seed: int) -> str:
-    """Which split a ``flat`` seed belongs to (test, validation, train, none)."""
+    """Which split a ``flat`` seed belongs to (test, validation, final, train,
+    reserved, none)."""
     for name, seeds in SPLITS.items():
         if seed in seeds:
             return name
+    if any(seed in r for r in RESERVED_SEEDS):
+        return "reserved"
     return "train" if seed in TRAIN_SEEDS else "none"
 
 

@@ -32,9 +32,14 @@ def check_validation_only(worlds: list[str]) -> None:
     for w in worlds:
         kind, _, tail = w.partition(":")
         if w in ("env2", "env3") or (
-            kind == "flat" and tail.isdigit() and split_of(int(tail)) == "test"
+            kind == "flat"
+            and tail.isdigit()
+            and split_of(int(tail)) in ("test", "final", "reserved")
         ):
-            raise ConfigError(f"validate: {w} is a test world; select on flat:validation[:N] only")
+            raise ConfigError(
+                f"validate: {w} is a test world (env2, env3, or a test, final or reserved "
+                "flat); select on flat:validation[:N] only"
+            )
 
 
 def score(entry: dict, crash_weight: float) -> float:

@@ -69,7 +69,18 @@ def test_validate_scores_every_snapshot_once_and_copies_the_best(run_with_snapsh
     assert not any(m.startswith(("[validate] 1/", "[validate] 2/")) for m in logs)
 
 
-@pytest.mark.parametrize("world", ["env2", "flat:validation:1,env3", "flat:7", "flat:test:3"])
+@pytest.mark.parametrize(
+    "world",
+    [
+        "env2",
+        "flat:validation:1,env3",
+        "flat:7",
+        "flat:test:3",
+        "flat:final:1",
+        "flat:550",
+        "flat:300",
+    ],
+)
 def test_selection_on_a_test_world_is_refused(run_with_snapshots, world):
     with pytest.raises(ConfigError, match="test world"):
         validate(run_with_snapshots, world)

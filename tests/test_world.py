@@ -201,9 +201,13 @@ def test_flats_are_seeded_varied_and_every_cell_reachable():
 def test_flat_seed_splits_are_disjoint_and_expand_for_evaluation():
     from curiosity_mapper.common.catalog import SPLITS, expand_worlds, is_pool, split_of
 
-    test, val = set(SPLITS["test"]), set(SPLITS["validation"])
-    assert not test & val and split_of(0) == "test" and split_of(150) == "validation"
-    assert split_of(5000) == "train" and split_of(500) == "none"
+    test, val, final = (set(SPLITS[k]) for k in ("test", "validation", "final"))
+    assert not test & val and not final & (test | val) and len(final) == 200
+    assert split_of(0) == "test" and split_of(150) == "validation" and split_of(500) == "final"
+    assert split_of(699) == "final" and split_of(300) == split_of(999) == "reserved"
+    assert split_of(5000) == "train" and split_of(-1) == "none"
+    assert expand_worlds("flat:final:2") == ["flat:500", "flat:501"]
+    assert resolve_world("flat:300").name == "flat:300"  # reserved, still loadable
     assert expand_worlds("env2, flat:validation:3") == ["env2", "flat:100", "flat:101", "flat:102"]
     assert len(expand_worlds("flat:test")) == 100
     with pytest.raises(WorldError, match="1..100"):
