@@ -1,0 +1,152 @@
+"""A learned frontier chooser: the shared frontier machinery of :mod:`.base`
+(candidates, Dijkstra paths, blacklist, pure pursuit), with the choice among
+the candidates made by a score over per-candidate features instead of a
+hand-written rule.
+
+Each replan describes every candidate frontier by :data:`FEATURES`
+(:func:`candidate_features`); a scorer maps the ``(n, F)`` array to ``n``
+scores and the highest wins. :class:`LinearScorer` is ``phi @ w``: with
+``w`` = 1 on ``log_gain`` and ``-decay`` on ``path_m`` it is information
+gain per metre (:mod:`.info_gain`) but for the gain's 0.01 m2 floor, which
+is where a search over ``w`` starts.
+
+The features see only what the planners see: the SLAM map, the SLAM pose
+and the candidates. Beyond gain and path they describe what a greedy rule
+ignores: how a candidate lies among the others (a pocket left now is a trip
+back later), how far it turns the robot, and whether it is the goal already
+being driven to.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from curiosity_mapper.actors.planners.base import FrontierPlanner, PlannerConfig
+from curiosity_mapper.actors.planners.kernels import visible_unknown
+from curiosity_mapper.common.config import param
+
+FEATURES = (
+    "log_gain",  # log(0.01 + unknown m2 a scan from the goal would see)
+    "path_m",  # Dijkstra path metres to the goal
+    "log_size",  # log(1 + frontier length, m)
+    "extra_path_m",  # path_m minus the nearest candidate's
+    "straightness",  # straight-line / path distance, 1: no detour
+    "heading_cos",  # cos of the turn from the robot's heading to the goal
+    "current_goal",  # 1 for the goal already being driven to
+    "isolation_m",  # straight metres to the nearest other candidate (capped)
+    "advantage_m",  # mean straight metres to the other candidates - path_m
+    "gain_share",  # this gain / all candidates' gain
+)
+ISOLATION_CAP = 10.0  # m; also the value for a lone candidate
+GAIN_FLOOR = 0.01  # m2 (4 cells at 5 cm): log of a zero gain stays finite
+
+
+def candidate_features(
+    gains_m2: np.ndarray,
+    path_m: np.ndarray,
+    size_m: np.ndarray,
+    goals_xy: np.ndarray,
+    pose: np.ndarray,
+    current_goal_xy: tuple[float, float] | None,
+) -> np.ndarray:
+    """The ``(n, len(FEATURES))`` float64 array for ``n`` candidates."""
+    n = len(path_m)
+    phi = np.zeros((n, len(FEATURES)))
+    if n == 0:
+        return phi
+    delta = goals_xy - pose[None, :2]
+    straight = np.hypot(delta[:, 0], delta[:, 1])
+    bearing = np.arctan2(delta[:, 1], delta[:, 0])
+    phi[:, 0] = np.log(gains_m2 + GAIN_FLOOR)
+    phi[:, 1] = path_m
+    phi[:, 2] = np.log1p(size_m)
+    phi[:, 3] = path_m - path_m.min()
+    phi[:, 4] = np.minimum(straight / np.maximum(path_m, 0.1), 1.0)
+    phi[:, 5] = np.cos(bearing - pose[2])
+    if current_goal_xy is not None:
+        near = np.hypot(goals_xy[:, 0] - current_goal_xy[0], goals_xy[:, 1] - current_goal_xy[1])
+        phi[:, 6] = near < 0.5
+    if n > 1:
+        pair = np.hypot(*(goals_xy[:, None, :] - goals_xy[None, :, :]).transpose(2, 0, 1))
+        np.fill_diagonal(pair, np.inf)
+        phi[:, 7] = np.minimum(pair.min(axis=1), ISOLATION_CAP)
+        np.fill_diagonal(pair, 0.0)
+        phi[:, 8] = pair.sum(axis=1) / (n - 1) - path_m
+    else:
+        phi[:, 7] = ISOLATION_CAP
+    phi[:, 9] = gains_m2 / max(float(gains_m2.sum()), 1e-9)
+    return phi
+
+
+class LinearScorer:
+    """score = phi @ weights (highest wins)."""
+
+    def __init__(self, weights) -> None:
+        self.weights = np.asarray(weights, dtype=np.float64)
+        if self.weights.shape != (len(FEATURES),):
+            raise ValueError(f"expected {len(FEATURES)} weights ({', '.join(FEATURES)})")
+
+    def __call__(self, phi: np.ndarray) -> np.ndarray:
+        return phi @ self.weights
+
+
+def info_gain_weights(decay: float) -> np.ndarray:
+    """The weights under which :class:`LinearScorer` ranks as info-gain with ``decay``."""
+    w = np.zeros(len(FEATURES))
+    w[FEATURES.index("log_gain")] = 1.0
+    w[FEATURES.index("path_m")] = -decay
+    return w
+
+
+@dataclass
+class ChooserConfig(PlannerConfig):
+    scan_range: float = param(10.0, "the simulated scan's range for the gain, m (the LiDAR's)")
+    rays: int = param(90, "rays in the simulated scan")
+
+
+class Chooser(FrontierPlanner):
+    """The candidate with the highest ``scorer(features)``; ``on_choice``
+    (optional) is called with the features and the chosen index at every
+    replan that had candidates (for imitation or RL data)."""
+
+    Config = ChooserConfig
+
+    def __init__(self, map_fn, cfg=None, beams: int = 80, scorer=None, on_choice=None) -> None:
+        super().__init__(map_fn, cfg, beams)
+        self.scorer = scorer or LinearScorer(info_gain_weights(0.1))
+        self.on_choice = on_choice
+
+    def features(self, frontiers, view, pose) -> np.ndarray:
+        c, res = self.cfg, view.resolution
+        gains = np.array(
+            [
+                visible_unknown(
+                    view.known, view.walls, f.goal[0], f.goal[1], c.rays, c.scan_range / res
+                )
+                for f in frontiers
+            ],
+            dtype=np.float64,
+        )
+        path = np.array([view.dist[f.goal] * res for f in frontiers])
+        size = np.array([f.size * res for f in frontiers], dtype=np.float64)
+        goals = np.array([view.cell_xy(f.goal) for f in frontiers])
+        return candidate_features(gains * res * res, path, size, goals, pose, self.goal_xy)
+
+    def costs(self, frontiers, view, pose):
+        phi = self.features(frontiers, view, pose)
+        scores = np.asarray(self.scorer(phi), dtype=np.float64)
+        if self.on_choice is not None:
+            self.on_choice(phi, int(np.argmax(scores)))
+        return list(-scores)  # lowest cost wins
+
+
+__all__ = [
+    "FEATURES",
+    "Chooser",
+    "ChooserConfig",
+    "LinearScorer",
+    "candidate_features",
+    "info_gain_weights",
+]
