@@ -1,7 +1,7 @@
 """Is there a better frontier choice than information gain per metre, within
 reach of a score over the chooser's candidate features?
 
-A cross-entropy search over :class:`~curiosity_mapper.actors.planners.chooser.LinearScorer`'s
+A cross-entropy search over :class:`~curiosity_mapper.actors.explorer.chooser.LinearScorer`'s
 weights, started at info-gain's frozen rule (weight 1 on ``log_gain``, held
 fixed: the argmax does not change with the scale; ``-decay`` on ``path_m``).
 Each generation draws ``--population`` weight vectors and runs every one on
@@ -19,7 +19,6 @@ test world is touched).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import sys
 import time
@@ -29,15 +28,9 @@ from pathlib import Path
 import numpy as np
 
 from curiosity_mapper.actors.env import EnvConfig
+from curiosity_mapper.actors.explorer import make_chooser
+from curiosity_mapper.actors.explorer.chooser import FEATURES, LinearScorer, info_gain_weights
 from curiosity_mapper.actors.planners import make_planner, planner_config
-from curiosity_mapper.actors.planners.chooser import (
-    FEATURES,
-    Chooser,
-    ChooserConfig,
-    LinearScorer,
-    info_gain_weights,
-)
-from curiosity_mapper.common.config import from_dict
 from curiosity_mapper.wiring import make_env
 
 MARK = 0.95
@@ -57,24 +50,13 @@ SIGMA0 = {
 }
 
 
-def chooser_for(env, weights) -> Chooser:
-    """A chooser on ``env`` with info-gain's frozen shared parameters."""
-    ig = planner_config("info-gain")
-    body = {f.name: getattr(ig, f.name) for f in dataclasses.fields(ChooserConfig)}
-    robot, lidar = env.cfg.sim.robot, env.cfg.sim.lidar
-    body.update(
-        v_max=robot.v_max, w_max=robot.w_max, robot_radius=robot.radius, scan_range=lidar.max_range
-    )
-    return Chooser(
-        env.pose_source.map, from_dict(ChooserConfig, body), lidar.beams, LinearScorer(weights)
-    )
-
-
 def run(job) -> dict:
     """One known-pose run to 95 %: ``weights`` (a list) or a planner name."""
     who, world, goal = job
     env = make_env(EnvConfig(world=world, pose_source="truth", completeness_goal=goal))
-    policy = make_planner(who, env) if isinstance(who, str) else chooser_for(env, who)
+    policy = (
+        make_planner(who, env) if isinstance(who, str) else make_chooser(env, LinearScorer(who))
+    )
     obs, info = env.reset(seed=0, options={"start": 0})
     policy.reset()
     done, to_mark = False, None

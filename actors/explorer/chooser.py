@@ -1,5 +1,6 @@
-"""A learned frontier chooser: the shared frontier machinery of :mod:`.base`
-(candidates, Dijkstra paths, blacklist, pure pursuit), with the choice among
+"""A learned frontier chooser: the classical planners' shared frontier
+machinery (:mod:`curiosity_mapper.actors.planners.base`: candidates,
+Dijkstra paths, blacklist, pure pursuit), with the choice among
 the candidates made by a score over per-candidate features instead of a
 hand-written rule.
 
@@ -7,8 +8,8 @@ Each replan describes every candidate frontier by :data:`FEATURES`
 (:func:`candidate_features`); a scorer maps the ``(n, F)`` array to ``n``
 scores and the highest wins. :class:`LinearScorer` is ``phi @ w``: with
 ``w`` = 1 on ``log_gain`` and ``-decay`` on ``path_m`` it is information
-gain per metre (:mod:`.info_gain`) but for the gain's 0.01 m2 floor, which
-is where a search over ``w`` starts.
+gain per metre (``info_gain``'s rule) but for the gain's 0.01 m2 floor,
+which is where a search over ``w`` starts.
 
 The features see only what the planners see: the SLAM map, the SLAM pose
 and the candidates. Beyond gain and path they describe what a greedy rule
