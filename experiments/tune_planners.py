@@ -36,14 +36,26 @@ from curiosity_mapper.wiring import make_env
 
 GOAL, MARK = 0.99, 0.95
 # Each planner's grid: the parameters its rule hinges on, its defaults included.
+# The first sweep chose at a grid's edge for every planner (info-gain's decay
+# 0.1 of 0.1-1.0, nearest's and distance-advantage's replan 2 of 2-5, ...):
+# each grid now reaches past that choice, and a choice at an edge is reported.
 GRIDS: dict[str, dict[str, list]] = {
-    "nearest": {"min_frontier_size": [0.25, 0.5, 1.0], "replan_every": [2, 5]},
-    "explore-lite": {"potential_scale": [1.0, 3.0, 10.0], "min_frontier_size": [0.5, 1.0]},
+    "nearest": {"min_frontier_size": [0.25, 0.5, 1.0], "replan_every": [1, 2, 5]},
+    "explore-lite": {
+        "potential_scale": [3.0, 10.0, 30.0, 100.0],
+        "min_frontier_size": [0.5, 1.0, 2.0],
+    },
     # candidates 6 against 12 moved its path by 1-2 % (first sweep): 12 stays
-    "distance-advantage": {"radius": [3.0, 6.0, 15.0], "replan_every": [2, 5]},
-    "info-gain": {"decay": [0.1, 0.25, 0.5, 1.0], "min_frontier_size": [0.5]},
-    "tsp": {"max_nodes": [6, 12, 24], "min_frontier_size": [0.5, 1.0]},
+    "distance-advantage": {"radius": [1.5, 3.0, 6.0], "replan_every": [1, 2, 5]},
+    "info-gain": {"decay": [0.025, 0.05, 0.1, 0.25], "replan_every": [1, 2, 5]},
+    "tsp": {"max_nodes": [3, 6, 12], "min_frontier_size": [0.5, 1.0]},
 }
+
+
+def at_edge(name: str, params: dict) -> list[str]:
+    """The parameters of a chosen point that lie at an end of their grid."""
+    grid = GRIDS[name]
+    return [k for k, v in params.items() if len(grid[k]) > 1 and v in (grid[k][0], grid[k][-1])]
 
 
 def points(name: str) -> list[dict]:
@@ -159,6 +171,8 @@ def main() -> None:
             mine = [r for r in rows if r["planner"] == name and r["params"] == pt]
             sums.append({"params": pt, **summarise(mine)})
         best = choose(sums)
+        if edge := at_edge(name, best["params"]):
+            print(f"{name}: chosen at the grid's edge in {', '.join(edge)}", file=sys.stderr)
         doc["planners"][name] = {
             "grid": GRIDS[name],
             "points": sums,

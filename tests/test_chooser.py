@@ -78,38 +78,3 @@ def test_at_info_gains_weights_the_chooser_drives_exactly_as_info_gain():
         actions[kind] = np.array(taken)
         env.close()
     np.testing.assert_array_equal(actions["info-gain"], actions["chooser"])
-
-
-@pytest.mark.parametrize("world", ["flat:1002", "flat:1005"])
-def test_the_fast_candidates_are_the_base_planners_list(world):
-    """:meth:`Chooser.candidates` (one kernel) against its plain twin, the base
-    planner's grid scan per cluster, on the maps of a run, blacklist included."""
-    from curiosity_mapper.actors.env import EnvConfig
-    from curiosity_mapper.actors.explorer import make_chooser
-    from curiosity_mapper.actors.planners.base import FrontierPlanner
-    from curiosity_mapper.wiring import make_env
-
-    env = make_env(EnvConfig(world=world, pose_source="truth"))
-    chooser = make_chooser(env, LinearScorer(info_gain_weights(0.1)))
-    obs, _ = env.reset(seed=0, options={"start": 0})
-    chooser.reset()
-    compared = 0
-    for step in range(120):
-        obs, *_ = env.step(chooser(obs))
-        if step % 15 == 0:
-            if chooser.last_frontiers:  # a blacklisted goal must drop out of both lists
-                chooser.blacklist = [chooser.last_frontiers[-1].centroid]
-            view = chooser.planning_map(env.pose_source.map(), obs[80:83].astype(np.float64))
-            fast = chooser.candidates(view)
-            fast_unreachable = chooser.unreachable
-            slow = FrontierPlanner.candidates(chooser, view)
-            assert [(f.size, f.goal, f.distance) for f in fast] == [
-                (f.size, f.goal, f.distance) for f in slow
-            ]
-            for a, b in zip(fast, slow, strict=True):
-                assert a.centroid == pytest.approx(b.centroid, abs=1e-9)
-            assert fast_unreachable == chooser.unreachable
-            compared += len(fast)
-            chooser.blacklist = []
-    env.close()
-    assert compared >= 10

@@ -154,3 +154,36 @@ def test_evaluate_takes_every_planner_by_name(flat):
         assert isinstance(make_policy(name, flat, 0), FrontierPlanner)
     with pytest.raises(ConfigError, match="distance-advantage"):
         make_policy("nope.pt", flat, 0)
+
+
+@pytest.mark.parametrize("world", ["flat:1002", "flat:1005"])
+def test_the_candidates_kernel_matches_its_twin(world):
+    """:func:`find_candidates` (one kernel) against its plain twin (a grid scan
+    per cluster) on the maps of an info-gain run, a blacklisted goal included."""
+    from curiosity_mapper.actors.env import EnvConfig
+    from curiosity_mapper.actors.planners.base import find_candidates, find_candidates_reference
+    from curiosity_mapper.wiring import make_env
+
+    env = make_env(EnvConfig(world=world, pose_source="truth"))
+    planner = make_planner("info-gain", env)
+    obs, _ = env.reset(seed=0, options={"start": 0})
+    planner.reset()
+    compared = 0
+    for step in range(120):
+        obs, *_ = env.step(planner(obs))
+        if step % 15 == 0:
+            if planner.last_frontiers:  # a blacklisted goal must drop out of both lists
+                planner.blacklist = [planner.last_frontiers[-1].centroid]
+            view = planner.planning_map(env.pose_source.map(), obs[80:83].astype(np.float64))
+            fast, fast_unreachable = find_candidates(view, 0.5, planner.blacklist)
+            slow, slow_unreachable = find_candidates_reference(view, 0.5, planner.blacklist)
+            assert [(f.size, f.goal, f.distance) for f in fast] == [
+                (f.size, f.goal, f.distance) for f in slow
+            ]
+            for a, b in zip(fast, slow, strict=True):
+                assert a.centroid == pytest.approx(b.centroid, abs=1e-9)
+            assert fast_unreachable == slow_unreachable
+            compared += len(fast)
+            planner.blacklist = []
+    env.close()
+    assert compared >= 10

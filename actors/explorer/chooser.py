@@ -20,19 +20,11 @@ being driven to.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from curiosity_mapper.actors.explorer.kernels import cluster_goals
-from curiosity_mapper.actors.planners.base import (
-    Frontier,
-    FrontierPlanner,
-    PlannerConfig,
-    frontier_cells,
-    label_frontiers,
-)
+from curiosity_mapper.actors.planners.base import FrontierPlanner, PlannerConfig
 from curiosity_mapper.actors.planners.kernels import visible_unknown
 from curiosity_mapper.common.config import param
 
@@ -126,29 +118,6 @@ class Chooser(FrontierPlanner):
         super().__init__(map_fn, cfg, beams)
         self.scorer = scorer or LinearScorer(info_gain_weights(0.1))
         self.on_choice = on_choice
-
-    def candidates(self, view) -> list[Frontier]:
-        """The base's candidates, the same list, from one kernel
-        (:func:`~.kernels.cluster_goals`) instead of a grid scan per cluster."""
-        c, grid = self.cfg, view.grid
-        labels, count = label_frontiers(frontier_cells(view.free, view.known))
-        ox, oy = grid.origin
-        res = grid.resolution
-        cells, sx, sy, goal, near = cluster_goals(labels, count, view.dist, ox, oy, res)
-        found = []
-        self.unreachable = 0
-        for k in np.nonzero(cells * res >= c.min_frontier_size)[0]:
-            if goal[k, 0] < 0:
-                self.unreachable += 1
-                continue
-            gx, gy = ox + (goal[k, 1] + 0.5) * res, oy + (goal[k, 0] + 0.5) * res
-            if any(math.hypot(gx - bx, gy - by) < 0.5 for bx, by in self.blacklist):
-                continue
-            n = int(cells[k])
-            centroid = (ox + (sx[k] / n + 0.5) * res, oy + (sy[k] / n + 0.5) * res)
-            cell = (int(goal[k, 0]), int(goal[k, 1]))
-            found.append(Frontier(n, centroid, cell, float(near[k]) * res, math.nan))
-        return found
 
     def features(self, frontiers, view, pose) -> np.ndarray:
         c, res = self.cfg, view.resolution

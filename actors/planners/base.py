@@ -41,6 +41,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
+from curiosity_mapper.actors.planners.kernels import cluster_goals
 from curiosity_mapper.common.config import param
 from curiosity_mapper.common.occupancy import OccupancyGrid
 from curiosity_mapper.common.planning import (
@@ -149,6 +150,71 @@ class Frontier:
     cost: float  # the planner's score, lowest wins
 
 
+def _blacklisted(x: float, y: float, blacklist) -> bool:
+    # the blacklist holds goals (where the path ended), so compare goals
+    return any(math.hypot(x - bx, y - by) < 0.5 for bx, by in blacklist)
+
+
+def find_candidates(view, min_size: float, blacklist) -> tuple[list[Frontier], int]:
+    """The frontier clusters of ``view`` at least ``min_size`` metres long,
+    reachable and with a goal not within 0.5 m of a ``blacklist`` goal, in label
+    order, their cost not set, and how many were too far to reach (one kernel,
+    :func:`~.kernels.cluster_goals`)."""
+    grid = view.grid
+    labels, count = label_frontiers(frontier_cells(view.free, view.known))
+    ox, oy = grid.origin
+    res = grid.resolution
+    cells, sx, sy, goal, near = cluster_goals(labels, count, view.dist, ox, oy, res)
+    found, unreachable = [], 0
+    for k in np.nonzero(cells * res >= min_size)[0]:
+        if goal[k, 0] < 0:
+            unreachable += 1
+            continue
+        if _blacklisted(ox + (goal[k, 1] + 0.5) * res, oy + (goal[k, 0] + 0.5) * res, blacklist):
+            continue
+        n = int(cells[k])
+        centroid = (ox + (sx[k] / n + 0.5) * res, oy + (sy[k] / n + 0.5) * res)
+        cell = (int(goal[k, 0]), int(goal[k, 1]))
+        found.append(Frontier(n, centroid, cell, float(near[k]) * res, math.nan))
+    return found, unreachable
+
+
+def find_candidates_reference(view, min_size: float, blacklist) -> tuple[list[Frontier], int]:
+    """Plain twin of :func:`find_candidates`: a grid scan per cluster."""
+    grid, dist = view.grid, view.dist
+    labels, count = label_frontiers_reference(frontier_cells(view.free, view.known))
+    found, unreachable = [], 0
+    ox, oy = grid.origin
+    res = grid.resolution
+    for k in range(count):
+        ys, xs = np.nonzero(labels == k)
+        if len(ys) * res < min_size:
+            continue
+        cx, cy = ox + (xs.mean() + 0.5) * res, oy + (ys.mean() + 0.5) * res
+        # free 4-neighbours of the frontier cells that the robot can reach
+        cand = set()
+        for y, x in zip(ys, xs, strict=True):
+            for ny, nx in ((y + 1, x), (y - 1, x), (y, x + 1), (y, x - 1)):
+                if (
+                    0 <= ny < dist.shape[0]
+                    and 0 <= nx < dist.shape[1]
+                    and np.isfinite(dist[ny, nx])
+                ):
+                    cand.add((ny, nx))
+        if not cand:
+            unreachable += 1
+            continue
+        cells = np.array(sorted(cand))
+        d = dist[cells[:, 0], cells[:, 1]]
+        gxy = np.stack([ox + (cells[:, 1] + 0.5) * res, oy + (cells[:, 0] + 0.5) * res], 1)
+        near = int(np.argmin(np.hypot(gxy[:, 0] - cx, gxy[:, 1] - cy)))
+        if _blacklisted(gxy[near, 0], gxy[near, 1], blacklist):
+            continue
+        goal = (int(cells[near][0]), int(cells[near][1]))
+        found.append(Frontier(len(ys), (cx, cy), goal, float(d.min()) * res, math.nan))
+    return found, unreachable
+
+
 @dataclass
 class PlanningMap:
     """One replan's view of the map, what :meth:`FrontierPlanner.costs` ranks on."""
@@ -224,41 +290,7 @@ class FrontierPlanner:
     def candidates(self, view: PlanningMap) -> list[Frontier]:
         """Frontier clusters large enough, reachable and not blacklisted, in
         label order, their cost not set yet (``unreachable`` counts the rest)."""
-        c, grid, dist = self.cfg, view.grid, view.dist
-        labels, count = label_frontiers(frontier_cells(view.free, view.known))
-        found = []
-        self.unreachable = 0
-        ox, oy = grid.origin
-        res = grid.resolution
-        for k in range(count):
-            ys, xs = np.nonzero(labels == k)
-            if len(ys) * res < c.min_frontier_size:
-                continue
-            cx, cy = ox + (xs.mean() + 0.5) * res, oy + (ys.mean() + 0.5) * res
-            # free 4-neighbours of the frontier cells that the robot can reach
-            cand = set()
-            for y, x in zip(ys, xs, strict=True):
-                for ny, nx in ((y + 1, x), (y - 1, x), (y, x + 1), (y, x - 1)):
-                    if (
-                        0 <= ny < dist.shape[0]
-                        and 0 <= nx < dist.shape[1]
-                        and np.isfinite(dist[ny, nx])
-                    ):
-                        cand.add((ny, nx))
-            if not cand:
-                self.unreachable += 1
-                continue
-            cells = np.array(sorted(cand))
-            d = dist[cells[:, 0], cells[:, 1]]
-            gxy = np.stack([ox + (cells[:, 1] + 0.5) * res, oy + (cells[:, 0] + 0.5) * res], 1)
-            near = int(np.argmin(np.hypot(gxy[:, 0] - cx, gxy[:, 1] - cy)))
-            goal = tuple(cells[near])
-            # the blacklist holds goals (where the path ended), so compare goals
-            if any(
-                math.hypot(gxy[near, 0] - bx, gxy[near, 1] - by) < 0.5 for bx, by in self.blacklist
-            ):
-                continue
-            found.append(Frontier(len(ys), (cx, cy), goal, float(d.min()) * res, math.nan))
+        found, self.unreachable = find_candidates(view, self.cfg.min_frontier_size, self.blacklist)
         return found
 
     def frontiers(self, grid: OccupancyGrid, pose: np.ndarray) -> tuple[list[Frontier], np.ndarray]:
