@@ -40,7 +40,7 @@ GOAL, MARK = 0.99, 0.95
 # 0.1 of 0.1-1.0, nearest's and distance-advantage's replan 2 of 2-5, ...):
 # each grid now reaches past that choice, and a choice at an edge is reported.
 GRIDS: dict[str, dict[str, list]] = {
-    "nearest": {"min_frontier_size": [0.25, 0.5, 1.0], "replan_every": [1, 2, 5]},
+    "nearest": {"min_frontier_size": [0.25, 0.5, 1.0, 2.0], "replan_every": [1, 2, 5]},
     "explore-lite": {
         "potential_scale": [3.0, 10.0, 30.0, 100.0],
         "min_frontier_size": [0.5, 1.0, 2.0],
@@ -48,14 +48,16 @@ GRIDS: dict[str, dict[str, list]] = {
     # candidates 6 against 12 moved its path by 1-2 % (first sweep): 12 stays
     "distance-advantage": {"radius": [1.5, 3.0, 6.0], "replan_every": [1, 2, 5]},
     "info-gain": {"decay": [0.025, 0.05, 0.1, 0.25], "replan_every": [1, 2, 5]},
-    "tsp": {"max_nodes": [3, 6, 12], "min_frontier_size": [0.5, 1.0]},
+    "tsp": {"max_nodes": [3, 6, 12], "min_frontier_size": [0.25, 0.5, 1.0]},
 }
 
 
 def at_edge(name: str, params: dict) -> list[str]:
-    """The parameters of a chosen point that lie at an end of their grid."""
+    """The parameters of a chosen point that lie at an end of their grid
+    (replanning at every action is as often as it gets: not an edge)."""
     grid = GRIDS[name]
-    return [k for k, v in params.items() if len(grid[k]) > 1 and v in (grid[k][0], grid[k][-1])]
+    ends = {k: {grid[k][0], grid[k][-1]} - ({1} if k == "replan_every" else set()) for k in params}
+    return [k for k, v in params.items() if len(grid[k]) > 1 and v in ends[k]]
 
 
 def points(name: str) -> list[dict]:

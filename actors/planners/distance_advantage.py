@@ -16,14 +16,15 @@ frontier cells, no clustering), d is 8-connected and cost-weighted (theirs:
 4-connected BFS), and the robot replans every ``replan_every`` actions.
 
 On this project's flats it does not beat nearest frontier by the authors'
-~16 %. On flat:validation:16 (known poses), both at their frozen parameters,
-its total path to 95 % is 403 m against nearest's 400 m (+0.8 %; to the
-run's end 461 against 425 m). ``experiments/da_vs_nearest.py`` tried the two
-differences from the authors' setting that are cheap to undo: replanning at
-every action (as they do) makes it 2.8 % shorter than nearest (392 against
-403 m); their 4.5 m LiDAR instead of our 10 m makes it 3.4 % longer (5.3 %
-replanning at every action); a 15 m radius (their 60 cells at 0.25 m) was
-longer than 3 m in the tuning sweep. What is left, not measured here: our
+~16 %. On flat:validation:16 (known poses), both tuned on grids that include
+replanning at every action (as the authors do), its total path to 95 % is
+392 m against nearest's 364 m (+7.6 %; both chose replan 1). In the first
+tune (replan 2-5 only) it was 403 against 400 m. ``experiments/da_vs_nearest.py``
+tried the two differences from the authors' setting that are cheap to undo,
+against that first tune: replanning at every action made it 2.8 % shorter
+than nearest at replan 2; their 4.5 m LiDAR instead of our 10 m made it
+3.4 % longer; a 15 m radius (their 60 cells at 0.25 m) was longer than 3 m
+in the first sweep. What is left, not measured here: our
 apartments are small (about 60 m2, rooms off a hall, most of a room seen from
 its door) where their office floor takes ~1600 m to explore, so finishing a
 dead end first saves little; the candidates here are one goal per frontier
