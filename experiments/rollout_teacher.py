@@ -1,0 +1,159 @@
+"""How much shorter than info-gain can a frontier choice be, from the same
+candidates? An upper bound for a student that learns to choose.
+
+The rollout teacher (Bertsekas' rollout algorithm over a base policy): at
+every replan where info-gain has two or more candidates, each of its top
+``--k`` candidates is tried in a copy of the episode (the simulator, the
+map, the planner's state: ``copy.deepcopy``) that commits to that candidate
+and then runs info-gain to the 95 % mark; the candidate whose copy got there
+on the shortest path is taken. It sees the true world through the copies,
+so it is a teacher, not a policy to ship; it is never worse than info-gain
+by more than noise (its own choice is among those tried). If it is not much
+shorter, no learned choice among these candidates will be.
+
+Known poses, start 0, validation flats only:
+
+    python experiments/rollout_teacher.py --flats 16 --k 4 --jobs 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import math
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+from curiosity_mapper.actors.env import EnvConfig
+from curiosity_mapper.actors.explorer import LinearScorer, info_gain_weights, make_chooser
+from curiosity_mapper.actors.planners import planner_config
+from curiosity_mapper.wiring import make_env
+
+MARK = 0.95
+
+
+class Probe:
+    """What the scorer saw last (its scores) and a forced choice, which wins
+    the next replan only."""
+
+    def __init__(self) -> None:
+        self.scores = None
+        self.forced = None
+
+
+def scorer_with(probe: Probe, weights):
+    base = LinearScorer(weights)
+
+    def score(phi):
+        s = base(phi)
+        probe.scores = s
+        if probe.forced is not None:
+            s = np.where(np.arange(len(s)) == probe.forced, np.inf, s)
+            probe.forced = None
+        return s
+
+    return score
+
+
+def finish(env, policy, obs, info, limit_m: float) -> float:
+    """Run ``policy`` on ``env`` to the 95 % mark: the total path (inf past ``limit_m``)."""
+    done = info["completeness"] >= MARK
+    while not done:
+        action = policy(obs)
+        if policy.finished:
+            return math.inf
+        obs, _, terminated, truncated, info = env.step(action)
+        if info["crashed"] or info["trajectory_length"] > limit_m:
+            return math.inf
+        done = terminated or truncated or info["completeness"] >= MARK
+    return float(info["trajectory_length"]) if info["completeness"] >= MARK else math.inf
+
+
+def episode(world: str, k: int, decay: float) -> dict:
+    env = make_env(EnvConfig(world=world, pose_source="truth", completeness_goal=MARK))
+    probe = Probe()
+    weights = info_gain_weights(decay)
+    policy = make_chooser(env, scorer_with(probe, weights))
+    obs, info = env.reset(seed=0, options={"start": 0})
+    policy.reset()
+    done, decisions, changed = False, 0, 0
+    while not done:
+        snap = copy.deepcopy((env, policy, probe, obs, info))
+        probe.scores = None
+        replans = policy.replans
+        action = policy(obs)
+        if policy.replans > replans and probe.scores is not None and len(probe.scores) > 1:
+            scores = np.asarray(probe.scores)
+            top = np.argsort(-scores)[:k]
+            lengths = []
+            for i in top:
+                env_c, policy_c, probe_c, obs_c, info_c = copy.deepcopy(snap)
+                probe_c.forced = int(i)
+                lengths.append(finish(env_c, policy_c, obs_c, info_c, limit_m=200.0))
+            best = int(top[int(np.argmin(lengths))])
+            decisions += 1
+            if best != int(top[0]) and min(lengths) < lengths[0]:
+                changed += 1
+                env, policy, probe, obs, info = copy.deepcopy(snap)
+                probe.forced = best
+                action = policy(obs)
+        if policy.finished:
+            break
+        obs, _, terminated, truncated, info = env.step(action)
+        done = terminated or truncated
+    env.close()
+    return {
+        "world": world,
+        "to_95_m": round(float(info["trajectory_length"]), 3),
+        "reached_95": bool(info["completeness"] >= MARK),
+        "crashed": bool(info["crashed"]),
+        "decisions": decisions,
+        "changed": changed,
+    }
+
+
+def run(job):
+    kind, world, k, decay = job
+    t0 = time.time()
+    row = episode(world, k if kind == "teacher" else 1, decay)  # k = 1: info-gain itself
+    return {"kind": kind, **row, "seconds": round(time.time() - t0, 1)}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--flats", type=int, default=16)
+    p.add_argument("--first", type=int, default=100, help="the first validation seed")
+    p.add_argument("--k", type=int, default=4)
+    p.add_argument("--jobs", type=int, default=1)
+    args = p.parse_args()
+    decay = planner_config("info-gain").decay
+    worlds = [f"flat:{args.first + i}" for i in range(args.flats)]
+    jobs = [(kind, w, args.k, decay) for w in worlds for kind in ("info-gain", "teacher")]
+    rows = []
+    with ProcessPoolExecutor(args.jobs) as pool:
+        for row in pool.map(run, jobs):
+            rows.append(row)
+            print(row, file=sys.stderr)
+    base = {r["world"]: r for r in rows if r["kind"] == "info-gain"}
+    teach = {r["world"]: r for r in rows if r["kind"] == "teacher"}
+    ratios = [teach[w]["to_95_m"] / base[w]["to_95_m"] for w in worlds]
+    print(
+        json.dumps(
+            {
+                "decay": decay,
+                "k": args.k,
+                "info_gain_total_m": round(sum(base[w]["to_95_m"] for w in worlds), 1),
+                "teacher_total_m": round(sum(teach[w]["to_95_m"] for w in worlds), 1),
+                "ratio_geomean": round(float(np.exp(np.mean(np.log(ratios)))), 4),
+                "runs": rows,
+            }
+        )
+    )
+
+
+if __name__ == "__main__":
+    main()
