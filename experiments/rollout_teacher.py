@@ -82,6 +82,13 @@ def episode(world: str, k: int, decay: float) -> dict:
     policy.reset()
     done, decisions, changed = False, 0, 0
     while not done:
+        if k == 1:  # info-gain itself: nothing to try
+            action = policy(obs)
+            if policy.finished:
+                break
+            obs, _, terminated, truncated, info = env.step(action)
+            done = terminated or truncated
+            continue
         snap = copy.deepcopy((env, policy, probe, obs, info))
         probe.scores = None
         replans = policy.replans
