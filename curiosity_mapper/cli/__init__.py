@@ -2,7 +2,8 @@
 
 The subcommands are grouped by module: ``roles`` (router, slam, learner,
 actor, serve), ``train`` (train, reproduce), ``evaluation`` (evaluate, probe,
-demo), ``compare``, ``bench``, ``tools`` (worlds, monitor). Commands that report figures
+demo), ``compare``, ``bench``, ``tools`` (worlds, monitor), ``ros2`` (sim, slam,
+explore as ROS 2 nodes). Commands that report figures
 take ``--json`` and then print exactly one JSON object as the last line of
 standard output; progress goes to standard error. Library code raises typed
 errors (``common/errors.py``); only :func:`main` turns them into a message
@@ -15,7 +16,7 @@ import argparse
 import os
 import sys
 
-from curiosity_mapper.cli import bench, compare, evaluation, policy, roles, tools, train
+from curiosity_mapper.cli import bench, compare, evaluation, policy, roles, ros2, tools, train
 from curiosity_mapper.cli.base import Commands
 from curiosity_mapper.common.errors import CuriosityMapperError
 
@@ -31,7 +32,7 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     commands = Commands(sub, command)
-    for group in (evaluation, compare, bench, roles, train, policy, tools):
+    for group in (evaluation, compare, bench, roles, train, policy, tools, ros2):
         group.add_commands(commands)
     return parser
 
