@@ -26,7 +26,14 @@ from pathlib import Path
 import numpy as np
 
 from curiosity_mapper.common.apartments import generate_apartment, generate_flat
-from curiosity_mapper.common.world import BUILTIN_DIR, BUILTIN_WORLDS, World, WorldError, load_world
+from curiosity_mapper.common.world import (
+    BUILTIN_DIR,
+    BUILTIN_WORLDS,
+    REAL_WORLDS,
+    World,
+    WorldError,
+    load_world,
+)
 
 SPLITS = {"test": range(0, 100), "validation": range(100, 200), "final": range(500, 700)}
 RESERVED_SEEDS = (range(200, 500), range(700, 1000))
@@ -72,12 +79,13 @@ def expand_worlds(text: str) -> list[str]:
 
 
 def resolve_world(spec: str | Path | World, rng: np.random.Generator | None = None) -> World:
-    """``env1``/``env2``/``env3``, a YAML path, ``procedural[:SEED]``,
-    ``flat:SEED``, ``flat:train`` (a training flat drawn with ``rng``) or a World."""
+    """``env1``/``env2``/``env3``, a shipped real map (``REAL_WORLDS``), a YAML
+    path, ``procedural[:SEED]``, ``flat:SEED``, ``flat:train`` (a training flat
+    drawn with ``rng``) or a World."""
     if isinstance(spec, World):
         return spec
     text = str(spec)
-    if text in BUILTIN_WORLDS:
+    if text in BUILTIN_WORLDS or text in REAL_WORLDS:
         return load_world(BUILTIN_DIR / f"{text}.yaml")
     if text.startswith("flat:"):
         tail = text.split(":", 1)[1]
@@ -105,6 +113,6 @@ def resolve_world(spec: str | Path | World, rng: np.random.Generator | None = No
     if text.endswith((".yaml", ".yml")) or Path(text).exists():
         return load_world(text)
     raise WorldError(
-        f"unknown world '{text}': use one of {', '.join(BUILTIN_WORLDS)}, "
+        f"unknown world '{text}': use one of {', '.join(BUILTIN_WORLDS + REAL_WORLDS)}, "
         "procedural[:SEED], flat:SEED, flat:train or a path to a map_server YAML file"
     )

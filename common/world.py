@@ -24,6 +24,10 @@ from curiosity_mapper.common.errors import CuriosityMapperError
 
 BUILTIN_DIR = Path(__file__).resolve().parent / "maps"
 BUILTIN_WORLDS = ("env1", "env2", "env3")
+# Robots' SLAM maps of furnished spaces, shipped for validation (maps/README.md):
+# real clutter (chair and table legs, shelves) and a scanned map's noise, which
+# the generator does not make.
+REAL_WORLDS = ("aws-small-house", "aws-bookstore")
 
 FREE, OCCUPIED, UNKNOWN = 0, 100, -1
 

@@ -11,6 +11,7 @@ from curiosity_mapper.common.apartments import (
 )
 from curiosity_mapper.common.catalog import resolve_world
 from curiosity_mapper.common.world import (
+    BUILTIN_DIR,
     BUILTIN_WORLDS,
     FREE,
     OCCUPIED,
@@ -30,6 +31,28 @@ def test_builtin_worlds_have_the_papers_floor_areas(name):
     # every room is reachable: the reachable floor is all the free floor
     assert world.reachable().sum() == (world.cells == FREE).sum()
     assert world.resolution == 0.05
+
+
+@pytest.mark.parametrize(
+    "name,area,sha",
+    [("aws-small-house", 155.8, "4406c72e26c2ef74"), ("aws-bookstore", 154.4, "33789315d0dcbfdb")],
+)
+def test_the_real_maps_load_by_name_with_four_starts_in_one_floor(name, area, sha):
+    import hashlib
+
+    world = resolve_world(name)
+    assert world.name == name and world.starts.shape == (4, 3) and world.resolution == 0.05
+    assert world.floor_area() == pytest.approx(area, abs=0.5)
+    # the image is the robot's map byte for byte (a SLAM map, with its noise)
+    pgm = (BUILTIN_DIR / f"{name}.pgm").read_bytes()
+    assert pgm.startswith(b"P5\n# CREATOR: map_saver.cpp")
+    assert hashlib.sha256(pgm).hexdigest()[:16] == sha  # the upstream file's
+    # every start is on the floor the first one reaches
+    reach = world.reachable()
+    for x, y, _ in world.starts:
+        iy = int((y - world.origin[1]) / world.resolution)
+        ix = int((x - world.origin[0]) / world.resolution)
+        assert reach[iy, ix]
 
 
 def test_shipped_map_files_match_their_plans():

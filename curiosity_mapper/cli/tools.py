@@ -112,9 +112,9 @@ def _world_summary(world) -> dict:
 
 def _run_worlds_list(args) -> None:
     from curiosity_mapper.common.catalog import resolve_world
-    from curiosity_mapper.common.world import BUILTIN_WORLDS
+    from curiosity_mapper.common.world import BUILTIN_WORLDS, REAL_WORLDS
 
-    worlds = [_world_summary(resolve_world(n)) for n in BUILTIN_WORLDS]
+    worlds = [_world_summary(resolve_world(n)) for n in BUILTIN_WORLDS + REAL_WORLDS]
     if args.json:
         print(json.dumps({"worlds": worlds}))
     else:
