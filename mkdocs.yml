@@ -71,6 +71,7 @@ nav:
       - Record episodes: howto/record.md
       - Several machines: howto/distributed.md
       - Gymnasium and SB3: howto/gymnasium.md
+      - ROS 2 nodes: howto/ros2.md
   - Architecture: architecture.md
   - Results: results.md
   - Reliability: reliability.md
