@@ -93,6 +93,7 @@ class Echo:
         self.samples: dict[str, list] = defaultdict(list)  # topic -> [(attachment, t_recv)]
         self.known_m2 = 0.0
         self.last_map: bytes | None = None
+        self.clock = (0, 0)  # the newest /clock
         self.lock = threading.Lock()
         self.subs = [session.declare_subscriber(key(t), self._handler(t)) for t in TYPES]
 
@@ -101,6 +102,9 @@ class Echo:
             att = sample.attachment
             with self.lock:
                 self.samples[topic].append((att.to_bytes() if att else b"", time.time_ns()))
+            if topic == "/clock":
+                clock = TYPESTORE.deserialize_cdr(sample.payload.to_bytes(), TYPES[topic][1])
+                self.clock = (clock.clock.sec, clock.clock.nanosec)
             if topic == "/map":
                 payload = sample.payload.to_bytes()
                 assert payload[:4] == b"\x00\x01\x00\x00"
@@ -274,6 +278,12 @@ def test_bad_input_is_logged_once_and_the_nodes_go_on(graph):
     vec = TYPESTORE.types["geometry_msgs/msg/Vector3"]
     good = bytes(TYPESTORE.serialize_cdr(twist(vec(0.0, 0.0, 0.0), vec(0.0, 0.0, 0.0)),
                                          "geometry_msgs/msg/Twist"))  # fmt: skip
+    keyed = (
+        b"\x0fsequence_number" + (1).to_bytes(8, "little")
+        + b"\x10source_timestamp" + time.time_ns().to_bytes(8, "little")
+        + b"\x0asource_gid\x10" + gid
+    )  # fmt: skip
+    session.put(key("/cmd_vel"), good, attachment=keyed)  # Jazzy 0.2.0-0.2.3's form: accepted
     for seq in (1, 2):
         att = struct.pack("<qqB", seq, time.time_ns(), 16) + gid
         session.put(key("/cmd_vel"), good[:11], attachment=att)  # malformed CDR
@@ -284,8 +294,9 @@ def test_bad_input_is_logged_once_and_the_nodes_go_on(graph):
     header = TYPESTORE.types["std_msgs/msg/Header"]
     stamp = TYPESTORE.types["builtin_interfaces/msg/Time"]
     ranges = np.array([np.nan, 0.0, -np.inf] * 120, np.float32)  # no usable beam at all
-    scan = scan_t(header(stamp(0, 0), "base_link"), -np.pi, np.pi, 2 * np.pi / 360, 0.0, 0.1,
-                  0.12, 3.5, ranges, np.zeros(0, np.float32))  # fmt: skip
+    now = header(stamp(*graph["echo"].clock), "base_link")  # pairs with the robot's odometry
+    scan = scan_t(now, -np.pi, np.pi, 2 * np.pi / 360, 0.0, 0.1, 0.12, 3.5, ranges,
+                  np.zeros(0, np.float32))  # fmt: skip
     payload = bytes(TYPESTORE.serialize_cdr(scan, "sensor_msgs/msg/LaserScan"))
     for seq in (1, 2):
         att = struct.pack("<qqB", seq, time.time_ns(), 16) + gid
@@ -300,5 +311,18 @@ def test_bad_input_is_logged_once_and_the_nodes_go_on(graph):
     assert sim.count("malformed CDR") == 1
     assert sim.count("does not match this node's type or hash") == 1
     assert sim.count("without attachment") == 1
+    assert "bad attachment" not in sim and "bad keyed attachment" not in sim
     slam = log_text(graph, "slam")
     assert slam.count("beams with NaN, -inf or zero readings") == 1
+    assert slam.count("no usable beam") == 1
+
+
+def test_no_router_is_a_clear_error():
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    proc = subprocess.run(
+        [sys.executable, "-m", "curiosity_mapper", "ros2", "slam", "--connect", endpoint],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 1, proc.stderr
+    assert f"no Zenoh router at {endpoint} (is rmw_zenohd running?)" in proc.stderr
+    assert "Traceback" not in proc.stderr

@@ -128,17 +128,17 @@ class SlamNode:
         )  # fmt: skip
 
     def handle(self, scan) -> None:
-        t = messages.nanoseconds(scan.header.stamp)
-        odom = self.odometry_at(t)
-        if odom is None:
-            self.node.problem("/scan: no /odom within 0.5 s of its stamp (scan skipped)")
-            return
         reach = self.filter.cfg.max_range if self.filter else self.cfg.max_range
         ranges, invalid = messages.resample_scan(scan, self.cfg.beams, reach)
         if invalid:
             self.node.problem("/scan: beams with NaN, -inf or zero readings (those skipped)")
         if np.isnan(ranges).all():
             self.node.problem("/scan: no usable beam (scan skipped)")
+            return
+        t = messages.nanoseconds(scan.header.stamp)
+        odom = self.odometry_at(t)
+        if odom is None:
+            self.node.problem("/scan: no /odom within 0.5 s of its stamp (scan skipped)")
             return
         if self.filter is None:
             self._start(scan, odom, ranges)
