@@ -86,6 +86,7 @@ nav:
       - Observation spec: reference/common-spec.md
       - Wire codec: reference/common-codec.md
       - Zenoh keys: reference/common-keys.md
+      - ROS 2 wire format: reference/common-ros2.md
       - The Gymnasium env: reference/actors-env.md
       - Rewards: reference/actors-rewards.md
       - Replay buffer: reference/learner-replay.md
