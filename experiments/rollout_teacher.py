@@ -29,34 +29,60 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from curiosity_mapper.actors.env import EnvConfig
-from curiosity_mapper.actors.explorer import LinearScorer, info_gain_weights, make_chooser
+from curiosity_mapper.actors.explorer import Chooser, LinearScorer, info_gain_weights, make_chooser
 from curiosity_mapper.actors.planners import planner_config
 from curiosity_mapper.wiring import make_env
 
 MARK = 0.95
 
 
-class Probe:
-    """What the scorer saw last (its scores) and a forced choice, which wins
-    the next replan only."""
+class ForcingScorer:
+    """Info-gain's score; remembers the last scores and candidate goals. A
+    forced choice (an index into the last candidates) is held: every later
+    replan takes the candidate whose goal lies within ``HOLD_M`` of the
+    forced goal, until none does (reached, seen, or blacklisted). An object,
+    not a closure: ``copy.deepcopy`` copies it with the planner that holds it
+    (a function would be shared)."""
 
-    def __init__(self) -> None:
+    HOLD_M = 1.0
+
+    def __init__(self, weights) -> None:
+        self.base = LinearScorer(weights)
         self.scores = None
-        self.forced = None
+        self.goals = None  # the last candidates' goals, metres
+        self.forced = None  # an index into the last candidates, set from outside
+        self.held = None  # the goal being held, metres
 
-
-def scorer_with(probe: Probe, weights):
-    base = LinearScorer(weights)
-
-    def score(phi):
-        s = base(phi)
-        probe.scores = s
-        if probe.forced is not None:
-            s = np.where(np.arange(len(s)) == probe.forced, np.inf, s)
-            probe.forced = None
+    def __call__(self, phi, goals):
+        s = self.base(phi)
+        self.scores, self.goals = s, goals
+        if self.forced is not None:
+            self.held, self.forced = goals[self.forced], None
+        if self.held is not None:
+            d = np.hypot(*(goals - self.held).T)
+            if len(d) and d.min() < self.HOLD_M:
+                k = int(np.argmin(d))
+                self.held = goals[k]
+                s = np.where(np.arange(len(s)) == k, np.inf, s)
+            else:
+                self.held = None
         return s
 
-    return score
+
+class HoldingChooser(Chooser):
+    """Gives the scorer the candidates' goals beside their features (a
+    method, so that a deep copy of the planner calls its own scorer)."""
+
+    def costs(self, frontiers, view, pose):
+        phi = self.features(frontiers, view, pose)
+        goals = np.array([view.cell_xy(f.goal) for f in frontiers])
+        return list(-np.asarray(self.scorer(phi, goals), dtype=np.float64))
+
+
+def holding_chooser(env, decay: float) -> HoldingChooser:
+    policy = make_chooser(env, ForcingScorer(info_gain_weights(decay)))
+    policy.__class__ = HoldingChooser  # same state, the costs above
+    return policy
 
 
 def finish(env, policy, obs, info, limit_m: float) -> float:
@@ -75,9 +101,7 @@ def finish(env, policy, obs, info, limit_m: float) -> float:
 
 def episode(world: str, k: int, decay: float) -> dict:
     env = make_env(EnvConfig(world=world, pose_source="truth", completeness_goal=MARK))
-    probe = Probe()
-    weights = info_gain_weights(decay)
-    policy = make_chooser(env, scorer_with(probe, weights))
+    policy = holding_chooser(env, decay)
     obs, info = env.reset(seed=0, options={"start": 0})
     policy.reset()
     done, decisions, changed = False, 0, 0
@@ -89,24 +113,24 @@ def episode(world: str, k: int, decay: float) -> dict:
             obs, _, terminated, truncated, info = env.step(action)
             done = terminated or truncated
             continue
-        snap = copy.deepcopy((env, policy, probe, obs, info))
-        probe.scores = None
+        snap = copy.deepcopy((env, policy, obs, info))
+        policy.scorer.scores = None
         replans = policy.replans
         action = policy(obs)
-        if policy.replans > replans and probe.scores is not None and len(probe.scores) > 1:
-            scores = np.asarray(probe.scores)
+        scores = policy.scorer.scores
+        if policy.replans > replans and scores is not None and len(scores) > 1:
             top = np.argsort(-scores)[:k]
             lengths = []
             for i in top:
-                env_c, policy_c, probe_c, obs_c, info_c = copy.deepcopy(snap)
-                probe_c.forced = int(i)
+                env_c, policy_c, obs_c, info_c = copy.deepcopy(snap)
+                policy_c.scorer.forced = int(i)
                 lengths.append(finish(env_c, policy_c, obs_c, info_c, limit_m=200.0))
             best = int(top[int(np.argmin(lengths))])
             decisions += 1
             if best != int(top[0]) and min(lengths) < lengths[0]:
                 changed += 1
-                env, policy, probe, obs, info = copy.deepcopy(snap)
-                probe.forced = best
+                env, policy, obs, info = copy.deepcopy(snap)
+                policy.scorer.forced = best
                 action = policy(obs)
         if policy.finished:
             break
