@@ -174,3 +174,10 @@ def test_explore_refuses_an_unknown_policy():
 
     with pytest.raises(ConfigError, match="no such policy file"):
         ExploreNode(ExploreNodeConfig(policy="no/such.pt"), FakeNode())
+
+
+def test_explore_names_the_policies_evaluate_takes():
+    from curiosity_mapper.evaluate import BUILTIN_POLICIES
+    from curiosity_mapper.ros2.explore import POLICY_NAMES
+
+    assert tuple(POLICY_NAMES) == tuple(BUILTIN_POLICIES)

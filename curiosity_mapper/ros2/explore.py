@@ -25,20 +25,23 @@ from pathlib import Path
 import numpy as np
 
 from curiosity_mapper.actors.env import EnvConfig, environment_spec, frontier_map
+from curiosity_mapper.actors.planners import ALIASES, planner_names
 from curiosity_mapper.common.config import param
 from curiosity_mapper.common.errors import ConfigError
 from curiosity_mapper.common.robot import action_to_velocity
 from curiosity_mapper.common.ros2 import graph, messages
 from curiosity_mapper.common.world import FREE, World
-from curiosity_mapper.evaluate import BUILTIN_POLICIES, eval_config_for, make_policy
 from curiosity_mapper.ros2.node import Node
+
+# evaluate's names, without importing it (and torch) before a node is built
+POLICY_NAMES = (*planner_names(), *ALIASES, "random")
 
 
 @dataclass
 class ExploreNodeConfig:
     """The exploration node."""
 
-    policy: str = param("frontier", f"a policy file or one of: {', '.join(BUILTIN_POLICIES)}")
+    policy: str = param("frontier", f"a policy file or one of: {', '.join(POLICY_NAMES)}")
     stamped: bool = param(False, "publish geometry_msgs/TwistStamped instead of Twist")
     period: float = param(0.5, "seconds between decisions (the policies' control period)")
     timeout: float = param(5.0, "stop the robot when no /scan or /odom came for this long, s")
@@ -64,6 +67,8 @@ class _View:
 
 class ExploreNode:
     def __init__(self, cfg: ExploreNodeConfig, node: Node) -> None:
+        from curiosity_mapper.evaluate import BUILTIN_POLICIES, eval_config_for, make_policy
+
         self.cfg, self.node = cfg, node
         learned = cfg.policy not in BUILTIN_POLICIES
         if learned and not Path(cfg.policy).is_file():
