@@ -69,7 +69,7 @@ class PolicyRef:
 
     spec: str  # as given: a planner name, random, or a file path
     label: str  # its row: the name, or the file's stem
-    kind: str  # planner | random | file
+    kind: str  # planner | random | file (an Actor's) | explorer (a chooser's file)
     digest: str
 
 
@@ -100,6 +100,10 @@ def resolve_policy(spec: str) -> PolicyRef:
         return PolicyRef(spec, spec, "random", _sha256(Path(inspect.getfile(policies))))
     path = Path(spec)
     if path.is_file():
+        from curiosity_mapper.actors.explorer import explorer_digest, is_explorer_file
+
+        if is_explorer_file(path):
+            return PolicyRef(spec, path.stem, "explorer", explorer_digest(path))
         return PolicyRef(spec, path.stem, "file", _sha256(path))
     raise ConfigError(
         f"unknown policy '{spec}': use a planner ({', '.join(names)}), random, "

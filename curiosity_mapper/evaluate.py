@@ -25,7 +25,13 @@ from pathlib import Path
 
 import numpy as np
 
-from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig, config_for_spec
+from curiosity_mapper.actors.env import (
+    ApartmentExploreEnv,
+    EnvConfig,
+    config_for_spec,
+    environment_spec,
+)
+from curiosity_mapper.actors.explorer import explorer_policy, is_explorer_file
 from curiosity_mapper.actors.planners import ALIASES, make_planner, planner_names
 from curiosity_mapper.actors.policies import RandomPolicy
 from curiosity_mapper.actors.recording import EpisodeRecorder
@@ -61,6 +67,12 @@ class _Random(RandomPolicy):
         pass
 
 
+def is_actor_file(spec: str) -> bool:
+    """A policy file of a trained Actor (steering from its observation), not a
+    planner's name nor an explorer file (a learned frontier chooser)."""
+    return spec not in BUILTIN_POLICIES and Path(spec).is_file() and not is_explorer_file(spec)
+
+
 def make_policy(spec: str, env: ApartmentExploreEnv, seed: int):
     if spec in BUILTIN_POLICIES and spec != "random":
         return make_planner(spec, env)
@@ -71,6 +83,8 @@ def make_policy(spec: str, env: ApartmentExploreEnv, seed: int):
             f"--policy must be one of {', '.join(BUILTIN_POLICIES)} or a policy file;"
             f" no such file: {spec}"
         )
+    if is_explorer_file(spec):
+        return explorer_policy(spec, env)
     return _Greedy(spec)
 
 
@@ -157,7 +171,11 @@ def _trace_row(env: ApartmentExploreEnv, info: dict, trace: list) -> None:
 
 def eval_config_for(policy_file: str) -> tuple[EnvConfig, EnvironmentSpec]:
     """The evaluation env (the 99 % goal) with the observation ``policy_file``
-    was trained on, and that observation's spec."""
+    was trained on, and that observation's spec (an explorer file's: the env's
+    own, it reads the map, not extra observation)."""
+    if is_explorer_file(policy_file):
+        cfg = EnvConfig(completeness_goal=EVAL_GOAL)
+        return cfg, environment_spec(cfg)
     _, meta = load_policy(policy_file)
     spec = EnvironmentSpec.from_meta(meta)
     return config_for_spec(EnvConfig(completeness_goal=EVAL_GOAL), spec), spec
@@ -267,7 +285,7 @@ def evaluate(
     base = replace(env_cfg or EnvConfig(completeness_goal=EVAL_GOAL), pose_source=poses)
     # A policy file is loaded once; its env gets the observation the policy was
     # trained on (older files: the paper's Eq. 8).
-    greedy = _Greedy(spec) if spec not in BUILTIN_POLICIES and Path(spec).is_file() else None
+    greedy = _Greedy(spec) if is_actor_file(spec) else None
     if greedy is not None:
         base = config_for_spec(base, EnvironmentSpec.from_meta(greedy.meta))
     all_runs, per_world = [], {}

@@ -1,12 +1,15 @@
 """The learned explorer: the classical planners' frontier machinery with the
-choice among the candidates learned (:mod:`.chooser`).
+choice among the candidates learned (:mod:`.chooser`, :mod:`.scorer`).
 
     chooser = make_chooser(env, LinearScorer(weights))   # a policy, like a planner
+    chooser = explorer_policy("explorer.pt", env)        # from an explorer file
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+from pathlib import Path
 
 from curiosity_mapper.actors.explorer.chooser import (
     FEATURES,
@@ -16,7 +19,13 @@ from curiosity_mapper.actors.explorer.chooser import (
     candidate_features,
     info_gain_weights,
 )
-from curiosity_mapper.actors.planners import planner_config
+from curiosity_mapper.actors.explorer.scorer import (
+    SetScorer,
+    is_explorer_file,
+    load_explorer,
+    save_explorer,
+)
+from curiosity_mapper.actors.planners import planner_config, planner_digest
 from curiosity_mapper.common.config import from_dict
 
 
@@ -34,12 +43,42 @@ def make_chooser(env, scorer, on_choice=None, **overrides) -> Chooser:
     return Chooser(env.pose_source.map, cfg, lidar.beams, scorer, on_choice)
 
 
+# the robot's and the LiDAR's: from the env it drives, not from the file
+ROBOT_FIELDS = ("v_max", "w_max", "robot_radius", "scan_range")
+
+
+def explorer_policy(path: str | Path, env) -> Chooser:
+    """The chooser an explorer file describes, on ``env``: its scorer and its
+    frontier settings, with the env's robot limits and LiDAR range."""
+    scorer, meta = load_explorer(path)
+    settings = {k: v for k, v in meta["chooser"].items() if k not in ROBOT_FIELDS}
+    return make_chooser(env, scorer.rank, **settings)
+
+
+def explorer_digest(path: str | Path) -> str:
+    """What an explorer file's behaviour depends on: its bytes, this package's
+    code and the planners' (with info-gain's frozen settings, which the chooser
+    starts from); results cached for it hold while the digest is unchanged."""
+    digest = hashlib.sha256(Path(path).read_bytes())
+    for code in sorted(Path(__file__).parent.glob("*.py")):
+        digest.update(code.name.encode())
+        digest.update(code.read_bytes())
+    digest.update(planner_digest("info-gain").encode())
+    return digest.hexdigest()[:16]
+
+
 __all__ = [
     "FEATURES",
     "Chooser",
     "ChooserConfig",
     "LinearScorer",
+    "SetScorer",
     "candidate_features",
+    "explorer_digest",
+    "explorer_policy",
     "info_gain_weights",
+    "is_explorer_file",
+    "load_explorer",
     "make_chooser",
+    "save_explorer",
 ]

@@ -67,12 +67,17 @@ class _View:
 
 class ExploreNode:
     def __init__(self, cfg: ExploreNodeConfig, node: Node) -> None:
-        from curiosity_mapper.evaluate import BUILTIN_POLICIES, eval_config_for, make_policy
+        from curiosity_mapper.evaluate import (
+            BUILTIN_POLICIES,
+            eval_config_for,
+            is_actor_file,
+            make_policy,
+        )
 
         self.cfg, self.node = cfg, node
-        learned = cfg.policy not in BUILTIN_POLICIES
-        if learned and not Path(cfg.policy).is_file():
+        if cfg.policy not in BUILTIN_POLICIES and not Path(cfg.policy).is_file():
             raise ConfigError(f"--policy: no such policy file: {cfg.policy}")
+        learned = is_actor_file(cfg.policy)  # an explorer file reads the map, as a planner
         env_cfg = eval_config_for(cfg.policy)[0] if learned else EnvConfig()
         self.env = _View(replace(env_cfg, max_actions=cfg.max_actions))
         self.spec = environment_spec(self.env.cfg)
