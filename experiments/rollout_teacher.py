@@ -7,8 +7,10 @@ every replan where info-gain has two or more candidates, each of its top
 map, the planner's state: ``copy.deepcopy``) that commits to that candidate
 and then runs info-gain to the 95 % mark; the candidate whose copy got there
 on the shortest path is taken. It sees the true world through the copies,
-so it is a teacher, not a policy to ship; it is never worse than info-gain
-by more than noise (its own choice is among those tried). If it is not much
+so it is a teacher, not a policy to ship. The first candidate tried is the
+policy's own, unforced: its copy continues exactly as the episode would, so
+with known poses (the copies draw the same noise) the teacher is never
+longer than the policy it improves on. If it is not much
 shorter, no learned choice among these candidates will be.
 
 Known poses, start 0, validation flats only:
@@ -121,9 +123,10 @@ def episode(world: str, k: int, decay: float) -> dict:
         if policy.replans > replans and scores is not None and len(scores) > 1:
             top = np.argsort(-scores)[:k]
             lengths = []
-            for i in top:
+            for rank, i in enumerate(top):
                 env_c, policy_c, obs_c, info_c = copy.deepcopy(snap)
-                policy_c.scorer.forced = int(i)
+                if rank > 0:  # the first is the policy's own choice: no forcing, no hold
+                    policy_c.scorer.forced = int(i)
                 lengths.append(finish(env_c, policy_c, obs_c, info_c, limit_m=200.0))
             best = int(top[int(np.argmin(lengths))])
             decisions += 1
