@@ -57,7 +57,7 @@ class ForcingScorer:
 
     def __call__(self, phi, goals):
         s = self.base(phi)
-        self.scores, self.goals = s, goals
+        self.phi, self.scores, self.goals = phi, s, goals
         if self.forced is not None:
             self.held, self.forced = goals[self.forced], None
         if self.held is not None:
@@ -68,6 +68,7 @@ class ForcingScorer:
                 s = np.where(np.arange(len(s)) == k, np.inf, s)
             else:
                 self.held = None
+        self.chosen = int(np.argmax(s))  # what the policy drives to after this replan
         return s
 
 
@@ -101,7 +102,11 @@ def finish(env, policy, obs, info, limit_m: float) -> float:
     return float(info["trajectory_length"]) if info["completeness"] >= MARK else math.inf
 
 
-def episode(world: str, k: int, decay: float) -> dict:
+def episode(world: str, k: int, decay: float, samples: list | None = None) -> dict:
+    """One teacher episode (``k`` = 1: the policy alone). ``samples`` (a list)
+    gets one entry per decision tried: the candidates' features, the indices
+    tried (the policy's own choice first), their paths to 95 % and the label
+    (the index driven to)."""
     env = make_env(EnvConfig(world=world, pose_source="truth", completeness_goal=MARK))
     policy = holding_chooser(env, decay)
     obs, info = env.reset(seed=0, options={"start": 0})
@@ -121,20 +126,33 @@ def episode(world: str, k: int, decay: float) -> dict:
         action = policy(obs)
         scores = policy.scorer.scores
         if policy.replans > replans and scores is not None and len(scores) > 1:
-            top = np.argsort(-scores)[:k]
+            own = policy.scorer.chosen
+            others = [int(i) for i in np.argsort(-scores) if int(i) != own]
+            tried = [own, *others[: k - 1]]
             lengths = []
-            for rank, i in enumerate(top):
+            for rank, i in enumerate(tried):
                 env_c, policy_c, obs_c, info_c = copy.deepcopy(snap)
                 if rank > 0:  # the first is the policy's own choice: no forcing, no hold
-                    policy_c.scorer.forced = int(i)
+                    policy_c.scorer.forced = i
                 lengths.append(finish(env_c, policy_c, obs_c, info_c, limit_m=200.0))
-            best = int(top[int(np.argmin(lengths))])
+            best = tried[int(np.argmin(lengths))]
             decisions += 1
-            if best != int(top[0]) and min(lengths) < lengths[0]:
+            label = own
+            if best != own and min(lengths) < lengths[0]:
                 changed += 1
+                label = best
                 env, policy, obs, info = copy.deepcopy(snap)
                 policy.scorer.forced = best
                 action = policy(obs)
+            if samples is not None:
+                samples.append(
+                    {
+                        "phi": np.asarray(policy.scorer.phi),
+                        "tried": tried,
+                        "lengths": lengths,
+                        "label": label,
+                    }
+                )
         if policy.finished:
             break
         obs, _, terminated, truncated, info = env.step(action)
