@@ -365,17 +365,38 @@ def tours_available() -> bool:
     return importlib.util.find_spec("curiosity_mapper.reference_tour") is not None
 
 
-def execute(jobs: list[dict], cache: Path, workers: int, log) -> tuple[dict, int]:
-    """Results by job key: cached ones read, the rest computed (in a spawned
+# The committed results' caches (a checkout's results/compare/*/cache): a job
+# whose key is there (the same policy digest, world digest, start, run and
+# protocol) is taken from there instead of run again.
+SHIPPED_RESULTS = Path(__file__).resolve().parents[1] / "results" / "compare"
+
+
+def shipped_caches(root: Path = SHIPPED_RESULTS) -> list[Path]:
+    return sorted(p for p in root.glob("*/cache") if p.is_dir()) if root.is_dir() else []
+
+
+def execute(
+    jobs: list[dict], cache: Path, workers: int, log, shipped: list[Path] = ()
+) -> tuple[dict, int]:
+    """Results by job key: cached ones read (from ``cache``, else from a
+    ``shipped`` cache, copied into ``cache``), the rest computed (in a spawned
     pool when ``workers`` > 1) and cached as they come; how many were computed."""
-    results, todo = {}, []
+    results, todo, reused = {}, [], 0
     for job in jobs:
-        cached = read_cached(cache / f"{job['key']}.json")
+        name = f"{job['key']}.json"
+        cached = read_cached(cache / name)
+        if cached is None or "error" in cached:
+            found = (read_cached(d / name) for d in shipped if d.resolve() != cache.resolve())
+            cached = next((c for c in found if c is not None and "error" not in c), None)
+            if cached is not None:
+                write_cached(cache / name, cached)
+                reused += 1
         if cached is not None and "error" not in cached:
             results[job["key"]] = cached
         else:
             todo.append(job)
-    log(f"[compare] {len(jobs)} jobs: {len(results)} cached, {len(todo)} to run")
+    where = f" ({reused} from the committed results)" if reused else ""
+    log(f"[compare] {len(jobs)} jobs: {len(results)} cached{where}, {len(todo)} to run")
     for result in _progress(_computed(todo, workers), len(todo)):
         key = result["job"]["key"]
         results[key] = result
@@ -419,11 +440,14 @@ def compare(
     out: Path = Path("runs/compare"),
     log=print,
     tours: bool = True,
+    reuse_shipped: bool = True,
 ) -> dict:
     """Run what is missing, then report: the summary (the ``--json`` object,
     the files written under ``out`` included); ``failures`` lists the worlds
     that did not load and the runs that failed. ``tours``: also the oracle
-    reference tour and the lower bound of every world and start."""
+    reference tour and the lower bound of every world and start.
+    ``reuse_shipped``: take a job's result from the committed results when
+    they hold its key (:func:`shipped_caches`)."""
     from curiosity_mapper.compare_report import build_report, summary, write_files
 
     protocol = protocol or Protocol()
@@ -439,7 +463,8 @@ def compare(
         log("[compare] curiosity_mapper.reference_tour is not installed: no tour columns")
         tours = False
     jobs = plan_jobs(refs, sets, starts, runs, protocol, tours)
-    results, computed = execute(jobs, out / "cache", workers or os.cpu_count() or 1, log)
+    shipped = shipped_caches() if reuse_shipped else []
+    results, computed = execute(jobs, out / "cache", workers or os.cpu_count() or 1, log, shipped)
     for job in jobs:
         result = results[job["key"]]
         if "error" in result:

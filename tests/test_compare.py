@@ -214,3 +214,42 @@ def test_a_policy_changed_since_its_digest_is_not_run():
     stale = PolicyRef("random", "random", "random", "0000000000000000")
     job = run_job_spec(stale, WorldRef("flat:100", "flat:100", "x"), 0, 0, PROTOCOL)
     assert "changed during the comparison" in run_job(job)["error"]
+
+
+def test_a_result_the_committed_results_hold_is_taken_not_run(tmp_path, fake_tours):
+    """A job whose key a shipped cache holds comes from there (and into the
+    run's own cache); --no-shipped runs it."""
+    from curiosity_mapper.compare import execute, load_sets, plan_jobs, resolve_policies
+
+    refs, _ = resolve_policies(["random"], None)
+    sets, _ = load_sets("flat:100", 1)
+    jobs = plan_jobs(refs, sets, 1, 1, PROTOCOL, tours=False)
+    first = compare(
+        ["random"],
+        "flat:100",
+        starts=1,
+        protocol=PROTOCOL,
+        workers=1,
+        out=tmp_path / "shipped",
+        log=lambda m: None,
+        tours=False,
+    )
+    assert first["computed_jobs"] == 1
+    logs = []
+    results, computed = execute(
+        jobs, tmp_path / "mine" / "cache", 1, logs.append, [tmp_path / "shipped" / "cache"]
+    )
+    assert computed == 0 and "1 from the committed results" in logs[0]
+    assert (tmp_path / "mine" / "cache" / f"{jobs[0]['key']}.json").is_file()
+    again = compare(
+        ["random"],
+        "flat:100",
+        starts=1,
+        protocol=PROTOCOL,
+        workers=1,
+        out=tmp_path / "other",
+        log=lambda m: None,
+        tours=False,
+        reuse_shipped=False,
+    )
+    assert again["computed_jobs"] == 1

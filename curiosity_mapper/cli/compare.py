@@ -55,6 +55,11 @@ def _add_compare(p) -> None:
     )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
+        "--no-shipped",
+        action="store_true",
+        help="run every job, also those whose results the repository's results/compare holds",
+    )
+    p.add_argument(
         "--no-tours",
         action="store_true",
         help="leave out the oracle reference tour and the lower bound",
@@ -83,6 +88,7 @@ def _run_compare(args) -> None:
         args.out,
         log=log,
         tours=not args.no_tours,
+        reuse_shipped=not args.no_shipped,
     )
     if args.json:
         print(json.dumps(doc), flush=True)
