@@ -66,38 +66,46 @@ def collect(args) -> None:
             print(row, file=sys.stderr)
 
 
-def load_data(folder: Path) -> list[tuple[np.ndarray, list[int], int]]:
+def load_data(folder: Path) -> list[tuple[np.ndarray, list[int], int, np.ndarray]]:
     out = []
     for path in sorted(folder.glob("*.npz")):
         d = np.load(path, allow_pickle=True)
-        for phi, tried, label in zip(d["phi"], d["tried"], d["label"], strict=True):
-            out.append((np.asarray(phi, dtype=np.float64), list(tried), int(label)))
+        rows = zip(d["phi"], d["tried"], d["label"], d["lengths"], strict=True)
+        for phi, tried, label, lengths in rows:
+            lengths = np.minimum(np.asarray(lengths, dtype=np.float64), 200.0)  # inf: gave up
+            out.append((np.asarray(phi, dtype=np.float64), list(tried), int(label), lengths))
     return out
 
 
 def train(args) -> None:
     torch.manual_seed(args.seed)
     data = load_data(args.data)
-    changed = sum(label != tried[0] for _, tried, label in data)
+    changed = sum(label != tried[0] for _, tried, label, _ in data)
     print(f"{len(data)} decisions, {changed} where the teacher changed the choice", file=sys.stderr)
     scorer = SetScorer(hidden=args.hidden)
     opt = torch.optim.Adam(scorer.parameters(), lr=args.lr, weight_decay=1e-4)
-    sets = [
-        (
-            torch.as_tensor(phi, dtype=torch.float32),
-            torch.as_tensor(tried),
-            tried.index(label),
-            3.0 if label != tried[0] else 1.0,  # the rare changed choices weigh more
+    sets = []
+    for phi, tried, label, lengths in data:
+        if args.soft > 0:  # the teacher's paths: a shorter one more likely, by how much
+            target = torch.softmax(torch.as_tensor(-(lengths - lengths.min()) / args.soft), 0)
+        else:  # its choice alone
+            target = torch.nn.functional.one_hot(torch.tensor(tried.index(label)), len(tried))
+        weight = 3.0 if label != tried[0] else 1.0  # the rare changed choices weigh more
+        sets.append(
+            (
+                torch.as_tensor(phi, dtype=torch.float32),
+                torch.as_tensor(tried),
+                target.float(),
+                weight,
+            )
         )
-        for phi, tried, label in data
-    ]
     for epoch in range(args.epochs):
         order = np.random.default_rng(epoch).permutation(len(sets))
         total = 0.0
         for i in order:
             phi, tried, target, weight = sets[i]
             logits = scorer(phi)[tried]
-            loss = weight * torch.nn.functional.cross_entropy(logits[None], torch.tensor([target]))
+            loss = weight * torch.nn.functional.cross_entropy(logits[None], target[None])
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -108,7 +116,14 @@ def train(args) -> None:
         args.out,
         scorer,
         ChooserConfig(min_frontier_size=ig.min_frontier_size, replan_every=ig.replan_every),
-        {"trained": {"decisions": len(data), "changed": changed, "epochs": args.epochs}},
+        {
+            "trained": {
+                "decisions": len(data),
+                "changed": changed,
+                "epochs": args.epochs,
+                "soft": args.soft,
+            }
+        },
     )
     print(json.dumps({"out": str(args.out), "decisions": len(data), "changed": changed}))
 
@@ -176,6 +191,13 @@ def main() -> None:
     t.add_argument("--epochs", type=int, default=10)
     t.add_argument("--lr", type=float, default=1e-3)
     t.add_argument("--seed", type=int, default=0)
+    t.add_argument(
+        "--soft",
+        type=float,
+        default=0.0,
+        metavar="M",
+        help="soft targets: softmax of -(path - shortest) / M over the tried candidates",
+    )
     e = sub.add_parser("evaluate")
     e.add_argument("file", type=Path)
     e.add_argument("--flats", type=int, default=32)
