@@ -38,7 +38,13 @@ def test_demo_writes_a_picture(tmp_path):
 
 def test_worlds_list_and_show(tmp_path):
     listing = last_json(cli("worlds", "list", "--json"))
-    assert [w["name"] for w in listing["worlds"]] == ["env1", "env2", "env3"]
+    assert [w["name"] for w in listing["worlds"]] == [
+        "env1",
+        "env2",
+        "env3",
+        "aws-small-house",
+        "aws-bookstore",
+    ]
     cli("worlds", "show", "env2", "--out", str(tmp_path / "env2.png"))
     assert (tmp_path / "env2.png").is_file()
     cli("worlds", "generate", "--seed", "4", "--count", "2", "--out", str(tmp_path))

@@ -27,10 +27,13 @@ pytestmark = pytest.mark.integration
 
 ACTORS = ("a0", "a1")
 KILLS = 5  # with SIGKILL at random moments, and one more by the fault hook
+# The actors run until the test stops them, ~17,000-25,000 steps in all since the
+# planners' candidates kernel made the training guide fast (20,000 overflowed once).
+CAPACITY = 100_000
 LEARNER = [
     "--ddpg.hidden=32",
     "--replay.min-size=50",
-    "--replay.capacity=20000",  # nothing is evicted: the replay holds every step
+    f"--replay.capacity={CAPACITY}",  # nothing is evicted: the replay holds every step
     "--replay.samples-per-insert=0",  # no pacing: the actors send as fast as they run
     "--publish-every=5",
     "--checkpoint-every=150",
@@ -193,6 +196,8 @@ def test_every_acknowledged_transition_survives_six_learner_kills(tmp_path):
     # The replay: every acknowledged step of each actor once, by (actor, step) id.
     ckpt = torch.load(sorted((out / CHECKPOINTS).glob(PATTERN))[-1], weights_only=False)
     size = ckpt["replay"]["size"]
+    total = sum(r["acked_transitions"] for r in reports.values())
+    assert total < CAPACITY, f"{total} steps overflowed the replay: raise CAPACITY"
     origin = np.load(out / "replay" / "origin.npy", mmap_mode="r")[:size]
     seen = Counter(origin.tolist())
     assert max(seen.values()) == 1  # no step twice
