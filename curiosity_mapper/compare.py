@@ -382,11 +382,12 @@ def execute(
     ``shipped`` cache, copied into ``cache``), the rest computed (in a spawned
     pool when ``workers`` > 1) and cached as they come; how many were computed."""
     results, todo, reused = {}, [], 0
+    shipped = [d for d in shipped if d.resolve() != cache.resolve()]  # not the cache itself
     for job in jobs:
         name = f"{job['key']}.json"
         cached = read_cached(cache / name)
         if cached is None or "error" in cached:
-            found = (read_cached(d / name) for d in shipped if d.resolve() != cache.resolve())
+            found = (read_cached(d / name) for d in shipped)
             cached = next((c for c in found if c is not None and "error" not in c), None)
             if cached is not None:
                 write_cached(cache / name, cached)

@@ -21,6 +21,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from episodes import drive  # noqa: E402
 from tune_planners import GOAL, MARK  # noqa: E402
 
 from curiosity_mapper.actors.env import EnvConfig  # noqa: E402
@@ -34,18 +35,7 @@ def run(name: str, world: str, lidar_range: float, replan_every: int | None) -> 
     sim = replace(SimConfig(), lidar=replace(LidarConfig(), max_range=lidar_range))
     env = make_env(EnvConfig(world=world, pose_source="truth", completeness_goal=GOAL, sim=sim))
     overrides = {} if replan_every is None else {"replan_every": replan_every}
-    planner = make_planner(name, env, **overrides)
-    obs, info = env.reset(seed=0, options={"start": 0})
-    planner.reset()
-    to_mark, done = None, False
-    while not done:
-        action = planner(obs)
-        if planner.finished:
-            break
-        obs, _, terminated, truncated, info = env.step(action)
-        done = terminated or truncated
-        if to_mark is None and info["completeness"] >= MARK:
-            to_mark = float(info["trajectory_length"])
+    info, to_mark = drive(env, make_planner(name, env, **overrides), mark=MARK)
     length = float(info["trajectory_length"])
     env.close()
     return {

@@ -28,6 +28,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
 
+from episodes import drive  # noqa: E402
 from rollout_teacher import MARK, episode  # noqa: E402
 
 from curiosity_mapper.actors.env import EnvConfig  # noqa: E402
@@ -132,15 +133,7 @@ def evaluate_one(job) -> dict:
     who, world = job
     env = make_env(EnvConfig(world=world, pose_source="truth", completeness_goal=MARK))
     policy = make_planner(who, env) if who == "info-gain" else make_policy(who, env, 0)
-    obs, info = env.reset(seed=0, options={"start": 0})
-    policy.reset()
-    done = False
-    while not done:
-        action = policy(obs)
-        if policy.finished:
-            break
-        obs, _, terminated, truncated, info = env.step(action)
-        done = terminated or truncated
+    info, _ = drive(env, policy, mark=MARK)
     env.close()
     return {
         "who": who,

@@ -19,14 +19,17 @@ import argparse
 import json
 import sys
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
 import numpy as np
 
-from curiosity_mapper.actors.env import EnvConfig
-from curiosity_mapper.actors.explorer import LinearScorer, info_gain_weights, make_chooser
-from curiosity_mapper.actors.explorer.chooser import candidate_features
-from curiosity_mapper.actors.planners.kernels import visible_unknown
-from curiosity_mapper.wiring import make_env
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from episodes import drive  # noqa: E402
+
+from curiosity_mapper.actors.env import EnvConfig  # noqa: E402
+from curiosity_mapper.actors.explorer import LinearScorer, info_gain_weights, make_chooser  # noqa: E402
+from curiosity_mapper.wiring import make_env  # noqa: E402
 
 MARK = 0.95
 
@@ -49,24 +52,9 @@ def true_walls_on(grid, world) -> np.ndarray:
 
 
 def oracle_chooser(env, decay: float):
+    """Info-gain's rule with a scan stopped by the true walls."""
     chooser = make_chooser(env, LinearScorer(info_gain_weights(decay)))
-
-    def features(frontiers, view, pose):
-        c, res = chooser.cfg, view.resolution
-        walls = true_walls_on(view.grid, env.world)
-        gains = np.array(
-            [
-                visible_unknown(view.known, walls, f.goal[0], f.goal[1], c.rays, c.scan_range / res)
-                for f in frontiers
-            ],
-            dtype=np.float64,
-        )
-        path = np.array([view.dist[f.goal] * res for f in frontiers])
-        size = np.array([f.size * res for f in frontiers], dtype=np.float64)
-        goals = np.array([view.cell_xy(f.goal) for f in frontiers])
-        return candidate_features(gains * res * res, path, size, goals, pose, chooser.goal_xy)
-
-    chooser.features = features
+    chooser.gain_walls = lambda view: true_walls_on(view.grid, env.world)
     return chooser
 
 
@@ -78,15 +66,7 @@ def run(job) -> dict:
         if kind == "oracle"
         else make_chooser(env, LinearScorer(info_gain_weights(decay)))
     )
-    obs, info = env.reset(seed=0, options={"start": 0})
-    policy.reset()
-    done = False
-    while not done:
-        action = policy(obs)
-        if policy.finished:
-            break
-        obs, _, terminated, truncated, info = env.step(action)
-        done = terminated or truncated
+    info, _ = drive(env, policy, mark=MARK)
     env.close()
     return {
         "kind": kind,

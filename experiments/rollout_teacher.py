@@ -27,13 +27,23 @@ import math
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
 import numpy as np
 
-from curiosity_mapper.actors.env import EnvConfig
-from curiosity_mapper.actors.explorer import Chooser, LinearScorer, info_gain_weights, make_chooser
-from curiosity_mapper.actors.planners import planner_config
-from curiosity_mapper.wiring import make_env
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from episodes import drive  # noqa: E402
+
+from curiosity_mapper.actors.env import EnvConfig  # noqa: E402
+from curiosity_mapper.actors.explorer import (  # noqa: E402
+    Chooser,
+    LinearScorer,
+    info_gain_weights,
+    make_chooser,
+)
+from curiosity_mapper.actors.planners import planner_config  # noqa: E402
+from curiosity_mapper.wiring import make_env  # noqa: E402
 
 MARK = 0.95
 
@@ -109,17 +119,14 @@ def episode(world: str, k: int, decay: float, samples: list | None = None) -> di
     (the index driven to)."""
     env = make_env(EnvConfig(world=world, pose_source="truth", completeness_goal=MARK))
     policy = holding_chooser(env, decay)
-    obs, info = env.reset(seed=0, options={"start": 0})
-    policy.reset()
     done, decisions, changed = False, 0, 0
+    if k == 1:  # info-gain itself: nothing to try
+        info, _ = drive(env, policy, mark=MARK)
+        done = True
+    else:
+        obs, info = env.reset(seed=0, options={"start": 0})
+        policy.reset()
     while not done:
-        if k == 1:  # info-gain itself: nothing to try
-            action = policy(obs)
-            if policy.finished:
-                break
-            obs, _, terminated, truncated, info = env.step(action)
-            done = terminated or truncated
-            continue
         snap = copy.deepcopy((env, policy, obs, info))
         policy.scorer.scores = None
         replans = policy.replans

@@ -18,12 +18,18 @@ import argparse
 import json
 import sys
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
 import numpy as np
 
-from curiosity_mapper.actors.env import EnvConfig
-from curiosity_mapper.actors.planners import make_planner
-from curiosity_mapper.common.raycast import beam_offsets
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from episodes import drive  # noqa: E402
+
+# noqa: E402
+from curiosity_mapper.actors.env import EnvConfig  # noqa: E402
+from curiosity_mapper.actors.planners import make_planner  # noqa: E402
+from curiosity_mapper.common.raycast import beam_offsets  # noqa: E402
 from curiosity_mapper.wiring import make_env
 
 MARK = 0.95
@@ -60,14 +66,7 @@ def run(job) -> dict:
     policy = make_planner(name, env)
     if guard:
         policy = Guarded(policy, env.cfg.sim.lidar.beams, margin, cone)
-    obs, info = env.reset(seed=1000 * start, options={"start": start})
-    policy.reset()
-    done, to_mark = False, None
-    while not done:
-        obs, _, terminated, truncated, info = env.step(policy(obs))
-        done = terminated or truncated
-        if to_mark is None and info["completeness"] >= MARK:
-            to_mark = float(info["trajectory_length"])
+    info, to_mark = drive(env, policy, start, 1000 * start, MARK, until_finished=False)
     env.close()
     length = float(info["trajectory_length"])
     return {

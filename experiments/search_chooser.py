@@ -27,11 +27,19 @@ from pathlib import Path
 
 import numpy as np
 
-from curiosity_mapper.actors.env import EnvConfig
-from curiosity_mapper.actors.explorer import make_chooser
-from curiosity_mapper.actors.explorer.chooser import FEATURES, LinearScorer, info_gain_weights
-from curiosity_mapper.actors.planners import make_planner, planner_config
-from curiosity_mapper.wiring import make_env
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from episodes import drive  # noqa: E402
+
+from curiosity_mapper.actors.env import EnvConfig  # noqa: E402
+from curiosity_mapper.actors.explorer import (  # noqa: E402
+    FEATURES,
+    LinearScorer,
+    info_gain_weights,
+    make_chooser,  # noqa: E402
+)
+from curiosity_mapper.actors.planners import make_planner, planner_config  # noqa: E402
+from curiosity_mapper.wiring import make_env  # noqa: E402
 
 MARK = 0.95
 PENALTY_M = 20.0
@@ -57,17 +65,7 @@ def run(job) -> dict:
     policy = (
         make_planner(who, env) if isinstance(who, str) else make_chooser(env, LinearScorer(who))
     )
-    obs, info = env.reset(seed=0, options={"start": 0})
-    policy.reset()
-    done, to_mark = False, None
-    while not done:
-        action = policy(obs)
-        if policy.finished:
-            break
-        obs, _, terminated, truncated, info = env.step(action)
-        done = terminated or truncated
-        if to_mark is None and info["completeness"] >= MARK:
-            to_mark = float(info["trajectory_length"])
+    info, to_mark = drive(env, policy, mark=MARK)
     length = float(info["trajectory_length"])
     env.close()
     ok = to_mark is not None and not info["crashed"]

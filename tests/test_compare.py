@@ -224,16 +224,8 @@ def test_a_result_the_committed_results_hold_is_taken_not_run(tmp_path, fake_tou
     refs, _ = resolve_policies(["random"], None)
     sets, _ = load_sets("flat:100", 1)
     jobs = plan_jobs(refs, sets, 1, 1, PROTOCOL, tours=False)
-    first = compare(
-        ["random"],
-        "flat:100",
-        starts=1,
-        protocol=PROTOCOL,
-        workers=1,
-        out=tmp_path / "shipped",
-        log=lambda m: None,
-        tours=False,
-    )
+    once = dict(starts=1, protocol=PROTOCOL, workers=1, log=lambda m: None, tours=False)
+    first = compare(["random"], "flat:100", out=tmp_path / "shipped", **once)
     assert first["computed_jobs"] == 1
     logs = []
     results, computed = execute(
@@ -241,15 +233,5 @@ def test_a_result_the_committed_results_hold_is_taken_not_run(tmp_path, fake_tou
     )
     assert computed == 0 and "1 from the committed results" in logs[0]
     assert (tmp_path / "mine" / "cache" / f"{jobs[0]['key']}.json").is_file()
-    again = compare(
-        ["random"],
-        "flat:100",
-        starts=1,
-        protocol=PROTOCOL,
-        workers=1,
-        out=tmp_path / "other",
-        log=lambda m: None,
-        tours=False,
-        reuse_shipped=False,
-    )
+    again = compare(["random"], "flat:100", out=tmp_path / "other", reuse_shipped=False, **once)
     assert again["computed_jobs"] == 1

@@ -29,7 +29,7 @@ from curiosity_mapper.actors.planners import planner_config, planner_digest
 from curiosity_mapper.common.config import from_dict
 
 
-def make_chooser(env, scorer, on_choice=None, **overrides) -> Chooser:
+def make_chooser(env, scorer, **overrides) -> Chooser:
     """A :class:`~.chooser.Chooser` on ``env``'s SLAM map: the shared frontier
     settings of info-gain's frozen configuration (the rule it starts from),
     the robot's limits and the LiDAR's range, then ``overrides``."""
@@ -40,7 +40,7 @@ def make_chooser(env, scorer, on_choice=None, **overrides) -> Chooser:
         v_max=robot.v_max, w_max=robot.w_max, robot_radius=robot.radius, scan_range=lidar.max_range
     )
     cfg = from_dict(ChooserConfig, {**body, **overrides})
-    return Chooser(env.pose_source.map, cfg, lidar.beams, scorer, on_choice)
+    return Chooser(env.pose_source.map, cfg, lidar.beams, scorer)
 
 
 # the robot's and the LiDAR's: from the env it drives, not from the file

@@ -108,24 +108,24 @@ class ChooserConfig(PlannerConfig):
 
 
 class Chooser(FrontierPlanner):
-    """The candidate with the highest ``scorer(features)``; ``on_choice``
-    (optional) is called with the features and the chosen index at every
-    replan that had candidates (for imitation or RL data)."""
+    """The candidate with the highest ``scorer(features)``."""
 
     Config = ChooserConfig
 
-    def __init__(self, map_fn, cfg=None, beams: int = 80, scorer=None, on_choice=None) -> None:
+    def __init__(self, map_fn, cfg=None, beams: int = 80, scorer=None) -> None:
         super().__init__(map_fn, cfg, beams)
         self.scorer = scorer or LinearScorer(info_gain_weights(0.1))
-        self.on_choice = on_choice
+
+    def gain_walls(self, view) -> np.ndarray:
+        """What stops the simulated scan of a candidate's gain: the map's walls."""
+        return view.walls
 
     def features(self, frontiers, view, pose) -> np.ndarray:
         c, res = self.cfg, view.resolution
+        walls = self.gain_walls(view)
         gains = np.array(
             [
-                visible_unknown(
-                    view.known, view.walls, f.goal[0], f.goal[1], c.rays, c.scan_range / res
-                )
+                visible_unknown(view.known, walls, f.goal[0], f.goal[1], c.rays, c.scan_range / res)
                 for f in frontiers
             ],
             dtype=np.float64,
@@ -137,10 +137,7 @@ class Chooser(FrontierPlanner):
 
     def costs(self, frontiers, view, pose):
         phi = self.features(frontiers, view, pose)
-        scores = np.asarray(self.scorer(phi), dtype=np.float64)
-        if self.on_choice is not None:
-            self.on_choice(phi, int(np.argmax(scores)))
-        return list(-scores)  # lowest cost wins
+        return list(-np.asarray(self.scorer(phi), dtype=np.float64))  # lowest cost wins
 
 
 __all__ = [

@@ -19,6 +19,7 @@ are not this version's.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -37,11 +38,11 @@ FEATURE_SCALE = np.array([5.0, 10.0, 2.0, 10.0, 1.0, 1.0, 1.0, 10.0, 10.0, 1.0])
 class SetScorer(nn.Module):
     """A linear prior plus a set-aware MLP residual (zero at the start)."""
 
-    def __init__(self, hidden: int = 64, prior: np.ndarray | None = None) -> None:
+    def __init__(self, hidden: int = 64) -> None:
         super().__init__()
         f = len(FEATURES)
         self.hidden = hidden
-        prior = info_gain_weights(0.1) if prior is None else np.asarray(prior, dtype=np.float64)
+        prior = info_gain_weights(0.1)  # a file's own prior comes with its state dict
         self.register_buffer("prior", torch.as_tensor(prior, dtype=torch.float64))
         self.register_buffer("scale", torch.as_tensor(FEATURE_SCALE, dtype=torch.float32))
         self.mlp = nn.Sequential(
@@ -88,12 +89,28 @@ def save_explorer(path: str | Path, scorer: SetScorer, chooser_config, meta: dic
     return atomic_write(path, lambda fh: torch.save(blob, fh))
 
 
+@functools.lru_cache(maxsize=16)
+def _torch_file(path: str, mtime_ns: int, size: int):
+    """A torch file's content, or the exception reading it raised; read once
+    per version of the file (evaluate, compare and the ROS 2 node all ask
+    what a policy file is before they load it)."""
+    try:
+        return torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as exc:  # torch raises many kinds for a bad file
+        return exc
+
+
+def _read(path: Path):
+    stat = path.stat()
+    return _torch_file(str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+
+
 def is_explorer_file(path: str | Path) -> bool:
     """Whether ``path`` is an explorer file (and not an Actor's policy file)."""
-    try:
-        blob = torch.load(Path(path), map_location="cpu", weights_only=False)
-    except Exception:  # not a torch file at all: not ours to judge here
+    path = Path(path)
+    if not path.is_file():
         return False
+    blob = _read(path)
     return isinstance(blob, dict) and blob.get("format") == EXPLORER_FORMAT
 
 
@@ -102,10 +119,9 @@ def load_explorer(path: str | Path) -> tuple[SetScorer, dict]:
     path = Path(path)
     if not path.is_file():
         raise PolicyFileMissing(f"explorer file not found: {path}")
-    try:
-        blob = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as exc:  # torch raises many kinds for a bad file
-        raise PolicyFileError(f"{path}: not a curiosity-mapper explorer ({exc})") from exc
+    blob = _read(path)
+    if isinstance(blob, Exception):
+        raise PolicyFileError(f"{path}: not a curiosity-mapper explorer ({blob})") from blob
     if not isinstance(blob, dict) or blob.get("format") != EXPLORER_FORMAT:
         raise PolicyFileError(f"{path}: not a curiosity-mapper explorer file")
     meta = dict(blob["meta"])
