@@ -34,7 +34,8 @@ def make_chooser(env, scorer, **overrides) -> Chooser:
     settings of info-gain's frozen configuration (the rule it starts from),
     the robot's limits and the LiDAR's range, then ``overrides``."""
     ig = planner_config("info-gain")
-    body = {f.name: getattr(ig, f.name) for f in dataclasses.fields(ChooserConfig)}
+    shared = [f.name for f in dataclasses.fields(ChooserConfig) if hasattr(ig, f.name)]
+    body = {name: getattr(ig, name) for name in shared}
     robot, lidar = env.cfg.sim.robot, env.cfg.sim.lidar
     body.update(
         v_max=robot.v_max, w_max=robot.w_max, robot_radius=robot.radius, scan_range=lidar.max_range

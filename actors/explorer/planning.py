@@ -1,0 +1,92 @@
+"""The explorer's planning map: the planners' (:meth:`~curiosity_mapper.
+actors.planners.base.FrontierPlanner.planning_map`), computed only where it
+can differ from "unknown".
+
+A robot's grid is sized for the whole world; early in a run and on large
+maps most of it is unknown. Thresholds, the wall distance, the navigation
+cost and Dijkstra are computed on the known cells' bounding box grown by
+:func:`crop_margin` (the wall distance's cap plus two cells), then set into
+full-size arrays. Outside that box no cell is free, so nothing there is
+reachable; inside it every wall within the cap of a free cell is kept, so
+the clearance, the costs and the distance field are exactly the full
+grid's (``tests/test_explorer_planning.py`` checks it cell for cell).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from curiosity_mapper.actors.planners.base import PlanningMap
+from curiosity_mapper.common.planning import cost_to_go, navigation_cost, wall_distance
+
+CLEARANCE_CAP_M = 1.0  # the planners' wall-distance cap
+
+
+@nb.njit(cache=True, nogil=True)
+def classify_cells(counts, free_threshold, occupied_threshold):
+    """Known, free and wall cells of a count grid (``counts[..., 0]`` hits,
+    ``[..., 1]`` visits) and the known cells' bounding box ``(y0, y1, x0, x1)``,
+    ends exclusive (all zero when nothing is known)."""
+    h, w = counts.shape[0], counts.shape[1]
+    known = np.zeros((h, w), np.bool_)
+    free = np.zeros((h, w), np.bool_)
+    walls = np.zeros((h, w), np.bool_)
+    y0, y1, x0, x1 = h, 0, w, 0
+    for y in range(h):
+        for x in range(w):
+            v = counts[y, x, 1]
+            if v <= 0:
+                continue
+            occ = counts[y, x, 0] / v
+            known[y, x] = True
+            free[y, x] = occ <= free_threshold
+            walls[y, x] = occ > occupied_threshold
+            y0, y1 = min(y0, y), max(y1, y + 1)
+            x0, x1 = min(x0, x), max(x1, x + 1)
+    if y1 == 0:
+        y0, x0 = 0, 0
+    return known, free, walls, np.array([y0, y1, x0, x1])
+
+
+def classify_cells_reference(counts, free_threshold, occupied_threshold):
+    """Plain twin of :func:`classify_cells` (the planners' numpy expressions)."""
+    hits, visits = counts[..., 0], counts[..., 1]
+    known = visits > 0
+    occ = np.where(known, hits / np.maximum(visits, 1), 0.0)
+    free = known & (occ <= free_threshold)
+    walls = known & (occ > occupied_threshold)
+    ys, xs = np.nonzero(known)
+    box = [ys.min(), ys.max() + 1, xs.min(), xs.max() + 1] if len(ys) else [0, 0, 0, 0]
+    return known, free, walls, np.array(box)
+
+
+def crop_margin(resolution: float) -> int:
+    """Cells around the known box that keep the clearance exact."""
+    return int(math.ceil(CLEARANCE_CAP_M / resolution)) + 2
+
+
+def cropped_planning_map(planner, grid, pose: np.ndarray) -> PlanningMap:
+    """``planner``'s planning map of ``grid`` at ``pose`` (its thresholds,
+    inflation and escape rule), computed on the known box only."""
+    c, res = planner.cfg, grid.resolution
+    known, free, walls, box = classify_cells(grid.counts, c.free_threshold, grid.occupied_threshold)
+    h, w = known.shape
+    ix = min(max(int(math.floor((pose[0] - grid.origin[0]) / res)), 0), w - 1)
+    iy = min(max(int(math.floor((pose[1] - grid.origin[1]) / res)), 0), h - 1)
+    m = crop_margin(res)
+    y0, x0 = max(min(int(box[0]), iy) - m, 0), max(min(int(box[2]), ix) - m, 0)
+    y1, x1 = min(max(int(box[1]), iy + 1) + m, h), min(max(int(box[3]), ix + 1) + m, w)
+    sub_free = free[y0:y1, x0:x1]
+    clearance = wall_distance(walls[y0:y1, x0:x1].astype(np.uint8), res, int(math.ceil(1.0 / res)))
+    sub_cost = navigation_cost(clearance, c.robot_radius + c.inflation, 0.5)
+    sub_cost[~sub_free] = np.inf
+    planner._open_escape(sub_cost, sub_free, clearance, iy - y0, ix - x0, res)
+    sub_dist = cost_to_go(sub_cost, iy - y0, ix - x0)
+    cost = np.full((h, w), np.inf)
+    dist = np.full((h, w), np.inf)
+    cost[y0:y1, x0:x1] = sub_cost
+    dist[y0:y1, x0:x1] = sub_dist
+    return PlanningMap(grid, known, free, walls, cost, dist, (iy, ix))

@@ -1,0 +1,88 @@
+"""The explorer's planning map is the planners' one, computed on the known
+box only (cell for cell), and its follower's scan guard."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from curiosity_mapper.actors.env import EnvConfig
+from curiosity_mapper.actors.explorer import LinearScorer, info_gain_weights, make_chooser
+from curiosity_mapper.actors.explorer.planning import (
+    classify_cells,
+    classify_cells_reference,
+    cropped_planning_map,
+)
+from curiosity_mapper.actors.planners import make_planner
+from curiosity_mapper.actors.planners.base import FrontierPlanner
+from curiosity_mapper.wiring import make_env
+
+
+def _states(world: str, every: int, count: int):
+    """(grid copy, pose) every ``every`` actions of info-gain on ``world``."""
+    env = make_env(EnvConfig(world=world, pose_source="truth"))
+    policy = make_planner("info-gain", env)
+    obs, _ = env.reset(seed=0, options={"start": 0})
+    policy.reset()
+    out = [(None, None)]  # the empty grid first
+    grid = env.pose_source.map()
+    empty = type(grid)(grid.visits.shape, grid.resolution, grid.origin)
+    out[0] = (empty, np.array(obs[80:83], dtype=np.float64))
+    for step in range(every * count):
+        obs, *_ = env.step(policy(obs))
+        if step % every == every - 1:
+            g = env.pose_source.map()
+            copy = type(g)(g.visits.shape, g.resolution, g.origin)
+            copy.counts[:] = g.counts
+            out.append((copy, np.array(obs[80:83], dtype=np.float64)))
+    env.close()
+    return out, policy
+
+
+@pytest.mark.parametrize("world", ["aws-small-house", "flat:1001"])
+def test_the_cropped_map_equals_the_full_grids_cell_for_cell(world):
+    states, planner = _states(world, every=15, count=4)
+    for grid, pose in states:
+        full = FrontierPlanner.planning_map(planner, grid, pose)
+        crop = cropped_planning_map(planner, grid, pose)
+        assert crop.robot == full.robot
+        for name in ("known", "free", "walls", "cost", "dist"):
+            np.testing.assert_array_equal(getattr(crop, name), getattr(full, name), err_msg=name)
+    assert np.isfinite(crop.dist).sum() > 1000  # the last state has a real map to plan on
+
+
+def test_classify_cells_matches_its_plain_twin():
+    rng = np.random.default_rng(3)
+    counts = np.zeros((40, 50, 2), np.int32)
+    counts[5:30, 8:41, 1] = rng.integers(0, 6, (25, 33))
+    counts[..., 0] = np.minimum(rng.integers(0, 6, (40, 50)), counts[..., 1])
+    for got, want in zip(
+        classify_cells(counts, 0.25, 0.6), classify_cells_reference(counts, 0.25, 0.6), strict=True
+    ):
+        np.testing.assert_array_equal(got, want)
+    box = classify_cells(np.zeros((4, 4, 2), np.int32), 0.25, 0.6)[3]
+    assert box.tolist() == [0, 0, 0, 0]
+
+
+def test_the_scan_guard_takes_forward_motion_only_with_a_wall_close_ahead():
+    env = make_env(EnvConfig(world="flat:1001", pose_source="truth"))
+    chooser = make_chooser(env, LinearScorer(info_gain_weights(0.1)))
+    obs, _ = env.reset(seed=0, options={"start": 0})
+    chooser.reset()
+    for _ in range(10):  # until it drives forward
+        action = chooser(obs)
+        if action[0] > 0:
+            break
+        obs, *_ = env.step(action)
+    assert action[0] > 0 and chooser.guard_stops == 0
+    chooser.finished = False
+    near = obs.copy()
+    near[:80] = 5.0
+    near[0] = 0.25  # the beam straight ahead
+    guarded = chooser(near)
+    assert guarded[0] == 0.0 and chooser.guard_stops == 1
+    behind = obs.copy()
+    behind[:80] = 5.0
+    behind[40] = 0.25  # straight behind: no reason to stop
+    assert chooser(behind)[0] > 0 and chooser.guard_stops == 1
+    env.close()
