@@ -41,13 +41,15 @@ from curiosity_mapper.wiring import make_env  # noqa: E402
 
 
 def collect_one(job) -> dict:
-    world, k, decay, out = job
+    world, k, decay, out, fresh = job
     samples: list = []
     t0 = time.time()
-    row = episode(world, k, decay, samples)
+    row = episode(world, k, decay, samples, fresh_noise=fresh)
     np.savez_compressed(
         out / f"{world.replace(':', '_')}.npz",
         phi=np.array([s["phi"] for s in samples], dtype=object),
+        goals=np.array([s["goals"] for s in samples], dtype=object),
+        pose=np.array([s["pose"] for s in samples]),
         tried=np.array([s["tried"] for s in samples], dtype=object),
         lengths=np.array([s["lengths"] for s in samples], dtype=object),
         label=np.array([s["label"] for s in samples]),
@@ -63,7 +65,8 @@ def collect(args) -> None:
         raise SystemExit("collect on training flats only (seeds from 1000 on)")
     todo = [w for w in worlds if not (args.data / f"{w.replace(':', '_')}.npz").exists()]
     with ProcessPoolExecutor(args.jobs) as pool:
-        for row in pool.map(collect_one, [(w, args.k, decay, args.data) for w in todo]):
+        jobs = [(w, args.k, decay, args.data, args.fresh_noise) for w in todo]
+        for row in pool.map(collect_one, jobs):
             print(row, file=sys.stderr)
 
 
@@ -177,6 +180,11 @@ def main() -> None:
     c.add_argument("--k", type=int, default=3)
     c.add_argument("--jobs", type=int, default=1)
     c.add_argument("--data", type=Path, default=Path("runs/teacher_data"))
+    c.add_argument(
+        "--fresh-noise",
+        action="store_true",
+        help="the teacher's copies draw their own noise (labels without replayed luck)",
+    )
     t = sub.add_parser("train")
     t.add_argument("--data", type=Path, default=Path("runs/teacher_data"))
     t.add_argument("--out", type=Path, default=Path("runs/student.pt"))

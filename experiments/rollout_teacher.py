@@ -112,7 +112,9 @@ def finish(env, policy, obs, info, limit_m: float) -> float:
     return float(info["trajectory_length"]) if info["completeness"] >= MARK else math.inf
 
 
-def episode(world: str, k: int, decay: float, samples: list | None = None) -> dict:
+def episode(
+    world: str, k: int, decay: float, samples: list | None = None, fresh_noise: bool = False
+) -> dict:
     """One teacher episode (``k`` = 1: the policy alone). ``samples`` (a list)
     gets one entry per decision tried: the candidates' features, the indices
     tried (the policy's own choice first), their paths to 95 % and the label
@@ -139,6 +141,8 @@ def episode(world: str, k: int, decay: float, samples: list | None = None) -> di
             lengths = []
             for rank, i in enumerate(tried):
                 env_c, policy_c, obs_c, info_c = copy.deepcopy(snap)
+                if fresh_noise:  # the copy cannot replay the episode's own noise
+                    env_c.sim.rng = np.random.default_rng([decisions, rank, 7])
                 if rank > 0:  # the first is the policy's own choice: no forcing, no hold
                     policy_c.scorer.forced = i
                 lengths.append(finish(env_c, policy_c, obs_c, info_c, limit_m=200.0))
@@ -155,6 +159,8 @@ def episode(world: str, k: int, decay: float, samples: list | None = None) -> di
                 samples.append(
                     {
                         "phi": np.asarray(policy.scorer.phi),
+                        "goals": np.asarray(policy.scorer.goals),  # metres
+                        "pose": np.array(obs[policy.beams : policy.beams + 3], np.float64),
                         "tried": tried,
                         "lengths": lengths,
                         "label": label,
@@ -176,9 +182,10 @@ def episode(world: str, k: int, decay: float, samples: list | None = None) -> di
 
 
 def run(job):
-    kind, world, k, decay = job
+    kind, world, k, decay, fresh = job
     t0 = time.time()
-    row = episode(world, k if kind == "teacher" else 1, decay)  # k = 1: info-gain itself
+    k = k if kind == "teacher" else 1  # 1: info-gain itself
+    row = episode(world, k, decay, fresh_noise=fresh)
     return {"kind": kind, **row, "seconds": round(time.time() - t0, 1)}
 
 
@@ -188,10 +195,20 @@ def main() -> None:
     p.add_argument("--first", type=int, default=100, help="the first validation seed")
     p.add_argument("--k", type=int, default=4)
     p.add_argument("--jobs", type=int, default=1)
+    p.add_argument(
+        "--fresh-noise",
+        action="store_true",
+        help="each copy draws its own sensor and motion noise: a choice is judged on "
+        "a future it cannot replay, which separates structure from luck",
+    )
     args = p.parse_args()
     decay = planner_config("info-gain").decay
     worlds = [f"flat:{args.first + i}" for i in range(args.flats)]
-    jobs = [(kind, w, args.k, decay) for w in worlds for kind in ("info-gain", "teacher")]
+    jobs = [
+        (kind, w, args.k, decay, args.fresh_noise)
+        for w in worlds
+        for kind in ("info-gain", "teacher")
+    ]
     rows = []
     with ProcessPoolExecutor(args.jobs) as pool:
         for row in pool.map(run, jobs):
@@ -205,6 +222,7 @@ def main() -> None:
             {
                 "decay": decay,
                 "k": args.k,
+                "fresh_noise": args.fresh_noise,
                 "info_gain_total_m": round(sum(base[w]["to_95_m"] for w in worlds), 1),
                 "teacher_total_m": round(sum(teach[w]["to_95_m"] for w in worlds), 1),
                 "ratio_geomean": round(float(np.exp(np.mean(np.log(ratios)))), 4),
