@@ -56,8 +56,8 @@ def test_the_scorer_takes_one_weight_per_feature():
 
 def test_at_info_gains_weights_the_chooser_drives_exactly_as_info_gain():
     """A whole episode, action for action: the chooser's cropped planning map
-    and its features decide as info-gain's full-grid rule does (the scan
-    guard, the follower's own rule, off)."""
+    and its features decide as info-gain's full-grid rule does (the
+    follower's collision monitor off)."""
     from curiosity_mapper.actors.env import EnvConfig
     from curiosity_mapper.actors.explorer import make_chooser
     from curiosity_mapper.actors.planners import make_planner
@@ -69,7 +69,7 @@ def test_at_info_gains_weights_the_chooser_drives_exactly_as_info_gain():
         policy = (
             make_planner(kind, env)
             if kind == "info-gain"
-            else make_chooser(env, LinearScorer(info_gain_weights(0.1)), scan_guard=0.0)
+            else make_chooser(env, LinearScorer(info_gain_weights(0.1)), safety_keep=0.0)
         )
         obs, _ = env.reset(seed=0, options={"start": 0})
         policy.reset()

@@ -64,25 +64,19 @@ def test_classify_cells_matches_its_plain_twin():
     assert box.tolist() == [0, 0, 0, 0]
 
 
-def test_the_scan_guard_takes_forward_motion_only_with_a_wall_close_ahead():
+def test_the_followers_collision_monitor_slows_the_robot_only_near_a_wall_ahead(monkeypatch):
     env = make_env(EnvConfig(world="flat:1001", pose_source="truth"))
     chooser = make_chooser(env, LinearScorer(info_gain_weights(0.1)))
-    obs, _ = env.reset(seed=0, options={"start": 0})
-    chooser.reset()
-    for _ in range(10):  # until it drives forward
-        action = chooser(obs)
-        if action[0] > 0:
-            break
-        obs, *_ = env.step(action)
-    assert action[0] > 0 and chooser.guard_stops == 0
-    chooser.finished = False
-    near = obs.copy()
-    near[:80] = 5.0
-    near[0] = 0.25  # the beam straight ahead
-    guarded = chooser(near)
-    assert guarded[0] == 0.0 and chooser.guard_stops == 1
-    behind = obs.copy()
-    behind[:80] = 5.0
-    behind[40] = 0.25  # straight behind: no reason to stop
-    assert chooser(behind)[0] > 0 and chooser.guard_stops == 1
+    assert chooser.monitor is not None and chooser.monitor.keep == 0.3
+    # the planner's part asks for full speed ahead; what reaches the robot is the monitor's
+    monkeypatch.setattr(FrontierPlanner, "__call__", lambda self, obs: np.array([1.0, 0.0]))
+    obs = np.zeros(env.observation_space.shape, np.float32)
+    obs[:80] = 5.0
+    assert chooser(obs).tolist() == [1.0, 0.0] and chooser.monitor.interventions == 0
+    obs[0] = 0.4  # a wall 0.4 m straight ahead: a full-speed action would end 0.2 m from it
+    slowed = chooser(obs)
+    assert 0.0 <= slowed[0] < 1.0 and chooser.monitor.interventions == 1
+    obs[0], obs[40] = 5.0, 0.25  # straight behind: no reason to slow down
+    assert chooser(obs)[0] == 1.0 and chooser.monitor.interventions == 1
+    assert make_chooser(env, LinearScorer(info_gain_weights(0.1)), safety_keep=0.0).monitor is None
     env.close()

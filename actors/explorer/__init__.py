@@ -26,7 +26,9 @@ from curiosity_mapper.actors.explorer.scorer import (
     save_explorer,
 )
 from curiosity_mapper.actors.planners import planner_config, planner_digest
+from curiosity_mapper.actors.safety import CollisionMonitor
 from curiosity_mapper.common.config import from_dict
+from curiosity_mapper.common.raycast import beam_offsets
 
 
 def make_chooser(env, scorer, **overrides) -> Chooser:
@@ -41,7 +43,11 @@ def make_chooser(env, scorer, **overrides) -> Chooser:
         v_max=robot.v_max, w_max=robot.w_max, robot_radius=robot.radius, scan_range=lidar.max_range
     )
     cfg = from_dict(ChooserConfig, {**body, **overrides})
-    return Chooser(env.pose_source.map, cfg, lidar.beams, scorer)
+    monitor = None
+    if cfg.safety_keep > 0:
+        offsets = beam_offsets(lidar.beams)  # the scan the policy is given
+        monitor = CollisionMonitor(offsets, robot, lidar.max_range, cfg.safety_keep)
+    return Chooser(env.pose_source.map, cfg, lidar.beams, scorer, monitor)
 
 
 # the robot's and the LiDAR's: from the env it drives, not from the file

@@ -28,7 +28,6 @@ from curiosity_mapper.actors.explorer.planning import cropped_planning_map
 from curiosity_mapper.actors.planners.base import FrontierPlanner, PlannerConfig
 from curiosity_mapper.actors.planners.kernels import visible_unknown
 from curiosity_mapper.common.config import param
-from curiosity_mapper.common.raycast import beam_offsets
 
 FEATURES = (
     "log_gain",  # log(0.01 + unknown m2 a scan from the goal would see)
@@ -108,13 +107,12 @@ class ChooserConfig(PlannerConfig):
     scan_range: float = param(10.0, "the simulated scan's range for the gain, m (the LiDAR's)")
     rays: int = param(90, "rays in the simulated scan")
     # The path is planned on the SLAM map; a pose estimate a few cm off puts
-    # the robot's true disc against a wall the map keeps 0.35 m away.
-    # experiments/scan_guard.py: info-gain's RBPF crashes 3 -> 1 in 80
-    # validation runs at +0.7 % path with 0.3 m and 60 deg.
-    scan_guard: float = param(
-        0.3, "no forward motion while a beam near ahead reads less than this, m (0: off)"
+    # the robot's true disc against a wall the map keeps 0.35 m away, and one
+    # action drives up to 0.2 m. The collision monitor (actors/safety.py)
+    # checks the action's whole arc against the latest scan.
+    safety_keep: float = param(
+        0.3, "the follower's collision monitor: metres every scan point keeps (0: off)"
     )
-    scan_guard_cone: float = param(60.0, "the guard's beams: this many degrees each side of ahead")
 
 
 class Chooser(FrontierPlanner):
@@ -122,22 +120,20 @@ class Chooser(FrontierPlanner):
 
     Config = ChooserConfig
 
-    def __init__(self, map_fn, cfg=None, beams: int = 80, scorer=None) -> None:
+    def __init__(self, map_fn, cfg=None, beams: int = 80, scorer=None, monitor=None) -> None:
         super().__init__(map_fn, cfg, beams)
         self.scorer = scorer or LinearScorer(info_gain_weights(0.1))
-        bearing = np.angle(np.exp(1j * beam_offsets(beams)))  # -pi..pi, 0 = ahead
-        self._ahead = np.abs(bearing) <= np.radians(self.cfg.scan_guard_cone)
+        self.monitor = monitor  # a CollisionMonitor (actors/safety.py) or None
 
     def reset(self) -> None:
         super().reset()
-        self.guard_stops = 0  # actions whose forward motion the scan guard took
+        if getattr(self, "monitor", None) is not None:
+            self.monitor.reset()
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         action = super().__call__(obs)
-        guard = self.cfg.scan_guard
-        if guard > 0 and action[0] > 0 and float(np.min(obs[: self.beams][self._ahead])) < guard:
-            action = np.array([0.0, action[1]], np.float32)
-            self.guard_stops += 1
+        if self.monitor is not None:
+            action = self.monitor(obs[: self.beams], action)
         return action
 
     def planning_map(self, grid, pose):
