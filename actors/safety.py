@@ -9,6 +9,13 @@ between the robot's centre and every scan point is sent. The turn rate is
 never changed: a disk can always turn in place. A robot already closer than
 ``keep`` may still move where that brings it no closer.
 
+With ``steer``, a command that no speed can keep clear on its own arc is
+not simply stopped: the turn rates of :data:`STEER_RATES` are tried, nearest
+the commanded one first, at the speeds above, and the first clear one is
+sent. A path follower whose path passes an obstacle closer than the margin
+(a pose estimate a few centimetres off) then curves around it instead of
+standing before it, turning back to the path it cannot take.
+
 It is off in every figure that measures what a policy learned; its rows are
 labelled as such.
 """
@@ -21,6 +28,7 @@ from curiosity_mapper.common.errors import ConfigError
 from curiosity_mapper.common.robot import RobotConfig
 
 SPEED_SCALES = (1.0, 0.75, 0.5, 0.25, 0.0)  # tried fastest first; 0 always passes
+STEER_RATES = np.linspace(-1.0, 1.0, 9)  # raw turn commands tried when steering
 
 
 class CollisionMonitor:
@@ -33,6 +41,7 @@ class CollisionMonitor:
         max_range: float,
         keep: float = 0.3,
         samples: int = 5,
+        steer: bool = False,
     ) -> None:
         if not keep > 0 or samples < 1:
             raise ConfigError(
@@ -41,6 +50,7 @@ class CollisionMonitor:
         self.cos, self.sin = np.cos(offsets), np.sin(offsets)
         self.robot, self.max_range, self.keep = robot, max_range, keep
         self.times = robot.control_period * np.arange(1, samples + 1) / samples
+        self.steer = steer
         self.interventions = 0
 
     def reset(self) -> None:
@@ -71,18 +81,33 @@ class CollisionMonitor:
         """The raw action to send: ``action`` with its speed cut where needed."""
         action = np.asarray(action, dtype=np.float32).reshape(2)
         a0 = float(np.clip(action[0], 0.0, 1.0))
-        w = float(np.clip(action[1], -1.0, 1.0)) * self.robot.w_max
         points = self.points(ranges)  # once per action, for every candidate speed
         now = self.clearance(points, np.zeros((1, 2)))
         need = min(self.keep, now)  # already too close: just do not get closer
-        for scale in SPEED_SCALES:
-            if a0 * scale == 0.0:
-                break
-            v = a0 * scale * self.robot.v_max
-            if self.clearance(points, self.arc(v, w)) >= need:
-                if scale < 1.0:
+        fast = self._fastest(points, a0, float(action[1]), need)
+        if fast is not None:
+            if fast < a0:
+                self.interventions += 1
+            return np.array([fast, action[1]], dtype=np.float32)
+        if self.steer and a0 > 0.0:
+            for turn in sorted(STEER_RATES, key=lambda t: (abs(t - action[1]), t)):
+                fast = self._fastest(points, a0, float(turn), need)
+                if fast is not None and fast > 0.0:
                     self.interventions += 1
-                return np.array([a0 * scale, action[1]], dtype=np.float32)
+                    return np.array([fast, turn], dtype=np.float32)
         if a0 > 0.0:
             self.interventions += 1
         return np.array([0.0, action[1]], dtype=np.float32)
+
+    def _fastest(self, points, a0: float, turn: float, need: float) -> float | None:
+        """The largest raw speed of ``a0 x SPEED_SCALES`` (above 0) whose arc
+        with raw turn ``turn`` keeps ``need`` from every point; 0.0 when
+        ``a0`` is 0, None when every speed above 0 is blocked."""
+        if a0 == 0.0:
+            return 0.0
+        w = float(np.clip(turn, -1.0, 1.0)) * self.robot.w_max
+        for scale in SPEED_SCALES[:-1]:
+            v = a0 * scale * self.robot.v_max
+            if self.clearance(points, self.arc(v, w)) >= need:
+                return a0 * scale
+        return None

@@ -55,6 +55,20 @@ def test_moving_away_from_a_close_wall_is_allowed():
     assert out[0] == 1.0
 
 
+def test_steering_curves_away_from_an_obstacle_the_commanded_arc_would_meet():
+    ranges = np.full(80, 10.0)
+    ranges[10] = 0.33  # a table leg 0.33 m away, 45 deg to the left
+    ahead = np.array([1.0, 0.0])
+    assert monitor()(ranges, ahead)[0] == 0.0  # no speed keeps 0.3 m going straight
+    steering = CollisionMonitor(OFFSETS, RobotConfig(), max_range=10.0, keep=0.3, steer=True)
+    out = steering(ranges, ahead)
+    # the gentlest right turn that passes, at the fastest speed that keeps 0.3 m
+    assert out.tolist() == pytest.approx([0.25, -0.5]) and steering.interventions == 1
+    centres = steering.arc(0.25 * 0.4, -0.5 * RobotConfig().w_max)
+    assert steering.clearance(steering.points(ranges), centres) >= 0.3
+    assert steering(np.full(80, 10.0), ahead).tolist() == [1.0, 0.0]  # clear: untouched
+
+
 def test_bad_settings_are_refused():
     with pytest.raises(ConfigError):
         CollisionMonitor(OFFSETS, RobotConfig(), 10.0, keep=0.0)

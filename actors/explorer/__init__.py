@@ -46,7 +46,7 @@ def make_chooser(env, scorer, **overrides) -> Chooser:
     monitor = None
     if cfg.safety_keep > 0:
         offsets = beam_offsets(lidar.beams)  # the scan the policy is given
-        monitor = CollisionMonitor(offsets, robot, lidar.max_range, cfg.safety_keep)
+        monitor = CollisionMonitor(offsets, robot, lidar.max_range, cfg.safety_keep, steer=True)
     return Chooser(env.pose_source.map, cfg, lidar.beams, scorer, monitor)
 
 

@@ -109,7 +109,8 @@ class ChooserConfig(PlannerConfig):
     # The path is planned on the SLAM map; a pose estimate a few cm off puts
     # the robot's true disc against a wall the map keeps 0.35 m away, and one
     # action drives up to 0.2 m. The collision monitor (actors/safety.py)
-    # checks the action's whole arc against the latest scan.
+    # checks the action's whole arc against the latest scan, and steers round
+    # what the path would meet rather than stopping before it.
     safety_keep: float = param(
         0.3, "the follower's collision monitor: metres every scan point keeps (0: off)"
     )
