@@ -12,7 +12,8 @@ never changed: a disk can always turn in place. A robot already closer than
 With ``steer``, a command that no speed can keep clear on its own arc is
 not simply stopped: the turn rates of :data:`STEER_RATES` are tried, nearest
 the commanded one first, at the speeds above, and the first clear one is
-sent. A path follower whose path passes an obstacle closer than the margin
+sent; with none clear, the robot turns in place away from the nearest scan
+point. A path follower whose path passes an obstacle closer than the margin
 (a pose estimate a few centimetres off) then curves around it instead of
 standing before it, turning back to the path it cannot take.
 
@@ -95,9 +96,19 @@ class CollisionMonitor:
                 if fast is not None and fast > 0.0:
                     self.interventions += 1
                     return np.array([fast, turn], dtype=np.float32)
+            # boxed in on every arc: turn in place, away from the nearest point,
+            # so that the next command finds a way out
+            self.interventions += 1
+            return np.array([0.0, -self._side_of_nearest(points)], dtype=np.float32)
         if a0 > 0.0:
             self.interventions += 1
         return np.array([0.0, action[1]], dtype=np.float32)
+
+    @staticmethod
+    def _side_of_nearest(points: np.ndarray) -> float:
+        """+1 when the nearest scan point is on the left (y > 0), else -1."""
+        k = int(np.argmin(np.hypot(points[0], points[1])))
+        return 1.0 if points[1][k] > 0 else -1.0
 
     def _fastest(self, points, a0: float, turn: float, need: float) -> float | None:
         """The largest raw speed of ``a0 x SPEED_SCALES`` (above 0) whose arc

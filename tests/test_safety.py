@@ -67,6 +67,9 @@ def test_steering_curves_away_from_an_obstacle_the_commanded_arc_would_meet():
     centres = steering.arc(0.25 * 0.4, -0.5 * RobotConfig().w_max)
     assert steering.clearance(steering.points(ranges), centres) >= 0.3
     assert steering(np.full(80, 10.0), ahead).tolist() == [1.0, 0.0]  # clear: untouched
+    boxed = np.full(80, 10.0)
+    boxed[1] = 0.22  # a leg just left of ahead, inside the margin: every arc gets closer
+    assert steering(boxed, ahead).tolist() == [0.0, -1.0]  # turn in place, away from it
 
 
 def test_bad_settings_are_refused():
