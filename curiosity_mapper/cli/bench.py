@@ -16,7 +16,7 @@ def add_commands(commands) -> None:
 
 def _add_bench(p) -> None:
     which = p.add_subparsers(
-        dest="bench", required=True, metavar="{env,slam,learner,transport,serve,train}"
+        dest="bench", required=True, metavar="{env,slam,learner,transport,serve,train,explore}"
     )
     env = which.add_parser(
         "env", help="simulation + LiDAR (+ known-pose mapping) steps/s, one core"
@@ -29,6 +29,34 @@ def _add_bench(p) -> None:
     _add_bench_slam(which)
     _add_bench_learner_transport(which)
     _add_bench_train(which)
+    _add_bench_explore(which)
+
+
+def _add_bench_explore(which) -> None:
+    p = which.add_parser(
+        "explore",
+        help="one control step of explorers and planners (ms, one thread): mean and p99",
+    )
+    p.add_argument(
+        "--policy",
+        default="info-gain,nearest",
+        help="comma-separated planners or explorer files; the ratio is the first's mean "
+        "step time over each other's",
+    )
+    p.add_argument("--world", default="env2,aws-small-house,aws-bookstore")
+    p.add_argument("--poses", choices=["rbpf", "truth"], default="truth")
+    p.add_argument("--json", action="store_true", help="print one JSON object last")
+    p.set_defaults(handler=_run_bench_explore)
+
+
+def _run_bench_explore(args) -> None:
+    from curiosity_mapper.bench.explore import bench_explore
+
+    policies = [s.strip() for s in args.policy.split(",") if s.strip()]
+    worlds = [s.strip() for s in args.world.split(",") if s.strip()]
+    if not policies or not worlds:
+        raise ConfigError("bench explore: --policy and --world need at least one entry each")
+    emit(bench_explore(policies, worlds, args.poses, log=log), args.json)
 
 
 def _add_bench_train(which) -> None:
