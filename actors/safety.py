@@ -5,9 +5,9 @@ and the commanded velocity and slows the robot so that the motion it is about
 to make stays clear of what the LiDAR sees. Here: the unicycle arc of one
 control period is predicted for the commanded (v, w) and for smaller forward
 speeds, and the fastest one whose sampled poses all keep ``keep`` metres
-between the robot's centre and every scan point is sent. The turn rate is
-never changed: a disk can always turn in place. A robot already closer than
-``keep`` may still move where that brings it no closer.
+between the robot's centre and every scan point is sent. Without ``steer``
+the turn rate is never changed: a disk can always turn in place. A robot
+already closer than ``keep`` may still move where that brings it no closer.
 
 With ``steer``, a command that no speed can keep clear on its own arc is
 not simply stopped: the turn rates of :data:`STEER_RATES` are tried, nearest
@@ -17,8 +17,10 @@ point. A path follower whose path passes an obstacle closer than the margin
 (a pose estimate a few centimetres off) then curves around it instead of
 standing before it, turning back to the path it cannot take.
 
-It is off in every figure that measures what a policy learned; its rows are
-labelled as such.
+As a filter on a policy's actions (``evaluate --safety``) it is off in every
+figure that measures what a policy learned, and its rows are labelled as
+such. The learned explorer's path follower has it, steering, as its own part
+(``actors/explorer``).
 """
 
 from __future__ import annotations
