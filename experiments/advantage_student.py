@@ -32,7 +32,8 @@ from torch import nn
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from episodes import drive  # noqa: E402
+from episodes import drive, paired_geomean  # noqa: E402
+from imitate_teacher import load_samples  # noqa: E402
 from rollout_teacher import MARK, ForcingScorer, HoldingChooser  # noqa: E402
 
 from curiosity_mapper.actors.env import EnvConfig  # noqa: E402
@@ -114,25 +115,6 @@ class Advantage(nn.Module):
         return self.net(x).squeeze(-1)
 
 
-def load_samples(folder: Path) -> list[dict]:
-    """Every decision of the teacher's files: phi, tried, lengths and, where
-    the file has them, the candidates' goals and the robot's pose."""
-    out = []
-    for path in sorted(folder.glob("*.npz")):
-        d = np.load(path, allow_pickle=True)
-        for k in range(len(d["label"])):
-            row = {
-                "phi": np.asarray(d["phi"][k], dtype=np.float64),
-                "tried": [int(t) for t in d["tried"][k]],
-                "lengths": np.minimum(np.asarray(d["lengths"][k], dtype=np.float64), 200.0),
-            }
-            if "goals" in d.files:
-                row["goals"] = np.asarray(d["goals"][k], dtype=np.float64)
-                row["pose"] = np.asarray(d["pose"][k], dtype=np.float64)
-            out.append(row)
-    return out
-
-
 def examples(data, use_layout: bool):
     xs, ys, groups = [], [], []
     for g, row in enumerate(data):
@@ -140,10 +122,8 @@ def examples(data, use_layout: bool):
         if len(tried) < 2:
             continue
         lengths = np.minimum(lengths, lengths[0] + CLIP_M)
-        if use_layout:
-            xs.append(pair_inputs(phi, tried[0], tried[1:], row["goals"], row["pose"]))
-        else:
-            xs.append(pair_inputs(phi, tried[0], tried[1:]))
+        extra = (row["goals"], row["pose"]) if use_layout else ()
+        xs.append(pair_inputs(phi, tried[0], tried[1:], *extra))
         ys.extend(np.clip(lengths[1:] - lengths[0], -CLIP_M, CLIP_M))
         groups.extend([g] * (len(tried) - 1))
     return np.concatenate(xs), np.asarray(ys, np.float32), np.asarray(groups)
@@ -270,17 +250,14 @@ def evaluate(args) -> None:
         rows = list(pool.map(evaluate_one, jobs))
     key = {(r["world"], r["start"]): r for r in rows if r["who"] == "info-gain"}
     mine = [r for r in rows if r["who"] == "student"]
-    ratios = np.array([r["to_95_m"] / key[(r["world"], r["start"])]["to_95_m"] for r in mine])
-    logs = np.log(ratios)
-    boot = np.random.default_rng(0).choice(logs, (2000, len(logs))).mean(1)
+    reference = [key[(r["world"], r["start"])]["to_95_m"] for r in mine]
     print(
         json.dumps(
             {
                 "file": str(args.file),
                 "margin": args.margin,
                 "runs": len(mine),
-                "ratio_geomean": round(float(np.exp(logs.mean())), 4),
-                "ci95": [round(float(np.exp(q)), 4) for q in np.percentile(boot, [2.5, 97.5])],
+                **paired_geomean([r["to_95_m"] for r in mine], reference),
                 "info_gain_total_m": round(sum(r["to_95_m"] for r in key.values()), 1),
                 "student_total_m": round(sum(r["to_95_m"] for r in mine), 1),
                 "student_fails": sum((not r["reached_95"]) or r["crashed"] for r in mine),

@@ -1,7 +1,10 @@
-"""The episode loop the planner experiments share: reset, act until the env
-ends the run, note the path at which completeness first reached a mark."""
+"""What the planner experiments share: the episode loop (reset, act until
+the env ends the run, note the path at which completeness first reached a
+mark), a run's row, a summary of rows and a paired path ratio."""
 
 from __future__ import annotations
+
+import numpy as np
 
 
 def drive(env, policy, start: int = 0, seed: int = 0, mark: float = 0.95, until_finished=True):
@@ -21,3 +24,42 @@ def drive(env, policy, start: int = 0, seed: int = 0, mark: float = 0.95, until_
         if to_mark is None and info["completeness"] >= mark:
             to_mark = float(info["trajectory_length"])
     return info, to_mark
+
+
+def run_row(env, policy, start: int, mark: float = 0.95) -> dict:
+    """One run from ``start`` (seed ``1000 x start``) to the env's own end, as
+    a row: crashed, final completeness, path to ``mark`` (the whole path when
+    it was never reached), whether it was, and the actions. Closes ``env``."""
+    info, to_mark = drive(env, policy, start, 1000 * start, mark, until_finished=False)
+    env.close()
+    length = float(info["trajectory_length"])
+    return {
+        "start": start,
+        "crashed": bool(info["crashed"]),
+        "completeness": round(float(env.map_completeness()), 4),
+        "to_95_m": round(to_mark if to_mark is not None else length, 3),
+        "reached_95": to_mark is not None,
+        "actions": int(info["actions"]),
+    }
+
+
+def summary(rows: list[dict]) -> dict:
+    """Runs, crashes, runs reaching the mark, mean completeness, total path to it."""
+    return {
+        "runs": len(rows),
+        "crashes": sum(r["crashed"] for r in rows),
+        "reached_95": sum(r["reached_95"] for r in rows),
+        "completeness_mean": round(float(np.mean([r["completeness"] for r in rows])), 4),
+        "to_95_total_m": round(sum(r["to_95_m"] for r in rows), 1),
+    }
+
+
+def paired_geomean(values, reference) -> dict:
+    """The geometric mean of ``values / reference`` (paired) with a 95 %
+    percentile bootstrap of the mean log ratio (2,000 resamples, seed 0)."""
+    logs = np.log(np.asarray(values, dtype=np.float64) / np.asarray(reference, dtype=np.float64))
+    boot = np.random.default_rng(0).choice(logs, (2000, len(logs))).mean(1)
+    return {
+        "ratio_geomean": round(float(np.exp(logs.mean())), 4),
+        "ci95": [round(float(np.exp(q)), 4) for q in np.percentile(boot, [2.5, 97.5])],
+    }

@@ -70,15 +70,32 @@ def collect(args) -> None:
             print(row, file=sys.stderr)
 
 
-def load_data(folder: Path) -> list[tuple[np.ndarray, list[int], int, np.ndarray]]:
+def load_samples(folder: Path) -> list[dict]:
+    """Every decision of the teacher's files (``collect``'s format): phi,
+    tried, label, lengths (inf: gave up, read as 200 m) and, where the file
+    has them, the candidates' goals and the robot's pose. Each array is read
+    from its file once (an npz file decompresses an array at every access)."""
     out = []
     for path in sorted(folder.glob("*.npz")):
-        d = np.load(path, allow_pickle=True)
-        rows = zip(d["phi"], d["tried"], d["label"], d["lengths"], strict=True)
-        for phi, tried, label, lengths in rows:
-            lengths = np.minimum(np.asarray(lengths, dtype=np.float64), 200.0)  # inf: gave up
-            out.append((np.asarray(phi, dtype=np.float64), list(tried), int(label), lengths))
+        with np.load(path, allow_pickle=True) as d:
+            arrays = {name: d[name] for name in d.files}
+        for k in range(len(arrays["label"])):
+            row = {
+                "phi": np.asarray(arrays["phi"][k], dtype=np.float64),
+                "tried": [int(t) for t in arrays["tried"][k]],
+                "label": int(arrays["label"][k]),
+                "lengths": np.minimum(np.asarray(arrays["lengths"][k], dtype=np.float64), 200.0),
+            }
+            if "goals" in arrays:
+                row["goals"] = np.asarray(arrays["goals"][k], dtype=np.float64)
+                row["pose"] = np.asarray(arrays["pose"][k], dtype=np.float64)
+            out.append(row)
     return out
+
+
+def load_data(folder: Path) -> list[tuple[np.ndarray, list[int], int, np.ndarray]]:
+    """:func:`load_samples` as (phi, tried, label, lengths) tuples."""
+    return [(r["phi"], r["tried"], r["label"], r["lengths"]) for r in load_samples(folder)]
 
 
 def train(args) -> None:

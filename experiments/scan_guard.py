@@ -24,7 +24,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from episodes import drive  # noqa: E402
+from episodes import run_row, summary  # noqa: E402
 
 # noqa: E402
 from curiosity_mapper.actors.env import EnvConfig  # noqa: E402
@@ -66,18 +66,11 @@ def run(job) -> dict:
     policy = make_planner(name, env)
     if guard:
         policy = Guarded(policy, env.cfg.sim.lidar.beams, margin, cone)
-    info, to_mark = drive(env, policy, start, 1000 * start, MARK, until_finished=False)
-    env.close()
-    length = float(info["trajectory_length"])
     return {
         "planner": name,
         "guard": guard,
         "world": world,
-        "start": start,
-        "crashed": bool(info["crashed"]),
-        "completeness": round(float(env.map_completeness()), 4),
-        "to_95_m": round(to_mark if to_mark is not None else length, 3),
-        "reached_95": to_mark is not None,
+        **run_row(env, policy, start, MARK),
         "stops": getattr(policy, "stops", 0),
     }
 
@@ -103,13 +96,7 @@ def main() -> None:
     out = {"planner": args.planner, "margin": args.margin, "cone": args.cone}
     for g in (False, True):
         mine = [r for r in rows if r["guard"] == g]
-        out["guarded" if g else "plain"] = {
-            "runs": len(mine),
-            "crashes": sum(r["crashed"] for r in mine),
-            "reached_95": sum(r["reached_95"] for r in mine),
-            "completeness_mean": round(float(np.mean([r["completeness"] for r in mine])), 4),
-            "to_95_total_m": round(sum(r["to_95_m"] for r in mine), 1),
-        }
+        out["guarded" if g else "plain"] = summary(mine)
         print(("guarded" if g else "plain"), out["guarded" if g else "plain"], file=sys.stderr)
     print(json.dumps({**out, "runs": rows}))
 

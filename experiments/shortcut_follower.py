@@ -23,7 +23,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from episodes import drive  # noqa: E402
+from episodes import run_row, summary  # noqa: E402
 
 from curiosity_mapper.actors.env import EnvConfig  # noqa: E402
 from curiosity_mapper.actors.planners import make_planner  # noqa: E402
@@ -103,19 +103,7 @@ def run(job) -> dict:
     policy = make_planner(name, env)
     if pull:
         shortcut(policy, need)
-    info, to_mark = drive(env, policy, start, 1000 * start, MARK, until_finished=False)
-    env.close()
-    length = float(info["trajectory_length"])
-    return {
-        "pull": pull,
-        "world": world,
-        "start": start,
-        "crashed": bool(info["crashed"]),
-        "completeness": round(float(env.map_completeness()), 4),
-        "to_95_m": round(to_mark if to_mark is not None else length, 3),
-        "reached_95": to_mark is not None,
-        "actions": int(info.get("actions", 0)),
-    }
+    return {"pull": pull, "world": world, **run_row(env, policy, start, MARK)}
 
 
 def main() -> None:
@@ -141,13 +129,7 @@ def main() -> None:
     ratios = [r["to_95_m"] / key[(r["world"], r["start"])]["to_95_m"] for r in rows if r["pull"]]
     for pull in (False, True):
         mine = [r for r in rows if r["pull"] == pull]
-        out["pulled" if pull else "grid"] = {
-            "runs": len(mine),
-            "crashes": sum(r["crashed"] for r in mine),
-            "reached_95": sum(r["reached_95"] for r in mine),
-            "completeness_mean": round(float(np.mean([r["completeness"] for r in mine])), 4),
-            "to_95_total_m": round(sum(r["to_95_m"] for r in mine), 1),
-        }
+        out["pulled" if pull else "grid"] = summary(mine)
     out["ratio_geomean"] = round(float(np.exp(np.mean(np.log(ratios)))), 4)
     print(json.dumps({k: v for k, v in out.items()}), file=sys.stderr)
     print(json.dumps({**out, "runs": rows}))

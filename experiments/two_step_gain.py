@@ -23,7 +23,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from episodes import drive  # noqa: E402
+from episodes import drive, paired_geomean  # noqa: E402
 from rollout_teacher import HoldingChooser  # noqa: E402
 
 from curiosity_mapper.actors.env import EnvConfig  # noqa: E402
@@ -80,12 +80,9 @@ def main() -> None:
     with ProcessPoolExecutor(args.jobs) as pool:
         paths = {v: np.array(list(pool.map(run, [(v, w) for w in worlds]))) for v in variants}
     for v in variants[1:]:
-        logs = np.log(paths[v] / paths[None])
-        boot = np.random.default_rng(0).choice(logs, (2000, len(logs))).mean(1)
         out[f"gamma {v[0]}, rho {v[1]}"] = {
             "total_m": round(float(paths[v].sum()), 1),
-            "ratio_geomean": round(float(np.exp(logs.mean())), 4),
-            "ci95": [round(float(np.exp(q)), 4) for q in np.percentile(boot, [2.5, 97.5])],
+            **paired_geomean(paths[v], paths[None]),
         }
     print(json.dumps({"info_gain_total_m": round(float(paths[None].sum()), 1), **out}))
 

@@ -122,13 +122,13 @@ class Chooser(FrontierPlanner):
     Config = ChooserConfig
 
     def __init__(self, map_fn, cfg=None, beams: int = 80, scorer=None, monitor=None) -> None:
-        super().__init__(map_fn, cfg, beams)
+        self.monitor = monitor  # a CollisionMonitor (actors/safety.py) or None; before
+        super().__init__(map_fn, cfg, beams)  # the base's __init__, which resets
         self.scorer = scorer or LinearScorer(info_gain_weights(0.1))
-        self.monitor = monitor  # a CollisionMonitor (actors/safety.py) or None
 
     def reset(self) -> None:
         super().reset()
-        if getattr(self, "monitor", None) is not None:
+        if self.monitor is not None:
             self.monitor.reset()
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
