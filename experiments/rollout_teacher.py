@@ -33,7 +33,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from episodes import drive  # noqa: E402
+from episodes import drive, paired_geomean  # noqa: E402
 
 from curiosity_mapper.actors.env import EnvConfig  # noqa: E402
 from curiosity_mapper.actors.explorer import (  # noqa: E402
@@ -42,7 +42,7 @@ from curiosity_mapper.actors.explorer import (  # noqa: E402
     info_gain_weights,
     make_chooser,
 )
-from curiosity_mapper.actors.planners import planner_config  # noqa: E402
+from curiosity_mapper.actors.planners import make_planner, planner_config  # noqa: E402
 from curiosity_mapper.wiring import make_env  # noqa: E402
 
 MARK = 0.95
@@ -181,11 +181,29 @@ def episode(
     }
 
 
+def planner_episode(world: str, name: str) -> dict:
+    """One run of a frozen classical planner to the 95 % mark, as a teacher row."""
+    env = make_env(EnvConfig(world=world, pose_source="truth", completeness_goal=MARK))
+    info, _ = drive(env, make_planner(name, env), mark=MARK)
+    env.close()
+    return {
+        "world": world,
+        "to_95_m": round(float(info["trajectory_length"]), 3),
+        "reached_95": bool(info["completeness"] >= MARK),
+        "crashed": bool(info["crashed"]),
+        "decisions": 0,
+        "changed": 0,
+    }
+
+
 def run(job):
     kind, world, k, decay, fresh = job
     t0 = time.time()
-    k = k if kind == "teacher" else 1  # 1: info-gain itself
-    row = episode(world, k, decay, fresh_noise=fresh)
+    if kind == "nearest":
+        row = planner_episode(world, "nearest")
+    else:
+        k = k if kind == "teacher" else 1  # 1: info-gain itself
+        row = episode(world, k, decay, fresh_noise=fresh)
     return {"kind": kind, **row, "seconds": round(time.time() - t0, 1)}
 
 
@@ -201,13 +219,19 @@ def main() -> None:
         help="each copy draws its own sensor and motion noise: a choice is judged on "
         "a future it cannot replay, which separates structure from luck",
     )
+    p.add_argument(
+        "--nearest",
+        action="store_true",
+        help="also run the frozen nearest-frontier planner and give the teacher's "
+        "paired ratio to it (the best classical planner on the flats)",
+    )
     args = p.parse_args()
     decay = planner_config("info-gain").decay
     worlds = [f"flat:{args.first + i}" for i in range(args.flats)]
     jobs = [
         (kind, w, args.k, decay, args.fresh_noise)
         for w in worlds
-        for kind in ("info-gain", "teacher")
+        for kind in ("info-gain", "teacher", *(["nearest"] if args.nearest else []))
     ]
     rows = []
     with ProcessPoolExecutor(args.jobs) as pool:
@@ -217,9 +241,21 @@ def main() -> None:
     base = {r["world"]: r for r in rows if r["kind"] == "info-gain"}
     teach = {r["world"]: r for r in rows if r["kind"] == "teacher"}
     ratios = [teach[w]["to_95_m"] / base[w]["to_95_m"] for w in worlds]
+    paired = {
+        "vs_info_gain": paired_geomean(
+            [teach[w]["to_95_m"] for w in worlds], [base[w]["to_95_m"] for w in worlds]
+        )
+    }
+    if args.nearest:
+        near = {r["world"]: r for r in rows if r["kind"] == "nearest"}
+        for name, rows_of in (("teacher_vs_nearest", teach), ("info_gain_vs_nearest", base)):
+            paired[name] = paired_geomean(
+                [rows_of[w]["to_95_m"] for w in worlds], [near[w]["to_95_m"] for w in worlds]
+            )
     print(
         json.dumps(
             {
+                "paired": paired,
                 "decay": decay,
                 "k": args.k,
                 "fresh_noise": args.fresh_noise,
