@@ -38,7 +38,7 @@ from rollout_teacher import MARK, ForcingScorer, HoldingChooser  # noqa: E402
 
 from curiosity_mapper.actors.env import EnvConfig  # noqa: E402
 from curiosity_mapper.actors.explorer import info_gain_weights, make_chooser  # noqa: E402
-from curiosity_mapper.actors.explorer.scorer import FEATURE_SCALE  # noqa: E402
+from curiosity_mapper.actors.explorer.region import FEATURE_SCALE  # noqa: E402
 from curiosity_mapper.actors.planners import make_planner, planner_config  # noqa: E402
 from curiosity_mapper.wiring import make_env  # noqa: E402
 

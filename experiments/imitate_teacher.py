@@ -3,7 +3,7 @@
 ``collect``: the rollout teacher (``rollout_teacher.py``) on training flats
 (seeds from 1000 on), every decision it tried saved as (candidate features,
 the candidates tried, their paths to 95 %, the one driven to), one ``.npz``
-per flat. ``train``: a :class:`~curiosity_mapper.actors.explorer.SetScorer`
+per flat. ``train``: a :class:`set_scorer.SetScorer`
 (info-gain's rule plus a learned residual) fitted by cross-entropy to the
 teacher's label among the candidates it tried, written as an explorer file.
 ``evaluate``: that file against info-gain on validation flats, known poses,
@@ -30,13 +30,12 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 from episodes import drive  # noqa: E402
 from rollout_teacher import MARK, episode  # noqa: E402
+from set_scorer import SetScorer, load_scorer, save_scorer  # noqa: E402
 
 from curiosity_mapper.actors.env import EnvConfig  # noqa: E402
-from curiosity_mapper.actors.explorer import SetScorer, save_explorer  # noqa: E402
-from curiosity_mapper.actors.explorer.chooser import ChooserConfig  # noqa: E402
+from curiosity_mapper.actors.explorer import make_chooser  # noqa: E402
 from curiosity_mapper.actors.planners import make_planner, planner_config  # noqa: E402
 from curiosity_mapper.common.catalog import split_of  # noqa: E402
-from curiosity_mapper.evaluate import make_policy  # noqa: E402
 from curiosity_mapper.wiring import make_env  # noqa: E402
 
 
@@ -132,11 +131,9 @@ def train(args) -> None:
             opt.step()
             total += float(loss)
         print(f"epoch {epoch}: loss {total / len(sets):.4f}", file=sys.stderr)
-    ig = planner_config("info-gain")
-    save_explorer(
+    save_scorer(
         args.out,
         scorer,
-        ChooserConfig(min_frontier_size=ig.min_frontier_size, replan_every=ig.replan_every),
         {
             "trained": {
                 "decisions": len(data),
@@ -152,7 +149,10 @@ def train(args) -> None:
 def evaluate_one(job) -> dict:
     who, world = job
     env = make_env(EnvConfig(world=world, pose_source="truth", completeness_goal=MARK))
-    policy = make_planner(who, env) if who == "info-gain" else make_policy(who, env, 0)
+    if who == "info-gain":
+        policy = make_planner(who, env)
+    else:  # a student: the chooser (info-gain's frontier settings) with its scorer
+        policy = make_chooser(env, load_scorer(who).rank)
     info, _ = drive(env, policy, mark=MARK)
     env.close()
     return {

@@ -20,10 +20,11 @@ def test_a_whole_episode_is_timed_for_every_policy_and_world():
 
 
 def test_an_explorer_file_is_benched_and_bad_input_is_refused(tmp_path):
-    from curiosity_mapper.actors.explorer import SetScorer, save_explorer
+    from curiosity_mapper.actors.explorer import RegionNet, save_explorer
     from curiosity_mapper.actors.explorer.chooser import ChooserConfig
 
-    path = save_explorer(tmp_path / "prior.pt", SetScorer(), ChooserConfig(), {})
+    rule = {"decay": 0.2, "threshold": 0.5, "tiny": 1.0}
+    path = save_explorer(tmp_path / "prior.pt", RegionNet(), rule, ChooserConfig(), {})
     done = subprocess.run(
         cli_argv("bench", "explore", "--policy", f"{path},info-gain", "--world", "env1", "--json"),
         capture_output=True,

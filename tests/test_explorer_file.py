@@ -1,5 +1,7 @@
-"""The learned explorer's scorer and file: it starts as info-gain, it learns,
-and evaluate, compare and the ROS 2 node load it like any policy."""
+"""The learned explorer's region model, rule and file: the rule is info-gain's
+until the model judges a frontier a dead end, the crops and the label are
+what they say, and evaluate, compare and the ROS 2 node load the file like
+any policy."""
 
 from __future__ import annotations
 
@@ -10,7 +12,8 @@ import torch
 from curiosity_mapper.actors.explorer import (
     FEATURES,
     LinearScorer,
-    SetScorer,
+    RegionNet,
+    RegionRule,
     explorer_digest,
     info_gain_weights,
     is_explorer_file,
@@ -19,53 +22,133 @@ from curiosity_mapper.actors.explorer import (
     save_explorer,
 )
 from curiosity_mapper.actors.explorer.chooser import ChooserConfig
+from curiosity_mapper.actors.explorer.region import (
+    COARSE,
+    FINE,
+    FREE,
+    POOL,
+    UNKNOWN,
+    WALL,
+    block_counts,
+    coarse_crops,
+    fine_crops,
+    map_codes,
+    unseen_area,
+    world_solid_on,
+)
 from curiosity_mapper.common.errors import PolicyFileError
 
+RULE = {"decay": 0.2, "threshold": 0.5, "tiny": 1.0}
 
-def _sets(seed: int, count: int = 20):
+
+def _phi(seed: int, n: int = 7) -> np.ndarray:
     rng = np.random.default_rng(seed)
-    return [rng.normal(size=(int(rng.integers(1, 12)), len(FEATURES))) for _ in range(count)]
+    phi = rng.normal(size=(n, len(FEATURES)))
+    phi[:, FEATURES.index("path_m")] = rng.uniform(0.5, 9.0, n)
+    return phi
 
 
-def test_an_untrained_scorer_scores_exactly_as_its_prior():
-    scorer = SetScorer(hidden=16)
-    prior = LinearScorer(info_gain_weights(0.1))
-    for phi in _sets(0):
-        np.testing.assert_array_equal(scorer.rank(phi), prior(phi))
-    assert scorer.rank(np.zeros((0, len(FEATURES)))).shape == (0,)
+class _View:
+    """What the rule reads of a planning map: known and wall cells."""
+
+    def __init__(self, shape=(120, 140)) -> None:
+        self.known = np.zeros(shape, bool)
+        self.known[20:100, 20:120] = True
+        self.walls = np.zeros(shape, bool)
+        self.walls[20, 20:120] = True
 
 
-def test_the_residual_learns_a_choice_the_prior_does_not_make():
-    torch.manual_seed(0)
-    scorer = SetScorer(hidden=16)
-    phi = torch.as_tensor(_sets(1, 1)[0], dtype=torch.float32)
-    prior_best = int(torch.argmax(phi.double() @ scorer.prior))
-    target = (prior_best + 1) % len(phi)
-    opt = torch.optim.Adam(scorer.parameters(), lr=0.05)
-    for _ in range(200):
-        loss = torch.nn.functional.cross_entropy(scorer(phi)[None], torch.tensor([target]))
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-    assert int(np.argmax(scorer.rank(phi.numpy().astype(np.float64)))) == target != prior_best
+def _net_saying(logit: float) -> RegionNet:
+    """A real net whose every answer is ``logit`` (its last layer's bias)."""
+    net = RegionNet(hidden=8)
+    with torch.no_grad():
+        net.head[-1].weight.zero_()
+        net.head[-1].bias.fill_(logit)
+    return net.eval()
+
+
+def test_without_a_dead_end_the_rule_is_info_gain_per_metre():
+    phi = _phi(0)
+    view, goals = _View(), [(50, 30 + 10 * i) for i in range(len(phi))]
+    expected = LinearScorer(info_gain_weights(0.2))(phi)
+    np.testing.assert_allclose(RegionRule(None, 0.2, 0.5)(phi, view, goals), expected)
+    np.testing.assert_allclose(RegionRule(_net_saying(8.0), 0.2, 0.5)(phi, view, goals), expected)
+
+
+def test_dead_ends_come_after_every_open_frontier_nearest_first():
+    phi = _phi(1)
+    view, goals = _View(), [(50, 30 + 10 * i) for i in range(len(phi))]
+    rule = RegionRule(_net_saying(-8.0), 0.2, 0.5)  # every frontier a dead end
+    order = np.argsort(-rule(phi, view, goals))
+    np.testing.assert_array_equal(order, np.argsort(phi[:, FEATURES.index("path_m")]))
+    assert rule.last_open.shape == (len(phi),) and (rule.last_open < 0.01).all()
+
+
+def test_the_crops_are_centred_on_the_goal_and_count_the_blocks():
+    codes = map_codes(_View().known, _View().walls)
+    assert codes[50, 50] == FREE and codes[20, 50] == WALL and codes[5, 5] == UNKNOWN
+    fine = fine_crops(codes, [(50, 60), (2, 3)])
+    assert fine.shape == (2, FINE, FINE)
+    np.testing.assert_array_equal(fine[0], codes[50 - FINE // 2 : 50 + FINE // 2, 28:92])
+    assert fine[1, : FINE // 2 - 2].max() == UNKNOWN  # beyond the grid: unknown
+    counts = block_counts(codes)
+    assert (counts.sum(0) == POOL * POOL).all()
+    assert counts[WALL, 20 // POOL, 30 // POOL] == POOL  # one wall row in that block
+    coarse = coarse_crops(codes, [(50, 60)])
+    assert coarse.shape == (1, 3, COARSE, COARSE) and (coarse.sum(1) == POOL * POOL).all()
+    _, hp, wp = counts.shape  # the whole grid fits: 24 x 28 blocks
+    y0, x0 = COARSE // 2 - 50 // POOL, COARSE // 2 - 60 // POOL  # where block (0, 0) lands
+    np.testing.assert_array_equal(coarse[0, :, y0 : y0 + hp, x0 : x0 + wp], counts)
+    assert (coarse[0, UNKNOWN, :y0] == POOL * POOL).all()  # beyond the grid: unknown
+
+
+def test_the_label_is_the_unseen_floor_a_goal_reaches_into():
+    known = np.zeros((40, 60), bool)
+    known[:, :30] = True  # the seen half
+    solid = np.zeros_like(known)
+    solid[:, 45] = True  # a wall splits the unseen half: 15 and 14 columns
+    area = unseen_area(known, solid, [(20, 29), (20, 10)], 0.05)
+    assert area[0] == pytest.approx(40 * 15 * 0.0025)  # the part next to the goal only
+    assert area[1] == 0.0  # nothing unseen within its window
+
+
+def test_the_world_is_laid_on_a_grid_with_a_margin():
+    from curiosity_mapper.common.occupancy import OccupancyGrid
+    from curiosity_mapper.common.world import FREE as WORLD_FREE
+    from curiosity_mapper.common.world import World
+
+    cells = np.full((30, 40), WORLD_FREE, np.int8)
+    world = World("box", cells, 0.05, (1.0, 2.0), [(1.5, 2.5, 0.0)])
+    world.solid[5, 7] = True
+    grid = OccupancyGrid((50, 70), 0.05, (0.5, 1.5))  # 10 cells of margin each side
+    solid = world_solid_on(world, grid)
+    assert solid.shape == (50, 70) and solid[15, 17] and not solid[15, 18]
+    assert solid[:10].all() and solid[:, :10].all() and not solid[10:40, 10:50].sum() > 1
 
 
 def test_the_file_round_trips_and_refuses_what_is_not_one(tmp_path):
-    scorer = SetScorer(hidden=8)
-    with torch.no_grad():
-        scorer.head.bias.fill_(0.5)
-    path = save_explorer(tmp_path / "e.pt", scorer, ChooserConfig(), {"trained": {"steps": 3}})
+    torch.manual_seed(0)
+    net = RegionNet(hidden=8).eval()
+    path = save_explorer(tmp_path / "e.pt", net, RULE, ChooserConfig(), {"config": "explorer"})
     assert is_explorer_file(path)
-    loaded, meta = load_explorer(path)
-    assert meta["kind"] == "explorer" and meta["trained"] == {"steps": 3}
+    rule, meta = load_explorer(path)
+    assert meta["kind"] == "explorer" and meta["config"] == "explorer" and meta["rule"] == RULE
     assert meta["features"] == list(FEATURES) and meta["chooser"]["replan_every"] == 5
-    phi = _sets(2, 1)[0]
-    np.testing.assert_allclose(loaded.rank(phi), scorer.rank(phi))
-    # another version's features
+    phi, view = _phi(2), _View()
+    goals = [(40, 25 + 9 * i) for i in range(len(phi))]
+    codes = map_codes(view.known, view.walls)
+    np.testing.assert_allclose(rule.net.p_open(codes, goals, phi), net.p_open(codes, goals, phi))
+    assert (rule.decay, rule.threshold) == (0.2, 0.5)
+    with pytest.raises(ValueError, match="rule"):
+        save_explorer(tmp_path / "bad.pt", net, {"decay": 0.2}, ChooserConfig(), {})
     blob = torch.load(path, weights_only=False)
     blob["meta"]["features"] = ["log_gain"]
-    torch.save(blob, tmp_path / "old.pt")
+    torch.save(blob, tmp_path / "features.pt")
     with pytest.raises(PolicyFileError, match="trained on the features"):
+        load_explorer(tmp_path / "features.pt")
+    blob["format"] = "curiosity-mapper-explorer/1"
+    torch.save(blob, tmp_path / "old.pt")
+    with pytest.raises(PolicyFileError, match="this version reads"):
         load_explorer(tmp_path / "old.pt")
     (tmp_path / "junk.pt").write_bytes(b"not torch")
     assert not is_explorer_file(tmp_path / "junk.pt")
@@ -80,13 +163,11 @@ def test_evaluate_compare_and_the_digest_take_an_explorer_file(tmp_path):
     from curiosity_mapper.evaluate import eval_config_for, is_actor_file, make_policy
     from curiosity_mapper.wiring import make_env
 
+    torch.manual_seed(1)
+    net = RegionNet(hidden=8).eval()
     ig = planner_config("info-gain")
-    path = save_explorer(
-        tmp_path / "explorer.pt",
-        SetScorer(hidden=8),
-        ChooserConfig(replan_every=ig.replan_every),
-        {},
-    )
+    cfg = ChooserConfig(replan_every=ig.replan_every, min_frontier_size=ig.min_frontier_size)
+    path = save_explorer(tmp_path / "explorer.pt", net, RULE, cfg, {})
     assert not is_actor_file(str(path)) and eval_config_for(str(path))[0].completeness_goal == 0.99
     ref = resolve_policy(str(path))
     assert (ref.kind, ref.label) == ("explorer", "explorer")
@@ -96,7 +177,7 @@ def test_evaluate_compare_and_the_digest_take_an_explorer_file(tmp_path):
         policy = (
             make_policy(str(path), env, 0)
             if kind == "file"
-            else make_chooser(env, LinearScorer(info_gain_weights(ig.decay)))
+            else make_chooser(env, RegionRule(net, RULE["decay"], RULE["threshold"]))
         )
         obs, _ = env.reset(seed=0, options={"start": 0})
         policy.reset()
@@ -106,7 +187,7 @@ def test_evaluate_compare_and_the_digest_take_an_explorer_file(tmp_path):
             obs, *_ = env.step(taken[-1])
         actions[kind] = np.array(taken)
     env.close()
-    np.testing.assert_array_equal(actions["file"], actions["chooser"])  # untrained: info-gain
+    np.testing.assert_array_equal(actions["file"], actions["chooser"])
     before = explorer_digest(path)
-    save_explorer(path, SetScorer(hidden=8), ChooserConfig(replan_every=1), {})
+    save_explorer(path, net, {**RULE, "threshold": 0.6}, cfg, {})
     assert explorer_digest(path) != before  # another file: its cached results do not apply

@@ -1,5 +1,7 @@
-"""The learned explorer: the classical planners' frontier machinery with the
-choice among the candidates learned (:mod:`.chooser`, :mod:`.scorer`).
+"""The learned explorer: the classical planners' frontier machinery
+(:mod:`.chooser`), with a learned model of which frontiers open onto unseen
+floor (:mod:`.region`) deciding the order they are visited in; its file
+(:mod:`.scorer`).
 
     chooser = make_chooser(env, LinearScorer(weights))   # a policy, like a planner
     chooser = explorer_policy("explorer.pt", env)        # from an explorer file
@@ -19,8 +21,8 @@ from curiosity_mapper.actors.explorer.chooser import (
     candidate_features,
     info_gain_weights,
 )
+from curiosity_mapper.actors.explorer.region import RegionNet, RegionRule
 from curiosity_mapper.actors.explorer.scorer import (
-    SetScorer,
     is_explorer_file,
     load_explorer,
     save_explorer,
@@ -57,9 +59,9 @@ ROBOT_FIELDS = ("v_max", "w_max", "robot_radius", "scan_range")
 def explorer_policy(path: str | Path, env) -> Chooser:
     """The chooser an explorer file describes, on ``env``: its scorer and its
     frontier settings, with the env's robot limits and LiDAR range."""
-    scorer, meta = load_explorer(path)
+    rule, meta = load_explorer(path)
     settings = {k: v for k, v in meta["chooser"].items() if k not in ROBOT_FIELDS}
-    return make_chooser(env, scorer.rank, **settings)
+    return make_chooser(env, rule, **settings)
 
 
 def explorer_digest(path: str | Path) -> str:
@@ -79,7 +81,8 @@ __all__ = [
     "Chooser",
     "ChooserConfig",
     "LinearScorer",
-    "SetScorer",
+    "RegionNet",
+    "RegionRule",
     "candidate_features",
     "explorer_digest",
     "explorer_policy",

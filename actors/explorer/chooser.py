@@ -162,7 +162,11 @@ class Chooser(FrontierPlanner):
 
     def costs(self, frontiers, view, pose):
         phi = self.features(frontiers, view, pose)
-        return list(-np.asarray(self.scorer(phi), dtype=np.float64))  # lowest cost wins
+        if getattr(self.scorer, "reads_map", False):  # a scorer of the map round each goal
+            score = self.scorer(phi, view, [f.goal for f in frontiers])
+        else:
+            score = self.scorer(phi)
+        return list(-np.asarray(score, dtype=np.float64))  # lowest cost wins
 
 
 __all__ = [

@@ -26,6 +26,11 @@ def add_commands(commands) -> None:
         "reproduce", "the paper's protocol: train variants, evaluate, RESULTS.md", _add_reproduce
     )
     commands.add("config", "the named configurations: list them, show one resolved", _add_config)
+    commands.add(
+        "train-explorer",
+        "train the learned explorer (collect, fit, validate) from a named configuration",
+        _add_train_explorer,
+    )
 
 
 def _add_train(p) -> None:
@@ -127,3 +132,40 @@ def _run_config(args) -> None:
         print(json.dumps(run_config.as_dict(cfg)), flush=True)
     else:
         print(run_config.as_toml(cfg), end="")
+
+
+def _add_train_explorer(p) -> None:
+    from curiosity_mapper.explorer_train import available
+
+    p.add_argument(
+        "--config",
+        default="explorer",
+        help=f"a configuration in configs/explorer/ ({', '.join(available())}) or a file",
+    )
+    p.add_argument("--out", help="run folder (default: the configuration's run.out)")
+    p.add_argument("--seed", type=int, help="the run's seed (its flats, initial weights, order)")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out")
+    p.add_argument(
+        "--set",
+        dest="set_",
+        metavar="KEY=VALUE",
+        action="append",
+        default=[],
+        help="override a key of the configuration (data.flats=20; repeatable)",
+    )
+    add_json(p)
+    p.set_defaults(handler=_run_train_explorer)
+
+
+def _run_train_explorer(args) -> None:
+    from curiosity_mapper.explorer_train import resolve, train_explorer
+
+    sets = list(args.set_)
+    if args.out:
+        sets.append(f"run.out={args.out}")
+    if args.seed is not None:
+        sets.append(f"run.seed={args.seed}")
+    if args.resume:
+        sets.append("run.resume=true")
+    cfg, name = resolve(args.config, sets)
+    emit(train_explorer(cfg, name, log), args.json)

@@ -1,0 +1,253 @@
+"""Does a frontier lead anywhere? The learned explorer's model of the unseen map.
+
+Many of the frontiers a planner drives to open onto no more than a sliver of
+unseen floor: the gaps an 80-beam scan leaves between its beams in a room
+already seen, a corner behind a box. Told by the true world which frontiers
+open onto less than one square metre, and visiting those last, information
+gain per metre drives 11 % less path on validation flats (``docs/
+experiment-log.md``). :class:`RegionNet` learns that from the map alone:
+P(the unseen floor behind a candidate > ``tiny`` m2) from two crops of the
+map round the candidate's goal and the chooser's features:
+
+- a fine crop, :data:`FINE` x :data:`FINE` cells (3.2 m at 5 cm), one code
+  per cell: unknown, free or wall (:func:`map_codes`);
+- a coarse crop, :data:`COARSE` x :data:`COARSE` blocks of :data:`POOL` x
+  :data:`POOL` cells (10 m at 25 cm): how many of each block's cells are
+  unknown, free and wall, so that it sees where the explored part of the
+  map ends.
+
+:class:`RegionRule` ranks the candidates the model thinks open onto more
+than ``tiny`` by information gain per metre (``log_gain - decay x path_m``)
+and the others after them, nearest first: a frontier judged wrongly is
+visited later, never dropped, so coverage does not depend on the model
+being right. :func:`unseen_area` is the label, from the true world (training
+only).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+from curiosity_mapper.actors.explorer.chooser import FEATURES
+from curiosity_mapper.actors.planners.base import label_frontiers
+
+FINE = 64  # cells each side of the fine crop
+POOL, COARSE = 5, 40  # the coarse crop: COARSE x COARSE blocks of POOL x POOL cells
+UNKNOWN, FREE, WALL = 0, 1, 2
+LAST = -1e9  # the score floor under which the candidates judged tiny are ranked
+# typical magnitudes of FEATURES (metres to ~10, logs to ~5, the rest ~1)
+FEATURE_SCALE = (5.0, 10.0, 2.0, 10.0, 1.0, 1.0, 1.0, 10.0, 10.0, 1.0)
+
+
+def map_codes(known: np.ndarray, walls: np.ndarray) -> np.ndarray:
+    """One code per cell: :data:`UNKNOWN`, :data:`FREE` (seen, not a wall) or :data:`WALL`."""
+    codes = known.astype(np.uint8)  # FREE == 1
+    codes[walls] = WALL
+    return codes
+
+
+def fine_crops(codes: np.ndarray, goals) -> np.ndarray:
+    """``(n, FINE, FINE)`` uint8 crops of ``codes`` centred on each goal cell
+    (iy, ix); unknown beyond the grid."""
+    h, w = codes.shape
+    half = FINE // 2
+    pad = np.zeros((h + FINE, w + FINE), np.uint8)
+    pad[half : half + h, half : half + w] = codes
+    out = np.empty((len(goals), FINE, FINE), np.uint8)
+    for i, (gy, gx) in enumerate(goals):
+        out[i] = pad[gy : gy + FINE, gx : gx + FINE]
+    return out
+
+
+def block_counts(codes: np.ndarray) -> np.ndarray:
+    """``(3, ceil(h / POOL), ceil(w / POOL))`` uint8: unknown, free and wall
+    cells in each block (cells beyond the grid count as unknown)."""
+    h, w = codes.shape
+    hp, wp = -(-h // POOL), -(-w // POOL)
+    full = np.zeros((hp * POOL, wp * POOL), np.uint8)
+    full[:h, :w] = codes
+    blocks = full.reshape(hp, POOL, wp, POOL)
+    return np.stack([(blocks == k).sum((1, 3)) for k in (UNKNOWN, FREE, WALL)]).astype(np.uint8)
+
+
+def coarse_crops(codes: np.ndarray, goals) -> np.ndarray:
+    """``(n, 3, COARSE, COARSE)`` uint8 crops of :func:`block_counts` round
+    each goal's block; all unknown beyond the grid."""
+    counts = block_counts(codes)
+    _, hp, wp = counts.shape
+    half = COARSE // 2
+    pad = np.zeros((3, hp + COARSE, wp + COARSE), np.uint8)
+    pad[UNKNOWN] = POOL * POOL
+    pad[:, half : half + hp, half : half + wp] = counts
+    out = np.empty((len(goals), 3, COARSE, COARSE), np.uint8)
+    for i, (gy, gx) in enumerate(goals):
+        by, bx = gy // POOL, gx // POOL
+        out[i] = pad[:, by : by + COARSE, bx : bx + COARSE]
+    return out
+
+
+def unseen_area(known: np.ndarray, solid: np.ndarray, goals, resolution: float) -> np.ndarray:
+    """The label: for each goal cell, the true floor (m2) not yet seen that
+    its 5 x 5 window touches: the 8-connected components of (not ``solid``
+    and not ``known``) cells reaching into the window, summed."""
+    labels, count = label_frontiers(~solid & ~known)
+    sizes = np.bincount(labels[labels >= 0], minlength=count) * resolution**2
+    out = np.zeros(len(goals))
+    for i, (gy, gx) in enumerate(goals):
+        window = labels[max(gy - 2, 0) : gy + 3, max(gx - 2, 0) : gx + 3]
+        out[i] = sizes[np.unique(window[window >= 0])].sum()
+    return out
+
+
+def _tower() -> nn.Sequential:
+    return nn.Sequential(
+        nn.Conv2d(3, 8, 3, stride=2, padding=1), nn.ReLU(),
+        nn.Conv2d(8, 16, 3, stride=2, padding=1), nn.ReLU(),
+        nn.Conv2d(16, 16, 3, stride=2, padding=1), nn.ReLU(),
+        nn.AdaptiveAvgPool2d(2),
+    )  # fmt: skip
+
+
+class RegionNet(nn.Module):
+    """The logit of P(unseen floor behind a candidate > tiny): a small CNN on
+    each crop, their outputs and the scaled features through an MLP."""
+
+    def __init__(self, hidden: int = 32) -> None:
+        super().__init__()
+        self.hidden = hidden
+        self.register_buffer("scale", torch.tensor(FEATURE_SCALE, dtype=torch.float32))
+        self.fine, self.coarse = _tower(), _tower()
+        self.head = nn.Sequential(
+            nn.Linear(2 * 16 * 4 + len(FEATURES), hidden), nn.ReLU(), nn.Linear(hidden, 1)
+        )
+
+    def forward(self, fine: torch.Tensor, coarse: torch.Tensor, phi: torch.Tensor) -> torch.Tensor:
+        """``(n, FINE, FINE)`` codes, ``(n, 3, COARSE, COARSE)`` counts and
+        ``(n, F)`` features -> ``(n,)`` logits."""
+        x = nn.functional.one_hot(fine.long(), 3).permute(0, 3, 1, 2).float()
+        z = coarse.float() / (POOL * POOL)
+        parts = [self.fine(x).flatten(1), self.coarse(z).flatten(1), phi.float() / self.scale]
+        return self.head(torch.cat(parts, 1)).squeeze(1)
+
+    @torch.no_grad()
+    def p_open(self, codes: np.ndarray, goals, phi: np.ndarray) -> np.ndarray:
+        """P(open) of each candidate of one replan (numpy in, numpy out)."""
+        if len(goals) == 0:
+            return np.zeros(0)
+        logits = self(
+            torch.from_numpy(fine_crops(codes, goals)),
+            torch.from_numpy(coarse_crops(codes, goals)),
+            torch.from_numpy(np.asarray(phi, np.float32)),
+        )
+        return torch.sigmoid(logits).double().numpy()
+
+
+class RegionRule:
+    """The learned explorer's score: information gain per metre among the
+    candidates judged open (P >= ``threshold``), the rest after them, nearest
+    first. ``net`` None judges every candidate open: info-gain's rule at
+    ``decay``. A scorer that reads the map: the chooser calls it with its
+    view and the candidates' goals."""
+
+    reads_map = True
+
+    def __init__(self, net: RegionNet | None, decay: float, threshold: float) -> None:
+        self.net, self.decay, self.threshold = net, decay, threshold
+        self.last_open: np.ndarray | None = None  # the last replan's P(open)
+
+    def __call__(self, phi: np.ndarray, view=None, goals=None) -> np.ndarray:
+        gain, path = phi[:, FEATURES.index("log_gain")], phi[:, FEATURES.index("path_m")]
+        score = gain - self.decay * path
+        if self.net is None or view is None:
+            return score
+        self.last_open = self.net.p_open(map_codes(view.known, view.walls), goals, phi)
+        return np.where(self.last_open >= self.threshold, score, LAST - path)
+
+
+def world_solid_on(world, grid) -> np.ndarray:
+    """The world's solid cells on ``grid``'s cells (same resolution; the grid
+    may have a margin of whole cells), solid beyond the world."""
+    res = world.resolution
+    dx = round((world.origin[0] - grid.origin[0]) / res)
+    dy = round((world.origin[1] - grid.origin[1]) / res)
+    h, w = world.solid.shape
+    gh, gw = grid.hits.shape
+    solid = np.ones((gh, gw), bool)
+    y0, y1, x0, x1 = max(dy, 0), min(dy + h, gh), max(dx, 0), min(dx + w, gw)
+    if y0 < y1 and x0 < x1:
+        solid[y0:y1, x0:x1] = world.solid[y0 - dy : y1 - dy, x0 - dx : x1 - dx].astype(bool)
+    return solid
+
+
+class TrueOpen:
+    """The true world's answer where :class:`RegionNet` guesses (training
+    only): a candidate is open when at least ``tiny`` m2 of unseen floor lie
+    behind it. It stands in for the net in :class:`RegionRule`."""
+
+    def __init__(self, env, tiny: float) -> None:
+        self.env, self.tiny = env, tiny
+        self._solid: dict = {}
+
+    def areas(self, known: np.ndarray, goals) -> np.ndarray:
+        grid = self.env.pose_source.map()
+        if known.shape not in self._solid:
+            self._solid[known.shape] = world_solid_on(self.env.world, grid)
+        return unseen_area(known, self._solid[known.shape], goals, grid.resolution)
+
+    def p_open(self, codes: np.ndarray, goals, phi) -> np.ndarray:
+        return (self.areas(codes != UNKNOWN, goals) >= self.tiny).astype(np.float64)
+
+
+class RecordingRule(RegionRule):
+    """:class:`RegionRule` that keeps, at every replan, each candidate's crops,
+    features and true unseen area (``truth``: a :class:`TrueOpen`): the
+    training data."""
+
+    def __init__(self, net, decay: float, threshold: float, truth: TrueOpen) -> None:
+        super().__init__(net, decay, threshold)
+        self.truth, self._kept = truth, []
+
+    def __call__(self, phi, view=None, goals=None):
+        if view is not None:
+            codes = map_codes(view.known, view.walls)
+            area = self.truth.areas(view.known, goals)
+            self._kept.append((fine_crops(codes, goals), coarse_crops(codes, goals), phi, area))
+        return super().__call__(phi, view, goals)
+
+    def samples(self) -> dict[str, np.ndarray]:
+        """What was kept, one row per candidate and replan (``replan``: its index)."""
+        kept = self._kept
+        if not kept:
+            return {
+                "fine": np.zeros((0, FINE, FINE), np.uint8),
+                "coarse": np.zeros((0, 3, COARSE, COARSE), np.uint8),
+                "phi": np.zeros((0, len(FEATURES)), np.float32),
+                "area": np.zeros(0, np.float32),
+                "replan": np.zeros(0, np.int32),
+            }
+        return {
+            "fine": np.concatenate([k[0] for k in kept]),
+            "coarse": np.concatenate([k[1] for k in kept]),
+            "phi": np.concatenate([k[2] for k in kept]).astype(np.float32),
+            "area": np.concatenate([k[3] for k in kept]).astype(np.float32),
+            "replan": np.concatenate([np.full(len(k[3]), i, np.int32) for i, k in enumerate(kept)]),
+        }
+
+
+__all__ = [
+    "COARSE",
+    "FINE",
+    "POOL",
+    "RecordingRule",
+    "RegionNet",
+    "RegionRule",
+    "TrueOpen",
+    "block_counts",
+    "coarse_crops",
+    "fine_crops",
+    "map_codes",
+    "unseen_area",
+    "world_solid_on",
+]

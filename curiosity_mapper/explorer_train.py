@@ -1,0 +1,400 @@
+"""``train-explorer``: the learned explorer's training, from a named configuration.
+
+The explorer (:mod:`curiosity_mapper.actors.explorer`) learns one thing: which
+frontiers open onto unseen floor (:class:`~curiosity_mapper.actors.explorer.
+region.RegionNet`). Training is supervised, in three steps, each resumable:
+
+1. **collect**: ``data.flats`` training flats (seeds from ``data.first_seed``
+   + 100,000 x ``run.seed``), known poses, one episode each, ``run.workers``
+   processes (spawned). Every replan saves each candidate's crops, features
+   and label (the true unseen floor behind it, :func:`~curiosity_mapper.
+   actors.explorer.region.unseen_area`) into ``OUT/data/flat_SEED.npz``. The
+   episodes alternate between two drivers, so that the data holds the states
+   of both the rule the model serves and of info-gain: the rule told the
+   truth (``oracle``) and the rule judging every frontier open;
+2. **fit**: binary cross-entropy of P(area > ``data.tiny``) over every
+   ``model.every``-th replan, random rotations and flips of the crops, one
+   flat in ten held out; ``OUT/fit.json`` has the losses per epoch;
+3. **validate**: the explorer against nearest and info-gain on
+   ``validation.flats`` flats of ``flat:validation`` (known poses, start 0,
+   the 95 % goal), paired, into ``OUT/validation.json``.
+
+``OUT/explorer.pt`` is the explorer file: the model, the rule, the chooser's
+settings and, in its meta, the resolved configuration, the data, the fit and
+the validation. ``--resume`` keeps the shards and the fit already in
+``OUT`` and does what is left.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from curiosity_mapper.common.config import (
+    apply_sets,
+    from_dict,
+    param,
+    read_toml,
+    to_dict,
+    to_toml,
+)
+from curiosity_mapper.common.errors import ConfigError
+
+MARK = 0.95  # the completeness the paths are measured to
+SEED_STRIDE = 100_000  # run.seed k draws training flats from first_seed + k x this
+
+
+@dataclass
+class DataConfig:
+    flats: int = param(300, "training flats, one episode each")
+    first_seed: int = param(1000, "the first training flat's seed (flat:train starts at 1000)")
+    tiny: float = param(1.0, "m2 of unseen floor under which a frontier leads nowhere")
+    collect_decay: float = param(0.2, "the drivers' decay (info-gain's rule)")
+
+
+@dataclass
+class ModelConfig:
+    hidden: int = param(32, "the head's hidden units")
+    epochs: int = param(6, "passes over the data")
+    every: int = param(2, "fit on every n-th replan of an episode (they overlap)")
+    batch: int = param(256, "samples per step")
+    lr: float = param(1e-3, "Adam's learning rate")
+    threads: int = param(2, "torch threads while fitting")
+
+
+@dataclass
+class RuleConfig:
+    decay: float = param(0.2, "information gain per metre's lambda among the open candidates")
+    threshold: float = param(0.5, "P(open) from which a candidate counts as open")
+
+
+@dataclass
+class ValidationConfig:
+    flats: int = param(50, "flat:validation flats the trained explorer is measured on (0: none)")
+
+
+@dataclass
+class ExplorerRunConfig:
+    out: Path = param(Path("runs/explorer"), "run folder: data, fit, validation, explorer.pt")
+    workers: int = param(2, "collecting and validating processes")
+    seed: int = param(0, "the run's seed: its training flats, the fit's initial weights and order")
+    resume: bool = param(False, "keep what OUT holds (shards, the fit) and do what is left")
+
+    def __post_init__(self) -> None:
+        self.out = Path(self.out)
+        if self.workers < 1:
+            raise ConfigError("run.workers must be >= 1")
+
+
+@dataclass
+class ExplorerTrainConfig:
+    """One explorer training run."""
+
+    description: str = param("", "what the configuration is for")
+    data: DataConfig = field(default_factory=DataConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    rule: RuleConfig = field(default_factory=RuleConfig)
+    validation: ValidationConfig = field(default_factory=ValidationConfig)
+    run: ExplorerRunConfig = field(default_factory=ExplorerRunConfig)
+
+    def __post_init__(self) -> None:
+        if self.data.flats < 1 or self.model.epochs < 1 or self.model.every < 1:
+            raise ConfigError("data.flats, model.epochs and model.every must be >= 1")
+        if not 0.0 < self.rule.threshold < 1.0:
+            raise ConfigError(f"rule.threshold must be in (0, 1), got {self.rule.threshold}")
+        if self.validation.flats < 0 or self.validation.flats > 100:
+            raise ConfigError("validation.flats must be 0..100 (flat:validation has 100)")
+
+
+def config_dir() -> Path:
+    return Path(__file__).resolve().parent.parent / "configs" / "explorer"
+
+
+def available() -> list[str]:
+    """The named explorer configurations (``configs/explorer/*.toml``)."""
+    return sorted(p.stem for p in config_dir().glob("*.toml"))
+
+
+def resolve(name_or_path: str, sets: list[str] = ()) -> tuple[ExplorerTrainConfig, str]:
+    """The configuration (a name from :func:`available` or a file), then ``sets``,
+    and the name it goes by."""
+    path = Path(name_or_path)
+    if not path.suffix:
+        path = config_dir() / f"{name_or_path}.toml"
+    if not path.is_file():
+        raise ConfigError(
+            f"no explorer configuration {name_or_path!r} (there are: {', '.join(available())})"
+        )
+    data = apply_sets(ExplorerTrainConfig, read_toml(path), list(sets))
+    return from_dict(ExplorerTrainConfig, data, path=""), path.stem
+
+
+# -- collect ---------------------------------------------------------------------
+
+
+def training_seeds(cfg: ExplorerTrainConfig) -> list[int]:
+    first = cfg.data.first_seed + SEED_STRIDE * cfg.run.seed
+    return list(range(first, first + cfg.data.flats))
+
+
+def _collect_one(job: tuple) -> dict:
+    """One episode on ``flat:SEED``; its samples into ``path`` (a worker)."""
+    seed, driver, tiny, decay, path = job
+    from curiosity_mapper.actors.env import EnvConfig
+    from curiosity_mapper.actors.explorer import make_chooser
+    from curiosity_mapper.actors.explorer.region import RecordingRule, TrueOpen
+    from curiosity_mapper.wiring import make_env
+
+    env = make_env(EnvConfig(world=f"flat:{seed}", pose_source="truth", completeness_goal=MARK))
+    truth = TrueOpen(env, tiny)
+    rule = RecordingRule(truth if driver == "oracle" else None, decay, 0.5, truth)
+    policy = make_chooser(env, rule)
+    obs, info = env.reset(seed=0, options={"start": 0})
+    policy.reset()
+    done = False
+    while not done and not policy.finished:
+        obs, _, terminated, truncated, info = env.step(policy(obs))
+        done = terminated or truncated
+    env.close()
+    samples = rule.samples()
+    tmp = Path(path).with_suffix(".tmp.npz")
+    np.savez_compressed(tmp, **samples)
+    tmp.replace(path)  # a shard is there whole or not at all
+    return {"seed": seed, "driver": driver, "samples": int(len(samples["area"]))}
+
+
+def collect(cfg: ExplorerTrainConfig, log) -> dict:
+    folder = cfg.run.out / "data"
+    folder.mkdir(parents=True, exist_ok=True)
+    jobs = []
+    for i, seed in enumerate(training_seeds(cfg)):
+        path = folder / f"flat_{seed}.npz"
+        if not path.is_file():
+            driver = "oracle" if i % 2 == 0 else "open"
+            jobs.append((seed, driver, cfg.data.tiny, cfg.data.collect_decay, str(path)))
+    done = cfg.data.flats - len(jobs)
+    if jobs:
+        log(f"[train-explorer] collecting {len(jobs)} episodes ({done} already there)")
+        t0 = time.time()
+        ctx = multiprocessing.get_context("spawn")  # the env's runtime does not survive fork
+        with ctx.Pool(cfg.run.workers) as pool:
+            for k, _row in enumerate(pool.imap_unordered(_collect_one, jobs), 1):
+                if k % 25 == 0 or k == len(jobs):
+                    rate = k / (time.time() - t0)
+                    log(f"[train-explorer] collected {k}/{len(jobs)} ({rate:.1f} episodes/s)")
+    return {"flats": cfg.data.flats, "shards": str(folder)}
+
+
+def load_shards(cfg: ExplorerTrainConfig) -> dict[str, np.ndarray]:
+    """Every ``model.every``-th replan of each shard, with the shard's index."""
+    parts = []
+    for i, seed in enumerate(training_seeds(cfg)):
+        with np.load(cfg.run.out / "data" / f"flat_{seed}.npz") as f:
+            keep = f["replan"] % cfg.model.every == 0
+            part = {k: f[k][keep] for k in ("fine", "coarse", "phi", "area")}
+        part["flat"] = np.full(int(keep.sum()), i)
+        parts.append(part)
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
+# -- fit -------------------------------------------------------------------------
+
+
+def fit(cfg: ExplorerTrainConfig, log):
+    """The model fitted to the shards, and its history."""
+    import torch
+
+    from curiosity_mapper.actors.explorer.region import RegionNet
+
+    torch.manual_seed(cfg.run.seed)
+    torch.set_num_threads(cfg.model.threads)
+    data = load_shards(cfg)
+    y = (data["area"] > cfg.data.tiny).astype(np.float32)
+    held = data["flat"] % 10 == 0
+    fine, coarse, phi, yt = (
+        torch.as_tensor(a) for a in (data["fine"], data["coarse"], data["phi"], y)
+    )
+    net = RegionNet(cfg.model.hidden)
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.model.lr)
+    bce = torch.nn.functional.binary_cross_entropy_with_logits
+    train_idx, held_idx = np.nonzero(~held)[0], torch.as_tensor(np.nonzero(held)[0])
+    rng = np.random.default_rng(cfg.run.seed)
+    history = []
+    log(f"[train-explorer] fitting on {len(train_idx)} samples ({y.mean():.1%} open), "
+        f"{len(held_idx)} held out")  # fmt: skip
+    for epoch in range(cfg.model.epochs):
+        t0 = time.time()
+        net.train()
+        rng.shuffle(train_idx)
+        total = 0.0
+        for s in range(0, len(train_idx), cfg.model.batch):
+            b = torch.as_tensor(train_idx[s : s + cfg.model.batch])
+            f, c = fine[b], coarse[b]
+            k = int(rng.integers(4))  # the same rotation and flip of both crops
+            f, c = torch.rot90(f, k, (1, 2)), torch.rot90(c, k, (2, 3))
+            if rng.random() < 0.5:
+                f, c = torch.flip(f, (2,)), torch.flip(c, (3,))
+            loss = bce(net(f, c, phi[b]), yt[b])
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            total += float(loss.detach()) * len(b)
+        net.eval()
+        with torch.no_grad():
+            logits = torch.cat(
+                [net(fine[i], coarse[i], phi[i]) for i in torch.split(held_idx, 4096)]
+            )
+            held_loss = float(bce(logits, yt[held_idx]))
+            acc = float(((logits > 0).float() == yt[held_idx]).float().mean())
+        row = {
+            "epoch": epoch,
+            "train_loss": round(total / len(train_idx), 4),
+            "held_loss": round(held_loss, 4),
+            "held_accuracy": round(acc, 4),
+            "seconds": round(time.time() - t0, 1),
+        }
+        history.append(row)
+        log(f"[train-explorer] epoch {epoch + 1}/{cfg.model.epochs}: train loss "
+            f"{row['train_loss']}, held-out loss {row['held_loss']}, accuracy {acc:.3f}")  # fmt: skip
+    return net, {
+        "samples": int(len(train_idx)),
+        "held_out": int(len(held_idx)),
+        "open_share": round(float(y.mean()), 4),
+        "epochs": history,
+    }
+
+
+# -- validate --------------------------------------------------------------------
+
+
+def _validate_one(job: tuple) -> dict:
+    who, world, path = job
+    from curiosity_mapper.actors.env import EnvConfig
+    from curiosity_mapper.actors.explorer import explorer_policy
+    from curiosity_mapper.actors.planners import make_planner
+    from curiosity_mapper.wiring import make_env
+
+    env = make_env(EnvConfig(world=world, pose_source="truth", completeness_goal=MARK))
+    policy = explorer_policy(path, env) if who == "explorer" else make_planner(who, env)
+    obs, info = env.reset(seed=0, options={"start": 0})
+    policy.reset()
+    done = False
+    while not done and not policy.finished:
+        obs, _, terminated, truncated, info = env.step(policy(obs))
+        done = terminated or truncated
+    env.close()
+    return {
+        "policy": who,
+        "world": world,
+        "path_m": round(float(info["trajectory_length"]), 3),
+        "actions": int(info["actions"]),
+        "reached_95": bool(info["completeness"] >= MARK),
+        "crashed": bool(info["crashed"]),
+    }
+
+
+def paired(values, reference) -> dict:
+    """The geometric mean of ``values / reference`` with a 95 % percentile
+    bootstrap of the mean log ratio (2,000 resamples, seed 0)."""
+    logs = np.log(np.asarray(values, np.float64) / np.asarray(reference, np.float64))
+    boot = np.random.default_rng(0).choice(logs, (2000, len(logs))).mean(1)
+    low, high = np.percentile(boot, [2.5, 97.5])
+    return {
+        "ratio": round(float(np.exp(logs.mean())), 4),
+        "ci95": [round(float(np.exp(low)), 4), round(float(np.exp(high)), 4)],
+    }
+
+
+def validate(cfg: ExplorerTrainConfig, path: Path, log) -> dict:
+    from curiosity_mapper.common.catalog import expand_worlds
+
+    worlds = expand_worlds(f"flat:validation:{cfg.validation.flats}")
+    jobs = [(who, w, str(path)) for who in ("explorer", "nearest", "info-gain") for w in worlds]
+    log(f"[train-explorer] validating on {len(worlds)} flat:validation flats ({len(jobs)} runs)")
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Pool(cfg.run.workers) as pool:
+        rows = pool.map(_validate_one, jobs)
+    by = {who: {r["world"]: r for r in rows if r["policy"] == who} for who in ("explorer", "nearest", "info-gain")}  # fmt: skip
+    mine = [by["explorer"][w]["path_m"] for w in worlds]
+    out = {
+        "worlds": f"flat:validation:{cfg.validation.flats}",
+        "poses": "truth",
+        "goal": MARK,
+        "policies": {
+            who: {
+                "path_to_95_m": round(sum(r["path_m"] for r in runs.values()), 1),
+                "actions": sum(r["actions"] for r in runs.values()),
+                "reached_95": sum(r["reached_95"] for r in runs.values()),
+                "crashes": sum(r["crashed"] for r in runs.values()),
+            }
+            for who, runs in by.items()
+        },
+        "vs_nearest": paired(mine, [by["nearest"][w]["path_m"] for w in worlds]),
+        "vs_info_gain": paired(mine, [by["info-gain"][w]["path_m"] for w in worlds]),
+        "runs": rows,
+    }
+    log(f"[train-explorer] path to 95 % / nearest {out['vs_nearest']['ratio']} "
+        f"{out['vs_nearest']['ci95']}, / info-gain {out['vs_info_gain']['ratio']} "
+        f"{out['vs_info_gain']['ci95']}")  # fmt: skip
+    return out
+
+
+# -- the run ---------------------------------------------------------------------
+
+
+def train_explorer(cfg: ExplorerTrainConfig, name: str, log) -> dict[str, Any]:
+    """Collect, fit, save, validate; what it made goes into ``run.out``."""
+    import torch
+
+    from curiosity_mapper.actors.explorer import save_explorer
+    from curiosity_mapper.actors.explorer.chooser import ChooserConfig
+    from curiosity_mapper.actors.explorer.region import RegionNet
+    from curiosity_mapper.actors.planners import planner_config
+    from curiosity_mapper.common.runs import code_version
+
+    out = cfg.run.out
+    if out.exists() and any(out.iterdir()) and not cfg.run.resume:
+        raise ConfigError(f"{out} is not empty: give --resume to continue it, or another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    resolved = to_dict(cfg)
+    (out / "config.toml").write_text(to_toml(resolved, header=f"# train-explorer --config {name}"))
+    t0 = time.time()
+    data = collect(cfg, log)
+    fit_file = out / "fit.pt"
+    if fit_file.is_file():
+        blob = torch.load(fit_file, weights_only=False)
+        net = RegionNet(cfg.model.hidden)
+        net.load_state_dict(blob["state"])
+        fitted = blob["fit"]
+        log(f"[train-explorer] the fit in {fit_file} kept")
+    else:
+        net, fitted = fit(cfg, log)
+        torch.save({"state": net.state_dict(), "fit": fitted}, fit_file)
+        (out / "fit.json").write_text(json.dumps(fitted, indent=1))
+    ig = planner_config("info-gain")
+    chooser = ChooserConfig(min_frontier_size=ig.min_frontier_size, replan_every=ig.replan_every)
+    rule = {"decay": cfg.rule.decay, "threshold": cfg.rule.threshold, "tiny": cfg.data.tiny}
+    meta = {
+        "config": name,
+        "train_config": resolved,
+        "code_version": code_version(),
+        "data": data,
+        "fit": {k: v for k, v in fitted.items() if k != "epochs"} | {"last": fitted["epochs"][-1]},
+    }
+    path = out / "explorer.pt"
+    save_explorer(path, net.eval(), rule, chooser, meta)
+    result: dict[str, Any] = {"out": str(out), "explorer": str(path), "config": name}
+    if cfg.validation.flats > 0:
+        checked = validate(cfg, path, log)
+        (out / "validation.json").write_text(json.dumps(checked, indent=1))
+        meta["validation"] = {k: v for k, v in checked.items() if k != "runs"}
+        save_explorer(path, net.eval(), rule, chooser, meta)
+        result.update(vs_nearest=checked["vs_nearest"], vs_info_gain=checked["vs_info_gain"])
+    result["seconds"] = round(time.time() - t0, 1)
+    return result

@@ -1,0 +1,66 @@
+"""``train-explorer``: from a named configuration to an explorer file that
+carries it, the data on disk, resumable, and bad input refused."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+
+import numpy as np
+import pytest
+
+from curiosity_mapper.cli.base import cli_argv
+from curiosity_mapper.common.errors import ConfigError
+from curiosity_mapper.explorer_train import available, resolve, training_seeds
+
+SMALL = ["data.flats=4", "model.epochs=1", "validation.flats=1", "run.workers=2"]
+
+
+def test_the_shipped_configuration_resolves_and_overrides_are_typed():
+    assert "explorer" in available()
+    cfg, name = resolve("explorer", ["data.flats=7", "run.seed=2"])
+    assert name == "explorer" and cfg.data.flats == 7
+    assert training_seeds(cfg)[0] == cfg.data.first_seed + 200_000  # seed 2's own flats
+    with pytest.raises(ConfigError, match="no explorer configuration"):
+        resolve("no-such")
+    with pytest.raises(ConfigError, match="no such key"):
+        resolve("explorer", ["data.flatz=3"])
+    with pytest.raises(ConfigError, match="threshold"):
+        resolve("explorer", ["rule.threshold=1.5"])
+
+
+def test_a_small_run_makes_a_file_that_carries_its_configuration_and_resumes(tmp_path):
+    import torch
+
+    from curiosity_mapper.actors.explorer import load_explorer
+
+    out = tmp_path / "run"
+    argv = cli_argv("train-explorer", "--out", str(out), "--json")
+    for item in SMALL:
+        argv += ["--set", item]
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    assert result["config"] == "explorer" and set(result["vs_nearest"]) == {"ratio", "ci95"}
+    assert "collected 4/4" in done.stderr and "epoch 1/1" in done.stderr
+    shards = sorted((out / "data").glob("flat_*.npz"))
+    assert len(shards) == 4
+    with np.load(shards[0]) as f:
+        assert f["fine"].shape[1:] == (64, 64) and len(f["area"]) == len(f["phi"]) > 0
+    rule, meta = load_explorer(out / "explorer.pt")
+    assert meta["config"] == "explorer" and meta["train_config"]["data"]["flats"] == 4
+    assert meta["rule"] == {"decay": 0.2, "threshold": 0.5, "tiny": 1.0}
+    assert meta["validation"]["worlds"] == "flat:validation:1" and rule.net is not None
+    assert json.loads((out / "validation.json").read_text())["runs"]
+    # a second sitting keeps the shards and the fit
+    stamp = shards[0].stat().st_mtime_ns
+    fit = torch.load(out / "fit.pt", weights_only=False)["state"]
+    again = subprocess.run(argv + ["--resume"], capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0, again.stderr
+    assert "collecting" not in again.stderr and "kept" in again.stderr
+    assert shards[0].stat().st_mtime_ns == stamp
+    kept = torch.load(out / "fit.pt", weights_only=False)["state"]
+    assert all(torch.equal(fit[k], kept[k]) for k in fit)
+    # without --resume a used folder is refused
+    refused = subprocess.run(argv, capture_output=True, text=True, timeout=120)
+    assert refused.returncode == 2 and "--resume" in refused.stderr, refused.stderr
