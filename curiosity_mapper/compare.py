@@ -147,15 +147,15 @@ def world_digest(world) -> str:
 
 def load_sets(worlds: str, starts: int) -> tuple[dict[str, list[WorldRef]], list[dict]]:
     """Each comma item of ``worlds`` is a set (``flat:test:50`` is one set of
-    50 flats); a world that fails to load is a failure naming it and why, and
-    the others go on."""
+    50 flats, ``env2+env3`` one set of both); a world that fails to load is a
+    failure naming it and why, and the others go on."""
     from curiosity_mapper.common.catalog import expand_worlds, resolve_world
 
     sets, failures = {}, []
     for item in (w.strip() for w in worlds.split(",") if w.strip()):
         sets.setdefault(item, [])
         try:
-            names = expand_worlds(item)
+            names = [name for part in item.split("+") for name in expand_worlds(part)]
         except CuriosityMapperError as exc:
             failures.append({"set": item, "world": item, "error": str(exc)})
             continue

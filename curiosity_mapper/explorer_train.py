@@ -143,6 +143,18 @@ def training_seeds(cfg: ExplorerTrainConfig) -> list[int]:
     return list(range(first, first + cfg.data.flats))
 
 
+def _episode(env, policy) -> dict:
+    """One run from start 0 until the env or the policy ends it; the last info. Closes ``env``."""
+    obs, info = env.reset(seed=0, options={"start": 0})
+    policy.reset()
+    done = False
+    while not done and not policy.finished:
+        obs, _, terminated, truncated, info = env.step(policy(obs))
+        done = terminated or truncated
+    env.close()
+    return info
+
+
 def _collect_one(job: tuple) -> dict:
     """One episode on ``flat:SEED``; its samples into ``path`` (a worker)."""
     seed, driver, tiny, decay, path = job
@@ -154,14 +166,7 @@ def _collect_one(job: tuple) -> dict:
     env = make_env(EnvConfig(world=f"flat:{seed}", pose_source="truth", completeness_goal=MARK))
     truth = TrueOpen(env, tiny)
     rule = RecordingRule(truth if driver == "oracle" else None, decay, 0.5, truth)
-    policy = make_chooser(env, rule)
-    obs, info = env.reset(seed=0, options={"start": 0})
-    policy.reset()
-    done = False
-    while not done and not policy.finished:
-        obs, _, terminated, truncated, info = env.step(policy(obs))
-        done = terminated or truncated
-    env.close()
+    _episode(env, make_chooser(env, rule))
     samples = rule.samples()
     tmp = Path(path).with_suffix(".tmp.npz")
     np.savez_compressed(tmp, **samples)
@@ -226,8 +231,10 @@ def fit(cfg: ExplorerTrainConfig, log):
     train_idx, held_idx = np.nonzero(~held)[0], torch.as_tensor(np.nonzero(held)[0])
     rng = np.random.default_rng(cfg.run.seed)
     history = []
-    log(f"[train-explorer] fitting on {len(train_idx)} samples ({y.mean():.1%} open), "
-        f"{len(held_idx)} held out")  # fmt: skip
+    log(
+        f"[train-explorer] fitting on {len(train_idx)} samples ({y.mean():.1%} open), "
+        f"{len(held_idx)} held out"
+    )
     for epoch in range(cfg.model.epochs):
         t0 = time.time()
         net.train()
@@ -260,8 +267,10 @@ def fit(cfg: ExplorerTrainConfig, log):
             "seconds": round(time.time() - t0, 1),
         }
         history.append(row)
-        log(f"[train-explorer] epoch {epoch + 1}/{cfg.model.epochs}: train loss "
-            f"{row['train_loss']}, held-out loss {row['held_loss']}, accuracy {acc:.3f}")  # fmt: skip
+        log(
+            f"[train-explorer] epoch {epoch + 1}/{cfg.model.epochs}: train loss "
+            f"{row['train_loss']}, held-out loss {row['held_loss']}, accuracy {acc:.3f}"
+        )
     return net, {
         "samples": int(len(train_idx)),
         "held_out": int(len(held_idx)),
@@ -282,13 +291,7 @@ def _validate_one(job: tuple) -> dict:
 
     env = make_env(EnvConfig(world=world, pose_source="truth", completeness_goal=MARK))
     policy = explorer_policy(path, env) if who == "explorer" else make_planner(who, env)
-    obs, info = env.reset(seed=0, options={"start": 0})
-    policy.reset()
-    done = False
-    while not done and not policy.finished:
-        obs, _, terminated, truncated, info = env.step(policy(obs))
-        done = terminated or truncated
-    env.close()
+    info = _episode(env, policy)
     return {
         "policy": who,
         "world": world,
@@ -320,7 +323,8 @@ def validate(cfg: ExplorerTrainConfig, path: Path, log) -> dict:
     ctx = multiprocessing.get_context("spawn")
     with ctx.Pool(cfg.run.workers) as pool:
         rows = pool.map(_validate_one, jobs)
-    by = {who: {r["world"]: r for r in rows if r["policy"] == who} for who in ("explorer", "nearest", "info-gain")}  # fmt: skip
+    names = ("explorer", "nearest", "info-gain")
+    by = {who: {r["world"]: r for r in rows if r["policy"] == who} for who in names}
     mine = [by["explorer"][w]["path_m"] for w in worlds]
     out = {
         "worlds": f"flat:validation:{cfg.validation.flats}",
@@ -339,9 +343,11 @@ def validate(cfg: ExplorerTrainConfig, path: Path, log) -> dict:
         "vs_info_gain": paired(mine, [by["info-gain"][w]["path_m"] for w in worlds]),
         "runs": rows,
     }
-    log(f"[train-explorer] path to 95 % / nearest {out['vs_nearest']['ratio']} "
-        f"{out['vs_nearest']['ci95']}, / info-gain {out['vs_info_gain']['ratio']} "
-        f"{out['vs_info_gain']['ci95']}")  # fmt: skip
+    near, ig = out["vs_nearest"], out["vs_info_gain"]
+    log(
+        f"[train-explorer] path to 95 % / nearest {near['ratio']} {near['ci95']}, "
+        f"/ info-gain {ig['ratio']} {ig['ci95']}"
+    )
     return out
 
 

@@ -235,3 +235,17 @@ def test_a_result_the_committed_results_hold_is_taken_not_run(tmp_path, fake_tou
     assert (tmp_path / "mine" / "cache" / f"{jobs[0]['key']}.json").is_file()
     again = compare(["random"], "flat:100", out=tmp_path / "other", reuse_shipped=False, **once)
     assert again["computed_jobs"] == 1
+
+
+def test_a_plus_joins_worlds_into_one_set():
+    from curiosity_mapper.compare import load_sets
+
+    sets, failures = load_sets("env2+env3,flat:validation:2+flat:5000,env1+no-such-world", 1)
+    assert [w.name for w in sets["env2+env3"]] == ["env2", "env3"]
+    assert [w.spec for w in sets["flat:validation:2+flat:5000"]] == [
+        "flat:100",
+        "flat:101",
+        "flat:5000",
+    ]
+    assert [w.name for w in sets["env1+no-such-world"]] == ["env1"]  # the others go on
+    assert failures[0]["world"] == "no-such-world"

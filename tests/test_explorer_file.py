@@ -191,3 +191,25 @@ def test_evaluate_compare_and_the_digest_take_an_explorer_file(tmp_path):
     before = explorer_digest(path)
     save_explorer(path, net, {**RULE, "threshold": 0.6}, cfg, {})
     assert explorer_digest(path) != before  # another file: its cached results do not apply
+
+
+def test_asking_the_model_in_the_rules_order_picks_what_asking_about_all_would():
+    from curiosity_mapper.actors.explorer.region import LAST, map_codes
+
+    view = _View()
+    codes = map_codes(view.known, view.walls)
+    for seed in range(6):
+        torch.manual_seed(seed)
+        net = RegionNet(hidden=8).eval()
+        with torch.no_grad():
+            net.head[-1].bias.fill_(float(seed) - 3.0)  # from mostly closed to mostly open
+        phi = _phi(10 + seed, n=9)
+        goals = [(30 + 7 * i, 25 + 9 * i) for i in range(len(phi))]
+        rule = RegionRule(net, 0.2, 0.5)
+        lazy = rule(phi, view, goals)
+        p_all = net.p_open(codes, goals, phi)
+        path = phi[:, FEATURES.index("path_m")]
+        full = np.where(p_all < 0.5, LAST - path, phi[:, 0] - 0.2 * path)
+        assert int(np.argmax(lazy)) == int(np.argmax(full))
+        asked = ~np.isnan(rule.last_open)
+        np.testing.assert_allclose(rule.last_open[asked], p_all[asked], rtol=1e-5)

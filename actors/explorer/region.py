@@ -26,6 +26,7 @@ only).
 
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
 import torch
 from torch import nn
@@ -37,6 +38,7 @@ FINE = 64  # cells each side of the fine crop
 POOL, COARSE = 5, 40  # the coarse crop: COARSE x COARSE blocks of POOL x POOL cells
 UNKNOWN, FREE, WALL = 0, 1, 2
 LAST = -1e9  # the score floor under which the candidates judged tiny are ranked
+FIRST_ASKED = 3  # candidates the model judges first, in the rule's order
 # typical magnitudes of FEATURES (metres to ~10, logs to ~5, the rest ~1)
 FEATURE_SCALE = (5.0, 10.0, 2.0, 10.0, 1.0, 1.0, 1.0, 10.0, 10.0, 1.0)
 
@@ -53,17 +55,34 @@ def fine_crops(codes: np.ndarray, goals) -> np.ndarray:
     (iy, ix); unknown beyond the grid."""
     h, w = codes.shape
     half = FINE // 2
-    pad = np.zeros((h + FINE, w + FINE), np.uint8)
-    pad[half : half + h, half : half + w] = codes
-    out = np.empty((len(goals), FINE, FINE), np.uint8)
+    out = np.zeros((len(goals), FINE, FINE), np.uint8)  # UNKNOWN == 0
     for i, (gy, gx) in enumerate(goals):
-        out[i] = pad[gy : gy + FINE, gx : gx + FINE]
+        y0, x0 = gy - half, gx - half
+        ya, yb, xa, xb = max(y0, 0), min(y0 + FINE, h), max(x0, 0), min(x0 + FINE, w)
+        if ya < yb and xa < xb:
+            out[i, ya - y0 : yb - y0, xa - x0 : xb - x0] = codes[ya:yb, xa:xb]
     return out
 
 
-def block_counts(codes: np.ndarray) -> np.ndarray:
+@nb.njit(cache=True, nogil=True)
+def block_counts(codes):
     """``(3, ceil(h / POOL), ceil(w / POOL))`` uint8: unknown, free and wall
     cells in each block (cells beyond the grid count as unknown)."""
+    h, w = codes.shape
+    hp, wp = (h + POOL - 1) // POOL, (w + POOL - 1) // POOL
+    counts = np.zeros((3, hp, wp), np.uint8)
+    for y in range(h):
+        for x in range(w):
+            counts[codes[y, x], y // POOL, x // POOL] += 1
+    full = POOL * POOL
+    for by in range(hp):
+        for bx in range(wp):
+            counts[UNKNOWN, by, bx] = full - counts[FREE, by, bx] - counts[WALL, by, bx]
+    return counts
+
+
+def block_counts_reference(codes: np.ndarray) -> np.ndarray:
+    """Plain twin of :func:`block_counts`."""
     h, w = codes.shape
     hp, wp = -(-h // POOL), -(-w // POOL)
     full = np.zeros((hp * POOL, wp * POOL), np.uint8)
@@ -160,10 +179,23 @@ class RegionRule:
     def __call__(self, phi: np.ndarray, view=None, goals=None) -> np.ndarray:
         gain, path = phi[:, FEATURES.index("log_gain")], phi[:, FEATURES.index("path_m")]
         score = gain - self.decay * path
-        if self.net is None or view is None:
+        self.last_open = None
+        if self.net is None or view is None or len(score) < 2:  # one candidate: no choice
             return score
-        self.last_open = self.net.p_open(map_codes(view.known, view.walls), goals, phi)
-        return np.where(self.last_open >= self.threshold, score, LAST - path)
+        # Only the best open candidate is driven to: ask the model about the
+        # candidates in the rule's order, a few at a time, until one is open
+        # (the rest keep the rule's score, below it). P stays NaN where not asked.
+        codes = map_codes(view.known, view.walls)
+        order = np.argsort(-score, kind="stable")
+        p = np.full(len(score), np.nan)
+        for chunk in (order[:FIRST_ASKED], order[FIRST_ASKED:]):
+            if len(chunk) == 0:
+                break
+            p[chunk] = self.net.p_open(codes, [goals[i] for i in chunk], phi[chunk])
+            if (p[chunk] >= self.threshold).any():
+                break
+        self.last_open = p
+        return np.where(p < self.threshold, LAST - path, score)  # NaN < t is False: kept
 
 
 def world_solid_on(world, grid) -> np.ndarray:

@@ -104,14 +104,7 @@ def _add_config(p) -> None:
     add_json(listing)
     show = sub.add_parser("show", help="print a configuration resolved (every field)")
     show.add_argument("name", metavar="NAME_OR_PATH", help="a name from `config list`, or a file")
-    show.add_argument(
-        "--set",
-        dest="set_",
-        metavar="KEY=VALUE",
-        action="append",
-        default=[],
-        help="an override, as train takes it (repeatable)",
-    )
+    _add_set(show, "an override, as train takes it (repeatable)")
     add_json(show)
     p.set_defaults(handler=_run_config)
 
@@ -134,6 +127,12 @@ def _run_config(args) -> None:
         print(run_config.as_toml(cfg), end="")
 
 
+def _add_set(p, help: str) -> None:
+    p.add_argument(
+        "--set", dest="set_", metavar="KEY=VALUE", action="append", default=[], help=help
+    )
+
+
 def _add_train_explorer(p) -> None:
     from curiosity_mapper.explorer_train import available
 
@@ -145,14 +144,7 @@ def _add_train_explorer(p) -> None:
     p.add_argument("--out", help="run folder (default: the configuration's run.out)")
     p.add_argument("--seed", type=int, help="the run's seed (its flats, initial weights, order)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
-    p.add_argument(
-        "--set",
-        dest="set_",
-        metavar="KEY=VALUE",
-        action="append",
-        default=[],
-        help="override a key of the configuration (data.flats=20; repeatable)",
-    )
+    _add_set(p, "override a key of the configuration (data.flats=20; repeatable)")
     add_json(p)
     p.set_defaults(handler=_run_train_explorer)
 
