@@ -84,6 +84,11 @@ def make_policy(spec: str, env: ApartmentExploreEnv, seed: int):
             f" no such file: {spec}"
         )
     if is_explorer_file(spec):
+        import torch
+
+        # The explorer's CNN is small: on a busy machine more torch threads only
+        # wait on each other (96 ms a decision on the real maps beside two compares).
+        torch.set_num_threads(1)
         return explorer_policy(spec, env)
     return _Greedy(spec)
 

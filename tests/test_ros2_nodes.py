@@ -127,7 +127,10 @@ def ros_inputs(node: FakeNode, sim_node: FakeNode, map_msg) -> None:
     node.deliver("/tf", messages.transforms(0, [("map", "odom", np.zeros(3))]))
 
 
-@pytest.mark.parametrize("policy", ["frontier", "results/policies/curiosity_general.pt"])
+@pytest.mark.parametrize(
+    "policy",
+    ["frontier", "results/policies/curiosity_general.pt", "results/policies/explorer.pt"],
+)
 def test_explore_drives_from_ros_inputs(sim, policy):
     from curiosity_mapper.common.occupancy import OccupancyGrid
     from curiosity_mapper.ros2.explore import ExploreNode, ExploreNodeConfig
