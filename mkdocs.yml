@@ -66,6 +66,7 @@ nav:
       - Named configurations: howto/configs.md
       - Evaluate: howto/evaluate.md
       - Compare policies and planners: howto/compare.md
+      - The learned explorer: howto/explorer.md
       - Serve a policy: howto/serve.md
       - Monitor a run: howto/monitor.md
       - Record episodes: howto/record.md
