@@ -13,7 +13,9 @@ from curiosity_mapper.cli.base import cli_argv
 from curiosity_mapper.common.errors import ConfigError
 from curiosity_mapper.explorer_train import available, resolve, training_seeds
 
-SMALL = ["data.flats=4", "model.epochs=1", "validation.flats=1", "run.workers=2"]
+# one worker, one torch thread: the suite runs beside it on two cores, and timed tests
+# (an actor stopping within 5 s) missed their mark beside a two-thread fit
+SMALL = ["data.flats=4", "model.epochs=1", "validation.flats=1", "run.workers=1", "model.threads=1"]
 
 
 def test_the_shipped_configuration_resolves_and_overrides_are_typed():
