@@ -56,10 +56,10 @@ def summary(rows: list[dict]) -> dict:
 
 def paired_geomean(values, reference) -> dict:
     """The geometric mean of ``values / reference`` (paired) with a 95 %
-    percentile bootstrap of the mean log ratio (2,000 resamples, seed 0)."""
-    logs = np.log(np.asarray(values, dtype=np.float64) / np.asarray(reference, dtype=np.float64))
-    boot = np.random.default_rng(0).choice(logs, (2000, len(logs))).mean(1)
-    return {
-        "ratio_geomean": round(float(np.exp(logs.mean())), 4),
-        "ci95": [round(float(np.exp(q)), 4) for q in np.percentile(boot, [2.5, 97.5])],
-    }
+    percentile bootstrap of the mean log ratio (2,000 resamples, seed 0):
+    the product's :func:`~curiosity_mapper.explorer_train.paired`, under the
+    keys these scripts have always printed."""
+    from curiosity_mapper.explorer_train import paired
+
+    out = paired(values, reference)
+    return {"ratio_geomean": out["ratio"], "ci95": out["ci95"]}
