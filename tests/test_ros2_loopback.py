@@ -238,10 +238,16 @@ def test_attachments_carry_gid_and_sequence(graph):
             assert att[17:] in gids[topic]
             by_gid[att[17:]].append(seq)
         for seqs in by_gid.values():
-            if topic == "/scan":  # best effort: in order, none repeated
-                assert seqs == sorted(set(seqs))
-            else:
-                assert seqs == list(range(1, len(seqs) + 1)), (topic, seqs[:10])
+            # Each publisher numbers its samples 1, 2, 3, ...: they arrive in
+            # order and none twice. Like rmw_zenoh's, a reliable KEEP_LAST
+            # publisher sends with congestion control DROP, so a loaded host
+            # may lose a sample; the sequence then shows the gap (that is what
+            # it is for), and the gaps stay rare.
+            assert seqs == sorted(set(seqs)), (topic, seqs[:10])
+            if topic != "/scan":  # reliable: the numbering starts at 1
+                assert seqs[0] <= 2, (topic, seqs[:10])
+                missing = seqs[-1] - len(seqs)
+                assert missing <= max(2, 0.05 * seqs[-1]), (topic, missing, seqs[-1])
 
 
 def test_late_subscriber_gets_the_latched_map(graph):
