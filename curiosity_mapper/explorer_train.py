@@ -72,6 +72,9 @@ class ModelConfig:
 class RuleConfig:
     decay: float = param(0.2, "information gain per metre's lambda among the open candidates")
     threshold: float = param(0.5, "P(open) from which a candidate counts as open")
+    tour: int = param(
+        0, "0: information gain per metre among the open; n: an open tour over the n nearest"
+    )
 
 
 @dataclass
@@ -106,6 +109,8 @@ class ExplorerTrainConfig:
     def __post_init__(self) -> None:
         if self.data.flats < 1 or self.model.epochs < 1 or self.model.every < 1:
             raise ConfigError("data.flats, model.epochs and model.every must be >= 1")
+        if self.rule.tour < 0:
+            raise ConfigError(f"rule.tour must be >= 0 (0: no tour), got {self.rule.tour}")
         if not 0.0 < self.rule.threshold < 1.0:
             raise ConfigError(f"rule.threshold must be in (0, 1), got {self.rule.threshold}")
         if self.validation.flats < 0 or self.validation.flats > 100:
@@ -385,7 +390,12 @@ def train_explorer(cfg: ExplorerTrainConfig, name: str, log) -> dict[str, Any]:
         (out / "fit.json").write_text(json.dumps(fitted, indent=1))
     ig = planner_config("info-gain")
     chooser = ChooserConfig(min_frontier_size=ig.min_frontier_size, replan_every=ig.replan_every)
-    rule = {"decay": cfg.rule.decay, "threshold": cfg.rule.threshold, "tiny": cfg.data.tiny}
+    rule = {
+        "decay": cfg.rule.decay,
+        "threshold": cfg.rule.threshold,
+        "tour": cfg.rule.tour,
+        "tiny": cfg.data.tiny,
+    }
     meta = {
         "config": name,
         "train_config": resolved,

@@ -38,7 +38,7 @@ from curiosity_mapper.actors.explorer.region import (
 )
 from curiosity_mapper.common.errors import PolicyFileError
 
-RULE = {"decay": 0.2, "threshold": 0.5, "tiny": 1.0}
+RULE = {"decay": 0.2, "threshold": 0.5, "tour": 0, "tiny": 1.0}
 
 
 def _phi(seed: int, n: int = 7) -> np.ndarray:
@@ -213,3 +213,90 @@ def test_asking_the_model_in_the_rules_order_picks_what_asking_about_all_would()
         assert int(np.argmax(lazy)) == int(np.argmax(full))
         asked = ~np.isnan(rule.last_open)
         np.testing.assert_allclose(rule.last_open[asked], p_all[asked], rtol=1e-5)
+
+
+class _Corridor(_View):
+    """A view whose only free cells are row 50: path metres are |dx| x 5 cm."""
+
+    resolution = 0.05
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.cost = np.full(self.known.shape, np.inf)
+        self.cost[50, :] = 1.0
+
+
+def _corridor_phi(xs, robot_x: int = 60) -> np.ndarray:
+    phi = np.zeros((len(xs), len(FEATURES)))
+    phi[:, FEATURES.index("path_m")] = [abs(x - robot_x) * 0.05 for x in xs]
+    return phi
+
+
+def test_the_tour_visits_the_lone_frontier_before_the_row_it_would_come_back_from():
+    # Robot at x = 60: one frontier 2 m to the left, four 1-3.25 m to the
+    # right. Nearest (and info-gain at equal gains) go right and come back;
+    # the open tour goes left first: 2 + 5.25 m against 3.25 + 5.25 m.
+    xs = [20, 80, 95, 110, 125]
+    view, phi, goals = _Corridor(), _corridor_phi(xs), [(50, x) for x in xs]
+    assert int(np.argmax(RegionRule(_net_saying(8.0), 0.2, 0.5)(phi, view, goals))) == 1
+    tour = RegionRule(_net_saying(8.0), 0.2, 0.5, tour=8)
+    score = tour(phi, view, goals)
+    np.testing.assert_array_equal(np.argsort(-score), [0, 1, 2, 3, 4])
+    # the dead ends are left out of the tour and come last, nearest first
+    dead = RegionRule(_net_saying(-8.0), 0.2, 0.5, tour=8)
+    np.testing.assert_array_equal(np.argsort(-dead(phi, view, goals)), [1, 2, 0, 3, 4])
+
+
+def test_the_tour_asks_the_nearest_until_it_has_its_nodes_and_picks_what_asking_all_would():
+    from curiosity_mapper.actors.explorer.region import map_codes
+
+    view = _Corridor()
+    codes = map_codes(view.known, view.walls)
+    xs = [22, 30, 41, 55, 68, 77, 90, 101, 115, 127]
+    goals, phi = [(50, x) for x in xs], _corridor_phi(xs)
+    for seed in range(6):
+        torch.manual_seed(seed)
+        net = RegionNet(hidden=8).eval()
+        with torch.no_grad():
+            net.head[-1].bias.fill_(float(seed) - 3.0)
+        p_all = net.p_open(codes, goals, phi)
+        lazy = RegionRule(net, 0.2, 0.5, tour=2)
+        full = RegionRule(_Fixed(p_all), 0.2, 0.5, tour=2)
+        assert int(np.argmax(lazy(phi, view, goals))) == int(np.argmax(full(phi, view, goals)))
+        asked = ~np.isnan(lazy.last_open)
+        np.testing.assert_allclose(lazy.last_open[asked], p_all[asked], rtol=1e-5)
+
+
+class _Fixed:
+    """A judge that answers every candidate at once from a table."""
+
+    def __init__(self, p) -> None:
+        self.p = np.asarray(p)
+
+    def p_open(self, codes, goals, phi):
+        idx = [GOAL_INDEX[g] for g in goals]
+        return self.p[idx]
+
+
+GOAL_INDEX = {(50, x): i for i, x in enumerate([22, 30, 41, 55, 68, 77, 90, 101, 115, 127])}
+
+
+def test_a_format_2_file_reads_as_the_greedy_rule(tmp_path):
+    torch.manual_seed(0)
+    net = RegionNet(hidden=8).eval()
+    blob = {
+        "format": "curiosity-mapper-explorer/2",
+        "region": net.state_dict(),
+        "meta": {
+            "kind": "explorer",
+            "features": list(FEATURES),
+            "hidden": 8,
+            "rule": {"decay": 0.3, "threshold": 0.5, "tiny": 1.0},
+            "chooser": {},
+        },
+    }
+    torch.save(blob, tmp_path / "old.pt")
+    rule, meta = load_explorer(tmp_path / "old.pt")
+    assert (rule.tour, rule.decay) == (0, 0.3)
+    with pytest.raises(ValueError, match="tour"):
+        RegionRule(net, 0.2, 0.5, tour=-1)

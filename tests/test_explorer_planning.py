@@ -80,3 +80,42 @@ def test_the_followers_collision_monitor_slows_the_robot_only_near_a_wall_ahead(
     assert chooser(obs)[0] == 1.0 and chooser.monitor.interventions == 1
     assert make_chooser(env, LinearScorer(info_gain_weights(0.1)), safety_keep=0.0).monitor is None
     env.close()
+
+
+def test_pair_cells_is_cost_to_go_between_the_cells_stopped_early():
+    from curiosity_mapper.actors.explorer.planning import pair_cells, pair_cells_reference
+
+    rng = np.random.default_rng(3)
+    cost = rng.uniform(1.0, 3.0, (60, 80))
+    cost[rng.random(cost.shape) < 0.2] = np.inf
+    cost[30, 10:70] = np.inf  # a wall with a gap
+    cost[30, 40] = 1.0
+    cells = [(5, 5), (50, 70), (29, 40), (31, 40), (10, 60), (55, 3)]
+    cells = [(y, x) for y, x in cells]
+    for y, x in cells:
+        cost[y, x] = 1.0
+    ys, xs = np.array([c[0] for c in cells]), np.array([c[1] for c in cells])
+    got = pair_cells(cost, ys, xs)
+    np.testing.assert_array_equal(got, pair_cells_reference(cost, ys, xs))
+    assert np.isfinite(got).any() and (np.diag(got) == 0).all()
+    cost[5, 5] = np.inf  # a forbidden cell reaches nothing, and nothing reaches it
+    got = pair_cells(cost, ys, xs)
+    np.testing.assert_array_equal(got, pair_cells_reference(cost, ys, xs))
+    assert np.isinf(got[0]).all() and np.isinf(got[1:, 0]).all()
+
+
+def test_shortest_open_tour_is_the_shortest_of_every_order():
+    from curiosity_mapper.actors.explorer.planning import (
+        shortest_open_tour,
+        shortest_open_tour_reference,
+    )
+
+    rng = np.random.default_rng(4)
+    for n in range(1, 8):
+        pts = rng.uniform(0, 10, (n, 2))
+        metres = np.hypot(*(pts[:, None] - pts[None]).transpose(2, 0, 1)) * rng.uniform(
+            1.0, 1.5, (n, n)
+        )  # not symmetric, as Dijkstra over entering costs is not
+        got = list(shortest_open_tour(metres))
+        assert got == shortest_open_tour_reference(metres)
+        assert sorted(got) == list(range(1, n))

@@ -14,13 +14,14 @@ grid's (``tests/test_explorer_planning.py`` checks it cell for cell).
 
 from __future__ import annotations
 
+import heapq
 import math
 
 import numba as nb
 import numpy as np
 
 from curiosity_mapper.actors.planners.base import PlanningMap
-from curiosity_mapper.common.planning import cost_to_go, navigation_cost, wall_distance
+from curiosity_mapper.common.planning import SQRT2, cost_to_go, navigation_cost, wall_distance
 
 CLEARANCE_CAP_M = 1.0  # the planners' wall-distance cap
 
@@ -90,3 +91,114 @@ def cropped_planning_map(planner, grid, pose: np.ndarray) -> PlanningMap:
     cost[y0:y1, x0:x1] = sub_cost
     dist[y0:y1, x0:x1] = sub_dist
     return PlanningMap(grid, known, free, walls, cost, dist, (iy, ix))
+
+
+# -- the explorer's tour over open candidates (RegionRule with tour > 0) ---------
+
+
+@nb.njit(cache=True, nogil=True)
+def pair_cells(cost, ys, xs):
+    """``(n, n)``: :func:`~curiosity_mapper.common.planning.cost_to_go`'s
+    path length in cells from cell ``(ys[i], xs[i])`` to cell ``(ys[j],
+    xs[j])``, the same sums in the same order, each search stopped once all
+    ``n`` cells are settled; inf where unreachable. One distance grid for all
+    ``n`` searches: on a map the size of a flat this is several times faster
+    than ``n`` whole cost-to-go fields."""
+    h, w = cost.shape
+    n = ys.shape[0]
+    out = np.full((n, n), np.inf)
+    dist = np.empty((h, w))
+    for a in range(n):
+        if not np.isfinite(cost[ys[a], xs[a]]):
+            continue
+        dist[:, :] = np.inf
+        dist[ys[a], xs[a]] = 0.0
+        heap = [(0.0, ys[a], xs[a])]
+        left = n
+        while len(heap) and left > 0:
+            d, y, x = heapq.heappop(heap)
+            if d > dist[y, x]:
+                continue
+            for b in range(n):
+                if ys[b] == y and xs[b] == x and out[a, b] == np.inf:
+                    out[a, b] = d
+                    left -= 1
+            for dy in range(-1, 2):
+                for dx in range(-1, 2):
+                    if dy == 0 and dx == 0:
+                        continue
+                    ny, nx = y + dy, x + dx
+                    if ny < 0 or nx < 0 or ny >= h or nx >= w:
+                        continue
+                    c = cost[ny, nx]
+                    if not np.isfinite(c):
+                        continue
+                    nd = d + c * (SQRT2 if dx != 0 and dy != 0 else 1.0)
+                    if nd < dist[ny, nx]:
+                        dist[ny, nx] = nd
+                        heapq.heappush(heap, (nd, ny, nx))
+    return out
+
+
+def pair_cells_reference(cost: np.ndarray, ys, xs) -> np.ndarray:
+    """Plain twin of :func:`pair_cells`: one whole cost-to-go field per cell."""
+    out = np.full((len(ys), len(ys)), np.inf)
+    for a in range(len(ys)):
+        field = cost_to_go(cost, int(ys[a]), int(xs[a]))
+        out[a] = [field[y, x] for y, x in zip(ys, xs)]
+    return out
+
+
+@nb.njit(cache=True, nogil=True)
+def shortest_open_tour(metres):
+    """The order of nodes 1..n-1 on the shortest path from node 0 through
+    all of them, ending anywhere (Held and Karp's dynamic programme over
+    subsets, exact; ``metres[i, j]`` from i to j). The first of equally short
+    tours in the order of the nodes' indices."""
+    n = metres.shape[0]
+    m = n - 1
+    order = np.empty(max(m, 0), np.int64)
+    if m <= 0:
+        return order
+    full = (1 << m) - 1
+    best = np.full((1 << m, m), np.inf)
+    back = np.full((1 << m, m), -1, np.int64)
+    for j in range(m):
+        best[1 << j, j] = metres[0, j + 1]
+    for mask in range(1, full + 1):
+        for j in range(m):
+            d = best[mask, j]
+            if d == np.inf or not (mask >> j) & 1:
+                continue
+            for k in range(m):
+                if (mask >> k) & 1:
+                    continue
+                nd = d + metres[j + 1, k + 1]
+                nxt = mask | (1 << k)
+                if nd < best[nxt, k]:
+                    best[nxt, k] = nd
+                    back[nxt, k] = j
+    last = 0
+    for j in range(1, m):
+        if best[full, j] < best[full, last]:
+            last = j
+    mask = full
+    for pos in range(m - 1, -1, -1):
+        order[pos] = last + 1
+        prev = back[mask, last]
+        mask ^= 1 << last
+        last = prev
+    return order
+
+
+def shortest_open_tour_reference(metres: np.ndarray) -> list[int]:
+    """Plain twin of :func:`shortest_open_tour`: every order, the shortest."""
+    import itertools
+
+    n = len(metres)
+    best, order = np.inf, []
+    for perm in itertools.permutations(range(1, n)):
+        length = sum(metres[a, b] for a, b in zip((0, *perm), perm))
+        if length < best:
+            best, order = length, list(perm)
+    return order

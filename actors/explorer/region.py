@@ -17,10 +17,12 @@ map round the candidate's goal and the chooser's features:
   map ends.
 
 :class:`RegionRule` ranks the candidates the model thinks open onto more
-than ``tiny`` by information gain per metre (``log_gain - decay x path_m``)
-and the others after them, nearest first: a frontier judged wrongly is
-visited later, never dropped, so coverage does not depend on the model
-being right. :func:`unseen_area` is the label, from the true world (training
+than ``tiny`` by information gain per metre (``log_gain - decay x path_m``),
+or, with ``tour`` > 0, drives to the first node of the shortest open tour
+over the ``tour`` nearest of them (Dijkstra metres between them, Held and
+Karp's exact programme); the others come after them, nearest first: a frontier judged
+wrongly is visited later, never dropped, so coverage does not depend on
+the model being right. :func:`unseen_area` is the label, from the true world (training
 only).
 """
 
@@ -32,6 +34,7 @@ import torch
 from torch import nn
 
 from curiosity_mapper.actors.explorer.chooser import FEATURES
+from curiosity_mapper.actors.explorer.planning import pair_cells, shortest_open_tour
 from curiosity_mapper.actors.planners.base import label_frontiers
 
 FINE = 64  # cells each side of the fine crop
@@ -164,16 +167,19 @@ class RegionNet(nn.Module):
 
 
 class RegionRule:
-    """The learned explorer's score: information gain per metre among the
-    candidates judged open (P >= ``threshold``), the rest after them, nearest
-    first. ``net`` None judges every candidate open: info-gain's rule at
-    ``decay``. A scorer that reads the map: the chooser calls it with its
-    view and the candidates' goals."""
+    """The learned explorer's score: among the candidates judged open (P >=
+    ``threshold``), information gain per metre (``tour`` 0) or the order of
+    the shortest open tour over the ``tour`` nearest by path; the rest after
+    them, nearest first. ``net`` None judges every candidate open: info-gain's
+    rule at ``decay``. A scorer that reads the map: the chooser calls it with
+    its view and the candidates' goals."""
 
     reads_map = True
 
-    def __init__(self, net: RegionNet | None, decay: float, threshold: float) -> None:
-        self.net, self.decay, self.threshold = net, decay, threshold
+    def __init__(self, net: RegionNet | None, decay: float, threshold: float, tour: int = 0) -> None:
+        if tour < 0:
+            raise ValueError(f"tour must be >= 0 (0: no tour), got {tour}")
+        self.net, self.decay, self.threshold, self.tour = net, decay, threshold, int(tour)
         self.last_open: np.ndarray | None = None  # the last replan's P(open)
 
     def __call__(self, phi: np.ndarray, view=None, goals=None) -> np.ndarray:
@@ -182,20 +188,48 @@ class RegionRule:
         self.last_open = None
         if self.net is None or view is None or len(score) < 2:  # one candidate: no choice
             return score
+        codes = map_codes(view.known, view.walls)
+        if self.tour:
+            return self._tour(codes, phi, view, goals, path)
         # Only the best open candidate is driven to: ask the model about the
         # candidates in the rule's order, a few at a time, until one is open
         # (the rest keep the rule's score, below it). P stays NaN where not asked.
-        codes = map_codes(view.known, view.walls)
-        order = np.argsort(-score, kind="stable")
-        p = np.full(len(score), np.nan)
-        for chunk in (order[:FIRST_ASKED], order[FIRST_ASKED:]):
+        p = self._ask(codes, phi, goals, np.argsort(-score, kind="stable"), FIRST_ASKED, 1)
+        return np.where(p < self.threshold, LAST - path, score)  # NaN < t is False: kept
+
+    def _ask(self, codes, phi, goals, order, first: int, wanted: int) -> np.ndarray:
+        """P(open) of the candidates in ``order``: the first ``first``, then
+        the rest, until ``wanted`` are open; NaN where not asked."""
+        p = np.full(len(phi), np.nan)
+        for chunk in (order[:first], order[first:]):
             if len(chunk) == 0:
                 break
             p[chunk] = self.net.p_open(codes, [goals[i] for i in chunk], phi[chunk])
-            if (p[chunk] >= self.threshold).any():
+            if (p >= self.threshold).sum() >= wanted:  # NaN >= t is False
                 break
         self.last_open = p
-        return np.where(p < self.threshold, LAST - path, score)  # NaN < t is False: kept
+        return p
+
+    def _tour(self, codes, phi, view, goals, path) -> np.ndarray:
+        # The tour visits the `tour` nearest open candidates: ask the model
+        # nearest first until that many are open; the first node on the
+        # shortest open tour over them scores highest, the rest (never driven to
+        # before the next replan) after, and the unasked and the dead ends
+        # last, nearest first.
+        order = np.argsort(path, kind="stable")
+        p = self._ask(codes, phi, goals, order, 2 * self.tour, self.tour)
+        nodes = [i for i in order if p[i] >= self.threshold][: self.tour]
+        out = LAST - path
+        if not nodes:
+            return out
+        cells = np.array([goals[i] for i in nodes], np.int64).reshape(-1, 2)
+        metres = np.zeros((len(nodes) + 1, len(nodes) + 1))
+        metres[0, 1:] = path[nodes]
+        metres[1:, 1:] = pair_cells(view.cost, cells[:, 0], cells[:, 1]) * view.resolution
+        metres[~np.isfinite(metres)] = 1e6  # one component: cannot happen; kept finite
+        for rank, node in enumerate(shortest_open_tour(metres)):
+            out[nodes[node - 1]] = -float(rank)
+        return out
 
 
 def world_solid_on(world, grid) -> np.ndarray:

@@ -2,11 +2,11 @@
 
 An explorer file (``torch.save`` of a dict, ``format`` :data:`EXPLORER_FORMAT`)
 holds the :class:`~.region.RegionNet`'s weights and size, the rule's
-settings (``decay``, ``threshold``, ``tiny``), the features it was trained
+settings (``decay``, ``threshold``, ``tour``, ``tiny``), the features it was trained
 on, the chooser's configuration and whatever the training adds to ``meta``
 (the configuration it was trained from, its data and its measurements).
 :func:`load_explorer` refuses a file of another format or whose features are
-not this version's.
+not this version's. Format 2 files (before the tour) read as ``tour`` 0.
 """
 
 from __future__ import annotations
@@ -22,8 +22,9 @@ from curiosity_mapper.actors.explorer.region import RegionNet, RegionRule
 from curiosity_mapper.common.errors import PolicyFileError, PolicyFileMissing
 from curiosity_mapper.common.files import atomic_write
 
-EXPLORER_FORMAT = "curiosity-mapper-explorer/2"
-RULE_KEYS = ("decay", "threshold", "tiny")
+EXPLORER_FORMAT = "curiosity-mapper-explorer/3"
+READS = ("curiosity-mapper-explorer/2", EXPLORER_FORMAT)  # 2: no tour in the rule
+RULE_KEYS = ("decay", "threshold", "tour", "tiny")
 
 
 def save_explorer(path: str | Path, net: RegionNet, rule: dict, chooser_config, meta: dict) -> Path:
@@ -38,7 +39,7 @@ def save_explorer(path: str | Path, net: RegionNet, rule: dict, chooser_config, 
             "kind": "explorer",
             "features": list(FEATURES),
             "hidden": net.hidden,
-            "rule": {k: float(rule[k]) for k in RULE_KEYS},
+            "rule": {k: int(rule[k]) if k == "tour" else float(rule[k]) for k in RULE_KEYS},
             "chooser": dataclasses.asdict(chooser_config),
         },
     }
@@ -85,9 +86,9 @@ def load_explorer(path: str | Path) -> tuple[RegionRule, dict]:
         "curiosity-mapper-explorer/"
     ):
         raise PolicyFileError(f"{path}: not a curiosity-mapper explorer file")
-    if blob["format"] != EXPLORER_FORMAT:
+    if blob["format"] not in READS:
         raise PolicyFileError(
-            f"{path}: explorer format {blob['format']}, this version reads {EXPLORER_FORMAT}"
+            f"{path}: explorer format {blob['format']}, this version reads {', '.join(READS)}"
         )
     meta = dict(blob["meta"])
     if meta.get("features") != list(FEATURES):
@@ -99,4 +100,4 @@ def load_explorer(path: str | Path) -> tuple[RegionRule, dict]:
     net.load_state_dict(blob["region"])
     net.eval()
     rule = meta["rule"]
-    return RegionRule(net, rule["decay"], rule["threshold"]), meta
+    return RegionRule(net, rule["decay"], rule["threshold"], int(rule.get("tour", 0))), meta

@@ -1,0 +1,107 @@
+"""Past the dead ends: does a tour over the candidates that lead somewhere
+beat info-gain per metre among them?
+
+The learned explorer's rule (``RegionRule``) ranks the candidates judged
+open by information gain per metre and the rest last. Even told by the true
+world which are open, that greedy rule stops near 0.89 x nearest's path
+(``region_predictor.py --oracle``). ``RegionRule(..., tour=n)`` orders the
+``n`` nearest open candidates as the shortest open tour instead (Dijkstra
+metres between them) and drives to its first node; the dead ends come
+after, nearest first. Judged by the true world (``oracle``) or by an
+explorer file's model (``model``); ``--greedy`` adds the greedy rule.
+(The first version of this probe solved the tour with OR-Tools' routing
+solver, as the ``tsp`` planner does; the rule now solves it exactly.)
+
+Validation flats only, start 0, a 0.95 goal, paired against nearest and
+info-gain:
+
+    python experiments/open_tour.py --first 150 --flats 50 --oracle
+    python experiments/open_tour.py --first 150 --flats 50 --model results/policies/explorer.pt
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from episodes import drive, paired_geomean  # noqa: E402
+
+from curiosity_mapper.actors.env import EnvConfig  # noqa: E402
+from curiosity_mapper.actors.explorer import load_explorer, make_chooser  # noqa: E402
+from curiosity_mapper.actors.explorer.region import RegionRule, TrueOpen  # noqa: E402
+from curiosity_mapper.actors.planners import make_planner  # noqa: E402
+from curiosity_mapper.wiring import make_env  # noqa: E402
+
+MARK = 0.95
+
+
+def evaluate_one(job):
+    flat, kind, nodes, decay, model, poses = job
+    env = make_env(EnvConfig(world=f"flat:{flat}", pose_source=poses, completeness_goal=MARK))
+    torch.set_num_threads(1)
+    if kind in ("nearest", "info-gain"):
+        policy = make_planner(kind, env)
+    else:
+        judge = TrueOpen(env, 1.0) if kind.startswith("oracle") else load_explorer(model)[0].net
+        tour = 0 if kind.endswith("greedy") else nodes
+        policy = make_chooser(env, RegionRule(judge, decay, 0.5, tour=tour))
+    t0 = time.time()
+    info, _ = drive(env, policy, mark=MARK)
+    env.close()
+    return {"flat": flat, "kind": kind, "nodes": nodes,
+            "m": round(float(info["trajectory_length"]), 3), "actions": int(info["actions"]),
+            "reached": bool(info["completeness"] >= MARK), "crashed": bool(info["crashed"]),
+            "s": round(time.time() - t0, 2)}  # fmt: skip
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--first", type=int, default=150, help="the first validation seed")
+    p.add_argument("--flats", type=int, default=50)
+    p.add_argument("--model", default="", help="an explorer file")
+    p.add_argument("--oracle", action="store_true")
+    p.add_argument("--nodes", default="8", help="comma list: tour sizes")
+    p.add_argument("--decay", type=float, default=0.2)
+    p.add_argument("--greedy", action="store_true", help="also the greedy rule (RegionRule)")
+    p.add_argument("--poses", default="truth", help="truth or rbpf")
+    p.add_argument("--jobs", type=int, default=1)
+    p.add_argument("--json", default="", help="also write the runs here")
+    args = p.parse_args()
+    flats = range(args.first, args.first + args.flats)
+    kinds = [("nearest", 0), ("info-gain", 0)]
+    for judge in (["oracle"] if args.oracle else []) + (["model"] if args.model else []):
+        if args.greedy:
+            kinds.append((f"{judge}-greedy", 0))
+        kinds += [(f"{judge}-tour", int(k)) for k in args.nodes.split(",")]
+    jobs = [(f, k, n, args.decay, args.model, args.poses) for k, n in kinds for f in flats]
+    with ProcessPoolExecutor(args.jobs) as pool:
+        rows = list(pool.map(evaluate_one, jobs))
+    near = {r["flat"]: r["m"] for r in rows if r["kind"] == "nearest"}
+    ig = {r["flat"]: r["m"] for r in rows if r["kind"] == "info-gain"}
+    out = []
+    for k, n in kinds[1:]:
+        rs = [r for r in rows if (r["kind"], r["nodes"]) == (k, n)]
+        out.append({
+            "kind": k, "nodes": n,
+            "vs_nearest": paired_geomean([r["m"] for r in rs], [near[r["flat"]] for r in rs]),
+            "vs_info_gain": paired_geomean([r["m"] for r in rs], [ig[r["flat"]] for r in rs]),
+            "total_m": round(sum(r["m"] for r in rs), 1), "actions": sum(r["actions"] for r in rs),
+            "reached": sum(r["reached"] for r in rs), "crashes": sum(r["crashed"] for r in rs),
+            "mean_s": round(float(np.mean([r["s"] for r in rs])), 2),
+        })  # fmt: skip
+        print(json.dumps(out[-1]), flush=True)
+    if args.json:
+        Path(args.json).write_text(json.dumps({"summary": out, "runs": rows}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
