@@ -281,22 +281,24 @@ class _Fixed:
 GOAL_INDEX = {(50, x): i for i, x in enumerate([22, 30, 41, 55, 68, 77, 90, 101, 115, 127])}
 
 
-def test_a_format_2_file_reads_as_the_greedy_rule(tmp_path):
+def test_a_format_2_file_is_refused_and_the_model_does_not_see_the_current_goal(tmp_path):
     torch.manual_seed(0)
     net = RegionNet(hidden=8).eval()
     blob = {
         "format": "curiosity-mapper-explorer/2",
         "region": net.state_dict(),
-        "meta": {
-            "kind": "explorer",
-            "features": list(FEATURES),
-            "hidden": 8,
-            "rule": {"decay": 0.3, "threshold": 0.5, "tiny": 1.0},
-            "chooser": {},
-        },
+        "meta": {"kind": "explorer", "features": list(FEATURES), "hidden": 8, "rule": {}},
     }
     torch.save(blob, tmp_path / "old.pt")
-    rule, meta = load_explorer(tmp_path / "old.pt")
-    assert (rule.tour, rule.decay) == (0, 0.3)
+    with pytest.raises(PolicyFileError, match="train it again"):
+        load_explorer(tmp_path / "old.pt")
     with pytest.raises(ValueError, match="tour"):
         RegionRule(net, 0.2, 0.5, tour=-1)
+    # the same candidate, flagged as the goal being driven to or not: one answer
+    codes = map_codes(_View().known, _View().walls)
+    phi = _phi(5, n=2)
+    phi[1] = phi[0]
+    phi[:, FEATURES.index("current_goal")] = [0.0, 1.0]
+    p = net.p_open(codes, [(50, 60), (50, 60)], phi)
+    assert p[0] == p[1]
+    assert "seen" not in net.state_dict()  # not in the file: the code decides

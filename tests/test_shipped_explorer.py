@@ -25,8 +25,10 @@ def test_the_shipped_explorer_carries_its_configuration():
     assert meta["rule"] == {
         "decay": cfg.rule.decay,
         "threshold": cfg.rule.threshold,
+        "tour": cfg.rule.tour,
         "tiny": cfg.data.tiny,
     }
+    assert (rule.tour, rule.threshold) == (cfg.rule.tour, cfg.rule.threshold)
     assert meta["validation"]["worlds"].startswith("flat:validation")
 
 

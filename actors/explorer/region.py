@@ -44,6 +44,11 @@ LAST = -1e9  # the score floor under which the candidates judged tiny are ranked
 FIRST_ASKED = 3  # candidates the model judges first, in the rule's order
 # typical magnitudes of FEATURES (metres to ~10, logs to ~5, the rest ~1)
 FEATURE_SCALE = (5.0, 10.0, 2.0, 10.0, 1.0, 1.0, 1.0, 10.0, 10.0, 1.0)
+# What the model does not see: which goal is being driven to and how far the
+# robot must turn to it describe the driver, not the map. Fed back, the first
+# made the judgement flip with the choice (a robot stood 490 actions between
+# two goals, each judged closed while it was the one being driven to).
+UNSEEN_FEATURES = ("current_goal", "heading_cos")
 
 
 def map_codes(known: np.ndarray, walls: np.ndarray) -> np.ndarray:
@@ -140,6 +145,8 @@ class RegionNet(nn.Module):
         super().__init__()
         self.hidden = hidden
         self.register_buffer("scale", torch.tensor(FEATURE_SCALE, dtype=torch.float32))
+        seen = [0.0 if f in UNSEEN_FEATURES else 1.0 for f in FEATURES]
+        self.register_buffer("seen", torch.tensor(seen), persistent=False)
         self.fine, self.coarse = _tower(), _tower()
         self.head = nn.Sequential(
             nn.Linear(2 * 16 * 4 + len(FEATURES), hidden), nn.ReLU(), nn.Linear(hidden, 1)
@@ -150,7 +157,8 @@ class RegionNet(nn.Module):
         ``(n, F)`` features -> ``(n,)`` logits."""
         x = nn.functional.one_hot(fine.long(), 3).permute(0, 3, 1, 2).float()
         z = coarse.float() / (POOL * POOL)
-        parts = [self.fine(x).flatten(1), self.coarse(z).flatten(1), phi.float() / self.scale]
+        f = phi.float() / self.scale * self.seen
+        parts = [self.fine(x).flatten(1), self.coarse(z).flatten(1), f]
         return self.head(torch.cat(parts, 1)).squeeze(1)
 
     @torch.no_grad()

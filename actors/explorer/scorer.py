@@ -6,7 +6,8 @@ settings (``decay``, ``threshold``, ``tour``, ``tiny``), the features it was tra
 on, the chooser's configuration and whatever the training adds to ``meta``
 (the configuration it was trained from, its data and its measurements).
 :func:`load_explorer` refuses a file of another format or whose features are
-not this version's. Format 2 files (before the tour) read as ``tour`` 0.
+not this version's. Format 3 added the rule's ``tour`` and a model that
+does not see which goal is being driven to; format 2 files are refused.
 """
 
 from __future__ import annotations
@@ -23,7 +24,6 @@ from curiosity_mapper.common.errors import PolicyFileError, PolicyFileMissing
 from curiosity_mapper.common.files import atomic_write
 
 EXPLORER_FORMAT = "curiosity-mapper-explorer/3"
-READS = ("curiosity-mapper-explorer/2", EXPLORER_FORMAT)  # 2: no tour in the rule
 RULE_KEYS = ("decay", "threshold", "tour", "tiny")
 
 
@@ -86,9 +86,10 @@ def load_explorer(path: str | Path) -> tuple[RegionRule, dict]:
         "curiosity-mapper-explorer/"
     ):
         raise PolicyFileError(f"{path}: not a curiosity-mapper explorer file")
-    if blob["format"] not in READS:
+    if blob["format"] != EXPLORER_FORMAT:
         raise PolicyFileError(
-            f"{path}: explorer format {blob['format']}, this version reads {', '.join(READS)}"
+            f"{path}: explorer format {blob['format']}, this version reads {EXPLORER_FORMAT} "
+            "(train it again: curiosity-mapper train-explorer --config explorer)"
         )
     meta = dict(blob["meta"])
     if meta.get("features") != list(FEATURES):
@@ -100,4 +101,4 @@ def load_explorer(path: str | Path) -> tuple[RegionRule, dict]:
     net.load_state_dict(blob["region"])
     net.eval()
     rule = meta["rule"]
-    return RegionRule(net, rule["decay"], rule["threshold"], int(rule.get("tour", 0))), meta
+    return RegionRule(net, rule["decay"], rule["threshold"], int(rule["tour"])), meta
