@@ -289,6 +289,9 @@ def fit(cfg: ExplorerTrainConfig, log):
 
 def _validate_one(job: tuple) -> dict:
     who, world, path = job
+    import torch
+
+    torch.set_num_threads(1)  # one per worker: two workers of two threads ran 5 x slower
     from curiosity_mapper.actors.env import EnvConfig
     from curiosity_mapper.actors.explorer import explorer_policy
     from curiosity_mapper.actors.planners import make_planner
