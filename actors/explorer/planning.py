@@ -145,7 +145,7 @@ def pair_cells_reference(cost: np.ndarray, ys, xs) -> np.ndarray:
     out = np.full((len(ys), len(ys)), np.inf)
     for a in range(len(ys)):
         field = cost_to_go(cost, int(ys[a]), int(xs[a]))
-        out[a] = [field[y, x] for y, x in zip(ys, xs)]
+        out[a] = [field[y, x] for y, x in zip(ys, xs, strict=True)]
     return out
 
 
@@ -198,7 +198,7 @@ def shortest_open_tour_reference(metres: np.ndarray) -> list[int]:
     n = len(metres)
     best, order = np.inf, []
     for perm in itertools.permutations(range(1, n)):
-        length = sum(metres[a, b] for a, b in zip((0, *perm), perm))
+        length = sum(metres[a, b] for a, b in zip((0, *perm), perm, strict=False))
         if length < best:
             best, order = length, list(perm)
     return order

@@ -184,7 +184,9 @@ class RegionRule:
 
     reads_map = True
 
-    def __init__(self, net: RegionNet | None, decay: float, threshold: float, tour: int = 0) -> None:
+    def __init__(
+        self, net: RegionNet | None, decay: float, threshold: float, tour: int = 0
+    ) -> None:
         if tour < 0:
             raise ValueError(f"tour must be >= 0 (0: no tour), got {tour}")
         self.net, self.decay, self.threshold, self.tour = net, decay, threshold, int(tour)
