@@ -75,6 +75,9 @@ class RuleConfig:
     tour: int = param(
         0, "0: information gain per metre among the open; n: an open tour over the n nearest"
     )
+    keep_m: float = param(
+        0.0, "the tour keeps its current goal while a tour from it is at most this longer, m"
+    )
 
 
 @dataclass
@@ -109,8 +112,10 @@ class ExplorerTrainConfig:
     def __post_init__(self) -> None:
         if self.data.flats < 1 or self.model.epochs < 1 or self.model.every < 1:
             raise ConfigError("data.flats, model.epochs and model.every must be >= 1")
-        if self.rule.tour < 0:
-            raise ConfigError(f"rule.tour must be >= 0 (0: no tour), got {self.rule.tour}")
+        if self.rule.tour < 0 or self.rule.keep_m < 0:
+            raise ConfigError(
+                f"rule.tour and rule.keep_m must be >= 0, got {self.rule.tour}, {self.rule.keep_m}"
+            )
         if not 0.0 < self.rule.threshold < 1.0:
             raise ConfigError(f"rule.threshold must be in (0, 1), got {self.rule.threshold}")
         if self.validation.flats < 0 or self.validation.flats > 100:
@@ -397,6 +402,7 @@ def train_explorer(cfg: ExplorerTrainConfig, name: str, log) -> dict[str, Any]:
         "decay": cfg.rule.decay,
         "threshold": cfg.rule.threshold,
         "tour": cfg.rule.tour,
+        "keep_m": cfg.rule.keep_m,
         "tiny": cfg.data.tiny,
     }
     meta = {

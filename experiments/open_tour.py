@@ -45,19 +45,20 @@ MARK = 0.95
 
 
 def evaluate_one(job):
-    flat, kind, nodes, decay, model, poses, threshold = job
-    env = make_env(EnvConfig(world=f"flat:{flat}", pose_source=poses, completeness_goal=MARK))
+    flat, kind, nodes, decay, model, poses, threshold, keep = job
+    world = flat if isinstance(flat, str) else f"flat:{flat}"
+    env = make_env(EnvConfig(world=world, pose_source=poses, completeness_goal=MARK))
     torch.set_num_threads(1)
     if kind in ("nearest", "info-gain"):
         policy = make_planner(kind, env)
     else:
         judge = TrueOpen(env, 1.0) if kind.startswith("oracle") else load_explorer(model)[0].net
         tour = 0 if kind.endswith("greedy") else nodes
-        policy = make_chooser(env, RegionRule(judge, decay, threshold, tour=tour))
+        policy = make_chooser(env, RegionRule(judge, decay, threshold, tour, keep))
     t0 = time.time()
     info, _ = drive(env, policy, mark=MARK)
     env.close()
-    return {"flat": flat, "kind": kind, "nodes": nodes, "threshold": threshold,
+    return {"flat": flat, "kind": kind, "nodes": nodes, "threshold": threshold, "keep": keep,
             "m": round(float(info["trajectory_length"]), 3), "actions": int(info["actions"]),
             "reached": bool(info["completeness"] >= MARK), "crashed": bool(info["crashed"]),
             "s": round(time.time() - t0, 2)}  # fmt: skip
@@ -72,28 +73,36 @@ def main() -> None:
     p.add_argument("--nodes", default="8", help="comma list: tour sizes")
     p.add_argument("--decay", type=float, default=0.2)
     p.add_argument("--thresholds", default="0.5", help="comma list: P(open) thresholds")
+    p.add_argument("--keeps", default="0", help="comma list: the tour's keep_m")
+    p.add_argument("--worlds", default="", help="comma list of worlds instead of the flats")
     p.add_argument("--greedy", action="store_true", help="also the greedy rule (RegionRule)")
     p.add_argument("--poses", default="truth", help="truth or rbpf")
     p.add_argument("--jobs", type=int, default=1)
     p.add_argument("--json", default="", help="also write the runs here")
     args = p.parse_args()
-    flats = range(args.first, args.first + args.flats)
-    kinds = [("nearest", 0, 0.5), ("info-gain", 0, 0.5)]
+    flats = args.worlds.split(",") if args.worlds else range(args.first, args.first + args.flats)
+    kinds = [("nearest", 0, 0.5, 0.0), ("info-gain", 0, 0.5, 0.0)]
     thresholds = [float(t) for t in args.thresholds.split(",")]
+    keeps = [float(k) for k in args.keeps.split(",")]
     for judge in (["oracle"] if args.oracle else []) + (["model"] if args.model else []):
         if args.greedy:
-            kinds.append((f"{judge}-greedy", 0, 0.5))
-        kinds += [(f"{judge}-tour", int(k), t) for k in args.nodes.split(",") for t in thresholds]
-    jobs = [(f, k, n, args.decay, args.model, args.poses, t) for k, n, t in kinds for f in flats]
+            kinds.append((f"{judge}-greedy", 0, 0.5, 0.0))
+        kinds += [
+            (f"{judge}-tour", int(k), t, m)
+            for k in args.nodes.split(",") for t in thresholds for m in keeps
+        ]  # fmt: skip
+    jobs = [
+        (f, k, n, args.decay, args.model, args.poses, t, m) for k, n, t, m in kinds for f in flats
+    ]
     with ProcessPoolExecutor(args.jobs) as pool:
         rows = list(pool.map(evaluate_one, jobs))
     near = {r["flat"]: r["m"] for r in rows if r["kind"] == "nearest"}
     ig = {r["flat"]: r["m"] for r in rows if r["kind"] == "info-gain"}
     out = []
-    for k, n, t in kinds[1:]:
-        rs = [r for r in rows if (r["kind"], r["nodes"], r["threshold"]) == (k, n, t)]
+    for k, n, t, m in kinds[1:]:
+        rs = [r for r in rows if (r["kind"], r["nodes"], r["threshold"], r["keep"]) == (k, n, t, m)]
         out.append({
-            "kind": k, "nodes": n, "threshold": t,
+            "kind": k, "nodes": n, "threshold": t, "keep_m": m,
             "vs_nearest": paired_geomean([r["m"] for r in rs], [near[r["flat"]] for r in rs]),
             "vs_info_gain": paired_geomean([r["m"] for r in rs], [ig[r["flat"]] for r in rs]),
             "total_m": round(sum(r["m"] for r in rs), 1), "actions": sum(r["actions"] for r in rs),

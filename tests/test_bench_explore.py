@@ -23,7 +23,7 @@ def test_an_explorer_file_is_benched_and_bad_input_is_refused(tmp_path):
     from curiosity_mapper.actors.explorer import RegionNet, save_explorer
     from curiosity_mapper.actors.explorer.chooser import ChooserConfig
 
-    rule = {"decay": 0.2, "threshold": 0.3, "tour": 8, "tiny": 1.0}
+    rule = {"decay": 0.2, "threshold": 0.5, "tour": 8, "keep_m": 1.0, "tiny": 1.0}
     path = save_explorer(tmp_path / "prior.pt", RegionNet(), rule, ChooserConfig(), {})
     done = subprocess.run(
         cli_argv("bench", "explore", "--policy", f"{path},info-gain", "--world", "env1", "--json"),

@@ -38,7 +38,7 @@ from curiosity_mapper.actors.explorer.region import (
 )
 from curiosity_mapper.common.errors import PolicyFileError
 
-RULE = {"decay": 0.2, "threshold": 0.5, "tour": 0, "tiny": 1.0}
+RULE = {"decay": 0.2, "threshold": 0.5, "tour": 0, "keep_m": 0.0, "tiny": 1.0}
 
 
 def _phi(seed: int, n: int = 7) -> np.ndarray:
@@ -242,6 +242,13 @@ def test_the_tour_visits_the_lone_frontier_before_the_row_it_would_come_back_fro
     tour = RegionRule(_net_saying(8.0), 0.2, 0.5, tour=8)
     score = tour(phi, view, goals)
     np.testing.assert_array_equal(np.argsort(-score), [0, 1, 2, 3, 4])
+    # driving to the nearest already, it keeps that goal while the tour from
+    # it (3.25 + 5.25 m) is within keep_m of the best (7.25 m), not beyond
+    phi[1, FEATURES.index("current_goal")] = 1.0
+    assert int(np.argmax(RegionRule(_net_saying(8.0), 0.2, 0.5, 8, 1.5)(phi, view, goals))) == 1
+    assert int(np.argmax(RegionRule(_net_saying(8.0), 0.2, 0.5, 8, 1.0)(phi, view, goals))) == 0
+    assert int(np.argmax(RegionRule(_net_saying(8.0), 0.2, 0.5, 8, 0.0)(phi, view, goals))) == 0
+    phi[1, FEATURES.index("current_goal")] = 0.0
     # the dead ends are left out of the tour and come last, nearest first
     dead = RegionRule(_net_saying(-8.0), 0.2, 0.5, tour=8)
     np.testing.assert_array_equal(np.argsort(-dead(phi, view, goals)), [1, 2, 0, 3, 4])
@@ -294,6 +301,8 @@ def test_a_format_2_file_is_refused_and_the_model_does_not_see_the_current_goal(
         load_explorer(tmp_path / "old.pt")
     with pytest.raises(ValueError, match="tour"):
         RegionRule(net, 0.2, 0.5, tour=-1)
+    with pytest.raises(ValueError, match="keep_m"):
+        RegionRule(net, 0.2, 0.5, tour=8, keep_m=-1.0)
     # the same candidate, flagged as the goal being driven to or not: one answer
     codes = map_codes(_View().known, _View().walls)
     phi = _phi(5, n=2)

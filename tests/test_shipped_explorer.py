@@ -26,6 +26,7 @@ def test_the_shipped_explorer_carries_its_configuration():
         "decay": cfg.rule.decay,
         "threshold": cfg.rule.threshold,
         "tour": cfg.rule.tour,
+        "keep_m": cfg.rule.keep_m,
         "tiny": cfg.data.tiny,
     }
     assert (rule.tour, rule.threshold) == (cfg.rule.tour, cfg.rule.threshold)

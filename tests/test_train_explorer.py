@@ -53,8 +53,15 @@ def test_a_small_run_makes_a_file_that_carries_its_configuration_and_resumes(tmp
         assert f["fine"].shape[1:] == (64, 64) and len(f["area"]) == len(f["phi"]) > 0
     rule, meta = load_explorer(out / "explorer.pt")
     assert meta["config"] == "explorer" and meta["train_config"]["data"]["flats"] == 4
-    assert meta["rule"] == {"decay": 0.2, "threshold": 0.5, "tour": 8, "tiny": 1.0}
-    assert rule.tour == 8
+    named, _ = resolve("explorer")
+    assert meta["rule"] == {
+        "decay": named.rule.decay,
+        "threshold": named.rule.threshold,
+        "tour": named.rule.tour,
+        "keep_m": named.rule.keep_m,
+        "tiny": named.data.tiny,
+    }
+    assert (rule.tour, rule.keep_m) == (named.rule.tour, named.rule.keep_m) and rule.tour > 0
     assert meta["validation"]["worlds"] == "flat:validation:1" and rule.net is not None
     assert json.loads((out / "validation.json").read_text())["runs"]
     # a second sitting keeps the shards and the fit

@@ -41,6 +41,7 @@ FINE = 64  # cells each side of the fine crop
 POOL, COARSE = 5, 40  # the coarse crop: COARSE x COARSE blocks of POOL x POOL cells
 UNKNOWN, FREE, WALL = 0, 1, 2
 LAST = -1e9  # the score floor under which the candidates judged tiny are ranked
+CURRENT = FEATURES.index("current_goal")
 FIRST_ASKED = 3  # candidates the model judges first, in the rule's order
 # typical magnitudes of FEATURES (metres to ~10, logs to ~5, the rest ~1)
 FEATURE_SCALE = (5.0, 10.0, 2.0, 10.0, 1.0, 1.0, 1.0, 10.0, 10.0, 1.0)
@@ -185,11 +186,17 @@ class RegionRule:
     reads_map = True
 
     def __init__(
-        self, net: RegionNet | None, decay: float, threshold: float, tour: int = 0
+        self,
+        net: RegionNet | None,
+        decay: float,
+        threshold: float,
+        tour: int = 0,
+        keep_m: float = 0.0,
     ) -> None:
-        if tour < 0:
-            raise ValueError(f"tour must be >= 0 (0: no tour), got {tour}")
+        if tour < 0 or keep_m < 0:
+            raise ValueError(f"tour and keep_m must be >= 0, got {tour} and {keep_m}")
         self.net, self.decay, self.threshold, self.tour = net, decay, threshold, int(tour)
+        self.keep_m = float(keep_m)  # a tour from the current goal no longer than best + this
         self.last_open: np.ndarray | None = None  # the last replan's P(open)
 
     def __call__(self, phi: np.ndarray, view=None, goals=None) -> np.ndarray:
@@ -237,9 +244,28 @@ class RegionRule:
         metres[0, 1:] = path[nodes]
         metres[1:, 1:] = pair_cells(view.cost, cells[:, 0], cells[:, 1]) * view.resolution
         metres[~np.isfinite(metres)] = 1e6  # one component: cannot happen; kept finite
-        for rank, node in enumerate(shortest_open_tour(metres)):
+        best = shortest_open_tour(metres)
+        current = [a for a, i in enumerate(nodes, 1) if phi[i, CURRENT] > 0.5]
+        if self.keep_m > 0 and current and best[0] != current[0]:
+            # Two tours of nearly one length swap places as the robot moves a
+            # few centimetres, and the robot turns back and forth between
+            # their first nodes: keep the goal being driven to while a tour
+            # from it is at most keep_m longer.
+            forced = metres.copy()
+            forced[0, 1:] = 1e9
+            forced[0, current[0]] = metres[0, current[0]]
+            kept = shortest_open_tour(forced)
+            if _length(metres, kept) <= _length(metres, best) + self.keep_m:
+                best = kept
+        for rank, node in enumerate(best):
             out[nodes[node - 1]] = -float(rank)
         return out
+
+
+def _length(metres: np.ndarray, order) -> float:
+    """Metres of the open tour from node 0 through ``order``."""
+    stops = [0, *order]
+    return float(sum(metres[a, b] for a, b in zip(stops[:-1], stops[1:], strict=True)))
 
 
 def world_solid_on(world, grid) -> np.ndarray:

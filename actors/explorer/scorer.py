@@ -2,11 +2,11 @@
 
 An explorer file (``torch.save`` of a dict, ``format`` :data:`EXPLORER_FORMAT`)
 holds the :class:`~.region.RegionNet`'s weights and size, the rule's
-settings (``decay``, ``threshold``, ``tour``, ``tiny``), the features it was trained
+settings (``decay``, ``threshold``, ``tour``, ``keep_m``, ``tiny``), the features it was trained
 on, the chooser's configuration and whatever the training adds to ``meta``
 (the configuration it was trained from, its data and its measurements).
 :func:`load_explorer` refuses a file of another format or whose features are
-not this version's. Format 3 added the rule's ``tour`` and a model that
+not this version's. Format 3 added the rule's ``tour`` and ``keep_m`` and a model that
 does not see which goal is being driven to; format 2 files are refused.
 """
 
@@ -24,7 +24,7 @@ from curiosity_mapper.common.errors import PolicyFileError, PolicyFileMissing
 from curiosity_mapper.common.files import atomic_write
 
 EXPLORER_FORMAT = "curiosity-mapper-explorer/3"
-RULE_KEYS = ("decay", "threshold", "tour", "tiny")
+RULE_KEYS = ("decay", "threshold", "tour", "keep_m", "tiny")
 
 
 def save_explorer(path: str | Path, net: RegionNet, rule: dict, chooser_config, meta: dict) -> Path:
@@ -101,4 +101,6 @@ def load_explorer(path: str | Path) -> tuple[RegionRule, dict]:
     net.load_state_dict(blob["region"])
     net.eval()
     rule = meta["rule"]
-    return RegionRule(net, rule["decay"], rule["threshold"], int(rule["tour"])), meta
+    return RegionRule(
+        net, rule["decay"], rule["threshold"], int(rule["tour"]), rule.get("keep_m", 0.0)
+    ), meta
