@@ -95,6 +95,15 @@ class ServeConfig:
     def __post_init__(self) -> None:
         if bool(self.checkpoint) == bool(self.follow):
             raise ConfigError("give exactly one of --checkpoint PATH or --follow")
+        if self.checkpoint:
+            from curiosity_mapper.actors.explorer import is_explorer_file
+
+            if is_explorer_file(self.checkpoint):  # a planner over a map, not obs -> action
+                raise ConfigError(
+                    f"{self.checkpoint} is an explorer file: it plans on the SLAM map and "
+                    "pose, not from one observation, so serve cannot answer for it; run it "
+                    "with `curiosity-mapper ros2 explore --policy FILE`, or evaluate and compare"
+                )
         if self.max_batch < 1 or self.max_body < 1 or self.threads < 1 or self.max_queue < 1:
             raise ConfigError("--max-batch, --max-body, --max-queue and --threads must be >= 1")
         if not self.batch_window >= 0:

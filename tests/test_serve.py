@@ -6,6 +6,7 @@ import socket
 import subprocess
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,6 +19,8 @@ from curiosity_mapper.common.codec import decode, encode, pack_weights
 from curiosity_mapper.common.policy import load_policy
 from curiosity_mapper.common.spec import EnvironmentSpec
 from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port, open_session
+
+ROOT = Path(__file__).resolve().parent.parent
 
 POLICY = "results/policies/curiosity_env1.pt"
 GENERAL = "results/policies/curiosity_general.pt"  # the shipped general explorer
@@ -263,6 +266,15 @@ def test_serve_refuses_a_missing_file_and_an_ambiguous_source():
         timeout=60,
     )
     assert run.returncode != 0 and "exactly one of --checkpoint PATH or --follow" in run.stderr
+    run = subprocess.run(
+        cli_argv("serve", "--checkpoint", "results/policies/explorer.pt"),
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=ROOT,
+    )
+    assert run.returncode == 2 and "is an explorer file" in run.stderr, run.stderr[-2000:]
+    assert "Traceback" not in run.stderr
 
 
 # -- under load: in-process server, real HTTP sockets ------------------------------
