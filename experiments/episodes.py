@@ -63,3 +63,24 @@ def paired_geomean(values, reference) -> dict:
 
     out = paired(values, reference)
     return {"ratio_geomean": out["ratio"], "ci95": out["ci95"]}
+
+
+def against_references(runs: list[dict], rows: list[dict]) -> dict:
+    """One setting's ``runs`` (``flat``, ``m``, ``actions``, ``reached``,
+    ``crashed``, ``s``) paired by flat against the ``nearest`` and
+    ``info-gain`` runs among ``rows``, with their totals: what
+    ``region_predictor.py`` and ``open_tour.py`` print per setting."""
+    ref = {
+        kind: {r["flat"]: r["m"] for r in rows if r["kind"] == kind}
+        for kind in ("nearest", "info-gain")
+    }
+    mine = [r["m"] for r in runs]
+    return {
+        "vs_nearest": paired_geomean(mine, [ref["nearest"][r["flat"]] for r in runs]),
+        "vs_info_gain": paired_geomean(mine, [ref["info-gain"][r["flat"]] for r in runs]),
+        "total_m": round(sum(mine), 1),
+        "actions": sum(r["actions"] for r in runs),
+        "reached": sum(r["reached"] for r in runs),
+        "crashes": sum(r["crashed"] for r in runs),
+        "mean_s": round(float(np.mean([r["s"] for r in runs])), 2),
+    }

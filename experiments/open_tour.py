@@ -28,12 +28,11 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from episodes import drive, paired_geomean  # noqa: E402
+from episodes import against_references, drive  # noqa: E402
 
 from curiosity_mapper.actors.env import EnvConfig  # noqa: E402
 from curiosity_mapper.actors.explorer import load_explorer, make_chooser  # noqa: E402
@@ -96,19 +95,12 @@ def main() -> None:
     ]
     with ProcessPoolExecutor(args.jobs) as pool:
         rows = list(pool.map(evaluate_one, jobs))
-    near = {r["flat"]: r["m"] for r in rows if r["kind"] == "nearest"}
-    ig = {r["flat"]: r["m"] for r in rows if r["kind"] == "info-gain"}
     out = []
     for k, n, t, m in kinds[1:]:
         rs = [r for r in rows if (r["kind"], r["nodes"], r["threshold"], r["keep"]) == (k, n, t, m)]
-        out.append({
-            "kind": k, "nodes": n, "threshold": t, "keep_m": m,
-            "vs_nearest": paired_geomean([r["m"] for r in rs], [near[r["flat"]] for r in rs]),
-            "vs_info_gain": paired_geomean([r["m"] for r in rs], [ig[r["flat"]] for r in rs]),
-            "total_m": round(sum(r["m"] for r in rs), 1), "actions": sum(r["actions"] for r in rs),
-            "reached": sum(r["reached"] for r in rs), "crashes": sum(r["crashed"] for r in rs),
-            "mean_s": round(float(np.mean([r["s"] for r in rs])), 2),
-        })  # fmt: skip
+        out.append(
+            {"kind": k, "nodes": n, "threshold": t, "keep_m": m, **against_references(rs, rows)}
+        )
         print(json.dumps(out[-1]), flush=True)
     if args.json:
         Path(args.json).write_text(json.dumps({"summary": out, "runs": rows}, indent=1))
