@@ -30,7 +30,7 @@ from __future__ import annotations
 import json
 import multiprocessing
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -294,17 +294,14 @@ def fit(cfg: ExplorerTrainConfig, log):
 
 def _validate_one(job: tuple) -> dict:
     who, world, path = job
-    import torch
-
-    torch.set_num_threads(1)  # one per worker: two workers of two threads ran 5 x slower
     from curiosity_mapper.actors.env import EnvConfig
-    from curiosity_mapper.actors.explorer import explorer_policy
-    from curiosity_mapper.actors.planners import make_planner
+    from curiosity_mapper.evaluate import make_policy
     from curiosity_mapper.wiring import make_env
 
     env = make_env(EnvConfig(world=world, pose_source="truth", completeness_goal=MARK))
-    policy = explorer_policy(path, env) if who == "explorer" else make_planner(who, env)
-    info = _episode(env, policy)
+    # evaluate's policies: an explorer file's torch on one thread (two workers of
+    # two threads each ran 5 x slower)
+    info = _episode(env, make_policy(path if who == "explorer" else who, env, 0))
     return {
         "policy": who,
         "world": world,
@@ -398,13 +395,7 @@ def train_explorer(cfg: ExplorerTrainConfig, name: str, log) -> dict[str, Any]:
         (out / "fit.json").write_text(json.dumps(fitted, indent=1))
     ig = planner_config("info-gain")
     chooser = ChooserConfig(min_frontier_size=ig.min_frontier_size, replan_every=ig.replan_every)
-    rule = {
-        "decay": cfg.rule.decay,
-        "threshold": cfg.rule.threshold,
-        "tour": cfg.rule.tour,
-        "keep_m": cfg.rule.keep_m,
-        "tiny": cfg.data.tiny,
-    }
+    rule = {**asdict(cfg.rule), "tiny": cfg.data.tiny}
     meta = {
         "config": name,
         "train_config": resolved,
