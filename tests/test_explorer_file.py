@@ -268,24 +268,20 @@ def test_the_tour_asks_the_nearest_until_it_has_its_nodes_and_picks_what_asking_
             net.head[-1].bias.fill_(float(seed) - 3.0)
         p_all = net.p_open(codes, goals, phi)
         lazy = RegionRule(net, 0.2, 0.5, tour=2)
-        full = RegionRule(_Fixed(p_all), 0.2, 0.5, tour=2)
+        full = RegionRule(_Fixed(p_all, goals), 0.2, 0.5, tour=2)
         assert int(np.argmax(lazy(phi, view, goals))) == int(np.argmax(full(phi, view, goals)))
         asked = ~np.isnan(lazy.last_open)
         np.testing.assert_allclose(lazy.last_open[asked], p_all[asked], rtol=1e-5)
 
 
 class _Fixed:
-    """A judge that answers every candidate at once from a table."""
+    """A judge that answers from a table of P(open) per goal cell."""
 
-    def __init__(self, p) -> None:
-        self.p = np.asarray(p)
+    def __init__(self, p, goals) -> None:
+        self.p = dict(zip(goals, np.asarray(p), strict=True))
 
     def p_open(self, codes, goals, phi):
-        idx = [GOAL_INDEX[g] for g in goals]
-        return self.p[idx]
-
-
-GOAL_INDEX = {(50, x): i for i, x in enumerate([22, 30, 41, 55, 68, 77, 90, 101, 115, 127])}
+        return np.array([self.p[g] for g in goals])
 
 
 def test_a_format_2_file_is_refused_and_the_model_does_not_see_the_current_goal(tmp_path):
