@@ -70,7 +70,12 @@ def role_grants(ns: str) -> dict[str, Grants]:
     return {
         "learner": Grants(
             publish=(weights, keys.learner_status(ns)),
-            serve=(keys.learner_ingest(ns), keys.learner_weights_query(ns)),
+            serve=(
+                keys.learner_ingest(ns),
+                keys.learner_weights_query(ns),
+                keys.explorer_jobs(ns),
+                keys.explorer_shards(ns),
+            ),
             token=(_token(ns, "learner"),),
             watch=(alive_all,),
         ),
@@ -85,6 +90,8 @@ def role_grants(ns: str) -> dict[str, Grants]:
                 keys.learner_ingest(ns),
                 keys.learner_weights_query(ns),
                 keys.slam_rpc(ns, any_id),
+                keys.explorer_jobs(ns),
+                keys.explorer_shards(ns),
             ),
             token=(_token(ns, "actor"),),
             watch=(alive_all,),

@@ -191,6 +191,38 @@ SCHEMAS: dict[str, dict[str, Field]] = {
         "seq": scalar("int"),
         "expected": scalar("int"),  # the sequence number the learner waits for
     },
+    # -- the explorer's collectors <-> its learner (request / reply) ---------------------
+    "explorer.job_query": {"actor": scalar("str"), "incarnation": scalar("str")},
+    # One training flat to drive, from start 0, known poses, until ``goal``.
+    "explorer.job": {
+        "seed": scalar("int"),
+        "driver": scalar("str"),  # oracle (the rule told the truth) | open (all judged open)
+        "tiny": scalar("float"),  # m2 of unseen floor under which a frontier leads nowhere
+        "decay": scalar("float"),
+        "goal": scalar("float"),
+    },
+    # No flat to drive now: every shard is in (finished), or the rest are leased (wait).
+    "explorer.no_job": {"finished": scalar("bool"), "left": scalar("int")},
+    # One episode's samples: per candidate of every replan its two crops, its
+    # features and the true unseen floor behind it (actors/explorer/region.py).
+    "explorer.shard": {
+        "actor": scalar("str"),
+        "incarnation": scalar("str"),
+        "seed": scalar("int"),
+        "driver": scalar("str"),
+        "fine": array("u", None, None, None),
+        "coarse": array("u", None, None, None, None),
+        "phi": array("f", None, None, cast="float32"),
+        "area": array("f", None, cast="float32"),
+        "replan": array("i", None, cast="int32"),
+    },
+    # Sent once the shard is on disk and synced: an ack means durable.
+    "explorer.shard_ack": {
+        "seed": scalar("int"),
+        "samples": scalar("int"),
+        "duplicate": scalar("bool"),  # that flat's shard was in already; kept as it was
+        "left": scalar("int"),  # shards still missing
+    },
     # -- learner -> actors -------------------------------------------------------------
     "weights": {
         "version": scalar("int"),

@@ -10,6 +10,8 @@ Nothing else in the code spells a key by hand. Layout::
     <ns>/learner/weights            versioned actor weights (pub/sub, reliable)
     <ns>/learner/weights_query      learner queryable: the newest weights on request
     <ns>/learner/status             learner telemetry (may drop)
+    <ns>/learner/explorer/jobs      explorer learner queryable: the next training flat to drive
+    <ns>/learner/explorer/shards    explorer learner queryable: one episode's samples in, acks out
     <ns>/actor/<id>/episode         one summary per finished episode (telemetry)
     <ns>/actor/<id>/status          actor telemetry (may drop)
     <ns>/actor/<id>/state           the robot now: poses and scan, for live views (may drop)
@@ -95,6 +97,16 @@ def learner_weights_query(ns: str) -> str:
 
 def learner_status(ns: str) -> str:
     return f"{ns}/learner/status"
+
+
+def explorer_jobs(ns: str) -> str:
+    """Where an explorer collector asks which training flat to drive next."""
+    return f"{ns}/learner/explorer/jobs"
+
+
+def explorer_shards(ns: str) -> str:
+    """Where an explorer collector sends one episode's samples (acked once durable)."""
+    return f"{ns}/learner/explorer/shards"
 
 
 def actor_episode(ns: str, actor_id: str) -> str:

@@ -5,10 +5,14 @@ frontiers open onto unseen floor (:class:`~curiosity_mapper.actors.explorer.
 region.RegionNet`). Training is supervised, in three steps, each resumable:
 
 1. **collect**: ``data.flats`` training flats (seeds from ``data.first_seed``
-   + 100,000 x ``run.seed``), known poses, one episode each, ``run.workers``
-   processes (spawned). Every replan saves each candidate's crops, features
-   and label (the true unseen floor behind it, :func:`~curiosity_mapper.
-   actors.explorer.region.unseen_area`) into ``OUT/data/flat_SEED.npz``. The
+   + 100,000 x ``run.seed``), known poses, one episode each, over this
+   project's actor-learner system on Zenoh: this process serves the flats
+   and takes the samples in (``learner/explorer_shards.py``), ``run.actors``
+   ``explorer-actor`` processes drive (``actors/explorer_collector.py``), and
+   more can join from other machines (``run.listen``). Every replan's
+   candidates, their crops, features and label (the true unseen floor
+   behind each, :func:`~curiosity_mapper.actors.explorer.region.unseen_area`),
+   land in ``OUT/data/flat_SEED.npz``, acked once synced. The
    episodes alternate between two drivers, so that the data holds the states
    of both the rule the model serves and of info-gain: the rule told the
    truth (``oracle``) and the rule judging every frontier open;
@@ -88,14 +92,24 @@ class ValidationConfig:
 @dataclass
 class ExplorerRunConfig:
     out: Path = param(Path("runs/explorer"), "run folder: data, fit, validation, explorer.pt")
-    workers: int = param(2, "collecting and validating processes")
+    workers: int = param(2, "validating processes")
+    actors: int = param(2, "local explorer-actor processes collecting (0: remote ones only)")
+    listen: list[str] = param(
+        [], "endpoints the collection listens on (default: a free loopback port)", metavar="EP"
+    )
+    namespace: str = param("cm", "the collection's key prefix")
     seed: int = param(0, "the run's seed: its training flats, the fit's initial weights and order")
     resume: bool = param(False, "keep what OUT holds (shards, the fit) and do what is left")
 
     def __post_init__(self) -> None:
         self.out = Path(self.out)
-        if self.workers < 1:
-            raise ConfigError("run.workers must be >= 1")
+        if self.workers < 1 or self.actors < 0:
+            raise ConfigError("run.workers must be >= 1 and run.actors >= 0")
+        if self.actors == 0 and not self.listen:
+            raise ConfigError("run.actors=0 needs run.listen: remote collectors must reach it")
+        from curiosity_mapper.common.keys import check_namespace
+
+        check_namespace(self.namespace)
 
 
 @dataclass
@@ -153,57 +167,101 @@ def training_seeds(cfg: ExplorerTrainConfig) -> list[int]:
     return list(range(first, first + cfg.data.flats))
 
 
-def _episode(env, policy) -> dict:
-    """One run from start 0 until the env or the policy ends it; the last info. Closes ``env``."""
-    obs, info = env.reset(seed=0, options={"start": 0})
-    policy.reset()
-    done = False
-    while not done and not policy.finished:
-        obs, _, terminated, truncated, info = env.step(policy(obs))
-        done = terminated or truncated
-    env.close()
-    return info
-
-
-def _collect_one(job: tuple) -> dict:
-    """One episode on ``flat:SEED``; its samples into ``path`` (a worker)."""
-    seed, driver, tiny, decay, path = job
-    from curiosity_mapper.actors.env import EnvConfig
-    from curiosity_mapper.actors.explorer import make_chooser
-    from curiosity_mapper.actors.explorer.region import RecordingRule, TrueOpen
-    from curiosity_mapper.wiring import make_env
-
-    env = make_env(EnvConfig(world=f"flat:{seed}", pose_source="truth", completeness_goal=MARK))
-    truth = TrueOpen(env, tiny)
-    rule = RecordingRule(truth if driver == "oracle" else None, decay, 0.5, truth)
-    _episode(env, make_chooser(env, rule))
-    samples = rule.samples()
-    tmp = Path(path).with_suffix(".tmp.npz")
-    np.savez_compressed(tmp, **samples)
-    tmp.replace(path)  # a shard is there whole or not at all
-    return {"seed": seed, "driver": driver, "samples": int(len(samples["area"]))}
-
-
 def collect(cfg: ExplorerTrainConfig, log) -> dict:
+    """Every training flat's shard in ``OUT/data``, collected over Zenoh.
+
+    This process is the explorer learner (:mod:`~curiosity_mapper.learner.
+    explorer_shards`): it listens on ``run.listen`` (default: a free loopback
+    port), hands out the flats whose shards are missing and acks each shard
+    once it is synced to disk. ``run.actors`` local ``explorer-actor``
+    processes collect; more may join from other machines with ``--connect``
+    to a listened endpoint. Returns when every shard is in."""
+    from curiosity_mapper.learner.explorer_shards import Job, ShardStore
+
     folder = cfg.run.out / "data"
-    folder.mkdir(parents=True, exist_ok=True)
-    jobs = []
-    for i, seed in enumerate(training_seeds(cfg)):
-        path = folder / f"flat_{seed}.npz"
-        if not path.is_file():
-            driver = "oracle" if i % 2 == 0 else "open"
-            jobs.append((seed, driver, cfg.data.tiny, cfg.data.collect_decay, str(path)))
-    done = cfg.data.flats - len(jobs)
-    if jobs:
-        log(f"[train-explorer] collecting {len(jobs)} episodes ({done} already there)")
-        t0 = time.time()
-        ctx = multiprocessing.get_context("spawn")  # the env's runtime does not survive fork
-        with ctx.Pool(cfg.run.workers) as pool:
-            for k, _row in enumerate(pool.imap_unordered(_collect_one, jobs), 1):
-                if k % 25 == 0 or k == len(jobs):
-                    rate = k / (time.time() - t0)
-                    log(f"[train-explorer] collected {k}/{len(jobs)} ({rate:.1f} episodes/s)")
-    return {"flats": cfg.data.flats, "shards": str(folder)}
+    jobs = [
+        Job(seed, "oracle" if i % 2 == 0 else "open") for i, seed in enumerate(training_seeds(cfg))
+    ]
+    store = ShardStore(folder, jobs, cfg.data.tiny, cfg.data.collect_decay, MARK)
+    out = {"flats": cfg.data.flats, "shards": str(folder)}
+    if store.finished():
+        return out
+    out["collection"] = _collect_over_zenoh(cfg, store, log)
+    return out
+
+
+def _collect_over_zenoh(cfg: ExplorerTrainConfig, store, log) -> dict:
+    import subprocess
+    import threading
+
+    from curiosity_mapper.cli.base import cli_argv
+    from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port, open_session
+    from curiosity_mapper.learner.explorer_shards import serve_shards
+
+    r = cfg.run
+    listen = list(r.listen) or [f"tcp/127.0.0.1:{free_tcp_port()}"]
+    # local collectors reach the first endpoint on loopback
+    host_port = listen[0].split("/", 1)[1]
+    local = f"tcp/127.0.0.1:{host_port.rsplit(':', 1)[1]}"
+    session = open_session(ZenohOptions(mode="peer", listen=listen, namespace=r.namespace))
+    stop = threading.Event()
+    server = threading.Thread(
+        target=serve_shards, args=(session, r.namespace, store, stop), daemon=True
+    )
+    server.start()
+    logs = r.out / "logs"
+    logs.mkdir(exist_ok=True)
+    todo, t0 = store.left, time.time()
+    log(
+        f"[train-explorer] collecting {todo} episodes ({store.stats()['done']} already there) "
+        f"with {r.actors} local explorer-actor(s); the learner listens on {', '.join(listen)} "
+        f"(namespace {r.namespace})"
+    )
+    procs = []
+    try:
+        for i in range(r.actors):
+            argv = cli_argv(
+                "explorer-actor", "--connect", local, "--namespace", r.namespace,
+                "--id", f"collector{i}",
+            )  # fmt: skip
+            with open(logs / f"collector{i}.log", "ab") as f:
+                procs.append(subprocess.Popen(argv, stdout=f, stderr=subprocess.STDOUT))
+        shown = 0
+        while not store.finished():
+            with store.changed:
+                store.changed.wait(1.0)
+            k = todo - store.left
+            if k >= shown + 25 or (k == todo and k > shown):
+                shown = k
+                rate = k / (time.time() - t0)
+                log(f"[train-explorer] collected {k}/{todo} ({rate:.2f} episodes/s)")
+            if procs and all(p.poll() is not None for p in procs) and not store.finished():
+                if not r.listen:  # nobody else can join a loopback port
+                    tail = (logs / "collector0.log").read_text(errors="replace")[-1500:]
+                    raise ConfigError(
+                        f"every explorer-actor exited with {store.left} flats to go; "
+                        f"collector0's log ends:\n{tail}"
+                    )
+                procs = []
+                log("[train-explorer] the local collectors are gone; waiting for remote ones")
+        for p in procs:  # told 'finished' at their next ask
+            p.wait(timeout=60)
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.terminate()
+                p.wait(timeout=10)
+        stop.set()
+        server.join(timeout=5)
+        session.close()
+    stats = store.stats()
+    stats["seconds"] = round(time.time() - t0, 1)
+    log(
+        f"[train-explorer] collection: {stats['received']} shards, {stats['samples']} samples in "
+        f"{stats['seconds']} s; {stats['duplicates']} duplicates, {stats['refused']} refused, "
+        f"{stats['released']} leases of collectors gone, {stats['reissued']} run out"
+    )
+    return stats
 
 
 def load_shards(cfg: ExplorerTrainConfig) -> dict[str, np.ndarray]:
@@ -295,13 +353,14 @@ def fit(cfg: ExplorerTrainConfig, log):
 def _validate_one(job: tuple) -> dict:
     who, world, path = job
     from curiosity_mapper.actors.env import EnvConfig
+    from curiosity_mapper.actors.explorer_collector import run_episode
     from curiosity_mapper.evaluate import make_policy
     from curiosity_mapper.wiring import make_env
 
     env = make_env(EnvConfig(world=world, pose_source="truth", completeness_goal=MARK))
     # evaluate's policies: an explorer file's torch on one thread (two workers of
     # two threads each ran 5 x slower)
-    info = _episode(env, make_policy(path if who == "explorer" else who, env, 0))
+    info = run_episode(env, make_policy(path if who == "explorer" else who, env, 0))
     return {
         "policy": who,
         "world": world,
@@ -406,6 +465,8 @@ def train_explorer(cfg: ExplorerTrainConfig, name: str, log) -> dict[str, Any]:
     path = out / "explorer.pt"
     save_explorer(path, net.eval(), rule, chooser, meta)
     result: dict[str, Any] = {"out": str(out), "explorer": str(path), "config": name}
+    if "collection" in data:
+        result["collection"] = data["collection"]
     if cfg.validation.flats > 0:
         checked = validate(cfg, path, log)
         (out / "validation.json").write_text(json.dumps(checked, indent=1))

@@ -6,7 +6,7 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-from curiosity_mapper.cli.base import CheckingParser
+from curiosity_mapper.cli.base import CheckingParser, add_json, emit
 from curiosity_mapper.common.config import add_arguments, from_namespace
 from curiosity_mapper.common.errors import ConfigError
 from curiosity_mapper.common.transport import add_zenoh_arguments, options_from_args
@@ -99,6 +99,11 @@ def add_commands(commands) -> None:
         "actor",
         "one actor process: a simulated apartment streaming experience",
         role(add_actor_arguments, _run_actor),
+    )
+    commands.add(
+        "explorer-actor",
+        "one collector of the learned explorer's training data (train-explorer's actor)",
+        role(_add_explorer_actor, _run_explorer_actor),
     )
     commands.add(
         "serve",
@@ -232,6 +237,37 @@ def _run_actor(args) -> None:
     from curiosity_mapper.wiring import actor_pose_source
 
     actor_main(role_config("actor", args)[0], options_from_args(args), actor_pose_source)
+
+
+def _add_explorer_actor(p: argparse.ArgumentParser) -> None:
+    add_zenoh_arguments(p)
+    p.add_argument(
+        "--id", dest="actor_id", default="", help="this collector's id (default: host-pid)"
+    )
+    p.add_argument(
+        "--patience",
+        type=float,
+        default=120.0,
+        help="seconds without an answer from the learner before giving up",
+    )
+    add_json(p)
+
+
+def _run_explorer_actor(args) -> None:
+    import os
+    import socket
+
+    from curiosity_mapper.actors.explorer_collector import run_collector
+    from curiosity_mapper.common.keys import check_id
+    from curiosity_mapper.common.process import run_role
+
+    host = "".join(c if c.isalnum() or c in "_.-" else "-" for c in socket.gethostname())
+    ident = check_id(args.actor_id or f"collector-{host}-{os.getpid()}", "actor id")
+    if args.patience <= 0:
+        raise ConfigError("--patience must be > 0")
+    zopts = options_from_args(args)
+    done = run_role(lambda stop: run_collector(zopts, ident, stop, args.patience))
+    emit({"actor": ident, **done}, args.json)
 
 
 def _run_serve(args) -> None:

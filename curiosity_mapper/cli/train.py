@@ -144,6 +144,15 @@ def _add_train_explorer(p) -> None:
     p.add_argument("--out", help="run folder (default: the configuration's run.out)")
     p.add_argument("--seed", type=int, help="the run's seed (its flats, initial weights, order)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
+    p.add_argument(
+        "--actors", type=int, help="local explorer-actor processes collecting (0: remote only)"
+    )
+    p.add_argument(
+        "--listen",
+        action="append",
+        metavar="ENDPOINT",
+        help="where remote explorer-actors --connect, e.g. tcp/0.0.0.0:7450 (repeatable)",
+    )
     _add_set(p, "override a key of the configuration (data.flats=20; repeatable)")
     add_json(p)
     p.set_defaults(handler=_run_train_explorer)
@@ -159,5 +168,9 @@ def _run_train_explorer(args) -> None:
         sets.append(f"run.seed={args.seed}")
     if args.resume:
         sets.append("run.resume=true")
+    if args.actors is not None:
+        sets.append(f"run.actors={args.actors}")
+    if args.listen:
+        sets.append("run.listen=" + ",".join(args.listen))
     cfg, name = resolve(args.config, sets)
     emit(train_explorer(cfg, name, log), args.json)

@@ -1,0 +1,168 @@
+"""An explorer collector: the actor of the learned explorer's training.
+
+It asks the explorer learner (``learner/explorer_shards.py``) over Zenoh for
+a training flat, drives one episode on it with known poses and sends every
+replan's candidates (their crops, features and the true unseen floor behind
+each, :class:`~curiosity_mapper.actors.explorer.region.RecordingRule`) back,
+until the learner says every flat is in. ``curiosity-mapper explorer-actor``
+runs it on its own (on another machine: ``--connect`` the learner's or a
+router's endpoint); ``train-explorer`` starts its local ones itself.
+
+A shard is sent again until it is acknowledged (the learner acks only what it
+has synced to disk, and acks a second copy as a duplicate), so a learner
+restarted mid-collection loses nothing a collector still holds. A collector
+that gets no answer for ``patience`` seconds gives up with an error.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import threading
+import time
+
+import zenoh
+
+from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig
+from curiosity_mapper.common import keys
+from curiosity_mapper.common.codec import CodecError, decode, encode
+from curiosity_mapper.common.errors import CuriosityMapperError
+
+log = logging.getLogger("explorer-actor")
+PATIENCE_S = 120.0  # no answer from the learner this long: give up
+SHARD_TIMEOUT_S = 60.0  # one shard's query (megabytes, then the learner's fsync)
+
+
+class LearnerGone(CuriosityMapperError):
+    """The explorer learner did not answer for the collector's patience."""
+
+
+def run_episode(env, policy) -> dict:
+    """One run from start 0 until the env or the policy ends it; the last
+    info. Closes ``env``."""
+    obs, info = env.reset(seed=0, options={"start": 0})
+    policy.reset()
+    done = False
+    while not done and not policy.finished:
+        obs, _, terminated, truncated, info = env.step(policy(obs))
+        done = terminated or truncated
+    env.close()
+    return info
+
+
+def collect_episode(seed: int, driver: str, tiny: float, decay: float, goal: float) -> dict:
+    """The samples of one episode on ``flat:SEED`` (known poses, start 0).
+
+    ``driver`` picks who drives: ``oracle``, the explorer's rule told the
+    truth, or ``open``, the rule judging every frontier open (info-gain's
+    choice), so that the data holds the states of both."""
+    from curiosity_mapper.actors.explorer import make_chooser
+    from curiosity_mapper.actors.explorer.region import RecordingRule, TrueOpen
+
+    if driver not in ("oracle", "open"):
+        raise ValueError(f"unknown driver {driver!r} (oracle or open)")
+    env = ApartmentExploreEnv(
+        EnvConfig(world=f"flat:{seed}", pose_source="truth", completeness_goal=goal)
+    )
+    truth = TrueOpen(env, tiny)
+    rule = RecordingRule(truth if driver == "oracle" else None, decay, 0.5, truth)
+    run_episode(env, make_chooser(env, rule))
+    return rule.samples()
+
+
+class Collector:
+    """One collector process's loop over an open Zenoh session."""
+
+    def __init__(self, session, ns: str, actor_id: str, incarnation: str, patience: float) -> None:
+        self.session, self.ns = session, ns
+        self.actor_id, self.incarnation, self.patience = actor_id, incarnation, patience
+        self.episodes = self.samples = self.resends = 0
+
+    def _ask(self, key: str, payload: bytes, timeout: float, stop: threading.Event, expect):
+        """The learner's reply to one query, asked again until it comes;
+        raises LearnerGone after ``patience`` seconds without one."""
+        deadline, wait = time.monotonic() + self.patience, 0.2
+        while not stop.is_set():
+            for reply in self.session.get(key, payload=payload, timeout=timeout):
+                if reply.ok is not None:
+                    try:
+                        return decode(reply.ok.payload, expect=expect)
+                    except CodecError as exc:
+                        log.error("%s: bad reply on %s (%s); again", self.actor_id, key, exc)
+                else:
+                    try:
+                        reason = decode(reply.err.payload, expect="error")["reason"]
+                    except CodecError:
+                        continue  # the network's refusal (no route yet), not the learner's
+                    raise CuriosityMapperError(f"the explorer learner refused: {reason}")
+            if time.monotonic() > deadline:
+                raise LearnerGone(
+                    f"no explorer learner answered on {key} for {self.patience:.0f} s"
+                )
+            self.resends += 1
+            stop.wait(wait)
+            wait = min(2 * wait, 2.0)
+        return None
+
+    def run(self, stop: threading.Event) -> dict:
+        ask = encode("explorer.job_query", actor=self.actor_id, incarnation=self.incarnation)
+        while not stop.is_set():
+            job = self._ask(
+                keys.explorer_jobs(self.ns), ask, 10.0, stop, ("explorer.job", "explorer.no_job")
+            )
+            if job is None:
+                break
+            if job.kind == "explorer.no_job":
+                if job["finished"]:
+                    log.info("%s: every flat is in; %d episodes here", self.actor_id, self.episodes)
+                    break
+                stop.wait(1.0)  # the rest are leased to others: one may die
+                continue
+            t0 = time.time()
+            samples = collect_episode(
+                job["seed"], job["driver"], job["tiny"], job["decay"], job["goal"]
+            )
+            shard = encode(
+                "explorer.shard",
+                actor=self.actor_id,
+                incarnation=self.incarnation,
+                seed=job["seed"],
+                driver=job["driver"],
+                **samples,
+            )
+            ack = self._ask(
+                keys.explorer_shards(self.ns), shard, SHARD_TIMEOUT_S, stop, "explorer.shard_ack"
+            )
+            if ack is None:
+                break
+            self.episodes += 1
+            self.samples += len(samples["area"])
+            log.info(
+                "%s: flat %d (%s) in %.1f s, %d samples%s; %d flats left",
+                self.actor_id,
+                job["seed"],
+                job["driver"],
+                time.time() - t0,
+                ack["samples"],
+                " (a duplicate)" if ack["duplicate"] else "",
+                ack["left"],
+            )
+        return {"episodes": self.episodes, "samples": self.samples, "resends": self.resends}
+
+
+def run_collector(zopts, actor_id: str, stop: threading.Event, patience: float = PATIENCE_S):
+    """The ``explorer-actor`` process: join the network, claim ``actor_id``,
+    collect until every flat is in or ``stop``."""
+    from curiosity_mapper.common import presence
+    from curiosity_mapper.common.transport import open_session
+
+    session = open_session(zopts)
+    try:
+        token, incarnation = presence.claim(session, zopts.namespace, "actor", actor_id)
+        try:
+            return Collector(session, zopts.namespace, actor_id, incarnation, patience).run(stop)
+        finally:
+            token.undeclare()
+    finally:
+        with contextlib.suppress(zenoh.ZError):
+            session.close()
