@@ -5,13 +5,16 @@ a training flat, drives one episode on it with known poses and sends every
 replan's candidates (their crops, features and the true unseen floor behind
 each, :class:`~curiosity_mapper.actors.explorer.region.RecordingRule`) back,
 until the learner says every flat is in. ``curiosity-mapper explorer-actor``
-runs it on its own (on another machine: ``--connect`` the learner's or a
-router's endpoint); ``train-explorer`` starts its local ones itself.
+runs it on its own (on another machine: ``--connect`` the endpoint
+``train-explorer --listen`` opened); ``train-explorer`` starts its local ones
+itself.
 
-A shard is sent again until it is acknowledged (the learner acks only what it
-has synced to disk, and acks a second copy as a duplicate), so a learner
-restarted mid-collection loses nothing a collector still holds. A collector
-that gets no answer for ``patience`` seconds gives up with an error.
+A shard goes in parts of :data:`PART_SAMPLES` samples, each sent again until
+it is answered; the collector keeps the shard until an ack says it is stored
+(the learner says so only once it has synced it to disk, and acks a second
+copy as a stored duplicate), so a learner restarted mid-collection on the
+same endpoint loses nothing a collector still holds. A collector that cannot
+connect, or gets no answer, for ``patience`` seconds gives up with an error.
 """
 
 from __future__ import annotations
@@ -30,7 +33,8 @@ from curiosity_mapper.common.errors import CuriosityMapperError
 
 log = logging.getLogger("explorer-actor")
 PATIENCE_S = 120.0  # no answer from the learner this long: give up
-SHARD_TIMEOUT_S = 60.0  # one shard's query (megabytes, then the learner's fsync)
+SHARD_TIMEOUT_S = 60.0  # one part's query (megabytes, then the learner's fsync)
+PART_SAMPLES = 1500  # samples per part: about 13 MB, a fifth of a message's limit
 
 
 class LearnerGone(CuriosityMapperError):
@@ -104,6 +108,41 @@ class Collector:
             wait = min(2 * wait, 2.0)
         return None
 
+    def _deliver(self, job, samples: dict, stop: threading.Event):
+        """Send ``samples`` in parts until an ack says the shard is stored
+        (the parts the learner lacks, again); that ack, or None on ``stop``."""
+        n = len(samples["area"])
+        parts = max(1, -(-n // PART_SAMPLES))
+        todo = list(range(parts))
+        for _round in range(3):
+            ack = None
+            for part in todo:
+                cut = slice(part * PART_SAMPLES, (part + 1) * PART_SAMPLES)
+                shard = encode(
+                    "explorer.shard",
+                    actor=self.actor_id,
+                    incarnation=self.incarnation,
+                    seed=job["seed"],
+                    driver=job["driver"],
+                    tiny=job["tiny"],
+                    decay=job["decay"],
+                    goal=job["goal"],
+                    part=part,
+                    parts=parts,
+                    **{k: v[cut] for k, v in samples.items()},
+                )
+                ack = self._ask(
+                    keys.explorer_shards(self.ns),
+                    shard,
+                    SHARD_TIMEOUT_S,
+                    stop,
+                    "explorer.shard_ack",
+                )
+                if ack is None or ack["stored"]:
+                    return ack
+            todo = [int(i) for i in ack["missing"]]  # a learner restarted between parts
+        raise CuriosityMapperError(f"flat {job['seed']}: the learner never stored the shard")
+
     def run(self, stop: threading.Event) -> dict:
         ask = encode("explorer.job_query", actor=self.actor_id, incarnation=self.incarnation)
         while not stop.is_set():
@@ -122,17 +161,7 @@ class Collector:
             samples = collect_episode(
                 job["seed"], job["driver"], job["tiny"], job["decay"], job["goal"]
             )
-            shard = encode(
-                "explorer.shard",
-                actor=self.actor_id,
-                incarnation=self.incarnation,
-                seed=job["seed"],
-                driver=job["driver"],
-                **samples,
-            )
-            ack = self._ask(
-                keys.explorer_shards(self.ns), shard, SHARD_TIMEOUT_S, stop, "explorer.shard_ack"
-            )
+            ack = self._deliver(job, samples, stop)
             if ack is None:
                 break
             self.episodes += 1
@@ -156,7 +185,12 @@ def run_collector(zopts, actor_id: str, stop: threading.Event, patience: float =
     from curiosity_mapper.common import presence
     from curiosity_mapper.common.transport import open_session
 
-    session = open_session(zopts)
+    try:
+        session = open_session(zopts, connect_timeout=patience)
+    except zenoh.ZError as exc:
+        raise LearnerGone(
+            f"could not reach {', '.join(zopts.connect) or 'a learner'} in {patience:.0f} s: {exc}"
+        ) from None
     try:
         token, incarnation = presence.claim(session, zopts.namespace, "actor", actor_id)
         try:

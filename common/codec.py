@@ -203,23 +203,33 @@ SCHEMAS: dict[str, dict[str, Field]] = {
     },
     # No flat to drive now: every shard is in (finished), or the rest are leased (wait).
     "explorer.no_job": {"finished": scalar("bool"), "left": scalar("int")},
-    # One episode's samples: per candidate of every replan its two crops, its
-    # features and the true unseen floor behind it (actors/explorer/region.py).
+    # One episode's samples, in ``parts`` messages (a long episode's exceed one
+    # message's limit): per candidate of every replan its two crops, its
+    # features and the true unseen floor behind it (actors/explorer/region.py),
+    # with the job it was driven for, which the learner checks.
     "explorer.shard": {
         "actor": scalar("str"),
         "incarnation": scalar("str"),
         "seed": scalar("int"),
         "driver": scalar("str"),
+        "tiny": scalar("float"),
+        "decay": scalar("float"),
+        "goal": scalar("float"),
+        "part": scalar("int"),  # 0 .. parts - 1
+        "parts": scalar("int"),
         "fine": array("u", None, None, None),
         "coarse": array("u", None, None, None, None),
         "phi": array("f", None, None, cast="float32"),
         "area": array("f", None, cast="float32"),
         "replan": array("i", None, cast="int32"),
     },
-    # Sent once the shard is on disk and synced: an ack means durable.
+    # ``stored``: the whole shard is on disk and synced (an ack means durable
+    # only then); until then ``missing`` lists the parts the learner lacks.
     "explorer.shard_ack": {
         "seed": scalar("int"),
-        "samples": scalar("int"),
+        "stored": scalar("bool"),
+        "missing": scalar("list", max_len=4096),
+        "samples": scalar("int"),  # of the stored shard (0 until stored)
         "duplicate": scalar("bool"),  # that flat's shard was in already; kept as it was
         "left": scalar("int"),  # shards still missing
     },
@@ -301,7 +311,10 @@ def encode(kind: str, **fields: Any) -> bytes:
         raise CodecError(f"unknown message kind '{kind}'")
     body = {k: _pack_value(v) for k, v in fields.items()}
     _validate(kind, schema, dict(body))
-    return msgpack.packb({"v": SCHEMA_VERSION, "kind": kind, "body": body}, use_bin_type=True)
+    packed = msgpack.packb({"v": SCHEMA_VERSION, "kind": kind, "body": body}, use_bin_type=True)
+    if len(packed) > MAX_MESSAGE_BYTES:  # the receiver would refuse it
+        raise CodecError(f"{kind}: {len(packed)} bytes exceed the {MAX_MESSAGE_BYTES} byte limit")
+    return packed
 
 
 def decode(payload: Any, expect: str | tuple[str, ...] | None = None) -> Message:

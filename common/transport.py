@@ -110,12 +110,23 @@ def access_hint(opts: ZenohOptions, flows: list[tuple[str, str]]) -> str:
     )
 
 
-def open_session(opts: ZenohOptions) -> zenoh.Session:
+def open_session(opts: ZenohOptions, connect_timeout: float | None = None) -> zenoh.Session:
     """Open a session (inside the process that uses it: zenoh does not survive fork).
-    With --connect in client mode this waits until the endpoint answers."""
+    With --connect in client mode this waits until the endpoint answers: for
+    good, or ``connect_timeout`` seconds, after which it raises zenoh.ZError."""
+    conf = zenoh_config(opts)
+    if opts.connect and connect_timeout is not None:
+        ms = max(int(connect_timeout * 1000), 1)
+        conf.insert_json5(
+            "connect/timeout_ms", json.dumps({"router": ms, "peer": ms, "client": ms})
+        )
+        conf.insert_json5(
+            "connect/exit_on_failure", '{"router": true, "peer": true, "client": true}'
+        )
     if opts.connect and opts.mode == "client":
-        log.info("connecting to %s (waiting until it is up)", ", ".join(opts.connect))
-    return zenoh.open(zenoh_config(opts))
+        wait = "until it is up" if connect_timeout is None else f"up to {connect_timeout:.0f} s"
+        log.info("connecting to %s (waiting %s)", ", ".join(opts.connect), wait)
+    return zenoh.open(conf)
 
 
 def free_tcp_port(host: str = "127.0.0.1") -> int:

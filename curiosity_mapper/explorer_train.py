@@ -33,6 +33,8 @@ from __future__ import annotations
 
 import json
 import multiprocessing
+import re
+import subprocess
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -110,6 +112,12 @@ class ExplorerRunConfig:
         from curiosity_mapper.common.keys import check_namespace
 
         check_namespace(self.namespace)
+        for endpoint in self.listen:
+            m = re.fullmatch(r"tcp/(\S+):(\d+)", endpoint)
+            if m is None or not 1 <= int(m.group(2)) <= 65535:
+                raise ConfigError(
+                    f"run.listen: {endpoint!r} is not tcp/HOST:PORT with a port in 1..65535"
+                )
 
 
 @dataclass
@@ -190,19 +198,42 @@ def collect(cfg: ExplorerTrainConfig, log) -> dict:
     return out
 
 
+LINGER_S = 3.0  # serving 'finished' this long after the last shard, for remote collectors
+
+
+def local_endpoint(listen: str) -> str:
+    """Where this machine's collectors reach a listened ``tcp/HOST:PORT``:
+    the endpoint itself, or loopback for a wildcard host."""
+    host, port = listen[len("tcp/") :].rsplit(":", 1)
+    if host in ("0.0.0.0", "[::]", "::"):
+        host = "127.0.0.1" if host == "0.0.0.0" else "[::1]"
+    return f"tcp/{host}:{port}"
+
+
+def _stop_all(procs, timeout: float = 10.0) -> None:
+    """Terminate every process still running, then wait; kill what is left."""
+    for p in procs:
+        if p.poll() is None:
+            p.terminate()
+    deadline = time.time() + timeout
+    for p in procs:
+        try:
+            p.wait(timeout=max(deadline - time.time(), 0.1))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
 def _collect_over_zenoh(cfg: ExplorerTrainConfig, store, log) -> dict:
-    import subprocess
     import threading
 
     from curiosity_mapper.cli.base import cli_argv
+    from curiosity_mapper.common.errors import RunFailed
     from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port, open_session
     from curiosity_mapper.learner.explorer_shards import serve_shards
 
     r = cfg.run
     listen = list(r.listen) or [f"tcp/127.0.0.1:{free_tcp_port()}"]
-    # local collectors reach the first endpoint on loopback
-    host_port = listen[0].split("/", 1)[1]
-    local = f"tcp/127.0.0.1:{host_port.rsplit(':', 1)[1]}"
     session = open_session(ZenohOptions(mode="peer", listen=listen, namespace=r.namespace))
     stop = threading.Event()
     server = threading.Thread(
@@ -217,40 +248,41 @@ def _collect_over_zenoh(cfg: ExplorerTrainConfig, store, log) -> dict:
         f"with {r.actors} local explorer-actor(s); the learner listens on {', '.join(listen)} "
         f"(namespace {r.namespace})"
     )
-    procs = []
+    procs: list[subprocess.Popen] = []
     try:
         for i in range(r.actors):
             argv = cli_argv(
-                "explorer-actor", "--connect", local, "--namespace", r.namespace,
-                "--id", f"collector{i}",
+                "explorer-actor", "--connect", local_endpoint(listen[0]),
+                "--namespace", r.namespace, "--id", f"collector{i}",
             )  # fmt: skip
             with open(logs / f"collector{i}.log", "ab") as f:
                 procs.append(subprocess.Popen(argv, stdout=f, stderr=subprocess.STDOUT))
-        shown = 0
+        shown, waiting = 0, list(procs)
         while not store.finished():
             with store.changed:
                 store.changed.wait(1.0)
+            if not server.is_alive():
+                raise RunFailed(f"the explorer learner stopped serving: {store.failure!r}")
             k = todo - store.left
             if k >= shown + 25 or (k == todo and k > shown):
                 shown = k
                 rate = k / (time.time() - t0)
                 log(f"[train-explorer] collected {k}/{todo} ({rate:.2f} episodes/s)")
-            if procs and all(p.poll() is not None for p in procs) and not store.finished():
+            if waiting and all(p.poll() is not None for p in waiting) and not store.finished():
                 if not r.listen:  # nobody else can join a loopback port
                     tail = (logs / "collector0.log").read_text(errors="replace")[-1500:]
-                    raise ConfigError(
+                    raise RunFailed(
                         f"every explorer-actor exited with {store.left} flats to go; "
                         f"collector0's log ends:\n{tail}"
                     )
-                procs = []
+                waiting = []
                 log("[train-explorer] the local collectors are gone; waiting for remote ones")
+        done_at = time.time()
         for p in procs:  # told 'finished' at their next ask
             p.wait(timeout=60)
+        time.sleep(max(LINGER_S - (time.time() - done_at), 0.0))
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.terminate()
-                p.wait(timeout=10)
+        _stop_all(procs)
         stop.set()
         server.join(timeout=5)
         session.close()

@@ -1,6 +1,8 @@
 """The explorer's data collection over Zenoh: the learner's books (leases,
 durable shards, duplicates, refusals) and a real collector delivering a
-real episode to a learner that comes up after it."""
+real episode, in parts, to a learner that comes up after it; and how each
+side fails: a collector that dies, a disk that is full, a learner that
+refuses or is not there."""
 
 from __future__ import annotations
 
@@ -10,11 +12,23 @@ import threading
 import numpy as np
 import pytest
 
-from curiosity_mapper.actors.explorer_collector import Collector, LearnerGone, collect_episode
+from curiosity_mapper.actors import explorer_collector
+from curiosity_mapper.actors.explorer_collector import (
+    Collector,
+    LearnerGone,
+    collect_episode,
+    run_collector,
+)
 from curiosity_mapper.cli.base import cli_argv
-from curiosity_mapper.common.codec import decode, encode
+from curiosity_mapper.common import keys, presence
+from curiosity_mapper.common.codec import CodecError, decode, encode, error_payload
+from curiosity_mapper.common.errors import ConfigError, CuriosityMapperError
 from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port, open_session
+from curiosity_mapper.explorer_train import local_endpoint, resolve
+from curiosity_mapper.learner import explorer_shards
 from curiosity_mapper.learner.explorer_shards import Job, ShardStore, serve_shards
+
+SETTINGS = {"tiny": 1.0, "decay": 0.2, "goal": 0.95}
 
 
 class Clock:
@@ -36,6 +50,11 @@ def _samples(n: int) -> dict[str, np.ndarray]:
     }
 
 
+def _shard(seed: int, arrays, part: int = 0, parts: int = 1, **over) -> bytes:
+    fields = {"actor": "a", "incarnation": "1", "seed": seed, "driver": "oracle", **SETTINGS}
+    return encode("explorer.shard", **{**fields, **over}, part=part, parts=parts, **arrays)
+
+
 def _store(tmp_path, seeds=(7, 8, 9), **kw) -> ShardStore:
     jobs = [Job(s, "oracle" if i % 2 == 0 else "open") for i, s in enumerate(seeds)]
     return ShardStore(tmp_path / "data", jobs, tiny=1.0, decay=0.2, goal=0.95, **kw)
@@ -46,7 +65,7 @@ def test_flats_are_leased_once_and_a_lease_that_ran_out_goes_to_the_next_asker(t
     store = _store(tmp_path, lease_s=100.0, clock=clock)
     assert [store.next_job(w).seed for w in ("a/1", "b/1", "c/1")] == [7, 8, 9]
     assert store.next_job("d/1") is None  # all leased
-    store.put(7, _samples(5))
+    assert store.put(7, _samples(5))[0]
     assert store.next_job("a/1") is None  # 7 is in, 8 and 9 are still leased
     assert store.next_job("b/1").seed == 8  # who asks again holds nothing any more
     clock.t = 150.0  # b and c died mid-episode
@@ -67,46 +86,137 @@ def test_the_lease_of_a_collector_whose_token_went_ends_at_once_after_the_grace(
 
 def test_a_shard_is_on_disk_whole_before_its_ack_and_a_second_copy_is_a_duplicate(tmp_path):
     store = _store(tmp_path)
-    n, duplicate = store.put(8, _samples(6))
-    assert (n, duplicate) == (6, False)
+    assert store.put(8, _samples(6)) == (True, [], 6, False)
     path = tmp_path / "data" / "flat_8.npz"
     with np.load(path) as f:
         np.testing.assert_array_equal(f["fine"], _samples(6)["fine"])
         assert sorted(f) == ["area", "coarse", "fine", "phi", "replan"]
     assert not list((tmp_path / "data").glob("*.tmp"))
     stamp = path.stat().st_mtime_ns
-    assert store.put(8, _samples(6)) == (6, True)  # an ack lost on the way back
+    assert store.put(8, _samples(6)) == (True, [], 0, True)  # an ack lost on the way back
     assert path.stat().st_mtime_ns == stamp and store.stats()["duplicates"] == 1
     # a learner restarted on the folder hands out only what is missing
     again = _store(tmp_path)
     assert again.left == 2 and {again.next_job("x/1").seed, again.next_job("y/1").seed} == {7, 9}
 
 
+def test_a_shard_in_parts_is_stored_once_all_are_in_and_missing_parts_are_named(tmp_path):
+    store = _store(tmp_path)
+    whole = _samples(7)
+    part = [{k: v[a:b] for k, v in whole.items()} for a, b in ((0, 3), (3, 6), (6, 7))]
+    assert store.put(9, part[2], 2, 3) == (False, [0, 1], 0, False)
+    assert not (tmp_path / "data" / "flat_9.npz").exists()  # nothing on disk before the last
+    assert store.put(9, part[0], 0, 3)[:2] == (False, [1])
+    assert store.put(9, part[1], 1, 3) == (True, [], 7, False)
+    with np.load(tmp_path / "data" / "flat_9.npz") as f:
+        for k, v in whole.items():
+            np.testing.assert_array_equal(f[k], v, err_msg=k)  # in the parts' order
+    ok, reply = store.handle("shards", _shard(7, part[0], 0, 2))
+    ack = decode(reply, expect="explorer.shard_ack")
+    assert ok and not ack["stored"] and ack["missing"] == [1] and ack["left"] == 2
+
+
 def test_bad_shards_are_refused_with_the_reason_and_their_flat_stays_to_do(tmp_path):
     store = _store(tmp_path)
     bad = _samples(4)
     bad["area"] = bad["area"][:3]
-    ok, reply = store.handle(
-        "shards",
-        encode("explorer.shard", actor="a", incarnation="1", seed=7, driver="oracle", **bad),
-    )
-    assert not ok and "lengths differ" in decode(reply, expect="error")["reason"]
-    ok, reply = store.handle(
-        "shards",
-        encode(
-            "explorer.shard", actor="a", incarnation="1", seed=99, driver="oracle", **_samples(2)
-        ),
-    )
-    assert not ok and "not a job" in decode(reply, expect="error")["reason"]
+    cases = [
+        (_shard(7, bad), "lengths differ"),
+        (_shard(99, _samples(2)), "not a job"),
+        (_shard(7, _samples(2), driver="open"), "this run's job is oracle"),
+        (_shard(7, _samples(2), tiny=0.5), "this run's job is oracle"),
+        (_shard(7, _samples(2), part=2, parts=2), "part 2 of 2"),
+    ]
+    for payload, says in cases:
+        ok, reply = store.handle("shards", payload)
+        assert not ok and says in decode(reply, expect="error")["reason"], says
     ok, reply = store.handle("jobs", b"\x00garbage")
     assert not ok and decode(reply, expect="error")["reason"]
-    assert store.left == 3 and store.stats()["refused"] == 3
+    assert store.left == 3 and store.stats()["refused"] == len(cases) + 1
     ok, reply = store.handle("jobs", encode("explorer.job_query", actor="a", incarnation="1"))
     job = decode(reply, expect="explorer.job")
     assert ok and (job["seed"], job["driver"], job["tiny"], job["goal"]) == (7, "oracle", 1.0, 0.95)
 
 
-def test_a_collector_waits_for_the_learner_then_delivers_a_real_episode(tmp_path):
+def test_a_message_over_the_limit_is_refused_at_its_sender(monkeypatch):
+    from curiosity_mapper.common import codec
+
+    monkeypatch.setattr(codec, "MAX_MESSAGE_BYTES", 100_000)
+    with pytest.raises(CodecError, match="exceed"):
+        _shard(7, _samples(20))
+
+
+def _serving(tmp_path, ns: str, endpoint: str, grace_s: float = 10.0, **kw):
+    store = _store(tmp_path, **kw)
+    stop = threading.Event()
+    server = open_session(ZenohOptions(listen=[endpoint], namespace=ns))
+    thread = threading.Thread(target=serve_shards, args=(server, ns, store, stop, grace_s))
+    thread.start()
+    return store, stop, server, thread
+
+
+def _stop(stop, thread, server) -> None:
+    stop.set()
+    thread.join(timeout=5)
+    server.close()
+
+
+def test_each_query_gets_one_answer_at_once_not_at_its_timeout(tmp_path):
+    # A zenoh query's final reply goes when the Query is dropped: a loop that
+    # kept it left every shard waiting out its timeout (60 s), then an error.
+    ns, endpoint = "t-answer", f"tcp/127.0.0.1:{free_tcp_port()}"
+    store, stop, server, thread = _serving(tmp_path, ns, endpoint)
+    try:
+        with open_session(ZenohOptions(connect=[endpoint], namespace=ns)) as client:
+            for payload in (_shard(7, _samples(3)), _shard(8, _samples(2), driver="open")):
+                replies = list(client.get(keys.explorer_shards(ns), payload=payload, timeout=8))
+                assert len(replies) == 1 and replies[0].ok is not None  # no Timeout error
+                assert decode(replies[0].ok.payload, expect="explorer.shard_ack")["stored"]
+    finally:
+        _stop(stop, thread, server)
+    assert store.left == 1
+
+
+def test_a_collector_whose_token_goes_loses_its_lease_over_the_wire(tmp_path):
+    ns, endpoint = "t-gone", f"tcp/127.0.0.1:{free_tcp_port()}"
+    store, stop, server, thread = _serving(tmp_path, ns, endpoint, grace_s=0.3)
+    try:
+        client = open_session(ZenohOptions(connect=[endpoint], namespace=ns))
+        _token, incarnation = presence.claim(client, ns, "actor", "c0")
+        ask = encode("explorer.job_query", actor="c0", incarnation=incarnation)
+        (reply,) = list(client.get(keys.explorer_jobs(ns), payload=ask, timeout=8))
+        assert decode(reply.ok.payload, expect="explorer.job")["seed"] == 7
+        threading.Event().wait(2.0)
+        assert list(store.leases) == [7]  # alive: kept past the grace
+        client.close()  # the process is gone: so is its token
+        for _ in range(50):
+            if not store.leases:
+                break
+            threading.Event().wait(0.2)
+        assert not store.leases and store.stats()["released"] == 1
+    finally:
+        _stop(stop, thread, server)
+
+
+def test_a_shard_that_cannot_be_written_stops_the_serving_and_says_why(tmp_path, monkeypatch):
+    def full_disk(path, arrays):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(explorer_shards, "write_durably", full_disk)
+    ns, endpoint = "t-full", f"tcp/127.0.0.1:{free_tcp_port()}"
+    store, stop, server, thread = _serving(tmp_path, ns, endpoint)
+    try:
+        with open_session(ZenohOptions(connect=[endpoint], namespace=ns)) as client:
+            list(client.get(keys.explorer_shards(ns), payload=_shard(7, _samples(3)), timeout=3))
+        thread.join(timeout=5)
+        assert not thread.is_alive() and isinstance(store.failure, OSError)
+        assert store.left == 3  # not taken: the collector keeps it
+    finally:
+        _stop(stop, thread, server)
+
+
+def test_a_collector_waits_for_the_learner_then_delivers_a_real_episode(tmp_path, monkeypatch):
+    monkeypatch.setattr(explorer_collector, "PART_SAMPLES", 500)  # 1347 samples: three parts
     ns, endpoint = "t-collect", f"tcp/127.0.0.1:{free_tcp_port()}"
     store = _store(tmp_path, seeds=(1001,))
     stop, result = threading.Event(), {}
@@ -137,6 +247,32 @@ def test_a_collector_with_no_learner_gives_up_after_its_patience():
         pytest.raises(LearnerGone, match="no explorer learner answered"),
     ):
         Collector(session, ns, "c0", "inc1", patience=1.0).run(threading.Event())
+    # nothing listens there at all: the connect itself gives up
+    nowhere = ZenohOptions(connect=[f"tcp/127.0.0.1:{free_tcp_port()}"], namespace=ns)
+    with pytest.raises(LearnerGone, match="could not reach"):
+        run_collector(nowhere, "c0", threading.Event(), patience=1.5)
+
+
+def test_the_learners_refusal_ends_the_collector_with_its_reason():
+    ns, endpoint = "t-refuse", f"tcp/127.0.0.1:{free_tcp_port()}"
+    with open_session(ZenohOptions(listen=[endpoint], namespace=ns)) as server:
+        refuse = server.declare_queryable(
+            keys.explorer_jobs(ns), lambda q: q.reply_err(error_payload("not this run's flats"))
+        )
+        with (
+            open_session(ZenohOptions(connect=[endpoint], namespace=ns)) as client,
+            pytest.raises(CuriosityMapperError, match="not this run's flats"),
+        ):
+            Collector(client, ns, "c0", "inc1", patience=10.0).run(threading.Event())
+        refuse.undeclare()
+
+
+def test_listen_endpoints_are_checked_and_local_collectors_reach_them():
+    assert local_endpoint("tcp/0.0.0.0:7450") == "tcp/127.0.0.1:7450"
+    assert local_endpoint("tcp/192.168.1.10:7450") == "tcp/192.168.1.10:7450"
+    for bad in ("tcp/0.0.0.0", "0.0.0.0:7450", "tcp/host:0", "udp/host:7450"):
+        with pytest.raises(ConfigError, match="tcp/HOST:PORT"):
+            resolve("explorer", [f"run.listen={bad}"])
 
 
 @pytest.mark.parametrize(
@@ -145,6 +281,7 @@ def test_a_collector_with_no_learner_gives_up_after_its_patience():
         (("explorer-actor", "--patience", "0"), "--patience"),
         (("train-explorer", "--actors", "0"), "run.listen"),
         (("explorer-actor", "--id", "a b"), "bad actor id"),
+        (("train-explorer", "--listen", "tcp/0.0.0.0"), "tcp/HOST:PORT"),
     ],
 )
 def test_bad_collection_settings_are_refused(argv, says):
