@@ -25,5 +25,18 @@ services:
     <<: *role
     # each replica needs its own id: the hostname is unique per container
     entrypoint: ["sh", "-c", "exec curiosity-mapper actor --connect tcp/router:7447 --namespace lab1 --id $$(hostname) --world env1"]
+  # The learned explorer's training (off by default; --profile explorer):
+  # train-explorer is its learner and listens itself, the collectors connect
+  # to it. docker compose -f deploy/compose.yaml --profile explorer up --scale explorer-actor=4
+  explorer-learner:
+    <<: *role
+    profiles: ["explorer"]
+    entrypoint: ["sh", "-c", "exec curiosity-mapper train-explorer --config explorer --out /runs/explorer --actors 0 --listen tcp/0.0.0.0:7450 $$(test -f /runs/explorer/config.toml && echo --resume)"]
+    restart: "no"  # it ends when the explorer file is written
+    volumes: ["runs:/runs"]
+  explorer-actor:
+    <<: *role
+    profiles: ["explorer"]
+    entrypoint: ["sh", "-c", "exec curiosity-mapper explorer-actor --connect tcp/explorer-learner:7450 --namespace cm --id $$(hostname)"]
 volumes:
   runs: {}
