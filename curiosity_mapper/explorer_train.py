@@ -99,6 +99,11 @@ class ExplorerRunConfig:
     listen: list[str] = param(
         [], "endpoints the collection listens on (default: a free loopback port)", metavar="EP"
     )
+    connect: list[str] = param(
+        [], "a router the collection joins instead (collectors reach it there)", metavar="EP"
+    )
+    zenoh_config: str = param("", "the learner session's zenoh json5 file (a router's login)")
+    actor_zenoh_config: str = param("", "the local collectors' zenoh json5 file (their login)")
     namespace: str = param("cm", "the collection's key prefix")
     seed: int = param(0, "the run's seed: its training flats, the fit's initial weights and order")
     resume: bool = param(False, "keep what OUT holds (shards, the fit) and do what is left")
@@ -107,17 +112,25 @@ class ExplorerRunConfig:
         self.out = Path(self.out)
         if self.workers < 1 or self.actors < 0:
             raise ConfigError("run.workers must be >= 1 and run.actors >= 0")
-        if self.actors == 0 and not self.listen:
-            raise ConfigError("run.actors=0 needs run.listen: remote collectors must reach it")
+        if self.actors == 0 and not (self.listen or self.connect):
+            raise ConfigError(
+                "run.actors=0 needs run.listen or run.connect: remote collectors must reach it"
+            )
         from curiosity_mapper.common.keys import check_namespace
 
         check_namespace(self.namespace)
-        for endpoint in self.listen:
-            m = re.fullmatch(r"tcp/(\S+):(\d+)", endpoint)
-            if m is None or not 1 <= int(m.group(2)) <= 65535:
-                raise ConfigError(
-                    f"run.listen: {endpoint!r} is not tcp/HOST:PORT with a port in 1..65535"
-                )
+        for what, endpoints in (("listen", self.listen), ("connect", self.connect)):
+            for endpoint in endpoints:
+                m = re.fullmatch(r"(tcp|tls)/(\S+):(\d+)", endpoint)
+                if m is None or not 1 <= int(m.group(3)) <= 65535:
+                    raise ConfigError(
+                        f"run.{what}: {endpoint!r} is not tcp/HOST:PORT (or tls/) "
+                        "with a port in 1..65535"
+                    )
+        for what in ("zenoh_config", "actor_zenoh_config"):
+            path = getattr(self, what)
+            if path and not Path(path).is_file():
+                raise ConfigError(f"run.{what}: no such file {path!r}")
 
 
 @dataclass
@@ -202,12 +215,13 @@ LINGER_S = 3.0  # serving 'finished' this long after the last shard, for remote 
 
 
 def local_endpoint(listen: str) -> str:
-    """Where this machine's collectors reach a listened ``tcp/HOST:PORT``:
+    """Where this machine's collectors reach a listened ``PROTO/HOST:PORT``:
     the endpoint itself, or loopback for a wildcard host."""
-    host, port = listen[len("tcp/") :].rsplit(":", 1)
+    proto, rest = listen.split("/", 1)
+    host, port = rest.rsplit(":", 1)
     if host in ("0.0.0.0", "[::]", "::"):
         host = "127.0.0.1" if host == "0.0.0.0" else "[::1]"
-    return f"tcp/{host}:{port}"
+    return f"{proto}/{host}:{port}"
 
 
 def _stop_all(procs, timeout: float = 10.0) -> None:
@@ -233,8 +247,15 @@ def _collect_over_zenoh(cfg: ExplorerTrainConfig, store, log) -> dict:
     from curiosity_mapper.learner.explorer_shards import serve_shards
 
     r = cfg.run
-    listen = list(r.listen) or [f"tcp/127.0.0.1:{free_tcp_port()}"]
-    session = open_session(ZenohOptions(mode="peer", listen=listen, namespace=r.namespace))
+    listen = list(r.listen) or ([] if r.connect else [f"tcp/127.0.0.1:{free_tcp_port()}"])
+    zopts = ZenohOptions(
+        mode="client" if r.connect else "peer",
+        listen=listen,
+        connect=list(r.connect),
+        namespace=r.namespace,
+        config_file=r.zenoh_config,
+    )
+    session = open_session(zopts, connect_timeout=120.0)  # a router that is not up: say so
     stop = threading.Event()
     server = threading.Thread(
         target=serve_shards, args=(session, r.namespace, store, stop), daemon=True
@@ -245,15 +266,18 @@ def _collect_over_zenoh(cfg: ExplorerTrainConfig, store, log) -> dict:
     todo, t0 = store.left, time.time()
     log(
         f"[train-explorer] collecting {todo} episodes ({store.stats()['done']} already there) "
-        f"with {r.actors} local explorer-actor(s); the learner listens on {', '.join(listen)} "
-        f"(namespace {r.namespace})"
+        f"with {r.actors} local explorer-actor(s); the learner "
+        + (f"joined {', '.join(r.connect)}" if r.connect else f"listens on {', '.join(listen)}")
+        + f" (namespace {r.namespace})"
     )
+    reach = local_endpoint(listen[0]) if listen else r.connect[0]
+    login = ["--zenoh-config", r.actor_zenoh_config] if r.actor_zenoh_config else []
     procs: list[subprocess.Popen] = []
     try:
         for i in range(r.actors):
             argv = cli_argv(
-                "explorer-actor", "--connect", local_endpoint(listen[0]),
-                "--namespace", r.namespace, "--id", f"collector{i}",
+                "explorer-actor", "--connect", reach, "--namespace", r.namespace,
+                "--id", f"collector{i}", *login,
             )  # fmt: skip
             with open(logs / f"collector{i}.log", "ab") as f:
                 procs.append(subprocess.Popen(argv, stdout=f, stderr=subprocess.STDOUT))
@@ -269,7 +293,7 @@ def _collect_over_zenoh(cfg: ExplorerTrainConfig, store, log) -> dict:
                 rate = k / (time.time() - t0)
                 log(f"[train-explorer] collected {k}/{todo} ({rate:.2f} episodes/s)")
             if waiting and all(p.poll() is not None for p in waiting) and not store.finished():
-                if not r.listen:  # nobody else can join a loopback port
+                if not (r.listen or r.connect):  # nobody else can join a loopback port
                     tail = (logs / "collector0.log").read_text(errors="replace")[-1500:]
                     raise RunFailed(
                         f"every explorer-actor exited with {store.left} flats to go; "

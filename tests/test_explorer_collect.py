@@ -11,6 +11,7 @@ import threading
 
 import numpy as np
 import pytest
+import zenoh
 
 from curiosity_mapper.actors import explorer_collector
 from curiosity_mapper.actors.explorer_collector import (
@@ -270,6 +271,7 @@ def test_the_learners_refusal_ends_the_collector_with_its_reason():
 def test_listen_endpoints_are_checked_and_local_collectors_reach_them():
     assert local_endpoint("tcp/0.0.0.0:7450") == "tcp/127.0.0.1:7450"
     assert local_endpoint("tcp/192.168.1.10:7450") == "tcp/192.168.1.10:7450"
+    assert local_endpoint("tls/0.0.0.0:7450") == "tls/127.0.0.1:7450"
     for bad in ("tcp/0.0.0.0", "0.0.0.0:7450", "tcp/host:0", "udp/host:7450"):
         with pytest.raises(ConfigError, match="tcp/HOST:PORT"):
             resolve("explorer", [f"run.listen={bad}"])
@@ -282,8 +284,73 @@ def test_listen_endpoints_are_checked_and_local_collectors_reach_them():
         (("train-explorer", "--actors", "0"), "run.listen"),
         (("explorer-actor", "--id", "a b"), "bad actor id"),
         (("train-explorer", "--listen", "tcp/0.0.0.0"), "tcp/HOST:PORT"),
+        (("train-explorer", "--connect", "tcp/host:99999"), "tcp/HOST:PORT"),
+        (("train-explorer", "--zenoh-config", "no/such.json5"), "no such file"),
     ],
 )
 def test_bad_collection_settings_are_refused(argv, says):
     done = subprocess.run(cli_argv(*argv), capture_output=True, text=True, timeout=60)
     assert done.returncode == 2 and says in done.stderr, done.stderr
+
+
+def _login(tmp_path, user: str) -> str:
+    path = tmp_path / f"client-{user}.json5"
+    path.write_text(
+        '{ mode: "client", transport: { auth: { usrpwd: '
+        f'{{ user: "{user}", password: "change-me-{user}" }} }} }} }}'
+    )
+    return str(path)
+
+
+@pytest.mark.integration
+def test_through_an_access_controlled_router_only_collectors_get_flats(tmp_path):
+    # the shipped router-auth.json5 (namespace lab1): the learner login serves the
+    # explorer's keys, the actor login asks them, a monitor login gets nothing
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    router_conf = zenoh.Config.from_file("deploy/zenoh/router-auth.json5")
+    router_conf.insert_json5("mode", '"router"')
+    router_conf.insert_json5("listen/endpoints", f'["{endpoint}"]')
+    router_conf.insert_json5("scouting/multicast/enabled", "false")
+    store, stop = _store(tmp_path), threading.Event()
+
+    def session(user: str):
+        return open_session(
+            ZenohOptions(connect=[endpoint], namespace="lab1", config_file=_login(tmp_path, user))
+        )
+
+    with zenoh.open(router_conf), session("learner") as learner:
+        thread = threading.Thread(target=serve_shards, args=(learner, "lab1", store, stop))
+        thread.start()
+        try:
+            ask = encode("explorer.job_query", actor="m0", incarnation="1")
+            with session("monitor") as monitor:
+                got = list(monitor.get(keys.explorer_jobs("lab1"), payload=ask, timeout=2))
+                assert not [r for r in got if r.ok is not None]  # refused by the router
+            with session("actor") as actor:
+                (reply,) = list(actor.get(keys.explorer_jobs("lab1"), payload=ask, timeout=8))
+                assert decode(reply.ok.payload, expect="explorer.job")["seed"] == 7
+        finally:
+            stop.set()
+            thread.join(timeout=5)
+    assert list(store.leases) == [7]  # the monitor's ask leased nothing
+
+
+@pytest.mark.integration
+def test_train_explorer_collects_through_a_router_with_logins(tmp_path):
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    router_conf = zenoh.Config.from_file("deploy/zenoh/router-auth.json5")
+    router_conf.insert_json5("mode", '"router"')
+    router_conf.insert_json5("listen/endpoints", f'["{endpoint}"]')
+    router_conf.insert_json5("scouting/multicast/enabled", "false")
+    argv = cli_argv(
+        "train-explorer", "--out", str(tmp_path / "run"), "--connect", endpoint,
+        "--namespace", "lab1", "--zenoh-config", _login(tmp_path, "learner"),
+        "--actors", "1", "--actor-zenoh-config", "deploy/zenoh/client-actor.json5",
+        "--set", "data.flats=2", "--set", "model.epochs=1", "--set", "validation.flats=0",
+        "--set", "model.threads=1", "--json",
+    )  # fmt: skip
+    with zenoh.open(router_conf):
+        done = subprocess.run(argv, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "joined " + endpoint in done.stderr and "collected 2/2" in done.stderr
+    assert len(list((tmp_path / "run" / "data").glob("flat_*.npz"))) == 2

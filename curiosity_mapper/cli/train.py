@@ -153,6 +153,19 @@ def _add_train_explorer(p) -> None:
         metavar="ENDPOINT",
         help="where remote explorer-actors --connect, e.g. tcp/0.0.0.0:7450 (repeatable)",
     )
+    p.add_argument(
+        "--connect",
+        action="append",
+        metavar="ENDPOINT",
+        help="join this router instead; collectors --connect it too (repeatable)",
+    )
+    p.add_argument("--namespace", help="the collection's key prefix (default: cm)")
+    p.add_argument(
+        "--zenoh-config", metavar="FILE", help="the learner's zenoh json5 (a router's login)"
+    )
+    p.add_argument(
+        "--actor-zenoh-config", metavar="FILE", help="the local collectors' zenoh json5 (login)"
+    )
     _add_set(p, "override a key of the configuration (data.flats=20; repeatable)")
     add_json(p)
     p.set_defaults(handler=_run_train_explorer)
@@ -170,7 +183,14 @@ def _run_train_explorer(args) -> None:
         sets.append("run.resume=true")
     if args.actors is not None:
         sets.append(f"run.actors={args.actors}")
-    if args.listen:
-        sets.append("run.listen=" + ",".join(args.listen))
+    for key, value in (
+        ("listen", ",".join(args.listen or [])),
+        ("connect", ",".join(args.connect or [])),
+        ("namespace", args.namespace),
+        ("zenoh_config", args.zenoh_config),
+        ("actor_zenoh_config", args.actor_zenoh_config),
+    ):
+        if value:
+            sets.append(f"run.{key}={value}")
     cfg, name = resolve(args.config, sets)
     emit(train_explorer(cfg, name, log), args.json)
