@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import subprocess
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -156,6 +157,17 @@ def _serving(tmp_path, ns: str, endpoint: str, grace_s: float = 10.0, **kw):
     return store, stop, server, thread
 
 
+def _replies(session, key: str, payload: bytes, timeout: float = 8.0) -> list:
+    """The replies to one query, asked again while none came: a session that
+    has just connected may not have the route to a queryable yet."""
+    deadline = time.monotonic() + 15.0
+    while True:
+        replies = list(session.get(key, payload=payload, timeout=timeout))
+        if replies or time.monotonic() > deadline:
+            return replies
+        time.sleep(0.2)
+
+
 def _stop(stop, thread, server) -> None:
     stop.set()
     thread.join(timeout=5)
@@ -170,8 +182,10 @@ def test_each_query_gets_one_answer_at_once_not_at_its_timeout(tmp_path):
     try:
         with open_session(ZenohOptions(connect=[endpoint], namespace=ns)) as client:
             for payload in (_shard(7, _samples(3)), _shard(8, _samples(2), driver="open")):
-                replies = list(client.get(keys.explorer_shards(ns), payload=payload, timeout=8))
+                t0 = time.monotonic()
+                replies = _replies(client, keys.explorer_shards(ns), payload)
                 assert len(replies) == 1 and replies[0].ok is not None  # no Timeout error
+                assert time.monotonic() - t0 < 8.0  # answered, not timed out
                 assert decode(replies[0].ok.payload, expect="explorer.shard_ack")["stored"]
     finally:
         _stop(stop, thread, server)
@@ -185,7 +199,7 @@ def test_a_collector_whose_token_goes_loses_its_lease_over_the_wire(tmp_path):
         client = open_session(ZenohOptions(connect=[endpoint], namespace=ns))
         _token, incarnation = presence.claim(client, ns, "actor", "c0")
         ask = encode("explorer.job_query", actor="c0", incarnation=incarnation)
-        (reply,) = list(client.get(keys.explorer_jobs(ns), payload=ask, timeout=8))
+        (reply,) = _replies(client, keys.explorer_jobs(ns), ask)
         assert decode(reply.ok.payload, expect="explorer.job")["seed"] == 7
         threading.Event().wait(2.0)
         assert list(store.leases) == [7]  # alive: kept past the grace
@@ -208,7 +222,12 @@ def test_a_shard_that_cannot_be_written_stops_the_serving_and_says_why(tmp_path,
     store, stop, server, thread = _serving(tmp_path, ns, endpoint)
     try:
         with open_session(ZenohOptions(connect=[endpoint], namespace=ns)) as client:
-            list(client.get(keys.explorer_shards(ns), payload=_shard(7, _samples(3)), timeout=3))
+            deadline = time.monotonic() + 15.0  # asked again until it reached the server
+            while thread.is_alive() and time.monotonic() < deadline:
+                list(
+                    client.get(keys.explorer_shards(ns), payload=_shard(7, _samples(3)), timeout=2)
+                )
+                thread.join(timeout=0.5)
         thread.join(timeout=5)
         assert not thread.is_alive() and isinstance(store.failure, OSError)
         assert store.left == 3  # not taken: the collector keeps it
@@ -322,17 +341,20 @@ def test_through_an_access_controlled_router_only_collectors_get_flats(tmp_path)
         thread = threading.Thread(target=serve_shards, args=(learner, "lab1", store, stop))
         thread.start()
         try:
-            ask = encode("explorer.job_query", actor="m0", incarnation="1")
-            with session("monitor") as monitor:
-                got = list(monitor.get(keys.explorer_jobs("lab1"), payload=ask, timeout=2))
-                assert not [r for r in got if r.ok is not None]  # refused by the router
-            with session("actor") as actor:
-                (reply,) = list(actor.get(keys.explorer_jobs("lab1"), payload=ask, timeout=8))
+            with session("actor") as actor, session("monitor") as monitor:
+                ask = encode("explorer.job_query", actor="a0", incarnation="1")
+                (reply,) = _replies(actor, keys.explorer_jobs("lab1"), ask)
                 assert decode(reply.ok.payload, expect="explorer.job")["seed"] == 7
+                # the router has the learner's queryable now (the actor's ask went
+                # through it): what stops the monitor's is the access control
+                ask = encode("explorer.job_query", actor="m0", incarnation="1")
+                for _ in range(3):
+                    got = list(monitor.get(keys.explorer_jobs("lab1"), payload=ask, timeout=2))
+                    assert not [r for r in got if r.ok is not None]
         finally:
             stop.set()
             thread.join(timeout=5)
-    assert list(store.leases) == [7]  # the monitor's ask leased nothing
+    assert list(store.leases) == [7]  # the monitor's asks leased nothing
 
 
 @pytest.mark.integration
