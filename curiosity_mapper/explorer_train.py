@@ -112,6 +112,11 @@ class ExplorerRunConfig:
         self.out = Path(self.out)
         if self.workers < 1 or self.actors < 0:
             raise ConfigError("run.workers must be >= 1 and run.actors >= 0")
+        if self.listen and self.connect:
+            raise ConfigError(
+                "run.listen and run.connect together: a router's client cannot be reached "
+                "by other clients; collectors --connect the router instead"
+            )
         if self.actors == 0 and not (self.listen or self.connect):
             raise ConfigError(
                 "run.actors=0 needs run.listen or run.connect: remote collectors must reach it"
@@ -212,6 +217,7 @@ def collect(cfg: ExplorerTrainConfig, log) -> dict:
 
 
 LINGER_S = 3.0  # serving 'finished' this long after the last shard, for remote collectors
+CONNECT_TIMEOUT_S = 120.0  # the learner's wait for the router it --connects
 
 
 def local_endpoint(listen: str) -> str:
@@ -241,9 +247,16 @@ def _stop_all(procs, timeout: float = 10.0) -> None:
 def _collect_over_zenoh(cfg: ExplorerTrainConfig, store, log) -> dict:
     import threading
 
+    import zenoh
+
     from curiosity_mapper.cli.base import cli_argv
     from curiosity_mapper.common.errors import RunFailed
-    from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port, open_session
+    from curiosity_mapper.common.transport import (
+        ZenohOptions,
+        free_tcp_port,
+        login_name,
+        open_session,
+    )
     from curiosity_mapper.learner.explorer_shards import serve_shards
 
     r = cfg.run
@@ -255,7 +268,15 @@ def _collect_over_zenoh(cfg: ExplorerTrainConfig, store, log) -> dict:
         namespace=r.namespace,
         config_file=r.zenoh_config,
     )
-    session = open_session(zopts, connect_timeout=120.0)  # a router that is not up: say so
+    try:
+        session = open_session(zopts, connect_timeout=CONNECT_TIMEOUT_S)
+    except zenoh.ZError as exc:  # a router that is not up, or that refused the login
+        user = login_name(zopts)
+        hint = f" (or it refused the login '{user}' of {r.zenoh_config})" if user else ""
+        raise RunFailed(
+            f"the explorer learner could not join {', '.join(r.connect)} in "
+            f"{CONNECT_TIMEOUT_S:.0f} s: {exc}{hint}"
+        ) from None
     stop = threading.Event()
     server = threading.Thread(
         target=serve_shards, args=(session, r.namespace, store, stop), daemon=True
@@ -293,17 +314,21 @@ def _collect_over_zenoh(cfg: ExplorerTrainConfig, store, log) -> dict:
                 rate = k / (time.time() - t0)
                 log(f"[train-explorer] collected {k}/{todo} ({rate:.2f} episodes/s)")
             if waiting and all(p.poll() is not None for p in waiting) and not store.finished():
-                if not (r.listen or r.connect):  # nobody else can join a loopback port
+                failed = any(p.returncode != 0 for p in waiting)
+                if failed or not (r.listen or r.connect):  # or nobody else can join
                     tail = (logs / "collector0.log").read_text(errors="replace")[-1500:]
                     raise RunFailed(
-                        f"every explorer-actor exited with {store.left} flats to go; "
+                        f"every local explorer-actor exited with {store.left} flats to go; "
                         f"collector0's log ends:\n{tail}"
                     )
                 waiting = []
                 log("[train-explorer] the local collectors are gone; waiting for remote ones")
         done_at = time.time()
-        for p in procs:  # told 'finished' at their next ask
-            p.wait(timeout=60)
+        for p in procs:  # told 'finished' at their next ask; one still driving a flat
+            try:  # that another finished is left to _stop_all
+                p.wait(timeout=max(done_at + 60 - time.time(), 0.1))
+            except subprocess.TimeoutExpired:
+                break
         time.sleep(max(LINGER_S - (time.time() - done_at), 0.0))
     finally:
         _stop_all(procs)

@@ -194,7 +194,7 @@ class ShardStore:
         last part is in; call :meth:`check` first."""
         with self._lock:
             if seed in self.done:
-                self.duplicates += part == parts - 1  # a whole copy counted once
+                self.duplicates += part == 0  # a copy stops at its first part's stored ack
                 return True, [], 0, True
             pending = self.pending.get(seed)
             if pending is None or pending.parts != parts:

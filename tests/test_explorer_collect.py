@@ -305,6 +305,10 @@ def test_listen_endpoints_are_checked_and_local_collectors_reach_them():
         (("train-explorer", "--listen", "tcp/0.0.0.0"), "tcp/HOST:PORT"),
         (("train-explorer", "--connect", "tcp/host:99999"), "tcp/HOST:PORT"),
         (("train-explorer", "--zenoh-config", "no/such.json5"), "no such file"),
+        (
+            ("train-explorer", "--listen", "tcp/127.0.0.1:7450", "--connect", "tcp/r:7447"),
+            "together",
+        ),
     ],
 )
 def test_bad_collection_settings_are_refused(argv, says):
@@ -376,3 +380,65 @@ def test_train_explorer_collects_through_a_router_with_logins(tmp_path):
     assert done.returncode == 0, done.stderr
     assert "joined " + endpoint in done.stderr and "collected 2/2" in done.stderr
     assert len(list((tmp_path / "run" / "data").glob("flat_*.npz"))) == 2
+
+
+def test_a_run_whose_local_collectors_all_fail_stops_with_their_log(tmp_path):
+    broken = tmp_path / "broken.json5"
+    broken.write_text("{ mode: 42 }")  # the collectors cannot even open a session
+    argv = cli_argv(
+        "train-explorer", "--out", str(tmp_path / "run"), "--actors", "1",
+        "--listen", f"tcp/127.0.0.1:{free_tcp_port()}", "--actor-zenoh-config", str(broken),
+        "--set", "data.flats=2", "--set", "validation.flats=0",
+    )  # fmt: skip
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=120)
+    assert done.returncode != 0 and "every local explorer-actor exited" in done.stderr
+    assert "collector0's log ends" in done.stderr, done.stderr
+
+
+def test_a_router_that_is_not_up_is_said_not_a_traceback(tmp_path, monkeypatch):
+    from curiosity_mapper import explorer_train
+    from curiosity_mapper.common.errors import RunFailed
+
+    monkeypatch.setattr(explorer_train, "CONNECT_TIMEOUT_S", 1.5)
+    nowhere = f"tcp/127.0.0.1:{free_tcp_port()}"
+    cfg, _ = resolve(
+        "explorer",
+        [f"run.out={tmp_path / 'run'}", f"run.connect={nowhere}", "run.actors=0", "data.flats=2"],
+    )
+    with pytest.raises(RunFailed, match=f"could not join {nowhere} in 2 s"):
+        explorer_train.collect(cfg, lambda line: None)
+
+
+class _Answers:
+    """A learner that answers each shard part from a script of acks."""
+
+    def __init__(self, acks) -> None:
+        self.acks, self.sent = list(acks), []
+
+    def __call__(self, key, payload, timeout, stop, expect):
+        msg = decode(payload, expect="explorer.shard")
+        self.sent.append(msg["part"])
+        return decode(self.acks.pop(0), expect=expect)
+
+
+def _ack(stored: bool, missing=()) -> bytes:
+    return encode(
+        "explorer.shard_ack", seed=7, stored=stored, missing=list(missing),
+        samples=0, duplicate=False, left=1,
+    )  # fmt: skip
+
+
+def test_a_collector_sends_again_the_parts_a_restarted_learner_lacks(monkeypatch):
+    monkeypatch.setattr(explorer_collector, "PART_SAMPLES", 2)
+    collector = Collector(None, "ns", "c0", "inc1", patience=5.0)
+    job = {"seed": 7, "driver": "oracle", **SETTINGS}
+    # parts 0, 1, 2; the learner restarted after part 0: it asks for 0 again
+    learner = _Answers([_ack(False, [1, 2]), _ack(False, [0, 2]), _ack(False, [0]), _ack(True)])
+    monkeypatch.setattr(collector, "_ask", learner)
+    assert collector._deliver(job, _samples(5), threading.Event())["stored"]
+    assert learner.sent == [0, 1, 2, 0]
+    # a learner that never stores it: the collector stops with the reason
+    never = _Answers([_ack(False, [0, 1, 2])] * 9)
+    monkeypatch.setattr(collector, "_ask", never)
+    with pytest.raises(CuriosityMapperError, match="never stored"):
+        collector._deliver(job, _samples(5), threading.Event())
