@@ -32,9 +32,13 @@ class IdTaken(ConfigError):
     """Another live process holds this role and id."""
 
 
+def host_name() -> str:
+    """This machine's name as a key segment (at most 40 characters)."""
+    return re.sub(r"[^A-Za-z0-9_.\-]", "-", socket.gethostname())[:40] or "host"
+
+
 def new_incarnation() -> str:
-    host = re.sub(r"[^A-Za-z0-9_.\-]", "-", socket.gethostname())[:40] or "host"
-    return f"{int(time.time() * 1000)}-{host}-{os.getpid()}"
+    return f"{int(time.time() * 1000)}-{host_name()}-{os.getpid()}"
 
 
 def describe(incarnation: str) -> str:

@@ -7,7 +7,9 @@ import contextlib
 import logging
 import os
 import signal
+import subprocess
 import threading
+import time
 from collections.abc import Callable, Iterator
 from typing import TypeVar
 
@@ -78,3 +80,18 @@ def run_role(body: Callable[[threading.Event], T]) -> T:
     stop = threading.Event()
     stop_on_signals(stop)
     return body(stop)
+
+
+def stop_processes(procs, timeout: float) -> None:
+    """SIGTERM every process of ``procs`` still running, then wait for them
+    all, ``timeout`` seconds in total; kill what outlives it."""
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGTERM)
+    deadline = time.monotonic() + timeout
+    for p in procs:
+        try:
+            p.wait(timeout=max(deadline - time.monotonic(), 0.1))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()

@@ -230,20 +230,6 @@ def local_endpoint(listen: str) -> str:
     return f"{proto}/{host}:{port}"
 
 
-def _stop_all(procs, timeout: float = 10.0) -> None:
-    """Terminate every process still running, then wait; kill what is left."""
-    for p in procs:
-        if p.poll() is None:
-            p.terminate()
-    deadline = time.time() + timeout
-    for p in procs:
-        try:
-            p.wait(timeout=max(deadline - time.time(), 0.1))
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
-
-
 def _collect_over_zenoh(cfg: ExplorerTrainConfig, store, log) -> dict:
     import threading
 
@@ -251,6 +237,7 @@ def _collect_over_zenoh(cfg: ExplorerTrainConfig, store, log) -> dict:
 
     from curiosity_mapper.cli.base import cli_argv
     from curiosity_mapper.common.errors import RunFailed
+    from curiosity_mapper.common.process import stop_processes
     from curiosity_mapper.common.transport import (
         ZenohOptions,
         free_tcp_port,
@@ -325,13 +312,13 @@ def _collect_over_zenoh(cfg: ExplorerTrainConfig, store, log) -> dict:
                 log("[train-explorer] the local collectors are gone; waiting for remote ones")
         done_at = time.time()
         for p in procs:  # told 'finished' at their next ask; one still driving a flat
-            try:  # that another finished is left to _stop_all
+            try:  # that another finished is stopped below
                 p.wait(timeout=max(done_at + 60 - time.time(), 0.1))
             except subprocess.TimeoutExpired:
                 break
         time.sleep(max(LINGER_S - (time.time() - done_at), 0.0))
     finally:
-        _stop_all(procs)
+        stop_processes(procs, timeout=10.0)
         stop.set()
         server.join(timeout=5)
         session.close()

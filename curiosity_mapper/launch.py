@@ -17,7 +17,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import signal
 import subprocess
 import sys
 import tempfile
@@ -30,7 +29,7 @@ from curiosity_mapper.common import keys
 from curiosity_mapper.common.codec import CodecError, decode
 from curiosity_mapper.common.config import to_dict
 from curiosity_mapper.common.files import atomic_write_text
-from curiosity_mapper.common.process import signals_set
+from curiosity_mapper.common.process import signals_set, stop_processes
 from curiosity_mapper.common.runs import run_on_record, set_aside
 from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port, open_session
 from curiosity_mapper.run_config import TrainConfig, as_dict, as_toml
@@ -303,17 +302,7 @@ class Launcher:
         outlives ``timeout`` is killed."""
         actors = [n for n in self.procs if n.startswith("actor")]
         for stage in (actors, ["learner"], ["slam"], ["router"]):
-            live = [self.procs[n] for n in stage if n in self.procs]
-            live = [p for p in live if p.poll() is None]
-            for p in live:
-                p.send_signal(signal.SIGTERM)
-            deadline = time.monotonic() + timeout
-            for p in live:
-                try:
-                    p.wait(timeout=max(deadline - time.monotonic(), 0.1))
-                except subprocess.TimeoutExpired:
-                    p.kill()
-                    p.wait()
+            stop_processes([self.procs[n] for n in stage if n in self.procs], timeout)
 
     def summary(self) -> dict:
         path = self.out / "summary.json"

@@ -325,15 +325,21 @@ def _login(tmp_path, user: str) -> str:
     return str(path)
 
 
+def _auth_router(endpoint: str) -> zenoh.Config:
+    """The shipped access-controlled router (namespace lab1) on ``endpoint``."""
+    conf = zenoh.Config.from_file("deploy/zenoh/router-auth.json5")
+    conf.insert_json5("mode", '"router"')
+    conf.insert_json5("listen/endpoints", f'["{endpoint}"]')
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    return conf
+
+
 @pytest.mark.integration
 def test_through_an_access_controlled_router_only_collectors_get_flats(tmp_path):
     # the shipped router-auth.json5 (namespace lab1): the learner login serves the
     # explorer's keys, the actor login asks them, a monitor login gets nothing
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
-    router_conf = zenoh.Config.from_file("deploy/zenoh/router-auth.json5")
-    router_conf.insert_json5("mode", '"router"')
-    router_conf.insert_json5("listen/endpoints", f'["{endpoint}"]')
-    router_conf.insert_json5("scouting/multicast/enabled", "false")
+    router_conf = _auth_router(endpoint)
     store, stop = _store(tmp_path), threading.Event()
 
     def session(user: str):
@@ -364,10 +370,7 @@ def test_through_an_access_controlled_router_only_collectors_get_flats(tmp_path)
 @pytest.mark.integration
 def test_train_explorer_collects_through_a_router_with_logins(tmp_path):
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
-    router_conf = zenoh.Config.from_file("deploy/zenoh/router-auth.json5")
-    router_conf.insert_json5("mode", '"router"')
-    router_conf.insert_json5("listen/endpoints", f'["{endpoint}"]')
-    router_conf.insert_json5("scouting/multicast/enabled", "false")
+    router_conf = _auth_router(endpoint)
     argv = cli_argv(
         "train-explorer", "--out", str(tmp_path / "run"), "--connect", endpoint,
         "--namespace", "lab1", "--zenoh-config", _login(tmp_path, "learner"),

@@ -255,14 +255,13 @@ def _add_explorer_actor(p: argparse.ArgumentParser) -> None:
 
 def _run_explorer_actor(args) -> None:
     import os
-    import socket
 
     from curiosity_mapper.actors.explorer_collector import run_collector
     from curiosity_mapper.common.keys import check_id
+    from curiosity_mapper.common.presence import host_name
     from curiosity_mapper.common.process import run_role
 
-    host = "".join(c if c.isalnum() or c in "_.-" else "-" for c in socket.gethostname())
-    ident = check_id(args.actor_id or f"collector-{host}-{os.getpid()}", "actor id")
+    ident = check_id(args.actor_id or f"collector-{host_name()}-{os.getpid()}", "actor id")
     if args.patience <= 0:
         raise ConfigError("--patience must be > 0")
     zopts = options_from_args(args)
