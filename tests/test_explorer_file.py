@@ -146,6 +146,11 @@ def test_the_file_round_trips_and_refuses_what_is_not_one(tmp_path):
     torch.save(blob, tmp_path / "features.pt")
     with pytest.raises(PolicyFileError, match="trained on the features"):
         load_explorer(tmp_path / "features.pt")
+    blob["meta"]["features"] = list(FEATURES)
+    del blob["meta"]["rule"]["keep_m"]  # a format 3 file from before the tour kept its goal
+    torch.save(blob, tmp_path / "no_keep.pt")
+    with pytest.raises(PolicyFileError, match="keep_m.*train it again"):
+        load_explorer(tmp_path / "no_keep.pt")
     blob["format"] = "curiosity-mapper-explorer/1"
     torch.save(blob, tmp_path / "old.pt")
     with pytest.raises(PolicyFileError, match="this version reads"):

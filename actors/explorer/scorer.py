@@ -5,8 +5,8 @@ holds the :class:`~.region.RegionNet`'s weights and size, the rule's
 settings (``decay``, ``threshold``, ``tour``, ``keep_m``, ``tiny``), the features it was trained
 on, the chooser's configuration and whatever the training adds to ``meta``
 (the configuration it was trained from, its data and its measurements).
-:func:`load_explorer` refuses a file of another format or whose features are
-not this version's. Format 3 added the rule's ``tour`` and ``keep_m`` and a model that
+:func:`load_explorer` refuses a file of another format or whose features or
+rule keys are not this version's. Format 3 added the rule's ``tour`` and ``keep_m`` and a model that
 does not see which goal is being driven to; format 2 files are refused.
 """
 
@@ -97,10 +97,16 @@ def load_explorer(path: str | Path) -> tuple[RegionRule, dict]:
             f"{path}: trained on the features {meta.get('features')}, this version computes "
             f"{list(FEATURES)}"
         )
+    rule = meta.get("rule")
+    if not isinstance(rule, dict) or set(rule) != set(RULE_KEYS):
+        got = sorted(rule) if isinstance(rule, dict) else rule
+        raise PolicyFileError(
+            f"{path}: its rule has {got}, this version reads {list(RULE_KEYS)} "
+            "(train it again: curiosity-mapper train-explorer --config explorer)"
+        )
     net = RegionNet(int(meta["hidden"]))
     net.load_state_dict(blob["region"])
     net.eval()
-    rule = meta["rule"]
     return RegionRule(
-        net, rule["decay"], rule["threshold"], int(rule["tour"]), rule.get("keep_m", 0.0)
+        net, rule["decay"], rule["threshold"], int(rule["tour"]), rule["keep_m"]
     ), meta
