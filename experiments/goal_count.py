@@ -1,0 +1,120 @@
+"""What a goal that counts only the map's own footprint would change: one
+run per world and policy under the RBPF with the goal out of the way (1.0),
+the explored stop 30 and 500 actions, and per action three counts of the
+RBPF's best map against the world's footprint size:
+
+- ``rbpf``: its known cells anywhere (what the protocol's 0.99 goal reads);
+- ``own``: its own footprint, the free cells 4-connected to the robot's
+  estimated cell and the known non-free cells 8-touching them (the
+  contract's footprint, taken on the map instead of the world);
+- ``true``: its known cells inside the world's footprint (what compare reports).
+
+For each goal (``rbpf`` >= 0.99, ``own`` >= 0.99) the run is cut where the
+goal is first met (or where it ended), and the line gives the true
+completeness and the path there. One JSON line per run, then the means.
+
+    python experiments/goal_count.py info-gain,results/policies/explorer.pt flat:validation:20
+
+Validation worlds only (it refuses env2, env3 and test or final flats).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+from scipy import ndimage
+
+from curiosity_mapper.actors.env import EnvConfig
+from curiosity_mapper.common.catalog import expand_worlds
+from curiosity_mapper.common.occupancy import aligned_masks
+from curiosity_mapper.evaluate import make_policy
+from curiosity_mapper.validate import check_validation_only
+from curiosity_mapper.wiring import make_env
+
+GOAL = 0.99
+KEYS = ("true", "path_m")
+FOUR = ndimage.generate_binary_structure(2, 1)
+
+
+def own_footprint_cells(grid, pose) -> int:
+    """Cells of the map's own footprint seen from ``pose`` (x, y)."""
+    known = grid.visits > 0
+    free = known & ~grid.occupied()
+    h, w = free.shape
+    ix = int(np.floor((pose[0] - grid.origin[0]) / grid.resolution))
+    iy = int(np.floor((pose[1] - grid.origin[1]) / grid.resolution))
+    if not (0 <= iy < h and 0 <= ix < w) or not free[iy, ix]:
+        return 0
+    labels, _ = ndimage.label(free, structure=FOUR)
+    reach = labels == labels[iy, ix]
+    touching = ndimage.binary_dilation(reach, structure=np.ones((3, 3), bool)) & known & ~free
+    return int(reach.sum() + touching.sum())
+
+
+def counts(env) -> tuple[float, float, float]:
+    grid = env.pose_source.map()
+    fp = env.world.footprint(env.start_index)
+    n = fp.sum()
+    known, _ = aligned_masks(env.world, grid)
+    own = own_footprint_cells(grid, env.estimates[-1])
+    return float((grid.visits > 0).sum() / n), own / n, float((known & fp).sum() / n)
+
+
+def cut(rows: list, column: int) -> dict:
+    """The run cut at the first row whose ``column`` reaches the goal."""
+    at = next((i for i, r in enumerate(rows) if r[column] >= GOAL), len(rows) - 1)
+    return {"true": round(rows[at][3], 4), "path_m": round(rows[at][0], 2), "actions": at}
+
+
+def run(spec: str, world: str) -> dict:
+    cfg = EnvConfig(
+        world=world, pose_source="rbpf", completeness_goal=1.0, explored_stop=30, max_actions=500
+    )
+    env = make_env(cfg)
+    policy = make_policy(spec, env, 0)
+    obs, info = env.reset(seed=0, options={"start": 0})
+    policy.reset()
+    rows = [(0.0, *counts(env))]
+    done = False
+    while not done:
+        obs, _, terminated, truncated, info = env.step(policy(obs))
+        rows.append((env.length, *counts(env)))
+        done = terminated or truncated
+    env.close()
+    return {
+        "policy": spec,
+        "world": world,
+        "crashed": bool(info["crashed"]),
+        "rbpf_goal": cut(rows, 1),
+        "own_goal": cut(rows, 2),
+        "end": {"true": round(rows[-1][3], 4), "path_m": round(rows[-1][0], 2)},
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("policies", help="comma list: planner names or policy files")
+    ap.add_argument("worlds", help="comma list of validation worlds")
+    args = ap.parse_args()
+    worlds = expand_worlds(args.worlds)
+    check_validation_only(worlds)
+    rows = []
+    for world in worlds:
+        for spec in args.policies.split(","):
+            rows.append(run(spec, world))
+            print(json.dumps(rows[-1]), flush=True)
+    for spec in args.policies.split(","):
+        mine = [r for r in rows if r["policy"] == spec]
+        means = {
+            goal: {
+                k: round(float(np.mean([r[goal][k] for r in mine])), 4) for k in ("true", "path_m")
+            }
+            for goal in ("rbpf_goal", "own_goal", "end")
+        }
+        print(json.dumps({"policy": spec, "runs": len(mine), **means}))
+
+
+if __name__ == "__main__":
+    main()
