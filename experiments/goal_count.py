@@ -68,13 +68,13 @@ def cut(rows: list, column: int) -> dict:
     return {"true": round(rows[at][3], 4), "path_m": round(rows[at][0], 2), "actions": at}
 
 
-def run(spec: str, world: str) -> dict:
+def run(spec: str, world: str, start: int) -> dict:
     cfg = EnvConfig(
         world=world, pose_source="rbpf", completeness_goal=1.0, explored_stop=30, max_actions=500
     )
     env = make_env(cfg)
-    policy = make_policy(spec, env, 0)
-    obs, info = env.reset(seed=0, options={"start": 0})
+    policy = make_policy(spec, env, 1000 * start)
+    obs, info = env.reset(seed=1000 * start, options={"start": start})
     policy.reset()
     rows = [(0.0, *counts(env))]
     done = False
@@ -86,6 +86,7 @@ def run(spec: str, world: str) -> dict:
     return {
         "policy": spec,
         "world": world,
+        "start": start,
         "crashed": bool(info["crashed"]),
         "rbpf_goal": cut(rows, 1),
         "own_goal": cut(rows, 2),
@@ -97,14 +98,16 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("policies", help="comma list: planner names or policy files")
     ap.add_argument("worlds", help="comma list of validation worlds")
+    ap.add_argument("--starts", type=int, default=1, help="the first K starts of each world")
     args = ap.parse_args()
     worlds = expand_worlds(args.worlds)
     check_validation_only(worlds)
     rows = []
     for world in worlds:
-        for spec in args.policies.split(","):
-            rows.append(run(spec, world))
-            print(json.dumps(rows[-1]), flush=True)
+        for start in range(args.starts):
+            for spec in args.policies.split(","):
+                rows.append(run(spec, world, start))
+                print(json.dumps(rows[-1]), flush=True)
     for spec in args.policies.split(","):
         mine = [r for r in rows if r["policy"] == spec]
         means = {
