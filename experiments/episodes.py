@@ -7,19 +7,32 @@ from __future__ import annotations
 import numpy as np
 
 
-def drive(env, policy, start: int = 0, seed: int = 0, mark: float = 0.95, until_finished=True):
+def drive(
+    env,
+    policy,
+    start: int = 0,
+    seed: int = 0,
+    mark: float = 0.95,
+    until_finished=True,
+    each_step=None,
+):
     """One run of ``policy`` on ``env`` from ``start``: the last info and the
     true path (m) when completeness first reached ``mark`` (None: never).
     ``until_finished``: a policy's own ``finished`` also ends the run (else it
-    stands still until the env's stopping rule does)."""
+    stands still until the env's stopping rule does). ``each_step(env)`` is
+    called after the reset and after every action."""
     obs, info = env.reset(seed=seed, options={"start": start})
     policy.reset()
+    if each_step is not None:
+        each_step(env)
     done, to_mark = False, None
     while not done:
         action = policy(obs)
         if until_finished and policy.finished:
             break
         obs, _, terminated, truncated, info = env.step(action)
+        if each_step is not None:
+            each_step(env)
         done = terminated or truncated
         if to_mark is None and info["completeness"] >= mark:
             to_mark = float(info["trajectory_length"])

@@ -22,18 +22,20 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
+from pathlib import Path
 
 import numpy as np
 from scipy import ndimage
 
-from curiosity_mapper.actors.env import EnvConfig
 from curiosity_mapper.common.catalog import expand_worlds
-from curiosity_mapper.common.occupancy import aligned_masks
 from curiosity_mapper.evaluate import make_policy
 from curiosity_mapper.validate import check_validation_only
-from curiosity_mapper.wiring import make_env
 
-GOAL = 0.99
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from episodes import drive  # noqa: E402
+from stop_gap import GOAL, print_runs, protocol_env, shares  # noqa: E402
+
 KEYS = ("true", "path_m")
 FOUR = ndimage.generate_binary_structure(2, 1)
 
@@ -55,11 +57,9 @@ def own_footprint_cells(grid, pose) -> int:
 
 def counts(env) -> tuple[float, float, float]:
     grid = env.pose_source.map()
-    fp = env.world.footprint(env.start_index)
-    n = fp.sum()
-    known, _ = aligned_masks(env.world, grid)
+    split = shares(env.world, grid, env.start_index)
     own = own_footprint_cells(grid, env.estimates[-1])
-    return float((grid.visits > 0).sum() / n), own / n, float((known & fp).sum() / n)
+    return split["estimate"], own / env.world.footprint_cells(env.start_index), split["true"]
 
 
 def cut(rows: list, column: int) -> dict:
@@ -69,19 +69,14 @@ def cut(rows: list, column: int) -> dict:
 
 
 def run(spec: str, world: str, start: int) -> dict:
-    cfg = EnvConfig(
-        world=world, pose_source="rbpf", completeness_goal=1.0, explored_stop=30, max_actions=500
-    )
-    env = make_env(cfg)
-    policy = make_policy(spec, env, 1000 * start)
-    obs, info = env.reset(seed=1000 * start, options={"start": start})
-    policy.reset()
-    rows = [(0.0, *counts(env))]
-    done = False
-    while not done:
-        obs, _, terminated, truncated, info = env.step(policy(obs))
+    env = protocol_env(world, goal=1.0)
+    rows = []
+
+    def record(env) -> None:
         rows.append((env.length, *counts(env)))
-        done = terminated or truncated
+
+    policy = make_policy(spec, env, 1000 * start)
+    info, _ = drive(env, policy, start, 1000 * start, until_finished=False, each_step=record)
     env.close()
     return {
         "policy": spec,
@@ -102,12 +97,7 @@ def main() -> None:
     args = ap.parse_args()
     worlds = expand_worlds(args.worlds)
     check_validation_only(worlds)
-    rows = []
-    for world in worlds:
-        for start in range(args.starts):
-            for spec in args.policies.split(","):
-                rows.append(run(spec, world, start))
-                print(json.dumps(rows[-1]), flush=True)
+    rows = print_runs(worlds, args.starts, args.policies.split(","), run)
     for spec in args.policies.split(","):
         mine = [r for r in rows if r["policy"] == spec]
         means = {

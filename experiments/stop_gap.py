@@ -29,6 +29,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -40,14 +42,46 @@ from curiosity_mapper.evaluate import make_policy
 from curiosity_mapper.validate import check_validation_only
 from curiosity_mapper.wiring import make_env
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from episodes import drive  # noqa: E402
+
+GOAL = 0.99  # the compare protocol's
+
+
+def protocol_env(world: str, goal: float = GOAL):
+    """The compare protocol's env on ``world``: RBPF poses, explored stop 30,
+    500 actions, and ``goal``."""
+    return make_env(
+        EnvConfig(
+            world=world,
+            pose_source="rbpf",
+            completeness_goal=goal,
+            explored_stop=30,
+            max_actions=500,
+        )
+    )
+
+
+def print_runs(worlds: list[str], starts: int, specs: list[str], run) -> list[dict]:
+    """``run(spec, world, start)`` for every world, start and spec, each row
+    printed as one JSON line when it ends."""
+    rows = []
+    for world in worlds:
+        for start in range(starts):
+            for spec in specs:
+                rows.append(run(spec, world, start))
+                print(json.dumps(rows[-1]), flush=True)
+    return rows
+
 
 def shares(world, grid, start: int) -> dict:
     fp = world.footprint(start)
     n = fp.sum()
     known, _ = aligned_masks(world, grid)
-    beyond = int((grid.visits > 0).sum()) - int(known.sum())  # outside the world's extent
+    anywhere = int((grid.visits > 0).sum())
+    beyond = anywhere - int(known.sum())  # outside the world's extent
     return {
-        "estimate": float((grid.visits > 0).sum() / n),
+        "estimate": float(anywhere / n),
         "true": float((known & fp).sum() / n),
         "outside_occupied": float((known & ~fp & (world.cells == OCCUPIED)).sum() / n),
         "outside_free": float((known & ~fp & (world.cells == FREE)).sum() / n),
@@ -67,28 +101,19 @@ def replay_at_truth(env, trajectory, scans) -> OccupancyGrid:
 
 
 def run(policy_file: str, world: str, start: int) -> dict:
-    cfg = EnvConfig(
-        world=world,
-        pose_source="rbpf",
-        completeness_goal=0.99,
-        explored_stop=30,
-        max_actions=500,
-    )
-    env = make_env(cfg)
-    policy = make_policy(policy_file, env, 1000 * start)
-    obs, info = env.reset(seed=1000 * start, options={"start": start})
-    policy.reset()
-    poses, scans = [env.sim.pose.copy()], [env.sim.ranges.copy()]
-    done = False
-    while not done:
-        obs, _, terminated, truncated, info = env.step(policy(obs))
+    env = protocol_env(world)
+    poses, scans = [], []
+
+    def record(env) -> None:
         poses.append(env.sim.pose.copy())
         scans.append(env.sim.ranges.copy())
-        done = terminated or truncated
+
+    policy = make_policy(policy_file, env, 1000 * start)
+    info, _ = drive(env, policy, start, 1000 * start, until_finished=False, each_step=record)
     out = {"world": world, "start": start, "actions": env.actions, "crashed": info["crashed"]}
     out.update(shares(env.world, env.pose_source.map(), start))
     out["truth_pose_true"] = shares(env.world, replay_at_truth(env, poses, scans), start)["true"]
-    out["ended_by_goal"] = bool(terminated and not info["crashed"] and not info.get("explored"))
+    out["ended_by_goal"] = bool(info["completeness"] >= GOAL and not info["crashed"])
     env.close()
     return {k: round(v, 4) if isinstance(v, float) else v for k, v in out.items()}
 
@@ -101,11 +126,7 @@ def main() -> None:
     args = ap.parse_args()
     worlds = expand_worlds(args.worlds)
     check_validation_only(worlds)
-    rows = []
-    for world in worlds:
-        for start in range(args.starts):
-            rows.append(run(args.policy, world, start))
-            print(json.dumps(rows[-1]), flush=True)
+    rows = print_runs(worlds, args.starts, [args.policy], run)
     keys = ["estimate", "true", "outside_occupied", "outside_free", "outside_unknown"]
     keys.append("truth_pose_true")
     means = {k: round(float(np.mean([r[k] for r in rows])), 4) for k in keys}
