@@ -2,8 +2,9 @@
 
 :func:`wall_distance` is the distance from each cell to the nearest solid one
 (numba, an exact distance transform; :func:`wall_distance_reference` is the
-plain brute-force twin). :func:`cost_to_go` runs Dijkstra over 8-neighbours from a goal;
-:func:`extract_path` walks down that field. :class:`PathFollower` is pure
+plain brute-force twin). :func:`cost_to_go` runs Dijkstra over 8-neighbours from a goal
+(:func:`settle`, a bucket queue; :func:`cost_to_go_reference` is the heap
+twin); :func:`extract_path` walks down that field. :class:`PathFollower` is pure
 pursuit that turns the path into the env's raw actions.
 """
 
@@ -103,30 +104,140 @@ def wall_distance_reference(solid: np.ndarray, res: float, max_cells: int) -> np
 
 
 @nb.njit(cache=True, nogil=True)
+def finite_box(cost):
+    """The bounding box ``(y0, y1, x0, x1)`` of ``cost``'s finite cells, ends
+    exclusive (all zero when none is finite)."""
+    h, w = cost.shape
+    y0, y1, x0, x1 = h, 0, w, 0
+    for y in range(h):
+        for x in range(w):
+            if np.isfinite(cost[y, x]):
+                y0, y1 = min(y0, y), max(y1, y + 1)
+                x0, x1 = min(x0, x), max(x1, x + 1)
+    if y1 == 0:
+        return 0, 0, 0, 0
+    return y0, y1, x0, x1
+
+
+@nb.njit(cache=True, nogil=True)
+def settle(cost, gy, gx, dist, targets, wanted, links):
+    """Dijkstra from cell ``(gy, gx)`` over 8-neighbours into ``dist`` (all
+    inf on entry; inf where not reached); ``cost`` is the price of entering a
+    cell per cell length, positive or inf (forbidden). With ``wanted`` > 0 it
+    stops once cells whose ``targets`` counts sum to ``wanted`` are settled
+    (their distances final; others may be partial); ``wanted`` <= 0 settles
+    every reachable cell and ``targets`` is not read. ``links`` is scratch,
+    ``(3, cells)`` int32, any content: a caller searching one grid many
+    times allocates it once.
+
+    A bucket queue instead of a heap: buckets a little narrower than the
+    cheapest step. A cell in bucket k can be lowered only by a cell at least
+    one step cheaper, in a bucket before k, so when bucket k comes up every
+    distance in it is final and its cells are settled in any order. Each
+    distance is the minimum over its neighbours of ``d + cost x step``,
+    which has one solution, so the field is a heap's bit for bit."""
+    h, w = cost.shape
+    if not np.isfinite(cost[gy, gx]):
+        return
+    lo, hi = np.inf, 0.0
+    for y in range(h):
+        for x in range(w):
+            c = cost[y, x]
+            if np.isfinite(c):
+                if c <= 0.0:
+                    raise ValueError("cost_to_go: costs must be positive or inf")
+                lo, hi = min(lo, c), max(hi, c)
+    width = lo * (1.0 - 1e-9)  # narrower than any step, by more than rounding
+    slots = int(math.ceil(hi * SQRT2 / width)) + 2  # the furthest a step can jump, and one
+    head = np.full(slots, -1, np.int64)
+    nxt, prv, where = links[0], links[1], links[2]  # where: its bucket's slot; -1 never
+    where[:] = -1  # queued, -2 settled
+    start = gy * w + gx
+    dist[gy, gx] = 0.0
+    head[0], nxt[start], prv[start], where[start] = start, -1, -1, 0
+    queued, k, left = 1, 0, wanted
+    while queued > 0:
+        slot = k % slots
+        while head[slot] >= 0:
+            v = head[slot]
+            head[slot] = nxt[v]
+            if nxt[v] >= 0:
+                prv[nxt[v]] = -1
+            where[v] = -2
+            queued -= 1
+            y, x = v // w, v % w
+            if wanted > 0:
+                left -= targets[y, x]
+                if left <= 0:
+                    return
+            d = dist[y, x]
+            for dy in range(-1, 2):
+                ny = y + dy
+                if ny < 0 or ny >= h:
+                    continue
+                for dx in range(-1, 2):
+                    nx = x + dx
+                    if (dy == 0 and dx == 0) or nx < 0 or nx >= w:
+                        continue
+                    c = cost[ny, nx]
+                    u = ny * w + nx
+                    if where[u] == -2 or not np.isfinite(c):
+                        continue
+                    nd = d + c * (SQRT2 if dx != 0 and dy != 0 else 1.0)
+                    if nd >= dist[ny, nx]:
+                        continue
+                    dist[ny, nx] = nd
+                    if where[u] >= 0:  # queued: out of its bucket
+                        if prv[u] >= 0:
+                            nxt[prv[u]] = nxt[u]
+                        else:
+                            head[where[u]] = nxt[u]
+                        if nxt[u] >= 0:
+                            prv[nxt[u]] = prv[u]
+                    else:
+                        queued += 1
+                    b = int(nd / width) % slots
+                    where[u], prv[u], nxt[u] = b, -1, head[b]
+                    if head[b] >= 0:
+                        prv[head[b]] = u
+                    head[b] = u
+        k += 1
+
+
+@nb.njit(cache=True, nogil=True)
 def cost_to_go(cost, gy, gx):
-    """Dijkstra from the goal cell over 8-neighbours; ``cost`` is the price of
-    entering a cell per cell length (inf = forbidden)."""
+    """Dijkstra from the goal cell over 8-neighbours (:func:`settle`);
+    ``cost`` is the price of entering a cell per cell length (inf = forbidden).
+    Searched on the finite cells' bounding box, the only cells it can reach."""
+    h, w = cost.shape
+    dist = np.full((h, w), np.inf)
+    y0, y1, x0, x1 = finite_box(cost)
+    if not (y0 <= gy < y1 and x0 <= gx < x1):
+        return dist
+    sub = np.full((y1 - y0, x1 - x0), np.inf)
+    links = np.empty((3, sub.size), np.int32)
+    settle(cost[y0:y1, x0:x1], gy - y0, gx - x0, sub, np.zeros((1, 1), np.int64), 0, links)
+    dist[y0:y1, x0:x1] = sub
+    return dist
+
+
+def cost_to_go_reference(cost: np.ndarray, gy: int, gx: int) -> np.ndarray:
+    """Plain twin of :func:`cost_to_go`: Dijkstra with a binary heap."""
     h, w = cost.shape
     dist = np.full((h, w), np.inf)
     if not np.isfinite(cost[gy, gx]):
         return dist
     dist[gy, gx] = 0.0
     heap = [(0.0, gy, gx)]
-    while len(heap):
+    while heap:
         d, y, x = heapq.heappop(heap)
         if d > dist[y, x]:
             continue
-        for dy in range(-1, 2):
-            for dx in range(-1, 2):
-                if dy == 0 and dx == 0:
+        for ny in range(max(y - 1, 0), min(y + 2, h)):
+            for nx in range(max(x - 1, 0), min(x + 2, w)):
+                if (ny, nx) == (y, x) or not np.isfinite(cost[ny, nx]):
                     continue
-                ny, nx = y + dy, x + dx
-                if ny < 0 or nx < 0 or ny >= h or nx >= w:
-                    continue
-                c = cost[ny, nx]
-                if not np.isfinite(c):
-                    continue
-                nd = d + c * (SQRT2 if dx != 0 and dy != 0 else 1.0)
+                nd = d + float(cost[ny, nx]) * (SQRT2 if ny != y and nx != x else 1.0)
                 if nd < dist[ny, nx]:
                     dist[ny, nx] = nd
                     heapq.heappush(heap, (nd, ny, nx))

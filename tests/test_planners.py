@@ -94,7 +94,7 @@ def test_the_mean_distance_kernel_matches_its_twin(seed):
     targets = rng.random((30, 40)) < 0.1
     mean, reached = mean_distance(cost, 15, 20, targets)
     ref_mean, ref_reached = mean_distance_reference(cost, 15, 20, targets)
-    assert reached == ref_reached > 0 and mean == pytest.approx(ref_mean, rel=1e-12)
+    assert reached == ref_reached > 0 and mean == ref_mean  # the same sums, in the same order
     assert mean_distance(cost, 15, 20, np.zeros_like(targets)) == (0.0, 0)
 
 

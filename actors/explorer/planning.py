@@ -14,14 +14,20 @@ grid's (``tests/test_explorer_planning.py`` checks it cell for cell).
 
 from __future__ import annotations
 
-import heapq
 import math
 
 import numba as nb
 import numpy as np
 
 from curiosity_mapper.actors.planners.base import PlanningMap
-from curiosity_mapper.common.planning import SQRT2, cost_to_go, navigation_cost, wall_distance
+from curiosity_mapper.common.planning import (
+    cost_to_go,
+    cost_to_go_reference,
+    finite_box,
+    navigation_cost,
+    settle,
+    wall_distance,
+)
 
 CLEARANCE_CAP_M = 1.0  # the planners' wall-distance cap
 
@@ -100,51 +106,39 @@ def cropped_planning_map(planner, grid, pose: np.ndarray) -> PlanningMap:
 def pair_cells(cost, ys, xs):
     """``(n, n)``: :func:`~curiosity_mapper.common.planning.cost_to_go`'s
     path length in cells from cell ``(ys[i], xs[i])`` to cell ``(ys[j],
-    xs[j])``, the same sums in the same order, each search stopped once all
-    ``n`` cells are settled; inf where unreachable. One distance grid for all
-    ``n`` searches: on a map the size of a flat this is several times faster
-    than ``n`` whole cost-to-go fields."""
-    h, w = cost.shape
+    xs[j])``; inf where unreachable. Each search (:func:`~curiosity_mapper.
+    common.planning.settle`, on the finite cells' bounding box) stops once
+    all ``n`` cells are settled: on a map the size of a flat this is several
+    times faster than ``n`` whole cost-to-go fields."""
     n = ys.shape[0]
     out = np.full((n, n), np.inf)
-    dist = np.empty((h, w))
+    y0, y1, x0, x1 = finite_box(cost)
+    sub = cost[y0:y1, x0:x1]
+    targets = np.zeros((y1 - y0, x1 - x0), np.int64)
+    inside = np.zeros(n, np.bool_)
+    for b in range(n):
+        inside[b] = y0 <= ys[b] < y1 and x0 <= xs[b] < x1 and np.isfinite(cost[ys[b], xs[b]])
+        if inside[b]:  # a forbidden cell is never settled: not waited for
+            targets[ys[b] - y0, xs[b] - x0] += 1
+    wanted = int(inside.sum())
+    dist = np.empty((y1 - y0, x1 - x0))
+    links = np.empty((3, dist.size), np.int32)
     for a in range(n):
-        if not np.isfinite(cost[ys[a], xs[a]]):
+        if not inside[a]:
             continue
         dist[:, :] = np.inf
-        dist[ys[a], xs[a]] = 0.0
-        heap = [(0.0, ys[a], xs[a])]
-        left = n
-        while len(heap) and left > 0:
-            d, y, x = heapq.heappop(heap)
-            if d > dist[y, x]:
-                continue
-            for b in range(n):
-                if ys[b] == y and xs[b] == x and out[a, b] == np.inf:
-                    out[a, b] = d
-                    left -= 1
-            for dy in range(-1, 2):
-                for dx in range(-1, 2):
-                    if dy == 0 and dx == 0:
-                        continue
-                    ny, nx = y + dy, x + dx
-                    if ny < 0 or nx < 0 or ny >= h or nx >= w:
-                        continue
-                    c = cost[ny, nx]
-                    if not np.isfinite(c):
-                        continue
-                    nd = d + c * (SQRT2 if dx != 0 and dy != 0 else 1.0)
-                    if nd < dist[ny, nx]:
-                        dist[ny, nx] = nd
-                        heapq.heappush(heap, (nd, ny, nx))
+        settle(sub, ys[a] - y0, xs[a] - x0, dist, targets, wanted, links)
+        for b in range(n):
+            if inside[b]:
+                out[a, b] = dist[ys[b] - y0, xs[b] - x0]
     return out
 
 
 def pair_cells_reference(cost: np.ndarray, ys, xs) -> np.ndarray:
-    """Plain twin of :func:`pair_cells`: one whole cost-to-go field per cell."""
+    """Plain twin of :func:`pair_cells`: one whole field per cell, by the heap's twin."""
     out = np.full((len(ys), len(ys)), np.inf)
     for a in range(len(ys)):
-        field = cost_to_go(cost, int(ys[a]), int(xs[a]))
+        field = cost_to_go_reference(cost, int(ys[a]), int(xs[a]))
         out[a] = [field[y, x] for y, x in zip(ys, xs, strict=True)]
     return out
 

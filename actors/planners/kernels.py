@@ -9,7 +9,7 @@ import math
 import numba as nb
 import numpy as np
 
-SQRT2 = math.sqrt(2.0)
+from curiosity_mapper.common.planning import SQRT2, finite_box, settle
 
 
 @nb.njit(cache=True, nogil=True)
@@ -60,44 +60,36 @@ def visible_unknown_reference(known, walls, y, x, rays, max_cells) -> int:
 def mean_distance(cost, sy, sx, targets):
     """Mean Dijkstra distance (cells, 8-neighbours, ``cost`` the price of
     entering a cell per cell length) from (``sy``, ``sx``) to the ``targets``
-    cells it reaches, and how many it reaches; the search stops once every
-    target is settled, so a target set near the source costs little."""
-    h, w = cost.shape
-    left = 0
-    for y in range(h):
-        for x in range(w):
-            if targets[y, x]:
-                left += 1
-    dist = np.full((h, w), np.inf)
-    done = np.zeros((h, w), dtype=np.bool_)
-    total, reached = 0.0, 0
-    if left == 0 or not np.isfinite(cost[sy, sx]):
+    cells it reaches, and how many it reaches; the search (:func:`~curiosity_
+    mapper.common.planning.settle`, on the finite cells' box) stops once every
+    target is settled, so a target set near the source costs little. The
+    distances are summed nearest first, ties by (y, x): a heap's order."""
+    y0, y1, x0, x1 = finite_box(cost)
+    if not (y0 <= sy < y1 and x0 <= sx < x1):
         return 0.0, 0
-    dist[sy, sx] = 0.0
-    heap = [(0.0, sy, sx)]
-    while len(heap) and left > 0:
-        d, y, x = heapq.heappop(heap)
-        if done[y, x]:
-            continue
-        done[y, x] = True
-        if targets[y, x]:
-            total += d
-            reached += 1
-            left -= 1
-        for dy in range(-1, 2):
-            for dx in range(-1, 2):
-                if dy == 0 and dx == 0:
-                    continue
-                ny, nx = y + dy, x + dx
-                if ny < 0 or nx < 0 or ny >= h or nx >= w or done[ny, nx]:
-                    continue
-                c = cost[ny, nx]
-                if not np.isfinite(c):
-                    continue
-                nd = d + c * (SQRT2 if dx != 0 and dy != 0 else 1.0)
-                if nd < dist[ny, nx]:
-                    dist[ny, nx] = nd
-                    heapq.heappush(heap, (nd, ny, nx))
+    counts = np.zeros((y1 - y0, x1 - x0), np.int64)
+    left = 0
+    for y in range(y0, y1):
+        for x in range(x0, x1):
+            if targets[y, x] and np.isfinite(cost[y, x]):  # a forbidden one is never reached
+                counts[y - y0, x - x0] = 1
+                left += 1
+    if left == 0:
+        return 0.0, 0
+    dist = np.full(counts.shape, np.inf)
+    links = np.empty((3, dist.size), np.int32)
+    settle(cost[y0:y1, x0:x1], sy - y0, sx - x0, dist, counts, left, links)
+    found = np.empty(left)
+    reached = 0
+    for y in range(y1 - y0):  # row-major, so that a stable sort breaks ties by (y, x)
+        for x in range(x1 - x0):
+            if counts[y, x] and np.isfinite(dist[y, x]):
+                found[reached] = dist[y, x]
+                reached += 1
+    found = found[:reached]
+    total = 0.0
+    for i in np.argsort(found, kind="mergesort"):
+        total += found[i]
     return (total / reached if reached else 0.0), reached
 
 
@@ -122,8 +114,11 @@ def mean_distance_reference(cost, sy, sx, targets) -> tuple[float, int]:
                 if nd < dist.get((ny, nx), math.inf):
                     dist[(ny, nx)] = nd
                     heapq.heappush(heap, (nd, ny, nx))
-    values = [settled[c] for c in zip(*np.nonzero(targets), strict=True) if c in settled]
-    return (sum(values) / len(values) if values else 0.0), len(values)
+    values = sorted((settled[c], c) for c in zip(*np.nonzero(targets), strict=True) if c in settled)
+    total = 0.0
+    for d, _ in values:  # nearest first, ties by (y, x), as the kernel sums them
+        total += d
+    return (total / len(values) if values else 0.0), len(values)
 
 
 @nb.njit(cache=True, nogil=True)
