@@ -352,8 +352,12 @@ class OccupancyGrid(CellViews):
         return save_world(world, yaml_path)
 
 
-def aligned_masks(world: World, grid: OccupancyGrid) -> tuple[np.ndarray, np.ndarray]:
-    """(known, occupied) of ``grid`` in ``world``'s cells. Both grids share the
+Cells = tuple[slice, slice]  # (rows, columns) of a grid
+
+
+def cell_overlap(world: World, grid: OccupancyGrid) -> tuple[Cells, Cells]:
+    """Where ``world``'s and ``grid``'s cells coincide: ``(world's (rows, cols),
+    grid's (rows, cols))``, empty slices when they do not. Both grids share the
     cell size; their origins may differ by whole cells (a SLAM map has a margin)."""
     if abs(grid.resolution - world.resolution) > 1e-9:
         raise ConfigError(
@@ -363,14 +367,18 @@ def aligned_masks(world: World, grid: OccupancyGrid) -> tuple[np.ndarray, np.nda
     dy = round((world.origin[1] - grid.origin[1]) / world.resolution)
     h, w = world.shape
     gh, gw = grid.hits.shape
-    known = np.zeros((h, w), dtype=bool)
-    occupied = np.zeros((h, w), dtype=bool)
-    y0, y1 = max(dy, 0), min(dy + h, gh)
-    x0, x1 = max(dx, 0), min(dx + w, gw)
-    if y0 < y1 and x0 < x1:
-        dst = (slice(y0 - dy, y1 - dy), slice(x0 - dx, x1 - dx))
-        known[dst] = grid.visits[y0:y1, x0:x1] > 0
-        occupied[dst] = grid.occupied()[y0:y1, x0:x1]
+    y0, x0 = max(dy, 0), max(dx, 0)
+    y1, x1 = max(min(dy + h, gh), y0), max(min(dx + w, gw), x0)  # empty: no overlap
+    return (slice(y0 - dy, y1 - dy), slice(x0 - dx, x1 - dx)), (slice(y0, y1), slice(x0, x1))
+
+
+def aligned_masks(world: World, grid: OccupancyGrid) -> tuple[np.ndarray, np.ndarray]:
+    """(known, occupied) of ``grid`` in ``world``'s cells (:func:`cell_overlap`)."""
+    on_world, on_grid = cell_overlap(world, grid)
+    known = np.zeros(world.shape, dtype=bool)
+    occupied = np.zeros(world.shape, dtype=bool)
+    known[on_world] = grid.visits[on_grid] > 0
+    occupied[on_world] = grid.occupied()[on_grid]
     return known, occupied
 
 

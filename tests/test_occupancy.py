@@ -101,3 +101,30 @@ def test_reset_gives_a_fresh_map():
         grid.integrate(sim.pose, sim.ranges, sim.offsets, 10.0, 10.0)
     grid.reset()
     assert grid.known_cells == 0 and grid.visits.sum() == 0 and grid.completeness() == 0.0
+
+
+def test_a_grid_and_a_world_are_laid_cell_on_cell_whatever_their_origins():
+    from curiosity_mapper.common.errors import ConfigError
+    from curiosity_mapper.common.occupancy import aligned_masks, cell_overlap
+    from curiosity_mapper.common.world import World
+
+    world = World("box", np.full((30, 40), FREE, np.int8), 0.05, (1.0, 2.0), [(1.5, 2.5, 0.0)])
+    margin = OccupancyGrid((50, 70), 0.05, (0.5, 1.5))  # 10 cells of margin each side
+    assert cell_overlap(world, margin) == (
+        (slice(0, 30), slice(0, 40)),
+        (slice(10, 40), slice(10, 50)),
+    )
+    inner = OccupancyGrid((10, 10), 0.05, (1.5, 2.25))  # inside the world: 5 rows, 10 columns in
+    assert cell_overlap(world, inner) == (
+        (slice(5, 15), slice(10, 20)),
+        (slice(0, 10), slice(0, 10)),
+    )
+    inner.visits[2, 3] = 1
+    known, occupied = aligned_masks(world, inner)
+    assert known.shape == world.shape and known[7, 13] and known.sum() == 1 and not occupied.any()
+    far = OccupancyGrid((10, 10), 0.05, (20.0, 20.0))  # nowhere near: empty slices, no error
+    on_world, on_grid = cell_overlap(world, far)
+    assert world.solid[on_world].size == 0 and far.hits[on_grid].size == 0
+    assert not aligned_masks(world, far)[0].any()
+    with pytest.raises(ConfigError, match="resolution"):
+        cell_overlap(world, OccupancyGrid((10, 10), 0.1, (1.0, 2.0)))

@@ -36,6 +36,7 @@ from torch import nn
 from curiosity_mapper.actors.explorer.chooser import FEATURES
 from curiosity_mapper.actors.explorer.planning import pair_cells, shortest_open_tour
 from curiosity_mapper.actors.planners.base import label_frontiers
+from curiosity_mapper.common.occupancy import cell_overlap
 
 FINE = 64  # cells each side of the fine crop
 POOL, COARSE = 5, 40  # the coarse crop: COARSE x COARSE blocks of POOL x POOL cells
@@ -269,17 +270,11 @@ def _length(metres: np.ndarray, order) -> float:
 
 
 def world_solid_on(world, grid) -> np.ndarray:
-    """The world's solid cells on ``grid``'s cells (same resolution; the grid
-    may have a margin of whole cells), solid beyond the world."""
-    res = world.resolution
-    dx = round((world.origin[0] - grid.origin[0]) / res)
-    dy = round((world.origin[1] - grid.origin[1]) / res)
-    h, w = world.solid.shape
-    gh, gw = grid.hits.shape
-    solid = np.ones((gh, gw), bool)
-    y0, y1, x0, x1 = max(dy, 0), min(dy + h, gh), max(dx, 0), min(dx + w, gw)
-    if y0 < y1 and x0 < x1:
-        solid[y0:y1, x0:x1] = world.solid[y0 - dy : y1 - dy, x0 - dx : x1 - dx].astype(bool)
+    """The world's solid cells on ``grid``'s cells (:func:`~curiosity_mapper.
+    common.occupancy.cell_overlap`), solid beyond the world."""
+    on_world, on_grid = cell_overlap(world, grid)
+    solid = np.ones(grid.hits.shape, bool)
+    solid[on_grid] = world.solid[on_world].astype(bool)
     return solid
 
 
