@@ -279,6 +279,24 @@ def test_the_tour_asks_the_nearest_until_it_has_its_nodes_and_picks_what_asking_
         np.testing.assert_allclose(lazy.last_open[asked], p_all[asked], rtol=1e-5)
 
 
+def test_the_model_is_asked_a_doubling_batch_at_a_time_until_the_tour_has_its_nodes():
+    view = _Corridor()
+    xs = list(range(61, 161))[:40]  # 40 candidates, nearest first: x = 61, 62, ...
+    goals, phi = [(50, x) for x in xs], _corridor_phi(xs)
+
+    class Counting(_Fixed):
+        def p_open(self, codes, goals, phi):
+            self.batches.append(len(goals))
+            return super().p_open(codes, goals, phi)
+
+    for open_from, batches in ((0, [16]), (20, [16, 16]), (30, [16, 16, 8]), (40, [16, 16, 8])):
+        p = np.array([1.0 if i >= open_from else 0.0 for i in range(len(xs))])
+        judge = Counting(p, goals)
+        judge.batches = []
+        RegionRule(judge, 0.2, 0.5, tour=8)(phi, view, goals)
+        assert judge.batches == batches, (open_from, judge.batches)
+
+
 class _Fixed:
     """A judge that answers from a table of P(open) per goal cell."""
 

@@ -217,12 +217,16 @@ class RegionRule:
 
     def _ask(self, codes, phi, goals, order, first: int, wanted: int) -> np.ndarray:
         """P(open) of the candidates in ``order``: the first ``first``, then
-        the rest, until ``wanted`` are open; NaN where not asked."""
+        as many more as were asked (the asked set doubles), until ``wanted``
+        are open; NaN where not asked. The net's cost grows with the batch:
+        a replan among 70 candidates whose nearest 16 hold too few open ones
+        asked about all 70 at once."""
         p = np.full(len(phi), np.nan)
-        for chunk in (order[:first], order[first:]):
-            if len(chunk) == 0:
-                break
+        asked = 0
+        while asked < len(order):
+            chunk = order[asked : asked + max(first, asked)]
             p[chunk] = self.net.p_open(codes, [goals[i] for i in chunk], phi[chunk])
+            asked += len(chunk)
             if (p >= self.threshold).sum() >= wanted:  # NaN >= t is False
                 break
         self.last_open = p
