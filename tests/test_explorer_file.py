@@ -102,6 +102,32 @@ def test_the_crops_are_centred_on_the_goal_and_count_the_blocks():
     assert (coarse[0, UNKNOWN, :y0] == POOL * POOL).all()  # beyond the grid: unknown
 
 
+def test_the_true_judge_labels_one_map_once_however_often_it_is_asked(monkeypatch):
+    from types import SimpleNamespace
+
+    from curiosity_mapper.actors.explorer import region
+    from curiosity_mapper.common.occupancy import OccupancyGrid
+    from tests.conftest import box_world
+
+    world = box_world(60, 40)
+    grid = OccupancyGrid(world.shape, world.resolution, world.origin)
+    env = SimpleNamespace(world=world, pose_source=SimpleNamespace(map=lambda: grid))
+    known = np.zeros(world.shape, bool)
+    known[:, :30] = True
+    goals = [(20, 29), (20, 10)]
+    expected = unseen_area(known, world.solid.astype(bool), goals, 0.05)
+    calls = []
+    label = region.label_frontiers
+    monkeypatch.setattr(region, "label_frontiers", lambda m: calls.append(1) or label(m))
+    truth = region.TrueOpen(env, tiny=1.0)
+    first = truth.areas(known, goals)
+    again = truth.p_open(region.map_codes(known, np.zeros_like(known)), goals, None)
+    assert len(calls) == 1 and first[0] > 1.0 and again.tolist() == [1.0, 0.0]
+    np.testing.assert_array_equal(first, expected)
+    known[:, 30:40] = True  # the map grew: labelled again
+    assert truth.areas(known, goals)[0] == 0.0 and len(calls) == 2
+
+
 def test_the_label_is_the_unseen_floor_a_goal_reaches_into():
     known = np.zeros((40, 60), bool)
     known[:, :30] = True  # the seen half

@@ -121,8 +121,18 @@ def unseen_area(known: np.ndarray, solid: np.ndarray, goals, resolution: float) 
     """The label: for each goal cell, the true floor (m2) not yet seen that
     its 5 x 5 window touches: the 8-connected components of (not ``solid``
     and not ``known``) cells reaching into the window, summed."""
+    return area_behind(*unseen_regions(known, solid, resolution), goals)
+
+
+def unseen_regions(known: np.ndarray, solid: np.ndarray, resolution: float):
+    """The unseen floor's 8-connected components (labels, -1 elsewhere) and
+    each one's area (m2)."""
     labels, count = label_frontiers(~solid & ~known)
-    sizes = np.bincount(labels[labels >= 0], minlength=count) * resolution**2
+    return labels, np.bincount(labels[labels >= 0], minlength=count) * resolution**2
+
+
+def area_behind(labels: np.ndarray, sizes: np.ndarray, goals) -> np.ndarray:
+    """Per goal cell, the areas of the components reaching into its 5 x 5 window, summed."""
     out = np.zeros(len(goals))
     for i, (gy, gx) in enumerate(goals):
         window = labels[max(gy - 2, 0) : gy + 3, max(gx - 2, 0) : gx + 3]
@@ -290,12 +300,18 @@ class TrueOpen:
     def __init__(self, env, tiny: float) -> None:
         self.env, self.tiny = env, tiny
         self._solid: dict = {}
+        self._last: tuple | None = None  # (known, labels, sizes) of the last map labelled
 
     def areas(self, known: np.ndarray, goals) -> np.ndarray:
-        grid = self.env.pose_source.map()
-        if known.shape not in self._solid:
-            self._solid[known.shape] = world_solid_on(self.env.world, grid)
-        return unseen_area(known, self._solid[known.shape], goals, grid.resolution)
+        # A recording rule driven by this judge asks about one replan's map
+        # twice (its label, then the rule's choice): label it once.
+        if self._last is None or not np.array_equal(self._last[0], known):
+            grid = self.env.pose_source.map()
+            if known.shape not in self._solid:
+                self._solid[known.shape] = world_solid_on(self.env.world, grid)
+            regions = unseen_regions(known, self._solid[known.shape], grid.resolution)
+            self._last = (known.copy(), *regions)
+        return area_behind(self._last[1], self._last[2], goals)
 
     def p_open(self, codes: np.ndarray, goals, phi) -> np.ndarray:
         return (self.areas(codes != UNKNOWN, goals) >= self.tiny).astype(np.float64)
@@ -345,10 +361,12 @@ __all__ = [
     "RegionNet",
     "RegionRule",
     "TrueOpen",
+    "area_behind",
     "block_counts",
     "coarse_crops",
     "fine_crops",
     "map_codes",
     "unseen_area",
+    "unseen_regions",
     "world_solid_on",
 ]
