@@ -229,12 +229,12 @@ class RegionRule:
         """P(open) of the candidates in ``order``: the first ``first``, then
         as many more as were asked (the asked set doubles), until ``wanted``
         are open; NaN where not asked. The net's cost grows with the batch:
-        a replan among 70 candidates whose nearest 16 hold too few open ones
-        asked about all 70 at once."""
+        a replan among 70 candidates whose nearest 16 held too few open ones
+        used to ask about the other 54 at once."""
         p = np.full(len(phi), np.nan)
         asked = 0
         while asked < len(order):
-            chunk = order[asked : asked + max(first, asked)]
+            chunk = order[asked : asked + max(first, asked, 1)]
             p[chunk] = self.net.p_open(codes, [goals[i] for i in chunk], phi[chunk])
             asked += len(chunk)
             if (p >= self.threshold).sum() >= wanted:  # NaN >= t is False
