@@ -51,7 +51,8 @@ def test_cost_to_go_is_the_heap_dijkstra_bit_for_bit(seed):
 
     cost = _random_costs(seed)
     rng = np.random.default_rng(100 + seed)
-    for gy, gx in zip(rng.integers(0, cost.shape[0], 5), rng.integers(0, cost.shape[1], 5)):
+    ys, xs = rng.integers(0, cost.shape[0], 5), rng.integers(0, cost.shape[1], 5)
+    for gy, gx in zip(ys, xs, strict=True):
         cost[gy, gx] = 1.0
         got = cost_to_go(cost, gy, gx)
         np.testing.assert_array_equal(got, cost_to_go_reference(cost, gy, gx))
