@@ -29,6 +29,7 @@ import numpy as np
 from scipy import ndimage
 
 from curiosity_mapper.common.catalog import expand_worlds
+from curiosity_mapper.common.world import dilate8
 from curiosity_mapper.evaluate import make_policy
 from curiosity_mapper.validate import check_validation_only
 
@@ -42,16 +43,18 @@ FOUR = ndimage.generate_binary_structure(2, 1)
 
 def own_footprint_cells(grid, pose) -> int:
     """Cells of the map's own footprint seen from ``pose`` (x, y)."""
-    known = grid.visits > 0
+    known = grid.known()
     free = known & ~grid.occupied()
     h, w = free.shape
     ix = int(np.floor((pose[0] - grid.origin[0]) / grid.resolution))
     iy = int(np.floor((pose[1] - grid.origin[1]) / grid.resolution))
     if not (0 <= iy < h and 0 <= ix < w) or not free[iy, ix]:
         return 0
+    # one labelling per action: scipy's, where common.world.flood_fill's
+    # repeated dilation takes 27 ms on the small house (scipy 1.1 ms)
     labels, _ = ndimage.label(free, structure=FOUR)
     reach = labels == labels[iy, ix]
-    touching = ndimage.binary_dilation(reach, structure=np.ones((3, 3), bool)) & known & ~free
+    touching = dilate8(reach) & known & ~free  # the contract's rule (World.footprint)
     return int(reach.sum() + touching.sum())
 
 
