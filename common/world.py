@@ -21,6 +21,7 @@ import yaml
 from PIL import Image, UnidentifiedImageError
 
 from curiosity_mapper.common.errors import CuriosityMapperError
+from curiosity_mapper.common.planning import wall_distance
 
 BUILTIN_DIR = Path(__file__).resolve().parent / "maps"
 BUILTIN_WORLDS = ("env1", "env2", "env3")
@@ -155,15 +156,43 @@ def clearance_cells(free: np.ndarray, max_cells: int = 40) -> np.ndarray:
     return depth
 
 
+AUTO_STARTS = 4  # starts derived for a map that declares none (as the built-in worlds have)
+AUTO_CLEARANCE_M = 0.6  # the derived starts after the first keep this far from walls
+
+
 def _auto_start(cells: np.ndarray, resolution: float, origin: tuple[float, float]) -> np.ndarray:
-    """A start for worlds that declare none: the free cell farthest from walls."""
-    depth = clearance_cells(cells == FREE)
+    """A start for worlds that declare none: the free cell farthest from walls
+    (and from the grid's edge: a map whose outside is drawn free would
+    otherwise start in a corner of the image)."""
+    depth = clearance_cells(np.pad(cells == FREE, 1))[1:-1, 1:-1]
     if depth.max() == 0 and not (cells == FREE).any():
         raise WorldError("the map has no free cells")
     iy, ix = np.unravel_index(int(np.argmax(depth)), depth.shape)
     return np.array(
         [[origin[0] + (ix + 0.5) * resolution, origin[1] + (iy + 0.5) * resolution, 0.0]]
     )
+
+
+def spread_starts(world: World, count: int = AUTO_STARTS) -> np.ndarray:
+    """``world``'s first start, then up to ``count - 1`` more by farthest-point
+    sampling: each the cell centre farthest (straight line) from every start
+    so far among the free cells reachable from the first that keep
+    :data:`AUTO_CLEARANCE_M` from every non-free cell; heading 0. The rule
+    that gave the shipped real maps their starts. Fewer when fewer cells
+    qualify."""
+    res, (ox, oy) = world.resolution, world.origin
+    clear = wall_distance(world.solid, res, int(math.ceil(AUTO_CLEARANCE_M / res)) + 1)
+    ys, xs = np.nonzero(world.reachable(0) & (clear >= AUTO_CLEARANCE_M))
+    points = np.stack([ox + (xs + 0.5) * res, oy + (ys + 0.5) * res], 1)
+    starts = [world.starts[0]]
+    if len(points) == 0:
+        return np.array(starts)
+    gap = np.hypot(*(points - starts[0][:2]).T)
+    while len(starts) < count and gap.max() > 0:
+        i = int(np.argmax(gap))
+        starts.append(np.array([points[i, 0], points[i, 1], 0.0]))
+        gap = np.minimum(gap, np.hypot(*(points - points[i]).T))
+    return np.array(starts)
 
 
 def validate_starts(world: World) -> None:
@@ -214,6 +243,8 @@ def load_world(path: str | Path) -> World:
         origin=(float(origin[0]), float(origin[1])),
         starts=_read_starts(path, meta, cells),
     )
+    if meta.get("starts") is None:  # a plain map_server map: spread AUTO_STARTS over its floor
+        world.starts = spread_starts(world)
     validate_starts(world)
     return world
 
@@ -278,7 +309,8 @@ def _read_cells(path: Path, meta: dict) -> np.ndarray:
 
 
 def _read_starts(path: Path, meta: dict, cells: np.ndarray) -> np.ndarray:
-    """The YAML's ``starts``; without any, the free cell farthest from walls."""
+    """The YAML's ``starts``; without any, the free cell farthest from walls
+    (:func:`load_world` then adds more, :func:`spread_starts`)."""
     starts = meta.get("starts")
     if starts is None:
         origin = meta["origin"]

@@ -10,7 +10,9 @@ from curiosity_mapper.common.apartments import (
     generate_plan,
 )
 from curiosity_mapper.common.catalog import resolve_world
+from curiosity_mapper.common.planning import wall_distance
 from curiosity_mapper.common.world import (
+    AUTO_CLEARANCE_M,
     BUILTIN_DIR,
     BUILTIN_WORLDS,
     FREE,
@@ -121,6 +123,42 @@ def test_negate_and_png(tmp_path):
     world = load_world(path)
     assert (world.cells[:, 0] == OCCUPIED).all() and (world.cells[:, 1:] == FREE).all()
     assert world.starts.shape == (1, 3)  # derived: the free cell farthest from walls
+
+
+@pytest.mark.parametrize("name", ["aws-small-house", "aws-bookstore"])
+def test_a_map_without_starts_gets_the_shipped_maps_rule(tmp_path, name):
+    # The shipped real maps' four starts were made by the rule load_world now
+    # applies to every map that declares none: stripped of them, a copy gets
+    # them back (to the YAML's two decimals).
+    doc = yaml.safe_load((BUILTIN_DIR / f"{name}.yaml").read_text())
+    shipped = np.array(doc.pop("starts"))
+    (tmp_path / doc["image"]).write_bytes((BUILTIN_DIR / doc["image"]).read_bytes())
+    (tmp_path / "m.yaml").write_text(yaml.safe_dump(doc))
+    world = load_world(tmp_path / "m.yaml")
+    np.testing.assert_allclose(world.starts, shipped, atol=0.0051)
+
+
+def test_derived_starts_are_spread_over_reachable_floor_away_from_walls(tmp_path):
+    # A 3 x 7 m room in two halves with a door, at 10 cm; the image's outside
+    # is drawn free, 2.4 m wide: deeper than the halves (1.5 m) from the
+    # walls alone, shallower once the image's edge counts as a wall.
+    img = np.full((79, 119), 254, dtype=np.uint8)
+    img[24:55, 24] = img[24:55, 94] = img[24, 24:95] = img[54, 24:95] = 0
+    img[24:55, 59] = 0
+    img[35:44, 59] = 254
+    world = load_world(_write_map(tmp_path, img))
+    assert world.starts.shape == (4, 3)
+    reach = world.reachable(0)
+    clear = wall_distance(world.solid, world.resolution, 100)
+    cells = [world.cell_of(x, y) for x, y, _ in world.starts]
+    assert all(reach[iy, ix] for ix, iy in cells)  # all in one connected floor
+    assert all(clear[iy, ix] >= AUTO_CLEARANCE_M for ix, iy in cells[1:])
+    # the first start is inside the room, not in the free border round it
+    ix0, iy0 = cells[0]
+    assert 24 < ix0 < 94 and 24 < iy0 < 54
+    xy = world.starts[:, :2]
+    gaps = [np.hypot(*(xy[i] - xy[j])) for i in range(4) for j in range(i)]
+    assert min(gaps) > 1.5  # spread out, not a cluster
 
 
 def test_save_and_load_round_trip(tmp_path):
