@@ -100,6 +100,12 @@ class World:
             self._footprints[start_index] = (reach, reach | (dilate8(reach) & ~free))
         return self._footprints[start_index]
 
+    def open_to_edge(self, start_index: int = 0) -> bool:
+        """Whether the floor reachable from the start runs to the grid's edge:
+        a map whose outside is drawn free, so that its outside counts as floor."""
+        reach = self.reachable(start_index)
+        return bool(reach[0].any() or reach[-1].any() or reach[:, 0].any() or reach[:, -1].any())
+
     def floor_area(self, start_index: int = 0) -> float:
         """Square metres of free floor reachable from the start."""
         return float(self.reachable(start_index).sum()) * self.resolution**2

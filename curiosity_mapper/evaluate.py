@@ -300,6 +300,13 @@ def evaluate(
         env = make_env(replace(base, world=world))
         if starts > len(env.world.starts):
             raise ConfigError(f"{world} has {len(env.world.starts)} starts, asked for {starts}")
+        for k in range(starts):
+            if env.world.open_to_edge(k):
+                log(
+                    f"[evaluate] warning: {world} start {k}: the floor reachable from it runs "
+                    "to the map's edge, so the outside counts as floor to be mapped (close "
+                    "the map's outline to measure the inside alone)"
+                )
         policy = greedy or make_policy(spec, env, seed)
         monitor = _collision_monitor(env, safety)
         world_runs = [

@@ -161,6 +161,32 @@ def test_derived_starts_are_spread_over_reachable_floor_away_from_walls(tmp_path
     assert min(gaps) > 1.5  # spread out, not a cluster
 
 
+def test_a_map_whose_floor_runs_to_its_edge_is_told_apart(tmp_path):
+    img = np.full((40, 40), 254, dtype=np.uint8)  # 4 x 4 m at 10 cm
+    img[5:35, 5] = img[5:35, 34] = img[5, 5:35] = img[34, 5:35] = 0
+    inside = [[-1.0 + 2.0, -2.0 + 2.0, 0.0]]
+    outside = [[-1.0 + 0.2, -2.0 + 0.2, 0.0]]
+    assert not load_world(_write_map(tmp_path, img, starts=inside)).open_to_edge(0)
+    assert load_world(_write_map(tmp_path, img, starts=outside)).open_to_edge(0)
+    img[20, 5] = 254  # a gap in the outline: the outside is one floor with the room
+    assert load_world(_write_map(tmp_path, img, starts=inside)).open_to_edge(0)
+
+
+def test_evaluate_warns_of_a_map_open_to_its_edge(tmp_path):
+    from curiosity_mapper.actors.env import EnvConfig
+    from curiosity_mapper.evaluate import evaluate
+
+    img = np.full((40, 40), 254, dtype=np.uint8)
+    img[5:35, 5] = img[5:35, 34] = img[5, 5:35] = img[34, 5:35] = 0
+    img[20, 5] = 254
+    lines = []
+    path = _write_map(tmp_path, img, starts=[[1.0, 0.0, 0.0]])
+    evaluate(
+        "random", [str(path)], 1, 1, None, EnvConfig(max_actions=3), log=lines.append, poses="truth"
+    )
+    assert any("warning" in line and "runs to the map's edge" in line for line in lines)
+
+
 def test_save_and_load_round_trip(tmp_path):
     world = resolve_world("env2")
     back = load_world(save_world(world, tmp_path / "copy.yaml"))
