@@ -334,6 +334,16 @@ def _worker_init() -> None:
     """One thread per worker: the pool already uses every core."""
     for var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = "1"
+    if "numba" in sys.modules:
+        # A spawned worker of the CLI has imported numba before this runs,
+        # with the core count in its config and its thread pool's size. Read
+        # the config again, or the first function compiled once the SLAM's
+        # kernels have launched the pool (one the cache lacks) finds the
+        # variable changed and refuses to run; and use one of the pool's
+        # threads.
+        numba = sys.modules["numba"]
+        numba.config.reload_config()
+        numba.set_num_threads(1)
     if "torch" in sys.modules:
         sys.modules["torch"].set_num_threads(1)
 

@@ -199,6 +199,40 @@ def test_the_spawned_pool_gives_the_in_process_results(tmp_path):
     assert runs(pooled) == runs(alone)
 
 
+def _compile_after_a_parallel_launch() -> int:
+    """In a pool worker: launch numba's threads (as the SLAM's cached parallel
+    kernels do), then compile a new function (a planner's kernel the cache
+    lacks); numba's threads for the worker's work."""
+    import numba
+
+    numba.get_num_threads()  # launches the thread pool
+
+    @numba.njit
+    def fresh(v):
+        return v + 1
+
+    fresh(1)
+    return numba.get_num_threads()
+
+
+def _init_with_numba_imported() -> None:
+    """A worker of the CLI: the parent's main module, re-imported in the
+    spawned child, has imported numba before the pool's initializer runs."""
+    import numba  # noqa: F401
+
+    from curiosity_mapper.compare import _worker_init
+
+    _worker_init()
+
+
+def test_a_worker_runs_on_one_thread_and_compiles_after_the_threads_launch():
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Pool(1, initializer=_init_with_numba_imported) as pool:
+        assert pool.apply(_compile_after_a_parallel_launch) == 1
+
+
 def test_help_lists_compare_and_its_flags(capsys):
     for argv in (["--help"], ["compare", "--help"]):
         with pytest.raises(SystemExit) as done:
