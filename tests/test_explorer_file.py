@@ -102,6 +102,33 @@ def test_the_crops_are_centred_on_the_goal_and_count_the_blocks():
     assert (coarse[0, UNKNOWN, :y0] == POOL * POOL).all()  # beyond the grid: unknown
 
 
+def test_the_net_reads_its_crops_as_one_hot_planes_bit_for_bit():
+    # RegionNet looks the planes up instead of one_hot(...).permute(...).float():
+    # the same values and strides, so the logits and a training step's
+    # gradients are the plain form's exactly (rotated crops included).
+    torch.manual_seed(0)
+    net = RegionNet(hidden=8)
+    rng = np.random.default_rng(1)
+    fine = torch.from_numpy(rng.integers(0, 3, (5, FINE, FINE)).astype(np.uint8))
+    coarse = torch.from_numpy(rng.integers(0, 26, (5, 3, COARSE, COARSE)).astype(np.uint8))
+    phi = torch.from_numpy(rng.normal(size=(5, len(FEATURES))).astype(np.float32))
+
+    def plain(f, c, p):
+        x = torch.nn.functional.one_hot(f.long(), 3).permute(0, 3, 1, 2).float()
+        parts = [net.fine(x).flatten(1), net.coarse(c.float() / (POOL * POOL)).flatten(1)]
+        return net.head(torch.cat([*parts, p.float() / net.scale * net.seen], 1)).squeeze(1)
+
+    f, c = torch.rot90(fine, 1, (1, 2)), torch.rot90(coarse, 1, (2, 3))
+    grads = []
+    for forward in (plain, net):
+        net.zero_grad()
+        logits = forward(f, c, phi)
+        logits.sum().backward()
+        grads.append((logits.detach(), [q.grad.clone() for q in net.parameters()]))
+    assert torch.equal(grads[0][0], grads[1][0])
+    assert all(torch.equal(a, b) for a, b in zip(grads[0][1], grads[1][1], strict=True))
+
+
 def test_the_true_judge_labels_one_map_once_however_often_it_is_asked(monkeypatch):
     from types import SimpleNamespace
 

@@ -159,6 +159,7 @@ class RegionNet(nn.Module):
         self.register_buffer("scale", torch.tensor(FEATURE_SCALE, dtype=torch.float32))
         seen = [0.0 if f in UNSEEN_FEATURES else 1.0 for f in FEATURES]
         self.register_buffer("seen", torch.tensor(seen), persistent=False)
+        self.register_buffer("one_hot_rows", torch.eye(3), persistent=False)  # code -> one-hot
         self.fine, self.coarse = _tower(), _tower()
         self.head = nn.Sequential(
             nn.Linear(2 * 16 * 4 + len(FEATURES), hidden), nn.ReLU(), nn.Linear(hidden, 1)
@@ -167,7 +168,9 @@ class RegionNet(nn.Module):
     def forward(self, fine: torch.Tensor, coarse: torch.Tensor, phi: torch.Tensor) -> torch.Tensor:
         """``(n, FINE, FINE)`` codes, ``(n, 3, COARSE, COARSE)`` counts and
         ``(n, F)`` features -> ``(n,)`` logits."""
-        x = nn.functional.one_hot(fine.long(), 3).permute(0, 3, 1, 2).float()
+        # The one-hot planes by a lookup: the same tensor, strides included, as
+        # one_hot(...).permute(...).float(), in a third of the time.
+        x = nn.functional.embedding(fine.int(), self.one_hot_rows).permute(0, 3, 1, 2)
         z = coarse.float() / (POOL * POOL)
         f = phi.float() / self.scale * self.seen
         parts = [self.fine(x).flatten(1), self.coarse(z).flatten(1), f]
