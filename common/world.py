@@ -21,7 +21,6 @@ import yaml
 from PIL import Image, UnidentifiedImageError
 
 from curiosity_mapper.common.errors import CuriosityMapperError
-from curiosity_mapper.common.planning import wall_distance
 
 BUILTIN_DIR = Path(__file__).resolve().parent / "maps"
 BUILTIN_WORLDS = ("env1", "env2", "env3")
@@ -186,6 +185,8 @@ def spread_starts(world: World, count: int = AUTO_STARTS) -> np.ndarray:
     :data:`AUTO_CLEARANCE_M` from every non-free cell; heading 0. The rule
     that gave the shipped real maps their starts. Fewer when fewer cells
     qualify."""
+    from curiosity_mapper.common.planning import wall_distance  # numba: not for every import
+
     res, (ox, oy) = world.resolution, world.origin
     clear = wall_distance(world.solid, res, int(math.ceil(AUTO_CLEARANCE_M / res)) + 1)
     ys, xs = np.nonzero(world.reachable(0) & (clear >= AUTO_CLEARANCE_M))
