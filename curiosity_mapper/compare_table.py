@@ -55,11 +55,20 @@ def _set_section(name: str, s: dict, ref: str) -> list[str]:
     lines = [f"## {name}", "", f"{len(s['worlds'])} world(s).", ""]
     best = s["best_classical"]
     if best is not None:
-        lines += [
+        line = (
             f"Best classical planner: **{best['policy']}** (total path to 95 % "
-            f"{best['path_95_total']:.1f} m).",
-            "",
-        ]
+            f"{best['path_95_total']:.1f} m)."
+        )
+        summary = s["summaries"].get(best["policy"], {})
+        short, crashed = summary.get("not_reached_95", 0), summary.get("crashes", 0)
+        if short:
+            # A run that never reached 95 % counts at its full length, however
+            # short a crash made it: say so where it makes the total small.
+            line += (
+                f" Its total counts {short} run(s) that never reached 95 % at their "
+                f"full length; {crashed} of its runs ended by a crash."
+            )
+        lines += [line, ""]
     lines.append(HEADER.format(ref=ref))
     for label, summary in s["summaries"].items():
         if not summary["runs"]:

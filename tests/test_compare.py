@@ -283,3 +283,38 @@ def test_a_plus_joins_worlds_into_one_set():
     ]
     assert [w.name for w in sets["env1+no-such-world"]] == ["env1"]  # the others go on
     assert failures[0]["world"] == "no-such-world"
+
+
+def _run(path_95: float, reached: bool, crashed: bool) -> dict:
+    run = {"completeness": 0.96, "length_m": path_95, "actions": 100, "auc": 0.7}
+    for name in ("90", "95", "99"):
+        run.update({f"path_{name}_m": path_95, f"reached_{name}": reached and name != "99"})
+        run[f"actions_{name}"] = 100
+    return {**run, "crashed": crashed, "decision_ms": 1.0}
+
+
+def test_the_best_planners_line_says_when_short_runs_make_its_total():
+    # A run that never reaches 95 % counts at its full length, however short
+    # a crash made it: the best planner's line says how many such runs its
+    # total holds, and says nothing where there are none.
+    from curiosity_mapper.compare_metrics import summarise
+    from curiosity_mapper.compare_table import _set_section
+
+    def section(runs):
+        summary = summarise(runs)
+        s = {
+            "worlds": ["w"],
+            "best_classical": {"policy": "nearest", "path_95_total": summary["path_95_total"]},
+            "summaries": {"nearest": summary},
+            "ratios": {},
+            "tour_multiples": {},
+            "vs_best_classical": {},
+            "reference_tours": {},
+        }
+        return "\n".join(_set_section("w", s, "nearest"))
+
+    clean = section([_run(10.0, True, False), _run(12.0, True, False)])
+    assert "Best classical planner: **nearest** (total path to 95 % 22.0 m)." in clean
+    assert "never reached" not in clean
+    short = section([_run(3.0, False, True), _run(12.0, True, False), _run(9.0, False, False)])
+    assert "counts 2 run(s) that never reached 95 % at their full length; 1 of its runs" in short
