@@ -161,14 +161,23 @@ def test_derived_starts_are_spread_over_reachable_floor_away_from_walls(tmp_path
     assert min(gaps) > 1.5  # spread out, not a cluster
 
 
-def test_a_map_whose_floor_runs_to_its_edge_is_told_apart(tmp_path):
-    img = np.full((40, 40), 254, dtype=np.uint8)  # 4 x 4 m at 10 cm
+def _room_in_free_image(gap: bool = False) -> np.ndarray:
+    """A 3 x 3 m room drawn in a 4 x 4 m image (10 cm) whose outside is free;
+    ``gap``: a hole in its left wall joins the outside to the room."""
+    img = np.full((40, 40), 254, dtype=np.uint8)
     img[5:35, 5] = img[5:35, 34] = img[5, 5:35] = img[34, 5:35] = 0
+    if gap:
+        img[20, 5] = 254
+    return img
+
+
+def test_a_map_whose_floor_runs_to_its_edge_is_told_apart(tmp_path):
+    img = _room_in_free_image()
     inside = [[-1.0 + 2.0, -2.0 + 2.0, 0.0]]
     outside = [[-1.0 + 0.2, -2.0 + 0.2, 0.0]]
     assert not load_world(_write_map(tmp_path, img, starts=inside)).open_to_edge(0)
     assert load_world(_write_map(tmp_path, img, starts=outside)).open_to_edge(0)
-    img[20, 5] = 254  # a gap in the outline: the outside is one floor with the room
+    img = _room_in_free_image(gap=True)  # the outside is one floor with the room
     assert load_world(_write_map(tmp_path, img, starts=inside)).open_to_edge(0)
 
 
@@ -176,9 +185,7 @@ def test_evaluate_warns_of_a_map_open_to_its_edge(tmp_path):
     from curiosity_mapper.actors.env import EnvConfig
     from curiosity_mapper.evaluate import evaluate
 
-    img = np.full((40, 40), 254, dtype=np.uint8)
-    img[5:35, 5] = img[5:35, 34] = img[5, 5:35] = img[34, 5:35] = 0
-    img[20, 5] = 254
+    img = _room_in_free_image(gap=True)
     lines = []
     path = _write_map(tmp_path, img, starts=[[1.0, 0.0, 0.0]])
     evaluate(
