@@ -8,6 +8,7 @@ import logging
 import os
 import signal
 import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -95,3 +96,22 @@ def stop_processes(procs, timeout: float) -> None:
         except subprocess.TimeoutExpired:
             p.kill()
             p.wait()
+
+
+def use_one_thread() -> None:
+    """Run this thread's numba kernels and this process's torch ops on one
+    thread each.
+
+    Setting torch's count alone does not hold. numba's OpenMP threading
+    layer sets OpenMP's thread count to numba's own at every parallel
+    launch, and torch's CPU ops read that same count: the first RBPF update
+    in the process undid ``torch.set_num_threads(1)``, and the explorer's
+    CNN then ran on two threads (measured: 100 ms a replan on the small
+    house beside two busy workers, against 3 ms). numba's count is
+    per thread, so call this from the thread that drives the episode."""
+    import numba
+
+    numba.set_num_threads(1)
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.set_num_threads(1)

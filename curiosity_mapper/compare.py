@@ -28,6 +28,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from curiosity_mapper.common.errors import ConfigError, CuriosityMapperError
+from curiosity_mapper.common.process import use_one_thread
 
 STOP_RULE = (
     "a run ends at the first of: a crash; the SLAM map's goal completeness ({goal:g}); "
@@ -341,11 +342,8 @@ def _worker_init() -> None:
         # kernels have launched the pool (one the cache lacks) finds the
         # variable changed and refuses to run; and use one of the pool's
         # threads.
-        numba = sys.modules["numba"]
-        numba.config.reload_config()
-        numba.set_num_threads(1)
-    if "torch" in sys.modules:
-        sys.modules["torch"].set_num_threads(1)
+        sys.modules["numba"].config.reload_config()
+    use_one_thread()
 
 
 # -- the command ---------------------------------------------------------------------

@@ -39,6 +39,7 @@ from curiosity_mapper.actors.safety import CollisionMonitor
 from curiosity_mapper.common.catalog import resolve_world
 from curiosity_mapper.common.errors import ConfigError
 from curiosity_mapper.common.policy import greedy_action, load_policy
+from curiosity_mapper.common.process import use_one_thread
 from curiosity_mapper.common.spec import EnvironmentSpec
 from curiosity_mapper.wiring import make_env
 
@@ -84,11 +85,10 @@ def make_policy(spec: str, env: ApartmentExploreEnv, seed: int):
             f" no such file: {spec}"
         )
     if is_explorer_file(spec):
-        import torch
-
-        # The explorer's CNN is small: on a busy machine more torch threads only
-        # wait on each other (96 ms a decision on the real maps beside two compares).
-        torch.set_num_threads(1)
+        # The explorer's CNN is small: on a busy machine more threads only wait
+        # on each other (96 ms a decision on the real maps beside two compares).
+        # numba's count too, or an in-process RBPF's first update sets two.
+        use_one_thread()
         return explorer_policy(spec, env)
     return _Greedy(spec)
 

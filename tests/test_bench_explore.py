@@ -38,3 +38,39 @@ def test_an_explorer_file_is_benched_and_bad_input_is_refused(tmp_path):
         cli_argv("bench", "explore", "--policy", "no-such.pt"), capture_output=True, text=True
     )
     assert bad.returncode == 2 and "no such file" in bad.stderr, bad.stderr
+
+
+# Run in a fresh interpreter with numba's pool at two threads, whatever this
+# machine's core count: numba's OpenMP layer sets OpenMP's thread count to
+# its own at every parallel launch, and torch reads that count.
+THREADS_AFTER_RBPF = """
+import json, numba, torch
+from curiosity_mapper.actors.env import EnvConfig
+from curiosity_mapper.evaluate import make_policy
+from curiosity_mapper.wiring import make_env
+
+env = make_env(EnvConfig(world="env1", pose_source="rbpf"))
+policy = make_policy("results/policies/explorer.pt", env, 0)
+obs, _ = env.reset(seed=0, options={"start": 0})
+for _ in range(3):  # each step runs the RBPF's parallel kernels
+    obs, *_ = env.step(policy(obs))
+print(json.dumps([torch.get_num_threads(), numba.get_num_threads()]))
+"""
+
+
+def test_an_explorer_keeps_one_thread_after_the_rbpf_updates():
+    """``make_policy`` gives an explorer file one thread, and the in-process
+    RBPF's updates must not give its CNN a second (they did: torch's count
+    followed numba's after the first update)."""
+    import os
+    import sys
+
+    done = subprocess.run(
+        [sys.executable, "-c", THREADS_AFTER_RBPF],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={**os.environ, "NUMBA_NUM_THREADS": "2", "OMP_NUM_THREADS": "2"},
+    )
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout.strip().splitlines()[-1]) == [1, 1]

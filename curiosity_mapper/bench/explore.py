@@ -16,6 +16,7 @@ import time
 import numpy as np
 
 from curiosity_mapper.actors.env import EnvConfig
+from curiosity_mapper.common.process import use_one_thread
 from curiosity_mapper.evaluate import make_policy, policy_label
 from curiosity_mapper.wiring import make_env
 
@@ -52,9 +53,7 @@ def _one_run(spec: str, world: str, poses: str) -> dict:
 def bench_explore(policies: list[str], worlds: list[str], poses: str = "truth", log=None) -> dict:
     """Per-step times of every policy on every world (one thread; the first
     policy's first world is driven once first, to compile the kernels)."""
-    import torch
-
-    torch.set_num_threads(1)
+    use_one_thread()  # numba's too: an RBPF update would set torch's back to numba's
     _one_run(policies[0], worlds[0], "truth")  # numba and torch warm-up
     rows = []
     for world in worlds:
