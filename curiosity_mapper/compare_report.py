@@ -80,8 +80,13 @@ def _tours(jobs, results) -> dict:
     return out
 
 
-def _paired(runs_a: dict, runs_b: dict, field: str = "path_95_m") -> dict:
+def _paired(runs_a: dict, runs_b: dict, field: str = "path_95_m", both: str = "") -> dict:
+    """The paired ratio of ``field`` over the runs both policies have; with
+    ``both`` (a flag such as ``reached_95``), only the pairs where it holds
+    for both runs."""
     keys = sorted(set(runs_a) & set(runs_b))
+    if both:
+        keys = [k for k in keys if runs_a[k][both] and runs_b[k][both]]
     a = [runs_a[k][field] for k in keys]
     b = [runs_b[k][field] for k in keys]
     return paired_ratio(a, b)
@@ -147,12 +152,15 @@ def _set_report(policies, ref, worlds, rows, tours) -> dict:
         if p.label != ref.label
     }
     best = _best_classical(policies, summaries)
-    vs_best = {}
+    vs_best, vs_best_reached = {}, {}
     if best is not None:
-        vs_best = {
-            p.label: _paired(per_policy[p.label], per_policy[best["policy"]])
-            for p in policies
-            if p.label != best["policy"]
+        others = [p.label for p in policies if p.label != best["policy"]]
+        vs_best = {q: _paired(per_policy[q], per_policy[best["policy"]]) for q in others}
+        # A run that never reached 95 % counts at its full length, however
+        # short a crash made it; over the pairs where both runs reached it,
+        # every ratio is of two paths to 95 %.
+        vs_best_reached = {
+            q: _paired(per_policy[q], per_policy[best["policy"]], both="reached_95") for q in others
         }
     set_tours = {f"{spec}#{k}": t for (spec, k), t in tours.items() if spec in specs}
     return {
@@ -161,6 +169,7 @@ def _set_report(policies, ref, worlds, rows, tours) -> dict:
         "ratios": ratios,
         "best_classical": best,
         "vs_best_classical": vs_best,
+        "vs_best_classical_both_reached": vs_best_reached,
         "tour_multiples": {
             label: _tour_multiples(runs, tours) for label, runs in per_policy.items()
         },

@@ -318,3 +318,40 @@ def test_the_best_planners_line_says_when_short_runs_make_its_total():
     assert "never reached" not in clean
     short = section([_run(3.0, False, True), _run(12.0, True, False), _run(9.0, False, False)])
     assert "counts 2 run(s) that never reached 95 % at their full length; 1 of its runs" in short
+
+
+def test_the_ratio_to_the_best_planner_is_also_given_over_the_pairs_both_reached():
+    # A crash after 3 m counts as a 3 m path to 95 %: over all pairs the
+    # policy looks 2.5 x as long on that world; over the pairs in which both
+    # runs reached 95 % only the other worlds count.
+    from curiosity_mapper.compare_metrics import summarise
+    from curiosity_mapper.compare_report import _paired
+    from curiosity_mapper.compare_table import _set_section
+
+    best = {("w1", 0, 0): _run(3.0, False, True), ("w2", 0, 0): _run(10.0, True, False)}
+    best[("w3", 0, 0)] = _run(20.0, True, False)
+    mine = {("w1", 0, 0): _run(7.5, True, False), ("w2", 0, 0): _run(9.0, True, False)}
+    mine[("w3", 0, 0)] = _run(18.0, True, False)
+    every = _paired(mine, best)
+    reached = _paired(mine, best, both="reached_95")
+    assert every["pairs"] == 3 and reached["pairs"] == 2
+    assert reached["geomean"] == pytest.approx(0.9)
+    assert every["geomean"] == pytest.approx((2.5 * 0.9 * 0.9) ** (1 / 3))
+    s = {
+        "worlds": ["w1", "w2", "w3"],
+        "best_classical": {"policy": "nearest", "path_95_total": 33.0},
+        "summaries": {
+            "nearest": summarise(list(best.values())),
+            "mine": summarise(list(mine.values())),
+        },
+        "ratios": {"mine": every},
+        "tour_multiples": {},
+        "vs_best_classical": {"mine": every},
+        "vs_best_classical_both_reached": {"mine": reached},
+        "reference_tours": {},
+    }
+    text = "\n".join(_set_section("w", s, "random"))
+    assert "over the pairs in which both runs reached 95 %" in text
+    assert "- mine: 0.90 (2 pairs)" in text
+    s["vs_best_classical_both_reached"] = {"mine": every}  # nothing dropped: not repeated
+    assert "both runs reached" not in "\n".join(_set_section("w", s, "random"))
