@@ -120,26 +120,12 @@ def finite_box(cost):
 
 
 @nb.njit(cache=True, nogil=True)
-def settle(cost, gy, gx, dist, targets, wanted, links):
-    """Dijkstra from cell ``(gy, gx)`` over 8-neighbours into ``dist`` (all
-    inf on entry; inf where not reached); ``cost`` is the price of entering a
-    cell per cell length, positive or inf (forbidden). With ``wanted`` > 0 it
-    stops once cells whose ``targets`` counts sum to ``wanted`` are settled
-    (their distances final; others may be partial); ``wanted`` <= 0 settles
-    every reachable cell and ``targets`` is not read. ``links`` is scratch,
-    ``(3, cells)`` int32, any content: a caller searching one grid many
-    times allocates it once.
-
-    A bucket queue instead of a heap: buckets a little narrower than the
-    cheapest step. A cell in bucket k can be lowered only by a cell at least
-    one step cheaper, in a bucket before k, so when bucket k comes up every
-    distance in it is final and its cells are settled in any order. Each
-    distance is the minimum over its neighbours of ``d + cost x step``,
-    which has one solution, so the field is a heap's bit for bit."""
-    h, w = cost.shape
-    if not np.isfinite(cost[gy, gx]):
-        return
+def cost_span(cost):
+    """The cheapest and the dearest finite cost of ``cost`` (``(inf, 0.0)``
+    when none is finite), what :func:`settle` sizes its buckets by; a caller
+    searching one grid many times finds them once. Raises on a cost <= 0."""
     lo, hi = np.inf, 0.0
+    h, w = cost.shape
     for y in range(h):
         for x in range(w):
             c = cost[y, x]
@@ -147,11 +133,39 @@ def settle(cost, gy, gx, dist, targets, wanted, links):
                 if c <= 0.0:
                     raise ValueError("cost_to_go: costs must be positive or inf")
                 lo, hi = min(lo, c), max(hi, c)
-    width = lo * (1.0 - 1e-9)  # narrower than any step, by more than rounding
+    return lo, hi
+
+
+@nb.njit(cache=True, nogil=True)
+def settle(cost, gy, gx, dist, targets, wanted, links, lo, hi):
+    """Dijkstra from cell ``(gy, gx)`` over 8-neighbours into ``dist`` (all
+    inf on entry; inf where not reached; it may be a view into a larger
+    array); ``cost`` is the price of entering a cell per cell length,
+    positive or inf (forbidden), and ``lo``, ``hi`` its :func:`cost_span`.
+    With ``wanted`` > 0 it stops once cells whose ``targets`` counts sum to
+    ``wanted`` are settled (their distances final; others may be partial);
+    ``wanted`` <= 0 settles every reachable cell and ``targets`` is not read.
+    ``links`` is scratch, ``(3, cells)`` int32, any content: a caller
+    searching one grid many times allocates it once.
+
+    A bucket queue instead of a heap: buckets a little narrower than the
+    cheapest step. A cell in bucket k can be lowered only by a cell at least
+    one step cheaper, in a bucket before k, so when bucket k comes up every
+    distance in it is final and its cells are settled in any order. Each
+    distance is the minimum over its neighbours of ``d + cost x step``,
+    which has one solution, so the field is a heap's bit for bit. The width
+    leaves a margin of 1e-9 of the cheapest step, more than the rounding of
+    a distance below about 1e6 cheapest steps (``docs/architecture.md``)."""
+    h, w = cost.shape
+    if not np.isfinite(cost[gy, gx]):
+        return
+    width = lo * (1.0 - 1e-9)
     slots = int(math.ceil(hi * SQRT2 / width)) + 2  # the furthest a step can jump, and one
     head = np.full(slots, -1, np.int64)
     nxt, prv, where = links[0], links[1], links[2]  # where: its bucket's slot; -1 never
-    where[:] = -1  # queued, -2 settled
+    for y in range(h):  # queued, -2 settled or forbidden (never entered)
+        for x in range(w):
+            where[y * w + x] = -1 if np.isfinite(cost[y, x]) else -2
     start = gy * w + gx
     dist[gy, gx] = 0.0
     head[0], nxt[start], prv[start], where[start] = start, -1, -1, 0
@@ -171,19 +185,19 @@ def settle(cost, gy, gx, dist, targets, wanted, links):
                 if left <= 0:
                     return
             d = dist[y, x]
+            inside = 0 < y < h - 1 and 0 < x < w - 1  # no neighbour off the grid
             for dy in range(-1, 2):
                 ny = y + dy
-                if ny < 0 or ny >= h:
+                if not inside and (ny < 0 or ny >= h):
                     continue
                 for dx in range(-1, 2):
                     nx = x + dx
-                    if (dy == 0 and dx == 0) or nx < 0 or nx >= w:
+                    if (dy == 0 and dx == 0) or (not inside and (nx < 0 or nx >= w)):
                         continue
-                    c = cost[ny, nx]
                     u = ny * w + nx
-                    if where[u] == -2 or not np.isfinite(c):
+                    if where[u] == -2:
                         continue
-                    nd = d + c * (SQRT2 if dx != 0 and dy != 0 else 1.0)
+                    nd = d + cost[ny, nx] * (SQRT2 if dx != 0 and dy != 0 else 1.0)
                     if nd >= dist[ny, nx]:
                         continue
                     dist[ny, nx] = nd
@@ -208,16 +222,18 @@ def settle(cost, gy, gx, dist, targets, wanted, links):
 def cost_to_go(cost, gy, gx):
     """Dijkstra from the goal cell over 8-neighbours (:func:`settle`);
     ``cost`` is the price of entering a cell per cell length (inf = forbidden).
-    Searched on the finite cells' bounding box, the only cells it can reach."""
+    Searched on the finite cells' bounding box, the only cells it can reach,
+    straight into the field's own cells there."""
     h, w = cost.shape
     dist = np.full((h, w), np.inf)
     y0, y1, x0, x1 = finite_box(cost)
     if not (y0 <= gy < y1 and x0 <= gx < x1):
         return dist
-    sub = np.full((y1 - y0, x1 - x0), np.inf)
+    sub = cost[y0:y1, x0:x1]
+    lo, hi = cost_span(sub)
     links = np.empty((3, sub.size), np.int32)
-    settle(cost[y0:y1, x0:x1], gy - y0, gx - x0, sub, np.zeros((1, 1), np.int64), 0, links)
-    dist[y0:y1, x0:x1] = sub
+    no_targets = np.zeros((1, 1), np.int64)
+    settle(sub, gy - y0, gx - x0, dist[y0:y1, x0:x1], no_targets, 0, links, lo, hi)
     return dist
 
 

@@ -74,7 +74,7 @@ def test_cost_to_go_edge_cases():
 
 
 def test_settle_stops_once_the_targets_are_settled_with_their_final_distances():
-    from curiosity_mapper.common.planning import cost_to_go, settle
+    from curiosity_mapper.common.planning import cost_span, cost_to_go, settle
 
     cost = _random_costs(7, 60, 60)
     cost[5, 5] = cost[50, 52] = cost[30, 8] = 1.0
@@ -82,7 +82,7 @@ def test_settle_stops_once_the_targets_are_settled_with_their_final_distances():
     targets = np.zeros(cost.shape, np.int64)
     targets[30, 8] = 1
     near = np.full(cost.shape, np.inf)
-    settle(cost, 5, 5, near, targets, 1, np.empty((3, cost.size), np.int32))
+    settle(cost, 5, 5, near, targets, 1, np.empty((3, cost.size), np.int32), *cost_span(cost))
     assert near[30, 8] == full[30, 8] and np.isfinite(near).sum() < np.isfinite(full).sum()
     settled = near <= near[30, 8]  # what was settled before it is final too
     np.testing.assert_array_equal(near[settled], full[settled])

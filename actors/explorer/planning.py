@@ -21,6 +21,7 @@ import numpy as np
 
 from curiosity_mapper.actors.planners.base import PlanningMap
 from curiosity_mapper.common.planning import (
+    cost_span,
     cost_to_go,
     cost_to_go_reference,
     finite_box,
@@ -114,6 +115,7 @@ def pair_cells(cost, ys, xs):
     out = np.full((n, n), np.inf)
     y0, y1, x0, x1 = finite_box(cost)
     sub = cost[y0:y1, x0:x1]
+    lo, hi = cost_span(sub)  # once for the n searches
     targets = np.zeros((y1 - y0, x1 - x0), np.int64)
     inside = np.zeros(n, np.bool_)
     for b in range(n):
@@ -127,7 +129,7 @@ def pair_cells(cost, ys, xs):
         if not inside[a]:
             continue
         dist[:, :] = np.inf
-        settle(sub, ys[a] - y0, xs[a] - x0, dist, targets, wanted, links)
+        settle(sub, ys[a] - y0, xs[a] - x0, dist, targets, wanted, links, lo, hi)
         for b in range(n):
             if inside[b]:
                 out[a, b] = dist[ys[b] - y0, xs[b] - x0]

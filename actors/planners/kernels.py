@@ -3,13 +3,12 @@ plain-Python twin (``*_reference``) that the tests hold it to."""
 
 from __future__ import annotations
 
-import heapq
 import math
 
 import numba as nb
 import numpy as np
 
-from curiosity_mapper.common.planning import SQRT2, finite_box, settle
+from curiosity_mapper.common.planning import cost_span, cost_to_go_reference, finite_box, settle
 
 
 @nb.njit(cache=True, nogil=True)
@@ -78,7 +77,9 @@ def mean_distance(cost, sy, sx, targets):
         return 0.0, 0
     dist = np.full(counts.shape, np.inf)
     links = np.empty((3, dist.size), np.int32)
-    settle(cost[y0:y1, x0:x1], sy - y0, sx - x0, dist, counts, left, links)
+    sub = cost[y0:y1, x0:x1]
+    lo, hi = cost_span(sub)
+    settle(sub, sy - y0, sx - x0, dist, counts, left, links, lo, hi)
     found = np.empty(left)
     reached = 0
     for y in range(y1 - y0):  # row-major, so that a stable sort breaks ties by (y, x)
@@ -94,27 +95,11 @@ def mean_distance(cost, sy, sx, targets):
 
 
 def mean_distance_reference(cost, sy, sx, targets) -> tuple[float, int]:
-    """Plain twin of :func:`mean_distance`: a full Dijkstra, then the mean."""
-    h, w = cost.shape
-    dist = {(sy, sx): 0.0} if math.isfinite(cost[sy, sx]) else {}
-    heap = [(0.0, sy, sx)] if dist else []
-    settled: dict[tuple[int, int], float] = {}
-    while heap:
-        d, y, x = heapq.heappop(heap)
-        if (y, x) in settled:
-            continue
-        settled[(y, x)] = d
-        for ny in range(y - 1, y + 2):
-            for nx in range(x - 1, x + 2):
-                if (ny, nx) == (y, x) or not (0 <= ny < h and 0 <= nx < w):
-                    continue
-                if not math.isfinite(cost[ny, nx]) or (ny, nx) in settled:
-                    continue
-                nd = d + cost[ny, nx] * (SQRT2 if ny != y and nx != x else 1.0)
-                if nd < dist.get((ny, nx), math.inf):
-                    dist[(ny, nx)] = nd
-                    heapq.heappush(heap, (nd, ny, nx))
-    values = sorted((settled[c], c) for c in zip(*np.nonzero(targets), strict=True) if c in settled)
+    """Plain twin of :func:`mean_distance`: the heap's whole field, then the
+    mean of the targets it reaches, nearest first, ties by (y, x)."""
+    field = cost_to_go_reference(cost, sy, sx)
+    cells = zip(*np.nonzero(targets), strict=True)
+    values = sorted((field[c], c) for c in cells if math.isfinite(field[c]))
     total = 0.0
     for d, _ in values:  # nearest first, ties by (y, x), as the kernel sums them
         total += d
