@@ -1,0 +1,94 @@
+"""The shipped explorer with its chooser's settings changed (the follower's
+lookahead, the inflation, the smallest frontier), and info-gain with its own
+changed, paired against the shipped file per flat and start.
+
+Validation flats only, known poses (``--poses rbpf`` for the filter), a 0.95
+goal; each setting a JSON object, ``planner`` naming a planner instead:
+
+    python experiments/chooser_settings.py --first 100 --flats 100 --starts 2 --jobs 2 \\
+        '{}' '{"lookahead": 0.5}' '{"lookahead": 0.7}' '{"planner": "info-gain", "lookahead": 0.5}'
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from episodes import against_references, drive  # noqa: E402
+
+from curiosity_mapper.actors.env import EnvConfig  # noqa: E402
+from curiosity_mapper.actors.explorer import ROBOT_FIELDS, load_explorer, make_chooser  # noqa: E402
+from curiosity_mapper.actors.planners import make_planner  # noqa: E402
+from curiosity_mapper.wiring import make_env  # noqa: E402
+
+MARK = 0.95
+
+
+def evaluate_one(job):
+    flat, start, kind, setting, model, poses = job
+    env = make_env(EnvConfig(world=f"flat:{flat}", pose_source=poses, completeness_goal=MARK))
+    torch.set_num_threads(1)
+    if kind == "explorer":
+        rule, meta = load_explorer(model)  # explorer_policy's chooser, with the setting
+        chooser = {k: v for k, v in meta["chooser"].items() if k not in ROBOT_FIELDS}
+        policy = make_chooser(env, rule, **{**chooser, **setting})
+    else:
+        policy = make_planner(kind, env, **setting)
+    t0 = time.time()
+    info, _ = drive(env, policy, start=start, seed=1000 * start, mark=MARK)
+    env.close()
+    return {"flat": f"{flat}#{start}", "kind": kind, "setting": json.dumps(setting, sort_keys=True),
+            "m": round(float(info["trajectory_length"]), 3), "actions": int(info["actions"]),
+            "reached": bool(info["completeness"] >= MARK), "crashed": bool(info["crashed"]),
+            "s": round(time.time() - t0, 2)}  # fmt: skip
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("settings", nargs="+", help="JSON objects: chooser fields (planner: a planner)")
+    p.add_argument("--first", type=int, default=100, help="the first validation seed")
+    p.add_argument("--flats", type=int, default=100)
+    p.add_argument("--starts", type=int, default=1)
+    p.add_argument("--model", default="results/policies/explorer.pt", help="an explorer file")
+    p.add_argument("--poses", default="truth", help="truth or rbpf")
+    p.add_argument("--jobs", type=int, default=1)
+    p.add_argument("--json", default="", help="also write the runs here")
+    args = p.parse_args()
+    kinds = [("nearest", {}), ("info-gain", {})]
+    for text in args.settings:
+        setting = json.loads(text)
+        kinds.append((setting.pop("planner", "explorer"), setting))
+    jobs = [
+        (f, s, kind, setting, args.model, args.poses)
+        for kind, setting in kinds
+        for f in range(args.first, args.first + args.flats)
+        for s in range(args.starts)
+    ]
+    with ProcessPoolExecutor(args.jobs) as pool:
+        rows = list(pool.map(evaluate_one, jobs, chunksize=4))
+    shipped = {r["flat"]: r["m"] for r in rows if r["kind"] == "explorer" and r["setting"] == "{}"}
+    out = []
+    for kind, setting in kinds[1:]:
+        key = json.dumps(setting, sort_keys=True)
+        runs = [r for r in rows if (r["kind"], r["setting"]) == (kind, key)]
+        line = {"kind": kind, "setting": setting, **against_references(runs, rows)}
+        if shipped and (kind, key) != ("explorer", "{}"):
+            logs = np.log([r["m"] / shipped[r["flat"]] for r in runs])
+            line["vs_shipped"] = round(float(np.exp(logs.mean())), 4)
+        out.append(line)
+        print(json.dumps(line), flush=True)
+    if args.json:
+        Path(args.json).write_text(json.dumps({"summary": out, "runs": rows}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
