@@ -106,9 +106,10 @@ def use_one_thread() -> None:
     layer sets OpenMP's thread count to numba's own at every parallel
     launch, and torch's CPU ops read that same count: the first RBPF update
     in the process undid ``torch.set_num_threads(1)``, and the explorer's
-    CNN then ran on two threads (measured: 100 ms a replan on the small
-    house beside two busy workers, against 3 ms). numba's count is
-    per thread, so call this from the thread that drives the episode."""
+    CNN then ran on two threads (measured: its share of a replan on the
+    small house took 100 ms beside two busy workers, against 3 ms). numba's
+    count is per thread, so call this from the thread that drives the
+    episode, after torch is imported."""
     import numba
 
     numba.set_num_threads(1)
