@@ -84,11 +84,11 @@ def make_policy(spec: str, env: ApartmentExploreEnv, seed: int):
             f"--policy must be one of {', '.join(BUILTIN_POLICIES)} or a policy file;"
             f" no such file: {spec}"
         )
+    # A policy file's net is small: on a busy machine more threads only wait on
+    # each other (96 ms a decision on the real maps beside two compares). numba's
+    # count too, or an in-process RBPF's first update sets torch's back to two.
+    use_one_thread()
     if is_explorer_file(spec):
-        # The explorer's CNN is small: on a busy machine more threads only wait
-        # on each other (96 ms a decision on the real maps beside two compares).
-        # numba's count too, or an in-process RBPF's first update sets two.
-        use_one_thread()
         return explorer_policy(spec, env)
     return _Greedy(spec)
 

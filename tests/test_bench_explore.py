@@ -4,6 +4,8 @@ episode, and the JSON carries what the contract names."""
 import json
 import subprocess
 
+import pytest
+
 from curiosity_mapper.bench.explore import bench_explore
 from curiosity_mapper.cli.base import cli_argv
 
@@ -44,13 +46,13 @@ def test_an_explorer_file_is_benched_and_bad_input_is_refused(tmp_path):
 # machine's core count: numba's OpenMP layer sets OpenMP's thread count to
 # its own at every parallel launch, and torch reads that count.
 THREADS_AFTER_RBPF = """
-import json, numba, torch
-from curiosity_mapper.actors.env import EnvConfig
-from curiosity_mapper.evaluate import make_policy
+import dataclasses, json, sys, numba, torch
+from curiosity_mapper.evaluate import eval_config_for, make_policy
 from curiosity_mapper.wiring import make_env
 
-env = make_env(EnvConfig(world="env1", pose_source="rbpf"))
-policy = make_policy("results/policies/explorer.pt", env, 0)
+cfg = eval_config_for(sys.argv[1])[0]
+env = make_env(dataclasses.replace(cfg, world="env1", pose_source="rbpf"))
+policy = make_policy(sys.argv[1], env, 0)
 obs, _ = env.reset(seed=0, options={"start": 0})
 for _ in range(3):  # each step runs the RBPF's parallel kernels
     obs, *_ = env.step(policy(obs))
@@ -58,15 +60,18 @@ print(json.dumps([torch.get_num_threads(), numba.get_num_threads()]))
 """
 
 
-def test_an_explorer_keeps_one_thread_after_the_rbpf_updates():
-    """``make_policy`` gives an explorer file one thread, and the in-process
-    RBPF's updates must not give its CNN a second (they did: torch's count
+@pytest.mark.parametrize(
+    "policy", ["results/policies/explorer.pt", "results/policies/oracle_general.pt"]
+)
+def test_a_policy_file_keeps_one_thread_after_the_rbpf_updates(policy):
+    """``make_policy`` gives a policy file one thread, and the in-process
+    RBPF's updates must not give its net a second (they did: torch's count
     followed numba's after the first update)."""
     import os
     import sys
 
     done = subprocess.run(
-        [sys.executable, "-c", THREADS_AFTER_RBPF],
+        [sys.executable, "-c", THREADS_AFTER_RBPF, policy],
         capture_output=True,
         text=True,
         timeout=300,
