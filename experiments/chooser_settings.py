@@ -18,12 +18,11 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from episodes import against_references, drive  # noqa: E402
+from episodes import against_references, drive, geomean_over, run_figures  # noqa: E402
 
 from curiosity_mapper.actors.env import EnvConfig  # noqa: E402
 from curiosity_mapper.actors.explorer import ROBOT_FIELDS, load_explorer, make_chooser  # noqa: E402
@@ -47,9 +46,7 @@ def evaluate_one(job):
     info, _ = drive(env, policy, start=start, seed=1000 * start, mark=MARK)
     env.close()
     return {"flat": f"{flat}#{start}", "kind": kind, "setting": json.dumps(setting, sort_keys=True),
-            "m": round(float(info["trajectory_length"]), 3), "actions": int(info["actions"]),
-            "reached": bool(info["completeness"] >= MARK), "crashed": bool(info["crashed"]),
-            "s": round(time.time() - t0, 2)}  # fmt: skip
+            **run_figures(info, time.time() - t0, MARK)}  # fmt: skip
 
 
 def main() -> None:
@@ -82,8 +79,7 @@ def main() -> None:
         runs = [r for r in rows if (r["kind"], r["setting"]) == (kind, key)]
         line = {"kind": kind, "setting": setting, **against_references(runs, rows)}
         if shipped and (kind, key) != ("explorer", "{}"):
-            logs = np.log([r["m"] / shipped[r["flat"]] for r in runs])
-            line["vs_shipped"] = round(float(np.exp(logs.mean())), 4)
+            line["vs_shipped"] = geomean_over(runs, shipped)
         out.append(line)
         print(json.dumps(line), flush=True)
     if args.json:

@@ -97,3 +97,22 @@ def against_references(runs: list[dict], rows: list[dict]) -> dict:
         "crashes": sum(r["crashed"] for r in runs),
         "mean_s": round(float(np.mean([r["s"] for r in runs])), 2),
     }
+
+
+def run_figures(info: dict, seconds: float, mark: float = 0.95) -> dict:
+    """A probe's row of one run that the ``mark`` goal ended (the fields
+    :func:`against_references` reads): its path (m), actions, whether it
+    reached the mark, whether it crashed, and its seconds."""
+    return {
+        "m": round(float(info["trajectory_length"]), 3),
+        "actions": int(info["actions"]),
+        "reached": bool(info["completeness"] >= mark),
+        "crashed": bool(info["crashed"]),
+        "s": round(seconds, 2),
+    }
+
+
+def geomean_over(runs: list[dict], reference: dict) -> float:
+    """The geometric mean of each run's path over ``reference``'s on its
+    flat (``{flat: m}``): a setting against the shipped one."""
+    return round(float(np.exp(np.mean(np.log([r["m"] / reference[r["flat"]] for r in runs])))), 4)

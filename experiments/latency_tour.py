@@ -38,7 +38,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from episodes import drive, paired_geomean  # noqa: E402
+from episodes import drive, paired_geomean, run_figures  # noqa: E402
 
 from curiosity_mapper.actors.env import EnvConfig  # noqa: E402
 from curiosity_mapper.actors.explorer import ROBOT_FIELDS, load_explorer, make_chooser  # noqa: E402
@@ -181,9 +181,7 @@ def run_one(job):
     info, _ = drive(env, policy, mark=MARK)
     env.close()
     return {"flat": flat, "kind": kind, "alpha": alpha, "weight": weight, "beta": beta,
-            "m": round(float(info["trajectory_length"]), 3), "actions": int(info["actions"]),
-            "reached": bool(info["completeness"] >= MARK), "crashed": bool(info["crashed"]),
-            "s": round(time.time() - t0, 2)}  # fmt: skip
+            **run_figures(info, time.time() - t0, MARK)}  # fmt: skip
 
 
 def main() -> None:

@@ -30,7 +30,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from episodes import against_references, drive  # noqa: E402
+from episodes import against_references, drive, geomean_over, run_figures  # noqa: E402
 
 from curiosity_mapper.actors.env import EnvConfig  # noqa: E402
 from curiosity_mapper.actors.explorer import explorer_policy  # noqa: E402
@@ -99,9 +99,7 @@ def evaluate_one(job):
     info, _ = drive(env, policy, mark=MARK)
     env.close()
     return {"flat": flat, "kind": kind, "seg": seg_m,
-            "m": round(float(info["trajectory_length"]), 3), "actions": int(info["actions"]),
-            "reached": bool(info["completeness"] >= MARK), "crashed": bool(info["crashed"]),
-            "s": round(time.time() - t0, 2)}  # fmt: skip
+            **run_figures(info, time.time() - t0, MARK)}  # fmt: skip
 
 
 def main() -> None:
@@ -126,8 +124,7 @@ def main() -> None:
         runs = [r for r in rows if (r["kind"], r["seg"]) == (kind, seg)]
         line = {"kind": kind, "seg": seg, **against_references(runs, rows)}
         if kind == "explorer" and whole and seg > 0:
-            logs = np.log([r["m"] / whole[r["flat"]] for r in runs])
-            line["vs_whole_clusters"] = round(float(np.exp(logs.mean())), 4)
+            line["vs_whole_clusters"] = geomean_over(runs, whole)
         out.append(line)
         print(json.dumps(line), flush=True)
     if args.json:
