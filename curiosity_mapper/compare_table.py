@@ -80,17 +80,17 @@ def _set_section(name: str, s: dict, ref: str) -> list[str]:
         lines += ["", f"Path to 95 % / {best['policy']} (the best classical planner):", ""]
         for label, r in s["vs_best_classical"].items():
             lines.append(f"- {label}: {_ratio(r)}")
-        reached = s.get("vs_best_classical_both_reached", {})
-        if reached and any(
-            r["pairs"] < s["vs_best_classical"][q]["pairs"] for q, r in reached.items()
-        ):
-            lines += [
-                "",
-                "The same, over the pairs in which both runs reached 95 %:",
-                "",
-            ]
-            for label, r in reached.items():
-                lines.append(f"- {label}: {_ratio(r)} ({r['pairs']} pairs)")
+    reached = s.get("vs_best_classical_both_reached", {})
+    if best is not None and any(
+        r["pairs"] < s["vs_best_classical"][q]["pairs"] for q, r in reached.items()
+    ):
+        lines += [
+            "",
+            f"Path to 95 % / {best['policy']} over the pairs in which both runs reached 95 %:",
+            "",
+        ]
+        for label, r in reached.items():
+            lines.append(f"- {label}: {_ratio(r)} ({r['pairs']} pairs)")
     return lines + _tour_lines(s["reference_tours"]) + [""]
 
 

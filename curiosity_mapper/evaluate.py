@@ -87,6 +87,7 @@ def make_policy(spec: str, env: ApartmentExploreEnv, seed: int):
     # A policy file's net is small: on a busy machine more threads only wait on
     # each other (96 ms a decision on the real maps beside two compares). numba's
     # count too, or an in-process RBPF's first update sets torch's back to two.
+    # It holds for the rest of the process: the RBPF of any later run too.
     use_one_thread()
     if is_explorer_file(spec):
         return explorer_policy(spec, env)

@@ -18,15 +18,14 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-import torch
-
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from episodes import against_references, drive, geomean_over, run_figures  # noqa: E402
+from episodes import against_references, drive, geomean_over, probe_row  # noqa: E402
 
 from curiosity_mapper.actors.env import EnvConfig  # noqa: E402
 from curiosity_mapper.actors.explorer import ROBOT_FIELDS, load_explorer, make_chooser  # noqa: E402
 from curiosity_mapper.actors.planners import make_planner  # noqa: E402
+from curiosity_mapper.common.process import use_one_thread  # noqa: E402
 from curiosity_mapper.wiring import make_env  # noqa: E402
 
 MARK = 0.95
@@ -35,18 +34,18 @@ MARK = 0.95
 def evaluate_one(job):
     flat, start, kind, setting, model, poses = job
     env = make_env(EnvConfig(world=f"flat:{flat}", pose_source=poses, completeness_goal=MARK))
-    torch.set_num_threads(1)
+    use_one_thread()  # torch's and numba's: an RBPF update would reset torch's
     if kind == "explorer":
         rule, meta = load_explorer(model)  # explorer_policy's chooser, with the setting
         chooser = {k: v for k, v in meta["chooser"].items() if k not in ROBOT_FIELDS}
         policy = make_chooser(env, rule, **{**chooser, **setting})
     else:
-        policy = make_planner(kind, env, **setting)
+        policy = make_planner(kind.rstrip("*"), env, **setting)
     t0 = time.time()
     info, _ = drive(env, policy, start=start, seed=1000 * start, mark=MARK)
     env.close()
     return {"flat": f"{flat}#{start}", "kind": kind, "setting": json.dumps(setting, sort_keys=True),
-            **run_figures(info, time.time() - t0, MARK)}  # fmt: skip
+            **probe_row(info, time.time() - t0, MARK)}  # fmt: skip
 
 
 def main() -> None:
@@ -63,7 +62,10 @@ def main() -> None:
     kinds = [("nearest", {}), ("info-gain", {})]
     for text in args.settings:
         setting = json.loads(text)
-        kinds.append((setting.pop("planner", "explorer"), setting))
+        # a planner with a setting gets its own kind ("info-gain*"), so that
+        # the references against_references pairs with stay the frozen runs
+        planner = setting.pop("planner", "")
+        kinds.append((f"{planner}*" if planner else "explorer", setting))
     jobs = [
         (f, s, kind, setting, args.model, args.poses)
         for kind, setting in kinds

@@ -99,7 +99,7 @@ def against_references(runs: list[dict], rows: list[dict]) -> dict:
     }
 
 
-def run_figures(info: dict, seconds: float, mark: float = 0.95) -> dict:
+def probe_row(info: dict, seconds: float, mark: float = 0.95) -> dict:
     """A probe's row of one run that the ``mark`` goal ended (the fields
     :func:`against_references` reads): its path (m), actions, whether it
     reached the mark, whether it crashed, and its seconds."""

@@ -38,7 +38,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from episodes import drive, paired_geomean, run_figures  # noqa: E402
+from episodes import drive, paired_geomean, probe_row  # noqa: E402
 
 from curiosity_mapper.actors.env import EnvConfig  # noqa: E402
 from curiosity_mapper.actors.explorer import ROBOT_FIELDS, load_explorer, make_chooser  # noqa: E402
@@ -181,7 +181,7 @@ def run_one(job):
     info, _ = drive(env, policy, mark=MARK)
     env.close()
     return {"flat": flat, "kind": kind, "alpha": alpha, "weight": weight, "beta": beta,
-            **run_figures(info, time.time() - t0, MARK)}  # fmt: skip
+            **probe_row(info, time.time() - t0, MARK)}  # fmt: skip
 
 
 def main() -> None:

@@ -32,7 +32,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from episodes import against_references, drive, run_figures  # noqa: E402
+from episodes import against_references, drive, probe_row  # noqa: E402
 
 from curiosity_mapper.actors.env import EnvConfig  # noqa: E402
 from curiosity_mapper.actors.explorer import load_explorer, make_chooser  # noqa: E402
@@ -58,7 +58,7 @@ def evaluate_one(job):
     info, _ = drive(env, policy, mark=MARK)
     env.close()
     return {"flat": flat, "kind": kind, "nodes": nodes, "threshold": threshold, "keep": keep,
-            **run_figures(info, time.time() - t0, MARK)}  # fmt: skip
+            **probe_row(info, time.time() - t0, MARK)}  # fmt: skip
 
 
 def main() -> None:

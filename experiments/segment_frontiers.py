@@ -26,11 +26,10 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
-import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from episodes import against_references, drive, geomean_over, run_figures  # noqa: E402
+from episodes import against_references, drive, geomean_over, probe_row  # noqa: E402
 
 from curiosity_mapper.actors.env import EnvConfig  # noqa: E402
 from curiosity_mapper.actors.explorer import explorer_policy  # noqa: E402
@@ -42,6 +41,7 @@ from curiosity_mapper.actors.planners.base import (  # noqa: E402
     label_frontiers,
 )
 from curiosity_mapper.actors.planners.kernels import cluster_goals  # noqa: E402
+from curiosity_mapper.common.process import use_one_thread  # noqa: E402
 from curiosity_mapper.wiring import make_env  # noqa: E402
 
 MARK = 0.95
@@ -88,7 +88,7 @@ def piece_candidates(planner, view, seg_m: float) -> list[Frontier]:
 def evaluate_one(job):
     flat, kind, seg_m, model = job
     env = make_env(EnvConfig(world=f"flat:{flat}", pose_source="truth", completeness_goal=MARK))
-    torch.set_num_threads(1)
+    use_one_thread()  # torch's and numba's: an RBPF update would reset torch's
     if kind in ("nearest", "info-gain"):
         policy = make_planner(kind, env)
     else:
@@ -99,7 +99,7 @@ def evaluate_one(job):
     info, _ = drive(env, policy, mark=MARK)
     env.close()
     return {"flat": flat, "kind": kind, "seg": seg_m,
-            **run_figures(info, time.time() - t0, MARK)}  # fmt: skip
+            **probe_row(info, time.time() - t0, MARK)}  # fmt: skip
 
 
 def main() -> None:

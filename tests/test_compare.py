@@ -323,35 +323,36 @@ def test_the_best_planners_line_says_when_short_runs_make_its_total():
 def test_the_ratio_to_the_best_planner_is_also_given_over_the_pairs_both_reached():
     # A crash after 3 m counts as a 3 m path to 95 %: over all pairs the
     # policy looks 2.5 x as long on that world; over the pairs in which both
-    # runs reached 95 % only the other worlds count.
-    from curiosity_mapper.compare_metrics import summarise
-    from curiosity_mapper.compare_report import _paired
+    # runs reached 95 % only the other worlds count. Built through the
+    # report, with the best planner as the reference and not.
+    import numpy as np
+
+    from curiosity_mapper.compare import PolicyRef, WorldRef
+    from curiosity_mapper.compare_report import _set_report
     from curiosity_mapper.compare_table import _set_section
 
-    best = {("w1", 0, 0): _run(3.0, False, True), ("w2", 0, 0): _run(10.0, True, False)}
-    best[("w3", 0, 0)] = _run(20.0, True, False)
-    mine = {("w1", 0, 0): _run(7.5, True, False), ("w2", 0, 0): _run(9.0, True, False)}
-    mine[("w3", 0, 0)] = _run(18.0, True, False)
-    every = _paired(mine, best)
-    reached = _paired(mine, best, both="reached_95")
-    assert every["pairs"] == 3 and reached["pairs"] == 2
-    assert reached["geomean"] == pytest.approx(0.9)
-    assert every["geomean"] == pytest.approx((2.5 * 0.9 * 0.9) ** (1 / 3))
-    s = {
-        "worlds": ["w1", "w2", "w3"],
-        "best_classical": {"policy": "nearest", "path_95_total": 33.0},
-        "summaries": {
-            "nearest": summarise(list(best.values())),
-            "mine": summarise(list(mine.values())),
-        },
-        "ratios": {"mine": every},
-        "tour_multiples": {},
-        "vs_best_classical": {"mine": every},
-        "vs_best_classical_both_reached": {"mine": reached},
-        "reference_tours": {},
-    }
-    text = "\n".join(_set_section("w", s, "random"))
-    assert "over the pairs in which both runs reached 95 %" in text
-    assert "- mine: 0.90 (2 pairs)" in text
-    s["vs_best_classical_both_reached"] = {"mine": every}  # nothing dropped: not repeated
-    assert "both runs reached" not in "\n".join(_set_section("w", s, "random"))
+    def row(path_95: float, reached: bool, crashed: bool) -> dict:
+        end = 0.96 if reached else 0.9
+        trace = np.array([[0.0, 0.1, 0], [path_95, end, 100]])
+        return {**_run(path_95, reached, crashed), "_trace": trace, "completeness": end}
+
+    worlds = [WorldRef(w, w, "x") for w in ("w1", "w2", "w3")]
+    best = {"w1": row(3.0, False, True), "w2": row(10.0, True, False), "w3": row(20.0, True, False)}
+    mine = {"w1": row(7.5, True, False), "w2": row(9.0, True, False), "w3": row(18.0, True, False)}
+    rows = {("nearest", w, 0, 0): {**r, "world": w, "start": 0} for w, r in best.items()}
+    rows.update({("mine", w, 0, 0): {**r, "world": w, "start": 0} for w, r in mine.items()})
+    nearest = PolicyRef("nearest", "nearest", "planner", "0")
+    policies = [nearest, PolicyRef("mine.pt", "mine", "explorer", "0")]
+    for ref in (nearest, PolicyRef("random", "random", "random", "0")):
+        refs = policies if ref is nearest else [*policies, ref]
+        s = _set_report(refs, ref, worlds, rows, {})
+        every, reached = s["vs_best_classical"]["mine"], s["vs_best_classical_both_reached"]["mine"]
+        assert every["pairs"] == 3 and reached["pairs"] == 2
+        assert reached["geomean"] == pytest.approx(0.9)
+        assert every["geomean"] == pytest.approx((2.5 * 0.9 * 0.9) ** (1 / 3))
+        text = "\n".join(_set_section("w", s, ref.label))
+        assert "/ nearest over the pairs in which both runs reached 95 %" in text
+        assert "- mine: 0.90 (2 pairs)" in text
+    clean = {k: r for k, r in rows.items() if k[1] != "w1"}  # nothing dropped: not repeated
+    s = _set_report(policies, nearest, worlds[1:], clean, {})
+    assert "both runs reached" not in "\n".join(_set_section("w", s, "nearest"))
