@@ -14,13 +14,12 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from episodes import against_references, drive, geomean_over, probe_row  # noqa: E402
+from episodes import against_references, geomean_over, probe_run, report  # noqa: E402
 
 from curiosity_mapper.actors.env import EnvConfig  # noqa: E402
 from curiosity_mapper.actors.explorer import ROBOT_FIELDS, load_explorer, make_chooser  # noqa: E402
@@ -41,11 +40,13 @@ def evaluate_one(job):
         policy = make_chooser(env, rule, **{**chooser, **setting})
     else:
         policy = make_planner(kind.rstrip("*"), env, **setting)
-    t0 = time.time()
-    info, _ = drive(env, policy, start=start, seed=1000 * start, mark=MARK)
-    env.close()
-    return {"flat": f"{flat}#{start}", "kind": kind, "setting": json.dumps(setting, sort_keys=True),
-            **probe_row(info, time.time() - t0, MARK)}  # fmt: skip
+    row = probe_run(env, policy, MARK, start=start, seed=1000 * start)
+    return {
+        "flat": f"{flat}#{start}",
+        "kind": kind,
+        "setting": json.dumps(setting, sort_keys=True),
+        **row,
+    }
 
 
 def main() -> None:
@@ -83,9 +84,7 @@ def main() -> None:
         if shipped and (kind, key) != ("explorer", "{}"):
             line["vs_shipped"] = geomean_over(runs, shipped)
         out.append(line)
-        print(json.dumps(line), flush=True)
-    if args.json:
-        Path(args.json).write_text(json.dumps({"summary": out, "runs": rows}, indent=1))
+    report(out, rows, args.json)
 
 
 if __name__ == "__main__":

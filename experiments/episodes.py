@@ -4,6 +4,10 @@ mark), a run's row, a summary of rows and a paired path ratio."""
 
 from __future__ import annotations
 
+import json
+import time
+from pathlib import Path
+
 import numpy as np
 
 
@@ -116,3 +120,22 @@ def geomean_over(runs: list[dict], reference: dict) -> float:
     """The geometric mean of each run's path over ``reference``'s on its
     flat (``{flat: m}``): a setting against the shipped one."""
     return round(float(np.exp(np.mean(np.log([r["m"] / reference[r["flat"]] for r in runs])))), 4)
+
+
+def probe_run(env, policy, mark: float = 0.95, **drive_args) -> dict:
+    """One probe run: ``policy`` driven on ``env`` until the ``mark`` goal
+    ends it (:func:`drive`, ``drive_args`` such as ``start`` and ``seed``),
+    ``env`` closed, its :func:`probe_row`."""
+    t0 = time.time()
+    info, _ = drive(env, policy, mark=mark, **drive_args)
+    env.close()
+    return probe_row(info, time.time() - t0, mark)
+
+
+def report(lines: list[dict], rows: list[dict], json_path: str = "") -> None:
+    """Print each setting's line; with ``json_path``, write the lines and the
+    runs there (``{"summary": ..., "runs": ...}``)."""
+    for line in lines:
+        print(json.dumps(line), flush=True)
+    if json_path:
+        Path(json_path).write_text(json.dumps({"summary": lines, "runs": rows}, indent=1))

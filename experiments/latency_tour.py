@@ -28,7 +28,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -38,7 +37,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from episodes import drive, paired_geomean, probe_row  # noqa: E402
+from episodes import paired_geomean, probe_run  # noqa: E402
 
 from curiosity_mapper.actors.env import EnvConfig  # noqa: E402
 from curiosity_mapper.actors.explorer import ROBOT_FIELDS, load_explorer, make_chooser  # noqa: E402
@@ -177,11 +176,8 @@ def run_one(job):
         )
         settings = {k: v for k, v in meta["chooser"].items() if k not in ROBOT_FIELDS}
         policy = make_chooser(env, blended if kind == "blended" else rule, **settings)
-    t0 = time.time()
-    info, _ = drive(env, policy, mark=MARK)
-    env.close()
-    return {"flat": flat, "kind": kind, "alpha": alpha, "weight": weight, "beta": beta,
-            **probe_row(info, time.time() - t0, MARK)}  # fmt: skip
+    row = probe_run(env, policy, MARK)
+    return {"flat": flat, "kind": kind, "alpha": alpha, "weight": weight, "beta": beta, **row}
 
 
 def main() -> None:

@@ -22,9 +22,7 @@ info-gain:
 from __future__ import annotations
 
 import argparse
-import json
 import sys
-import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -32,7 +30,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from episodes import against_references, drive, probe_row  # noqa: E402
+from episodes import against_references, probe_run, report  # noqa: E402
 
 from curiosity_mapper.actors.env import EnvConfig  # noqa: E402
 from curiosity_mapper.actors.explorer import load_explorer, make_chooser  # noqa: E402
@@ -54,11 +52,8 @@ def evaluate_one(job):
         judge = TrueOpen(env, 1.0) if kind.startswith("oracle") else load_explorer(model)[0].net
         tour = 0 if kind.endswith("greedy") else nodes
         policy = make_chooser(env, RegionRule(judge, decay, threshold, tour, keep))
-    t0 = time.time()
-    info, _ = drive(env, policy, mark=MARK)
-    env.close()
-    return {"flat": flat, "kind": kind, "nodes": nodes, "threshold": threshold, "keep": keep,
-            **probe_row(info, time.time() - t0, MARK)}  # fmt: skip
+    row = probe_run(env, policy, MARK)
+    return {"flat": flat, "kind": kind, "nodes": nodes, "threshold": threshold, "keep": keep, **row}
 
 
 def main() -> None:
@@ -99,9 +94,7 @@ def main() -> None:
         out.append(
             {"kind": k, "nodes": n, "threshold": t, "keep_m": m, **against_references(rs, rows)}
         )
-        print(json.dumps(out[-1]), flush=True)
-    if args.json:
-        Path(args.json).write_text(json.dumps({"summary": out, "runs": rows}, indent=1))
+    report(out, rows, args.json)
 
 
 if __name__ == "__main__":

@@ -21,9 +21,7 @@ Validation flats only, start 0, a 0.95 goal:
 from __future__ import annotations
 
 import argparse
-import json
 import sys
-import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -31,7 +29,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from episodes import against_references, drive, probe_row  # noqa: E402
+from episodes import against_references, probe_run, report  # noqa: E402
 
 from curiosity_mapper.actors.env import EnvConfig  # noqa: E402
 from curiosity_mapper.actors.explorer import load_explorer, make_chooser  # noqa: E402
@@ -58,11 +56,8 @@ def evaluate_one(job):
             torch.set_num_threads(1)
             net = load_explorer(model)[0].net
         policy = make_chooser(env, RegionRule(net, decay, threshold if kind == "model" else 0.5))
-    t0 = time.time()
-    info, _ = drive(env, policy, mark=MARK)
-    env.close()
-    return {"flat": flat, "kind": kind, "decay": decay, "threshold": threshold,
-            **probe_row(info, time.time() - t0, MARK)}  # fmt: skip
+    row = probe_run(env, policy, MARK)
+    return {"flat": flat, "kind": kind, "decay": decay, "threshold": threshold, **row}
 
 
 def cmd_evaluate(args) -> None:
@@ -80,9 +75,7 @@ def cmd_evaluate(args) -> None:
     for k, d, t in kinds[1:]:
         rs = [r for r in rows if (r["kind"], r["decay"], r["threshold"]) == (k, d, t)]
         out.append({"kind": k, "decay": d, "threshold": t, **against_references(rs, rows)})
-        print(json.dumps(out[-1]), flush=True)
-    if args.json:
-        Path(args.json).write_text(json.dumps({"summary": out, "runs": rows}, indent=1))
+    report(out, rows, args.json)
 
 
 def main() -> None:

@@ -18,10 +18,8 @@ nearest and info-gain (``--seg 0``: the shipped candidates):
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
-import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -29,7 +27,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from episodes import against_references, drive, geomean_over, probe_row  # noqa: E402
+from episodes import against_references, geomean_over, probe_run, report  # noqa: E402
 
 from curiosity_mapper.actors.env import EnvConfig  # noqa: E402
 from curiosity_mapper.actors.explorer import explorer_policy  # noqa: E402
@@ -95,11 +93,8 @@ def evaluate_one(job):
         policy = explorer_policy(model, env)
         if seg_m > 0:
             policy.candidates = lambda view: piece_candidates(policy, view, seg_m)
-    t0 = time.time()
-    info, _ = drive(env, policy, mark=MARK)
-    env.close()
-    return {"flat": flat, "kind": kind, "seg": seg_m,
-            **probe_row(info, time.time() - t0, MARK)}  # fmt: skip
+    row = probe_run(env, policy, MARK)
+    return {"flat": flat, "kind": kind, "seg": seg_m, **row}
 
 
 def main() -> None:
@@ -126,9 +121,7 @@ def main() -> None:
         if kind == "explorer" and whole and seg > 0:
             line["vs_whole_clusters"] = geomean_over(runs, whole)
         out.append(line)
-        print(json.dumps(line), flush=True)
-    if args.json:
-        Path(args.json).write_text(json.dumps({"summary": out, "runs": rows}, indent=1))
+    report(out, rows, args.json)
 
 
 if __name__ == "__main__":
