@@ -80,13 +80,14 @@ def _tours(jobs, results) -> dict:
     return out
 
 
-def _paired(runs_a: dict, runs_b: dict, field: str = "path_95_m", both: str = "") -> dict:
+def _paired(
+    runs_a: dict, runs_b: dict, field: str = "path_95_m", both_reached: bool = False
+) -> dict:
     """The paired ratio of ``field`` over the runs both policies have; with
-    ``both`` (a flag such as ``reached_95``), only the pairs where it holds
-    for both runs."""
+    ``both_reached``, only the pairs in which both runs reached 95 %."""
     keys = sorted(set(runs_a) & set(runs_b))
-    if both:
-        keys = [k for k in keys if runs_a[k][both] and runs_b[k][both]]
+    if both_reached:
+        keys = [k for k in keys if runs_a[k]["reached_95"] and runs_b[k]["reached_95"]]
     a = [runs_a[k][field] for k in keys]
     b = [runs_b[k][field] for k in keys]
     return paired_ratio(a, b)
@@ -160,7 +161,7 @@ def _set_report(policies, ref, worlds, rows, tours) -> dict:
         # short a crash made it; over the pairs where both runs reached it,
         # every ratio is of two paths to 95 %.
         vs_best_reached = {
-            q: _paired(per_policy[q], per_policy[best["policy"]], both="reached_95") for q in others
+            q: _paired(per_policy[q], per_policy[best["policy"]], both_reached=True) for q in others
         }
     set_tours = {f"{spec}#{k}": t for (spec, k), t in tours.items() if spec in specs}
     return {
