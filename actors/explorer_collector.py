@@ -54,23 +54,28 @@ def run_episode(env, policy) -> dict:
     return info
 
 
-def collect_episode(seed: int, driver: str, tiny: float, decay: float, goal: float) -> dict:
-    """The samples of one episode on ``flat:SEED`` (known poses, start 0).
+def collect_episode(
+    seed: int, driver: str, tiny: float, decay: float, goal: float, merge: int = 1
+) -> dict:
+    """The samples of one episode on ``flat:SEED`` (known poses, start 0),
+    planned on the SLAM grid merged ``merge`` x ``merge``.
 
     ``driver`` picks who drives: ``oracle``, the explorer's rule told the
     truth, or ``open``, the rule judging every frontier open (info-gain's
     choice), so that the data holds the states of both."""
     from curiosity_mapper.actors.explorer import make_chooser
-    from curiosity_mapper.actors.explorer.region import RecordingRule, TrueOpen
+    from curiosity_mapper.actors.explorer.region import CROPS, RecordingRule, TrueOpen
 
     if driver not in ("oracle", "open"):
         raise ValueError(f"unknown driver {driver!r} (oracle or open)")
+    if merge not in CROPS:
+        raise ValueError(f"merge must be one of {sorted(CROPS)}, got {merge}")
     env = ApartmentExploreEnv(
         EnvConfig(world=f"flat:{seed}", pose_source="truth", completeness_goal=goal)
     )
-    truth = TrueOpen(env, tiny)
-    rule = RecordingRule(truth if driver == "oracle" else None, decay, 0.5, truth)
-    run_episode(env, make_chooser(env, rule))
+    truth = TrueOpen(env, tiny, merge)
+    rule = RecordingRule(truth if driver == "oracle" else None, decay, 0.5, truth, CROPS[merge])
+    run_episode(env, make_chooser(env, rule, merge=merge))
     return rule.samples()
 
 
@@ -127,6 +132,7 @@ class Collector:
                     tiny=job["tiny"],
                     decay=job["decay"],
                     goal=job["goal"],
+                    merge=job["merge"],
                     part=part,
                     parts=parts,
                     **{k: v[cut] for k, v in samples.items()},
@@ -159,7 +165,7 @@ class Collector:
                 continue
             t0 = time.time()
             samples = collect_episode(
-                job["seed"], job["driver"], job["tiny"], job["decay"], job["goal"]
+                job["seed"], job["driver"], job["tiny"], job["decay"], job["goal"], job["merge"]
             )
             ack = self._deliver(job, samples, stop)
             if ack is None:

@@ -200,6 +200,7 @@ SCHEMAS: dict[str, dict[str, Field]] = {
         "tiny": scalar("float"),  # m2 of unseen floor under which a frontier leads nowhere
         "decay": scalar("float"),
         "goal": scalar("float"),
+        "merge": scalar("int"),  # SLAM cells per planning cell, each side (crops cut there)
     },
     # No flat to drive now: every shard is in (finished), or the rest are leased (wait).
     "explorer.no_job": {"finished": scalar("bool"), "left": scalar("int")},
@@ -215,6 +216,7 @@ SCHEMAS: dict[str, dict[str, Field]] = {
         "tiny": scalar("float"),
         "decay": scalar("float"),
         "goal": scalar("float"),
+        "merge": scalar("int"),
         "part": scalar("int"),  # 0 .. parts - 1
         "parts": scalar("int"),
         "fine": array("u", None, None, None),

@@ -62,6 +62,9 @@ class DataConfig:
     first_seed: int = param(1000, "the first training flat's seed (flat:train starts at 1000)")
     tiny: float = param(1.0, "m2 of unseen floor under which a frontier leads nowhere")
     collect_decay: float = param(0.2, "the drivers' decay (info-gain's rule)")
+    merge: int = param(
+        1, "SLAM cells merged into one planning cell, each side (1: 5 cm, 2: 10 cm): data and file"
+    )
 
 
 @dataclass
@@ -158,6 +161,8 @@ class ExplorerTrainConfig:
             )
         if not 0.0 < self.rule.threshold < 1.0:
             raise ConfigError(f"rule.threshold must be in (0, 1), got {self.rule.threshold}")
+        if self.data.merge not in (1, 2):
+            raise ConfigError(f"data.merge must be 1 or 2, got {self.data.merge}")
         if self.validation.flats < 0 or self.validation.flats > 100:
             raise ConfigError("validation.flats must be 0..100 (flat:validation has 100)")
 
@@ -208,7 +213,7 @@ def collect(cfg: ExplorerTrainConfig, log) -> dict:
     jobs = [
         Job(seed, "oracle" if i % 2 == 0 else "open") for i, seed in enumerate(training_seeds(cfg))
     ]
-    store = ShardStore(folder, jobs, cfg.data.tiny, cfg.data.collect_decay, MARK)
+    store = ShardStore(folder, jobs, cfg.data.tiny, cfg.data.collect_decay, MARK, cfg.data.merge)
     out = {"flats": cfg.data.flats, "shards": str(folder)}
     if store.finished():
         return out
@@ -351,7 +356,7 @@ def fit(cfg: ExplorerTrainConfig, log):
     """The model fitted to the shards, and its history."""
     import torch
 
-    from curiosity_mapper.actors.explorer.region import RegionNet
+    from curiosity_mapper.actors.explorer.region import CROPS, RegionNet
 
     torch.manual_seed(cfg.run.seed)
     torch.set_num_threads(cfg.model.threads)
@@ -361,7 +366,7 @@ def fit(cfg: ExplorerTrainConfig, log):
     fine, coarse, phi, yt = (
         torch.as_tensor(a) for a in (data["fine"], data["coarse"], data["phi"], y)
     )
-    net = RegionNet(cfg.model.hidden)
+    net = RegionNet(cfg.model.hidden, CROPS[cfg.data.merge])
     opt = torch.optim.Adam(net.parameters(), lr=cfg.model.lr)
     bce = torch.nn.functional.binary_cross_entropy_with_logits
     train_idx, held_idx = np.nonzero(~held)[0], torch.as_tensor(np.nonzero(held)[0])
@@ -497,7 +502,7 @@ def train_explorer(cfg: ExplorerTrainConfig, name: str, log) -> dict[str, Any]:
 
     from curiosity_mapper.actors.explorer import save_explorer
     from curiosity_mapper.actors.explorer.chooser import ChooserConfig
-    from curiosity_mapper.actors.explorer.region import RegionNet
+    from curiosity_mapper.actors.explorer.region import CROPS, RegionNet
     from curiosity_mapper.actors.planners import planner_config
     from curiosity_mapper.common.runs import code_version
 
@@ -512,7 +517,7 @@ def train_explorer(cfg: ExplorerTrainConfig, name: str, log) -> dict[str, Any]:
     fit_file = out / "fit.pt"
     if fit_file.is_file():
         blob = torch.load(fit_file, weights_only=False)
-        net = RegionNet(cfg.model.hidden)
+        net = RegionNet(cfg.model.hidden, CROPS[cfg.data.merge])
         net.load_state_dict(blob["state"])
         fitted = blob["fit"]
         log(f"[train-explorer] the fit in {fit_file} kept")
@@ -521,7 +526,9 @@ def train_explorer(cfg: ExplorerTrainConfig, name: str, log) -> dict[str, Any]:
         torch.save({"state": net.state_dict(), "fit": fitted}, fit_file)
         (out / "fit.json").write_text(json.dumps(fitted, indent=1))
     ig = planner_config("info-gain")
-    chooser = ChooserConfig(min_frontier_size=ig.min_frontier_size, replan_every=ig.replan_every)
+    chooser = ChooserConfig(
+        min_frontier_size=ig.min_frontier_size, replan_every=ig.replan_every, merge=cfg.data.merge
+    )
     rule = {**asdict(cfg.rule), "tiny": cfg.data.tiny}
     meta = {
         "config": name,

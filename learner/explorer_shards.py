@@ -106,13 +106,19 @@ class ShardStore:
         tiny: float,
         decay: float,
         goal: float,
+        merge: int = 1,
         lease_s: float = LEASE_S,
         clock=time.monotonic,
     ) -> None:
         self.folder = Path(folder)
         self.folder.mkdir(parents=True, exist_ok=True)
         self.jobs = {j.seed: j for j in jobs}
-        self.settings = {"tiny": float(tiny), "decay": float(decay), "goal": float(goal)}
+        self.settings = {
+            "tiny": float(tiny),
+            "decay": float(decay),
+            "goal": float(goal),
+            "merge": int(merge),
+        }
         self.lease_s, self.clock = lease_s, clock
         self.leases: dict[int, tuple[str, float, float]] = {}  # seed -> (collector, until, since)
         self.pending: dict[int, _Pending] = {}

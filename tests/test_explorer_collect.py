@@ -30,7 +30,7 @@ from curiosity_mapper.explorer_train import local_endpoint, resolve
 from curiosity_mapper.learner import explorer_shards
 from curiosity_mapper.learner.explorer_shards import Job, ShardStore, serve_shards
 
-SETTINGS = {"tiny": 1.0, "decay": 0.2, "goal": 0.95}
+SETTINGS = {"tiny": 1.0, "decay": 0.2, "goal": 0.95, "merge": 1}
 
 
 class Clock:

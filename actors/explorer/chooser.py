@@ -24,10 +24,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from curiosity_mapper.actors.explorer.planning import cropped_planning_map
+from curiosity_mapper.actors.explorer.planning import cropped_planning_map, merged_map
 from curiosity_mapper.actors.planners.base import FrontierPlanner, PlannerConfig
 from curiosity_mapper.actors.planners.kernels import visible_unknown
 from curiosity_mapper.common.config import param
+from curiosity_mapper.common.errors import ConfigError
 
 FEATURES = (
     "log_gain",  # log(0.01 + unknown m2 a scan from the goal would see)
@@ -114,6 +115,14 @@ class ChooserConfig(PlannerConfig):
     safety_keep: float = param(
         0.3, "the follower's collision monitor: metres every scan point keeps (0: off)"
     )
+    # Planning at 10 cm instead of the SLAM grid's 5 cm quarters the cells
+    # the distance transform, Dijkstra and the gains' rays cross
+    # (actors/explorer/planning.py: merge_counts keeps every wall).
+    merge: int = param(1, "SLAM cells merged into one planning cell, each side (1 or 2)")
+
+    def __post_init__(self) -> None:
+        if self.merge not in (1, 2):
+            raise ConfigError(f"merge must be 1 or 2, got {self.merge}")
 
 
 class Chooser(FrontierPlanner):
@@ -124,6 +133,7 @@ class Chooser(FrontierPlanner):
     def __init__(self, map_fn, cfg=None, beams: int = 80, scorer=None, monitor=None) -> None:
         self.monitor = monitor  # a CollisionMonitor (actors/safety.py) or None; before
         super().__init__(map_fn, cfg, beams)  # the base's __init__, which resets
+        self.map_fn = merged_map(map_fn, self.cfg.merge, self.cfg.free_threshold)
         self.scorer = scorer or LinearScorer(info_gain_weights(0.1))
 
     def reset(self) -> None:

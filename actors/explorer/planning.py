@@ -20,6 +20,7 @@ import numba as nb
 import numpy as np
 
 from curiosity_mapper.actors.planners.base import PlanningMap
+from curiosity_mapper.common.occupancy import CellViews
 from curiosity_mapper.common.planning import (
     cost_span,
     cost_to_go,
@@ -98,6 +99,102 @@ def cropped_planning_map(planner, grid, pose: np.ndarray) -> PlanningMap:
     cost[y0:y1, x0:x1] = sub_cost
     dist[y0:y1, x0:x1] = sub_dist
     return PlanningMap(grid, known, free, walls, cost, dist, (iy, ix))
+
+
+# -- a coarser planning grid: the SLAM grid's cells merged f x f -------------------
+
+
+@nb.njit(cache=True, nogil=True)
+def merge_counts(counts, f, free_threshold, occupied_threshold):
+    """A count grid of ``f`` x ``f`` blocks of ``counts`` (``[..., 0]`` hits,
+    ``[..., 1]`` visits) that classifies as the blocks do: a wall where any
+    cell is a wall (hits 1 of 1 visit), free where every cell is free (0 of
+    1), seen but neither where every cell is seen (1 of 2), unknown
+    otherwise (0 of 0). A block past the grid's edge has only its cells
+    inside. Walls are kept whole and free floor is never claimed where a cell
+    is unknown, so the planner sees no gap the SLAM grid does not have."""
+    h, w = counts.shape[0], counts.shape[1]
+    hb, wb = (h + f - 1) // f, (w + f - 1) // f
+    out = np.zeros((hb, wb, 2), np.int32)
+    for by in range(hb):
+        for bx in range(wb):
+            cells = walls = free = seen = 0
+            for y in range(by * f, min(by * f + f, h)):
+                for x in range(bx * f, min(bx * f + f, w)):
+                    cells += 1
+                    v = counts[y, x, 1]
+                    if v <= 0:
+                        continue
+                    seen += 1
+                    occ = counts[y, x, 0] / v
+                    if occ > occupied_threshold:
+                        walls += 1
+                    elif occ <= free_threshold:
+                        free += 1
+            if walls > 0:
+                out[by, bx, 0], out[by, bx, 1] = 1, 1
+            elif free == cells:
+                out[by, bx, 1] = 1
+            elif seen == cells:
+                out[by, bx, 0], out[by, bx, 1] = 1, 2
+    return out
+
+
+def merge_counts_reference(counts, f, free_threshold, occupied_threshold):
+    """Plain twin of :func:`merge_counts`: the blocks' classes by numpy."""
+    h, w = counts.shape[:2]
+    hb, wb = -(-h // f), -(-w // f)
+    visits = counts[..., 1]
+    occ = np.where(visits > 0, counts[..., 0] / np.maximum(visits, 1), 0.0)
+    out = np.zeros((hb, wb, 2), np.int32)
+    for by in range(hb):
+        for bx in range(wb):
+            block = (slice(by * f, by * f + f), slice(bx * f, bx * f + f))
+            seen, o = visits[block] > 0, occ[block]
+            if (seen & (o > occupied_threshold)).any():
+                out[by, bx] = (1, 1)
+            elif (seen & (o <= free_threshold)).all():
+                out[by, bx] = (0, 1)
+            elif seen.all():
+                out[by, bx] = (1, 2)
+    return out
+
+
+def merge_solid(solid: np.ndarray, f: int) -> np.ndarray:
+    """``f`` x ``f`` blocks of a solid mask, solid where any cell is (or lies
+    past the edge): the true world on the merged grid (training labels)."""
+    h, w = solid.shape
+    hb, wb = -(-h // f), -(-w // f)
+    padded = np.ones((hb * f, wb * f), bool)
+    padded[:h, :w] = solid
+    return padded.reshape(hb, f, wb, f).any(axis=(1, 3))
+
+
+class MergedGrid(CellViews):
+    """The planner's view of a SLAM grid at ``f`` times its cell size
+    (:func:`merge_counts`): the same origin, ``resolution`` x ``f``. Cells
+    ``(y, x)`` here cover the SLAM grid's ``f y .. f y + f - 1``."""
+
+    def __init__(self, grid, f: int, free_threshold: float) -> None:
+        if not free_threshold < 0.5 <= grid.occupied_threshold:
+            raise ValueError(  # the merged counts' "seen, neither" reads 0.5
+                f"merging needs free_threshold < 0.5 <= occupied_threshold, got "
+                f"{free_threshold} and {grid.occupied_threshold}"
+            )
+        self.source = grid
+        self.factor = int(f)
+        self.resolution = grid.resolution * f
+        self.origin = grid.origin
+        self.occupied_threshold = grid.occupied_threshold
+        occupied = grid.occupied_threshold
+        self.counts = merge_counts(grid.counts, self.factor, free_threshold, occupied)
+
+
+def merged_map(map_fn, f: int, free_threshold: float):
+    """``map_fn`` with each grid it returns merged ``f`` x ``f`` (``f`` 1: itself)."""
+    if f == 1:
+        return map_fn
+    return lambda: MergedGrid(map_fn(), f, free_threshold)
 
 
 # -- the explorer's tour over open candidates (RegionRule with tour > 0) ---------

@@ -16,6 +16,10 @@ map round the candidate's goal and the chooser's features:
   unknown, free and wall, so that it sees where the explored part of the
   map ends.
 
+The crops are cut from the planning grid; on one merged to 10 cm
+(``ChooserConfig.merge`` 2) :data:`CROPS` keeps them about as many metres
+wide with fewer cells.
+
 :class:`RegionRule` ranks the candidates the model thinks open onto more
 than ``tiny`` by information gain per metre (``log_gain - decay x path_m``),
 or, with ``tour`` > 0, drives to the first node of the shortest open tour
@@ -34,12 +38,14 @@ import torch
 from torch import nn
 
 from curiosity_mapper.actors.explorer.chooser import FEATURES
-from curiosity_mapper.actors.explorer.planning import pair_cells, shortest_open_tour
+from curiosity_mapper.actors.explorer.planning import merge_solid, pair_cells, shortest_open_tour
 from curiosity_mapper.actors.planners.base import label_frontiers
 from curiosity_mapper.common.occupancy import cell_overlap
 
 FINE = 64  # cells each side of the fine crop
 POOL, COARSE = 5, 40  # the coarse crop: COARSE x COARSE blocks of POOL x POOL cells
+# (FINE, POOL, COARSE) by the planning grid's merge: 3.2 m and about 10 m wide
+CROPS = {1: (FINE, POOL, COARSE), 2: (32, 3, 34)}
 UNKNOWN, FREE, WALL = 0, 1, 2
 LAST = -1e9  # the score floor under which the candidates judged tiny are ranked
 CURRENT = FEATURES.index("current_goal")
@@ -60,61 +66,67 @@ def map_codes(known: np.ndarray, walls: np.ndarray) -> np.ndarray:
     return codes
 
 
-def fine_crops(codes: np.ndarray, goals) -> np.ndarray:
-    """``(n, FINE, FINE)`` uint8 crops of ``codes`` centred on each goal cell
+def fine_crops(codes: np.ndarray, goals, size: int = FINE) -> np.ndarray:
+    """``(n, size, size)`` uint8 crops of ``codes`` centred on each goal cell
     (iy, ix); unknown beyond the grid."""
     h, w = codes.shape
-    half = FINE // 2
-    out = np.zeros((len(goals), FINE, FINE), np.uint8)  # UNKNOWN == 0
+    half = size // 2
+    out = np.zeros((len(goals), size, size), np.uint8)  # UNKNOWN == 0
     for i, (gy, gx) in enumerate(goals):
         y0, x0 = gy - half, gx - half
-        ya, yb, xa, xb = max(y0, 0), min(y0 + FINE, h), max(x0, 0), min(x0 + FINE, w)
+        ya, yb, xa, xb = max(y0, 0), min(y0 + size, h), max(x0, 0), min(x0 + size, w)
         if ya < yb and xa < xb:
             out[i, ya - y0 : yb - y0, xa - x0 : xb - x0] = codes[ya:yb, xa:xb]
     return out
 
 
 @nb.njit(cache=True, nogil=True)
-def block_counts(codes):
-    """``(3, ceil(h / POOL), ceil(w / POOL))`` uint8: unknown, free and wall
+def block_counts(codes, pool=POOL):
+    """``(3, ceil(h / pool), ceil(w / pool))`` uint8: unknown, free and wall
     cells in each block (cells beyond the grid count as unknown)."""
     h, w = codes.shape
-    hp, wp = (h + POOL - 1) // POOL, (w + POOL - 1) // POOL
+    hp, wp = (h + pool - 1) // pool, (w + pool - 1) // pool
     counts = np.zeros((3, hp, wp), np.uint8)
     for y in range(h):
         for x in range(w):
-            counts[codes[y, x], y // POOL, x // POOL] += 1
-    full = POOL * POOL
+            counts[codes[y, x], y // pool, x // pool] += 1
+    full = pool * pool
     for by in range(hp):
         for bx in range(wp):
             counts[UNKNOWN, by, bx] = full - counts[FREE, by, bx] - counts[WALL, by, bx]
     return counts
 
 
-def block_counts_reference(codes: np.ndarray) -> np.ndarray:
+def block_counts_reference(codes: np.ndarray, pool: int = POOL) -> np.ndarray:
     """Plain twin of :func:`block_counts`."""
     h, w = codes.shape
-    hp, wp = -(-h // POOL), -(-w // POOL)
-    full = np.zeros((hp * POOL, wp * POOL), np.uint8)
+    hp, wp = -(-h // pool), -(-w // pool)
+    full = np.zeros((hp * pool, wp * pool), np.uint8)
     full[:h, :w] = codes
-    blocks = full.reshape(hp, POOL, wp, POOL)
+    blocks = full.reshape(hp, pool, wp, pool)
     return np.stack([(blocks == k).sum((1, 3)) for k in (UNKNOWN, FREE, WALL)]).astype(np.uint8)
 
 
-def coarse_crops(codes: np.ndarray, goals) -> np.ndarray:
-    """``(n, 3, COARSE, COARSE)`` uint8 crops of :func:`block_counts` round
-    each goal's block; all unknown beyond the grid."""
-    counts = block_counts(codes)
+def coarse_crops(codes: np.ndarray, goals, pool: int = POOL, size: int = COARSE) -> np.ndarray:
+    """``(n, 3, size, size)`` uint8 crops of :func:`block_counts` (blocks of
+    ``pool`` cells) round each goal's block; all unknown beyond the grid."""
+    counts = block_counts(codes, pool)
     _, hp, wp = counts.shape
-    half = COARSE // 2
-    pad = np.zeros((3, hp + COARSE, wp + COARSE), np.uint8)
-    pad[UNKNOWN] = POOL * POOL
+    half = size // 2
+    pad = np.zeros((3, hp + size, wp + size), np.uint8)
+    pad[UNKNOWN] = pool * pool
     pad[:, half : half + hp, half : half + wp] = counts
-    out = np.empty((len(goals), 3, COARSE, COARSE), np.uint8)
+    out = np.empty((len(goals), 3, size, size), np.uint8)
     for i, (gy, gx) in enumerate(goals):
-        by, bx = gy // POOL, gx // POOL
-        out[i] = pad[:, by : by + COARSE, bx : bx + COARSE]
+        by, bx = gy // pool, gx // pool
+        out[i] = pad[:, by : by + size, bx : bx + size]
     return out
+
+
+def crops(codes: np.ndarray, goals, geometry=CROPS[1]) -> tuple[np.ndarray, np.ndarray]:
+    """Both crops of each goal, at ``geometry`` (``(fine, pool, coarse)``, :data:`CROPS`)."""
+    fine, pool, coarse = geometry
+    return fine_crops(codes, goals, fine), coarse_crops(codes, goals, pool, coarse)
 
 
 def unseen_area(known: np.ndarray, solid: np.ndarray, goals, resolution: float) -> np.ndarray:
@@ -151,11 +163,14 @@ def _tower() -> nn.Sequential:
 
 class RegionNet(nn.Module):
     """The logit of P(unseen floor behind a candidate > tiny): a small CNN on
-    each crop, their outputs and the scaled features through an MLP."""
+    each crop, their outputs and the scaled features through an MLP. Its
+    towers pool to 2 x 2 whatever the crops' size; ``geometry`` (:data:`CROPS`)
+    is the size it cuts them at."""
 
-    def __init__(self, hidden: int = 32) -> None:
+    def __init__(self, hidden: int = 32, geometry=CROPS[1]) -> None:
         super().__init__()
         self.hidden = hidden
+        self.geometry = tuple(int(g) for g in geometry)
         self.register_buffer("scale", torch.tensor(FEATURE_SCALE, dtype=torch.float32))
         seen = [0.0 if f in UNSEEN_FEATURES else 1.0 for f in FEATURES]
         self.register_buffer("seen", torch.tensor(seen), persistent=False)
@@ -171,7 +186,7 @@ class RegionNet(nn.Module):
         # The one-hot planes by a lookup: the same tensor, strides included, as
         # one_hot(...).permute(...).float(), in a third of the time.
         x = nn.functional.embedding(fine.int(), self.one_hot_rows).permute(0, 3, 1, 2)
-        z = coarse.float() / (POOL * POOL)
+        z = coarse.float() / (self.geometry[1] ** 2)
         f = phi.float() / self.scale * self.seen
         parts = [self.fine(x).flatten(1), self.coarse(z).flatten(1), f]
         return self.head(torch.cat(parts, 1)).squeeze(1)
@@ -181,9 +196,10 @@ class RegionNet(nn.Module):
         """P(open) of each candidate of one replan (numpy in, numpy out)."""
         if len(goals) == 0:
             return np.zeros(0)
+        fine, coarse = crops(codes, goals, self.geometry)
         logits = self(
-            torch.from_numpy(fine_crops(codes, goals)),
-            torch.from_numpy(coarse_crops(codes, goals)),
+            torch.from_numpy(fine),
+            torch.from_numpy(coarse),
             torch.from_numpy(np.asarray(phi, np.float32)),
         )
         return torch.sigmoid(logits).double().numpy()
@@ -300,8 +316,8 @@ class TrueOpen:
     only): a candidate is open when at least ``tiny`` m2 of unseen floor lie
     behind it. It stands in for the net in :class:`RegionRule`."""
 
-    def __init__(self, env, tiny: float) -> None:
-        self.env, self.tiny = env, tiny
+    def __init__(self, env, tiny: float, merge: int = 1) -> None:
+        self.env, self.tiny, self.merge = env, tiny, int(merge)  # merge: the planning grid's
         self._solid: dict = {}
         self._last: tuple | None = None  # (known, labels, sizes) of the last map labelled
 
@@ -311,8 +327,12 @@ class TrueOpen:
         if self._last is None or not np.array_equal(self._last[0], known):
             grid = self.env.pose_source.map()
             if known.shape not in self._solid:
-                self._solid[known.shape] = world_solid_on(self.env.world, grid)
-            regions = unseen_regions(known, self._solid[known.shape], grid.resolution)
+                solid = world_solid_on(self.env.world, grid)
+                if self.merge > 1:
+                    solid = merge_solid(solid, self.merge)
+                self._solid[known.shape] = solid
+            res = grid.resolution * self.merge
+            regions = unseen_regions(known, self._solid[known.shape], res)
             self._last = (known.copy(), *regions)
         return area_behind(self._last[1], self._last[2], goals)
 
@@ -325,24 +345,25 @@ class RecordingRule(RegionRule):
     features and true unseen area (``truth``: a :class:`TrueOpen`): the
     training data."""
 
-    def __init__(self, net, decay: float, threshold: float, truth: TrueOpen) -> None:
+    def __init__(self, net, decay: float, threshold: float, truth: TrueOpen, geometry=CROPS[1]):
         super().__init__(net, decay, threshold)
-        self.truth, self._kept = truth, []
+        self.truth, self.geometry, self._kept = truth, tuple(geometry), []
 
     def __call__(self, phi, view=None, goals=None):
         if view is not None:
             codes = map_codes(view.known, view.walls)
             area = self.truth.areas(view.known, goals)
-            self._kept.append((fine_crops(codes, goals), coarse_crops(codes, goals), phi, area))
+            self._kept.append((*crops(codes, goals, self.geometry), phi, area))
         return super().__call__(phi, view, goals)
 
     def samples(self) -> dict[str, np.ndarray]:
         """What was kept, one row per candidate and replan (``replan``: its index)."""
         kept = self._kept
+        fine, _, coarse = self.geometry
         if not kept:
             return {
-                "fine": np.zeros((0, FINE, FINE), np.uint8),
-                "coarse": np.zeros((0, 3, COARSE, COARSE), np.uint8),
+                "fine": np.zeros((0, fine, fine), np.uint8),
+                "coarse": np.zeros((0, 3, coarse, coarse), np.uint8),
                 "phi": np.zeros((0, len(FEATURES)), np.float32),
                 "area": np.zeros(0, np.float32),
                 "replan": np.zeros(0, np.int32),
@@ -358,6 +379,7 @@ class RecordingRule(RegionRule):
 
 __all__ = [
     "COARSE",
+    "CROPS",
     "FINE",
     "POOL",
     "RecordingRule",
@@ -367,6 +389,7 @@ __all__ = [
     "area_behind",
     "block_counts",
     "coarse_crops",
+    "crops",
     "fine_crops",
     "map_codes",
     "unseen_area",

@@ -1,7 +1,7 @@
 """The learned explorer's file: its region model, its rule and its chooser.
 
 An explorer file (``torch.save`` of a dict, ``format`` :data:`EXPLORER_FORMAT`)
-holds the :class:`~.region.RegionNet`'s weights and size, the rule's
+holds the :class:`~.region.RegionNet`'s weights, size and crop geometry, the rule's
 settings (``decay``, ``threshold``, ``tour``, ``keep_m``, ``tiny``), the features it was trained
 on, the chooser's configuration and whatever the training adds to ``meta``
 (the configuration it was trained from, its data and its measurements).
@@ -19,7 +19,7 @@ from pathlib import Path
 import torch
 
 from curiosity_mapper.actors.explorer.chooser import FEATURES
-from curiosity_mapper.actors.explorer.region import RegionNet, RegionRule
+from curiosity_mapper.actors.explorer.region import CROPS, RegionNet, RegionRule
 from curiosity_mapper.common.errors import PolicyFileError, PolicyFileMissing
 from curiosity_mapper.common.files import atomic_write
 
@@ -39,6 +39,7 @@ def save_explorer(path: str | Path, net: RegionNet, rule: dict, chooser_config, 
             "kind": "explorer",
             "features": list(FEATURES),
             "hidden": net.hidden,
+            "crops": list(net.geometry),
             "rule": {k: int(rule[k]) if k == "tour" else float(rule[k]) for k in RULE_KEYS},
             "chooser": dataclasses.asdict(chooser_config),
         },
@@ -104,7 +105,8 @@ def load_explorer(path: str | Path) -> tuple[RegionRule, dict]:
             f"{path}: its rule has {got}, this version reads {list(RULE_KEYS)} "
             "(train it again: curiosity-mapper train-explorer --config explorer)"
         )
-    net = RegionNet(int(meta["hidden"]))
+    # files from before the merged grid have no "crops": the 5 cm grid's
+    net = RegionNet(int(meta["hidden"]), tuple(meta.get("crops", CROPS[1])))
     net.load_state_dict(blob["region"])
     net.eval()
     return RegionRule(
