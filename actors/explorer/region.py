@@ -38,7 +38,7 @@ import torch
 from torch import nn
 
 from curiosity_mapper.actors.explorer.chooser import FEATURES
-from curiosity_mapper.actors.explorer.planning import merge_solid, pair_cells, shortest_open_tour
+from curiosity_mapper.actors.explorer.planning import pair_cells, shortest_open_tour
 from curiosity_mapper.actors.planners.base import label_frontiers
 from curiosity_mapper.common.occupancy import cell_overlap
 
@@ -143,11 +143,15 @@ def unseen_regions(known: np.ndarray, solid: np.ndarray, resolution: float):
     return labels, np.bincount(labels[labels >= 0], minlength=count) * resolution**2
 
 
-def area_behind(labels: np.ndarray, sizes: np.ndarray, goals) -> np.ndarray:
-    """Per goal cell, the areas of the components reaching into its 5 x 5 window, summed."""
+def area_behind(labels: np.ndarray, sizes: np.ndarray, goals, merge: int = 1) -> np.ndarray:
+    """Per goal cell, the areas of the components reaching into its 5 x 5
+    window, summed (``goals`` in cells of ``merge`` x ``merge`` of ``labels``'
+    cells: the same window, in ``labels``' cells: a goal lies two of its own
+    cells from the unseen)."""
     out = np.zeros(len(goals))
+    f = merge
     for i, (gy, gx) in enumerate(goals):
-        window = labels[max(gy - 2, 0) : gy + 3, max(gx - 2, 0) : gx + 3]
+        window = labels[max(f * (gy - 2), 0) : f * (gy + 3), max(f * (gx - 2), 0) : f * (gx + 3)]
         out[i] = sizes[np.unique(window[window >= 0])].sum()
     return out
 
@@ -322,19 +326,21 @@ class TrueOpen:
         self._last: tuple | None = None  # (known, labels, sizes) of the last map labelled
 
     def areas(self, known: np.ndarray, goals) -> np.ndarray:
+        if self.merge > 1:
+            # Labelled on the SLAM grid, goals in merged cells: on the merged
+            # grid the cells the beams missed between seen ones join the pockets
+            # behind small frontiers into one region, and with that label the
+            # truth itself drove 0.98 x info-gain's path instead of 0.89 x.
+            known = self.env.pose_source.map().visits > 0
         # A recording rule driven by this judge asks about one replan's map
         # twice (its label, then the rule's choice): label it once.
         if self._last is None or not np.array_equal(self._last[0], known):
             grid = self.env.pose_source.map()
             if known.shape not in self._solid:
-                solid = world_solid_on(self.env.world, grid)
-                if self.merge > 1:
-                    solid = merge_solid(solid, self.merge)
-                self._solid[known.shape] = solid
-            res = grid.resolution * self.merge
-            regions = unseen_regions(known, self._solid[known.shape], res)
+                self._solid[known.shape] = world_solid_on(self.env.world, grid)
+            regions = unseen_regions(known, self._solid[known.shape], grid.resolution)
             self._last = (known.copy(), *regions)
-        return area_behind(self._last[1], self._last[2], goals)
+        return area_behind(self._last[1], self._last[2], goals, self.merge)
 
     def p_open(self, codes: np.ndarray, goals, phi) -> np.ndarray:
         return (self.areas(codes != UNKNOWN, goals) >= self.tiny).astype(np.float64)
