@@ -7,7 +7,13 @@ import numpy as np
 import pytest
 
 from curiosity_mapper.actors.env import EnvConfig
-from curiosity_mapper.actors.explorer import LinearScorer, info_gain_weights, make_chooser
+from curiosity_mapper.actors.explorer import (
+    Chooser,
+    ChooserConfig,
+    LinearScorer,
+    info_gain_weights,
+    make_chooser,
+)
 from curiosity_mapper.actors.explorer.planning import (
     classify_cells,
     classify_cells_reference,
@@ -15,6 +21,7 @@ from curiosity_mapper.actors.explorer.planning import (
 )
 from curiosity_mapper.actors.planners import make_planner
 from curiosity_mapper.actors.planners.base import FrontierPlanner
+from curiosity_mapper.common.occupancy import OccupancyGrid
 from curiosity_mapper.wiring import make_env
 
 
@@ -119,3 +126,42 @@ def test_shortest_open_tour_is_the_shortest_of_every_order():
         got = list(shortest_open_tour(metres))
         assert got == shortest_open_tour_reference(metres)
         assert sorted(got) == list(range(1, n))
+
+
+def _room_behind_a_wall(gap_cols: slice) -> OccupancyGrid:
+    # 3 x 3 m at 5 cm, seen free; a wall across row 30 with one gap; the top
+    # ten rows unknown: one frontier along row 49, behind the wall
+    grid = OccupancyGrid((60, 60), 0.05, (0.0, 0.0))
+    grid.counts[:, :, 1] = 3
+    grid.counts[29:31, :, 0] = 3
+    grid.counts[29:31, gap_cols, 0] = 0
+    grid.counts[50:, :, :] = 0
+    return grid
+
+
+@pytest.mark.parametrize("detour", [0.0, 0.5])
+def test_a_goal_whose_way_the_map_shuts_gets_its_patience_again(detour):
+    # the robot stands still below the wall; its goal's path runs through the
+    # right-hand gap, then the map shuts it and opens one on the far left: the
+    # path is ~2 m longer. With the detour rule that is not a lack of progress
+    # and the goal's patience starts again; without it, it runs on
+    grids = {"now": _room_behind_a_wall(slice(38, 56))}
+    cfg = ChooserConfig(replan_every=5, patience=25, detour=detour, safety_keep=0.0)
+    chooser = Chooser(lambda: grids["now"], cfg, 80, LinearScorer(info_gain_weights(0.2)))
+    obs = np.concatenate([np.full(80, 10.0), [2.3, 0.5, 0.0]]).astype(np.float32)
+    for _ in range(3):
+        chooser(obs)
+    goal, short = chooser.goal_xy, chooser.best_distance
+    grids["now"] = _room_behind_a_wall(slice(2, 20))
+    for _ in range(3):  # the 6th action replans on the shut map
+        chooser(obs)
+    assert chooser.goal_xy == pytest.approx(goal, abs=0.5)  # the same goal, kept
+    if detour:
+        assert chooser.since_progress == 0 and chooser.best_distance > short + 1.0
+    else:
+        assert chooser.since_progress == 4 and chooser.best_distance == short
+    actions = 0
+    while not chooser.blacklist and actions < 60:  # standing still: given up in the end
+        chooser(obs)
+        actions += 1
+    assert actions == (26 if detour else 22)

@@ -20,6 +20,7 @@ being driven to.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -119,6 +120,16 @@ class ChooserConfig(PlannerConfig):
     # the distance transform, Dijkstra and the gains' rays cross
     # (actors/explorer/planning.py: merge_counts keeps every wall).
     merge: int = param(1, "SLAM cells merged into one planning cell, each side (1 or 2)")
+    # Progress is measured along the planned path, so a replan that finds the
+    # way the robot was taking shut (a gap that was a gap between beams) and
+    # plans the long way round looks like no progress: 25 actions later the
+    # goal was blacklisted while the robot drove the detour, and with it went
+    # the last frontier of a room (flat:138 under the RBPF stopped at 84 %).
+    detour: float = param(
+        0.5,
+        "a replan whose path to the kept goal is this much longer than any before "
+        "restarts the goal's patience (the map shut the way), m (0: never)",
+    )
 
     def __post_init__(self) -> None:
         if self.merge not in (1, 2):
@@ -138,8 +149,20 @@ class Chooser(FrontierPlanner):
 
     def reset(self) -> None:
         super().reset()
+        self.longest = 0.0  # the longest path planned to the current goal, m
         if self.monitor is not None:
             self.monitor.reset()
+
+    def _replan(self, pose: np.ndarray) -> None:
+        super()._replan(pose)
+        if self.goal_xy is None or len(self._path_left) == 0:
+            return
+        length = float(self._path_left[0])
+        if math.isinf(self.best_distance):  # a new goal
+            self.longest = length
+        elif self.cfg.detour > 0 and length > self.longest + self.cfg.detour:
+            self.best_distance, self.since_progress = length, 0  # the long way round
+        self.longest = max(self.longest, length)
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         action = super().__call__(obs)
