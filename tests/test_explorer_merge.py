@@ -149,8 +149,16 @@ def test_a_merged_explorer_file_carries_its_crops_and_drives_on_the_10_cm_grid(t
     assert policy.replans > 10
 
 
-def test_a_file_from_before_the_merge_reads_as_the_5_cm_one():
-    rule, meta = load_explorer("results/policies/explorer.pt")
+def test_a_file_from_before_the_merge_reads_as_the_5_cm_one(tmp_path):
+    # files written before the merged grid carry neither the crops' geometry
+    # nor the chooser's merge and detour fields
+    path = save_explorer(tmp_path / "old.pt", RegionNet(8, CROPS[1]), RULE, ChooserConfig(), {})
+    blob = torch.load(path, weights_only=False)
+    del blob["meta"]["crops"]
+    for field in ("merge", "detour"):
+        del blob["meta"]["chooser"][field]
+    torch.save(blob, path)
+    rule, meta = load_explorer(path)
     assert "crops" not in meta and rule.net.geometry == CROPS[1]
     assert meta["chooser"].get("merge", 1) == 1
 

@@ -9,6 +9,7 @@ from curiosity_mapper.common.config import to_dict
 
 ROOT = Path(__file__).resolve().parent.parent
 SHIPPED = ROOT / "results" / "policies" / "explorer.pt"
+SHIPPED_CONFIG = "explorer-10cm"  # configs/explorer/explorer-10cm.toml
 
 
 def test_the_shipped_explorer_carries_its_configuration():
@@ -17,8 +18,8 @@ def test_the_shipped_explorer_carries_its_configuration():
 
     assert is_explorer_file(SHIPPED)
     rule, meta = load_explorer(SHIPPED)
-    assert meta["config"] == "explorer" and rule.net is not None
-    cfg, _ = resolve("explorer", [f"run.seed={meta['train_config']['run']['seed']}"])
+    assert meta["config"] == SHIPPED_CONFIG and rule.net is not None
+    cfg, _ = resolve(SHIPPED_CONFIG, [f"run.seed={meta['train_config']['run']['seed']}"])
     shipped, named = meta["train_config"], to_dict(cfg)
     for section in ("data", "model", "rule"):  # what decides the file (not where it was written)
         assert shipped[section] == named[section], section
@@ -30,6 +31,7 @@ def test_the_shipped_explorer_carries_its_configuration():
         "tiny": cfg.data.tiny,
     }
     assert (rule.tour, rule.threshold) == (cfg.rule.tour, cfg.rule.threshold)
+    assert meta["chooser"]["merge"] == cfg.data.merge  # the grid the model's crops were cut on
     assert meta["validation"]["worlds"].startswith("flat:validation")
 
 

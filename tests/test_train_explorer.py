@@ -45,15 +45,16 @@ def test_a_small_run_makes_a_file_that_carries_its_configuration_and_resumes(tmp
     done = subprocess.run(argv, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
     result = json.loads(done.stdout.strip().splitlines()[-1])
-    assert result["config"] == "explorer" and set(result["vs_nearest"]) == {"ratio", "ci95"}
+    assert result["config"] == "explorer-10cm" and set(result["vs_nearest"]) == {"ratio", "ci95"}
     assert "collected 4/4" in done.stderr and "epoch 1/1" in done.stderr
     shards = sorted((out / "data").glob("flat_*.npz"))
     assert len(shards) == 4
     with np.load(shards[0]) as f:
-        assert f["fine"].shape[1:] == (64, 64) and len(f["area"]) == len(f["phi"]) > 0
+        assert f["fine"].shape[1:] == (32, 32) and len(f["area"]) == len(f["phi"]) > 0
     rule, meta = load_explorer(out / "explorer.pt")
-    assert meta["config"] == "explorer" and meta["train_config"]["data"]["flats"] == 4
-    named, _ = resolve("explorer")
+    assert meta["config"] == "explorer-10cm" and meta["train_config"]["data"]["flats"] == 4
+    assert meta["chooser"]["merge"] == 2  # the default is the shipped explorer's configuration
+    named, _ = resolve("explorer-10cm")
     assert meta["rule"] == {
         "decay": named.rule.decay,
         "threshold": named.rule.threshold,
