@@ -77,3 +77,23 @@ def test_a_small_run_makes_a_file_that_carries_its_configuration_and_resumes(tmp
     # without --resume a used folder is refused
     refused = subprocess.run(argv, capture_output=True, text=True, timeout=120)
     assert refused.returncode == 2 and "--resume" in refused.stderr, refused.stderr
+
+
+def test_config_lists_and_shows_the_explorer_configurations(tmp_path):
+    def cli(*args):
+        done = subprocess.run(cli_argv(*args), capture_output=True, text=True, timeout=120)
+        assert done.returncode == 0, done.stderr
+        return done.stdout
+
+    listing = json.loads(cli("config", "list", "--json").strip().splitlines()[-1])
+    assert set(listing["explorer_configs"]) == set(available()) >= {"explorer", "explorer-10cm"}
+    assert "paper" in listing["configs"]  # the train configurations stay where they were
+    shown = cli("config", "show", "explorer-10cm", "--set", "run.seed=1")
+    assert "train-explorer --config THIS_FILE" in shown
+    path = tmp_path / "mine.toml"
+    path.write_text(shown)
+    again, _ = resolve(str(path))
+    named, _ = resolve("explorer-10cm", ["run.seed=1"])
+    assert again == named and again.data.merge == 2
+    as_json = json.loads(cli("config", "show", str(path), "--json").strip().splitlines()[-1])
+    assert as_json["data"]["merge"] == 2 and as_json["run"]["seed"] == 1

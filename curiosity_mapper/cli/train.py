@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import json
 import textwrap
+from pathlib import Path
 
 from curiosity_mapper.cli.base import add_json, emit, log
 from curiosity_mapper.common.config import add_arguments, from_namespace, namespace_values
@@ -110,21 +111,54 @@ def _add_config(p) -> None:
 
 
 def _run_config(args) -> None:
-    from curiosity_mapper import run_config
+    from curiosity_mapper import explorer_train, run_config
+    from curiosity_mapper.common.config import to_dict, to_toml
+    from curiosity_mapper.common.runs import code_version
 
     if args.config_command == "list":
         rows = {name: run_config.resolve(name).description for name in run_config.available()}
+        explorer = {n: explorer_train.resolve(n)[0].description for n in explorer_train.available()}
         if args.json:
-            print(json.dumps({"configs": rows}), flush=True)
+            print(json.dumps({"configs": rows, "explorer_configs": explorer}), flush=True)
         else:
             for name, text in rows.items():
                 print(f"{name:<20} {textwrap.shorten(text, 100, placeholder=' ...')}")
+            print("for train-explorer (configs/explorer/):")
+            for name, text in explorer.items():
+                print(f"{name:<20} {textwrap.shorten(text, 100, placeholder=' ...')}")
+        return
+    if args.name not in run_config.available() and _is_explorer_config(args.name):
+        cfg, name = explorer_train.resolve(args.name, args.set_)
+        if args.json:
+            print(json.dumps(to_dict(cfg)), flush=True)
+        else:
+            header = (
+                f"{name}: resolved by curiosity-mapper {code_version()}.\n"
+                "Every field is written; "
+                "`curiosity-mapper train-explorer --config THIS_FILE` reruns it."
+            )
+            print(to_toml(to_dict(cfg), header), end="")
         return
     cfg = run_config.resolve(args.name, args.set_)
     if args.json:
         print(json.dumps(run_config.as_dict(cfg)), flush=True)
     else:
         print(run_config.as_toml(cfg), end="")
+
+
+def _is_explorer_config(name_or_path: str) -> bool:
+    """An explorer configuration's name, or a file of one (its sections are
+    train-explorer's: data, model, rule, validation, run)."""
+    from curiosity_mapper import explorer_train
+    from curiosity_mapper.common.config import read_toml
+
+    if name_or_path in explorer_train.available():
+        return True
+    path = Path(name_or_path)
+    if path.suffix != ".toml" or not path.is_file():
+        return False
+    sections = set(read_toml(path))
+    return {"model", "rule"} <= sections and "learner" not in sections
 
 
 def _add_set(p, help: str) -> None:
