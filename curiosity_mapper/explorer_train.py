@@ -51,6 +51,7 @@ from curiosity_mapper.common.config import (
     to_toml,
 )
 from curiosity_mapper.common.errors import ConfigError
+from curiosity_mapper.common.runs import code_version
 
 MARK = 0.95  # the completeness the paths are measured to
 SEED_STRIDE = 100_000  # run.seed k draws training flats from first_seed + k x this
@@ -188,6 +189,15 @@ def resolve(name_or_path: str, sets: list[str] = ()) -> tuple[ExplorerTrainConfi
         )
     data = apply_sets(ExplorerTrainConfig, read_toml(path), list(sets))
     return from_dict(ExplorerTrainConfig, data, path=""), path.stem
+
+
+def as_toml(cfg: ExplorerTrainConfig, name: str) -> str:
+    """The resolved configuration as a TOML file that :func:`resolve` reads back."""
+    header = (
+        f"{name}: resolved by curiosity-mapper {code_version()}.\n"
+        "Every field is written; `curiosity-mapper train-explorer --config THIS_FILE` reruns it."
+    )
+    return to_toml(to_dict(cfg), header)
 
 
 # -- collect ---------------------------------------------------------------------
@@ -504,7 +514,6 @@ def train_explorer(cfg: ExplorerTrainConfig, name: str, log) -> dict[str, Any]:
     from curiosity_mapper.actors.explorer.chooser import ChooserConfig
     from curiosity_mapper.actors.explorer.region import CROPS, RegionNet
     from curiosity_mapper.actors.planners import planner_config
-    from curiosity_mapper.common.runs import code_version
 
     out = cfg.run.out
     if out.exists() and any(out.iterdir()) and not cfg.run.resume:

@@ -19,7 +19,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from episodes import against_references, geomean_over, probe_run, report  # noqa: E402
+from episodes import against_references, geomean_over, probe_arguments, probe_run, report  # noqa: E402
 
 from curiosity_mapper.actors.env import EnvConfig  # noqa: E402
 from curiosity_mapper.actors.explorer import ROBOT_FIELDS, load_explorer, make_chooser  # noqa: E402
@@ -52,13 +52,9 @@ def evaluate_one(job):
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("settings", nargs="+", help="JSON objects: chooser fields (planner: a planner)")
-    p.add_argument("--first", type=int, default=100, help="the first validation seed")
-    p.add_argument("--flats", type=int, default=100)
+    probe_arguments(p, model="results/policies/explorer.pt")
     p.add_argument("--starts", type=int, default=1)
-    p.add_argument("--model", default="results/policies/explorer.pt", help="an explorer file")
     p.add_argument("--poses", default="truth", help="truth or rbpf")
-    p.add_argument("--jobs", type=int, default=1)
-    p.add_argument("--json", default="", help="also write the runs here")
     args = p.parse_args()
     kinds = [("nearest", {}), ("info-gain", {})]
     for text in args.settings:

@@ -139,3 +139,17 @@ def report(lines: list[dict], rows: list[dict], json_path: str = "") -> None:
         print(json.dumps(line), flush=True)
     if json_path:
         Path(json_path).write_text(json.dumps({"summary": lines, "runs": rows}, indent=1))
+
+
+def probe_arguments(
+    parser, first: int = 100, flats: int = 100, jobs: int = 1, model: str | None = None
+) -> None:
+    """The flags every validation probe takes: its flats (``--first``,
+    ``--flats``), its processes (``--jobs``), where the runs go (``--json``)
+    and, with ``model`` given, the explorer file it drives (its default)."""
+    parser.add_argument("--first", type=int, default=first, help="the first validation seed")
+    parser.add_argument("--flats", type=int, default=flats)
+    if model is not None:
+        parser.add_argument("--model", default=model, help="an explorer file")
+    parser.add_argument("--jobs", type=int, default=jobs)
+    parser.add_argument("--json", default="", help="also write the runs here")

@@ -37,7 +37,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from episodes import paired_geomean, probe_run  # noqa: E402
+from episodes import paired_geomean, probe_arguments, probe_run  # noqa: E402
 
 from curiosity_mapper.actors.env import EnvConfig  # noqa: E402
 from curiosity_mapper.actors.explorer import ROBOT_FIELDS, load_explorer, make_chooser  # noqa: E402
@@ -182,14 +182,11 @@ def run_one(job):
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--first", type=int, default=100, help="the first validation seed")
-    p.add_argument("--flats", type=int, default=100)
+    probe_arguments(p, jobs=2)
     p.add_argument("--alphas", default="0.5,0")
     p.add_argument("--weight", default="gain", choices=("gain", "one"))
     p.add_argument("--betas", default="0", help="comma list: weight of the exit metres")
     p.add_argument("--poses", default="truth")
-    p.add_argument("--jobs", type=int, default=2)
-    p.add_argument("--json", default="")
     args = p.parse_args()
     if not (args.first >= 100 and args.first + args.flats <= 200):
         raise SystemExit("validation flats only: seeds 100-199")

@@ -30,7 +30,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from episodes import against_references, probe_run, report  # noqa: E402
+from episodes import against_references, probe_arguments, probe_run, report  # noqa: E402
 
 from curiosity_mapper.actors.env import EnvConfig  # noqa: E402
 from curiosity_mapper.actors.explorer import load_explorer, make_chooser  # noqa: E402
@@ -58,9 +58,7 @@ def evaluate_one(job):
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--first", type=int, default=150, help="the first validation seed")
-    p.add_argument("--flats", type=int, default=50)
-    p.add_argument("--model", default="", help="an explorer file")
+    probe_arguments(p, first=150, flats=50, model="")
     p.add_argument("--oracle", action="store_true")
     p.add_argument("--nodes", default="8", help="comma list: tour sizes")
     p.add_argument("--decay", type=float, default=0.2)
@@ -69,8 +67,6 @@ def main() -> None:
     p.add_argument("--worlds", default="", help="comma list of worlds instead of the flats")
     p.add_argument("--greedy", action="store_true", help="also the greedy rule (RegionRule)")
     p.add_argument("--poses", default="truth", help="truth or rbpf")
-    p.add_argument("--jobs", type=int, default=1)
-    p.add_argument("--json", default="", help="also write the runs here")
     args = p.parse_args()
     flats = args.worlds.split(",") if args.worlds else range(args.first, args.first + args.flats)
     kinds = [("nearest", 0, 0.5, 0.0), ("info-gain", 0, 0.5, 0.0)]

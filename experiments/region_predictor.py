@@ -29,7 +29,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from episodes import against_references, probe_run, report  # noqa: E402
+from episodes import against_references, probe_arguments, probe_run, report  # noqa: E402
 
 from curiosity_mapper.actors.env import EnvConfig  # noqa: E402
 from curiosity_mapper.actors.explorer import load_explorer, make_chooser  # noqa: E402
@@ -80,17 +80,13 @@ def cmd_evaluate(args) -> None:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--first", type=int, default=100, help="the first validation seed")
-    p.add_argument("--flats", type=int, default=50)
-    p.add_argument("--model", default="", help="an explorer file")
+    probe_arguments(p, flats=50, jobs=2, model="")
     floats = lambda s: [float(x) for x in s.split(",")]  # noqa: E731
     p.add_argument("--decays", type=floats, default=[0.2])
     p.add_argument("--thresholds", type=floats, default=[0.5])
     p.add_argument("--oracle", action="store_true")
     p.add_argument("--tiny", type=float, default=1.0, help="m2 of unseen floor")
     p.add_argument("--poses", default="truth", help="truth or rbpf")
-    p.add_argument("--jobs", type=int, default=2)
-    p.add_argument("--json", default="", help="also write the runs here")
     cmd_evaluate(p.parse_args())
 
 

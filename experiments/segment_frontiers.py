@@ -27,7 +27,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from episodes import against_references, geomean_over, probe_run, report  # noqa: E402
+from episodes import against_references, geomean_over, probe_arguments, probe_run, report  # noqa: E402
 
 from curiosity_mapper.actors.env import EnvConfig  # noqa: E402
 from curiosity_mapper.actors.explorer import explorer_policy  # noqa: E402
@@ -99,12 +99,8 @@ def evaluate_one(job):
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--first", type=int, default=100, help="the first validation seed")
-    p.add_argument("--flats", type=int, default=100)
-    p.add_argument("--model", default="results/policies/explorer.pt", help="an explorer file")
+    probe_arguments(p, model="results/policies/explorer.pt")
     p.add_argument("--seg", default="0,1.5", help="comma list: block sizes, m (0: whole clusters)")
-    p.add_argument("--jobs", type=int, default=1)
-    p.add_argument("--json", default="", help="also write the runs here")
     args = p.parse_args()
     flats = range(args.first, args.first + args.flats)
     kinds = [("nearest", 0.0), ("info-gain", 0.0)] + [

@@ -112,38 +112,30 @@ def _add_config(p) -> None:
 
 def _run_config(args) -> None:
     from curiosity_mapper import explorer_train, run_config
-    from curiosity_mapper.common.config import to_dict, to_toml
-    from curiosity_mapper.common.runs import code_version
+    from curiosity_mapper.common.config import to_dict
 
     if args.config_command == "list":
         rows = {name: run_config.resolve(name).description for name in run_config.available()}
         explorer = {n: explorer_train.resolve(n)[0].description for n in explorer_train.available()}
         if args.json:
             print(json.dumps({"configs": rows, "explorer_configs": explorer}), flush=True)
-        else:
-            for name, text in rows.items():
-                print(f"{name:<20} {textwrap.shorten(text, 100, placeholder=' ...')}")
-            print("for train-explorer (configs/explorer/):")
-            for name, text in explorer.items():
+            return
+        for heading, named in ((None, rows), ("for train-explorer (configs/explorer/):", explorer)):
+            if heading:
+                print(heading)
+            for name, text in named.items():
                 print(f"{name:<20} {textwrap.shorten(text, 100, placeholder=' ...')}")
         return
     if args.name not in run_config.available() and _is_explorer_config(args.name):
         cfg, name = explorer_train.resolve(args.name, args.set_)
-        if args.json:
-            print(json.dumps(to_dict(cfg)), flush=True)
-        else:
-            header = (
-                f"{name}: resolved by curiosity-mapper {code_version()}.\n"
-                "Every field is written; "
-                "`curiosity-mapper train-explorer --config THIS_FILE` reruns it."
-            )
-            print(to_toml(to_dict(cfg), header), end="")
-        return
-    cfg = run_config.resolve(args.name, args.set_)
-    if args.json:
-        print(json.dumps(run_config.as_dict(cfg)), flush=True)
+        as_dict, as_toml = to_dict(cfg), explorer_train.as_toml(cfg, name)
     else:
-        print(run_config.as_toml(cfg), end="")
+        cfg = run_config.resolve(args.name, args.set_)
+        as_dict, as_toml = run_config.as_dict(cfg), run_config.as_toml(cfg)
+    if args.json:
+        print(json.dumps(as_dict), flush=True)
+    else:
+        print(as_toml, end="")
 
 
 def _is_explorer_config(name_or_path: str) -> bool:
