@@ -266,12 +266,13 @@ class OccupancyGrid(CellViews):
         # line per cell instead of two.
         self.counts = np.zeros((*shape, 2), dtype=np.int32)
         self.sums = np.zeros((*shape, 2), dtype=np.float64)  # sum of hit points x, y
-        if footprint is None:
-            footprint = np.zeros(shape, dtype=bool)
-        if footprint.shape != tuple(shape):
+        if footprint is None:  # none: no cell counts (zeros, allocated lazily)
+            self.footprint, self.footprint_cells = np.zeros(shape, dtype=np.uint8), 0
+        elif footprint.shape != tuple(shape):
             raise ConfigError(f"footprint shape {footprint.shape} != grid shape {shape}")
-        self.footprint = np.ascontiguousarray(footprint, dtype=np.uint8)
-        self.footprint_cells = int(self.footprint.sum())
+        else:
+            self.footprint = np.ascontiguousarray(footprint, dtype=np.uint8)
+            self.footprint_cells = int(self.footprint.sum())
         self.stats = np.array([0.0, 0.0, float(shape[0] * shape[1])])
 
     @classmethod

@@ -294,14 +294,17 @@ class RBPF(CellViews):
         )
 
     def best_map(self) -> OccupancyGrid:
-        """The best particle's map as an OccupancyGrid (a copy)."""
+        """The best particle's map as an OccupancyGrid: a copy of its counts
+        and stats. Its hit-point sums (the scan matcher's) stay here, as they
+        do over the wire (``slam.map_reply`` carries the counts): what reads a
+        pose source's map reads the counts, and copying the sums was a third
+        of a planner's replan on a house-sized map."""
         i = self.best_index()
         s = self.spec
         grid = OccupancyGrid(
             s.shape, s.resolution, s.origin, occupied_threshold=self.cfg.occupied_threshold
         )
-        grid.counts[:] = self.counts[i]
-        grid.sums[:] = self.sums[i]
+        grid.counts = self.counts[i].copy()
         grid.stats[:] = self.stats[i]
         return grid
 

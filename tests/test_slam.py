@@ -222,6 +222,17 @@ def test_best_map_exports_as_map_server_files(env1_run, tmp_path):
     assert (back.cells == OCCUPIED).sum() > 100
 
 
+def test_best_map_is_a_copy_of_the_best_particles_counts(env1_run):
+    _, _, _, f = env1_run
+    i = f.best_index()
+    grid = f.best_map()
+    np.testing.assert_array_equal(grid.counts, f.counts[i])
+    np.testing.assert_array_equal(grid.stats, f.stats[i])
+    assert grid.occupied_threshold == f.cfg.occupied_threshold
+    grid.counts[:] = 0  # the planners' copy: writing to it leaves the filter's map
+    assert f.counts[i].any()
+
+
 def test_filter_does_not_diverge_on_a_recorded_training_episode():
     """500 actions of a curiosity agent circling in env1's bedroom (recorded
     from training). With gmapping's ogain 3 and 80 beams the weights stayed
