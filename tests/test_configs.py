@@ -180,6 +180,24 @@ def test_the_shipped_files_carry_the_configuration_that_made_them():
         assert info["lacks"] == []
 
 
+def test_policy_info_reads_the_shipped_explorer_file():
+    """``policy info`` on the learned explorer: its configuration, rule, model
+    and training, from the file alone (it used to fail on the Actor's keys)."""
+    path = ROOT / "results" / "policies" / "explorer.pt"
+    info = card(path)
+    assert (info["kind"], info["config_name"], info["lacks"]) == ("explorer", "explorer-10cm", [])
+    assert info["rule"]["tour"] == 8 and info["chooser"]["merge"] == 2
+    assert info["model"]["crops"] == [32, 3, 34] and info["training"]["flats"] == 300
+    assert info["seed"] == info["config"]["run"]["seed"] == 1
+    assert info["validation"]["vs_info_gain"]["ratio"] < 1
+    proc = subprocess.run(
+        [sys.executable, "-m", "curiosity_mapper", "policy", "info", str(path)],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "explorer-10cm" in proc.stdout and "x info-gain" in proc.stdout
+
+
 def test_a_file_from_before_configurations_says_what_it_lacks(tmp_path):
     blob = torch.load(ROOT / "results/policies/oracle_general.pt", weights_only=False)
     for key in ("config", "code_version", "stamped_from"):

@@ -1,4 +1,4 @@
-"""``policy info FILE``: what a policy or checkpoint file says about how it was made."""
+"""``policy info FILE``: what a policy, checkpoint or explorer file says about how it was made."""
 
 from __future__ import annotations
 
@@ -15,7 +15,9 @@ def add_commands(commands) -> None:
 def _add(p) -> None:
     sub = p.add_subparsers(dest="policy_command", required=True, metavar="ACTION")
     info = sub.add_parser("info", help="reward, observation spec, network, noise, guide, training")
-    info.add_argument("file", type=Path, metavar="FILE", help="a policy (.pt) or checkpoint file")
+    info.add_argument(
+        "file", type=Path, metavar="FILE", help="a policy (.pt), checkpoint or explorer file"
+    )
     add_json(info)
     p.set_defaults(handler=_run)
 
@@ -24,13 +26,20 @@ def _add(p) -> None:
 EXPECTED = ("config", "code_version", "updates")
 
 
+# What an explorer file written by train-explorer carries in its meta.
+EXPLORER_EXPECTED = ("config", "train_config", "code_version", "data", "fit")
+
+
 def card(path: Path) -> dict:
     """The file's description: what made it, and which of that it lacks
     (files written before configurations were embedded lack them)."""
     import torch
 
+    from curiosity_mapper.actors.explorer import is_explorer_file
     from curiosity_mapper.common.policy import load_policy
 
+    if is_explorer_file(path):
+        return explorer_card(path)
     _, meta = load_policy(path)  # refuses what is not a policy or checkpoint, by name
     blob = torch.load(path, map_location="cpu", weights_only=False)
     counters = blob.get("counters") or {}
@@ -74,10 +83,54 @@ def card(path: Path) -> dict:
     return out
 
 
+def explorer_card(path: Path) -> dict:
+    """An explorer file's description (``train-explorer``'s): its configuration,
+    rule, chooser, model, data, fit and validation."""
+    from curiosity_mapper.actors.explorer import load_explorer
+    from curiosity_mapper.actors.explorer.scorer import EXPLORER_FORMAT
+
+    _, meta = load_explorer(path)  # refuses a file of another format or features
+    config = meta.get("train_config") or {}
+    data, fit = meta.get("data") or {}, meta.get("fit") or {}
+    validation = meta.get("validation") or {}
+    out = {
+        "file": str(path),
+        "kind": "explorer",
+        "format": EXPLORER_FORMAT,  # load_explorer refuses any other
+        "config_name": meta.get("config"),
+        "description": config.get("description"),
+        "rule": meta["rule"],
+        "chooser": meta["chooser"],
+        "model": {
+            "hidden": meta["hidden"],
+            "crops": meta.get("crops"),
+            "features": meta["features"],
+        },
+        "training": {
+            "flats": data.get("flats"),
+            "samples": fit.get("samples"),
+            "held_out": fit.get("held_out"),
+            "held_accuracy": (fit.get("last") or {}).get("held_accuracy"),
+        },
+        "validation": {
+            k: validation[k] for k in ("worlds", "vs_nearest", "vs_info_gain") if k in validation
+        }
+        or None,
+        "seed": (config.get("run") or {}).get("seed"),
+        "code_version": meta.get("code_version"),
+        "config": config or None,
+    }
+    out["lacks"] = sorted(k for k in EXPLORER_EXPECTED if k not in meta)
+    return out
+
+
 def _run(args) -> None:
     info = card(args.file)
     if args.json:
         print(json.dumps(info), flush=True)
+        return
+    if info["kind"] == "explorer":
+        _print_explorer(info)
         return
     spec = info["observation_spec"]
     net = info["network"]
@@ -111,3 +164,28 @@ def _short(section: dict | None) -> str:
     if not section:
         return "-"
     return ", ".join(f"{k}={v}" for k, v in section.items())
+
+
+def _print_explorer(info: dict) -> None:
+    model, training, validation = info["model"], info["training"], info["validation"] or {}
+    vs = validation.get("vs_info_gain")
+    rows = [
+        ("file", f"{info['file']} ({info['kind']}, {info['format']})"),
+        ("configuration", info["config_name"] or "-"),
+        ("rule", _short(info["rule"])),
+        ("chooser", _short(info["chooser"])),
+        ("model", f"RegionNet, hidden {model['hidden']}, crops {model['crops']}, "
+                  f"{len(model['features'])} features"),
+        ("training", _short({k: v for k, v in training.items() if v is not None})),
+        ("validation", f"{validation['worlds']}: path to 95 % {vs['ratio']} {vs['ci95']} x "
+                       "info-gain" if vs else "-"),
+        ("seed", "-" if info["seed"] is None else info["seed"]),
+        ("code version", info["code_version"] or "-"),
+    ]  # fmt: skip
+    width = max(len(k) for k, _ in rows)
+    for key, value in rows:
+        print(f"{key:<{width}}  {value}")
+    if info["lacks"]:
+        print(f"\n{info['file']} lacks {', '.join(info['lacks'])}.")
+    if info["description"]:
+        print(f"\n{info['description']}")
