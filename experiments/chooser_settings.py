@@ -1,12 +1,15 @@
 """The shipped explorer with its chooser's settings changed (the follower's
-lookahead, the inflation, the smallest frontier), and info-gain with its own
-changed, paired against the shipped file per flat and start.
+lookahead, the inflation, the smallest frontier), its rule's (``threshold``,
+``tour``, ``keep_m``, ``decay``), or another explorer file (``model``), and
+info-gain with its own changed, paired against the shipped file per flat and
+start.
 
 Validation flats only, known poses (``--poses rbpf`` for the filter), a 0.95
 goal; each setting a JSON object, ``planner`` naming a planner instead:
 
     python experiments/chooser_settings.py --first 100 --flats 100 --starts 2 --jobs 2 \\
-        '{}' '{"lookahead": 0.5}' '{"lookahead": 0.7}' '{"planner": "info-gain", "lookahead": 0.5}'
+        '{}' '{"lookahead": 0.5}' '{"threshold": 0.4}' '{"model": "runs/other/explorer.pt"}' \\
+        '{"planner": "info-gain", "lookahead": 0.5}'
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from curiosity_mapper.common.process import use_one_thread  # noqa: E402
 from curiosity_mapper.wiring import make_env  # noqa: E402
 
 MARK = 0.95
+RULE_SETTINGS = ("decay", "threshold", "tour", "keep_m")  # RegionRule's, not the chooser's
 
 
 def evaluate_one(job):
@@ -35,7 +39,11 @@ def evaluate_one(job):
     env = make_env(EnvConfig(world=f"flat:{flat}", pose_source=poses, completeness_goal=MARK))
     use_one_thread()  # torch's and numba's: an RBPF update would reset torch's
     if kind == "explorer":
-        rule, meta = load_explorer(model)  # explorer_policy's chooser, with the setting
+        setting = dict(setting)
+        rule, meta = load_explorer(setting.pop("model", model))  # explorer_policy's chooser
+        for key in RULE_SETTINGS:  # the rule's own settings (threshold, tour, ...)
+            if key in setting:
+                setattr(rule, key, type(getattr(rule, key))(setting.pop(key)))
         chooser = {k: v for k, v in meta["chooser"].items() if k not in ROBOT_FIELDS}
         policy = make_chooser(env, rule, **{**chooser, **setting})
     else:
