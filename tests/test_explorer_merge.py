@@ -103,8 +103,11 @@ def _cell(view, x, y):
 
 
 def test_merge_is_1_or_2():
+    from curiosity_mapper.actors.explorer.planning import MERGES
+
+    assert MERGES == tuple(CROPS) == (1, 2)  # a crop geometry for every planning grid
     assert ChooserConfig().merge == 1
-    with pytest.raises(ConfigError, match="merge must be 1 or 2"):
+    with pytest.raises(ConfigError, match=r"merge must be one of \(1, 2\)"):
         ChooserConfig(merge=3)
     from curiosity_mapper.explorer_train import resolve
 

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from curiosity_mapper.actors.explorer.planning import cropped_planning_map, merged_map
+from curiosity_mapper.actors.explorer.planning import MERGES, cropped_planning_map, merged_map
 from curiosity_mapper.actors.planners.base import FrontierPlanner, PlannerConfig
 from curiosity_mapper.actors.planners.kernels import visible_unknown
 from curiosity_mapper.common.config import param
@@ -132,8 +132,8 @@ class ChooserConfig(PlannerConfig):
     )
 
     def __post_init__(self) -> None:
-        if self.merge not in (1, 2):
-            raise ConfigError(f"merge must be 1 or 2, got {self.merge}")
+        if self.merge not in MERGES:
+            raise ConfigError(f"merge must be one of {MERGES}, got {self.merge}")
 
 
 class Chooser(FrontierPlanner):

@@ -32,6 +32,7 @@ from curiosity_mapper.common.planning import (
 )
 
 CLEARANCE_CAP_M = 1.0  # the planners' wall-distance cap
+MERGES = (1, 2)  # the planning grid's cells, in SLAM cells each side (region.CROPS: one each)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -123,28 +124,37 @@ def merge_counts(counts, f, free_threshold, occupied_threshold):
     validation flats; with "half" 0.86 x, against 0.89 x at 5 cm)."""
     h, w = counts.shape[0], counts.shape[1]
     hb, wb = (h + f - 1) // f, (w + f - 1) // f
+    # One pass over the cells in memory order, tallying each block's seen,
+    # wall and free cells (block by block, it walked f rows at a time: 1.6 x
+    # slower on a house-sized grid); then the blocks' classes.
+    seen = np.zeros((hb, wb), np.int32)
+    walls = np.zeros((hb, wb), np.int32)
+    free = np.zeros((hb, wb), np.int32)
+    for y in range(h):
+        by = y // f
+        for x in range(w):
+            v = counts[y, x, 1]
+            if v <= 0:
+                continue
+            bx = x // f
+            seen[by, bx] += 1
+            occ = counts[y, x, 0] / v
+            if occ > occupied_threshold:
+                walls[by, bx] += 1
+            elif occ <= free_threshold:
+                free[by, bx] += 1
     out = np.zeros((hb, wb, 2), np.int32)
     for by in range(hb):
+        rows = min(by * f + f, h) - by * f
         for bx in range(wb):
-            cells = walls = free = seen = 0
-            for y in range(by * f, min(by * f + f, h)):
-                for x in range(bx * f, min(bx * f + f, w)):
-                    cells += 1
-                    v = counts[y, x, 1]
-                    if v <= 0:
-                        continue
-                    seen += 1
-                    occ = counts[y, x, 0] / v
-                    if occ > occupied_threshold:
-                        walls += 1
-                    elif occ <= free_threshold:
-                        free += 1
-            half = (cells + 1) // 2
-            if walls > 0:
+            if seen[by, bx] == 0:
+                continue
+            half = (rows * (min(bx * f + f, w) - bx * f) + 1) // 2
+            if walls[by, bx] > 0:
                 out[by, bx, 0], out[by, bx, 1] = 1, 1
-            elif free >= half:
+            elif free[by, bx] >= half:
                 out[by, bx, 1] = 1
-            elif seen >= half:
+            elif seen[by, bx] >= half:
                 out[by, bx, 0], out[by, bx, 1] = 1, 2
     return out
 
@@ -194,8 +204,9 @@ class MergedGrid(CellViews):
         self.resolution = grid.resolution * f
         self.origin = grid.origin
         self.occupied_threshold = grid.occupied_threshold
-        occupied = grid.occupied_threshold
-        self.counts = merge_counts(grid.counts, self.factor, free_threshold, occupied)
+        self.counts = merge_counts(
+            grid.counts, self.factor, free_threshold, self.occupied_threshold
+        )
 
 
 def merged_map(map_fn, f: int, free_threshold: float):
