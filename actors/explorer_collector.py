@@ -1,7 +1,8 @@
 """An explorer collector: the actor of the learned explorer's training.
 
 It asks the explorer learner (``learner/explorer_shards.py``) over Zenoh for
-a training flat, drives one episode on it with known poses and sends every
+a training flat, drives one episode on it (known poses, or the RBPF's map
+and pose where the job says so) and sends every
 replan's candidates (their crops, features and the true unseen floor behind
 each, :class:`~curiosity_mapper.actors.explorer.region.RecordingRule`) back,
 until the learner says every flat is in. ``curiosity-mapper explorer-actor``
@@ -55,23 +56,38 @@ def run_episode(env, policy) -> dict:
 
 
 def collect_episode(
-    seed: int, driver: str, tiny: float, decay: float, goal: float, merge: int = 1
+    seed: int,
+    driver: str,
+    tiny: float,
+    decay: float,
+    goal: float,
+    merge: int = 1,
+    poses: str = "truth",
+    pose_source=None,
 ) -> dict:
-    """The samples of one episode on ``flat:SEED`` (known poses, start 0),
-    planned on the SLAM grid merged ``merge`` x ``merge``.
+    """The samples of one episode on ``flat:SEED`` (start 0), planned on the
+    SLAM grid merged ``merge`` x ``merge``.
 
     ``driver`` picks who drives: ``oracle``, the explorer's rule told the
     truth, or ``open``, the rule judging every frontier open (info-gain's
-    choice), so that the data holds the states of both."""
+    choice), so that the data holds the states of both. ``poses`` names the
+    map the episode is driven and cut on: ``truth``, known poses, or another
+    pose source (``rbpf``), whose factory ``pose_source`` is (the application
+    wires it: ``curiosity_mapper.wiring.in_process_pose_source``). The labels
+    come from the true world either way."""
     from curiosity_mapper.actors.explorer import make_chooser
+    from curiosity_mapper.actors.explorer.planning import MERGES
     from curiosity_mapper.actors.explorer.region import CROPS, RecordingRule, TrueOpen
 
     if driver not in ("oracle", "open"):
         raise ValueError(f"unknown driver {driver!r} (oracle or open)")
-    if merge not in CROPS:
-        raise ValueError(f"merge must be one of {sorted(CROPS)}, got {merge}")
+    if merge not in MERGES:
+        raise ValueError(f"merge must be one of {MERGES}, got {merge}")
+    if poses != "truth" and pose_source is None:
+        raise ValueError(f"poses {poses!r}: this collector was given no such pose source")
     env = ApartmentExploreEnv(
-        EnvConfig(world=f"flat:{seed}", pose_source="truth", completeness_goal=goal)
+        EnvConfig(world=f"flat:{seed}", pose_source=poses, completeness_goal=goal),
+        pose_source=pose_source,
     )
     truth = TrueOpen(env, tiny, merge)
     rule = RecordingRule(truth if driver == "oracle" else None, decay, 0.5, truth, CROPS[merge])
@@ -82,9 +98,19 @@ def collect_episode(
 class Collector:
     """One collector process's loop over an open Zenoh session."""
 
-    def __init__(self, session, ns: str, actor_id: str, incarnation: str, patience: float) -> None:
+    def __init__(
+        self,
+        session,
+        ns: str,
+        actor_id: str,
+        incarnation: str,
+        patience: float,
+        pose_sources=None,
+    ) -> None:
         self.session, self.ns = session, ns
         self.actor_id, self.incarnation, self.patience = actor_id, incarnation, patience
+        # a job's ``poses`` name -> the env's pose-source factory (None: known poses only)
+        self.pose_sources = pose_sources
         self.episodes = self.samples = self.resends = 0
 
     def _ask(self, key: str, payload: bytes, timeout: float, stop: threading.Event, expect):
@@ -133,6 +159,7 @@ class Collector:
                     decay=job["decay"],
                     goal=job["goal"],
                     merge=job["merge"],
+                    poses=job["poses"],
                     part=part,
                     parts=parts,
                     **{k: v[cut] for k, v in samples.items()},
@@ -164,19 +191,27 @@ class Collector:
                 stop.wait(1.0)  # the rest are leased to others: one may die
                 continue
             t0 = time.time()
+            poses = job["poses"]
+            if poses != "truth" and self.pose_sources is None:
+                raise CuriosityMapperError(
+                    f"flat {job['seed']} is to be mapped with '{poses}' poses; this collector "
+                    "has known poses only"
+                )
             samples = collect_episode(
-                job["seed"], job["driver"], job["tiny"], job["decay"], job["goal"], job["merge"]
-            )
+                job["seed"], job["driver"], job["tiny"], job["decay"], job["goal"], job["merge"],
+                poses, None if poses == "truth" else self.pose_sources(poses),
+            )  # fmt: skip
             ack = self._deliver(job, samples, stop)
             if ack is None:
                 break
             self.episodes += 1
             self.samples += len(samples["area"])
             log.info(
-                "%s: flat %d (%s) in %.1f s, %d samples%s; %d flats left",
+                "%s: flat %d (%s, %s poses) in %.1f s, %d samples%s; %d flats left",
                 self.actor_id,
                 job["seed"],
                 job["driver"],
+                poses,
                 time.time() - t0,
                 ack["samples"],
                 " (a duplicate)" if ack["duplicate"] else "",
@@ -185,9 +220,12 @@ class Collector:
         return {"episodes": self.episodes, "samples": self.samples, "resends": self.resends}
 
 
-def run_collector(zopts, actor_id: str, stop: threading.Event, patience: float = PATIENCE_S):
+def run_collector(
+    zopts, actor_id: str, stop: threading.Event, patience: float = PATIENCE_S, pose_sources=None
+):
     """The ``explorer-actor`` process: join the network, claim ``actor_id``,
-    collect until every flat is in or ``stop``."""
+    collect until every flat is in or ``stop``; ``pose_sources`` as
+    :class:`Collector`'s."""
     from curiosity_mapper.common import presence
     from curiosity_mapper.common.transport import open_session
 
@@ -200,7 +238,10 @@ def run_collector(zopts, actor_id: str, stop: threading.Event, patience: float =
     try:
         token, incarnation = presence.claim(session, zopts.namespace, "actor", actor_id)
         try:
-            return Collector(session, zopts.namespace, actor_id, incarnation, patience).run(stop)
+            collector = Collector(
+                session, zopts.namespace, actor_id, incarnation, patience, pose_sources
+            )
+            return collector.run(stop)
         finally:
             token.undeclare()
     finally:

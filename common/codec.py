@@ -193,7 +193,7 @@ SCHEMAS: dict[str, dict[str, Field]] = {
     },
     # -- the explorer's collectors <-> its learner (request / reply) ---------------------
     "explorer.job_query": {"actor": scalar("str"), "incarnation": scalar("str")},
-    # One training flat to drive, from start 0, known poses, until ``goal``.
+    # One training flat to drive, from start 0, until ``goal``, mapping with ``poses``.
     "explorer.job": {
         "seed": scalar("int"),
         "driver": scalar("str"),  # oracle (the rule told the truth) | open (all judged open)
@@ -201,6 +201,7 @@ SCHEMAS: dict[str, dict[str, Field]] = {
         "decay": scalar("float"),
         "goal": scalar("float"),
         "merge": scalar("int"),  # SLAM cells per planning cell, each side (crops cut there)
+        "poses": scalar("str"),  # truth (known poses) | rbpf (the filter's map and pose)
     },
     # No flat to drive now: every shard is in (finished), or the rest are leased (wait).
     "explorer.no_job": {"finished": scalar("bool"), "left": scalar("int")},
@@ -217,6 +218,7 @@ SCHEMAS: dict[str, dict[str, Field]] = {
         "decay": scalar("float"),
         "goal": scalar("float"),
         "merge": scalar("int"),
+        "poses": scalar("str"),
         "part": scalar("int"),  # 0 .. parts - 1
         "parts": scalar("int"),
         "fine": array("u", None, None, None),

@@ -5,7 +5,8 @@ frontiers open onto unseen floor (:class:`~curiosity_mapper.actors.explorer.
 region.RegionNet`). Training is supervised, in three steps, each resumable:
 
 1. **collect**: ``data.flats`` training flats (seeds from ``data.first_seed``
-   + 100,000 x ``run.seed``), known poses, one episode each, over this
+   + 100,000 x ``run.seed``), one episode each on known poses or the RBPF's
+   map (``data.poses``), over this
    project's actor-learner system on Zenoh: this process serves the flats
    and takes the samples in (``learner/explorer_shards.py``), ``run.actors``
    ``explorer-actor`` processes drive (``actors/explorer_collector.py``), and
@@ -66,6 +67,7 @@ class DataConfig:
     merge: int = param(
         1, "SLAM cells merged into one planning cell, each side (1: 5 cm, 2: 10 cm): data and file"
     )
+    poses: str = param("truth", "the map the episodes are driven and cut on: truth or rbpf")
 
 
 @dataclass
@@ -162,8 +164,12 @@ class ExplorerTrainConfig:
             )
         if not 0.0 < self.rule.threshold < 1.0:
             raise ConfigError(f"rule.threshold must be in (0, 1), got {self.rule.threshold}")
-        if self.data.merge not in (1, 2):
-            raise ConfigError(f"data.merge must be 1 or 2, got {self.data.merge}")
+        from curiosity_mapper.actors.explorer.planning import MERGES
+
+        if self.data.merge not in MERGES:
+            raise ConfigError(f"data.merge must be one of {MERGES}, got {self.data.merge}")
+        if self.data.poses not in ("truth", "rbpf"):
+            raise ConfigError(f"data.poses must be truth or rbpf, got {self.data.poses!r}")
         if self.validation.flats < 0 or self.validation.flats > 100:
             raise ConfigError("validation.flats must be 0..100 (flat:validation has 100)")
 
@@ -223,7 +229,8 @@ def collect(cfg: ExplorerTrainConfig, log) -> dict:
     jobs = [
         Job(seed, "oracle" if i % 2 == 0 else "open") for i, seed in enumerate(training_seeds(cfg))
     ]
-    store = ShardStore(folder, jobs, cfg.data.tiny, cfg.data.collect_decay, MARK, cfg.data.merge)
+    d = cfg.data
+    store = ShardStore(folder, jobs, d.tiny, d.collect_decay, MARK, d.merge, d.poses)
     out = {"flats": cfg.data.flats, "shards": str(folder)}
     if store.finished():
         return out

@@ -38,12 +38,13 @@ def evaluate_one(job):
     flat, start, kind, setting, model, poses = job
     env = make_env(EnvConfig(world=f"flat:{flat}", pose_source=poses, completeness_goal=MARK))
     use_one_thread()  # torch's and numba's: an RBPF update would reset torch's
+    key = json.dumps(setting, sort_keys=True)  # before the model and the rule's keys go
     if kind == "explorer":
         setting = dict(setting)
         rule, meta = load_explorer(setting.pop("model", model))  # explorer_policy's chooser
-        for key in RULE_SETTINGS:  # the rule's own settings (threshold, tour, ...)
-            if key in setting:
-                setattr(rule, key, type(getattr(rule, key))(setting.pop(key)))
+        for name in RULE_SETTINGS:  # the rule's own settings (threshold, tour, ...)
+            if name in setting:
+                setattr(rule, name, type(getattr(rule, name))(setting.pop(name)))
         chooser = {k: v for k, v in meta["chooser"].items() if k not in ROBOT_FIELDS}
         policy = make_chooser(env, rule, **{**chooser, **setting})
     else:
@@ -52,7 +53,7 @@ def evaluate_one(job):
     return {
         "flat": f"{flat}#{start}",
         "kind": kind,
-        "setting": json.dumps(setting, sort_keys=True),
+        "setting": key,
         **row,
     }
 

@@ -107,6 +107,7 @@ class ShardStore:
         decay: float,
         goal: float,
         merge: int = 1,
+        poses: str = "truth",
         lease_s: float = LEASE_S,
         clock=time.monotonic,
     ) -> None:
@@ -118,6 +119,7 @@ class ShardStore:
             "decay": float(decay),
             "goal": float(goal),
             "merge": int(merge),
+            "poses": str(poses),
         }
         self.lease_s, self.clock = lease_s, clock
         self.leases: dict[int, tuple[str, float, float]] = {}  # seed -> (collector, until, since)

@@ -30,7 +30,7 @@ from curiosity_mapper.explorer_train import local_endpoint, resolve
 from curiosity_mapper.learner import explorer_shards
 from curiosity_mapper.learner.explorer_shards import Job, ShardStore, serve_shards
 
-SETTINGS = {"tiny": 1.0, "decay": 0.2, "goal": 0.95, "merge": 1}
+SETTINGS = {"tiny": 1.0, "decay": 0.2, "goal": 0.95, "merge": 1, "poses": "truth"}
 
 
 class Clock:
@@ -127,6 +127,7 @@ def test_bad_shards_are_refused_with_the_reason_and_their_flat_stays_to_do(tmp_p
         (_shard(99, _samples(2)), "not a job"),
         (_shard(7, _samples(2), driver="open"), "this run's job is oracle"),
         (_shard(7, _samples(2), tiny=0.5), "this run's job is oracle"),
+        (_shard(7, _samples(2), poses="rbpf"), "this run's job is oracle"),
         (_shard(7, _samples(2), part=2, parts=2), "part 2 of 2"),
     ]
     for payload, says in cases:
@@ -258,6 +259,30 @@ def test_a_collector_waits_for_the_learner_then_delivers_a_real_episode(tmp_path
         for k, v in want.items():
             np.testing.assert_array_equal(f[k], v, err_msg=k)
     assert result["samples"] == len(want["area"]) > 0
+
+
+def test_an_rbpf_job_is_driven_and_cut_on_the_filters_map():
+    """``data.poses = rbpf``: the episode maps with the RBPF, so the crops are
+    the filter's map (what the explorer meets under test), and the labels the
+    true world's; deterministic, like a known-pose episode."""
+    from curiosity_mapper.wiring import in_process_pose_source
+
+    with pytest.raises(ValueError, match="no such pose source"):
+        collect_episode(1003, "open", 1.0, 0.2, 0.95, merge=2, poses="rbpf")
+    runs = [
+        collect_episode(1003, "open", 1.0, 0.2, 0.95, 2, "rbpf", in_process_pose_source("rbpf"))
+        for _ in range(2)
+    ]
+    truth = collect_episode(1003, "open", 1.0, 0.2, 0.95, merge=2)
+    for k in runs[0]:
+        np.testing.assert_array_equal(runs[0][k], runs[1][k], err_msg=k)
+    assert len(runs[0]["area"]) > 0 and runs[0]["fine"].shape[1:] == truth["fine"].shape[1:]
+    assert len(runs[0]["area"]) != len(truth["area"]) or (runs[0]["fine"] != truth["fine"]).any()
+    collector = Collector(None, "ns", "c0", "inc1", patience=5.0)  # known poses only
+    job = encode("explorer.job", seed=1003, driver="open", **{**SETTINGS, "poses": "rbpf"})
+    collector._ask = lambda *a, **k: decode(job, expect="explorer.job")
+    with pytest.raises(CuriosityMapperError, match="known poses only"):
+        collector.run(threading.Event())
 
 
 def test_a_collector_with_no_learner_gives_up_after_its_patience():

@@ -264,8 +264,12 @@ def _run_explorer_actor(args) -> None:
     ident = check_id(args.actor_id or f"collector-{host_name()}-{os.getpid()}", "actor id")
     if args.patience <= 0:
         raise ConfigError("--patience must be > 0")
+    from curiosity_mapper.wiring import in_process_pose_source
+
     zopts = options_from_args(args)
-    done = run_role(lambda stop: run_collector(zopts, ident, stop, args.patience))
+    done = run_role(
+        lambda stop: run_collector(zopts, ident, stop, args.patience, in_process_pose_source)
+    )
     emit({"actor": ident, **done}, args.json)
 
 
