@@ -5,12 +5,12 @@ frontiers open onto unseen floor (:class:`~curiosity_mapper.actors.explorer.
 region.RegionNet`). Training is supervised, in three steps, each resumable:
 
 1. **collect**: ``data.flats`` training flats (seeds from ``data.first_seed``
-   + 100,000 x ``run.seed``), one episode each on known poses or the RBPF's
-   map (``data.poses``), over this
-   project's actor-learner system on Zenoh: this process serves the flats
-   and takes the samples in (``learner/explorer_shards.py``), ``run.actors``
-   ``explorer-actor`` processes drive (``actors/explorer_collector.py``), and
-   more can join from other machines (``run.listen``). Every replan's
+   + 100,000 x ``run.seed``), one episode each, mapped with known poses or
+   with the RBPF (``data.poses``), over this project's actor-learner system
+   on Zenoh: this process serves the flats and takes the samples in
+   (``learner/explorer_shards.py``), ``run.actors`` ``explorer-actor``
+   processes drive (``actors/explorer_collector.py``), and more can join
+   from other machines (``run.listen``). Every replan's
    candidates, their crops, features and label (the true unseen floor
    behind each, :func:`~curiosity_mapper.actors.explorer.region.unseen_area`),
    land in ``OUT/data/flat_SEED.npz``, acked once synced. The
