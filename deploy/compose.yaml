@@ -31,7 +31,7 @@ services:
   explorer-learner:
     <<: *role
     profiles: ["explorer"]
-    entrypoint: ["sh", "-c", "exec curiosity-mapper train-explorer --config explorer-10cm --out /runs/explorer --actors 0 --listen tcp/0.0.0.0:7450 $$(test -f /runs/explorer/config.toml && echo --resume)"]
+    entrypoint: ["sh", "-c", "exec curiosity-mapper train-explorer --config explorer-rbpf --out /runs/explorer --actors 0 --listen tcp/0.0.0.0:7450 $$(test -f /runs/explorer/config.toml && echo --resume)"]
     restart: "no"  # it ends when the explorer file is written
     volumes: ["runs:/runs"]
   explorer-actor:

@@ -185,17 +185,18 @@ def test_policy_info_reads_the_shipped_explorer_file():
     and training, from the file alone (it used to fail on the Actor's keys)."""
     path = ROOT / "results" / "policies" / "explorer.pt"
     info = card(path)
-    assert (info["kind"], info["config_name"], info["lacks"]) == ("explorer", "explorer-10cm", [])
+    assert (info["kind"], info["config_name"], info["lacks"]) == ("explorer", "explorer-rbpf", [])
     assert info["rule"]["tour"] == 8 and info["chooser"]["merge"] == 2
     assert info["model"]["crops"] == [32, 3, 34] and info["training"]["flats"] == 300
-    assert info["seed"] == info["config"]["run"]["seed"] == 1
+    assert info["seed"] == info["config"]["run"]["seed"] == 2
+    assert info["config"]["data"]["poses"] == "rbpf"
     assert info["validation"]["vs_info_gain"]["ratio"] < 1
     proc = subprocess.run(
         [sys.executable, "-m", "curiosity_mapper", "policy", "info", str(path)],
         capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-2000:]
-    assert "explorer-10cm" in proc.stdout and "x info-gain" in proc.stdout
+    assert "explorer-rbpf" in proc.stdout and "x info-gain" in proc.stdout
 
 
 def test_a_file_from_before_configurations_says_what_it_lacks(tmp_path):

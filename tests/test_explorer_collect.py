@@ -268,12 +268,12 @@ def test_an_rbpf_job_is_driven_and_cut_on_the_filters_map():
     from curiosity_mapper.wiring import in_process_pose_source
 
     with pytest.raises(ValueError, match="no such pose source"):
-        collect_episode(1003, "open", 1.0, 0.2, 0.95, merge=2, poses="rbpf")
+        collect_episode(1003, "open", 1.0, 0.2, 0.5, merge=2, poses="rbpf")
     runs = [
-        collect_episode(1003, "open", 1.0, 0.2, 0.95, 2, "rbpf", in_process_pose_source("rbpf"))
+        collect_episode(1003, "open", 1.0, 0.2, 0.5, 2, "rbpf", in_process_pose_source("rbpf"))
         for _ in range(2)
     ]
-    truth = collect_episode(1003, "open", 1.0, 0.2, 0.95, merge=2)
+    truth = collect_episode(1003, "open", 1.0, 0.2, 0.5, merge=2)  # to half the map: short
     for k in runs[0]:
         np.testing.assert_array_equal(runs[0][k], runs[1][k], err_msg=k)
     assert len(runs[0]["area"]) > 0 and runs[0]["fine"].shape[1:] == truth["fine"].shape[1:]

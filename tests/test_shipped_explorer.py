@@ -9,7 +9,7 @@ from curiosity_mapper.common.config import to_dict
 
 ROOT = Path(__file__).resolve().parent.parent
 SHIPPED = ROOT / "results" / "policies" / "explorer.pt"
-SHIPPED_CONFIG = "explorer-10cm"  # configs/explorer/explorer-10cm.toml
+SHIPPED_CONFIG = "explorer-rbpf"  # configs/explorer/explorer-rbpf.toml
 
 
 def test_the_shipped_explorer_carries_its_configuration():

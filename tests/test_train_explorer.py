@@ -31,6 +31,8 @@ def test_the_shipped_configuration_resolves_and_overrides_are_typed():
         resolve("explorer", ["rule.threshold=1.5"])
     with pytest.raises(ConfigError, match="tour"):
         resolve("explorer", ["rule.tour=-2"])
+    with pytest.raises(ConfigError, match="data.poses must be truth or rbpf"):
+        resolve("explorer", ["data.poses=slam"])
 
 
 def test_a_small_run_makes_a_file_that_carries_its_configuration_and_resumes(tmp_path):
@@ -45,16 +47,18 @@ def test_a_small_run_makes_a_file_that_carries_its_configuration_and_resumes(tmp
     done = subprocess.run(argv, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
     result = json.loads(done.stdout.strip().splitlines()[-1])
-    assert result["config"] == "explorer-10cm" and set(result["vs_nearest"]) == {"ratio", "ci95"}
+    assert result["config"] == "explorer-rbpf" and set(result["vs_nearest"]) == {"ratio", "ci95"}
     assert "collected 4/4" in done.stderr and "epoch 1/1" in done.stderr
     shards = sorted((out / "data").glob("flat_*.npz"))
     assert len(shards) == 4
     with np.load(shards[0]) as f:
         assert f["fine"].shape[1:] == (32, 32) and len(f["area"]) == len(f["phi"]) > 0
     rule, meta = load_explorer(out / "explorer.pt")
-    assert meta["config"] == "explorer-10cm" and meta["train_config"]["data"]["flats"] == 4
+    assert meta["config"] == "explorer-rbpf" and meta["train_config"]["data"]["flats"] == 4
     assert meta["chooser"]["merge"] == 2  # the default is the shipped explorer's configuration
-    named, _ = resolve("explorer-10cm")
+    assert meta["train_config"]["data"]["poses"] == "rbpf"  # collected on the filter's maps
+    assert "rbpf poses" in (out / "logs" / "collector0.log").read_text()
+    named, _ = resolve("explorer-rbpf")
     assert meta["rule"] == {
         "decay": named.rule.decay,
         "threshold": named.rule.threshold,
@@ -86,7 +90,15 @@ def test_config_lists_and_shows_the_explorer_configurations(tmp_path):
         return done.stdout
 
     listing = json.loads(cli("config", "list", "--json").strip().splitlines()[-1])
-    assert set(listing["explorer_configs"]) == set(available()) >= {"explorer", "explorer-10cm"}
+    assert (
+        set(listing["explorer_configs"])
+        == set(available())
+        >= {
+            "explorer",
+            "explorer-10cm",
+            "explorer-rbpf",
+        }
+    )
     assert "paper" in listing["configs"]  # the train configurations stay where they were
     shown = cli("config", "show", "explorer-10cm", "--set", "run.seed=1")
     assert "train-explorer --config THIS_FILE" in shown

@@ -164,7 +164,7 @@ def _add_train_explorer(p) -> None:
 
     p.add_argument(
         "--config",
-        default="explorer-10cm",  # the shipped explorer's
+        default="explorer-rbpf",  # the shipped explorer's
         help=f"a configuration in configs/explorer/ ({', '.join(available())}) or a file",
     )
     p.add_argument("--out", help="run folder (default: the configuration's run.out)")
