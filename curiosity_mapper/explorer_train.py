@@ -165,11 +165,14 @@ class ExplorerTrainConfig:
         if not 0.0 < self.rule.threshold < 1.0:
             raise ConfigError(f"rule.threshold must be in (0, 1), got {self.rule.threshold}")
         from curiosity_mapper.actors.explorer.planning import MERGES
+        from curiosity_mapper.wiring import IN_PROCESS  # what the collectors can build
 
         if self.data.merge not in MERGES:
             raise ConfigError(f"data.merge must be one of {MERGES}, got {self.data.merge}")
-        if self.data.poses not in ("truth", "rbpf"):
-            raise ConfigError(f"data.poses must be truth or rbpf, got {self.data.poses!r}")
+        if self.data.poses not in IN_PROCESS:
+            raise ConfigError(
+                f"data.poses must be {' or '.join(IN_PROCESS)}, got {self.data.poses!r}"
+            )
         if self.validation.flats < 0 or self.validation.flats > 100:
             raise ConfigError("validation.flats must be 0..100 (flat:validation has 100)")
 

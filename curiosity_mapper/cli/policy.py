@@ -148,14 +148,17 @@ def _run(args) -> None:
         ("seed", "-" if info["seed"] is None else info["seed"]),
         ("code version", info["code_version"] or "-"),
     ]
+    lacks = "was written before files carried their configuration: it lacks"
+    _print_card(info, rows, lacks)
+
+
+def _print_card(info: dict, rows: list[tuple[str, object]], lacks: str) -> None:
+    """The card's rows, aligned; then what it lacks and its description."""
     width = max(len(k) for k, _ in rows)
     for key, value in rows:
         print(f"{key:<{width}}  {value}")
     if info["lacks"]:
-        print(
-            f"\n{info['file']} was written before files carried their configuration: it lacks "
-            f"{', '.join(info['lacks'])}."
-        )
+        print(f"\n{info['file']} {lacks} {', '.join(info['lacks'])}.")
     if info["description"]:
         print(f"\n{info['description']}")
 
@@ -182,10 +185,4 @@ def _print_explorer(info: dict) -> None:
         ("seed", "-" if info["seed"] is None else info["seed"]),
         ("code version", info["code_version"] or "-"),
     ]  # fmt: skip
-    width = max(len(k) for k, _ in rows)
-    for key, value in rows:
-        print(f"{key:<{width}}  {value}")
-    if info["lacks"]:
-        print(f"\n{info['file']} lacks {', '.join(info['lacks'])}.")
-    if info["description"]:
-        print(f"\n{info['description']}")
+    _print_card(info, rows, "lacks")
