@@ -59,7 +59,9 @@ class PoseSource(abc.ABC):
 
     @abc.abstractmethod
     def map(self) -> OccupancyGrid:
-        """The current map (the best particle's, for a particle filter)."""
+        """The current map (the best particle's, for a particle filter). It
+        may be the source's live map, read-only: valid until the next update
+        or reset, and copied by a reader that keeps it longer."""
 
     def particles(self) -> np.ndarray | None:
         """The filter's particle poses (N, 3), where this source has them here."""

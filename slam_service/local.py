@@ -33,7 +33,7 @@ class RbpfPoseSource(PoseSource):
         return _estimate(self.filter.update(odometry, ranges))
 
     def map(self) -> OccupancyGrid:
-        return self.filter.best_map()
+        return self.filter.best_map(copy=False)  # read-only, until the next update
 
     def particles(self):
         return self.filter.poses.copy()

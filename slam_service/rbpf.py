@@ -293,18 +293,26 @@ class RBPF(CellViews):
             evaluations=evals,
         )
 
-    def best_map(self) -> OccupancyGrid:
-        """The best particle's map as an OccupancyGrid: a copy of its counts
-        and stats. Its hit-point sums (the scan matcher's) stay here, as they
-        do over the wire (``slam.map_reply`` carries the counts): what reads a
-        pose source's map reads the counts, and copying the sums was a third
-        of a planner's replan on a house-sized map."""
+    def best_map(self, copy: bool = True) -> OccupancyGrid:
+        """The best particle's map as an OccupancyGrid: its counts and stats.
+        Its hit-point sums (the scan matcher's) stay here, as they do over
+        the wire (``slam.map_reply`` carries the counts): what reads a pose
+        source's map reads the counts.
+
+        ``copy`` False: the counts are a read-only view of the particle's
+        own, valid until the next update or start (resampling writes other
+        particles' maps over them). A planner reads the map once per replan;
+        the 2.3 MB copy of a house-sized map was a fifth of its replan."""
         i = self.best_index()
         s = self.spec
         grid = OccupancyGrid(
             s.shape, s.resolution, s.origin, occupied_threshold=self.cfg.occupied_threshold
         )
-        grid.counts = self.counts[i].copy()
+        if copy:
+            grid.counts = self.counts[i].copy()
+        else:
+            grid.counts = self.counts[i]
+            grid.counts.flags.writeable = False  # the view's flag, not the filter's array
         grid.stats[:] = self.stats[i]
         return grid
 

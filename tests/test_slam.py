@@ -233,6 +233,18 @@ def test_best_map_is_a_copy_of_the_best_particles_counts(env1_run):
     assert f.counts[i].any()
 
 
+def test_best_map_view_reads_the_filter_and_cannot_write_it(env1_run):
+    """What the in-process pose source hands the planners: no copy, read-only."""
+    _, _, _, f = env1_run
+    i = f.best_index()
+    view = f.best_map(copy=False)
+    assert np.shares_memory(view.counts, f.counts[i])
+    np.testing.assert_array_equal(view.stats, f.stats[i])
+    with pytest.raises(ValueError, match="read-only"):
+        view.counts[0, 0, 0] = 1
+    assert f.counts.flags.writeable  # the filter's own array stays writable
+
+
 def test_filter_does_not_diverge_on_a_recorded_training_episode():
     """500 actions of a curiosity agent circling in env1's bedroom (recorded
     from training). With gmapping's ogain 3 and 80 beams the weights stayed
