@@ -93,6 +93,16 @@ class RuleConfig:
 
 
 @dataclass
+class ChooserSection:
+    # read by the file's chooser only: the collection drives info-gain's rule
+    sweep: float = param(
+        0.0,
+        "once no frontier is left, drive to where a scan would see at least this many m2 "
+        "of the map's gaps between beams (0: stop)",
+    )
+
+
+@dataclass
 class ValidationConfig:
     flats: int = param(50, "flat:validation flats the trained explorer is measured on (0: none)")
 
@@ -152,6 +162,7 @@ class ExplorerTrainConfig:
     data: DataConfig = field(default_factory=DataConfig)
     model: ModelConfig = field(default_factory=ModelConfig)
     rule: RuleConfig = field(default_factory=RuleConfig)
+    chooser: ChooserSection = field(default_factory=ChooserSection)
     validation: ValidationConfig = field(default_factory=ValidationConfig)
     run: ExplorerRunConfig = field(default_factory=ExplorerRunConfig)
 
@@ -164,6 +175,8 @@ class ExplorerTrainConfig:
             )
         if not 0.0 < self.rule.threshold < 1.0:
             raise ConfigError(f"rule.threshold must be in (0, 1), got {self.rule.threshold}")
+        if self.chooser.sweep < 0:
+            raise ConfigError(f"chooser.sweep must be >= 0 m2, got {self.chooser.sweep}")
         from curiosity_mapper.actors.explorer.planning import MERGES
         from curiosity_mapper.wiring import IN_PROCESS  # what the collectors can build
 
@@ -546,7 +559,10 @@ def train_explorer(cfg: ExplorerTrainConfig, name: str, log) -> dict[str, Any]:
         (out / "fit.json").write_text(json.dumps(fitted, indent=1))
     ig = planner_config("info-gain")
     chooser = ChooserConfig(
-        min_frontier_size=ig.min_frontier_size, replan_every=ig.replan_every, merge=cfg.data.merge
+        min_frontier_size=ig.min_frontier_size,
+        replan_every=ig.replan_every,
+        merge=cfg.data.merge,
+        sweep=cfg.chooser.sweep,
     )
     rule = {**asdict(cfg.rule), "tiny": cfg.data.tiny}
     meta = {

@@ -21,7 +21,7 @@ def test_the_shipped_explorer_carries_its_configuration():
     assert meta["config"] == SHIPPED_CONFIG and rule.net is not None
     cfg, _ = resolve(SHIPPED_CONFIG, [f"run.seed={meta['train_config']['run']['seed']}"])
     shipped, named = meta["train_config"], to_dict(cfg)
-    for section in ("data", "model", "rule"):  # what decides the file (not where it was written)
+    for section in ("data", "model", "rule", "chooser"):  # what decides it, not where it went
         assert shipped[section] == named[section], section
     assert meta["rule"] == {
         "decay": cfg.rule.decay,
@@ -32,6 +32,7 @@ def test_the_shipped_explorer_carries_its_configuration():
     }
     assert (rule.tour, rule.threshold) == (cfg.rule.tour, cfg.rule.threshold)
     assert meta["chooser"]["merge"] == cfg.data.merge  # the grid the model's crops were cut on
+    assert meta["chooser"]["sweep"] == cfg.chooser.sweep  # its endgame
     assert meta["validation"]["worlds"].startswith("flat:validation")
 
 

@@ -67,6 +67,7 @@ def test_a_small_run_makes_a_file_that_carries_its_configuration_and_resumes(tmp
         "tiny": named.data.tiny,
     }
     assert (rule.tour, rule.keep_m) == (named.rule.tour, named.rule.keep_m) and rule.tour > 0
+    assert meta["chooser"]["sweep"] == named.chooser.sweep > 0  # the [chooser] section's endgame
     assert meta["validation"]["worlds"] == "flat:validation:1" and rule.net is not None
     assert json.loads((out / "validation.json").read_text())["runs"]
     # a second sitting keeps the shards and the fit

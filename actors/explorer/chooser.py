@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from curiosity_mapper.actors.explorer.planning import MERGES, cropped_planning_map, merged_map
+from curiosity_mapper.actors.explorer.sweep import REACHED_M, viewpoints
 from curiosity_mapper.actors.planners.base import FrontierPlanner, PlannerConfig
 from curiosity_mapper.actors.planners.kernels import visible_unknown
 from curiosity_mapper.common.config import param
@@ -131,7 +132,18 @@ class ChooserConfig(PlannerConfig):
         "restarts the goal's patience (the map shut the way), m (0: never)",
     )
 
+    # actors/explorer/sweep.py: the gaps an 80-beam scan leaves between its
+    # beams are no frontier of min_frontier_size, and the env's explored
+    # stop ends the run 30 actions after its own detector finds none.
+    sweep: float = param(
+        0.0,
+        "once no frontier is left, drive to where a scan would see at least this many m2 "
+        "of the map's gaps between beams (0: stop)",
+    )
+
     def __post_init__(self) -> None:
+        if self.sweep < 0:
+            raise ConfigError(f"sweep must be >= 0 m2, got {self.sweep}")
         if self.merge not in MERGES:
             raise ConfigError(f"merge must be one of {MERGES}, got {self.merge}")
 
@@ -150,6 +162,9 @@ class Chooser(FrontierPlanner):
     def reset(self) -> None:
         super().reset()
         self.longest = 0.0  # the longest path planned to the current goal, m
+        self.sweeping: tuple[float, float] | None = None  # the viewpoint driven to
+        self.reached: list[tuple[float, float]] = []  # viewpoints come near
+        self._view = None  # the planning map of the replan under way
         if self.monitor is not None:
             self.monitor.reset()
 
@@ -170,9 +185,26 @@ class Chooser(FrontierPlanner):
             action = self.monitor(obs[: self.beams], action)
         return action
 
+    def frontiers(self, grid, pose):
+        """The base's frontiers; none left, the sweep's viewpoints (``sweep`` > 0)."""
+        found, dist = super().frontiers(grid, pose)
+        view, self._view = self._view, None  # this replan's: not kept past it
+        if found or self.cfg.sweep <= 0:
+            self.sweeping = None
+            return found, dist
+        if self.sweeping is not None:
+            sx, sy = self.sweeping
+            if math.hypot(pose[0] - sx, pose[1] - sy) < REACHED_M:
+                self.reached.append(self.sweeping)
+        slam = getattr(grid, "source", grid)  # a MergedGrid's SLAM grid
+        found = viewpoints(view, slam, self.cfg, self.reached, self.blacklist)
+        self.sweeping = view.cell_xy(found[0].goal) if found else None
+        return found, dist
+
     def planning_map(self, grid, pose):
         """The planners' map, computed on the known part of the grid only."""
-        return cropped_planning_map(self, grid, pose)
+        self._view = cropped_planning_map(self, grid, pose)  # the sweep reads it too
+        return self._view
 
     def gain_walls(self, view) -> np.ndarray:
         """What stops the simulated scan of a candidate's gain: the map's walls."""
