@@ -94,12 +94,9 @@ class RuleConfig:
 
 @dataclass
 class ChooserSection:
-    # read by the file's chooser only: the collection drives info-gain's rule
-    sweep: float = param(
-        0.0,
-        "once no frontier is left, drive to where a scan would see at least this many m2 "
-        "of the map's gaps between beams (0: stop)",
-    )
+    # the saved file's ChooserConfig fields (checked by it); the collection
+    # drives info-gain's rule and never reads them
+    sweep: float = param(0.0, "the endgame over the gaps between beams, m2 (ChooserConfig.sweep)")
 
 
 @dataclass
@@ -175,8 +172,12 @@ class ExplorerTrainConfig:
             )
         if not 0.0 < self.rule.threshold < 1.0:
             raise ConfigError(f"rule.threshold must be in (0, 1), got {self.rule.threshold}")
-        if self.chooser.sweep < 0:
-            raise ConfigError(f"chooser.sweep must be >= 0 m2, got {self.chooser.sweep}")
+        from curiosity_mapper.actors.explorer.chooser import ChooserConfig
+
+        try:
+            ChooserConfig(sweep=self.chooser.sweep)
+        except ConfigError as exc:
+            raise ConfigError(f"chooser.{exc}") from exc
         from curiosity_mapper.actors.explorer.planning import MERGES
         from curiosity_mapper.wiring import IN_PROCESS  # what the collectors can build
 

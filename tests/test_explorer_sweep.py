@@ -8,7 +8,14 @@ import numpy as np
 import pytest
 
 from curiosity_mapper.actors.explorer import Chooser, ChooserConfig, LinearScorer, info_gain_weights
-from curiosity_mapper.actors.explorer.sweep import REACHED_M, box_sums, gap_targets
+from curiosity_mapper.actors.explorer.sweep import (
+    REACHED_M,
+    SWEEP_RANGE,
+    SWEEP_RAYS,
+    box_sums,
+    gap_targets,
+)
+from curiosity_mapper.actors.planners.kernels import visible_unknown
 from curiosity_mapper.common.errors import ConfigError
 from curiosity_mapper.common.occupancy import OccupancyGrid
 
@@ -46,8 +53,8 @@ def _obs(x: float, y: float) -> np.ndarray:
     return np.concatenate([np.full(80, 10.0), [x, y, 0.0]]).astype(np.float32)
 
 
-def _chooser(grid, sweep: float) -> Chooser:
-    cfg = ChooserConfig(sweep=sweep, safety_keep=0.0, replan_every=2)
+def _chooser(grid, sweep: float, merge: int = 1) -> Chooser:
+    cfg = ChooserConfig(sweep=sweep, safety_keep=0.0, replan_every=2, merge=merge)
     return Chooser(lambda: grid, cfg, 80, LinearScorer(info_gain_weights(0.2)))
 
 
@@ -68,10 +75,11 @@ def test_without_a_sweep_the_chooser_stops_where_no_frontier_is_left():
     assert chooser.finished and chooser.goal_xy is None
 
 
-def test_the_sweep_drives_to_the_gaps_and_stops_once_it_came_near():
+@pytest.mark.parametrize("merge", [1, 2])  # the shipped explorer plans on 10 cm cells
+def test_the_sweep_drives_to_the_gaps_and_stops_once_it_came_near(merge):
     grid = _room()
     grid.counts[60:70:3, 60:70:3] = 0  # 16 gap cells round (3.2, 3.2) m, 0.04 m2
-    chooser = _chooser(grid, 0.02)
+    chooser = _chooser(grid, 0.02, merge)
     chooser(_obs(1.0, 1.0))
     assert not chooser.finished
     gx, gy = chooser.goal_xy
@@ -93,14 +101,34 @@ def test_the_sweep_drives_to_the_gaps_and_stops_once_it_came_near():
 
 
 def test_the_unseen_outside_behind_a_wall_face_is_not_a_gain():
-    # one unknown face cell opens onto a 1 m unknown block: a scan through it
-    # sees one gap cell, not the block (the rays stop at the first unknown
-    # cell that is not a gap), so a 3-cell threshold finds no viewpoint
+    # one unknown face cell of the top wall opens onto the 1 m unknown block
+    # outside: a scan through it sees that one gap cell, not the block (its
+    # rays stop at the first unknown cell that is not a gap)
     grid = _room()
     grid.counts[79, 40] = 0
-    chooser = _chooser(grid, 3 * 0.05**2)
+    gaps, known, walls = gap_targets(grid.counts, 0.25, grid.occupied_threshold)
+    stops = walls | ~(known | gaps)
+    assert visible_unknown(~gaps, stops, 60, 40, SWEEP_RAYS, SWEEP_RANGE / 0.05) == 1
+    assert visible_unknown(~known, walls, 60, 40, SWEEP_RAYS, SWEEP_RANGE / 0.05) > 5  # unstopped
+    chooser = _chooser(grid, 3 * 0.05**2)  # 3 cells: not worth a trip
     chooser(_obs(2.0, 3.0))
     assert chooser.finished and not chooser.reached
+
+
+def test_gaps_behind_a_wall_do_not_end_the_sweep_before_the_ones_in_view():
+    # a 10 x 10 m flat cut by a wall at y = 5 m with a door at its right end;
+    # gaps a few cells behind the wall's far face fill the squares of every
+    # cell along its near side, which sees none of them; the ones that count
+    # lie in view from the far side only
+    grid = OccupancyGrid((200, 200), 0.05, (0.0, 0.0))
+    grid.counts[:, :, 1] = 3
+    grid.counts[0, :, 0] = grid.counts[199, :, 0] = 3
+    grid.counts[:, 0, 0] = grid.counts[:, 199, 0] = 3
+    grid.counts[99:101, :186, 0] = 3  # the wall, the door beyond x = 9.3 m
+    grid.counts[102:110:2, 4:180:3] = 0  # gaps 0.1-0.5 m behind it
+    chooser = _chooser(grid, 0.02)
+    chooser(_obs(1.0, 1.0))
+    assert not chooser.finished and chooser.goal_xy[1] > 5.0  # beyond the wall
 
 
 def test_a_negative_sweep_is_refused():

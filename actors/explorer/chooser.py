@@ -31,6 +31,7 @@ from curiosity_mapper.actors.planners.base import FrontierPlanner, PlannerConfig
 from curiosity_mapper.actors.planners.kernels import visible_unknown
 from curiosity_mapper.common.config import param
 from curiosity_mapper.common.errors import ConfigError
+from curiosity_mapper.common.occupancy import KNOWN
 
 FEATURES = (
     "log_gain",  # log(0.01 + unknown m2 a scan from the goal would see)
@@ -43,6 +44,10 @@ FEATURES = (
     "isolation_m",  # straight metres to the nearest other candidate (capped)
     "advantage_m",  # mean straight metres to the other candidates - path_m
     "gain_share",  # this gain / all candidates' gain
+)
+SWEEP_HELP = (
+    "once no frontier is left, drive to where a scan would see at least this many m2 "
+    "of the map's gaps between beams (0: stop)"
 )
 ISOLATION_CAP = 10.0  # m; also the value for a lone candidate
 GAIN_FLOOR = 0.01  # m2 (4 cells at 5 cm): log of a zero gain stays finite
@@ -135,11 +140,7 @@ class ChooserConfig(PlannerConfig):
     # actors/explorer/sweep.py: the gaps an 80-beam scan leaves between its
     # beams are no frontier of min_frontier_size, and the env's explored
     # stop ends the run 30 actions after its own detector finds none.
-    sweep: float = param(
-        0.0,
-        "once no frontier is left, drive to where a scan would see at least this many m2 "
-        "of the map's gaps between beams (0: stop)",
-    )
+    sweep: float = param(0.0, SWEEP_HELP)
 
     def __post_init__(self) -> None:
         if self.sweep < 0:
@@ -164,6 +165,7 @@ class Chooser(FrontierPlanner):
         self.longest = 0.0  # the longest path planned to the current goal, m
         self.sweeping: tuple[float, float] | None = None  # the viewpoint driven to
         self.reached: list[tuple[float, float]] = []  # viewpoints come near
+        self.swept_dry: int | None = None  # the known cells of a sweep that found none
         self._view = None  # the planning map of the replan under way
         if self.monitor is not None:
             self.monitor.reset()
@@ -186,24 +188,32 @@ class Chooser(FrontierPlanner):
         return action
 
     def frontiers(self, grid, pose):
-        """The base's frontiers; none left, the sweep's viewpoints (``sweep`` > 0)."""
+        """The base's frontiers, best first; none left, the sweep's viewpoints
+        (``sweep`` > 0, :mod:`.sweep`)."""
         found, dist = super().frontiers(grid, pose)
-        view, self._view = self._view, None  # this replan's: not kept past it
+        view, self._view = self._view, None  # the planning map it planned on
         if found or self.cfg.sweep <= 0:
-            self.sweeping = None
+            self.sweeping, self.swept_dry = None, None
             return found, dist
+        if view is None:  # a planning_map override that does not keep it
+            view = self.planning_map(grid, pose)
         if self.sweeping is not None:
             sx, sy = self.sweeping
             if math.hypot(pose[0] - sx, pose[1] - sy) < REACHED_M:
                 self.reached.append(self.sweeping)
         slam = getattr(grid, "source", grid)  # a MergedGrid's SLAM grid
+        known = int(slam.stats[KNOWN])  # the robot standing still: the same map
+        if self.swept_dry == known:  # ... as the last sweep, which found none
+            return [], dist
         found = viewpoints(view, slam, self.cfg, self.reached, self.blacklist)
         self.sweeping = view.cell_xy(found[0].goal) if found else None
+        self.swept_dry = None if found else known
         return found, dist
 
     def planning_map(self, grid, pose):
-        """The planners' map, computed on the known part of the grid only."""
-        self._view = cropped_planning_map(self, grid, pose)  # the sweep reads it too
+        """The planners' map, computed on the known part of the grid only
+        (kept for the sweep until :meth:`frontiers` takes it)."""
+        self._view = cropped_planning_map(self, grid, pose)
         return self._view
 
     def gain_walls(self, view) -> np.ndarray:

@@ -17,7 +17,8 @@ gaps (a wall's unseen inside, the outside). Every reachable cell is ranked
 first by the gaps within the square inside the range's disc and the path
 to it (information gain per metre); down that order, viewpoints at least
 :data:`SPREAD_M` apart have their rays cast until :data:`SHORTLIST` would
-see enough (or :data:`MAX_CASTS` were cast), and the best of those wins.
+see enough (or :data:`MAX_CASTS` were cast and one would), and the best
+of those wins. The sweep ends when none of :data:`GIVE_UP` would.
 """
 
 from __future__ import annotations
@@ -34,7 +35,8 @@ SWEEP_RANGE = 2.0  # m: gaps farther than this are left to a nearer viewpoint
 SWEEP_RAYS = 180  # 2 deg: at 2 m the rays lie 7 cm apart
 SWEEP_DECAY = 0.2  # the gain per metre's lambda (the rule's decay)
 SHORTLIST = 4  # viewpoints that would see enough: the best of them is driven to
-MAX_CASTS = 24  # viewpoints whose rays are cast, at most, per replan
+MAX_CASTS = 24  # viewpoints whose rays are cast per replan, once one would see enough
+GIVE_UP = 400  # ... and while none would (a flat's reachable floor, 0.5 m apart)
 SPREAD_M = 0.5  # m between the viewpoints cast from in one replan
 REACHED_M = 0.5  # a viewpoint the robot came this near is not chosen again
 GAIN_FLOOR = 0.01  # m2, as the chooser's features
@@ -75,9 +77,12 @@ def viewpoints(view, slam, cfg, reached, blacklist) -> list[Frontier]:
         return []
     f, res, cell_m2 = cfg.merge, view.resolution, slam.resolution**2
     h, w = view.dist.shape
-    # the square inside the scan's disc: what it counts, a scan from the cell reaches
+    # the square round the scan's disc bounds what its rays can see (a cell
+    # short of it is not cast from); the square inside the disc, which its
+    # rays reach unless a wall is in the way, ranks the rest
+    outer = box_sums(gaps, f, int(math.ceil(SWEEP_RANGE / res)))[:h, :w]
+    ok = np.isfinite(view.dist) & (outer * cell_m2 >= cfg.sweep)
     box = box_sums(gaps, f, int(SWEEP_RANGE / math.sqrt(2) / res))[:h, :w]
-    ok = np.isfinite(view.dist) & (box * cell_m2 >= cfg.sweep)
     for points, near in ((reached, REACHED_M), (blacklist, 0.5)):
         for px, py in points:
             _clear_disc(ok, view, px, py, near)
@@ -104,7 +109,9 @@ def viewpoints(view, slam, cfg, reached, blacklist) -> list[Frontier]:
         if gain >= cfg.sweep:
             score = math.log(gain + GAIN_FLOOR) - SWEEP_DECAY * float(path[i])
             found.append(Frontier(0, xy, (y, x), float(path[i]), -score))
-        if len(found) >= SHORTLIST or cast >= MAX_CASTS:
+        # the box counts gaps behind walls too: with none found yet, go on
+        # down the ranking, up to GIVE_UP casts (a handful of ms at the end)
+        if len(found) >= SHORTLIST or (found and cast >= MAX_CASTS) or cast >= GIVE_UP:
             break
     found.sort(key=lambda f: f.cost)
     return found
