@@ -45,10 +45,6 @@ FEATURES = (
     "advantage_m",  # mean straight metres to the other candidates - path_m
     "gain_share",  # this gain / all candidates' gain
 )
-SWEEP_HELP = (
-    "once no frontier is left, drive to where a scan would see at least this many m2 "
-    "of the map's gaps between beams (0: stop)"
-)
 ISOLATION_CAP = 10.0  # m; also the value for a lone candidate
 GAIN_FLOOR = 0.01  # m2 (4 cells at 5 cm): log of a zero gain stays finite
 
@@ -140,7 +136,11 @@ class ChooserConfig(PlannerConfig):
     # actors/explorer/sweep.py: the gaps an 80-beam scan leaves between its
     # beams are no frontier of min_frontier_size, and the env's explored
     # stop ends the run 30 actions after its own detector finds none.
-    sweep: float = param(0.0, SWEEP_HELP)
+    sweep: float = param(
+        0.0,
+        "once no frontier is left, drive to where a scan would see at least this many m2 "
+        "of the map's gaps between beams (0: stop)",
+    )
 
     def __post_init__(self) -> None:
         if self.sweep < 0:

@@ -52,6 +52,12 @@ def gap_targets(counts, free_threshold: float, occupied_threshold: float):
 def box_sums(cells: np.ndarray, f: int, r: int) -> np.ndarray:
     """Per ``f`` x ``f`` block of ``cells`` (bool), how many lie within
     ``r`` blocks of it each way (the square of side ``2 r + 1`` blocks)."""
+    return square_sums(block_table(cells, f), r)
+
+
+def block_table(cells: np.ndarray, f: int) -> np.ndarray:
+    """The summed-area table of ``cells`` (bool) counted per ``f`` x ``f``
+    block: ``(hb + 1, wb + 1)``, what :func:`square_sums` reads."""
     h, w = cells.shape
     hb, wb = -(-h // f), -(-w // f)
     padded = np.zeros((hb * f, wb * f), np.int64)
@@ -59,6 +65,12 @@ def box_sums(cells: np.ndarray, f: int, r: int) -> np.ndarray:
     blocks = padded.reshape(hb, f, wb, f).sum(axis=(1, 3))
     table = np.zeros((hb + 1, wb + 1), np.int64)
     table[1:, 1:] = blocks.cumsum(0).cumsum(1)
+    return table
+
+
+def square_sums(table: np.ndarray, r: int) -> np.ndarray:
+    """Per block of a :func:`block_table`, the count within ``r`` blocks each way."""
+    hb, wb = table.shape[0] - 1, table.shape[1] - 1
     y = np.arange(hb)
     x = np.arange(wb)
     y0, y1 = np.clip(y - r, 0, hb), np.clip(y + r + 1, 0, hb)
@@ -80,9 +92,10 @@ def viewpoints(view, slam, cfg, reached, blacklist) -> list[Frontier]:
     # the square round the scan's disc bounds what its rays can see (a cell
     # short of it is not cast from); the square inside the disc, which its
     # rays reach unless a wall is in the way, ranks the rest
-    outer = box_sums(gaps, f, int(math.ceil(SWEEP_RANGE / res)))[:h, :w]
+    table = block_table(gaps, f)  # once, for both squares
+    outer = square_sums(table, int(math.ceil(SWEEP_RANGE / res)))[:h, :w]
     ok = np.isfinite(view.dist) & (outer * cell_m2 >= cfg.sweep)
-    box = box_sums(gaps, f, int(SWEEP_RANGE / math.sqrt(2) / res))[:h, :w]
+    box = square_sums(table, int(SWEEP_RANGE / math.sqrt(2) / res))[:h, :w]
     for points, near in ((reached, REACHED_M), (blacklist, 0.5)):
         for px, py in points:
             _clear_disc(ok, view, px, py, near)
@@ -92,7 +105,7 @@ def viewpoints(view, slam, cfg, reached, blacklist) -> list[Frontier]:
     path = view.dist[ys, xs] * res
     guess = np.log(box[ys, xs] * cell_m2 + GAIN_FLOOR) - SWEEP_DECAY * path
     # rays see the gaps, pass over the known floor, and stop at what is not a gap
-    stops = walls | ~(known | gaps)
+    stops, unseen = walls | ~(known | gaps), ~gaps  # once, not per cast
     found, cast = [], 0
     for i in np.argsort(-guess, kind="stable"):
         y, x = int(ys[i]), int(xs[i])
@@ -104,7 +117,7 @@ def viewpoints(view, slam, cfg, reached, blacklist) -> list[Frontier]:
         cast += 1
         at = (y * f + f // 2, x * f + f // 2)  # the SLAM cell at the block's centre
         gain = cell_m2 * visible_unknown(
-            ~gaps, stops, at[0], at[1], SWEEP_RAYS, SWEEP_RANGE / slam.resolution
+            unseen, stops, at[0], at[1], SWEEP_RAYS, SWEEP_RANGE / slam.resolution
         )
         if gain >= cfg.sweep:
             score = math.log(gain + GAIN_FLOOR) - SWEEP_DECAY * float(path[i])
