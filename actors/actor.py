@@ -44,7 +44,7 @@ from curiosity_mapper.common.files import atomic_write_text
 from curiosity_mapper.common.interfaces import PoseSource, TransitionSink, WeightSource
 from curiosity_mapper.common.policy import LocalPolicy
 from curiosity_mapper.common.presence import claim
-from curiosity_mapper.common.process import run_role
+from curiosity_mapper.common.process import serve_role
 from curiosity_mapper.common.signing import WeightsVerifier
 from curiosity_mapper.common.transport import ZenohOptions, access_hint, open_session
 
@@ -419,4 +419,4 @@ def _slam_info(cfg: ActorConfig, pose_source) -> dict:
 
 def main(cfg: ActorConfig, zopts: ZenohOptions, make_pose_source: PoseSourceFactory) -> None:
     """Run until SIGINT/SIGTERM."""
-    run_role(lambda stop: run(cfg, zopts, make_pose_source, stop))
+    serve_role(lambda stop: run(cfg, zopts, make_pose_source, stop))

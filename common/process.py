@@ -12,7 +12,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
-from typing import TypeVar
+from typing import NoReturn, TypeVar
 
 T = TypeVar("T")
 
@@ -81,6 +81,23 @@ def run_role(body: Callable[[threading.Event], T]) -> T:
     stop = threading.Event()
     stop_on_signals(stop)
     return body(stop)
+
+
+def serve_role(body: Callable[[threading.Event], object]) -> NoReturn:
+    """:func:`run_role` for a service whose process ends with its body.
+
+    Once the body has returned (its sessions closed, its files written), the
+    logs and standard streams are flushed and the process exits 0 there,
+    without the interpreter's teardown: after an actor's last log line that
+    teardown (module finalisation, torch's and the Zenoh runtime's threads)
+    took another second, and a stop must stop. Anything the body left running
+    ends with it. An exception unwinds and reports as usual."""
+    run_role(body)
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError, ValueError):  # a closed pipe or stream
+            stream.flush()
+    os._exit(0)
 
 
 def stop_processes(procs, timeout: float) -> None:

@@ -12,7 +12,7 @@ import threading
 from dataclasses import replace
 
 from curiosity_mapper.common.presence import claim
-from curiosity_mapper.common.process import run_role
+from curiosity_mapper.common.process import serve_role
 from curiosity_mapper.common.transport import ZenohOptions, open_session
 
 log = logging.getLogger("router")
@@ -21,7 +21,7 @@ log = logging.getLogger("router")
 def main(zopts: ZenohOptions) -> None:
     if not zopts.listen:
         zopts = replace(zopts, listen=["tcp/127.0.0.1:7447"])
-    run_role(lambda stop: _route(zopts, stop))
+    serve_role(lambda stop: _route(zopts, stop))
 
 
 CLOSE_TIMEOUT_S = 15.0

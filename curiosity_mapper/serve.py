@@ -265,7 +265,7 @@ def serve(cfg: ServeConfig, zopts, stop: threading.Event, ready=None) -> dict:
 
 
 def main(cfg: ServeConfig, zopts) -> None:
-    from curiosity_mapper.common.process import run_role
+    from curiosity_mapper.common.process import serve_role
 
     def body(stop):
         def ready(up):
@@ -273,4 +273,4 @@ def main(cfg: ServeConfig, zopts) -> None:
 
         serve(cfg, zopts, stop, ready)
 
-    run_role(body)
+    serve_role(body)

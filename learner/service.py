@@ -19,7 +19,7 @@ import time
 from curiosity_mapper.common import keys
 from curiosity_mapper.common.codec import encode
 from curiosity_mapper.common.presence import LiveIncarnations, claim, ensure_free
-from curiosity_mapper.common.process import run_role
+from curiosity_mapper.common.process import serve_role
 from curiosity_mapper.common.signing import WeightsSigner
 from curiosity_mapper.common.transport import QueryInbox, ZenohOptions, answer, open_session
 from curiosity_mapper.learner.learner import Learner, LearnerConfig
@@ -275,4 +275,4 @@ def serve(
 def main(cfg: LearnerConfig, zopts: ZenohOptions, provenance: dict | None = None) -> None:
     """Run until SIGINT/SIGTERM; ``provenance`` (the configuration the run was
     started from, the code's version) goes into every file it writes."""
-    run_role(lambda stop: serve(cfg, zopts, stop, provenance))
+    serve_role(lambda stop: serve(cfg, zopts, stop, provenance))

@@ -25,7 +25,7 @@ import zenoh
 from curiosity_mapper.common import keys
 from curiosity_mapper.common.codec import encode
 from curiosity_mapper.common.presence import claim, ensure_free
-from curiosity_mapper.common.process import run_role
+from curiosity_mapper.common.process import serve_role
 from curiosity_mapper.common.transport import QueryInbox, ZenohOptions, answer, open_session
 from curiosity_mapper.slam_service.sessions import SessionTable, SlamServiceConfig
 
@@ -92,4 +92,4 @@ def warm_up(cfg: SlamServiceConfig) -> None:
 
 def main(cfg: SlamServiceConfig, zopts: ZenohOptions) -> None:
     """Run until SIGINT/SIGTERM."""
-    run_role(lambda stop: serve(cfg, zopts, stop))
+    serve_role(lambda stop: serve(cfg, zopts, stop))

@@ -74,3 +74,47 @@ def test_a_role_survives_a_late_sigterm_after_its_body_returned():
     proc = subprocess.run(argv, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.split("\n")[:2] == ["done", "still here"]
+
+
+@pytest.mark.integration
+def test_a_service_role_ends_with_its_body_and_loses_no_output():
+    """``serve_role`` ends the process once the body returns: a thread the
+    body left behind does not hold the exit, and what was printed or logged
+    without a flush still comes out."""
+    script = textwrap.dedent(
+        """
+        import logging, threading, time
+        from curiosity_mapper.common.process import serve_role
+
+        def body(stop):
+            threading.Thread(target=time.sleep, args=(120,)).start()  # not a daemon
+            print("printed, not flushed")
+            logging.getLogger("role").info("logged")
+
+        serve_role(body)
+        print("never")
+        """
+    )
+    argv = [sys.executable, "-c", script]
+    proc = subprocess.run(argv, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout == "printed, not flushed\n"
+    assert "role[" in proc.stderr and "logged" in proc.stderr
+
+
+@pytest.mark.integration
+def test_a_service_role_that_fails_still_reports_it():
+    script = textwrap.dedent(
+        """
+        from curiosity_mapper.common.process import serve_role
+
+        def body(stop):
+            raise RuntimeError("the body failed")
+
+        serve_role(body)
+        """
+    )
+    argv = [sys.executable, "-c", script]
+    proc = subprocess.run(argv, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 1
+    assert "RuntimeError: the body failed" in proc.stderr

@@ -49,8 +49,8 @@ def _add_nodes(p: argparse.ArgumentParser) -> None:
 
 
 def _run(name: str, args: argparse.Namespace) -> None:
-    from curiosity_mapper.common.process import run_role
+    from curiosity_mapper.common.process import serve_role
 
     module = _module(name)
     cfg = from_namespace(getattr(module, _CONFIGS[name]), args)
-    run_role(lambda stop: module.main(cfg, args.connect, stop))
+    serve_role(lambda stop: module.main(cfg, args.connect, stop))
