@@ -78,6 +78,14 @@ class RunConfig:
                 "give exactly one of --episodes N or --steps N (N >= 1) "
                 f"(now: episodes {self.episodes}, steps {self.steps})"
             )
+        # The budget is split over the actors, and an actor's share of 0 would
+        # read as no limit: that actor would run until stopped.
+        kind, budget = ("episodes", self.episodes) if self.episodes else ("steps", self.steps)
+        if budget < self.actors:
+            raise ConfigError(
+                f"--{kind} {budget} is fewer than the {self.actors} actors it is shared by: "
+                f"give --{kind} {self.actors} or more, or --actors {budget}"
+            )
 
 
 @dataclass

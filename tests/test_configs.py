@@ -146,6 +146,22 @@ def test_flags_of_train_replace_the_files_budget():
     cfg.run.check_budget()
 
 
+@pytest.mark.parametrize("budget", [["--episodes", "1"], ["--steps", "1"]])
+def test_a_budget_smaller_than_the_actors_is_refused(budget):
+    """Shared over two actors, one episode left the second a share of 0,
+    which read as no limit: that run never stopped."""
+    args = build_parser("train").parse_args(
+        ["train", "--local", "--config", "general-oracle", *budget]
+    )
+    cfg = resolve_train(args)
+    with pytest.raises(ConfigError, match="fewer than the 2 actors"):
+        cfg.run.check_budget()
+    one = build_parser("train").parse_args(
+        ["train", "--local", "--config", "general-oracle", *budget, "--actors", "1"]
+    )
+    resolve_train(one).run.check_budget()
+
+
 def test_every_file_a_run_writes_carries_its_configuration(tmp_path):
     sets = [
         "run.steps=120",
