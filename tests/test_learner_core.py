@@ -386,14 +386,14 @@ def test_a_fresh_local_run_sets_an_old_one_aside(tmp_path):
     (tmp_path / "episodes.csv").write_text("wall_s,episode\n1.0,0\n")
     (tmp_path / "checkpoints").mkdir()
     (tmp_path / "checkpoints" / "ckpt_0000000100.pt").write_bytes(b"old")
-    Launcher(LocalRun(out=tmp_path, episodes=1, resume=True))  # --resume: it stays
+    Launcher(LocalRun(out=tmp_path, episodes=2, resume=True))  # --resume: it stays
     assert (tmp_path / "episodes.csv").is_file() and not (tmp_path / "previous").exists()
-    Launcher(LocalRun(out=tmp_path, episodes=1))
+    Launcher(LocalRun(out=tmp_path, episodes=2))
     (moved,) = (tmp_path / "previous").iterdir()
     assert (moved / "episodes.csv").read_text().endswith("1.0,0\n")
     assert (moved / "checkpoints" / "ckpt_0000000100.pt").read_bytes() == b"old"
     assert not (tmp_path / "episodes.csv").exists() and (tmp_path / "logs").is_dir()
-    Launcher(LocalRun(out=tmp_path, episodes=1))  # nothing of a run left: nothing moves
+    Launcher(LocalRun(out=tmp_path, episodes=2))  # nothing of a run left: nothing moves
     assert len(list((tmp_path / "previous").iterdir())) == 1
 
 
