@@ -17,6 +17,13 @@ def _ratio(r: dict | None) -> str:
     return text
 
 
+def _share(x: float) -> str:
+    """A share of runs in %: whole where it is whole, else to a tenth (199 of
+    200 is 99.5, not the 100 that rounding half to even printed)."""
+    pct = 100 * x
+    return f"{pct:.0f}" if abs(pct - round(pct)) < 1e-9 else f"{pct:.1f}"
+
+
 def _path(s: dict, name: str) -> str:
     missing = s[f"not_reached_{name}"]
     return f"{s[f'path_{name}_mean']:.1f}" + (f" ({missing} not)" if missing else "")
@@ -30,7 +37,7 @@ def _row(label: str, s: dict, ratio: str, tours: dict) -> str:
         label,
         str(s["runs"]),
         f"{100 * s['completeness_mean']:.1f}{ci}",
-        f"{100 * s['reached_95_share']:.0f} / {100 * s['reached_99_share']:.0f}",
+        f"{_share(s['reached_95_share'])} / {_share(s['reached_99_share'])}",
         " / ".join(_path(s, n) for n in ("90", "95", "99")),
         " / ".join(f"{s[f'actions_{n}_mean']:.0f}" for n in ("90", "95", "99")),
         f"{s['auc_mean']:.3f}",

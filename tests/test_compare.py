@@ -356,3 +356,11 @@ def test_the_ratio_to_the_best_planner_is_also_given_over_the_pairs_both_reached
     clean = {k: r for k, r in rows.items() if k[1] != "w1"}  # nothing dropped: not repeated
     s = _set_report(policies, nearest, worlds[1:], clean, {})
     assert "both runs reached" not in "\n".join(_set_section("w", s, "nearest"))
+
+
+def test_a_share_of_runs_prints_to_a_tenth_where_it_is_not_whole():
+    """199 of 200 runs past 95 % printed as 100 (rounding half to even) while
+    the docs, from the JSON, said 99.5."""
+    from curiosity_mapper.compare_table import _share
+
+    assert [_share(x) for x in (0.995, 0.945, 1.0, 0.0, 0.5)] == ["99.5", "94.5", "100", "0", "50"]
