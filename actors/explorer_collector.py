@@ -227,13 +227,14 @@ def run_collector(
     collect until every flat is in or ``stop``; ``pose_sources`` as
     :class:`Collector`'s."""
     from curiosity_mapper.common import presence
-    from curiosity_mapper.common.transport import open_session
+    from curiosity_mapper.common.transport import open_session, zenoh_reason
 
     try:
         session = open_session(zopts, connect_timeout=patience)
     except zenoh.ZError as exc:
         raise LearnerGone(
-            f"could not reach {', '.join(zopts.connect) or 'a learner'} in {patience:.0f} s: {exc}"
+            f"could not reach {', '.join(zopts.connect) or 'a learner'} in {patience:.0f} s: "
+            f"{zenoh_reason(exc)}"
         ) from None
     try:
         token, incarnation = presence.claim(session, zopts.namespace, "actor", actor_id)

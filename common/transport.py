@@ -11,6 +11,7 @@ import argparse
 import json
 import logging
 import queue
+import re
 import socket
 from dataclasses import dataclass, field
 
@@ -127,6 +128,12 @@ def open_session(opts: ZenohOptions, connect_timeout: float | None = None) -> ze
         wait = "until it is up" if connect_timeout is None else f"up to {connect_timeout:.0f} s"
         log.info("connecting to %s (waiting %s)", ", ".join(opts.connect), wait)
     return zenoh.open(conf)
+
+
+def zenoh_reason(exc: Exception) -> str:
+    """A Zenoh error's message for a user: without the Rust source location
+    (``... at /root/.cargo/.../orchestrator.rs:388.``) it ends with."""
+    return re.sub(r"\s+at \S+\.rs:\d+\.?\s*$", "", str(exc)).rstrip()
 
 
 def free_tcp_port(host: str = "127.0.0.1") -> int:

@@ -282,6 +282,7 @@ def _collect_over_zenoh(cfg: ExplorerTrainConfig, store, log) -> dict:
         free_tcp_port,
         login_name,
         open_session,
+        zenoh_reason,
     )
     from curiosity_mapper.learner.explorer_shards import serve_shards
 
@@ -301,7 +302,7 @@ def _collect_over_zenoh(cfg: ExplorerTrainConfig, store, log) -> dict:
         hint = f" (or it refused the login '{user}' of {r.zenoh_config})" if user else ""
         raise RunFailed(
             f"the explorer learner could not join {', '.join(r.connect)} in "
-            f"{CONNECT_TIMEOUT_S:.0f} s: {exc}{hint}"
+            f"{CONNECT_TIMEOUT_S:.0f} s: {zenoh_reason(exc)}{hint}"
         ) from None
     stop = threading.Event()
     server = threading.Thread(

@@ -249,12 +249,27 @@ class _Feed:
             s.undeclare()
 
 
+def _answering_session(zopts, wait: float):
+    """A session for a command that answers once: an endpoint that is not up
+    within ``wait`` seconds is an error, not a wait without end."""
+    import zenoh
+
+    from curiosity_mapper.common.transport import open_session, zenoh_reason
+
+    try:
+        return open_session(zopts, connect_timeout=wait)
+    except zenoh.ZError as exc:
+        raise RunFailed(
+            f"could not reach {', '.join(zopts.connect)} in {wait:.0f} s (--wait): "
+            f"{zenoh_reason(exc)}"
+        ) from None
+
+
 def watch_once(zopts, cfg: MonitorConfig) -> dict:
     """Listen for ``cfg.wait`` seconds; the snapshot then."""
-    from curiosity_mapper.common.transport import open_session
 
     view = RunView(zopts.namespace, cfg.silent_after)
-    with open_session(zopts) as session:
+    with _answering_session(zopts, cfg.wait) as session:
         feed = _Feed(session, view, keys.telemetry_keys(zopts.namespace), cfg.queue_size)
         deadline = time.monotonic() + cfg.wait
         while time.monotonic() < deadline:
@@ -467,10 +482,9 @@ def raw(zopts, key_expr: str, stop: threading.Event, out=sys.stdout, limit: int 
 def save_map(zopts, cfg: MonitorConfig, actor_id: str, out: Path) -> dict:
     """Ask the actor's SLAM service for its current map; draw it with the
     estimated trajectory."""
-    from curiosity_mapper.common.transport import open_session
 
     view = RunView(zopts.namespace, cfg.silent_after)
-    with open_session(zopts) as session:
+    with _answering_session(zopts, cfg.wait) as session:
         feed = _Feed(session, view, [keys.actor_status(zopts.namespace, actor_id)], cfg.queue_size)
         deadline = time.monotonic() + cfg.wait
         while ("actor", actor_id) not in view.status and time.monotonic() < deadline:

@@ -195,3 +195,28 @@ def test_dashboard_renders_every_section():
     console.print(render(view.snapshot(), dropped=3))
     text = console.export_text()
     assert "a0" in text and "slam0" in text and "9.5" in text and "dropped: 3" in text
+
+
+@pytest.mark.integration
+def test_once_against_an_endpoint_that_is_not_up_says_so_within_its_wait():
+    """It used to wait for the endpoint without end (a user's --once ran 200 s)."""
+    port = free_tcp_port()  # nothing listens there
+    argv = cli_argv(
+        "monitor", "--connect", f"tcp/127.0.0.1:{port}", "--namespace", f"none{port}",
+        "--once", "--json", "--wait", "2",
+    )  # fmt: skip
+    t0 = time.monotonic()
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 1 and time.monotonic() - t0 < 30
+    assert f"could not reach tcp/127.0.0.1:{port} in 2 s" in done.stderr, done.stderr
+    assert ".rs:" not in done.stderr and "Traceback" not in done.stderr
+
+
+def test_a_zenoh_error_reads_without_its_rust_source_location():
+    from curiosity_mapper.common.transport import zenoh_reason
+
+    exc = RuntimeError(
+        "Unable to connect to any of [x]. Timeout! at /root/.cargo/a/b/orchestrator.rs:388."
+    )
+    assert zenoh_reason(exc) == "Unable to connect to any of [x]. Timeout!"
+    assert zenoh_reason(RuntimeError("no location")) == "no location"
