@@ -461,8 +461,8 @@ def compare(
 
     protocol = protocol or Protocol()
     protocol.check()
-    if starts < 1 or runs < 1:
-        raise ConfigError("--starts and --runs must be >= 1")
+    if starts < 1 or runs < 1 or workers < 1:
+        raise ConfigError("--starts, --runs and --workers must be >= 1")
     refs, ref = resolve_policies(policies, reference)
     sets, failures = load_sets(worlds, starts)
     sets = {name: members for name, members in sets.items() if members}

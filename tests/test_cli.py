@@ -124,6 +124,7 @@ def test_user_errors_get_a_message_and_no_traceback(tmp_path):
         ),
         (["monitor", "--namespace", "a/*", "--once"], "bad namespace"),
         (["reproduce", "--variants", "boredom", "--no-train", "--out", str(tmp_path)], "boredom"),
+        (["compare", "--policies", "random", "--worlds", "flat:5", "--workers", "-3"], "--workers"),
     ]
     for argv, says in cases:
         proc = cli(*argv, check=False)
