@@ -85,6 +85,8 @@ def add_arguments(
     flag: a config file or ``--set`` still reaches them."""
     hints = typing.get_type_hints(cls)
     doc = (cls.__doc__ or "").strip().splitlines()
+    if doc and doc[0].startswith(f"{cls.__name__}("):  # dataclass's own: its signature
+        doc = []
     group = parser.add_argument_group(doc[0].rstrip(".") if doc else cls.__name__)
     aliases = aliases or {}
     for f in dataclasses.fields(cls):

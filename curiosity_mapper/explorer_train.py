@@ -545,7 +545,7 @@ def train_explorer(cfg: ExplorerTrainConfig, name: str, log) -> dict[str, Any]:
         raise ConfigError(f"{out} is not empty: give --resume to continue it, or another --out")
     out.mkdir(parents=True, exist_ok=True)
     resolved = to_dict(cfg)
-    (out / "config.toml").write_text(to_toml(resolved, header=f"# train-explorer --config {name}"))
+    (out / "config.toml").write_text(to_toml(resolved, header=f"train-explorer --config {name}"))
     t0 = time.time()
     data = collect(cfg, log)
     fit_file = out / "fit.pt"

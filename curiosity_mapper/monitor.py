@@ -35,6 +35,8 @@ TELEMETRY_ROLES = ("actor", "learner", "slam")  # roles that publish status mess
 
 @dataclass
 class MonitorConfig:
+    """What the monitor listens for and how long."""
+
     silent_after: float = param(6.0, "flag a role silent after this long without telemetry, s")
     wait: float = param(5.0, "--once / --map: seconds to listen before answering")
     refresh: float = param(1.0, "dashboard refresh period, s")

@@ -280,3 +280,23 @@ def test_a_past_runs_launch_becomes_a_configuration_that_reruns_it():
     twin = json.loads((ROOT / "results/general/run16/s0/launches.jsonl").read_text().split("\n")[0])
     with pytest.raises(SystemExit, match="twin-critics.*removed"):
         load_script("launch_to_config").config_of(twin, "run16")
+
+
+def test_a_help_group_is_titled_by_a_docstring_or_the_class_name():
+    """A dataclass without a docstring has its signature as ``__doc__``:
+    ``monitor --help`` showed it as a group title."""
+    import argparse
+    import dataclasses
+
+    from curiosity_mapper.common.config import add_arguments, param
+
+    @dataclasses.dataclass
+    class Plain:
+        wait: float = param(5.0, "seconds")
+
+    parser = argparse.ArgumentParser()
+    add_arguments(parser, Plain)
+    assert "Plain:" in parser.format_help() and "wait: 'float'" not in parser.format_help()
+    for command in ("monitor", "compare", "evaluate", "train", "bench"):
+        text = build_parser(command).format_help()
+        assert ": '" not in text, command  # no "name: 'type' = default" signature

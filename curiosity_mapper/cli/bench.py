@@ -43,8 +43,18 @@ def _add_bench_explore(which) -> None:
         help="comma-separated planners or explorer files; the ratio is the first's mean "
         "step time over each other's",
     )
-    p.add_argument("--world", default="env2,aws-small-house,aws-bookstore")
-    p.add_argument("--poses", choices=["rbpf", "truth"], default="truth")
+    p.add_argument(
+        "--world",
+        default="env2,aws-small-house,aws-bookstore",
+        help="comma-separated worlds, one episode each from start 0 (default: %(default)s)",
+    )
+    p.add_argument(
+        "--poses",
+        choices=["rbpf", "truth"],
+        default="truth",
+        help="the episode's poses and map: known (the default) or the RBPF's, as in the "
+        "test protocol (the filter's own time is not counted in the step)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object last")
     p.set_defaults(handler=_run_bench_explore)
 

@@ -30,28 +30,44 @@ def _add_compare(p) -> None:
         "--worlds",
         required=True,
         help="comma list; each item is one set: flat:test:50, flat:validation:N, env1-3, "
-        "flat:SEED or a map_server YAML",
+        "flat:SEED or a map_server YAML; a+b joins worlds into one set (env2+env3)",
     )
-    p.add_argument("--starts", type=int, default=4, help="the first K starts of each world")
-    p.add_argument("--runs", type=int, default=1, help="runs per start")
+    p.add_argument(
+        "--starts",
+        type=int,
+        default=4,
+        help="the first K starts of each world (default: %(default)s)",
+    )
+    p.add_argument("--runs", type=int, default=1, help="runs per start (default: %(default)s)")
     p.add_argument(
         "--poses",
         default="rbpf",
         choices=["rbpf", "truth"],
-        help="the RBPF in the loop (the test protocol) or known poses",
+        help="the RBPF in the loop (the test protocol, the default) or known poses",
     )
     p.add_argument(
-        "--workers", type=int, default=os.cpu_count() or 1, help="processes (1: in this one)"
+        "--workers",
+        type=int,
+        default=os.cpu_count() or 1,
+        help="processes (1: in this one; default: the CPU count, %(default)s)",
     )
     p.add_argument("--reference", default=None, help="the ratios' reference (default: the first)")
-    p.add_argument("--out", type=Path, default=Path("runs/compare"), help="files and cache")
-    p.add_argument("--max-actions", type=int, default=500, help="a run's action budget")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("runs/compare"),
+        help="files and cache (default: %(default)s)",
+    )
+    p.add_argument(
+        "--max-actions", type=int, default=500, help="a run's action budget (default: %(default)s)"
+    )
     p.add_argument(
         "--explored-stop",
         type=int,
         default=30,
         metavar="N",
-        help="a run ends after N actions in a row with no reachable frontier",
+        help="a run ends after N actions in a row with no reachable frontier "
+        "(default: %(default)s)",
     )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(

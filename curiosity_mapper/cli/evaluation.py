@@ -58,8 +58,13 @@ def _add_evaluate(p) -> None:
         default="env2,env3",
         help="comma-separated worlds; flat:validation[:N] / flat:test[:N] expand to N flats",
     )
-    p.add_argument("--starts", type=int, default=4, help="the first K starts of each world")
-    p.add_argument("--runs", type=int, default=3, help="runs per start")
+    p.add_argument(
+        "--starts",
+        type=int,
+        default=4,
+        help="the first K starts of each world (default: %(default)s)",
+    )
+    p.add_argument("--runs", type=int, default=3, help="runs per start (default: %(default)s)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
         "--poses",
@@ -67,7 +72,7 @@ def _add_evaluate(p) -> None:
         choices=["rbpf", "truth"],
         help="the RBPF in the loop (the test protocol) or known poses",
     )
-    p.add_argument("--max-actions", type=int, default=500)
+    p.add_argument("--max-actions", type=int, default=500, help="(default: %(default)s)")
     p.add_argument(
         "--completeness-goal",
         type=float,
