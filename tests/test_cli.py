@@ -125,6 +125,7 @@ def test_user_errors_get_a_message_and_no_traceback(tmp_path):
         (["monitor", "--namespace", "a/*", "--once"], "bad namespace"),
         (["reproduce", "--variants", "boredom", "--no-train", "--out", str(tmp_path)], "boredom"),
         (["compare", "--policies", "random", "--worlds", "flat:5", "--workers", "-3"], "--workers"),
+        (["ros2", "sim", "--world", "env9"], "unknown world"),  # before it looks for a router
     ]
     for argv, says in cases:
         proc = cli(*argv, check=False)

@@ -45,11 +45,9 @@ class SimNodeConfig:
 class SimNode:
     """A simulated robot publishing what a TurtleBot's drivers publish."""
 
-    def __init__(self, cfg: SimNodeConfig, node: Node) -> None:
+    def __init__(self, cfg: SimNodeConfig, node: Node, world=None) -> None:
         self.cfg, self.node = cfg, node
-        world = resolve_world(cfg.world)
-        if not 0 <= cfg.start < len(world.starts):
-            raise ConfigError(f"{world.name} has {len(world.starts)} starts, no start {cfg.start}")
+        world = world or sim_world(cfg)
         base = SimConfig()
         period = 1.0 / cfg.rate
         substeps = max(1, math.ceil(base.robot.substeps * period / base.robot.control_period))
@@ -116,6 +114,16 @@ class SimNode:
                 stop.wait(delay)
 
 
+def sim_world(cfg: SimNodeConfig):
+    """The world and start ``cfg`` names, checked (a bad one is refused before
+    the node looks for its router)."""
+    world = resolve_world(cfg.world)
+    if not 0 <= cfg.start < len(world.starts):
+        raise ConfigError(f"{world.name} has {len(world.starts)} starts, no start {cfg.start}")
+    return world
+
+
 def main(cfg: SimNodeConfig, endpoint: str, stop: threading.Event) -> None:
+    world = sim_world(cfg)
     with Node(cfg.node_name, endpoint, use_clock=False) as node:
-        SimNode(cfg, node).run(stop)
+        SimNode(cfg, node, world).run(stop)
