@@ -461,7 +461,7 @@ def compare(
 
     protocol = protocol or Protocol()
     protocol.check()
-    if starts < 1 or runs < 1 or workers < 1:
+    if starts < 1 or runs < 1 or (workers is not None and workers < 1):
         raise ConfigError("--starts, --runs and --workers must be >= 1")
     refs, ref = resolve_policies(policies, reference)
     sets, failures = load_sets(worlds, starts)

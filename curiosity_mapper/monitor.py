@@ -33,12 +33,17 @@ from curiosity_mapper.common.errors import ConfigError, RunFailed
 TELEMETRY_ROLES = ("actor", "learner", "slam")  # roles that publish status messages
 
 
+CONNECT_FLOOR_S = 5.0  # the least --once / --map waits for the endpoint to answer
+
+
 @dataclass
 class MonitorConfig:
     """What the monitor listens for and how long."""
 
     silent_after: float = param(6.0, "flag a role silent after this long without telemetry, s")
-    wait: float = param(5.0, "--once / --map: seconds to listen before answering")
+    wait: float = param(
+        5.0, "--once / --map: seconds to listen before answering (and, 5 at least, to reach --connect)"
+    )
     refresh: float = param(1.0, "dashboard refresh period, s")
     queue_size: int = param(10_000, "samples held between Zenoh and the main thread")
 
@@ -253,17 +258,19 @@ class _Feed:
 
 def _answering_session(zopts, wait: float):
     """A session for a command that answers once: an endpoint that is not up
-    within ``wait`` seconds is an error, not a wait without end."""
+    within ``wait`` seconds (at least :data:`CONNECT_FLOOR_S`, so that a short
+    listening window on a busy host still reaches a live router) is an
+    error, not a wait without end."""
     import zenoh
 
     from curiosity_mapper.common.transport import open_session, zenoh_reason
 
+    patience = max(wait, CONNECT_FLOOR_S)
     try:
-        return open_session(zopts, connect_timeout=wait)
+        return open_session(zopts, connect_timeout=patience)
     except zenoh.ZError as exc:
         raise RunFailed(
-            f"could not reach {', '.join(zopts.connect)} in {wait:.0f} s (--wait): "
-            f"{zenoh_reason(exc)}"
+            f"could not reach {', '.join(zopts.connect)} in {patience:.0f} s: {zenoh_reason(exc)}"
         ) from None
 
 
