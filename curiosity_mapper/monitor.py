@@ -42,7 +42,8 @@ class MonitorConfig:
 
     silent_after: float = param(6.0, "flag a role silent after this long without telemetry, s")
     wait: float = param(
-        5.0, "--once / --map: seconds to listen before answering (and, 5 at least, to reach --connect)"
+        5.0,
+        "--once / --map: seconds to listen before answering (and, 5 at least, to reach --connect)",
     )
     refresh: float = param(1.0, "dashboard refresh period, s")
     queue_size: int = param(10_000, "samples held between Zenoh and the main thread")
