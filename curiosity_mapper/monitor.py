@@ -271,7 +271,8 @@ def _answering_session(zopts, wait: float):
         return open_session(zopts, connect_timeout=patience)
     except zenoh.ZError as exc:
         raise RunFailed(
-            f"could not reach {', '.join(zopts.connect)} in {patience:.0f} s: {zenoh_reason(exc)}"
+            f"could not reach {', '.join(zopts.connect)} in {patience:.0f} s (or open its "
+            f"session): {zenoh_reason(exc)}"
         ) from None
 
 

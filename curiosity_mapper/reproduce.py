@@ -85,8 +85,14 @@ def train_variant(plan: Plan, reward: str, start: str, log) -> Path:
         log(f"[reproduce] {reward}/{start}: {done} episodes already, skipped")
         return run_dir
     resume = ["--resume"] if learned is not None else []
+    left = plan.episodes - done
+    # Fewer episodes left than the configuration's actors: one actor each (a
+    # budget is shared, and train refuses a share of none).
+    from curiosity_mapper.run_config import resolve
+
+    fewer = ["--actors", str(left)] if left < resolve("paper", plan.train_set).run.actors else []
     log(
-        f"[reproduce] {reward}/{start}: training {plan.episodes - done} episodes"
+        f"[reproduce] {reward}/{start}: training {left} episodes"
         f"{' (resumed)' if resume else ''} -> {run_dir}"
     )
     cmd = cli_argv(
@@ -99,7 +105,8 @@ def train_variant(plan: Plan, reward: str, start: str, log) -> Path:
         "--start",
         start,
         "--episodes",
-        str(plan.episodes - done),
+        str(left),
+        *fewer,
         "--out",
         str(run_dir),
         "--json",

@@ -18,7 +18,7 @@ from curiosity_mapper.common.signing import generate
 from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port
 from curiosity_mapper.learner.ingest import Ingest
 from curiosity_mapper.learner.replay import ReplayBuffer
-from curiosity_mapper.monitor import MonitorConfig, watch_once
+from tests.monitoring import snapshot
 from tests.test_faults import wait_for
 
 CREDENTIALS = "deploy/zenoh/credentials.txt"
@@ -283,9 +283,7 @@ def test_a_run_through_the_authenticated_router_loses_nothing(tmp_path):
         )
         monitor = ZenohOptions(mode="client", connect=[endpoint], namespace=NS)
         monitor.config_file = login("monitor")[1]
-        doc = wait_for(
-            lambda: (d := watch_once(monitor, MonitorConfig(wait=1.5)))["learner"] and d, 60
-        )
+        doc = wait_for(lambda: (d := snapshot(monitor, 1.5))["learner"] and d, 60)
         assert sorted(doc["learner"]["actors_seen"]) == ["a0", "a1"]  # the monitor sees it
         assert {"learner", "slam", "router"} <= set(doc["alive"])
         learner = procs[1]
@@ -355,9 +353,7 @@ def test_a_second_process_under_a_live_id_refuses_to_start(tmp_path, role, args,
         first = cli(role, *net, *args)
         procs.append(first)
         probe = ZenohOptions(mode="client", connect=[endpoint], namespace=ns)
-        wait_for(
-            lambda: "twin" in watch_once(probe, MonitorConfig(wait=1.0))["alive"].get(role, []), 120
-        )
+        wait_for(lambda: "twin" in snapshot(probe, 1.0)["alive"].get(role, []), 120)
         second = cli(role, *net, *args)
         procs.append(second)
         _, err = second.communicate(timeout=120)

@@ -9,7 +9,7 @@ import pytest
 
 from curiosity_mapper.cli.base import cli_argv
 from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port
-from curiosity_mapper.monitor import MonitorConfig, watch_once
+from tests.monitoring import snapshot as monitor_snapshot
 
 pytestmark = pytest.mark.integration  # every test here starts processes
 
@@ -47,9 +47,7 @@ def actor(net, ident, *extra):
 
 
 def snapshot(ep, ns):
-    return watch_once(
-        ZenohOptions(mode="client", connect=[ep], namespace=ns), MonitorConfig(wait=2.0)
-    )
+    return monitor_snapshot(ZenohOptions(mode="client", connect=[ep], namespace=ns), 2.0)
 
 
 def wait_for(check, timeout=180):

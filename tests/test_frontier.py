@@ -230,7 +230,7 @@ def test_reproduce_trains_evaluates_writes_results_and_resumes(tmp_path):
         "--out",
         str(tmp_path),
         "--episodes",
-        "2",
+        "1",  # fewer than the paper configuration's two actors: reproduce starts one
         "--variants",
         "sparse",
         "--start-modes",
@@ -253,7 +253,7 @@ def test_reproduce_trains_evaluates_writes_results_and_resumes(tmp_path):
     doc = json.loads(proc.stdout.strip().splitlines()[-1])
     assert set(doc["table"]) == {"sparse_fixed", "random"}
     results = (tmp_path / "RESULTS.md").read_text()
-    assert "| sparse / fixed start | 2 (shorter than the paper's 400)" in results
+    assert "| sparse / fixed start | 1 (shorter than the paper's 400)" in results
     from curiosity_mapper.actors.guide import GuideConfig
     from curiosity_mapper.actors.noise import NoiseConfig
 
@@ -282,7 +282,7 @@ def test_reproduce_trains_evaluates_writes_results_and_resumes(tmp_path):
     proc = cli(*only, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
     results = (tmp_path / "RESULTS.md").read_text()
-    assert "| sparse / fixed start | 2 " in results
+    assert "| sparse / fixed start | 1 " in results
     assert "| env1 | sparse_fixed |" in results and "| env1 | random |" in results
     assert "[evaluate]" not in proc.stderr  # nothing evaluated again
     # Under another protocol the cached evaluation no longer holds: named, not shown.

@@ -14,7 +14,7 @@ from curiosity_mapper.cli.base import cli_argv
 from curiosity_mapper.common import keys
 from curiosity_mapper.common.codec import SCHEMA_VERSION, decode, encode
 from curiosity_mapper.common.transport import ZenohOptions, free_tcp_port, open_session
-from curiosity_mapper.monitor import MonitorConfig, watch_once
+from tests.monitoring import snapshot
 from tests.test_faults import wait_for
 
 pytestmark = pytest.mark.integration  # every test here starts processes
@@ -23,9 +23,7 @@ pytestmark = pytest.mark.integration  # every test here starts processes
 def watch_until(zopts, check, timeout=120):
     """The first 1 s monitor window for which ``check(doc)`` holds: a window
     under load may catch no status, or one sent before the last request."""
-    return wait_for(
-        lambda: (d := watch_once(zopts, MonitorConfig(wait=1.0))) and check(d) and d, timeout
-    )
+    return wait_for(lambda: (d := snapshot(zopts, 1.0)) and check(d) and d, timeout)
 
 
 def garbage(rng: np.random.Generator, i: int) -> bytes:
@@ -226,7 +224,7 @@ def test_bad_weights_and_bad_action_requests_change_nothing(tmp_path):
         with open_session(zopts) as session:
             deadline = time.monotonic() + 180
             while time.monotonic() < deadline:
-                doc = watch_once(zopts, MonitorConfig(wait=1.0))
+                doc = snapshot(zopts, 1.0)
                 if doc["actors"].get("a0", {}).get("steps") and "serve" in doc["alive"]:
                     break
             for i in range(1000):
