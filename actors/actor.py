@@ -355,7 +355,7 @@ def run(
     torch.set_num_threads(max(1, cfg.torch_threads))
     ns = zopts.namespace
     spec = environment_spec(cfg.env)
-    with open_session(zopts) as session:
+    with open_session(zopts, stop=stop) as session:
         token, incarnation = claim(session, ns, "actor", cfg.actor_id)
         telemetry = ZenohTelemetry(session, ns, cfg.actor_id)
         verifier = WeightsVerifier(cfg.verify_key) if cfg.verify_key else None

@@ -36,3 +36,10 @@ class RunFailed(CuriosityMapperError, RuntimeError):
     """A run that started but could not finish (a role died, no peer answered)."""
 
     exit_code = 1
+
+
+class Stopped(CuriosityMapperError):
+    """Asked to stop (SIGINT, SIGTERM) before there was anything to do: a role
+    still waiting for its router. Nothing is lost; the exit is clean."""
+
+    exit_code = 0

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import zenoh
 
 from curiosity_mapper.common.config import add_arguments, from_namespace, param
+from curiosity_mapper.common.errors import Stopped
 
 log = logging.getLogger("zenoh")
 
@@ -111,10 +112,36 @@ def access_hint(opts: ZenohOptions, flows: list[tuple[str, str]]) -> str:
     )
 
 
-def open_session(opts: ZenohOptions, connect_timeout: float | None = None) -> zenoh.Session:
+WAIT_SLICE_S = 1.0  # a role waiting for its router looks at its stop event this often
+
+
+def open_session(
+    opts: ZenohOptions, connect_timeout: float | None = None, stop=None
+) -> zenoh.Session:
     """Open a session (inside the process that uses it: zenoh does not survive fork).
     With --connect in client mode this waits until the endpoint answers: for
-    good, or ``connect_timeout`` seconds, after which it raises zenoh.ZError."""
+    good, or ``connect_timeout`` seconds, after which it raises zenoh.ZError.
+    While it waits for good, a ``stop`` event (a role's) that is set ends the
+    wait within :data:`WAIT_SLICE_S` with :class:`~curiosity_mapper.common.
+    errors.Stopped`: zenoh's open blocks in native code, where no signal
+    handler runs, so the wait goes in slices."""
+    waits = bool(opts.connect) and opts.mode == "client"
+    if waits:
+        wait = "until it is up" if connect_timeout is None else f"up to {connect_timeout:.0f} s"
+        log.info("connecting to %s (waiting %s)", ", ".join(opts.connect), wait)
+    if connect_timeout is not None or stop is None or not waits:
+        return zenoh.open(_session_config(opts, connect_timeout))
+    while True:
+        if stop.is_set():
+            raise Stopped(f"stopped while waiting for {', '.join(opts.connect)}")
+        try:
+            return zenoh.open(_session_config(opts, WAIT_SLICE_S))
+        except zenoh.ZError as exc:
+            if "Unable to connect" not in str(exc):  # not the wait: a bad config, a refusal
+                raise
+
+
+def _session_config(opts: ZenohOptions, connect_timeout: float | None) -> zenoh.Config:
     conf = zenoh_config(opts)
     if opts.connect and connect_timeout is not None:
         ms = max(int(connect_timeout * 1000), 1)
@@ -124,10 +151,7 @@ def open_session(opts: ZenohOptions, connect_timeout: float | None = None) -> ze
         conf.insert_json5(
             "connect/exit_on_failure", '{"router": true, "peer": true, "client": true}'
         )
-    if opts.connect and opts.mode == "client":
-        wait = "until it is up" if connect_timeout is None else f"up to {connect_timeout:.0f} s"
-        log.info("connecting to %s (waiting %s)", ", ".join(opts.connect), wait)
-    return zenoh.open(conf)
+    return conf
 
 
 def zenoh_reason(exc: Exception) -> str:

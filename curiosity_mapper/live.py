@@ -162,7 +162,7 @@ def serve_foxglove(zopts, host: str, port: int, map_every: float, stop: threadin
     view = LiveView(ctx)
     ns = zopts.namespace
     log.info("Foxglove live view on ws://%s:%d (namespace %s)", host, server.port, ns)
-    with open_session(zopts) as session:
+    with open_session(zopts, stop=stop) as session:
         subs = [
             session.declare_subscriber(
                 k, lambda s: view.on_sample(str(s.key_expr), s.payload.to_bytes())

@@ -301,7 +301,7 @@ def dashboard(zopts, cfg: MonitorConfig, stop: threading.Event) -> None:
 
     view = RunView(zopts.namespace, cfg.silent_after)
     console = Console()
-    with open_session(zopts) as session:
+    with open_session(zopts, stop=stop) as session:
         feed = _Feed(session, view, keys.telemetry_keys(zopts.namespace), cfg.queue_size)
         with Live(
             render(view.snapshot(), feed.dropped), console=console, refresh_per_second=4
@@ -477,7 +477,7 @@ def raw(zopts, key_expr: str, stop: threading.Event, out=sys.stdout, limit: int 
             q.put_nowait((str(sample.key_expr), sample.payload.to_bytes()))
 
     printed = 0
-    with open_session(zopts) as session:
+    with open_session(zopts, stop=stop) as session:
         sub = session.declare_subscriber(key_expr, on_sample)
         while not stop.is_set() and not (limit and printed >= limit):
             try:

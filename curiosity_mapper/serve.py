@@ -212,7 +212,7 @@ def serve(cfg: ServeConfig, zopts, stop: threading.Event, ready=None) -> dict:
     from curiosity_mapper.common.transport import access_hint, open_session
 
     torch.set_num_threads(cfg.threads)
-    with open_session(zopts) as session:
+    with open_session(zopts, stop=stop) as session:
         ensure_free(session, zopts.namespace, "serve", cfg.server_id)  # before serving
         flows = [
             ("query", keys.learner_weights_query(zopts.namespace)),

@@ -227,7 +227,7 @@ def serve(
     learner = Learner(cfg, provenance=provenance)
     ns = zopts.namespace
     service = LearnerService(learner, cfg, ns, stop)
-    with open_session(zopts) as session:
+    with open_session(zopts, stop=stop) as session:
         import zenoh
 
         ensure_free(session, ns, "learner", "learner")  # one learner per namespace

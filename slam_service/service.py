@@ -41,7 +41,7 @@ def serve(cfg: SlamServiceConfig, zopts: ZenohOptions, stop: threading.Event | N
     table = SessionTable(cfg)
     inbox = QueryInbox(maxsize=1024)
     warm_up(cfg)
-    with open_session(zopts) as session:
+    with open_session(zopts, stop=stop) as session:
         ns = zopts.namespace
         ensure_free(session, ns, "slam", cfg.service_id)  # before serving its rpc
         queryable = session.declare_queryable(keys.slam_rpc(ns, cfg.service_id), inbox.callback())

@@ -118,3 +118,47 @@ def test_a_service_role_that_fails_still_reports_it():
     proc = subprocess.run(argv, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 1
     assert "RuntimeError: the body failed" in proc.stderr
+
+
+@pytest.mark.integration
+def test_a_role_waiting_for_its_router_stops_on_sigterm_and_joins_one_that_comes_up(tmp_path):
+    """zenoh's open blocks in native code, where no signal handler runs: a
+    role waiting for a router that was not there ignored SIGTERM until
+    killed. It waits in slices now, and still joins a router that comes up."""
+    import time
+
+    from curiosity_mapper.cli.base import cli_argv
+    from curiosity_mapper.common.transport import free_tcp_port
+
+    def learner(port, out):
+        argv = cli_argv(
+            "learner", "--config", "quickstart", "--out", str(out),
+            "--connect", f"tcp/127.0.0.1:{port}", "--namespace", f"wait{port}",
+        )  # fmt: skip
+        return subprocess.Popen(argv, stderr=subprocess.PIPE, text=True)
+
+    port = free_tcp_port()
+    waiting = learner(port, tmp_path / "a")
+    time.sleep(4.0)
+    t0 = time.monotonic()
+    waiting.send_signal(signal.SIGTERM)
+    assert waiting.wait(timeout=30) == 0
+    assert time.monotonic() - t0 < 5.0
+    assert f"stopped while waiting for tcp/127.0.0.1:{port}" in waiting.stderr.read()
+
+    port = free_tcp_port()
+    joining = learner(port, tmp_path / "b")
+    time.sleep(4.0)  # the learner waits in its slices before the router is up
+    router = subprocess.Popen(
+        cli_argv("router", "--listen", f"tcp/127.0.0.1:{port}", "--namespace", f"wait{port}")
+    )
+    try:
+        lines = []
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not any("learner up" in x for x in lines):
+            lines.append(joining.stderr.readline())
+        assert any("learner up" in x for x in lines), lines[-5:]
+    finally:
+        for p in (joining, router):
+            p.send_signal(signal.SIGTERM)
+            p.wait(timeout=60)
