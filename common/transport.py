@@ -156,8 +156,9 @@ def _session_config(opts: ZenohOptions, connect_timeout: float | None) -> zenoh.
 
 def zenoh_reason(exc: Exception) -> str:
     """A Zenoh error's message for a user: without the Rust source location
-    (``... at /root/.cargo/.../orchestrator.rs:388.``) it ends with."""
-    return re.sub(r"\s+at \S+\.rs:\d+\.?\s*$", "", str(exc)).rstrip()
+    (``... at /root/.cargo/.../orchestrator.rs:388.``) it ends with, or that
+    a nested one carries inside."""
+    return re.sub(r"\s+at \S+\.rs:\d+\.?", "", str(exc)).rstrip()
 
 
 def free_tcp_port(host: str = "127.0.0.1") -> int:

@@ -11,9 +11,12 @@ import os
 import threading
 from dataclasses import replace
 
+import zenoh
+
+from curiosity_mapper.common.errors import RunFailed
 from curiosity_mapper.common.presence import claim
 from curiosity_mapper.common.process import serve_role
-from curiosity_mapper.common.transport import ZenohOptions, open_session
+from curiosity_mapper.common.transport import ZenohOptions, open_session, zenoh_reason
 
 log = logging.getLogger("router")
 
@@ -28,7 +31,12 @@ CLOSE_TIMEOUT_S = 15.0
 
 
 def _route(zopts: ZenohOptions, stop: threading.Event) -> None:
-    session = open_session(replace(zopts, mode="router"))
+    try:
+        session = open_session(replace(zopts, mode="router"))
+    except zenoh.ZError as exc:  # a bad endpoint, a port taken
+        raise RunFailed(
+            f"cannot listen on {', '.join(zopts.listen)}: {zenoh_reason(exc)}"
+        ) from None
     token, _ = claim(session, zopts.namespace, "router", "router")
     log.info("router up (pid %d) listening on %s", os.getpid(), ", ".join(zopts.listen))
     stop.wait()

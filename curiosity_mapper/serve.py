@@ -189,9 +189,14 @@ def _start_http(cfg: ServeConfig, server: PolicyServer, batcher: Batcher):
         return None
     from curiosity_mapper.serve_http import make_http_server
 
-    httpd = make_http_server(
-        server, cfg.http_host, cfg.http_port, cfg.max_body, batcher, cfg.http_server
-    )
+    if cfg.http_port > 65535:
+        raise ConfigError(f"--http-port {cfg.http_port}: a port is 0-65535 (or -1: no HTTP)")
+    try:
+        httpd = make_http_server(
+            server, cfg.http_host, cfg.http_port, cfg.max_body, batcher, cfg.http_server
+        )
+    except OSError as exc:  # the port is taken, or the host is not this machine's
+        raise RunFailed(f"cannot serve HTTP on {cfg.http_host}:{cfg.http_port}: {exc}") from None
     threading.Thread(target=httpd.serve_forever, daemon=True, name="http").start()
     return httpd
 

@@ -126,11 +126,19 @@ def test_user_errors_get_a_message_and_no_traceback(tmp_path):
         (["reproduce", "--variants", "boredom", "--no-train", "--out", str(tmp_path)], "boredom"),
         (["compare", "--policies", "random", "--worlds", "flat:5", "--workers", "-3"], "--workers"),
         (["ros2", "sim", "--world", "env9"], "unknown world"),  # before it looks for a router
+        (
+            ["serve", "--checkpoint", "results/policies/curiosity_env1.pt", "--http-port", "70000"],
+            "a port is 0-65535",
+        ),
     ]
     for argv, says in cases:
         proc = cli(*argv, check=False)
         assert proc.returncode == 2, (argv, proc.stderr)
         assert says in proc.stderr and "Traceback" not in proc.stderr, (argv, proc.stderr)
+    # a run that cannot start: exit 1, a message, no traceback
+    proc = cli("router", "--listen", "tcp/127.0.0.1:99999", check=False)
+    assert proc.returncode == 1 and "cannot listen on tcp/127.0.0.1:99999" in proc.stderr
+    assert "Traceback" not in proc.stderr and ".rs:" not in proc.stderr, proc.stderr
 
 
 def test_a_command_builds_only_its_own_flags_and_imports():

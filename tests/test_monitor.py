@@ -222,3 +222,5 @@ def test_a_zenoh_error_reads_without_its_rust_source_location():
     )
     assert zenoh_reason(exc) == "Unable to connect to any of [x]. Timeout!"
     assert zenoh_reason(RuntimeError("no location")) == "no location"
+    nested = RuntimeError("listener: [in use (os error 98) at /root/.cargo/x/tcp.rs:61.]")
+    assert zenoh_reason(nested) == "listener: [in use (os error 98)]"
