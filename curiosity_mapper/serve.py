@@ -108,6 +108,8 @@ class ServeConfig:
             raise ConfigError("--max-batch, --max-body, --max-queue and --threads must be >= 1")
         if not self.batch_window >= 0:
             raise ConfigError("--batch-window must be >= 0 ms")
+        if self.http_port > 65535:
+            raise ConfigError(f"--http-port {self.http_port}: a port is 0-65535 (or -1: no HTTP)")
         if self.http_server not in HTTP_SERVERS:
             raise ConfigError(
                 f"--http-server must be one of {', '.join(HTTP_SERVERS)}, got {self.http_server!r}"
@@ -189,8 +191,6 @@ def _start_http(cfg: ServeConfig, server: PolicyServer, batcher: Batcher):
         return None
     from curiosity_mapper.serve_http import make_http_server
 
-    if cfg.http_port > 65535:
-        raise ConfigError(f"--http-port {cfg.http_port}: a port is 0-65535 (or -1: no HTTP)")
     try:
         httpd = make_http_server(
             server, cfg.http_host, cfg.http_port, cfg.max_body, batcher, cfg.http_server

@@ -44,6 +44,24 @@ def log(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 
 
+def add_run_grid(p: argparse.ArgumentParser, runs: int) -> None:
+    """``--starts K`` x ``--runs R`` per world and ``--poses``: what evaluate and
+    compare run each policy on."""
+    p.add_argument(
+        "--starts",
+        type=int,
+        default=4,
+        help="the first K starts of each world (default: %(default)s)",
+    )
+    p.add_argument("--runs", type=int, default=runs, help="runs per start (default: %(default)s)")
+    p.add_argument(
+        "--poses",
+        default="rbpf",
+        choices=["rbpf", "truth"],
+        help="the RBPF in the loop (the test protocol, the default) or known poses",
+    )
+
+
 def add_json(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object last")
 

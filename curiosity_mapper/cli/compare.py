@@ -6,7 +6,7 @@ import json
 import os
 from pathlib import Path
 
-from curiosity_mapper.cli.base import add_json, log
+from curiosity_mapper.cli.base import add_json, add_run_grid, log
 from curiosity_mapper.common.errors import RunFailed
 
 
@@ -32,19 +32,7 @@ def _add_compare(p) -> None:
         help="comma list; each item is one set: flat:test:50, flat:validation:N, env1-3, "
         "flat:SEED or a map_server YAML; a+b joins worlds into one set (env2+env3)",
     )
-    p.add_argument(
-        "--starts",
-        type=int,
-        default=4,
-        help="the first K starts of each world (default: %(default)s)",
-    )
-    p.add_argument("--runs", type=int, default=1, help="runs per start (default: %(default)s)")
-    p.add_argument(
-        "--poses",
-        default="rbpf",
-        choices=["rbpf", "truth"],
-        help="the RBPF in the loop (the test protocol, the default) or known poses",
-    )
+    add_run_grid(p, runs=1)
     p.add_argument(
         "--workers",
         type=int,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from curiosity_mapper.cli.base import emit, log
+from curiosity_mapper.cli.base import add_run_grid, emit, log
 from curiosity_mapper.common.catalog import expand_worlds
 from curiosity_mapper.common.config import add_arguments, from_namespace
 from curiosity_mapper.common.errors import ConfigError
@@ -58,20 +58,8 @@ def _add_evaluate(p) -> None:
         default="env2,env3",
         help="comma-separated worlds; flat:validation[:N] / flat:test[:N] expand to N flats",
     )
-    p.add_argument(
-        "--starts",
-        type=int,
-        default=4,
-        help="the first K starts of each world (default: %(default)s)",
-    )
-    p.add_argument("--runs", type=int, default=3, help="runs per start (default: %(default)s)")
+    add_run_grid(p, runs=3)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument(
-        "--poses",
-        default="rbpf",
-        choices=["rbpf", "truth"],
-        help="the RBPF in the loop (the test protocol) or known poses",
-    )
     p.add_argument("--max-actions", type=int, default=500, help="(default: %(default)s)")
     p.add_argument(
         "--completeness-goal",
