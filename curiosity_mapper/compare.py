@@ -406,7 +406,8 @@ def execute(
             todo.append(job)
     where = f" ({reused} from the committed results)" if reused else ""
     log(f"[compare] {len(jobs)} jobs: {len(results)} cached{where}, {len(todo)} to run")
-    for result in _progress(_computed(todo, workers), len(todo)):
+    computed = _computed(todo, workers)
+    for result in _progress(computed, len(todo)) if todo else computed:  # no empty bar
         key = result["job"]["key"]
         results[key] = result
         if "error" not in result:

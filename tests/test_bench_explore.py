@@ -7,7 +7,7 @@ import subprocess
 import pytest
 
 from curiosity_mapper.bench.explore import bench_explore
-from curiosity_mapper.cli.base import cli_argv
+from curiosity_mapper.cli.base import cli_argv, text_lines
 
 
 def test_a_whole_episode_is_timed_for_every_policy_and_world():
@@ -19,6 +19,11 @@ def test_a_whole_episode_is_timed_for_every_policy_and_world():
     assert set(out["policies"]) == {"info-gain", "nearest"} and set(out["ratio"]) == {"nearest"}
     mean = out["policies"]["info-gain"]["mean_ms"]
     assert out["ratio"]["nearest"] == round(mean / out["policies"]["nearest"]["mean_ms"], 3)
+    # without --json: one readable line per run and per figure, no dict reprs
+    lines = text_lines(out)
+    assert not any("{" in line for line in lines), lines
+    assert lines[1].split()[:3] == ["runs[0]", "policy=info-gain", "world=env1"]
+    assert any(line.split() == ["ratio.nearest", str(out["ratio"]["nearest"])] for line in lines)
 
 
 def test_an_explorer_file_is_benched_and_bad_input_is_refused(tmp_path):

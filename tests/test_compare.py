@@ -172,7 +172,9 @@ def test_compare_end_to_end_in_process(tmp_path, capsys, fake_tours):
             log=lambda m: None,
         )
 
+    capsys.readouterr()
     assert again()["computed_jobs"] == 0  # all from the cache
+    assert "0/0" not in capsys.readouterr().err  # and no empty progress bar
     _tiny_policy(policy, 1)  # the same file name, other weights
     changed = again()
     assert changed["computed_jobs"] == 1  # only the changed policy's run

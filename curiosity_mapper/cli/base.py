@@ -16,13 +16,36 @@ def cli_argv(*args: str) -> list[str]:
 
 
 def emit(result: dict, as_json: bool) -> None:
-    """``--json``: exactly one JSON object as the last line; else ``key  value`` lines."""
+    """``--json``: exactly one JSON object as the last line; else ``key  value``
+    lines (:func:`text_lines`)."""
     if as_json:
         print(json.dumps(result), flush=True)
     else:
-        width = max(len(k) for k in result)
-        for key, value in result.items():
-            print(f"{key:<{width}}  {value}")
+        for line in text_lines(result):
+            print(line)
+
+
+def text_lines(result: dict) -> list[str]:
+    """``key  value`` lines, keys aligned: a nested dict's keys joined by dots
+    (``policies.explorer.mean_ms``), a list of dicts one line per item
+    (``runs[0]  policy=explorer world=env2 ...``), another list comma-joined."""
+    rows: list[tuple[str, str]] = []
+
+    def walk(prefix: str, value) -> None:
+        if isinstance(value, dict) and value:
+            for key, item in value.items():
+                walk(f"{prefix}.{key}" if prefix else str(key), item)
+        elif isinstance(value, list | tuple) and value and all(isinstance(v, dict) for v in value):
+            for i, item in enumerate(value):
+                rows.append((f"{prefix}[{i}]", " ".join(f"{k}={v}" for k, v in item.items())))
+        elif isinstance(value, list | tuple):
+            rows.append((prefix, ", ".join(str(v) for v in value)))
+        else:
+            rows.append((prefix, str(value)))
+
+    walk("", result)
+    width = max((len(k) for k, _ in rows), default=0)
+    return [f"{key:<{width}}  {value}" for key, value in rows]
 
 
 class Commands:
