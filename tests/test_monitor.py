@@ -165,6 +165,17 @@ def test_monitor_sees_a_real_run(tmp_path):
         assert proc.returncode == 0 and len(lines) == 2 and " status " in lines[0]
         assert "replay_size" in lines[0]
 
+        # piped, the tables keep their width (rich would cut them to 80 columns)
+        proc = cli("monitor", *net, "--once", "--wait", "2")
+        assert proc.returncode == 0 and "actor0" in proc.stdout, proc.stderr[-2000:]
+        assert max(len(line) for line in proc.stdout.splitlines()) > 80, proc.stdout
+        assert "…" not in proc.stdout  # no column cut short
+
+        other = ["--connect", f"tcp/127.0.0.1:{port}", "--namespace", f"{ns}x"]
+        proc = cli("monitor", *other, "--once", "--json", "--wait", "1")
+        assert proc.returncode == 0 and json.loads(proc.stdout.splitlines()[-1])["actors"] == {}
+        assert f"nothing heard in namespace '{ns}x'" in proc.stderr
+
         proc = cli("monitor", *net, "--map", "nobody", "--wait", "1")
         assert proc.returncode != 0 and "no status from actor 'nobody'" in proc.stderr
     finally:

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
-from curiosity_mapper.cli.base import emit
+from curiosity_mapper.cli.base import emit, log
 from curiosity_mapper.common.config import add_arguments, from_namespace
 from curiosity_mapper.common.errors import ConfigError
 
@@ -219,11 +220,18 @@ def _run_monitor(args) -> None:
         run_role(lambda stop: monitor.raw(zopts, key, stop, limit=args.limit))
     elif args.once or args.json:
         doc = monitor.watch_once(zopts, cfg)
+        if not (doc["alive"] or doc["actors"] or doc["learner"] or doc["slam"]):
+            log(
+                f"[monitor] nothing heard in namespace '{zopts.namespace}' within {cfg.wait} s:"
+                " no run there, or another --namespace"
+            )
         if args.json:
             print(json.dumps(doc), flush=True)
         else:
             from rich.console import Console
 
-            Console().print(monitor.render(doc, doc["telemetry_dropped"]))
+            # piped, rich would cut the tables to 80 columns
+            wide = None if sys.stdout.isatty() else 1000
+            Console(width=wide).print(monitor.render(doc, doc["telemetry_dropped"]))
     else:
         run_role(lambda stop: monitor.dashboard(zopts, cfg, stop))
