@@ -46,6 +46,10 @@ BACKLOG = 1024  # HTTP listen backlog (the stdlib's 5 reset connections under a 
 Answer = tuple[int, dict, dict]  # status, JSON document, extra headers
 
 
+ROUTES = {"/act": "POST", "/health": "GET", "/info": "GET"}  # path -> its one method
+ENDPOINTS = ", ".join(f"{method} {path}" for path, method in ROUTES.items())
+
+
 class HttpApi:
     """Every HTTP answer, whatever server carries it."""
 
@@ -65,16 +69,15 @@ class HttpApi:
     def before_body(self, method: str, path: str, length: str | None) -> Answer | None:
         """The answer decided by the request line and headers alone (every
         GET, every refusal), or None: a ``POST /act`` whose body is to be read."""
-        if method == "GET":
-            if path == "/health":
-                return 200, self.server.health(), {}
-            if path == "/info":
-                return 200, self.server.info(), {}
-            return self.refuse(404, f"no such endpoint: GET {path} (try /act, /health, /info)")
-        if method != "POST":
-            return self.refuse(405, "method not allowed (POST /act, GET /health, GET /info)")
-        if path != "/act":
-            return self.refuse(404, f"no such endpoint: POST {path} (POST /act)")
+        allowed = ROUTES.get(path)
+        if allowed is None:
+            return self.refuse(404, f"no such endpoint: {method} {path} (try {ENDPOINTS})")
+        if method != allowed:
+            return self.refuse(405, f"{path} takes {allowed}, not {method}", {"Allow": allowed})
+        if path == "/health":
+            return 200, self.server.health(), {}
+        if path == "/info":
+            return 200, self.server.info(), {}
         if length is None or not length.isdigit():
             return self.refuse(411, "a Content-Length header is required")
         if int(length) > self.max_body:

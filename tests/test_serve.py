@@ -123,8 +123,18 @@ def test_http_refuses_huge_bodies_and_unknown_endpoints(server):
             head += chunk
         head = head.decode()
     assert head.startswith("HTTP/1.1 413") and "exceeds" in head
-    assert http_call(up, "GET", "/nowhere")[0] == 404
-    assert http_call(up, "PUT", "/act", b"{}")[0] == 405
+    status, doc = http_call(up, "GET", "/nowhere")
+    assert status == 404 and "POST /act, GET /health, GET /info" in doc["error"], doc
+    # a known endpoint asked with another method: 405, and which one it takes
+    for method, path, allowed in (("GET", "/act", "POST"), ("PUT", "/act", "POST"),
+                                  ("POST", "/health", "GET")):  # fmt: skip
+        conn = http.client.HTTPConnection("127.0.0.1", up["http_port"], timeout=10)
+        conn.request(method, path, b"{}", {"Content-Type": "application/json"})
+        r = conn.getresponse()
+        doc = json.loads(r.read())
+        conn.close()
+        assert (r.status, r.getheader("Allow")) == (405, allowed), (method, path, doc)
+        assert doc["error"] == f"{path} takes {allowed}, not {method}"
     assert http_call(up, "GET", "/health")[0] == 200
 
 
