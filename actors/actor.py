@@ -172,12 +172,25 @@ class ActorLoop:
         self.info: dict = {}
         self.ep_return = 0.0
         self.t_start = self.last_status = time.monotonic()
+        self.phase = "acting"  # "waiting": for the learner's first weights
 
     def start(self) -> None:
         """Load the learner's current weights (or raise: none came, or they do
         not take this env's observation)."""
         cfg = self.cfg
-        if not self.weights.fetch(self.policy, cfg.weights_timeout, self.stop):
+        # The learner's first weights can take a minute (its warm-up); the
+        # status goes on meanwhile, so that a monitor sees a live actor waiting.
+        self.phase = "waiting"
+        deadline = time.monotonic() + cfg.weights_timeout
+        fetched = False
+        while not fetched and not self.stop.is_set():
+            self.telemetry.status(self.status())
+            left = deadline - time.monotonic()
+            if left <= 0:
+                break
+            fetched = self.weights.fetch(self.policy, min(cfg.status_every, left), self.stop)
+        self.phase = "acting"
+        if not fetched:
             if self.stop.is_set():
                 return  # asked to stop while waiting: no step runs, nothing failed
             raise RunFailed(
@@ -289,6 +302,7 @@ class ActorLoop:
         elapsed = max(time.monotonic() - self.t_start, 1e-9)
         stats = self.sink.stats
         return {
+            "phase": self.phase,
             "steps": self.steps,
             "steps_per_s": round(self.steps / elapsed, 2),
             "episodes": self.episodes,

@@ -94,13 +94,16 @@ class RunView:
     # -- output -----------------------------------------------------------------
 
     def _state(self, role: str, ident: str) -> tuple[str, float | None]:
-        """('ok' | 'silent' | 'gone', seconds since its last status)."""
+        """('ok' | 'waiting' | 'silent' | 'gone', seconds since its last
+        status); 'waiting': an actor's status says it waits for its first weights."""
         seen = self.status.get((role, ident))
         age = None if seen is None else self.clock() - seen[0]
         if self.alive.get((role, ident)) is False:
             return "gone", age
         if age is None or age > self.silent_after:
             return "silent", age
+        if seen[1].get("phase") == "waiting":
+            return "waiting", age
         return "ok", age
 
     def _ids(self, role: str) -> list[str]:
@@ -320,7 +323,7 @@ def _fmt(value, spec: str = "") -> str:
     return str(value)
 
 
-_STATE_STYLE = {"ok": "green", "silent": "bold yellow", "gone": "bold red"}
+_STATE_STYLE = {"ok": "green", "waiting": "cyan", "silent": "bold yellow", "gone": "bold red"}
 
 
 def _noise(noise: dict) -> str:

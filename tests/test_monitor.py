@@ -235,3 +235,38 @@ def test_a_zenoh_error_reads_without_its_rust_source_location():
     assert zenoh_reason(RuntimeError("no location")) == "no location"
     nested = RuntimeError("listener: [in use (os error 98) at /root/.cargo/x/tcp.rs:61.]")
     assert zenoh_reason(nested) == "listener: [in use (os error 98)]"
+
+
+@pytest.mark.integration
+def test_an_actor_waiting_for_its_first_weights_shows_as_waiting_not_silent(tmp_path):
+    """No learner yet: the actor is alive and says so; it used to send nothing
+    until its first weights, and showed as silent with empty fields."""
+    port = free_tcp_port()
+    ep, ns = f"tcp/127.0.0.1:{port}", f"wait{port}"
+    net = ["--connect", ep, "--namespace", ns]
+    router = subprocess.Popen(cli_argv("router", "--listen", ep, "--namespace", ns))
+    actor = subprocess.Popen(
+        cli_argv("actor", *net, "--id", "a0", "--slam", "truth"),
+        stderr=open(tmp_path / "a0.log", "wb"),  # noqa: SIM115
+    )
+    try:
+        deadline, seen = time.monotonic() + 90, []
+        while time.monotonic() < deadline:
+            proc = cli("monitor", *net, "--once", "--json", "--wait", "3")
+            if proc.returncode == 0:
+                a0 = json.loads(proc.stdout.strip().splitlines()[-1])["actors"].get("a0")
+                if a0 and a0["age_s"] is not None:
+                    seen.append(a0["state"])
+                    if len(seen) >= 3:  # a status every 2 s, each one waiting
+                        break
+        assert seen[-3:] == ["waiting"] * 3, (seen, (tmp_path / "a0.log").read_text()[-2000:])
+        assert a0["steps"] == 0 and a0["alive"]
+    finally:
+        for p in (actor, router):
+            p.send_signal(signal.SIGTERM)
+        for p in (actor, router):
+            try:
+                p.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                p.kill()
+    assert actor.returncode == 0, (tmp_path / "a0.log").read_text()[-2000:]
