@@ -1,21 +1,28 @@
-"""Does a tour that counts what its stops will see beat the shortest one?
+"""Do tours that count what their stops see, or that end near the robot,
+beat the shortest one?
 
 The shipped explorer drives the first node of the shortest open tour over
-the eight nearest frontiers it judges open, visiting every node. A scan
-from one node's goal may look straight into another's frontier: this probe
-counts node j as covered by node i when j's goal lies within ``cover_m``
-of i's with every cell of the line between them seen and free, and drives
-the first node of the shortest open path after which every node was
-visited or covered (exact over subsets). ``cover_m`` 0 is the shipped tour.
-Measured no better (``docs/experiment-log.md``, "a tour that counts what
-its stops see"); not part of the product.
+the eight nearest frontiers it judges open, visiting every node. Two
+probes change the tour (``docs/experiment-log.md``, "a tour that counts
+what its stops see"); both measured no better and are not in the product:
 
-The rule is not in the file format: this script swaps the rule of a copy
-of the explorer file (with ``cover_m`` in its meta, so that its cache key
-differs) in this process and runs ``compare`` here (``workers`` 1; spawned
-workers would load the file as it is):
+- ``--cover M``: a scan from one node's goal may look straight into another's
+  frontier. Node j counts as covered by node i when j's goal lies within
+  ``M`` metres of i's with every cell of the line between them seen and
+  free; the tour is the shortest open path after which every node was
+  visited or covered (exact over subsets).
+- ``--beta B``: the open tour leaves the farthest node for last, and the
+  frontiers that open up meanwhile bring the robot back past the others.
+  The tour's length gets ``B`` x the robot's path to its last node added: 1
+  is a tour that returns to where the robot stands.
 
-    python experiments/cover_tour.py --cover 2,4 --worlds flat:validation:100 --out runs/cover
+0 for both is the shipped tour. The rule is not in the file format: this
+script swaps the rule of a copy of the explorer file (the variant in its
+meta, so that its cache key differs) in this process and runs ``compare``
+here (``workers`` 1; spawned workers would load the file as it is):
+
+    python experiments/tour_variants.py --cover 2,4 --worlds flat:validation:100 --out runs/tours
+    python experiments/tour_variants.py --beta 0.5,1 --worlds flat:validation:100 --out runs/tours
 """
 
 from __future__ import annotations
@@ -55,10 +62,11 @@ def sight_cover(free, ys, xs, reach):
 
 
 @nb.njit(cache=True)
-def covering_open_tour(metres, cover):
+def covering_open_tour(metres, cover, beta):
     """The visiting order of the shortest open path from node 0 after which
     every node 1..n-1 was visited or covered (``cover[k]``: the nodes, as bits
-    0..n-2, that visiting node k + 1 covers). No cover: the shortest open tour."""
+    0..n-2, that visiting node k + 1 covers), its length plus ``beta`` x
+    ``metres[0, last]``. No cover and ``beta`` 0: the shortest open tour."""
     m = metres.shape[0] - 1
     if m <= 0:
         return np.empty(0, np.int64)
@@ -82,7 +90,7 @@ def covering_open_tour(metres, cover):
                     back[nxt, k], came[nxt, k] = j, mask
     last = 0
     for j in range(1, m):
-        if best[full, j] < best[full, last]:
+        if best[full, j] + beta * metres[0, j + 1] < best[full, last] + beta * metres[0, last + 1]:
             last = j
     order = []
     mask = full
@@ -92,12 +100,12 @@ def covering_open_tour(metres, cover):
     return np.array(order[::-1], np.int64)
 
 
-class CoverRule(region.RegionRule):
+class TourRule(region.RegionRule):
     """The shipped rule with :func:`covering_open_tour` for its tour."""
 
-    def __init__(self, rule: region.RegionRule, cover_m: float) -> None:
+    def __init__(self, rule: region.RegionRule, cover_m: float, beta: float) -> None:
         super().__init__(rule.net, rule.decay, rule.threshold, rule.tour, rule.keep_m)
-        self.cover_m = cover_m
+        self.cover_m, self.beta = cover_m, beta
 
     def _tour(self, codes, phi, view, goals, path):
         nodes = self._nodes(codes, phi, goals, path)
@@ -112,13 +120,13 @@ class CoverRule(region.RegionRule):
         cover = sight_cover(
             view.known & ~view.walls, cells[:, 0], cells[:, 1], self.cover_m / view.resolution
         )
-        best = covering_open_tour(metres, cover)
+        best = covering_open_tour(metres, cover, self.beta)
         current = [a for a, i in enumerate(nodes, 1) if phi[i, region.CURRENT] > 0.5]
         if self.keep_m > 0 and current and best[0] != current[0]:
             forced = metres.copy()
             forced[0, 1:] = 1e9
             forced[0, current[0]] = metres[0, current[0]]
-            kept = covering_open_tour(forced, cover)
+            kept = covering_open_tour(forced, cover, self.beta)
             if region._length(metres, kept) <= region._length(metres, best) + self.keep_m:
                 best = kept
         for rank, node in enumerate(best):
@@ -134,24 +142,29 @@ class CoverRule(region.RegionRule):
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--explorer", type=Path, default=Path("results/policies/explorer.pt"))
-    p.add_argument("--cover", default="2,4", help="comma-separated cover_m values, m")
+    p.add_argument("--cover", default="", help="comma-separated cover_m values, m")
+    p.add_argument("--beta", default="", help="comma-separated weights of the way back")
     p.add_argument("--worlds", default="flat:validation:100")
-    p.add_argument("--out", type=Path, default=Path("runs/cover"))
+    p.add_argument("--out", type=Path, default=Path("runs/tours"))
     args = p.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     blob = torch.load(args.explorer, map_location="cpu", weights_only=False)
+    wanted = [(f"cover{float(v):g}", float(v), 0.0) for v in filter(None, args.cover.split(","))]
+    wanted += [(f"return{float(v):g}", 0.0, float(v)) for v in filter(None, args.beta.split(","))]
+    if not wanted:
+        raise SystemExit("give --cover or --beta values")
     variants = {}
-    for value in (float(v) for v in args.cover.split(",")):
-        path = args.out / f"cover{value:g}.pt"
-        blob["meta"]["experiment"] = f"cover_m {value:g}"
+    for name, cover_m, beta in wanted:
+        path = args.out / f"{name}.pt"
+        blob["meta"]["experiment"] = f"cover_m {cover_m:g}, beta {beta:g}"
         torch.save(blob, path)
-        variants[path.resolve()] = value
+        variants[path.resolve()] = (cover_m, beta)
     load = explorer.load_explorer
 
     def load_with_cover(path):
         rule, meta = load(path)
-        value = variants.get(Path(path).resolve())
-        return (rule if value is None else CoverRule(rule, value)), meta
+        variant = variants.get(Path(path).resolve())
+        return (rule if variant is None else TourRule(rule, *variant)), meta
 
     explorer.load_explorer = load_with_cover  # what explorer_policy calls
     policies = ["info-gain", str(args.explorer), *(str(v) for v in variants)]
