@@ -39,7 +39,7 @@ from curiosity_mapper.actors.safety import CollisionMonitor
 from curiosity_mapper.common.catalog import resolve_world
 from curiosity_mapper.common.errors import ConfigError
 from curiosity_mapper.common.policy import greedy_action, load_policy
-from curiosity_mapper.common.process import use_one_thread
+from curiosity_mapper.common.process import compile_seconds, use_one_thread
 from curiosity_mapper.common.spec import EnvironmentSpec
 from curiosity_mapper.wiring import make_env
 
@@ -125,12 +125,17 @@ def run_episode(
     if recorder is not None:
         recorder.start(env)
     done, think, features = False, [], [env.features_ms]
+    compiled = 0.0  # s of the decisions' time that numba spent compiling
     while not done:
-        t0 = time.perf_counter()
+        # a decision's time without numba compiling the kernels it first
+        # calls (on a fresh clone, seconds: 62 ms a decision instead of 3)
+        t0, c0 = time.perf_counter(), compile_seconds()
         action = policy(obs)
         if monitor is not None:
             action = monitor(env.sim.ranges, action)
-        think.append(time.perf_counter() - t0)
+        compiling = compile_seconds() - c0
+        think.append(time.perf_counter() - t0 - compiling)
+        compiled += compiling
         if policy.finished and end_when_finished:
             break
         obs, reward, terminated, truncated, info = env.step(action)
@@ -153,6 +158,7 @@ def run_episode(
         "actions": int(info["actions"]),
         "crashed": bool(info["crashed"]),
         "decision_ms": round(1000 * float(np.mean(think)), 3),
+        "compile_s": round(compiled, 3),
         "features_ms": round(float(np.mean(features)), 3),
     }
     if monitor is not None:
@@ -235,6 +241,8 @@ def _collision_monitor(env, safety: float) -> CollisionMonitor | None:
 def _progress(label: str, result: dict, start: int) -> str:
     """One run's line on the log."""
     features = f" + {result['features_ms']:.2f} ms features" if result["features_ms"] else ""
+    if result.get("compile_s"):
+        features += f" (not counted: {result['compile_s']:.1f} s compiling numba kernels)"
     return (
         f"[evaluate] {label} {result['world']} start {start} run {result['run']}: completeness "
         f"{100 * result['completeness']:.1f} %, {result['length_m']:.1f} m, "

@@ -162,3 +162,38 @@ def test_a_role_waiting_for_its_router_stops_on_sigterm_and_joins_one_that_comes
         for p in (joining, router):
             p.send_signal(signal.SIGTERM)
             p.wait(timeout=60)
+
+
+class _CompilingPolicy:
+    """Turns in place; its first decision compiles a kernel no cache holds."""
+
+    finished = False
+
+    def __init__(self) -> None:
+        import numba
+
+        self.kernel = numba.njit(lambda x: x * 2.0 + 1.0)  # compiled on the first call
+
+    def reset(self) -> None:
+        pass
+
+    def __call__(self, obs):
+        import numpy as np
+
+        return np.array([0.0, self.kernel(0.5) - 2.0], np.float32)
+
+
+def test_a_decision_is_timed_without_numba_compiling_its_kernels():
+    """On a fresh clone the first episode compiled the explorer's kernels
+    inside its decisions: 62 ms a decision reported instead of 3."""
+    from curiosity_mapper.actors.env import ApartmentExploreEnv, EnvConfig
+    from curiosity_mapper.common.process import compile_seconds
+    from curiosity_mapper.evaluate import run_episode
+
+    env = ApartmentExploreEnv(EnvConfig(world="env1", start="fixed", max_actions=20))
+    policy, before = _CompilingPolicy(), compile_seconds()
+    first = run_episode(env, policy, 0, 0)
+    assert first["compile_s"] > 0.01 and compile_seconds() - before >= first["compile_s"] - 1e-3
+    # what was compiled is not in the decisions' time: 20 decisions of a few us
+    assert first["decision_ms"] * 20 / 1000 < first["compile_s"] / 2, first
+    assert run_episode(env, policy, 0, 0)["compile_s"] == 0.0  # compiled once
