@@ -15,14 +15,19 @@ what its stops see"); both measured no better and are not in the product:
   frontiers that open up meanwhile bring the robot back past the others.
   The tour's length gets ``B`` x the robot's path to its last node added: 1
   is a tour that returns to where the robot stands.
+- ``--end-gain G``: what lies behind a node is explored when the robot gets
+  there, and it comes back from it unless the node is the tour's last. The
+  tour's length gets ``G`` x sqrt(the last node's gain, m2) taken off, so
+  that it ends where the most is left to see.
 
-0 for both is the shipped tour. The rule is not in the file format: this
+0 for all three is the shipped tour. The rule is not in the file format: this
 script swaps the rule of a copy of the explorer file (the variant in its
 meta, so that its cache key differs) in this process and runs ``compare``
 here (``workers`` 1; spawned workers would load the file as it is):
 
     python experiments/tour_variants.py --cover 2,4 --worlds flat:validation:100 --out runs/tours
     python experiments/tour_variants.py --beta 0.5,1 --worlds flat:validation:100 --out runs/tours
+    python experiments/tour_variants.py --end-gain 0.25,0.5,1 --out runs/tours
 """
 
 from __future__ import annotations
@@ -36,6 +41,7 @@ import torch
 
 import curiosity_mapper.actors.explorer as explorer
 from curiosity_mapper.actors.explorer import region
+from curiosity_mapper.actors.explorer.chooser import FEATURES, GAIN_FLOOR
 from curiosity_mapper.compare import Protocol, compare
 
 
@@ -62,11 +68,12 @@ def sight_cover(free, ys, xs, reach):
 
 
 @nb.njit(cache=True)
-def covering_open_tour(metres, cover, beta):
+def covering_open_tour(metres, cover, beta, bonus):
     """The visiting order of the shortest open path from node 0 after which
     every node 1..n-1 was visited or covered (``cover[k]``: the nodes, as bits
     0..n-2, that visiting node k + 1 covers), its length plus ``beta`` x
-    ``metres[0, last]``. No cover and ``beta`` 0: the shortest open tour."""
+    ``metres[0, last]`` less ``bonus[last - 1]``. No cover, ``beta`` 0 and
+    no bonus: the shortest open tour."""
     m = metres.shape[0] - 1
     if m <= 0:
         return np.empty(0, np.int64)
@@ -90,7 +97,8 @@ def covering_open_tour(metres, cover, beta):
                     back[nxt, k], came[nxt, k] = j, mask
     last = 0
     for j in range(1, m):
-        if best[full, j] + beta * metres[0, j + 1] < best[full, last] + beta * metres[0, last + 1]:
+        end_j = best[full, j] + beta * metres[0, j + 1] - bonus[j]
+        if end_j < best[full, last] + beta * metres[0, last + 1] - bonus[last]:
             last = j
     order = []
     mask = full
@@ -103,9 +111,11 @@ def covering_open_tour(metres, cover, beta):
 class TourRule(region.RegionRule):
     """The shipped rule with :func:`covering_open_tour` for its tour."""
 
-    def __init__(self, rule: region.RegionRule, cover_m: float, beta: float) -> None:
+    def __init__(
+        self, rule: region.RegionRule, cover_m: float, beta: float, end_gain: float
+    ) -> None:
         super().__init__(rule.net, rule.decay, rule.threshold, rule.tour, rule.keep_m)
-        self.cover_m, self.beta = cover_m, beta
+        self.cover_m, self.beta, self.end_gain = cover_m, beta, end_gain
 
     def _tour(self, codes, phi, view, goals, path):
         nodes = self._nodes(codes, phi, goals, path)
@@ -120,13 +130,15 @@ class TourRule(region.RegionRule):
         cover = sight_cover(
             view.known & ~view.walls, cells[:, 0], cells[:, 1], self.cover_m / view.resolution
         )
-        best = covering_open_tour(metres, cover, self.beta)
+        gain = np.exp(phi[nodes, FEATURES.index("log_gain")]) - GAIN_FLOOR  # m2
+        bonus = self.end_gain * np.sqrt(np.maximum(gain, 0.0))
+        best = covering_open_tour(metres, cover, self.beta, bonus)
         current = [a for a, i in enumerate(nodes, 1) if phi[i, region.CURRENT] > 0.5]
         if self.keep_m > 0 and current and best[0] != current[0]:
             forced = metres.copy()
             forced[0, 1:] = 1e9
             forced[0, current[0]] = metres[0, current[0]]
-            kept = covering_open_tour(forced, cover, self.beta)
+            kept = covering_open_tour(forced, cover, self.beta, bonus)
             if region._length(metres, kept) <= region._length(metres, best) + self.keep_m:
                 best = kept
         for rank, node in enumerate(best):
@@ -144,21 +156,27 @@ def main() -> None:
     p.add_argument("--explorer", type=Path, default=Path("results/policies/explorer.pt"))
     p.add_argument("--cover", default="", help="comma-separated cover_m values, m")
     p.add_argument("--beta", default="", help="comma-separated weights of the way back")
+    p.add_argument("--end-gain", default="", help="comma-separated weights of the end's gain")
     p.add_argument("--worlds", default="flat:validation:100")
     p.add_argument("--out", type=Path, default=Path("runs/tours"))
     args = p.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     blob = torch.load(args.explorer, map_location="cpu", weights_only=False)
-    wanted = [(f"cover{float(v):g}", float(v), 0.0) for v in filter(None, args.cover.split(","))]
-    wanted += [(f"return{float(v):g}", 0.0, float(v)) for v in filter(None, args.beta.split(","))]
+
+    def values(text: str) -> list[float]:
+        return [float(v) for v in text.split(",") if v]
+
+    wanted = [(f"cover{v:g}", (v, 0.0, 0.0)) for v in values(args.cover)]
+    wanted += [(f"return{v:g}", (0.0, v, 0.0)) for v in values(args.beta)]
+    wanted += [(f"end{v:g}", (0.0, 0.0, v)) for v in values(args.end_gain)]
     if not wanted:
-        raise SystemExit("give --cover or --beta values")
+        raise SystemExit("give --cover, --beta or --end-gain values")
     variants = {}
-    for name, cover_m, beta in wanted:
+    for name, variant in wanted:
         path = args.out / f"{name}.pt"
-        blob["meta"]["experiment"] = f"cover_m {cover_m:g}, beta {beta:g}"
+        blob["meta"]["experiment"] = "cover_m {:g}, beta {:g}, end_gain {:g}".format(*variant)
         torch.save(blob, path)
-        variants[path.resolve()] = (cover_m, beta)
+        variants[path.resolve()] = variant
     load = explorer.load_explorer
 
     def load_with_cover(path):
