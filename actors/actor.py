@@ -52,6 +52,7 @@ log = logging.getLogger("actor")
 # After SIGINT/SIGTERM the flush gets this long in all, learner or not: a stop
 # asked for must come within 5 s, also when the learner is gone.
 STOP_FLUSH_S = 2.0
+WAIT_STATUS_S = 0.5  # the shortest wait between statuses while the first weights are awaited
 
 
 @dataclass
@@ -180,16 +181,20 @@ class ActorLoop:
         cfg = self.cfg
         # The learner's first weights can take a minute (its warm-up); the
         # status goes on meanwhile, so that a monitor sees a live actor waiting.
-        self.phase = "waiting"
+        # (status_every 0, a status every step, waits in WAIT_STATUS_S slices)
+        every = max(cfg.status_every, WAIT_STATUS_S)
         deadline = time.monotonic() + cfg.weights_timeout
         fetched = False
-        while not fetched and not self.stop.is_set():
-            self.telemetry.status(self.status())
-            left = deadline - time.monotonic()
-            if left <= 0:
-                break
-            fetched = self.weights.fetch(self.policy, min(cfg.status_every, left), self.stop)
-        self.phase = "acting"
+        self.phase = "waiting"
+        try:
+            while not fetched and not self.stop.is_set():
+                self.telemetry.status(self.status())
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    break
+                fetched = self.weights.fetch(self.policy, min(every, left), self.stop)
+        finally:
+            self.phase = "acting"
         if not fetched:
             if self.stop.is_set():
                 return  # asked to stop while waiting: no step runs, nothing failed

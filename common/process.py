@@ -162,12 +162,15 @@ class _CompileClock:
 
     def on_end(self, event) -> None:
         with self._lock:
+            if self._depth == 0:  # a compile under way when the clock was registered
+                return
             self._depth -= 1
             if self._depth == 0:
                 self.seconds += time.perf_counter() - self._since
 
 
 _compile_clock: _CompileClock | None = None
+_compile_clock_lock = threading.Lock()
 
 
 def compile_seconds() -> float:
@@ -176,10 +179,11 @@ def compile_seconds() -> float:
     clone the first run of a planner compiles its kernels (11 s over the
     explorer's first episode on env3: 62 ms a decision instead of 3)."""
     global _compile_clock
-    if _compile_clock is None:
-        from numba.core import event  # numba only for the timings that ask
+    with _compile_clock_lock:
+        if _compile_clock is None:
+            from numba.core import event  # numba only for the timings that ask
 
-        event.Listener.register(_CompileClock)  # what register() checks
-        _compile_clock = _CompileClock()
-        event.register("numba:compile", _compile_clock)
+            event.Listener.register(_CompileClock)  # what register() checks
+            _compile_clock = _CompileClock()
+            event.register("numba:compile", _compile_clock)
     return _compile_clock.seconds

@@ -241,7 +241,7 @@ def _collision_monitor(env, safety: float) -> CollisionMonitor | None:
 def _progress(label: str, result: dict, start: int) -> str:
     """One run's line on the log."""
     features = f" + {result['features_ms']:.2f} ms features" if result["features_ms"] else ""
-    if result.get("compile_s"):
+    if result.get("compile_s", 0.0) >= 0.05:
         features += f" (not counted: {result['compile_s']:.1f} s compiling numba kernels)"
     return (
         f"[evaluate] {label} {result['world']} start {start} run {result['run']}: completeness "

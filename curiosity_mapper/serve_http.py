@@ -26,6 +26,7 @@ import math
 import socket
 import threading
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from urllib.parse import urlsplit
 
 import numpy as np
 from aiohttp import web
@@ -164,20 +165,25 @@ def _stdlib_server(api: HttpApi, host: str, port: int, batcher: Batcher | None):
             self.send_header("Content-Length", str(len(body)))
             for name, value in headers.items():
                 self.send_header(name, value)
+            if self.close_connection:  # so that a keep-alive client opens a new one
+                self.send_header("Connection", "close")
             self.end_headers()
-            self.wfile.write(body)
+            if self.command != "HEAD":  # a HEAD answer has the headers alone
+                self.wfile.write(body)
 
         def _handle(self) -> None:
             length = self.headers.get("Content-Length")
-            early = api.before_body(self.command, self.path, length)
+            path = urlsplit(self.path).path  # the other servers match without the query
+            early = api.before_body(self.command, path, length)
             if early is not None:
-                if api.closes(early):
+                # a body refused unread would be read as the next request
+                if api.closes(early) or (length or "0") != "0":
                     self.close_connection = True
                 self._send(early)
                 return
             self._send(api.act_sync(self.rfile.read(int(length)), infer))
 
-        do_GET = do_POST = do_PUT = do_DELETE = do_PATCH = _handle
+        do_GET = do_POST = do_PUT = do_DELETE = do_PATCH = do_HEAD = do_OPTIONS = _handle
 
     return _ThreadingServer((host, port), Handler)
 

@@ -168,7 +168,8 @@ def test_monitor_sees_a_real_run(tmp_path):
         # piped, the tables keep their width (rich would cut them to 80 columns)
         proc = cli("monitor", *net, "--once", "--wait", "2")
         assert proc.returncode == 0 and "actor0" in proc.stdout, proc.stderr[-2000:]
-        assert max(len(line) for line in proc.stdout.splitlines()) > 80, proc.stdout
+        widest = max(len(line) for line in proc.stdout.splitlines())
+        assert 80 < widest < 300, proc.stdout  # as wide as the tables, no padding
         assert "…" not in proc.stdout  # no column cut short
 
         other = ["--connect", f"tcp/127.0.0.1:{port}", "--namespace", f"{ns}x"]

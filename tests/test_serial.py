@@ -4,12 +4,13 @@ in-process interfaces: no Zenoh, no subprocess, deterministic for a seed."""
 import json
 import queue
 import subprocess
+import threading
 
 import numpy as np
 import pytest
 import torch
 
-from curiosity_mapper.actors.actor import ActorConfig, ActorLoop
+from curiosity_mapper.actors.actor import ActorConfig, ActorLoop, Telemetry
 from curiosity_mapper.actors.env import ApartmentExploreEnv
 from curiosity_mapper.actors.sender import QueueTransitionSink
 from curiosity_mapper.actors.weights import NewestWeights
@@ -102,6 +103,39 @@ def test_the_actor_loop_refuses_weights_for_another_observation():
     )
     with pytest.raises(SpecMismatch, match="policy takes 95 observation values"):
         loop.start()
+
+
+class _Statuses(Telemetry):
+    def __init__(self) -> None:
+        self.phases: list[str] = []
+
+    def status(self, stats: dict) -> None:
+        self.phases.append(stats["phase"])
+
+
+def test_the_actor_says_it_waits_for_its_first_weights_and_then_acts():
+    """While the first weights are awaited the status goes on, phase 'waiting';
+    status_every 0 (a status every step) must not make that wait spin."""
+    cfg = ActorConfig(actor_id="a0", slam="truth", max_steps=5, weights_timeout=30)
+    cfg.status_every = 0.0
+    env = ApartmentExploreEnv(cfg.env)
+    weights = NewestWeights(env.environment_spec)
+    told = _Statuses()
+    sink = QueueTransitionSink("a0", 87, queue.Queue())
+    loop = ActorLoop(cfg, env, LocalPolicy(), sink, weights, telemetry=told)
+    late = threading.Timer(1.2, published, (weights, 1, 0))  # the learner's warm-up
+    late.start()
+    loop.start()
+    late.join()
+    assert 2 <= len(told.phases) <= 4 and set(told.phases) == {"waiting"}, told.phases
+    assert loop.status()["phase"] == "acting" and loop.step()
+    # a refusal during the wait does not leave the actor 'waiting'
+    refused = NewestWeights(env.environment_spec)
+    published(refused, 1, seed=0, obs_dim=95)
+    loop = ActorLoop(cfg, env, LocalPolicy(), sink, refused, telemetry=_Statuses())
+    with pytest.raises(SpecMismatch):
+        loop.start()
+    assert loop.status()["phase"] == "acting"
 
 
 def _trace(out):

@@ -135,6 +135,21 @@ def test_http_refuses_huge_bodies_and_unknown_endpoints(server):
         conn.close()
         assert (r.status, r.getheader("Allow")) == (405, allowed), (method, path, doc)
         assert doc["error"] == f"{path} takes {allowed}, not {method}"
+    # one keep-alive connection: a refused body does not become the next request,
+    # HEAD and OPTIONS are refused like any other method, a query is no other path
+    conn = http.client.HTTPConnection("127.0.0.1", up["http_port"], timeout=10)
+    for method, path, body, want in (
+        ("POST", "/health", b'{"x": 1}', 405),
+        ("GET", "/health", None, 200),
+        ("HEAD", "/act", None, 405),
+        ("OPTIONS", "/act", None, 405),
+        ("GET", "/health?verbose=1", None, 200),
+    ):
+        conn.request(method, path, body, {"Content-Type": "application/json"})
+        r = conn.getresponse()
+        r.read()
+        assert r.status == want, (method, path, r.status)
+    conn.close()
     assert http_call(up, "GET", "/health")[0] == 200
 
 

@@ -37,11 +37,16 @@ def text_lines(result: dict) -> list[str]:
                 walk(f"{prefix}.{key}" if prefix else str(key), item)
         elif isinstance(value, list | tuple) and value and all(isinstance(v, dict) for v in value):
             for i, item in enumerate(value):
-                rows.append((f"{prefix}[{i}]", " ".join(f"{k}={v}" for k, v in item.items())))
+                rows.append((f"{prefix}[{i}]", " ".join(f"{k}={flat(v)}" for k, v in item.items())))
         elif isinstance(value, list | tuple):
-            rows.append((prefix, ", ".join(str(v) for v in value)))
+            rows.append((prefix, ", ".join(str(v) for v in value) or "[]"))
         else:
             rows.append((prefix, str(value)))
+
+    def flat(value) -> str:  # a nested value inside one line: compact JSON
+        if isinstance(value, dict | list | tuple):
+            return json.dumps(value, separators=(",", ":"), default=str)
+        return str(value)
 
     walk("", result)
     width = max((len(k) for k, _ in rows), default=0)

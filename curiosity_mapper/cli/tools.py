@@ -230,8 +230,9 @@ def _run_monitor(args) -> None:
         else:
             from rich.console import Console
 
-            # piped, rich would cut the tables to 80 columns
-            wide = None if sys.stdout.isatty() else 1000
-            Console(width=wide).print(monitor.render(doc, doc["telemetry_dropped"]))
+            view = monitor.render(doc, doc["telemetry_dropped"])
+            # piped, rich would cut the tables to 80 columns: as wide as they are
+            wide = None if sys.stdout.isatty() else Console(width=10_000).measure(view).maximum
+            Console(width=wide).print(view)
     else:
         run_role(lambda stop: monitor.dashboard(zopts, cfg, stop))
