@@ -135,55 +135,29 @@ def use_one_thread() -> None:
         torch.set_num_threads(1)
 
 
-class _CompileClock:
-    """Seconds numba has spent compiling kernels in this process, from its
-    ``numba:compile`` events (the outermost of nested ones), as a numba event
-    listener (it has the interface; :func:`compile_seconds` registers it).
-    Loading a kernel from numba's on-disk cache is not a compile and is not
-    counted."""
-
-    def __init__(self) -> None:
-        self.seconds = 0.0
-        self._depth = 0
-        self._since = 0.0
-        self._lock = threading.Lock()
-
-    def notify(self, event) -> None:
-        if event.is_start:
-            self.on_start(event)
-        elif event.is_end:
-            self.on_end(event)
-
-    def on_start(self, event) -> None:
-        with self._lock:
-            if self._depth == 0:
-                self._since = time.perf_counter()
-            self._depth += 1
-
-    def on_end(self, event) -> None:
-        with self._lock:
-            if self._depth == 0:  # a compile under way when the clock was registered
-                return
-            self._depth -= 1
-            if self._depth == 0:
-                self.seconds += time.perf_counter() - self._since
-
-
-_compile_clock: _CompileClock | None = None
+_compile_clock = None  # numba's TimingListener on its "numba:compile" events, once asked for
 _compile_clock_lock = threading.Lock()
 
 
 def compile_seconds() -> float:
     """Seconds numba has spent compiling in this process since the first
-    call. A timing subtracts the difference across what it times: on a fresh
-    clone the first run of a planner compiles its kernels (11 s over the
-    explorer's first episode on env3: 62 ms a decision instead of 3)."""
+    call (the outermost of nested compiles; loading a kernel from numba's
+    disk cache is no compile). A timing subtracts the difference across what
+    it times: on a fresh clone the first run of a planner compiles its
+    kernels (11 s over the explorer's first episode on env3: 62 ms a decision
+    instead of 3)."""
     global _compile_clock
-    with _compile_clock_lock:
-        if _compile_clock is None:
-            from numba.core import event  # numba only for the timings that ask
+    if _compile_clock is None:
+        with _compile_clock_lock:
+            if _compile_clock is None:
+                from numba.core import event  # numba only for the timings that ask
 
-            event.Listener.register(_CompileClock)  # what register() checks
-            _compile_clock = _CompileClock()
-            event.register("numba:compile", _compile_clock)
-    return _compile_clock.seconds
+                class Clock(event.TimingListener):
+                    def on_end(self, ev) -> None:
+                        if self._depth > 0:  # not the end of a compile begun before it
+                            super().on_end(ev)
+
+                clock = Clock()
+                event.register("numba:compile", clock)
+                _compile_clock = clock
+    return _compile_clock.duration if _compile_clock.done else 0.0
